@@ -1,0 +1,1 @@
+"""Pure numerical core (numpy/scipy only; importing rclpy here is a bug)."""
