@@ -1,0 +1,4 @@
+# A capsule keep-out (an installed strut): all points within radius_m of segment a-b.
+geometry_msgs/Point a                  # m, LVLH
+geometry_msgs/Point b                  # m, LVLH
+float64 radius_m                       # m
