@@ -187,3 +187,136 @@ def test_bad_states():
         o.two_impulse([0, 0, np.nan], [0, 0, 0], [1, 0, 0], 0.0, 100.0)
     with pytest.raises(AttributeError):
         o.e = 0.5
+
+
+# ------------------------------------------------------------------ nonlinear truth
+from truss_assembly.core.dynamics import (  # noqa: E402
+    inertial_to_lvlh,
+    lvlh_to_inertial,
+    propagate_nonlinear,
+)
+
+
+def _orbit_for(e):
+    """Perigee radius 7000 km for every eccentricity (a = r_p / (1 - e))."""
+    return Orbit(A_LEO / (1 - e), e)
+
+
+@pytest.mark.parametrize("e", ECCS)
+def test_nonlinear_exact_for_leader_follower(e):
+    """A chaser on the target's own orbit, tau seconds ahead: the exact relative state is
+    known in closed form (Kepler), at any separation."""
+    o = _orbit_for(e)
+    tau, t0 = 40.0, 500.0
+    t = t0 + np.linspace(0, o.period, 9)
+    rt, vt = o.target_state_eci(t)
+    rc, vc = o.target_state_eci(t + tau)
+    exact = inertial_to_lvlh(np.concatenate([rc - rt, vc - vt], -1), rt, vt)
+    got = propagate_nonlinear(o, exact[0], t0, t)
+    sep = np.linalg.norm(exact[:, :3], axis=1).max()
+    assert sep > 1e5  # hundreds of km: a strongly nonlinear case
+    np.testing.assert_allclose(got[:, :3], exact[:, :3], atol=1e-7 * sep)
+    np.testing.assert_allclose(got[:, 3:], exact[:, 3:], atol=1e-7 * sep * o.n * 10)
+
+
+def test_frame_roundtrip():
+    o = Orbit(A_LEO, 0.4)
+    rng = np.random.default_rng(0)
+    t = rng.uniform(0, o.period, 20)
+    rt, vt = o.target_state_eci(t)
+    x = rng.normal(size=(20, 6))
+    np.testing.assert_allclose(inertial_to_lvlh(lvlh_to_inertial(x, rt, vt), rt, vt), x,
+                               atol=1e-12)
+    # the LVLH rotation rate is the anomaly rate
+    from truss_assembly.core.dynamics import lvlh_basis
+    R, w = lvlh_basis(rt, vt)
+    np.testing.assert_allclose(w, o.anomaly_rate(t), rtol=1e-12)
+    np.testing.assert_allclose(R @ R.transpose(0, 2, 1), np.broadcast_to(np.eye(3), R.shape),
+                               atol=1e-14)
+
+
+def _periodic_state(o, t0, sep, seed):
+    """A drift-free relative state whose linear orbit has max separation ``sep`` (m)."""
+    rng = np.random.default_rng(seed)
+    x0 = o.drift_free(np.concatenate([rng.normal(size=3), rng.normal(size=3) * o.n]), t0)
+    t = t0 + np.linspace(0, o.period, 400)
+    return x0 * sep / np.linalg.norm(o.propagate(x0, t0, t)[:, :3], axis=1).max()
+
+
+def _ya_vs_truth(o, x0, t0, t):
+    xn = propagate_nonlinear(o, x0, t0, t)
+    xl = o.propagate(x0, t0, t)
+    sep = np.linalg.norm(xn[:, :3], axis=1).max()
+    return np.linalg.norm(xn[:, :3] - xl[:, :3], axis=1).max() / sep
+
+
+@pytest.mark.parametrize("e", ECCS)
+def test_ya_matches_truth_at_100m(e):
+    o = _orbit_for(e)
+    t0 = 0.3 * o.period
+    t = t0 + np.linspace(0, o.period, 61)
+    for seed in range(3):
+        x0 = _periodic_state(o, t0, 100.0, seed)
+        assert _ya_vs_truth(o, x0, t0, t) < 1e-3
+
+
+@pytest.mark.parametrize("e", ECCS)
+def test_ya_error_grows_linearly_with_separation(e):
+    """Linearization theory: the neglected terms are O(|r|^2 / R), so the absolute error
+    grows quadratically and the relative error linearly with separation. At 10 km it is
+    ~100x the 100 m value (shown, not hidden)."""
+    o = _orbit_for(e)
+    t0 = 0.0
+    t = np.linspace(0, o.period, 61)
+    rel = {s: _ya_vs_truth(o, _periodic_state(o, t0, s, 7), t0, t) for s in (100.0, 1e3, 1e4)}
+    assert 3.0 < rel[1e3] / rel[100.0] < 30.0
+    assert 30.0 < rel[1e4] / rel[100.0] < 300.0
+    assert rel[1e4] > 1e-3  # at 10 km the linear model visibly degrades (> 0.1 %)
+
+
+def test_drift_free_is_periodic():
+    o = Orbit(A_LEO, 0.6)
+    rng = np.random.default_rng(2)
+    x0 = o.drift_free(rng.normal(size=(4, 6)) * [1, 1, 1, o.n, o.n, o.n], 123.0)
+    np.testing.assert_allclose(o.mode_amplitudes(x0, 123.0)[:, 3], 0, atol=1e-12)
+    x1 = o.propagate(x0, 123.0, 123.0 + 2 * o.period)
+    np.testing.assert_allclose(x1, x0, atol=1e-10)
+
+
+@pytest.mark.parametrize("e", [0.0, 0.5])
+def test_nonlinear_impulses(e):
+    """Impulses in LVLH applied at their times; states right-continuous; at 1 m the
+    linear model with the same impulses agrees to ~1e-5 of the separation."""
+    o = _orbit_for(e)
+    t0 = 100.0
+    x0 = np.array([1.0, -0.5, 0.2, 0.0, 0.0, 0.0])
+    imps = [(400.0, np.array([1e-3, -5e-4, 2e-4])), (900.0, np.array([0.0, 1e-3, 0.0]))]
+    t = np.array([100.0, 300.0, 400.0, 650.0, 900.0, 1500.0])
+    xn = propagate_nonlinear(o, x0, t0, t, impulses=imps)
+    # linear reference with the same impulses
+    x, tc = x0.copy(), t0
+    for ti, dv in imps:
+        x = o.propagate(x, tc, ti)
+        x[3:] += dv
+        tc = ti
+    lin = np.array([o.propagate(x0, t0, 300.0),
+                    o.propagate(x0, t0, 400.0) + np.r_[0, 0, 0, imps[0][1]]])
+    np.testing.assert_allclose(xn[1:3], lin, atol=1e-6)
+    np.testing.assert_allclose(xn[5], o.propagate(x, tc, 1500.0), atol=2e-5)
+    assert xn[2, 3] - o.propagate(x0, t0, 400.0)[3] == pytest.approx(1e-3, abs=1e-9)
+    no = propagate_nonlinear(o, x0, t0, t)
+    np.testing.assert_allclose(no[:2], xn[:2], atol=1e-12)
+
+
+def test_nonlinear_bad_arguments():
+    o = Orbit(A_LEO, 0.1)
+    x0 = np.zeros(6)
+    with pytest.raises(ValueError, match="ascending"):
+        propagate_nonlinear(o, x0, 0.0, [10.0, 5.0])
+    with pytest.raises(ValueError, match="before t0"):
+        propagate_nonlinear(o, x0, 10.0, [20.0], impulses=[(5.0, [0, 0, 0])])
+    with pytest.raises(ValueError, match="finite"):
+        propagate_nonlinear(o, [np.nan] * 6, 0.0, [1.0])
+    with pytest.raises(ValueError, match="dv"):
+        propagate_nonlinear(o, x0, 0.0, [1.0], impulses=[(0.5, [0, 0])])
+    assert propagate_nonlinear(o, x0, 0.0, 5.0).shape == (1, 6)

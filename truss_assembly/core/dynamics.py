@@ -240,6 +240,47 @@ class Orbit:
         phi = self.stm(float(t0), t)  # (M, 6, 6)
         return apply_stm_grid(phi, x0)
 
+    def mode_amplitudes(self, x0, t0) -> np.ndarray:
+        """Amplitudes of the linear relative-motion modes of state(s) ``x0`` at ``t0``.
+
+        ``x0`` (..., 6) (m, m/s, LVLH) at ``t0`` (s since periapsis), returns (..., 6):
+        ``[a1, a2, a3, a4, z~0, z~0']`` with the in-plane modes of the module docstring
+        taken with J = 0 at ``t0``; ``a4`` is the secular (along-track drift) amplitude.
+        """
+        x0 = _finite_array("x0", x0, last=6)
+        t0 = _finite_array("t0", t0)
+        nu0 = self.true_anomaly(t0)
+        shape = np.broadcast_shapes(x0.shape[:-1], nu0.shape)
+        x0 = np.broadcast_to(x0, shape + (6,))
+        nu0 = np.broadcast_to(nu0, shape)
+        e, k2 = self.e, self.k2
+        rho0 = 1.0 + e * np.cos(nu0)
+        es0 = e * np.sin(nu0)
+        x, y, z, vx, vy, vz = np.moveaxis(x0, -1, 0)
+        tilde = np.stack([rho0 * x, rho0 * y, vx / (k2 * rho0) - es0 * x,
+                          vy / (k2 * rho0) - es0 * y], axis=-1)
+        amp = np.einsum("...ij,...j->...i", _inplane_inverse(e, nu0), tilde)
+        return np.concatenate([amp, (rho0 * z)[..., None],
+                               (vz / (k2 * rho0) - es0 * z)[..., None]], axis=-1)
+
+    def drift_free(self, x0, t0) -> np.ndarray:
+        """State(s) ``x0`` (..., 6) at ``t0`` with ``vy`` changed so that the linear motion
+        is periodic (secular amplitude a4 = 0): a closed relative orbit, repeating every
+        target period. Same frame and units as :meth:`propagate`."""
+        x0 = np.array(_finite_array("x0", x0, last=6), dtype=float)
+        t0 = _finite_array("t0", t0)
+        x0, t0 = np.broadcast_arrays(x0, t0[..., None])
+        x0 = x0.copy()
+        t0 = t0[..., 0]
+        base = x0.copy()
+        base[..., 4] = 0.0
+        a_base = self.mode_amplitudes(base, t0)[..., 3]
+        unit = np.zeros_like(x0)
+        unit[..., 4] = 1.0
+        a_unit = self.mode_amplitudes(unit, t0)[..., 3]   # linear in vy: d a4 / d vy
+        x0[..., 4] = -a_base / a_unit
+        return x0
+
     # ------------------------------------------------------------- two impulse
     def two_impulse(self, r0, v0, r1, t0, dt, rcond: float = 1e-10) -> TwoImpulseArc:
         """Coasting arc from position ``r0`` at ``t0`` to ``r1`` at ``t0 + dt`` (eqs. 9–11).
@@ -482,4 +523,160 @@ def cw_stm(n: float, dt) -> np.ndarray:
     out[..., 4, 4] = 4 * c - 3
     out[..., 5, 2] = -n * s
     out[..., 5, 5] = c
+    return out
+
+
+# ------------------------------------------------------------------ nonlinear truth
+def lvlh_basis(r_t: np.ndarray, v_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """LVLH axes and rotation rate from the target's inertial state.
+
+    ``r_t``, ``v_t`` (m, m/s, shape (..., 3), any inertial frame). Returns ``R`` (..., 3, 3)
+    whose columns are the LVLH unit vectors x (radial out), y (along-track), z (angular
+    momentum) in inertial coordinates, and ``w`` (...,) = |r × v| / |r|^2 (rad/s), the
+    frame's rotation rate about its z axis (exact for Keplerian motion).
+    """
+    h = np.cross(r_t, v_t)
+    rn = np.linalg.norm(r_t, axis=-1)
+    hn = np.linalg.norm(h, axis=-1)
+    ex = r_t / rn[..., None]
+    ez = h / hn[..., None]
+    ey = np.cross(ez, ex)
+    return np.stack([ex, ey, ez], axis=-1), hn / rn**2
+
+
+def lvlh_to_inertial(rel: np.ndarray, r_t: np.ndarray, v_t: np.ndarray) -> np.ndarray:
+    """Relative LVLH state(s) ``[x y z vx vy vz]`` -> inertial relative state
+    ``[dr, dv]`` (chaser minus target, m, m/s), including the ``w × r`` transport term."""
+    R, w = lvlh_basis(r_t, v_t)
+    pos, vel = rel[..., :3], rel[..., 3:]
+    wxr = np.stack([-w * pos[..., 1], w * pos[..., 0], np.zeros_like(w)], axis=-1)
+    dr = np.einsum("...ij,...j->...i", R, pos)
+    dv = np.einsum("...ij,...j->...i", R, vel + wxr)
+    return np.concatenate([dr, dv], axis=-1)
+
+
+def inertial_to_lvlh(drdv: np.ndarray, r_t: np.ndarray, v_t: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`lvlh_to_inertial`: inertial ``[dr, dv]`` -> LVLH ``[x..vz]``."""
+    R, w = lvlh_basis(r_t, v_t)
+    pos = np.einsum("...ji,...j->...i", R, drdv[..., :3])
+    vel = np.einsum("...ji,...j->...i", R, drdv[..., 3:])
+    wxr = np.stack([-w * pos[..., 1], w * pos[..., 0], np.zeros_like(w)], axis=-1)
+    return np.concatenate([pos, vel - wxr], axis=-1)
+
+
+def _two_body_pair_rhs(mu: float):
+    """RHS of [r_t, v_t, dr, dv] (inertial): target two-body plus the exact differential
+    gravity of the chaser r_c = r_t + dr in Battin's cancellation-free form."""
+    def rhs(_t, X):
+        r = X[0:3]
+        d = X[6:9]
+        rr = r @ r
+        rn3 = rr * math.sqrt(rr)
+        rc = r + d
+        rcc = rc @ rc
+        q = (d @ (d + 2.0 * r)) / rr           # |rc|^2/|r|^2 - 1
+        fq = -q * (3.0 + 3.0 * q + q * q) / (1.0 + (1.0 + q) ** 1.5)  # 1 - (1+q)^1.5
+        rcn3 = rcc * math.sqrt(rcc)
+        out = np.empty(12)
+        out[0:3] = X[3:6]
+        out[3:6] = -mu * r / rn3
+        out[6:9] = X[9:12]
+        out[9:12] = -mu * (d + fq * r) / rcn3
+        return out
+    return rhs
+
+
+def propagate_nonlinear(orbit: Orbit, x0, t0: float, t_eval, impulses=(), rtol: float = 1e-11,
+                        atol=None) -> np.ndarray:
+    """Reference ("truth") relative motion: two-body target and chaser, no linearization.
+
+    Integrates the target's and the chaser's absolute Keplerian motion in an inertial
+    (perifocal) frame with scipy ``solve_ivp`` (DOP853); the chaser is carried as its
+    offset from the target with the exact differential gravity (Battin's form, no
+    cancellation), so millimetre separations keep full precision. Results are mapped back
+    to the target LVLH frame (x radial out, y along-track, z orbit normal) including the
+    ``w × r`` term of the rotating frame's velocity.
+
+    Args:
+        orbit: the target orbit; the target is at its Keplerian state at ``t0``.
+        x0: relative state ``[x y z vx vy vz]`` (m, m/s, LVLH) at ``t0`` (s since periapsis).
+        t_eval: times (s, ascending, all >= t0) at which to return states; scalar allowed.
+        impulses: iterable of ``(t_s, dv_lvlh)``: instantaneous velocity changes (m/s,
+            LVLH) at ``t_s`` with ``t0 <= t_s``; those after ``t_eval[-1]`` are ignored.
+            States are right-continuous: a state reported at an impulse's time includes it.
+        rtol: relative tolerance; ``atol``: absolute tolerance, scalar or 12-vector for
+            ``[r_t, v_t, dr, dv]``; default scales ``rtol`` by the orbit (target part)
+            and by the relative motion's size (chaser part).
+
+    Returns: ``(len(t_eval), 6)`` LVLH states.
+    """
+    from scipy.integrate import solve_ivp
+
+    x0 = _finite_array("x0", x0, last=6)
+    if x0.shape != (6,):
+        raise ValueError(f"x0: expected shape (6,), got {x0.shape}")
+    t0 = float(_finite_array("t0", t0))
+    te = np.atleast_1d(_finite_array("t_eval", t_eval)).astype(float)
+    if te.ndim != 1:
+        raise ValueError(f"t_eval: expected a 1-D array, got shape {te.shape}")
+    if te.size and (np.any(np.diff(te) < 0) or te[0] < t0):
+        raise ValueError("t_eval: must be ascending and >= t0")
+    imp = []
+    for k, item in enumerate(impulses):
+        try:
+            ti, dv = item
+        except (TypeError, ValueError):
+            raise ValueError(f"impulses[{k}]: expected (t_s, dv[3]), got {item!r}") from None
+        ti = float(_finite_array(f"impulses[{k}].t_s", ti))
+        dv = _finite_array(f"impulses[{k}].dv", dv)
+        if dv.shape != (3,):
+            raise ValueError(f"impulses[{k}].dv: expected shape (3,), got {dv.shape}")
+        if ti < t0:
+            raise ValueError(f"impulses[{k}]: time {ti} s is before t0 = {t0} s")
+        imp.append((ti, dv))
+    imp.sort(key=lambda it: it[0])
+    out = np.empty((te.size, 6))
+    if te.size == 0:
+        return out
+    t_end = te[-1]
+    imp = [it for it in imp if it[0] <= t_end]
+
+    rt, vt = orbit.target_state_eci(t0)
+    rel = lvlh_to_inertial(x0, rt, vt)
+    X = np.concatenate([rt, vt, rel])
+    if atol is None:
+        dv_sum = sum(float(np.linalg.norm(dv)) for _, dv in imp)
+        scale_r = max(float(np.linalg.norm(x0[:3])),
+                      (float(np.linalg.norm(x0[3:])) + dv_sum) / orbit.n, 1e-3)
+        atol = np.concatenate([np.full(3, orbit.a), np.full(3, orbit.a * orbit.n),
+                               np.full(3, scale_r), np.full(3, scale_r * orbit.n)]) * rtol
+    rhs = _two_body_pair_rhs(orbit.mu)
+
+    # segments between impulse times; right-continuous reporting
+    breaks = sorted({ti for ti, _ in imp})
+    starts = [t0] + breaks
+    ends = breaks + [t_end]
+    k_imp = 0
+    for ta, tb in zip(starts, ends):
+        while k_imp < len(imp) and imp[k_imp][0] <= ta:
+            R, _w = lvlh_basis(X[0:3], X[3:6])
+            X[9:12] += R @ imp[k_imp][1]
+            k_imp += 1
+        last = tb == t_end and ta == starts[-1]
+        mask = (te >= ta) & ((te <= tb) if last else (te < tb))
+        if tb > ta:
+            times = te[mask]
+            if times.size == 0 or times[-1] != tb:
+                times = np.append(times, tb)
+            sol = solve_ivp(rhs, (ta, tb), X, method="DOP853", rtol=rtol, atol=atol,
+                            t_eval=times)
+            if not sol.success:
+                raise RuntimeError(f"propagate_nonlinear: integration failed: {sol.message}")
+            Y = sol.y.T
+            if mask.any():
+                Ym = Y[: int(mask.sum())]
+                out[mask] = inertial_to_lvlh(Ym[:, 6:12], Ym[:, 0:3], Ym[:, 3:6])
+            X = np.array(Y[-1], dtype=float)
+        elif mask.any():
+            out[mask] = inertial_to_lvlh(X[6:12], X[0:3], X[3:6])
     return out
