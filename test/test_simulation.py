@@ -1,0 +1,182 @@
+"""Tests of truss_assembly.core.simulation (LVLH: x radial out, y along-track, z normal; SI)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from truss_assembly.core.dynamics import Orbit
+from truss_assembly.core.simulation import Mode, Simulation, SimulationOptions
+
+ORBIT = Orbit(7.2e6, 0.1)
+R0 = np.array([0.0, -40.0, 0.0])
+R1 = np.array([12.0, 25.0, -6.0])
+
+
+def _plan(orbit, r0, r1, t0, dt):
+    arc = orbit.two_impulse(r0, np.zeros(3), r1, t0, dt)
+    assert not arc.singular
+    return [(t0, arc.dv_depart), (t0 + dt, arc.dv_arrive_to(np.zeros(3)))], arc
+
+
+@pytest.mark.parametrize("ticks", [1, 7, 250])
+def test_transfer_stm_lands_and_holds(ticks):
+    t0, dt = 500.0, 900.0
+    sim = Simulation(ORBIT, t0=100.0)
+    sim.add_robot(1, np.r_[R0, 0.3, 0, 0], mode=Mode.HOLDING)   # velocity zeroed by hold
+    assert np.all(sim.state(1)[3:] == 0)
+    imps, arc = _plan(ORBIT, R0, R1, t0, dt)
+    sim.command_transfer(1, imps, t0 + dt, goal_state=np.r_[R1, 0, 0, 0], task_index=4)
+    events = []
+    for t in np.linspace(100.0, 2000.0, ticks + 1)[1:]:
+        events += sim.step_to(t)
+        if t < t0:
+            np.testing.assert_array_equal(sim.state(1), np.r_[R0, 0, 0, 0])
+    kinds = [e.kind for e in events]
+    assert kinds == ["departed", "impulse", "impulse", "arrived"]
+    arrived = events[-1]
+    assert arrived.t_s == t0 + dt and arrived.task_index == 4
+    assert arrived.miss_m < 1e-9 * np.linalg.norm(R1)
+    assert arrived.residual_mps < 1e-12
+    st = sim.status(1)
+    assert st.mode == Mode.HOLDING and st.impulses_applied == 2
+    expected_dv = np.abs(arc.dv_depart).sum() + np.abs(arc.v_arrive).sum()
+    assert st.delta_v_spent_mps == pytest.approx(expected_dv, rel=1e-12)
+    np.testing.assert_allclose(st.state, np.r_[R1, 0, 0, 0], atol=1e-9)
+    sim.step_to(5000.0)  # holding: no drift
+    np.testing.assert_allclose(sim.state(1), np.r_[R1, 0, 0, 0], atol=1e-9)
+    assert sim.events == events
+
+
+def test_midflight_state_matches_stm():
+    t0, dt = 0.0, 1200.0
+    sim = Simulation(ORBIT)
+    sim.add_robot(2, np.r_[R0, 0, 0, 0])
+    imps, arc = _plan(ORBIT, R0, R1, t0, dt)
+    sim.command_transfer(2, imps, t0 + dt)
+    sim.step_to(700.0)
+    assert sim.status(2).mode == Mode.TRANSFERRING
+    assert np.isnan(sim.status(2).hold_position).all()
+    np.testing.assert_allclose(sim.state(2), ORBIT.propagate(np.r_[R0, arc.v_depart], t0, 700.0),
+                               rtol=1e-13, atol=1e-12)
+
+
+def test_nonlinear_propagator_close_to_linear_plan():
+    t0, dt = 0.0, 1500.0
+    sims = {}
+    for prop in ("stm", "nonlinear"):
+        sim = Simulation(ORBIT, SimulationOptions(propagator=prop))
+        sim.add_robot(1, np.r_[R0, 0, 0, 0])
+        imps, _ = _plan(ORBIT, R0, R1, t0, dt)
+        sim.command_transfer(1, imps, t0 + dt, goal_state=np.r_[R1, 0, 0, 0])
+        ev = []
+        for t in np.linspace(0, 2000, 9)[1:]:
+            ev += sim.step_to(t)
+        sims[prop] = ev[-1]
+    nl = sims["nonlinear"]
+    assert nl.kind == "arrived"
+    # linearization error at ~50 m separation: small but nonzero
+    assert 1e-9 < nl.miss_m < 1e-3 * np.linalg.norm(R1 - R0)
+    assert nl.residual_mps < 1e-5
+
+
+def test_nonlinear_step_invariance():
+    sims = []
+    for ticks in (1, 20):
+        sim = Simulation(ORBIT, SimulationOptions(propagator="nonlinear"))
+        sim.add_robot(1, [10.0, 0, 0, 0, -0.02, 0.001], mode=Mode.TRANSFERRING)
+        for t in np.linspace(0, 3000, ticks + 1)[1:]:
+            sim.step_to(t)
+        sims.append(sim.state(1))
+    np.testing.assert_allclose(sims[0], sims[1], atol=1e-7)
+
+
+def test_hold_aborts_transfer_and_counts_stop_burn():
+    sim = Simulation(ORBIT)
+    sim.add_robot(1, np.r_[R0, 0, 0, 0])
+    imps, _ = _plan(ORBIT, R0, R1, 0.0, 1000.0)
+    sim.command_transfer(1, imps, 1000.0)
+    sim.step_to(400.0)
+    v = sim.state(1)[3:]
+    before = sim.status(1).delta_v_spent_mps
+    ev = sim.command_hold(1)
+    assert [e.kind for e in ev] == ["aborted", "impulse", "hold"]
+    np.testing.assert_allclose(ev[1].dv, -v)
+    st = sim.status(1)
+    assert st.mode == Mode.HOLDING and np.all(st.state[3:] == 0)
+    assert st.delta_v_spent_mps == pytest.approx(before + np.abs(v).sum())
+    pos = st.state[:3].copy()
+    assert sim.step_to(3000.0) == []          # queued impulse and arrival were cancelled
+    np.testing.assert_array_equal(sim.state(1)[:3], pos)
+
+
+def test_install_after_arrival_and_then_depart():
+    sim = Simulation(ORBIT)
+    sim.add_robot(1, np.r_[R0, 0, 0, 0])
+    imps, _ = _plan(ORBIT, R0, R1, 0.0, 800.0)
+    sim.command_transfer(1, imps, 800.0, task_index=2)
+    sim.command_install(1, strut_id=17, start_time_s=800.0, duration_s=300.0, task_index=2)
+    with pytest.raises(ValueError, match="busy"):
+        sim.command_install(1, 3, 900.0, 10.0)
+    # leave after the installation: a transfer committed now must depart after it
+    back, _ = _plan(ORBIT, R1, R0, 1200.0, 700.0)
+    with pytest.raises(ValueError, match="busy"):
+        sim.command_transfer(1, _plan(ORBIT, R1, R0, 1000.0, 700.0)[0], 1700.0)
+    ev = sim.step_to(1000.0)
+    assert [e.kind for e in ev][-2:] == ["arrived", "install_started"]
+    assert sim.status(1).mode == Mode.ASSEMBLING and sim.status(1).current_strut == 17
+    ev = sim.step_to(1150.0)
+    assert [e.kind for e in ev] == ["install_done"]
+    assert sim.status(1).mode == Mode.HOLDING and sim.status(1).current_strut == 0
+    sim.command_transfer(1, back, 1900.0, arrive_mode=Mode.IDLE)
+    ev = sim.step_to(2000.0)
+    assert [e.kind for e in ev] == ["departed", "impulse", "impulse", "arrived"]
+    assert sim.status(1).mode == Mode.IDLE
+    np.testing.assert_allclose(sim.state(1)[:3], R0, atol=1e-9)
+
+
+def test_events_of_several_robots_in_time_order():
+    sim = Simulation(ORBIT)
+    for i, t0 in ((1, 300.0), (2, 100.0), (3, 200.0)):
+        r0 = R0 + [0, 0, 5.0 * i]
+        sim.add_robot(i, np.r_[r0, 0, 0, 0])
+        imps, _ = _plan(ORBIT, r0, R1 + [0, 0, 5.0 * i], t0, 600.0 + 50 * i)
+        sim.command_transfer(i, imps, t0 + 600.0 + 50 * i)
+    ev = sim.step_to(2000.0)
+    times = [e.t_s for e in ev]
+    assert times == sorted(times) and len(ev) == 12
+    assert [e.robot_id for e in ev[:2]] == [2, 2]
+    assert {e.robot_id for e in ev if e.kind == "arrived"} == {1, 2, 3}
+
+
+def test_bad_arguments():
+    sim = Simulation(ORBIT, t0=50.0)
+    with pytest.raises(ValueError, match="robot_id"):
+        sim.add_robot(0, np.zeros(6))
+    with pytest.raises(ValueError, match="finite"):
+        sim.add_robot(1, [np.nan, 0, 0, 0, 0, 0])
+    with pytest.raises(ValueError, match="6 values"):
+        sim.add_robot(1, [0, 0, 0])
+    sim.add_robot(1, np.zeros(6))
+    with pytest.raises(ValueError, match="already exists"):
+        sim.add_robot(1, np.zeros(6))
+    with pytest.raises(ValueError, match="unknown"):
+        sim.state(9)
+    with pytest.raises(ValueError, match="before now"):
+        sim.command_transfer(1, [(10.0, [0, 0, 0])], 100.0)
+    with pytest.raises(ValueError, match="before the last impulse"):
+        sim.command_transfer(1, [(60.0, [0, 0, 0]), (90.0, [0, 0, 0])], 80.0)
+    with pytest.raises(ValueError, match="dv"):
+        sim.command_transfer(1, [(60.0, [0, 0])], 80.0)
+    with pytest.raises(ValueError, match="at least one"):
+        sim.command_transfer(1, [], 80.0)
+    sim.command_transfer(1, [(60.0, [0, 0.01, 0])], 80.0)
+    sim.step_to(70.0)
+    with pytest.raises(ValueError, match="already transferring"):
+        sim.command_transfer(1, [(75.0, [0, 0, 0])], 80.0)
+    with pytest.raises(ValueError, match="before the current time"):
+        sim.step_to(10.0)
+    with pytest.raises(ValueError, match="propagator"):
+        SimulationOptions(propagator="rk4")
+    with pytest.raises(ValueError, match="Orbit"):
+        Simulation("leo")
