@@ -207,12 +207,12 @@ class Orbit:
         """
         t0 = _finite_array("t0", t0)
         t = _finite_array("t", t)
-        t0, t = np.broadcast_arrays(t0, t)
-        shape = t.shape
-        nu0 = self.true_anomaly(t0)
-        nu = self.true_anomaly(t)
-        J = self.k2 * (t - t0)
-        return _ya_stm(self.e, self.k2, nu0, nu, J).reshape(shape + (6, 6))
+        # anomalies on each argument's own shape (t0 is often a scalar), J on the broadcast
+        F = _fundamental(self.e, self.k2, self.true_anomaly(t), self.k2 * (t - t0))
+        Minv = _fundamental_inverse(self.e, self.k2, self.true_anomaly(t0))
+        if Minv.ndim == 2:                      # common epoch: one GEMM
+            return (F.reshape(-1, 6) @ Minv).reshape(F.shape)
+        return np.matmul(F, Minv)
 
     def propagate(self, x0, t0, t) -> np.ndarray:
         """Relative state(s) at ``t`` from state(s) ``x0`` at ``t0`` (linear, via :meth:`stm`).
@@ -388,79 +388,65 @@ def _inplane_inverse(e: float, nu0: np.ndarray) -> np.ndarray:
     return np.stack([a1, a2, a3, a4], axis=-2)
 
 
-def _inplane_fundamental(e: float, nu: np.ndarray, J: np.ndarray) -> np.ndarray:
-    """In-plane fundamental matrix: columns = modes, rows = ``[x~, y~, x~', y~']``."""
+def _fundamental(e: float, k2: float, nu: np.ndarray, J: np.ndarray) -> np.ndarray:
+    """Physical fundamental matrix at anomaly ``nu`` and ``J = k^2 (t - t0)``.
+
+    Columns: amplitudes ``[a1, a2, a3, a4, a5, a6]`` (in-plane modes of the module
+    docstring, out-of-plane ``z~ = a5 cos nu + a6 sin nu``); rows: the physical state
+    ``[x, y, z, vx, vy, vz]`` (m, m/s) via ``x = x~/rho``, ``vx = k2 (e sin nu x~ + rho x~')``.
+    Shape ``broadcast(nu, J).shape + (6, 6)``.
+    """
+    nu, J = np.broadcast_arrays(nu, J)
     sn, cn = np.sin(nu), np.cos(nu)
     rho = 1.0 + e * cn
     s, c = rho * sn, rho * cn
-    ds = cn + e * (cn * cn - sn * sn)
-    dc = -(sn + 2.0 * e * sn * cn)
+    ds = cn + e * (cn * cn - sn * sn)           # s' = cos nu + e cos 2nu
+    dc = -(sn + 2.0 * e * sn * cn)              # c' = -(sin nu + e sin 2nu)
     f = 1.0 + 1.0 / rho
-    z = np.zeros_like(nu)
-    one = np.ones_like(nu)
+    ir = 1.0 / rho
+    es = e * sn
     x4 = 2.0 - 3.0 * e * s * J
-    dx4 = -3.0 * e * (ds * J + s / (rho * rho))
-    rows = [
-        [z, s, c, x4],                                  # x~
-        [one, c * f, -s * f, -3.0 * rho * rho * J],     # y~
-        [z, ds, dc, dx4],                               # x~'
-        [z, -2.0 * s, e - 2.0 * c, 1.0 - 2.0 * x4],     # y~' = C - 2 x~
-    ]
-    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+    dx4 = -3.0 * e * (ds * J + s * ir * ir)
+    y4 = -3.0 * rho * rho * J
+    kr = k2 * rho
+    ke = k2 * es
+    z = 0.0
+    # tilde columns of each mode
+    xt = (z, s, c, x4)
+    yt = (1.0, c * f, -s * f, y4)
+    dxt = (z, ds, dc, dx4)
+    dyt = (z, -2.0 * s, e - 2.0 * c, 1.0 - 2.0 * x4)
+    out = np.zeros((6, 6) + rho.shape)         # filled entry-wise (contiguous writes)
+    for j in range(4):
+        out[0, j] = xt[j] * ir
+        out[1, j] = yt[j] * ir
+        out[3, j] = ke * xt[j] + kr * dxt[j]
+        out[4, j] = ke * yt[j] + kr * dyt[j]
+    out[2, 4] = cn * ir
+    out[2, 5] = sn * ir
+    out[5, 4] = ke * cn - kr * sn
+    out[5, 5] = ke * sn + kr * cn
+    return np.ascontiguousarray(np.moveaxis(out, (0, 1), (-2, -1)))
 
 
-def _ya_stm(e: float, k2: float, nu0: np.ndarray, nu: np.ndarray, J: np.ndarray) -> np.ndarray:
-    """Physical 6×6 STM (flat batch) from anomalies and J = k^2 (t - t0)."""
-    nu0 = nu0.reshape(-1)
-    nu = nu.reshape(-1)
-    J = J.reshape(-1)
-    B = nu.shape[0]
-    # in-plane tilde propagation [x~, y~, x~', y~'] -> same at nu
-    P = np.matmul(_inplane_fundamental(e, nu, J), _inplane_inverse(e, nu0))
-    rho0 = 1.0 + e * np.cos(nu0)
-    rho = 1.0 + e * np.cos(nu)
-    es0 = e * np.sin(nu0)
-    es = e * np.sin(nu)
-    # physical [x, y, vx, vy] -> tilde at nu0:  x~ = rho0 x ; x~' = v/(k2 rho0) - e sin nu0 x
-    # tilde -> physical at nu:  x = x~ / rho ; v = k2 (e sin nu x~ + rho x~')
-    # Combine: Phi_ip = A(nu) P Ainv(nu0) with A, Ainv block-diagonal in (pos, deriv).
-    a_pos = 1.0 / rho                      # x from x~
-    a_vel_pos = k2 * es                    # v from x~
-    a_vel_der = k2 * rho                   # v from x~'
-    b_pos = rho0                           # x~ from x
-    b_der_pos = -es0                       # x~' from x
-    b_der_vel = 1.0 / (k2 * rho0)          # x~' from v
-    Ppp, Ppd = P[:, :2, :2], P[:, :2, 2:]
-    Pdp, Pdd = P[:, 2:, :2], P[:, 2:, 2:]
-    # tilde-in from physical: [x~; x~'] = [b_pos I, 0; b_der_pos I, b_der_vel I] [r; v]
-    bp = b_pos[:, None, None]
-    bdp = b_der_pos[:, None, None]
-    bdv = b_der_vel[:, None, None]
-    # P @ Binv  -> columns for r and v
-    Qr_p = Ppp * bp + Ppd * bdp
-    Qv_p = Ppd * bdv
-    Qr_d = Pdp * bp + Pdd * bdp
-    Qv_d = Pdd * bdv
-    ap = a_pos[:, None, None]
-    avp = a_vel_pos[:, None, None]
-    avd = a_vel_der[:, None, None]
-    out = np.zeros((B, 6, 6))
-    out[:, 0:2, 0:2] = ap * Qr_p
-    out[:, 0:2, 3:5] = ap * Qv_p
-    out[:, 3:5, 0:2] = avp * Qr_p + avd * Qr_d
-    out[:, 3:5, 3:5] = avp * Qv_p + avd * Qv_d
-    # out of plane: z~ = cos(dnu) z~0 + sin(dnu) z~0'
-    dnu = nu - nu0
-    cd, sd = np.cos(dnu), np.sin(dnu)
-    # z~0 = rho0 z0; z~0' = vz0/(k2 rho0) - e sin nu0 z0
-    zt_z0 = cd * rho0 + sd * (-es0)
-    zt_v0 = sd / (k2 * rho0)
-    dzt_z0 = -sd * rho0 + cd * (-es0)
-    dzt_v0 = cd / (k2 * rho0)
-    out[:, 2, 2] = zt_z0 / rho
-    out[:, 2, 5] = zt_v0 / rho
-    out[:, 5, 2] = k2 * (es * zt_z0 + rho * dzt_z0)
-    out[:, 5, 5] = k2 * (es * zt_v0 + rho * dzt_v0)
+def _fundamental_inverse(e: float, k2: float, nu0: np.ndarray) -> np.ndarray:
+    """Closed-form inverse of :func:`_fundamental` at ``nu0`` with J = 0 (YA's
+    "pseudo-initial value" matrix): physical state -> mode amplitudes, ``nu0.shape + (6, 6)``.
+    Uses the tilde transform ``x~ = rho0 x``, ``x~' = vx / (k2 rho0) - e sin nu0 x``."""
+    sn, cn = np.sin(nu0), np.cos(nu0)
+    rho = 1.0 + e * cn
+    es = e * sn
+    Mt = _inplane_inverse(e, nu0)               # (..., 4, 4) over [x~, y~, x~', y~']
+    ikr = 1.0 / (k2 * rho)
+    out = np.zeros(nu0.shape + (6, 6))
+    out[..., :4, 0] = Mt[..., :, 0] * rho[..., None] - Mt[..., :, 2] * es[..., None]
+    out[..., :4, 1] = Mt[..., :, 1] * rho[..., None] - Mt[..., :, 3] * es[..., None]
+    out[..., :4, 3] = Mt[..., :, 2] * ikr[..., None]
+    out[..., :4, 4] = Mt[..., :, 3] * ikr[..., None]
+    out[..., 4, 2] = cn * rho + sn * es
+    out[..., 4, 5] = -sn * ikr
+    out[..., 5, 2] = sn * rho - cn * es
+    out[..., 5, 5] = cn * ikr
     return out
 
 
