@@ -320,3 +320,13 @@ def test_nonlinear_bad_arguments():
     with pytest.raises(ValueError, match="dv"):
         propagate_nonlinear(o, x0, 0.0, [1.0], impulses=[(0.5, [0, 0])])
     assert propagate_nonlinear(o, x0, 0.0, 5.0).shape == (1, 6)
+
+
+@settings(max_examples=100, deadline=None)
+@given(e=st.floats(0.0, 0.9), t=st.floats(-1e6, 1e6))
+def test_scalar_and_batched_paths_agree(e, t):
+    o = Orbit(A_LEO, e)
+    ts = np.array([t, t + 1.0])
+    assert abs(float(o.true_anomaly(t)) - o.true_anomaly(ts)[0]) < 1e-12
+    np.testing.assert_allclose(o.stm(37.0, t), o.stm(np.array([37.0, 1.0]), ts)[0],
+                               rtol=1e-12, atol=1e-12 * np.abs(o.stm(37.0, t)).max())

@@ -50,6 +50,7 @@ velocity minus the previous arc's arrival velocity; at the start of an arc it is
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -136,6 +137,15 @@ class Orbit:
         e = self.e
         if e == 0.0:
             return m
+        if m.ndim == 0:                            # scalar fast path, same iteration
+            mf = float(m)
+            E = mf + 0.85 * e * math.copysign(1.0, math.sin(mf)) if mf != 0.0 else 0.0
+            for _ in range(50):
+                dE = (E - e * math.sin(E) - mf) / (1.0 - e * math.cos(E))
+                E -= dE
+                if abs(dE) < 1e-15:
+                    break
+            return np.asarray(E)
         E = m + 0.85 * e * np.sign(np.sin(m))
         for _ in range(50):
             f = E - e * np.sin(E) - m
@@ -209,7 +219,10 @@ class Orbit:
         t = _finite_array("t", t)
         # anomalies on each argument's own shape (t0 is often a scalar), J on the broadcast
         F = _fundamental(self.e, self.k2, self.true_anomaly(t), self.k2 * (t - t0))
-        Minv = _fundamental_inverse(self.e, self.k2, self.true_anomaly(t0))
+        if t0.ndim == 0:                        # cached: simulators reuse the epoch
+            Minv = _fundamental_inverse_cached(self.e, self.k2, float(self.true_anomaly(t0)))
+        else:
+            Minv = _fundamental_inverse(self.e, self.k2, self.true_anomaly(t0))
         if Minv.ndim == 2:                      # common epoch: one GEMM
             return (F.reshape(-1, 6) @ Minv).reshape(F.shape)
         return np.matmul(F, Minv)
@@ -447,6 +460,13 @@ def _fundamental_inverse(e: float, k2: float, nu0: np.ndarray) -> np.ndarray:
     out[..., 4, 5] = -sn * ikr
     out[..., 5, 2] = sn * rho - cn * es
     out[..., 5, 5] = cn * ikr
+    return out
+
+
+@functools.lru_cache(maxsize=256)
+def _fundamental_inverse_cached(e: float, k2: float, nu0: float) -> np.ndarray:
+    out = _fundamental_inverse(e, k2, np.asarray(nu0))
+    out.setflags(write=False)
     return out
 
 
