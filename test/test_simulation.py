@@ -180,3 +180,19 @@ def test_bad_arguments():
         SimulationOptions(propagator="rk4")
     with pytest.raises(ValueError, match="Orbit"):
         Simulation("leo")
+
+
+def test_install_ending_at_the_next_departure_is_recorded_first():
+    """An installation that ends at the very instant of the robot's next departure burn
+    completes (install_done) before the robot departs (regression: the burn came first and
+    the installation was silently lost)."""
+    sim = Simulation(ORBIT)
+    sim.add_robot(1, np.r_[R0, 0, 0, 0])
+    imps, _ = _plan(ORBIT, R0, R1, 0.0, 800.0)
+    sim.command_transfer(1, imps, 800.0)
+    sim.command_install(1, strut_id=5, start_time_s=800.0, duration_s=200.0)
+    back, _ = _plan(ORBIT, R1, R0, 1000.0, 700.0)
+    sim.command_transfer(1, back, 1700.0)
+    kinds = [e.kind for e in sim.step_to(1800.0)]
+    assert kinds == ["departed", "impulse", "impulse", "arrived", "install_started",
+                     "install_done", "departed", "impulse", "impulse", "arrived"]

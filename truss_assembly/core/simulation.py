@@ -123,7 +123,10 @@ class RobotStatus:
 
 
 # priority of simultaneous actions of one robot
-_P_IMPULSE, _P_ARRIVE, _P_INSTALL_END, _P_INSTALL_START = 0, 1, 2, 3
+# Order of actions due at the same instant: an installation ending at t frees the robot
+# for a departure burn at the same t; a final burn at t_arrive precedes the arrival; an
+# installation starts after the arrival it waits for.
+_P_INSTALL_END, _P_IMPULSE, _P_ARRIVE, _P_INSTALL_START = 0, 1, 2, 3
 
 
 @dataclass
