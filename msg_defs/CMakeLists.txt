@@ -6,6 +6,8 @@ find_package(rosidl_default_generators REQUIRED)
 find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
+# ExecuteAssembly.action: goal ids and status types (rosidl would add it implicitly)
+find_package(action_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Sve.msg"
@@ -22,7 +24,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "srv/ReplanSequence.srv"
   "srv/CommandRobot.srv"
   "action/ExecuteAssembly.action"
-  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs action_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

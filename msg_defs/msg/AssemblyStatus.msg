@@ -2,7 +2,7 @@
 std_msgs/Header header                 # stamp = sim time
 uint32 sequence_id                     # MissionSequence being executed
 string phase                           # "idle", "executing", "done", "failed"
-uint32 struts_total
+uint32 struts_total                    # struts in the truss
 uint32[] assembled_strut_ids           # in installation order
 int32 active_task                      # AssemblyTask.index being installed, -1 when none
 uint32 active_strut                    # 0 when none

@@ -2,7 +2,7 @@
 # /assembly/sequence; every replan publishes a new one with a larger sequence_id.
 std_msgs/Header header                 # stamp = sim time of publication
 uint32 sequence_id                     # 1, 2, ... increments at every (re)plan
-string truss_name
+string truss_name                      # Truss.name of the truss sequenced
 string solver                          # "aco", "exact", "greedy" or "random"
 uint32 seed                            # seed of the solver's numpy Generator
 string[] sve_order                     # SVE ids in assembly order
