@@ -71,9 +71,10 @@ $(STAMPS)/install: $(STAMPS)/venv $(PKG_INPUTS)
 lint: $(STAMPS)/venv
 	$(VENV)/bin/ruff check .
 
-# pytest's status 5 (no test collected) fails like any other failure, with a clear message.
+# TRUSS_ASSEMBLY_REQUIRE_ROS=1: a ROS test that cannot import rclpy or the interfaces fails
+# instead of skipping. pytest's status 5 (no test collected) fails with a clear message.
 pytest: $(STAMPS)/interfaces $(STAMPS)/install
-	@rc=0; $(PY) -m pytest $(PYTEST_ARGS) || rc=$$?; \
+	@rc=0; TRUSS_ASSEMBLY_REQUIRE_ROS=1 $(PY) -m pytest $(PYTEST_ARGS) || rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make: pytest collected no tests" >&2; fi; exit $$rc
 
 test: lint pytest
