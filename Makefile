@@ -34,7 +34,8 @@ install: $(STAMPS)/install
 $(STAMPS)/venv: requirements.txt
 	@command -v $(PYTHON_BASE) >/dev/null || { echo "make: $(PYTHON_BASE) not found (Python 3.11 is needed)"; exit 1; }
 	test -x $(PY) || $(PYTHON_BASE) -m venv $(VENV)
-	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
+	@# -qq: errors only (this machine's pip config warns about every missing local index page)
+	$(PY) -m pip install -qq --disable-pip-version-check -r requirements.txt
 	$(PY) -c "import rclpy, numpy, scipy, yaml, rosbags, zenoh"
 	@# the venv is an ament prefix: let ament_index_python find it with nothing sourced
 	$(PY) -c "import sysconfig, pathlib; pathlib.Path(sysconfig.get_paths()['purelib'], 'truss_assembly_ament_prefix.pth').write_text('import os, sys; os.environ.setdefault(\"AMENT_PREFIX_PATH\", sys.prefix)\n')"
@@ -43,6 +44,9 @@ $(STAMPS)/venv: requirements.txt
 # rosidl against the wheels: AMENT_PREFIX_PATH/CMAKE_PREFIX_PATH = the venv, and
 # tools/wheel_include_fix.cmake drops the wheels' stale include dirs (see that file).
 $(STAMPS)/interfaces: $(STAMPS)/venv $(MSG_DEFS) tools/wheel_include_fix.cmake
+	@for tool in cmake c++ cc; do command -v $$tool >/dev/null || { \
+	  echo "make: '$$tool' not found; msg_defs needs cmake and a C/C++ compiler" \
+	       "(Debian/Ubuntu: apt-get install cmake g++)" >&2; exit 1; }; done
 	@mkdir -p $(VENV)/build
 	@# uninstall the previous build's files first (a removed .msg leaves nothing behind)
 	if [ -f $(IFACE_BUILD)/install_manifest.txt ]; then \
