@@ -105,6 +105,16 @@ def _check_share(prefix: Path, source: Path) -> None:
         assert (share / "launch" / launch.name).is_file(), f"{launch.name} not installed"
 
 
+def _check_truss_cell_uses_installed_config(exe: Path, prefix: Path, cwd: Path) -> None:
+    """The installed truss-cell runs from that prefix and reads the prefix's config."""
+    env = dict(os.environ, PYTHONPATH=str(prefix / "lib" / PYVER / "site-packages"))
+    proc = subprocess.run([str(exe), "run"], cwd=cwd, env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 1, proc.stdout + proc.stderr  # 1: node graph not there yet
+    expected = prefix / "share/truss_assembly/config/cell.yaml"
+    assert f"loaded {expected}" in proc.stdout, proc.stdout + proc.stderr
+
+
 @pytest.mark.parametrize("isolation", [False, True], ids=["no-build-isolation", "isolated"])
 def test_pip_prefix_install_layout(source_copy, tmp_path, isolation):
     prefix = tmp_path / "P"
@@ -121,6 +131,7 @@ def test_pip_prefix_install_layout(source_copy, tmp_path, isolation):
     assert (prefix / "bin/truss-cell").is_file()
     assert (prefix / "lib" / PYVER / "site-packages/truss_assembly/cli.py").is_file()
     _check_share(prefix, source_copy)
+    _check_truss_cell_uses_installed_config(prefix / "bin/truss-cell", prefix, tmp_path)
 
 
 def test_prefix_install_has_launch_files(source_copy, tmp_path):
@@ -152,6 +163,8 @@ def test_colcon_ament_python_build_layout(source_copy, tmp_path):
         assert f"{node} = truss_assembly.nodes.{node}:main" in entry_points
     _check_share(prefix, source_copy)
     assert (install / "setup.bash").is_file()
+    _check_truss_cell_uses_installed_config(prefix / "lib/truss_assembly/truss-cell", prefix,
+                                            tmp_path)
 
 
 def test_colcon_list_finds_both_packages(tmp_path):

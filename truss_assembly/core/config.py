@@ -134,14 +134,25 @@ DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "config" / "cell.yaml"
 
 
 def default_config_path() -> Path:
-    """``config/cell.yaml`` of the source tree, else of the installed share folder."""
+    """``config/cell.yaml`` of the source tree, else of the installed share folder.
+
+    Installed layouts (colcon, ``pip install [--prefix]``) keep it in
+    ``<prefix>/share/truss_assembly/config/cell.yaml``; ``<prefix>`` is found from this
+    file's location (``<prefix>/lib/pythonX.Y/site-packages/truss_assembly/core``), then
+    from ``AMENT_PREFIX_PATH``, then ``sys.prefix``. Falls back to the source-tree path
+    (so a missing file is reported with that name).
+    """
     if DEFAULT_CONFIG.exists():
         return DEFAULT_CONFIG
-    try:  # installed layout: <prefix>/share/truss_assembly/config/cell.yaml
-        import sys
-        share = Path(sys.prefix) / "share" / "truss_assembly" / "config" / "cell.yaml"
-        if share.exists():
-            return share
-    except Exception:  # pragma: no cover - defensive
-        pass
+    import os
+    import sys
+
+    rel = Path("share") / "truss_assembly" / "config" / "cell.yaml"
+    here = Path(__file__).resolve()
+    prefixes = [here.parents[5]] if len(here.parents) > 5 else []
+    prefixes += [Path(p) for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    prefixes.append(Path(sys.prefix))
+    for prefix in prefixes:
+        if (prefix / rel).is_file():
+            return prefix / rel
     return DEFAULT_CONFIG
