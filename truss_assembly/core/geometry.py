@@ -1,0 +1,409 @@
+"""Keep-out geometry and plume impingement for the impulsive motion planner (paper §4).
+
+Frame and units: every position is in the target's LVLH (Hill) frame -- x radial outward,
+y along-track, z along the orbit angular momentum -- in metres; velocities in m/s; times in
+seconds since the target's periapsis passage.
+
+Keep-outs (paper eq. 13, ``Obs[r(t), t] < 0``) come in three kinds:
+
+* **static spheres** -- obstacles (centre, radius);
+* **capsules** -- installed struts: every point within ``radius`` of the segment a-b;
+* **moving spheres** -- other robots' committed trajectories, given as time-stamped centres
+  with linear interpolation between samples (the end centre holds before the first and
+  after the last time stamp), like ``KeepOut.msg``.
+
+A keep-out's radius is the size of the body it protects (already padded by whoever sent
+it). The planner keeps the *centre* of its own robot at least ``radius + robot_radius +
+safety_margin`` away, and keeps every burn's exhaust cone from touching the bare keep-out
+(eq. 14).
+
+Plume model (eq. 14, ``Plu[r(t), dV, t] < 0``): the exhaust of a burn dV at robot position
+p is the solid *spherical sector* {q : |q - p| <= L, angle(q - p, -dV) <= alpha} -- a cone
+of half-angle ``alpha`` and slant length ``L`` with apex at the robot centre and axis
+opposite to dV, closed by a spherical cap. :func:`plume_distance` gives the exact
+Euclidean distance from points to that set, so a sphere is plumed iff its centre is closer
+than its radius. Capsules are checked through sample points along the strut spaced ``h``
+apart with the radius inflated by ``h/2``; since the distance to the sector is
+1-Lipschitz this is conservative (never misses a hit).
+
+Sampling padding (why a check at step dt is conservative). Between two samples t_k and
+t_k + dt the robot is at most dt/2 (in time) from one of them, and it moves at most
+``v_max * dt/2`` in that time, where ``v_max`` bounds its speed on the interval. With
+sampled speeds ``|v_k|`` and an acceleration bound ``a_max`` (linearised relative motion,
+:func:`relative_accel_bound`), ``v_max <= max_k |v_k| + a_max dt/2``, so
+
+    pad = (max_k |v_k| + a_max dt / 2) * dt / 2                          (conservative pad)
+
+added to every keep-out radius guarantees that *no* point of the continuous arc (hence no
+finer independent check) is inside a keep-out when every sample clears the padded radius.
+A moving keep-out moves between our samples too; its own speed bound (largest speed of
+its piecewise-linear centre path) adds ``v_obs_max * dt/2``. That is the pad used by
+:class:`KeepOutGrid`; it grows with dt, which is why coarse steps find fewer feasible arcs
+(paper Table 7).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = [
+    "MovingSphere",
+    "KeepOuts",
+    "KeepOutGrid",
+    "point_segment_distance",
+    "plume_distance",
+    "plume_hits",
+    "conservative_pad",
+    "relative_accel_bound",
+]
+
+
+def _vec3(value, name: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: expected 3 finite numbers, got {value!r}")
+    return arr
+
+
+@dataclass(frozen=True)
+class MovingSphere:
+    """A moving spherical keep-out: centre ``centers[i]`` (m, LVLH) at ``times[i]`` (s).
+
+    Linear interpolation between samples; before ``times[0]`` / after ``times[-1]`` the end
+    centre holds (as in ``KeepOut.msg``). ``radius`` in m. A single sample = static.
+    """
+
+    times: np.ndarray
+    centers: np.ndarray
+    radius: float
+    label: str = ""
+
+    def __post_init__(self):
+        t = np.atleast_1d(np.asarray(self.times, dtype=float))
+        c = np.asarray(self.centers, dtype=float).reshape(-1, 3)
+        if t.ndim != 1 or len(t) != len(c) or len(t) == 0:
+            raise ValueError("MovingSphere: need as many times as centres (at least one)")
+        if np.any(np.diff(t) < 0) or not np.all(np.isfinite(t)) or not np.all(np.isfinite(c)):
+            raise ValueError("MovingSphere: times must be finite and non-decreasing")
+        if not (np.isfinite(self.radius) and self.radius >= 0):
+            raise ValueError("MovingSphere: radius must be finite and >= 0")
+        object.__setattr__(self, "times", t)
+        object.__setattr__(self, "centers", c)
+        object.__setattr__(self, "radius", float(self.radius))
+
+    def centers_at(self, t) -> np.ndarray:
+        """Centres (m, LVLH) at times ``t`` (s), shape ``t.shape + (3,)``."""
+        t = np.asarray(t, dtype=float)
+        if len(self.times) == 1:
+            return np.broadcast_to(self.centers[0], t.shape + (3,)).copy()
+        flat = t.reshape(-1)
+        out = np.stack([np.interp(flat, self.times, self.centers[:, i]) for i in range(3)],
+                       axis=-1)
+        return out.reshape(t.shape + (3,))
+
+    @property
+    def max_speed(self) -> float:
+        """Largest speed (m/s) of the piecewise-linear centre path."""
+        if len(self.times) < 2:
+            return 0.0
+        dt = np.diff(self.times)
+        dx = np.linalg.norm(np.diff(self.centers, axis=0), axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            v = np.where(dt > 0, dx / np.where(dt > 0, dt, 1.0), np.where(dx > 0, np.inf, 0.0))
+        return float(np.max(v))
+
+
+@dataclass(frozen=True)
+class KeepOuts:
+    """All keep-outs of one planning request (eq. 13), in m, LVLH.
+
+    sphere_centers (S,3), sphere_radii (S,): static obstacles.
+    capsule_a, capsule_b (C,3), capsule_radii (C,): installed struts.
+    moving: other robots' trajectories (:class:`MovingSphere`).
+    plume_sample_spacing: spacing h (m) of the points used to test capsules against plume
+    cones (radius inflated by h/2, conservative).
+    """
+
+    sphere_centers: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    sphere_radii: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    capsule_a: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    capsule_b: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    capsule_radii: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    moving: tuple = ()
+    plume_sample_spacing: float = 0.25
+
+    def __post_init__(self):
+        sc = np.asarray(self.sphere_centers, dtype=float).reshape(-1, 3)
+        sr = np.asarray(self.sphere_radii, dtype=float).reshape(-1)
+        ca = np.asarray(self.capsule_a, dtype=float).reshape(-1, 3)
+        cb = np.asarray(self.capsule_b, dtype=float).reshape(-1, 3)
+        cr = np.asarray(self.capsule_radii, dtype=float).reshape(-1)
+        if len(sc) != len(sr) or len(ca) != len(cb) or len(ca) != len(cr):
+            raise ValueError("KeepOuts: centre/radius or a/b/radius counts differ")
+        for name, arr in (("sphere", sc), ("sphere radius", sr), ("capsule a", ca),
+                          ("capsule b", cb), ("capsule radius", cr)):
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"KeepOuts: {name} values must be finite")
+        if np.any(sr < 0) or np.any(cr < 0):
+            raise ValueError("KeepOuts: radii must be >= 0")
+        if not self.plume_sample_spacing > 0:
+            raise ValueError("KeepOuts: plume_sample_spacing must be > 0")
+        moving = tuple(self.moving)
+        for m in moving:
+            if not isinstance(m, MovingSphere):
+                raise TypeError("KeepOuts.moving: expected MovingSphere items")
+        object.__setattr__(self, "sphere_centers", sc)
+        object.__setattr__(self, "sphere_radii", sr)
+        object.__setattr__(self, "capsule_a", ca)
+        object.__setattr__(self, "capsule_b", cb)
+        object.__setattr__(self, "capsule_radii", cr)
+        object.__setattr__(self, "moving", moving)
+        # Sample points along each strut for the plume test (conservative, see module doc).
+        pts, rad = [], []
+        h = float(self.plume_sample_spacing)
+        for a, b, r in zip(ca, cb, cr):
+            n = max(2, int(np.ceil(np.linalg.norm(b - a) / h)) + 1)
+            s = np.linspace(0.0, 1.0, n)[:, None]
+            pts.append(a + s * (b - a))
+            spacing = np.linalg.norm(b - a) / (n - 1)
+            rad.append(np.full(n, r + 0.5 * spacing))
+        object.__setattr__(self, "_capsule_points",
+                           np.concatenate(pts) if pts else np.zeros((0, 3)))
+        object.__setattr__(self, "_capsule_point_radii",
+                           np.concatenate(rad) if rad else np.zeros(0))
+
+    @classmethod
+    def build(cls, spheres: Iterable = (), capsules: Iterable = (), moving: Iterable = (),
+              plume_sample_spacing: float = 0.25) -> KeepOuts:
+        """From lists: spheres [(centre(3), radius)], capsules [(a(3), b(3), radius)],
+        moving [MovingSphere or (times, centres, radius)]."""
+        spheres = list(spheres)
+        capsules = list(capsules)
+        mv = [m if isinstance(m, MovingSphere) else MovingSphere(*m) for m in moving]
+        return cls(
+            sphere_centers=np.array([_vec3(c, "sphere centre") for c, _ in spheres]).reshape(-1, 3),
+            sphere_radii=np.array([float(r) for _, r in spheres]),
+            capsule_a=np.array([_vec3(a, "capsule a") for a, _, _ in capsules]).reshape(-1, 3),
+            capsule_b=np.array([_vec3(b, "capsule b") for _, b, _ in capsules]).reshape(-1, 3),
+            capsule_radii=np.array([float(r) for _, _, r in capsules]),
+            moving=tuple(mv),
+            plume_sample_spacing=plume_sample_spacing,
+        )
+
+    @property
+    def empty(self) -> bool:
+        return len(self.sphere_radii) == 0 and len(self.capsule_radii) == 0 and not self.moving
+
+    def clearance(self, points, times) -> np.ndarray:
+        """Signed distance (m) from ``points`` (...,3) at ``times`` (...) to the nearest
+        keep-out surface (negative inside). ``inf`` when there are no keep-outs."""
+        p = np.asarray(points, dtype=float)
+        t = np.broadcast_to(np.asarray(times, dtype=float), p.shape[:-1])
+        out = np.full(p.shape[:-1], np.inf)
+        if len(self.sphere_radii):
+            d = np.linalg.norm(p[..., None, :] - self.sphere_centers, axis=-1) - self.sphere_radii
+            out = np.minimum(out, d.min(axis=-1))
+        if len(self.capsule_radii):
+            d = point_segment_distance(p, self.capsule_a, self.capsule_b) - self.capsule_radii
+            out = np.minimum(out, d.min(axis=-1))
+        for m in self.moving:
+            d = np.linalg.norm(p - m.centers_at(t), axis=-1) - m.radius
+            out = np.minimum(out, d)
+        return out
+
+    def plume_targets(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Centres (N,3) and radii (N,) of every body a burn at time ``t`` (s) must not
+        plume: obstacle spheres, strut sample points (inflated), other robots at ``t``."""
+        cs = [self.sphere_centers, self._capsule_points]
+        rs = [self.sphere_radii, self._capsule_point_radii]
+        for m in self.moving:
+            cs.append(m.centers_at(np.asarray([t]))[0][None, :])
+            rs.append(np.array([m.radius]))
+        return np.concatenate(cs), np.concatenate(rs)
+
+
+def point_segment_distance(points, a, b) -> np.ndarray:
+    """Distance (m) from points (...,3) to segments a-b (C,3): shape (..., C)."""
+    p = np.asarray(points, dtype=float)[..., None, :]
+    a = np.asarray(a, dtype=float)
+    ab = np.asarray(b, dtype=float) - a
+    denom = np.einsum("ci,ci->c", ab, ab)
+    s = np.einsum("...ci,ci->...c", p - a, ab) / np.where(denom > 0, denom, 1.0)
+    s = np.clip(s, 0.0, 1.0)
+    closest = a + s[..., None] * ab
+    return np.linalg.norm(p - closest, axis=-1)
+
+
+def plume_distance(apex, axis, half_angle: float, length: float, points) -> np.ndarray:
+    """Exact Euclidean distance (m) from ``points`` to the plume sector (0 inside).
+
+    apex (...,3): burn position (m, LVLH); axis (...,3): exhaust direction (any length,
+    = -dV); half_angle (rad) in (0, pi/2]; length L (m). The sector is {q : |q-apex| <= L,
+    angle(q-apex, axis) <= half_angle}. Works in the plane spanned by the axis and the
+    point: with d = |q - apex| and theta its angle to the axis, the distance is
+    max(d - L, 0) if theta <= alpha, else the distance to the boundary ray segment
+    (length L at angle alpha), else to the apex. Broadcasts apex/axis against points.
+    """
+    apex = np.asarray(apex, dtype=float)
+    u = np.asarray(axis, dtype=float)
+    un = np.linalg.norm(u, axis=-1, keepdims=True)
+    u = u / np.where(un > 0, un, 1.0)
+    q = np.asarray(points, dtype=float) - apex
+    q, u = np.broadcast_arrays(q, u)
+    d = np.linalg.norm(q, axis=-1)
+    along = np.einsum("...i,...i->...", q, u)
+    cos_t = np.clip(along / np.where(d > 0, d, 1.0), -1.0, 1.0)
+    theta = np.arccos(cos_t)
+    phi = theta - half_angle                       # angle beyond the cone surface
+    inside = phi <= 0
+    s = d * np.cos(phi)                            # projection on the boundary ray
+    perp = d * np.abs(np.sin(phi))
+    to_end = np.sqrt(np.maximum(d * d + length * length - 2.0 * d * length * np.cos(phi), 0.0))
+    out_cone = np.where(phi >= np.pi / 2, d, np.where(s <= length, perp, to_end))
+    dist = np.where(inside, np.maximum(d - length, 0.0), out_cone)
+    return np.where(d > 0, dist, 0.0)
+
+
+def plume_hits(position, dv, t: float, keepouts: KeepOuts, half_angle: float,
+               length: float, margin: float = 0.0) -> bool:
+    """True if the exhaust of burn ``dv`` (m/s, LVLH) fired at ``position`` (m) at time
+    ``t`` (s) comes within ``margin`` (m) of any keep-out body (eq. 14). A zero burn has no
+    plume."""
+    dv = np.asarray(dv, dtype=float)
+    if not np.any(dv) or length <= 0:
+        return False
+    centers, radii = keepouts.plume_targets(t)
+    if len(radii) == 0:
+        return False
+    dist = plume_distance(np.asarray(position, float), -dv, half_angle, length, centers)
+    return bool(np.any(dist < radii + margin))
+
+
+def plume_clearance(positions, dvs, times, keepouts: KeepOuts, half_angle: float,
+                    length: float) -> np.ndarray:
+    """Smallest distance (m) between each burn's plume and a keep-out body surface, for
+    burns (B,) at positions (B,3), dvs (B,3), times (B,). ``inf`` for zero burns or no
+    keep-outs; negative = impingement."""
+    positions = np.asarray(positions, float).reshape(-1, 3)
+    dvs = np.asarray(dvs, float).reshape(-1, 3)
+    times = np.asarray(times, float).reshape(-1)
+    out = np.full(len(times), np.inf)
+    if length <= 0:
+        return out
+    for i in range(len(times)):
+        if not np.any(dvs[i]):
+            continue
+        centers, radii = keepouts.plume_targets(times[i])
+        if len(radii):
+            out[i] = np.min(plume_distance(positions[i], -dvs[i], half_angle, length, centers)
+                            - radii)
+    return out
+
+
+def conservative_pad(speed_max, dt: float, accel_max=0.0) -> np.ndarray:
+    """Radius pad (m) making a check sampled every ``dt`` (s) conservative:
+    ``(speed_max + accel_max*dt/2) * dt/2`` with speed_max (m/s) the largest sampled speed
+    and accel_max (m/s^2) an acceleration bound on the interval (module doc)."""
+    return (np.asarray(speed_max, float) + np.asarray(accel_max, float) * dt / 2.0) * dt / 2.0
+
+
+def relative_accel_bound(a: float, e: float, mu: float, r_max, v_max) -> np.ndarray:
+    """Upper bound (m/s^2) on the LVLH relative acceleration of a coasting chaser.
+
+    Linearised relative motion on an elliptical orbit (x radial, y along-track, z normal):
+    x'' = 2 nu' y' + nu'' y + nu'^2 x + 2 mu x / R^3, y'' = -2 nu' x' - nu'' x + nu'^2 y
+    - mu y / R^3, z'' = -mu z / R^3; so |a| <= 2 nu'_max |v| + (|nu''|_max + nu'^2_max +
+    2 mu / R_min^3) |r|, with nu'_max = sqrt(mu/p^3)(1+e)^2, R_min = a(1-e) and
+    |nu''| = 2 |R'| nu' / R <= 2 e sqrt(mu/p) nu'_max / R_min. A factor 1.5 covers the
+    (tiny, second-order) nonlinear terms at the planner's ranges. r_max in m, v_max in m/s.
+    """
+    p = a * (1.0 - e * e)
+    nud = np.sqrt(mu / p**3) * (1.0 + e) ** 2
+    rmin = a * (1.0 - e)
+    nudd = 2.0 * e * np.sqrt(mu / p) * nud / rmin
+    k_r = nudd + nud * nud + 2.0 * mu / rmin**3
+    return 1.5 * (2.0 * nud * np.asarray(v_max, float) + k_r * np.asarray(r_max, float))
+
+
+class KeepOutGrid:
+    """Keep-outs evaluated on the planner's time grid ``t_j = t0 + j*dt`` (j = 0..J).
+
+    Moving centres are interpolated once at every grid time, so checking arcs sampled on
+    the grid is one vectorised distance computation. ``clearance(points, j)`` returns the
+    signed distance (m) to the nearest keep-out surface at grid indices ``j``, with moving
+    keep-outs already shrunk by their own motion pad ``v_obs_max*dt/2`` (module doc).
+    """
+
+    def __init__(self, keepouts: KeepOuts, t0: float, dt: float, n_steps: int):
+        self.keepouts = keepouts
+        self.t0 = float(t0)
+        self.dt = float(dt)
+        self.n_steps = int(n_steps)
+        times = self.t0 + self.dt * np.arange(self.n_steps + 1)
+        if keepouts.moving:
+            self.moving_centers = np.stack([m.centers_at(times) for m in keepouts.moving],
+                                           axis=1)                     # (J+1, M, 3)
+            self.moving_radii = np.array(
+                [m.radius + 0.5 * self.dt * min(m.max_speed, 1e6) for m in keepouts.moving])
+        else:
+            self.moving_centers = np.zeros((self.n_steps + 1, 0, 3))
+            self.moving_radii = np.zeros(0)
+        self.moving_bare_radii = np.array([m.radius for m in keepouts.moving])
+        self.static_targets = np.concatenate([keepouts.sphere_centers,
+                                              keepouts._capsule_points])
+        self.static_target_radii = np.concatenate([keepouts.sphere_radii,
+                                                   keepouts._capsule_point_radii])
+
+    def plume_clearance(self, apex, dv, j, half_angle: float, length: float) -> np.ndarray:
+        """Smallest gap (m) between the plume of each burn and any keep-out body.
+
+        Burns (A,): positions ``apex`` (A,3) m, impulses ``dv`` (A,3) m/s, grid indices
+        ``j`` (A,) (other robots are taken at the burn's grid time, bare radius). Negative
+        = the exhaust cone touches a body (eq. 14 violated); ``inf`` for a zero burn.
+        """
+        apex = np.asarray(apex, float).reshape(-1, 3)
+        dv = np.asarray(dv, float).reshape(-1, 3)
+        j = np.clip(np.broadcast_to(np.asarray(j), (len(apex),)), 0, self.n_steps)
+        out = np.full(len(apex), np.inf)
+        if length <= 0:
+            return out
+        live = np.linalg.norm(dv, axis=-1) > 1e-12
+        if not np.any(live):
+            return out
+        a, u, jj = apex[live, None, :], -dv[live, None, :], j[live]
+        best = np.full(len(jj), np.inf)
+        if len(self.static_target_radii):
+            d = plume_distance(a, u, half_angle, length, self.static_targets[None])
+            best = np.minimum(best, (d - self.static_target_radii).min(axis=-1))
+        if len(self.moving_bare_radii):
+            d = plume_distance(a, u, half_angle, length, self.moving_centers[jj])
+            best = np.minimum(best, (d - self.moving_bare_radii).min(axis=-1))
+        out[live] = best
+        return out
+
+    def clearance(self, points, j) -> np.ndarray:
+        """Signed clearance (m) of points (...,3) at grid indices j (...) (module doc)."""
+        p = np.asarray(points, dtype=float)
+        ko = self.keepouts
+        out = np.full(p.shape[:-1], np.inf)
+        if len(ko.sphere_radii):
+            diff = p[..., None, :] - ko.sphere_centers
+            d = np.sqrt(np.einsum("...ci,...ci->...c", diff, diff)) - ko.sphere_radii
+            out = np.minimum(out, d.min(axis=-1))
+        if len(ko.capsule_radii):
+            d = point_segment_distance(p, ko.capsule_a, ko.capsule_b) - ko.capsule_radii
+            out = np.minimum(out, d.min(axis=-1))
+        if len(self.moving_radii):
+            j = np.clip(np.asarray(j), 0, self.n_steps)
+            diff = p[..., None, :] - self.moving_centers[j]
+            d = np.sqrt(np.einsum("...ci,...ci->...c", diff, diff)) - self.moving_radii
+            out = np.minimum(out, d.min(axis=-1))
+        return out
+
+
+def as_points(values: Sequence) -> np.ndarray:
+    """Helper: a list of 3-vectors as an (N,3) float array."""
+    return np.asarray(values, dtype=float).reshape(-1, 3)

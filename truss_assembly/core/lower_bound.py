@@ -1,0 +1,289 @@
+"""LP lower bound on the impulsive Delta V of a transfer, and LP/SCP refinement of plans.
+
+Frame and units: target LVLH (x radial outward, y along-track, z orbit normal); states
+``[x, y, z, vx, vy, vz]`` in m, m/s; times in s since the target's periapsis; impulses in
+m/s; Delta V measured as ``sum_i |dv_i|_1`` (axis-aligned thrusters, the measure of the
+paper's cost J, eq. 15).
+
+Lower bound. For boundary states x0 (at t0) and x_f (at t_f = t0 + T) and impulses u_i at
+any times tau_i in [t0, t_f] under the linearized relative motion (eq. 8),
+
+    x_f = Phi(t_f, t0) x0 + sum_i W(tau_i) u_i,      W(tau) = Phi(t_f, tau) [0; I]   (6x3)
+
+so the least ``sum |u_i|_1`` is the semi-infinite LP  min sum |u_i|_1  s.t.  sum W(tau_i)
+u_i = b = x_f - Phi(t_f, t0) x0. Its dual is  max b.lam  s.t.  |W(tau)^T lam|_inf <= 1 for
+all tau in [t0, t_f]. By weak duality *any* lam with ``max_tau |W(tau)^T lam|_inf <= s``
+certifies ``Delta V >= b.lam / s`` for every impulse schedule with flight time T -- with
+or without keep-outs, any number of impulses. :func:`delta_v_lower_bound` solves the dual
+on a grid of n impulse times with scipy's HiGHS, then certifies it between grid points: it
+evaluates ``g(tau) = W(tau)^T lam`` on a grid 8x finer, bounds the slope by twice the
+largest finite-difference slope there (g is smooth on the scale of the orbital period, far
+coarser than the fine cells) and takes ``s = max|g| + slope * h/2``. The grid primal value
+(= the grid dual optimum, also returned) is the least Delta V with impulses restricted to
+the grid -- an upper bound of the continuous optimum; the two meet as the grid refines
+(:func:`lower_bound_convergence`).
+
+Refinement (:func:`refine_plan`): with the flight time fixed, impulses on a grid of times
+(the plan's own burn times plus ``refine_impulses`` evenly spread ones) are optimised by an
+LP: min sum |u|_1 s.t. the boundary states, ``|u_i|_1 <= delta_v_max`` (inside the
+Euclidean ball of eq. 12), and every keep-out near the current path replaced by the
+half-space tangent to it at the current path point (sphere: normal from its centre;
+capsule: from the nearest point of the strut; moving sphere: from its centre at that
+time). Each half-space lies entirely outside its keep-out, so the constraints are a
+conservative convexification (sequential convex programming: re-linearised around each
+accepted plan). Every LP solution is re-verified with the planner's exact check
+(:meth:`PlanGrid.verify`: samples every dt with the conservative pad, plumes of all burns);
+violations add constraints (collision samples) or forbid burn times (plume) and the LP is
+solved again, falling back to blends with the current plan (convex: boundary states and
+half-spaces still hold). Only verified, cheaper plans replace the current one, so the
+result is never worse and never infeasible.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linprog
+
+__all__ = ["LowerBound", "delta_v_lower_bound", "lower_bound_convergence",
+           "reachable_within", "refine_plan"]
+
+
+@dataclass(frozen=True)
+class LowerBound:
+    """value: certified floor on sum |dv|_1 (m/s) at flight time T; grid_value: the LP
+    optimum with impulses restricted to the n-point grid (an achievable Delta V, >= the
+    continuous optimum); n_grid; scale: certified max |W^T lam|_inf (>= 1 means the grid
+    dual was shrunk); lam (6,): the dual certificate."""
+
+    value: float
+    grid_value: float
+    n_grid: int
+    scale: float
+    lam: np.ndarray
+
+
+def _w_matrices(orbit, t0: float, T: float, n: int) -> tuple[np.ndarray, np.ndarray]:
+    tau = t0 + T * np.linspace(0.0, 1.0, n)
+    phi = orbit.stm(tau, np.full_like(tau, t0 + T))          # Phi(t_f, tau)
+    return tau, phi[:, :, 3:]                                 # (n, 6, 3)
+
+
+def delta_v_lower_bound(orbit, start, goal, t0: float, T: float,
+                        n_grid: int = 240) -> LowerBound:
+    """Certified lower bound on sum |dv|_1 (m/s) of *any* impulsive transfer from ``start``
+    (6, at t0 s) to ``goal`` (6, at t0 + T) -- m, m/s, LVLH -- under the linearized motion
+    (module doc). ``n_grid`` impulse times for the dual LP."""
+    start = np.asarray(start, float)
+    goal = np.asarray(goal, float)
+    if T <= 0:
+        same = np.allclose(start[:3], goal[:3])
+        v = float(np.abs(goal[3:] - start[3:]).sum()) if same else math.inf
+        return LowerBound(v, v, 1, 1.0, np.zeros(6))
+    n = max(int(n_grid), 2)
+    b = goal - orbit.stm(t0, t0 + T) @ start
+    if not np.any(np.abs(b) > 1e-14):
+        return LowerBound(0.0, 0.0, n, 1.0, np.zeros(6))
+    _, W = _w_matrices(orbit, t0, T, n)
+    Wt = W.transpose(0, 2, 1).reshape(-1, 6)                  # rows W_i^T (3n, 6)
+    # scale lam's position and velocity parts so the LP is well conditioned
+    sc = np.concatenate([np.full(3, 1.0 / max(T, 1.0)), np.ones(3)])
+    A = Wt * sc
+    res = linprog(-(b * sc), A_ub=np.vstack([A, -A]), b_ub=np.ones(2 * len(A)),
+                  bounds=[(None, None)] * 6, method="highs")
+    if res.status != 0:                                       # pragma: no cover
+        return LowerBound(0.0, math.inf, n, 1.0, np.zeros(6))
+    lam = res.x * sc
+    grid_value = float(b @ lam)
+    # certify between grid points on an 8x finer grid
+    nf = 8 * (n - 1) + 1
+    _, Wf = _w_matrices(orbit, t0, T, nf)
+    g = np.einsum("nij,i->nj", Wf, lam)                       # (nf, 3)
+    h = T / (nf - 1)
+    slope = np.abs(np.diff(g, axis=0)).max() / h
+    s = float(np.abs(g).max() + 2.0 * slope * h / 2.0)
+    value = max(0.0, grid_value) / max(1.0, s)
+    return LowerBound(value, grid_value, n, s, lam)
+
+
+def lower_bound_convergence(orbit, start, goal, t0: float, T: float,
+                            grids=(8, 16, 32, 64, 128, 256, 512)) -> list[LowerBound]:
+    """The bound and the grid optimum for refining grids: they close on the continuous
+    optimum from below and above."""
+    return [delta_v_lower_bound(orbit, start, goal, t0, T, n) for n in grids]
+
+
+def reachable_within(orbit, start, goal, t0: float, options, n_times: int = 4,
+                     n_grid: int = 48) -> bool:
+    """Pre-check: False when, at every one of ``n_times`` flight times evenly spread in
+    (0, T_max], even the Delta V floor exceeds what ``max_impulses`` impulses of
+    ``delta_v_max`` can deliver (``max_impulses * sqrt(3) * delta_v_max`` in the 1-norm),
+    by a 20 % margin (the test runs at sampled T only)."""
+    cap = options.max_impulses * math.sqrt(3.0) * options.delta_v_max_mps
+    Ts = options.t_max_s * np.arange(1, n_times + 1) / n_times
+    for T in Ts:
+        if T < options.t_edge_min_s:
+            continue
+        if delta_v_lower_bound(orbit, start, goal, t0, float(T), n_grid).value <= 1.2 * cap:
+            return True
+    return False
+
+
+# ------------------------------------------------------------------------- refinement
+def _lp_rows(grid, x0, lin_states, samples, j_end, pad_extra):
+    """Half-space rows (normals (R,3), anchors q (R,3), radius (R,), sample index (R,))
+    for every keep-out within ``refine_active_m`` of the linearisation path."""
+    o = grid.options
+    ko = grid.keepouts
+    act = o.refine_active_m
+    rs = lin_states[samples, :3]                              # (S,3)
+    normals, anchors, radii, where = [], [], [], []
+    r_base = grid.r_req + pad_extra
+
+    def add(mask, n, q, rad):
+        if np.any(mask):
+            normals.append(n[mask])
+            anchors.append(q[mask])
+            radii.append(rad[mask])
+            where.append(np.broadcast_to(samples[:, None], mask.shape)[mask])
+
+    if len(ko.sphere_radii):
+        diff = rs[:, None, :] - ko.sphere_centers               # (S,K,3)
+        d = np.linalg.norm(diff, axis=-1)
+        n = diff / np.maximum(d, 1e-9)[..., None]
+        q = np.broadcast_to(ko.sphere_centers, diff.shape)
+        rad = np.broadcast_to(ko.sphere_radii + r_base, d.shape)
+        add(d - ko.sphere_radii < act, n, q, rad)
+    if len(ko.capsule_radii):
+        ab = ko.capsule_b - ko.capsule_a
+        den = np.maximum(np.einsum("ci,ci->c", ab, ab), 1e-12)
+        sgm = np.clip(np.einsum("sci,ci->sc", rs[:, None, :] - ko.capsule_a, ab) / den, 0, 1)
+        q = ko.capsule_a + sgm[..., None] * ab                  # (S,C,3)
+        diff = rs[:, None, :] - q
+        d = np.linalg.norm(diff, axis=-1)
+        n = diff / np.maximum(d, 1e-9)[..., None]
+        rad = np.broadcast_to(ko.capsule_radii + r_base, d.shape)
+        add(d - ko.capsule_radii < act, n, q, rad)
+    if len(grid.grid.moving_radii):
+        q = grid.grid.moving_centers[samples]                   # (S,M,3)
+        diff = rs[:, None, :] - q
+        d = np.linalg.norm(diff, axis=-1)
+        n = diff / np.maximum(d, 1e-9)[..., None]
+        rad = np.broadcast_to(grid.grid.moving_radii + r_base, d.shape)
+        add(d - grid.grid.moving_radii < act, n, q, rad)
+    if not normals:
+        return None
+    return (np.concatenate(normals), np.concatenate(anchors), np.concatenate(radii),
+            np.concatenate(where))
+
+
+def _solve_lp(grid, x0, goal, imp, j_end, lin_states, samples, pad_extra):
+    """One refinement LP on impulse indices ``imp``; returns impulses (n,3) or None."""
+    o = grid.options
+    n = len(imp)
+    B = grid.GinvB[imp]                                       # (n,6,3)
+    E = B.transpose(1, 0, 2).reshape(6, 3 * n)
+    b_eq = grid.Ginv[j_end] @ goal - x0
+    A_eq = np.hstack([E, -E])
+    # |u_i|_1 <= delta_v_max
+    L1 = np.zeros((n, 6 * n))
+    for i in range(n):
+        L1[i, 3 * i:3 * i + 3] = 1.0
+        L1[i, 3 * n + 3 * i:3 * n + 3 * i + 3] = 1.0
+    A_ub = [L1]
+    b_ub = [np.full(n, o.delta_v_max_mps)]
+    rows = _lp_rows(grid, x0, lin_states, samples, j_end, pad_extra) \
+        if not grid.keepouts.empty else None
+    if rows is not None:
+        nrm, q, rad, s = rows
+        Hn = np.einsum("ri,rij->rj", nrm, grid.G[s][:, :3, :])   # (R,6)
+        coef = np.einsum("rj,njk->rnk", Hn, B)                   # (R,n,3)
+        coef *= (imp[None, :] <= s[:, None])[..., None]
+        coef = coef.reshape(len(s), 3 * n)
+        rhs = Hn @ x0 - np.einsum("ri,ri->r", nrm, q) - rad
+        A_ub.append(np.hstack([-coef, coef]))
+        b_ub.append(rhs)
+    res = linprog(np.ones(6 * n), A_ub=np.vstack(A_ub), b_ub=np.concatenate(b_ub),
+                  A_eq=A_eq, b_eq=b_eq, bounds=(0, None), method="highs")
+    if res.status != 0:
+        return None
+    u = res.x[:3 * n] - res.x[3 * n:]
+    return u.reshape(n, 3)
+
+
+def _compact(idx, dvs, tol=1e-10):
+    keep = np.abs(dvs).sum(axis=1) > tol
+    return idx[keep], dvs[keep]
+
+
+def refine_plan(grid, x0, goal, idx, dvs, j_end, ver, deadline=math.inf):
+    """Lower the Delta V of a verified plan at fixed flight time (module doc).
+
+    ``grid`` a :class:`~truss_assembly.core.planning.PlanGrid`; ``idx``/``dvs`` the plan's
+    burn grid indices and impulses (m/s); ``ver`` its verification. Returns ``(idx, dvs,
+    verification, accepted_steps)`` -- the input plan if nothing better verifies.
+    """
+    o = grid.options
+    x0 = np.asarray(x0, float)
+    goal = np.asarray(goal, float)
+    cur_idx, cur_dvs, cur_ver = np.asarray(idx, int), np.asarray(dvs, float), ver
+    cur_dv = float(np.abs(cur_dvs).sum())
+    base = np.unique(np.round(np.linspace(0, j_end, o.refine_impulses)).astype(int))
+    h = max(1, int(round(o.refine_sample_step_s / grid.dt)))
+    coarse = np.unique(np.concatenate([np.arange(0, j_end + 1, h), [j_end]]))
+    forbidden: set[int] = set()
+    extra: set[int] = set()
+    lin_states = grid.plan_states(x0, cur_idx, cur_dvs, j_end)
+    accepted = 0
+    for _ in range(o.refine_rounds):
+        if time.perf_counter() > deadline:
+            break
+        imp = np.array(sorted((set(base.tolist()) | set(cur_idx.tolist())) - forbidden), int)
+        if len(imp) == 0 or imp[-1] != j_end and j_end in forbidden:
+            break
+        vmax = float(np.linalg.norm(lin_states[:, 3:], axis=1).max())
+        pad_extra = (1.5 * vmax + 0.02) * (h + 1) * grid.dt / 2.0
+        samples = np.array(sorted(set(coarse.tolist()) | extra), int)
+        u = _solve_lp(grid, x0, goal, imp, j_end, lin_states, samples, pad_extra)
+        if u is None:
+            break
+        new_idx, new_dvs = _compact(imp, u)
+        new_dv = float(np.abs(new_dvs).sum())
+        if new_dv >= cur_dv * (1 - 1e-6):
+            break
+        new_ver = grid.verify(x0, goal, new_idx, new_dvs, j_end, goal_tol_m=1e-5,
+                              goal_tol_mps=1e-7)
+        if new_ver.feasible:
+            gain = (cur_dv - new_dv) / max(cur_dv, 1e-12)
+            cur_idx, cur_dvs, cur_ver, cur_dv = new_idx, new_dvs, new_ver, new_dv
+            lin_states = grid.plan_states(x0, cur_idx, cur_dvs, j_end)
+            accepted += 1
+            if gain < 0.005:
+                break
+            continue
+        # infeasible: learn from the violation, try blends with the current plan
+        if not new_ver.plume_free:
+            forbidden |= {int(new_idx[b]) for b in new_ver.bad_burns}
+        if not new_ver.collision_free:
+            extra |= set(int(s) for s in new_ver.bad_samples)
+        for alpha in (0.5, 0.25):
+            all_idx = np.union1d(cur_idx, new_idx)
+            bl = np.zeros((len(all_idx), 3))
+            bl[np.searchsorted(all_idx, cur_idx)] += (1 - alpha) * cur_dvs
+            bl[np.searchsorted(all_idx, new_idx)] += alpha * new_dvs
+            b_idx, b_dvs = _compact(all_idx, bl)
+            b_dv = float(np.abs(b_dvs).sum())
+            if b_dv >= cur_dv * (1 - 1e-6):
+                continue
+            b_ver = grid.verify(x0, goal, b_idx, b_dvs, j_end, goal_tol_m=1e-5,
+                                goal_tol_mps=1e-7)
+            if b_ver.feasible:
+                cur_idx, cur_dvs, cur_ver, cur_dv = b_idx, b_dvs, b_ver, b_dv
+                lin_states = grid.plan_states(x0, cur_idx, cur_dvs, j_end)
+                accepted += 1
+                break
+    return cur_idx, cur_dvs, cur_ver, accepted
+

@@ -1,0 +1,801 @@
+"""Randomized impulsive motion planner of the paper's §4 (Tables 1-4), vectorized.
+
+Frame and units: target LVLH (x radial outward, y along-track, z orbit normal); states
+``[x, y, z, vx, vy, vz]`` in m and m/s; times in s since the target's periapsis passage;
+impulses ``dv`` in m/s (LVLH), applied instantaneously.
+
+Problem (paper §4.1). A robot at ``start`` (time ``t0``) must reach the full state
+``goal`` (position *and* velocity, usually at rest at a strut site) with a sequence of
+impulses, coasting in between along the linearized relative motion (eq. 8,
+:meth:`Orbit.stm`). Constraints hold along the *whole* path, not only at milestones:
+
+* eq. 12 -- every impulse ``|dv|_2 <= delta_v_max`` (the paper writes the bound on its
+  "Delta V^+/-" symbols, which are velocities; the evident intent for thrusters is the
+  impulse, as the issue states);
+* eq. 13 -- the robot (a sphere of ``robot_radius`` plus ``safety_margin``) stays out of
+  every keep-out (:mod:`truss_assembly.core.geometry`): sampled every ``dt`` with the
+  conservative pad ``(v_max + a_max dt/2) dt/2`` so no point between samples can violate;
+* eq. 14 -- no burn's exhaust cone (half-angle, length, axis opposite to dv) touches a
+  keep-out, another robot (at the burn time) or an installed strut.
+
+Cost (eq. 15): ``J = sum_i |dv_i|_1 + k T``. The paper writes ``|dV^+|_1 + |dV^-|_1`` per
+impulse, with its "Delta V" symbols being velocities; we use the impulses themselves
+(departure, intermediate and the final velocity-matching burn), the measure of
+axis-aligned thrusters. ``delta_v`` in results is this sum.
+
+Algorithm and the paper's names (Tables 1-4):
+
+* ``Motion_Planning`` (Table 1) = :meth:`Planner.plan`: grows one tree ``V`` (all
+  milestones) until ``I = options.n_solutions`` solutions (feasible milestone->goal
+  connections) are found or a budget ends, and returns the best by J.
+* ``Build_Tree`` (Table 2) = :meth:`_Search.build_tree`: repeat ``First_Milestone`` and
+  ``Second_Milestone`` until the goal is reachable from a new milestone (``x_fms`` or an
+  ``x_sms``); the root ``x_init`` is tried first.
+* ``First_Milestone`` (Table 3) = :meth:`_Search.first_milestone`: sample ``x_rand`` in
+  X_free (a position; the velocity on arrival follows from the arc), take the neighbour
+  set ``N_n`` (``n_neighbors`` nearest milestones by position, scipy cKDTree; the paper's
+  "N_n = V in general" is ``n_neighbors >= |V|``), sample ``N_s`` flight times ``t_p`` per
+  neighbour, get ``Delta V^-``/``Delta V^+`` from the explicit equation (eqs. 9-10,
+  :meth:`Orbit.two_impulse`), keep the constraint-satisfying parents ``V_pn`` and take
+  the parent (and its flight time) of least cost-to-come J; ``t_fms = t_pn + t_j``. If
+  ``V_pn`` is empty a new ``x_rand`` is sampled. The paper takes ``t_j`` = the smallest
+  feasible ``t_p``; we take the ``t_p`` of least J, the evident intent of choosing by J
+  (with k > 0, J already prefers short flights).
+* ``Second_Milestone`` (Table 4) = :meth:`_Search.second_milestone`: ``n_s`` times, split
+  the edge ``x_pn -> x_fms`` at ``t_rand`` uniform in ``(0, t_fms - t_pn)``; the coasting
+  state there is a new milestone ``x_sms`` (same departure burn at ``x_pn``). Its edge is
+  already verified, so no new check is needed.
+
+Vectorization. Flight times are multiples of ``dt`` (the paper's "incremental simulator"
+step), so every milestone lies on the grid ``t_j = t0 + j dt`` and one table of STMs
+``G_j = Phi(t_j, t0)`` (one batched :meth:`Orbit.stm` call) serves every arc: an arc
+leaving milestone m with post-burn state x has states ``G_j (G_m^-1 x)`` at all its
+samples -- one einsum per parent for a whole batch of candidate flight times. Candidates
+(N_s flight times x neighbours) are solved in one batch, filtered by eq. 12, sorted by J
+and checked lazily in chunks in J order: the first chunk with a feasible arc gives the same
+answer as checking all of them.
+
+After the search the plan is refined toward the LP lower bound
+(:mod:`truss_assembly.core.lower_bound`), re-verified with the exact check after each step;
+the returned plan always passes :meth:`PlanGrid.verify`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from truss_assembly.core.dynamics import MU_EARTH, Orbit
+from truss_assembly.core.geometry import KeepOutGrid, KeepOuts, relative_accel_bound
+
+__all__ = ["PlannerOptions", "PlanResult", "Planner", "PlanGrid", "Verification",
+           "REASONS"]
+
+REASONS = {
+    "": "a plan was found",
+    "invalid_request": "start/goal/time not finite or of the wrong shape",
+    "start_in_keepout": "the start position is inside a (padded) keep-out",
+    "goal_in_keepout": "the goal position is inside a (padded) keep-out",
+    "unreachable": "the goal cannot be reached within T_max with at most max_impulses "
+                   "impulses of delta_v_max each (LP lower bound)",
+    "budget_exhausted": "the wall-time budget ended before a feasible plan was found",
+    "iterations_exhausted": "the x_rand sample budget ended before a feasible plan was found",
+    "milestones_exhausted": "max_first_milestones were added without a feasible plan",
+}
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """Options of :class:`Planner` (SI units; frame LVLH).
+
+    Orbit of the target (used when no :class:`Orbit` is passed to :class:`Planner`):
+    ``orbit_a_m`` semi-major axis (m), ``orbit_e`` eccentricity, ``orbit_mu`` (m^3/s^2).
+    """
+
+    orbit_a_m: float = 7.1e6
+    orbit_e: float = 0.05
+    orbit_mu: float = MU_EARTH
+    delta_v_max_mps: float = 0.5          # eq. 12, per impulse, |dv|_2 (m/s)
+    plume_half_angle_rad: float = 0.2618  # eq. 14, exhaust cone half-angle (15 deg)
+    plume_length_m: float = 8.0           # eq. 14, exhaust cone slant length (m)
+    plume_margin_m: float = 0.0           # extra gap (m) between plume and bodies
+    k_weight: float = 2.0e-3              # eq. 15, (m/s)/s weight of flight time
+    n_flight_times: int = 256             # N_s, flight times sampled per neighbour
+    n_second: int = 1                     # n_s, second milestones per first milestone
+    n_neighbors: int = 12                 # n_n, nearest milestones tried as parents
+    n_solutions: int = 1                  # I, solutions to collect before stopping
+    dt_s: float = 1.0                     # delta t, sampling/simulation step (s)
+    t_max_s: float = 400.0                # T_max, total flight time limit (s)
+    t_edge_min_s: float = 10.0            # shortest flight time of one arc (s)
+    t_edge_max_s: float = 0.0             # longest flight time of one arc (s); 0 = T_max
+    robot_radius_m: float = 0.5           # radius of the robot body (m)
+    safety_margin_m: float = 0.2          # extra keep-out margin (m): absorbs the
+                                          # linearised-vs-nonlinear motion difference
+    max_impulses: int = 12                # impulses of one plan (tree depth + 2)
+    max_first_milestones: int = 200       # first milestones before giving up
+    max_iterations: int = 20000           # x_rand samples before giving up
+    time_budget_s: float = 2.0            # wall time per plan (s)
+    workspace_margin_m: float = 20.0      # x_rand box = start/goal box +- this (m)
+    check_chunk: int = 32                 # candidate arcs checked per batch (lazy)
+    refine: bool = True                   # LP/SCP refinement toward the lower bound
+    refine_impulses: int = 48             # impulse-time grid of the refinement LP
+    refine_rounds: int = 6                # LP solves of the refinement at most
+    refine_sample_step_s: float = 2.0     # keep-out linearisation sample step (s)
+    refine_active_m: float = 15.0         # linearise keep-outs within this clearance (m)
+    lower_bound_grid: int = 240           # impulse times of the lower-bound LP
+
+    def __post_init__(self):
+        positive = ["orbit_a_m", "orbit_mu", "delta_v_max_mps", "dt_s", "t_max_s",
+                    "t_edge_min_s", "time_budget_s", "refine_sample_step_s"]
+        for name in positive:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"PlannerOptions.{name} must be a finite number > 0, got {v!r}")
+        nonneg = ["plume_length_m", "plume_margin_m", "k_weight", "robot_radius_m",
+                  "safety_margin_m", "t_edge_max_s", "workspace_margin_m", "refine_active_m"]
+        for name in nonneg:
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"PlannerOptions.{name} must be a finite number >= 0, got {v!r}")
+        if not 0 <= self.orbit_e < 1:
+            raise ValueError("PlannerOptions.orbit_e must be in [0, 1)")
+        if not 0 < self.plume_half_angle_rad <= math.pi / 2:
+            raise ValueError("PlannerOptions.plume_half_angle_rad must be in (0, pi/2]")
+        ints = ["n_flight_times", "n_neighbors", "n_solutions", "max_impulses",
+                "max_first_milestones", "max_iterations", "check_chunk", "refine_impulses",
+                "lower_bound_grid"]
+        for name in ints:
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ValueError(f"PlannerOptions.{name} must be an integer >= 1, got {v!r}")
+        if not isinstance(self.n_second, int) or self.n_second < 0:
+            raise ValueError("PlannerOptions.n_second must be an integer >= 0")
+        if not isinstance(self.refine_rounds, int) or self.refine_rounds < 0:
+            raise ValueError("PlannerOptions.refine_rounds must be an integer >= 0")
+        if self.max_impulses < 2:
+            raise ValueError("PlannerOptions.max_impulses must be >= 2")
+        if self.t_edge_min_s > self.t_max_s:
+            raise ValueError("PlannerOptions.t_edge_min_s must be <= t_max_s")
+
+    @property
+    def required_clearance_m(self) -> float:
+        """Centre-to-keep-out-surface distance (m) the robot keeps (before sampling pad)."""
+        return self.robot_radius_m + self.safety_margin_m
+
+    def replace(self, **changes) -> PlannerOptions:
+        d = asdict(self)
+        d.update(changes)
+        return PlannerOptions(**d)
+
+
+@dataclass(frozen=True)
+class Verification:
+    """Exact constraint check of a plan (:meth:`PlanGrid.verify`).
+
+    delta_v_ok (eq. 12), collision_free (eq. 13 along the whole path, sampled at dt with
+    the conservative pad), plume_free (eq. 14 for every burn), goal_ok (final post-burn
+    state = goal); min_clearance_m: smallest gap (m) between the robot body and a keep-out
+    surface at the samples (inf without keep-outs); min_margin_m: smallest slack of the
+    padded collision test (m, >= 0 when collision_free); min_plume_gap_m: smallest gap
+    between a plume cone and a body (m); max_dv_mps: largest |dv|_2.
+    """
+
+    delta_v_ok: bool
+    collision_free: bool
+    plume_free: bool
+    goal_ok: bool
+    min_clearance_m: float
+    min_margin_m: float
+    min_plume_gap_m: float
+    max_dv_mps: float
+    bad_samples: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    bad_burns: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+
+    @property
+    def feasible(self) -> bool:
+        return self.delta_v_ok and self.collision_free and self.plume_free and self.goal_ok
+
+
+@dataclass
+class PlanResult:
+    """Answer of :meth:`Planner.plan` (SI, LVLH, times in s since periapsis).
+
+    success/reason: a feasible plan was found, else why not (:data:`REASONS`); on failure
+    the best partial information (tree size, feasible_count, ...) is still filled and the
+    impulse list is empty.
+    impulse_times (N,) s and impulse_dvs (N,3) m/s: all burns in time order, including
+    the departure burn at t0 (may be ~0) and the final velocity-matching burn at
+    ``t0 + flight_time_s``; ``impulses`` gives them as ``[(t, dv)]``.
+    delta_v: sum_i |dv_i|_1 (m/s), the measure of J (eq. 15); delta_v_max_used: largest
+    |dv_i|_2; cost_j = delta_v + k * flight_time_s; lower_bound_delta_v: rigorous LP floor
+    (same measure) for the same boundary states and flight time without keep-outs
+    (:func:`lower_bound.delta_v_lower_bound`); unrefined_delta_v/unrefined_cost_j: the
+    sampled plan before refinement.
+    sample_times (K,) s and sample_states (K,6): the plan every dt (post-burn at burns).
+    feasible_count: milestones from which a feasible goal connection was found (paper's
+    "feasible trajectories"); n_first/n_second: milestones added; iterations: x_rand
+    samples; planning_time_s: wall time.
+    """
+
+    success: bool
+    reason: str
+    t0: float
+    start: np.ndarray
+    goal: np.ndarray
+    impulse_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    impulse_dvs: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    flight_time_s: float = float("nan")
+    delta_v: float = float("nan")
+    delta_v_max_used: float = float("nan")
+    cost_j: float = float("nan")
+    k_weight: float = 0.0
+    lower_bound_delta_v: float = float("nan")
+    unrefined_delta_v: float = float("nan")
+    unrefined_cost_j: float = float("nan")
+    sample_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    sample_states: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    feasible_count: int = 0
+    n_first: int = 0
+    n_second: int = 0
+    iterations: int = 0
+    refine_steps: int = 0
+    planning_time_s: float = 0.0
+    feasible: bool = False
+    delta_v_ok: bool = False
+    collision_free: bool = False
+    plume_free: bool = False
+    min_clearance_m: float = float("nan")
+    dt_s: float = float("nan")
+
+    @property
+    def impulses(self) -> list[tuple[float, np.ndarray]]:
+        return [(float(t), dv.copy()) for t, dv in zip(self.impulse_times, self.impulse_dvs)]
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict (the ``plans`` entries of ``truss-cell plan --json``)."""
+        def f(x):
+            x = float(x)
+            return x if math.isfinite(x) else None
+        return {
+            "success": bool(self.success),
+            "reason": self.reason,
+            "t0": f(self.t0),
+            "start": [float(v) for v in self.start],
+            "goal": [float(v) for v in self.goal],
+            "impulses": [{"t": float(t), "dv": [float(v) for v in dv]}
+                         for t, dv in zip(self.impulse_times, self.impulse_dvs)],
+            "flight_time_s": f(self.flight_time_s),
+            "delta_v_mps": f(self.delta_v),
+            "delta_v_max_used_mps": f(self.delta_v_max_used),
+            "cost_j": f(self.cost_j),
+            "k_weight": f(self.k_weight),
+            "lower_bound_delta_v_mps": f(self.lower_bound_delta_v),
+            "unrefined_delta_v_mps": f(self.unrefined_delta_v),
+            "planning_time_s": f(self.planning_time_s),
+            "feasible_count": int(self.feasible_count),
+            "first_milestones": int(self.n_first),
+            "second_milestones": int(self.n_second),
+            "iterations": int(self.iterations),
+            "feasible": bool(self.feasible),
+            "delta_v_ok": bool(self.delta_v_ok),
+            "collision_free": bool(self.collision_free),
+            "plume_free": bool(self.plume_free),
+            "min_clearance_m": f(self.min_clearance_m),
+        }
+
+
+class PlanGrid:
+    """The time grid ``t_j = t0 + j dt`` (j = 0..n_steps) of one request, its STM table
+    and the exact constraint check of plans on it (SI, LVLH).
+
+    ``G[j] = Phi(t_j, t0)`` and ``Ginv[j] = Phi(t0, t_j)``: the state at ``t_j`` of a
+    coasting arc whose state at ``t_m`` is x equals ``G[j] @ Ginv[m] @ x``. A *plan* on the
+    grid is impulse indices ``idx`` (sorted, unique) with impulses ``dvs`` (n,3); its
+    post-burn state at grid j is ``G[j] (x0 + sum_{idx_i <= j} Ginv[idx_i] B dv_i)`` with
+    ``B = [0; I]``.
+    """
+
+    def __init__(self, orbit: Orbit, options: PlannerOptions, t0: float, keepouts: KeepOuts,
+                 n_steps: int):
+        self.orbit = orbit
+        self.options = options
+        self.t0 = float(t0)
+        self.dt = float(options.dt_s)
+        self.n_steps = int(n_steps)
+        times = self.t0 + self.dt * np.arange(self.n_steps + 1)
+        self.times = times
+        self.G = orbit.stm(self.t0, times)                    # (J+1, 6, 6)
+        self.Ginv = orbit.stm(times, self.t0)                 # Phi(t0, t_j)
+        self.GinvB = np.ascontiguousarray(self.Ginv[:, :, 3:])
+        self.keepouts = keepouts
+        self.grid = KeepOutGrid(keepouts, self.t0, self.dt, self.n_steps)
+        self.r_req = options.required_clearance_m
+        self._acc = (orbit.a, orbit.e, orbit.mu)
+
+    # -------------------------------------------------------------- arcs (tree edges)
+    def arc_states(self, m0: int, x_post: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        """States (A, L, 6) of arcs leaving grid index ``m0`` with post-burn states
+        ``x_post`` (A,6) for ``steps`` (A,) grid steps; samples beyond an arc's end repeat
+        its last state. L = max(steps) + 1."""
+        steps = np.asarray(steps, int)
+        L = int(steps.max()) + 1
+        y = x_post @ self.Ginv[m0].T                           # (A, 6) epoch-equivalent
+        Gs = self.G[m0:m0 + L]                                 # (L, 6, 6) view
+        states = np.einsum("lij,aj->ali", Gs, y, optimize=False)
+        k = np.arange(L)
+        over = k[None, :] > steps[:, None]
+        if np.any(over):
+            last = states[np.arange(len(steps)), steps]        # (A, 6)
+            states = np.where(over[..., None], last[:, None, :], states)
+        return states
+
+    def arc_pad(self, states: np.ndarray) -> np.ndarray:
+        """Conservative sampling pad (m) per arc (A,) from its sampled states (A,L,6)."""
+        speed = np.sqrt(np.einsum("ali,ali->al", states[..., 3:], states[..., 3:])).max(axis=1)
+        rmax = np.sqrt(np.einsum("ali,ali->al", states[..., :3], states[..., :3])).max(axis=1)
+        a_max = relative_accel_bound(*self._acc, rmax, speed)
+        return (speed + a_max * self.dt / 2.0) * self.dt / 2.0
+
+    def arcs_clear(self, m0: int, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(ok (A,), min slack (A,) m): every sample of each arc clears every keep-out by
+        robot radius + safety margin + the arc's pad (eq. 13)."""
+        if self.keepouts.empty:
+            return np.ones(len(states), bool), np.full(len(states), np.inf)
+        j = m0 + np.arange(states.shape[1])
+        clear = self.grid.clearance(states[..., :3], j[None, :])
+        slack = clear.min(axis=1) - self.r_req - self.arc_pad(states)
+        return slack >= 0.0, slack
+
+    def plume_ok(self, apex, dv, j) -> np.ndarray:
+        """(A,) bool: burns dv (A,3) at positions apex (A,3), grid indices j, plume no
+        body (eq. 14)."""
+        o = self.options
+        gap = self.grid.plume_clearance(apex, dv, j, o.plume_half_angle_rad, o.plume_length_m)
+        return gap >= o.plume_margin_m
+
+    # ------------------------------------------------------------------ whole plans
+    def plan_states(self, x0: np.ndarray, idx: np.ndarray, dvs: np.ndarray,
+                    j_end: int) -> np.ndarray:
+        """Post-burn states (j_end+1, 6) of a plan at grid indices 0..j_end."""
+        y = np.zeros((j_end + 1, 6))
+        y[:] = x0 @ self.Ginv[0].T
+        inc = np.einsum("nij,nj->ni", self.GinvB[idx], dvs)    # (n, 6)
+        for m, d in zip(idx, inc):
+            y[m:] += d
+        return np.einsum("jik,jk->ji", self.G[:j_end + 1], y)
+
+    def verify(self, x0, goal, idx, dvs, j_end: int, goal_tol_m: float = 1e-6,
+               goal_tol_mps: float = 1e-8) -> Verification:
+        """Exact constraint check of a plan (eqs. 12-14 and the goal), as in the search:
+        every coasting segment sampled at every grid step, padded by its own
+        conservative pad; every burn's plume at its grid time."""
+        o = self.options
+        idx = np.asarray(idx, int)
+        dvs = np.asarray(dvs, float).reshape(-1, 3)
+        norms = np.linalg.norm(dvs, axis=1)
+        max_dv = float(norms.max()) if len(norms) else 0.0
+        dv_ok = bool(np.all(norms <= o.delta_v_max_mps * (1 + 1e-9)))
+        post = self.plan_states(x0, idx, dvs, j_end)
+        goal_ok = bool(np.linalg.norm(post[-1, :3] - goal[:3]) <= goal_tol_m
+                       and np.linalg.norm(post[-1, 3:] - goal[3:]) <= goal_tol_mps)
+        # coasting segments between consecutive burn indices
+        bounds = sorted(set([0] + [int(m) for m in idx if m <= j_end] + [j_end]))
+        min_clear = np.inf
+        min_margin = np.inf
+        bad = []
+        if not self.keepouts.empty:
+            for a, b in zip(bounds[:-1], bounds[1:]):
+                if b <= a:
+                    continue
+                seg = self.arc_states(a, post[a][None, :], np.array([b - a]))[0]
+                clear = self.grid.clearance(seg[:, :3], a + np.arange(len(seg)))
+                pad = self.arc_pad(seg[None])[0]
+                slack = clear - self.r_req - pad
+                min_clear = min(min_clear, float(clear.min()) - o.robot_radius_m)
+                min_margin = min(min_margin, float(slack.min()))
+                bad.extend((a + np.nonzero(slack < 0)[0]).tolist())
+        # plume of every non-zero burn at its (post-burn) position
+        live = norms > 1e-12
+        gaps = np.full(len(idx), np.inf)
+        if np.any(live):
+            gaps[live] = self.grid.plume_clearance(post[idx[live], :3], dvs[live], idx[live],
+                                                   o.plume_half_angle_rad, o.plume_length_m)
+        bad_burns = np.nonzero(gaps < o.plume_margin_m)[0]
+        return Verification(
+            delta_v_ok=dv_ok, collision_free=not bad, plume_free=len(bad_burns) == 0,
+            goal_ok=goal_ok, min_clearance_m=float(min_clear), min_margin_m=float(min_margin),
+            min_plume_gap_m=float(gaps.min()) if len(gaps) else float("inf"),
+            max_dv_mps=max_dv, bad_samples=np.unique(np.array(bad, int)),
+            bad_burns=bad_burns)
+
+
+class _Tree:
+    """Milestones V (paper Table 1): root x_init, first (x_fms) and second (x_sms)
+    milestones. Per node: position (m), arrival velocity before any burn (m/s), grid
+    index of its time, cost-to-come (sum |dv|_1 of the burns before it + k * elapsed),
+    parent, the burn at the parent that started its incoming arc (m/s), depth, kind
+    (0 root, 1 first, 2 second) and its incoming arc's flight steps."""
+
+    def __init__(self, cap: int = 256):
+        self.n = 0
+        self.pos = np.zeros((cap, 3))
+        self.vel = np.zeros((cap, 3))
+        self.j = np.zeros(cap, int)
+        self.cost = np.zeros(cap)
+        self.parent = np.full(cap, -1)
+        self.dv = np.zeros((cap, 3))
+        self.depth = np.zeros(cap, int)
+        self.kind = np.zeros(cap, int)
+        self.steps = np.zeros(cap, int)
+        self._kd = None
+
+    def add(self, pos, vel, j, cost, parent, dv, depth, kind, steps) -> int:
+        if self.n == len(self.j):
+            for name in ("pos", "vel", "j", "cost", "parent", "dv", "depth", "kind", "steps"):
+                arr = getattr(self, name)
+                setattr(self, name, np.concatenate([arr, np.zeros_like(arr)]))
+        i = self.n
+        self.pos[i], self.vel[i], self.j[i], self.cost[i] = pos, vel, j, cost
+        self.parent[i], self.dv[i], self.depth[i] = parent, dv, depth
+        self.kind[i], self.steps[i] = kind, steps
+        self.n += 1
+        self._kd = None
+        return i
+
+    def neighbours(self, point, k: int) -> np.ndarray:
+        """Indices of the k nearest milestones to ``point`` (m), nearest first."""
+        if self._kd is None:
+            self._kd = cKDTree(self.pos[:self.n])
+        k = min(k, self.n)
+        _, ids = self._kd.query(point, k=k)
+        return np.atleast_1d(ids)
+
+    def path(self, i: int) -> list[int]:
+        out = []
+        while i >= 0:
+            out.append(i)
+            i = int(self.parent[i])
+        return out[::-1]
+
+
+@dataclass
+class _Solution:
+    node: int
+    steps: int
+    dv_depart: np.ndarray
+    dv_final: np.ndarray
+    cost_j: float
+
+
+class _Search:
+    """One planning request: the tree search of Tables 1-4 on a :class:`PlanGrid`."""
+
+    def __init__(self, grid: PlanGrid, options: PlannerOptions, start, goal, rng,
+                 deadline: float, max_iterations: int, workspace):
+        self.g = grid
+        self.o = options
+        self.start = start
+        self.goal = goal
+        self.rng = rng
+        self.deadline = deadline
+        self.max_iterations = max_iterations
+        self.tree = _Tree()
+        self.tree.add(start[:3], start[3:], 0, 0.0, -1, np.zeros(3), 0, 0, 0)
+        self.solutions: list[_Solution] = []
+        self.feasible_count = 0
+        self.iterations = 0
+        self.n_first = 0
+        self.n_second = 0
+        self.p_min = max(1, int(math.ceil(options.t_edge_min_s / grid.dt - 1e-9)))
+        edge_max = options.t_edge_max_s or options.t_max_s
+        self.p_edge_max = max(self.p_min, int(math.floor(edge_max / grid.dt + 1e-9)))
+        self.lo, self.hi = workspace
+        self.stop_reason = ""
+
+    # ----------------------------------------------------------------- helpers
+    def _out_of_time(self) -> bool:
+        return time.perf_counter() > self.deadline
+
+    def _sample_steps(self, n_parents: int, hi: np.ndarray) -> np.ndarray:
+        """N_s flight times per parent (grid steps), uniform in [p_min, hi]: RandomTime."""
+        u = self.rng.random((n_parents, self.o.n_flight_times))
+        span = (hi - self.p_min + 1)[:, None]
+        return self.p_min + np.minimum((u * span).astype(int), span - 1)
+
+    def _lazy_pick(self, J, parent_ids, steps, x_post, dv, end_pos, final_dv=None):
+        """Index of the least-J candidate whose arc and burns satisfy eqs. 13-14, checking
+        candidates in J order in chunks (same answer as checking all); -1 if none.
+        Candidates: parents (C,), steps (C,), post-burn states (C,6), departure burns
+        (C,3); final_dv (C,3) for goal connections (plume of the final burn at end_pos)."""
+        g, t = self.g, self.tree
+        order = np.argsort(J, kind="stable")
+        chunk = self.o.check_chunk
+        for s in range(0, len(order), chunk):
+            if self._out_of_time():
+                return -1
+            cand = order[s:s + chunk]
+            ok = np.ones(len(cand), bool)
+            # plume of the departure burn (at the parent, its time)
+            par = parent_ids[cand]
+            ok &= g.plume_ok(t.pos[par], dv[cand], t.j[par])
+            if final_dv is not None and np.any(ok):
+                jj = t.j[par] + steps[cand]
+                ok &= g.plume_ok(np.broadcast_to(end_pos, (len(cand), 3)), final_dv[cand], jj)
+            if not np.any(ok):
+                continue
+            # collision along each arc, one einsum per parent
+            for p in np.unique(par[ok]):
+                sel = np.nonzero(ok & (par == p))[0]
+                states = g.arc_states(int(t.j[p]), x_post[cand[sel]], steps[cand[sel]])
+                good, _ = g.arcs_clear(int(t.j[p]), states)
+                ok[sel[~good]] = False
+            if np.any(ok):
+                return int(cand[np.argmax(ok)])
+        return -1
+
+    # ------------------------------------------------------------ goal connection
+    def connect_goal(self, i: int) -> _Solution | None:
+        """Is x_end reachable from milestone i (Build_Tree's loop test)? N_s flight times,
+        eq. 12 filter, least-J feasible arc (departure + final velocity-matching burn)."""
+        o, g, t = self.o, self.g, self.tree
+        if t.depth[i] + 2 > o.max_impulses:
+            return None
+        hi = min(self.p_edge_max, g.n_steps - int(t.j[i]))
+        if hi < self.p_min:
+            return None
+        steps = np.unique(self._sample_steps(1, np.array([hi]))[0])
+        arc = g.orbit.two_impulse(t.pos[i], t.vel[i], self.goal[:3],
+                                  g.times[t.j[i]], steps * g.dt)
+        dv_dep = arc.dv_depart
+        dv_fin = self.goal[3:] - arc.v_arrive
+        good = ~arc.singular
+        with np.errstate(invalid="ignore"):
+            good &= np.linalg.norm(dv_dep, axis=1) <= o.delta_v_max_mps
+            good &= np.linalg.norm(dv_fin, axis=1) <= o.delta_v_max_mps
+        if not np.any(good):
+            return None
+        k = np.nonzero(good)[0]
+        J = (t.cost[i] + np.abs(dv_dep[k]).sum(1) + np.abs(dv_fin[k]).sum(1)
+             + o.k_weight * steps[k] * g.dt)
+        x_post = np.concatenate([np.broadcast_to(t.pos[i], (len(k), 3)),
+                                 arc.v_depart[k]], axis=1)
+        pick = self._lazy_pick(J, np.full(len(k), i), steps[k], x_post, dv_dep[k],
+                               self.goal[:3], final_dv=dv_fin[k])
+        if pick < 0:
+            return None
+        c = k[pick]
+        return _Solution(i, int(steps[c]), dv_dep[c].copy(), dv_fin[c].copy(), float(J[pick]))
+
+    def _try_goal(self, i: int) -> None:
+        sol = self.connect_goal(i)
+        if sol is not None:
+            self.feasible_count += 1
+            self.solutions.append(sol)
+
+    # --------------------------------------------------------------- milestones
+    def _random_state(self) -> np.ndarray | None:
+        """RandomState(): a position uniform in the workspace box and in X_free."""
+        for _ in range(100):
+            p = self.lo + (self.hi - self.lo) * self.rng.random(3)
+            if self.g.keepouts.empty:
+                return p
+            c = self.g.keepouts.clearance(p, self.g.t0)
+            if c >= self.g.r_req:
+                return p
+        return None
+
+    def first_milestone(self) -> int:
+        """First_Milestone() (Table 3). Returns the new x_fms index, or -1 when a budget
+        ended first."""
+        o, g, t = self.o, self.g, self.tree
+        while True:                                     # while V_pn is empty
+            if self._out_of_time():
+                self.stop_reason = "budget_exhausted"
+                return -1
+            if self.iterations >= self.max_iterations:
+                self.stop_reason = "iterations_exhausted"
+                return -1
+            self.iterations += 1
+            x_rand = self._random_state()
+            if x_rand is None:
+                continue
+            nb = t.neighbours(x_rand, o.n_neighbors)              # N_n
+            hi = np.minimum(self.p_edge_max, g.n_steps - t.j[nb] - self.p_min)
+            keep = (hi >= self.p_min) & (t.depth[nb] + 3 <= o.max_impulses)
+            nb, hi = nb[keep], hi[keep]
+            if len(nb) == 0:
+                continue
+            steps = self._sample_steps(len(nb), hi)               # t_p, (P, N_s)
+            par = np.repeat(nb, steps.shape[1])
+            steps = steps.reshape(-1)
+            arc = g.orbit.two_impulse(t.pos[par], t.vel[par], x_rand, g.times[t.j[par]],
+                                      steps * g.dt)              # Explicit_Equation
+            with np.errstate(invalid="ignore"):
+                good = ~arc.singular & (np.linalg.norm(arc.dv_depart, axis=1)
+                                        <= o.delta_v_max_mps)
+            if not np.any(good):
+                continue
+            k = np.nonzero(good)[0]
+            J = t.cost[par[k]] + np.abs(arc.dv_depart[k]).sum(1) + o.k_weight * steps[k] * g.dt
+            x_post = np.concatenate([t.pos[par[k]], arc.v_depart[k]], axis=1)
+            pick = self._lazy_pick(J, par[k], steps[k], x_post, arc.dv_depart[k], x_rand)
+            if pick < 0:
+                continue                                          # V_pn empty: resample
+            c = k[pick]
+            pn = int(par[c])                                      # x_pn
+            i = t.add(x_rand, arc.v_arrive[c], int(t.j[pn] + steps[c]), float(J[pick]), pn,
+                      arc.dv_depart[c], int(t.depth[pn] + 1), 1, int(steps[c]))
+            self.n_first += 1
+            return i
+
+    def second_milestone(self, f: int) -> list[int]:
+        """Second_Milestone(x_fms, dV_fms, t_fms) (Table 4): n_s splits of the verified
+        edge x_pn -> x_fms at t_rand in (0, t_fms - t_pn)."""
+        o, g, t = self.o, self.g, self.tree
+        pn, p = int(t.parent[f]), int(t.steps[f])
+        out = []
+        if p < 2:
+            return out
+        x_post = np.concatenate([t.pos[pn], t.vel[pn] + t.dv[f]])
+        for _ in range(o.n_second):
+            t_rand = int(self.rng.integers(1, p))                # grid steps
+            m = int(t.j[pn]) + t_rand
+            x = g.G[m] @ (g.Ginv[int(t.j[pn])] @ x_post)
+            cost = t.cost[pn] + np.abs(t.dv[f]).sum() + o.k_weight * t_rand * g.dt
+            out.append(t.add(x[:3], x[3:], m, float(cost), pn, t.dv[f], int(t.depth[pn] + 1),
+                             2, t_rand))
+            self.n_second += 1
+        return out
+
+    def build_tree(self) -> None:
+        """Build_Tree (Table 2), repeated until I solutions (Table 1) or a budget ends."""
+        o = self.o
+        self._try_goal(0)
+        while len(self.solutions) < o.n_solutions:
+            if self.n_first >= o.max_first_milestones:
+                self.stop_reason = self.stop_reason or "milestones_exhausted"
+                return
+            f = self.first_milestone()
+            if f < 0:
+                return
+            new = [f] + self.second_milestone(f)
+            for i in new:
+                if self._out_of_time():
+                    self.stop_reason = "budget_exhausted"
+                    return
+                self._try_goal(i)
+
+    def solution_plan(self, sol: _Solution) -> tuple[np.ndarray, np.ndarray, int]:
+        """(impulse grid indices, impulses (n,3), end index) of a solution: the burns at
+        each milestone of the path, the departure at the last one and the final burn."""
+        t = self.tree
+        path = t.path(sol.node)
+        idx, dvs = [], []
+        for n in path[1:]:
+            idx.append(int(t.j[t.parent[n]]))
+            dvs.append(t.dv[n])
+        j_last = int(t.j[sol.node])
+        idx += [j_last, j_last + sol.steps]
+        dvs += [sol.dv_depart, sol.dv_final]
+        idx = np.array(idx, int)
+        dvs = np.array(dvs, float)
+        # merge burns at the same grid index (second milestones share their parent's burn
+        # index only through distinct nodes, so this only happens for zero-length edges)
+        uniq, inv = np.unique(idx, return_inverse=True)
+        merged = np.zeros((len(uniq), 3))
+        np.add.at(merged, inv, dvs)
+        return uniq, merged, j_last + sol.steps
+
+
+class Planner:
+    """Impulsive transfer planner (paper §4). ``Planner(options[, orbit]).plan(...)``.
+
+    ``orbit``: the target's :class:`Orbit`; default ``Orbit(options.orbit_a_m,
+    options.orbit_e, options.orbit_mu)``.
+    """
+
+    def __init__(self, options: PlannerOptions | None = None, orbit: Orbit | None = None):
+        self.options = options or PlannerOptions()
+        o = self.options
+        self.orbit = orbit or Orbit(o.orbit_a_m, o.orbit_e, o.orbit_mu)
+
+    def plan(self, start_state, goal_state, t0: float = 0.0, keepouts: KeepOuts | None = None,
+             rng: np.random.Generator | None = None, time_budget_s: float | None = None,
+             max_iterations: int | None = None, t_max_s: float | None = None,
+             delta_v_max_mps: float | None = None, workspace=None) -> PlanResult:
+        """Plan a transfer from ``start_state`` (6, at ``t0`` s since periapsis) to the full
+        state ``goal_state`` (6) -- m, m/s, LVLH -- avoiding ``keepouts``.
+
+        ``rng``: the only source of randomness (default ``default_rng(0)``; same seed, same
+        plan). ``time_budget_s``/``max_iterations``/``t_max_s``/``delta_v_max_mps``
+        override the options for this request (0 or None = configured value).
+        ``workspace``: (lo(3), hi(3)) box for x_rand (m); default the start/goal box
+        widened by ``workspace_margin_m`` (and by half the start-goal distance).
+        Never raises for an infeasible request: returns ``success=False`` and a reason.
+        """
+        t_start = time.perf_counter()
+        o = self.options
+        changes = {}
+        if t_max_s:
+            changes["t_max_s"] = float(t_max_s)
+        if delta_v_max_mps:
+            changes["delta_v_max_mps"] = float(delta_v_max_mps)
+        if time_budget_s:
+            changes["time_budget_s"] = float(time_budget_s)
+        if changes:
+            o = o.replace(**changes)
+        budget = o.time_budget_s
+        max_it = int(max_iterations) if max_iterations else o.max_iterations
+        rng = rng if rng is not None else np.random.default_rng(0)
+        keepouts = keepouts if keepouts is not None else KeepOuts()
+        start = np.asarray(start_state, dtype=float).reshape(-1)
+        goal = np.asarray(goal_state, dtype=float).reshape(-1)
+        base = dict(t0=float(t0) if np.isfinite(t0) else float("nan"), start=start, goal=goal,
+                    k_weight=o.k_weight, dt_s=o.dt_s)
+
+        def fail(reason, **extra):
+            return PlanResult(success=False, reason=reason,
+                              planning_time_s=time.perf_counter() - t_start, **base, **extra)
+
+        if (start.shape != (6,) or goal.shape != (6,) or not np.all(np.isfinite(start))
+                or not np.all(np.isfinite(goal)) or not np.isfinite(t0)):
+            return fail("invalid_request")
+        if not keepouts.empty:
+            r_req = o.required_clearance_m
+            if keepouts.clearance(start[:3], t0) < r_req:
+                return fail("start_in_keepout")
+        n_steps = int(math.floor(o.t_max_s / o.dt_s + 1e-9))
+        grid = PlanGrid(self.orbit, o, t0, keepouts, n_steps)
+        if not keepouts.empty:
+            # the goal must be free over the whole window in which the robot may arrive
+            jj = np.arange(min(n_steps, int(math.ceil(o.t_edge_min_s / o.dt_s))), n_steps + 1)
+            gc = grid.grid.clearance(np.broadcast_to(goal[:3], (len(jj), 3)), jj)
+            if np.all(gc < grid.r_req):
+                return fail("goal_in_keepout")
+        from truss_assembly.core.lower_bound import reachable_within
+
+        if not reachable_within(self.orbit, start, goal, t0, o):
+            return fail("unreachable")
+        if workspace is None:
+            lo = np.minimum(start[:3], goal[:3])
+            hi = np.maximum(start[:3], goal[:3])
+            widen = o.workspace_margin_m + 0.5 * np.linalg.norm(goal[:3] - start[:3])
+            workspace = (lo - widen, hi + widen)
+        workspace = (np.asarray(workspace[0], float), np.asarray(workspace[1], float))
+        search = _Search(grid, o, start, goal, rng, t_start + budget, max_it, workspace)
+        search.build_tree()
+        stats = dict(feasible_count=search.feasible_count, n_first=search.n_first,
+                     n_second=search.n_second, iterations=search.iterations)
+        if not search.solutions:
+            return fail(search.stop_reason or "milestones_exhausted", **stats)
+        best = min(search.solutions, key=lambda s: s.cost_j)
+        idx, dvs, j_end = search.solution_plan(best)
+        ver = grid.verify(start, goal, idx, dvs, j_end, goal_tol_m=1e-5, goal_tol_mps=1e-7)
+        if not ver.feasible:  # pragma: no cover - the search only keeps verified arcs
+            raise RuntimeError(f"internal error: search returned an infeasible plan {ver}")
+        T = j_end * o.dt_s
+        dv0 = float(np.abs(dvs).sum())
+        steps = 0
+        if o.refine:
+            from truss_assembly.core.lower_bound import refine_plan
+
+            idx, dvs, ver, steps = refine_plan(grid, start, goal, idx, dvs, j_end, ver,
+                                               deadline=t_start + budget + 0.5 * budget)
+        from truss_assembly.core.lower_bound import delta_v_lower_bound
+
+        lb = delta_v_lower_bound(self.orbit, start, goal, t0, T, n_grid=o.lower_bound_grid).value
+        dv = float(np.abs(dvs).sum())
+        states = grid.plan_states(start, idx, dvs, j_end)
+        return PlanResult(
+            success=True, reason="", impulse_times=grid.times[idx], impulse_dvs=dvs,
+            flight_time_s=T, delta_v=dv, delta_v_max_used=ver.max_dv_mps,
+            cost_j=dv + o.k_weight * T, lower_bound_delta_v=lb, unrefined_delta_v=dv0,
+            unrefined_cost_j=dv0 + o.k_weight * T, sample_times=grid.times[:j_end + 1],
+            sample_states=states, refine_steps=steps,
+            planning_time_s=time.perf_counter() - t_start, feasible=ver.feasible,
+            delta_v_ok=ver.delta_v_ok, collision_free=ver.collision_free,
+            plume_free=ver.plume_free, min_clearance_m=ver.min_clearance_m, **stats, **base)
