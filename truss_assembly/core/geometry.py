@@ -352,6 +352,8 @@ class KeepOutGrid:
             self.moving_centers = np.zeros((self.n_steps + 1, 0, 3))
             self.moving_radii = np.zeros(0)
         self.moving_bare_radii = np.array([m.radius for m in keepouts.moving])
+        self.max_moving_speed = max([min(m.max_speed, 1e6) for m in keepouts.moving],
+                                    default=0.0)
         self.static_targets = np.concatenate([keepouts.sphere_centers,
                                               keepouts._capsule_points])
         self.static_target_radii = np.concatenate([keepouts.sphere_radii,

@@ -71,6 +71,7 @@ from scipy.spatial import cKDTree
 
 from truss_assembly.core.dynamics import MU_EARTH, Orbit
 from truss_assembly.core.geometry import KeepOutGrid, KeepOuts, relative_accel_bound
+from truss_assembly.core.lower_bound import delta_v_lower_bound, reachable_within, refine_plan
 
 __all__ = ["PlannerOptions", "PlanResult", "Planner", "PlanGrid", "Verification",
            "REASONS"]
@@ -107,6 +108,7 @@ class PlannerOptions:
     n_flight_times: int = 256             # N_s, flight times sampled per neighbour
     n_second: int = 1                     # n_s, second milestones per first milestone
     n_neighbors: int = 12                 # n_n, nearest milestones tried as parents
+    flight_time_pool: int = 512           # flight times cached per milestone (see doc)
     n_solutions: int = 1                  # I, solutions to collect before stopping
     dt_s: float = 1.0                     # delta t, sampling/simulation step (s)
     t_max_s: float = 400.0                # T_max, total flight time limit (s)
@@ -145,7 +147,7 @@ class PlannerOptions:
             raise ValueError("PlannerOptions.orbit_e must be in [0, 1)")
         if not 0 < self.plume_half_angle_rad <= math.pi / 2:
             raise ValueError("PlannerOptions.plume_half_angle_rad must be in (0, pi/2]")
-        ints = ["n_flight_times", "n_neighbors", "n_solutions", "max_impulses",
+        ints = ["n_flight_times", "n_neighbors", "flight_time_pool", "n_solutions", "max_impulses",
                 "max_first_milestones", "max_iterations", "check_chunk", "refine_impulses",
                 "lower_bound_grid"]
         for name in ints:
@@ -317,6 +319,29 @@ class PlanGrid:
         self._acc = (orbit.a, orbit.e, orbit.mu)
 
     # -------------------------------------------------------------- arcs (tree edges)
+    def explicit_equation(self, m, steps, r0, v0, r1, rcond: float = 1e-10):
+        """Batched eqs. 9-11 on the grid (same maths as :meth:`Orbit.two_impulse`, with
+        ``Phi(t_{m+p}, t_m) = G[m+p] Ginv[m]`` from the table instead of new Kepler solves).
+
+        m (A,) departure grid indices, steps (A,) flight steps, r0/v0 (A,3) position and
+        velocity before the departure burn, r1 (3,) or (A,3) arrival position (m, m/s).
+        Returns (v_depart (A,3) = paper's Delta V^-, v_arrive (A,3) = Delta V^+, singular
+        (A,) bool: Phi12 ill-conditioned, |det| < rcond * (|Phi12|_F / sqrt 3)^3)."""
+        m = np.asarray(m, int)
+        Gj = self.G[m + np.asarray(steps, int)]                  # (A,6,6)
+        Qi = self.Ginv[m]                                        # (A,6,6)
+        yr = np.einsum("aij,aj->ai", Qi[:, :, :3], r0)           # Ginv[m] [r0; 0]
+        p12 = np.matmul(Gj[:, :3, :], Qi[:, :, 3:])              # Phi12 (A,3,3)
+        rhs = r1 - np.einsum("aij,aj->ai", Gj[:, :3, :], yr)
+        det = np.linalg.det(p12)
+        scale = (np.sqrt(np.einsum("aij,aij->a", p12, p12)) / np.sqrt(3.0)) ** 3
+        singular = ~(np.abs(det) > rcond * scale)
+        safe = np.where(singular[:, None, None], np.eye(3), p12)
+        vd = np.linalg.solve(safe, rhs[..., None])[..., 0]
+        y = yr + np.einsum("aij,aj->ai", Qi[:, :, 3:], vd)
+        va = np.einsum("aij,aj->ai", Gj[:, 3:, :], y)
+        return vd, va, singular
+
     def arc_states(self, m0: int, x_post: np.ndarray, steps: np.ndarray) -> np.ndarray:
         """States (A, L, 6) of arcs leaving grid index ``m0`` with post-burn states
         ``x_post`` (A,6) for ``steps`` (A,) grid steps; samples beyond an arc's end repeat
@@ -349,6 +374,55 @@ class PlanGrid:
         clear = self.grid.clearance(states[..., :3], j[None, :])
         slack = clear.min(axis=1) - self.r_req - self.arc_pad(states)
         return slack >= 0.0, slack
+
+    def arcs_clear_screened(self, m0: int, x_post: np.ndarray, steps: np.ndarray,
+                            stride: int) -> np.ndarray:
+        """Same answer as :meth:`arcs_clear` on the full samples, computed coarse-first.
+
+        At every ``stride``-th grid sample (and the end) the clearance D_i and speed are
+        evaluated. Fine samples are within ``stride*dt/2`` of a coarse one and clearance is
+        Lipschitz with constant ``V = v_robot + v_obstacle``, so when ``D_i - V stride dt/2
+        >= r_req + pad(V_up)`` everywhere (``V_up`` = coarse max speed + a_max stride dt/2)
+        the arc passes the fine test; when a coarse sample (itself a fine sample) fails
+        ``r_req + pad(coarse max speed)`` it fails it. Only undecided arcs are sampled
+        fully. Returns ok (A,)."""
+        steps = np.asarray(steps, int)
+        A = len(steps)
+        if self.keepouts.empty:
+            return np.ones(A, bool)
+        if stride <= 1 or steps.max() < 4 * stride:
+            return self.arcs_clear(m0, self.arc_states(m0, x_post, steps))[0]
+        L = int(steps.max())
+        ks = np.arange(0, L + 1, stride)
+        y = x_post @ self.Ginv[m0].T
+        Gc = self.G[m0 + ks]                                     # (Kc,6,6)
+        st = np.einsum("lij,aj->ali", Gc, y)                     # (A,Kc,6)
+        # samples past an arc's end are replaced by its end state
+        end = np.einsum("aij,aj->ai", self.G[m0 + steps], y)     # (A,6)
+        over = ks[None, :] > steps[:, None]
+        st = np.where(over[..., None], end[:, None, :], st)
+        jj = np.where(over, (m0 + steps)[:, None], m0 + ks[None, :])
+        clear = self.grid.clearance(st[..., :3], jj)
+        clear = np.minimum(clear, self.grid.clearance(end[:, None, :3],
+                                                      (m0 + steps)[:, None]))
+        speed = np.sqrt(np.einsum("aki,aki->ak", st[..., 3:], st[..., 3:]))
+        speed = np.maximum(speed.max(axis=1), np.linalg.norm(end[:, 3:], axis=1))
+        rmax = np.sqrt(np.einsum("aki,aki->ak", st[..., :3], st[..., :3])).max(axis=1)
+        half = stride * self.dt / 2.0
+        a_max = relative_accel_bound(*self._acc, rmax + speed * half * 2, speed + 1.0)
+        v_up = speed + a_max * half
+        pad_lo = speed * self.dt / 2.0                          # <= the fine pad
+        pad_up = (v_up + a_max * self.dt / 2.0) * self.dt / 2.0
+        v_rel = v_up + self.grid.max_moving_speed
+        dmin = clear.min(axis=1)
+        accept = dmin - v_rel * half >= self.r_req + pad_up
+        reject = dmin < self.r_req + pad_lo
+        ok = accept.copy()
+        todo = np.nonzero(~accept & ~reject)[0]
+        if len(todo):
+            states = self.arc_states(m0, x_post[todo], steps[todo])
+            ok[todo] = self.arcs_clear(m0, states)[0]
+        return ok
 
     def plume_ok(self, apex, dv, j) -> np.ndarray:
         """(A,) bool: burns dv (A,3) at positions apex (A,3), grid indices j, plume no
@@ -495,16 +569,49 @@ class _Search:
         self.p_edge_max = max(self.p_min, int(math.floor(edge_max / grid.dt + 1e-9)))
         self.lo, self.hi = workspace
         self.stop_reason = ""
+        self._pools: dict = {}
+        self.stride = max(1, int(round(2.0 / grid.dt)))
 
     # ----------------------------------------------------------------- helpers
     def _out_of_time(self) -> bool:
         return time.perf_counter() > self.deadline
 
-    def _sample_steps(self, n_parents: int, hi: np.ndarray) -> np.ndarray:
-        """N_s flight times per parent (grid steps), uniform in [p_min, hi]: RandomTime."""
-        u = self.rng.random((n_parents, self.o.n_flight_times))
-        span = (hi - self.p_min + 1)[:, None]
-        return self.p_min + np.minimum((u * span).astype(int), span - 1)
+    def _pool(self, i: int):
+        """Flight-time pool of milestone i: ``flight_time_pool`` grid step counts uniform
+        in [p_min, min(p_edge_max, n_steps - j_i)] (all of them when fewer), drawn once
+        when the milestone is first used, with the explicit-equation matrices of each:
+        ``v_depart = K r1 + c`` (eq. 9, K = Phi12^-1, c = -K Phi11 r_i) and ``v_arrive =
+        F r1 + e`` (eq. 10, F = Phi22 K, e = Phi21 r_i + Phi22 c). RandomTime() then
+        draws N_s of them per query -- uniform random flight times on the dt grid whose
+        STM blocks are computed once per milestone instead of once per query."""
+        pool = self._pools.get(i)
+        if pool is not None:
+            return pool
+        g, t = self.g, self.tree
+        m = int(t.j[i])
+        hi = min(self.p_edge_max, g.n_steps - m)
+        if hi < self.p_min:
+            pool = None
+        else:
+            count = hi - self.p_min + 1
+            q = self.o.flight_time_pool
+            if count <= q:
+                steps = np.arange(self.p_min, hi + 1)
+            else:
+                steps = np.sort(self.p_min + self.rng.choice(count, q, replace=False))
+            phi = np.matmul(g.G[m + steps], g.Ginv[m])          # Phi(t_m+p, t_m) (Q,6,6)
+            p11, p12 = phi[:, :3, :3], phi[:, :3, 3:]
+            p21, p22 = phi[:, 3:, :3], phi[:, 3:, 3:]
+            det = np.linalg.det(p12)
+            scale = (np.sqrt(np.einsum("aij,aij->a", p12, p12)) / np.sqrt(3.0)) ** 3
+            sing = ~(np.abs(det) > 1e-10 * scale)
+            K = np.linalg.inv(np.where(sing[:, None, None], np.eye(3), p12))
+            c = -np.einsum("aij,aj->ai", K, np.einsum("aij,j->ai", p11, t.pos[i]))
+            F = np.matmul(p22, K)
+            e = np.einsum("aij,j->ai", p21, t.pos[i]) + np.einsum("aij,aj->ai", p22, c)
+            pool = (steps, K, c, F, e, sing)
+        self._pools[i] = pool
+        return pool
 
     def _lazy_pick(self, J, parent_ids, steps, x_post, dv, end_pos, final_dv=None):
         """Index of the least-J candidate whose arc and burns satisfy eqs. 13-14, checking
@@ -527,11 +634,11 @@ class _Search:
                 ok &= g.plume_ok(np.broadcast_to(end_pos, (len(cand), 3)), final_dv[cand], jj)
             if not np.any(ok):
                 continue
-            # collision along each arc, one einsum per parent
+            # collision along each arc, one batch per parent
             for p in np.unique(par[ok]):
                 sel = np.nonzero(ok & (par == p))[0]
-                states = g.arc_states(int(t.j[p]), x_post[cand[sel]], steps[cand[sel]])
-                good, _ = g.arcs_clear(int(t.j[p]), states)
+                good = g.arcs_clear_screened(int(t.j[p]), x_post[cand[sel]],
+                                             steps[cand[sel]], self.stride)
                 ok[sel[~good]] = False
             if np.any(ok):
                 return int(cand[np.argmax(ok)])
@@ -544,31 +651,32 @@ class _Search:
         o, g, t = self.o, self.g, self.tree
         if t.depth[i] + 2 > o.max_impulses:
             return None
-        hi = min(self.p_edge_max, g.n_steps - int(t.j[i]))
-        if hi < self.p_min:
+        pool = self._pool(i)
+        if pool is None:
             return None
-        steps = np.unique(self._sample_steps(1, np.array([hi]))[0])
-        arc = g.orbit.two_impulse(t.pos[i], t.vel[i], self.goal[:3],
-                                  g.times[t.j[i]], steps * g.dt)
-        dv_dep = arc.dv_depart
-        dv_fin = self.goal[3:] - arc.v_arrive
-        good = ~arc.singular
-        with np.errstate(invalid="ignore"):
-            good &= np.linalg.norm(dv_dep, axis=1) <= o.delta_v_max_mps
-            good &= np.linalg.norm(dv_fin, axis=1) <= o.delta_v_max_mps
+        psteps, K, c, F, e, sing = pool
+        q = np.unique(self.rng.integers(0, len(psteps), o.n_flight_times))   # RandomTime
+        r1 = self.goal[:3]
+        v_dep = np.einsum("aij,j->ai", K[q], r1) + c[q]
+        v_arr = np.einsum("aij,j->ai", F[q], r1) + e[q]
+        dv_dep = v_dep - t.vel[i]
+        dv_fin = self.goal[3:] - v_arr
+        good = ~sing[q]
+        good &= np.einsum("ai,ai->a", dv_dep, dv_dep) <= o.delta_v_max_mps ** 2
+        good &= np.einsum("ai,ai->a", dv_fin, dv_fin) <= o.delta_v_max_mps ** 2
         if not np.any(good):
             return None
         k = np.nonzero(good)[0]
+        steps = psteps[q[k]]
         J = (t.cost[i] + np.abs(dv_dep[k]).sum(1) + np.abs(dv_fin[k]).sum(1)
-             + o.k_weight * steps[k] * g.dt)
-        x_post = np.concatenate([np.broadcast_to(t.pos[i], (len(k), 3)),
-                                 arc.v_depart[k]], axis=1)
-        pick = self._lazy_pick(J, np.full(len(k), i), steps[k], x_post, dv_dep[k],
+             + o.k_weight * steps * g.dt)
+        x_post = np.concatenate([np.broadcast_to(t.pos[i], (len(k), 3)), v_dep[k]], axis=1)
+        pick = self._lazy_pick(J, np.full(len(k), i), steps, x_post, dv_dep[k],
                                self.goal[:3], final_dv=dv_fin[k])
         if pick < 0:
             return None
-        c = k[pick]
-        return _Solution(i, int(steps[c]), dv_dep[c].copy(), dv_fin[c].copy(), float(J[pick]))
+        return _Solution(i, int(steps[pick]), dv_dep[k[pick]].copy(), dv_fin[k[pick]].copy(),
+                         float(J[pick]))
 
     def _try_goal(self, i: int) -> None:
         sol = self.connect_goal(i)
@@ -604,31 +712,40 @@ class _Search:
             if x_rand is None:
                 continue
             nb = t.neighbours(x_rand, o.n_neighbors)              # N_n
-            hi = np.minimum(self.p_edge_max, g.n_steps - t.j[nb] - self.p_min)
-            keep = (hi >= self.p_min) & (t.depth[nb] + 3 <= o.max_impulses)
-            nb, hi = nb[keep], hi[keep]
-            if len(nb) == 0:
+            nb = nb[t.depth[nb] + 3 <= o.max_impulses]
+            pools = [(j, self._pool(int(j))) for j in nb]
+            pools = [(j, pl) for j, pl in pools if pl is not None]
+            if not pools:
                 continue
-            steps = self._sample_steps(len(nb), hi)               # t_p, (P, N_s)
-            par = np.repeat(nb, steps.shape[1])
-            steps = steps.reshape(-1)
-            arc = g.orbit.two_impulse(t.pos[par], t.vel[par], x_rand, g.times[t.j[par]],
-                                      steps * g.dt)              # Explicit_Equation
-            with np.errstate(invalid="ignore"):
-                good = ~arc.singular & (np.linalg.norm(arc.dv_depart, axis=1)
-                                        <= o.delta_v_max_mps)
+            par_l, q_l = [], []
+            for j, pl in pools:                                   # t_p <- RandomTime
+                par_l.append(np.full(o.n_flight_times, j))
+                q_l.append(self.rng.integers(0, len(pl[0]), o.n_flight_times))
+            par = np.concatenate(par_l)
+            qq = np.concatenate(q_l)
+            K = np.concatenate([pl[1][q] for (_, pl), q in zip(pools, q_l)])
+            c = np.concatenate([pl[2][q] for (_, pl), q in zip(pools, q_l)])
+            sing = np.concatenate([pl[5][q] for (_, pl), q in zip(pools, q_l)])
+            steps = np.concatenate([pl[0][q] for (_, pl), q in zip(pools, q_l)])
+            v_dep = np.einsum("aij,j->ai", K, x_rand) + c           # Explicit_Equation
+            dv = v_dep - t.vel[par]
+            # leave room for the goal connection after the new milestone
+            good = ~sing & (t.j[par] + steps <= g.n_steps - self.p_min)
+            good &= np.einsum("ai,ai->a", dv, dv) <= o.delta_v_max_mps ** 2
             if not np.any(good):
                 continue
             k = np.nonzero(good)[0]
-            J = t.cost[par[k]] + np.abs(arc.dv_depart[k]).sum(1) + o.k_weight * steps[k] * g.dt
-            x_post = np.concatenate([t.pos[par[k]], arc.v_depart[k]], axis=1)
-            pick = self._lazy_pick(J, par[k], steps[k], x_post, arc.dv_depart[k], x_rand)
+            J = t.cost[par[k]] + np.abs(dv[k]).sum(1) + o.k_weight * steps[k] * g.dt
+            x_post = np.concatenate([t.pos[par[k]], v_dep[k]], axis=1)
+            pick = self._lazy_pick(J, par[k], steps[k], x_post, dv[k], x_rand)
             if pick < 0:
                 continue                                          # V_pn empty: resample
             c = k[pick]
             pn = int(par[c])                                      # x_pn
-            i = t.add(x_rand, arc.v_arrive[c], int(t.j[pn] + steps[c]), float(J[pick]), pn,
-                      arc.dv_depart[c], int(t.depth[pn] + 1), 1, int(steps[c]))
+            _, _, _, F, e, _ = self._pools[pn]
+            v_arr = F[qq[c]] @ x_rand + e[qq[c]]                  # Delta V^+ (eq. 10)
+            i = t.add(x_rand, v_arr, int(t.j[pn] + steps[c]), float(J[pick]), pn,
+                      dv[c], int(t.depth[pn] + 1), 1, int(steps[c]))
             self.n_first += 1
             return i
 
@@ -756,8 +873,6 @@ class Planner:
             gc = grid.grid.clearance(np.broadcast_to(goal[:3], (len(jj), 3)), jj)
             if np.all(gc < grid.r_req):
                 return fail("goal_in_keepout")
-        from truss_assembly.core.lower_bound import reachable_within
-
         if not reachable_within(self.orbit, start, goal, t0, o):
             return fail("unreachable")
         if workspace is None:
@@ -781,12 +896,8 @@ class Planner:
         dv0 = float(np.abs(dvs).sum())
         steps = 0
         if o.refine:
-            from truss_assembly.core.lower_bound import refine_plan
-
             idx, dvs, ver, steps = refine_plan(grid, start, goal, idx, dvs, j_end, ver,
                                                deadline=t_start + budget + 0.5 * budget)
-        from truss_assembly.core.lower_bound import delta_v_lower_bound
-
         lb = delta_v_lower_bound(self.orbit, start, goal, t0, T, n_grid=o.lower_bound_grid).value
         dv = float(np.abs(dvs).sum())
         states = grid.plan_states(start, idx, dvs, j_end)
