@@ -24,3 +24,27 @@ sequencer:
       evaporation_rho: 0.1                    # rho
       initial_pheromone: 1.0                  # sigma_0
       seed: 1
+
+planner:                                      # impulsive motion planner (paper section 4)
+  ros__parameters:
+    planner:                                  # truss_assembly.core.planning.PlannerOptions
+      delta_v_max_mps: 0.5                    # eq. 12: per-impulse limit |dv|_2 (m/s)
+      plume_half_angle_rad: 0.2618            # eq. 14: exhaust cone half-angle (15 deg)
+      plume_length_m: 8.0                     # eq. 14: exhaust cone length (m)
+      plume_margin_m: 0.0                     # extra gap plume <-> bodies (m)
+      k_weight: 0.002                         # eq. 15: J = sum|dv|_1 + k T, (m/s)/s
+      n_flight_times: 256                     # N_s: flight times per neighbour
+      n_second: 1                             # n_s: second milestones per first one
+      n_neighbors: 12                         # n_n: nearest milestones tried as parents
+      n_solutions: 1                          # I: solutions collected before stopping
+      dt_s: 1.0                               # sampling step of constraint checks (s)
+      t_max_s: 400.0                          # T_max: longest transfer (s)
+      t_edge_min_s: 10.0                      # shortest coasting arc (s)
+      robot_radius_m: 0.5                     # robot body radius (m)
+      safety_margin_m: 0.2                    # extra keep-out margin (m)
+      max_impulses: 12                        # impulses per plan at most
+      max_first_milestones: 200               # first milestones before giving up
+      max_iterations: 20000                   # x_rand samples before giving up
+      time_budget_s: 2.0                      # wall time per plan (s)
+      workspace_margin_m: 20.0                # x_rand box around start/goal (m)
+      refine: true                            # LP/SCP refinement toward the LP bound

@@ -173,6 +173,33 @@ class PlannerOptions:
         d.update(changes)
         return PlannerOptions(**d)
 
+    @classmethod
+    def from_mapping(cls, mapping: dict, source="options", base: PlannerOptions | None = None,
+                     prefix: str = "") -> PlannerOptions:
+        """Options from a flat mapping of field names (optionally ``prefix``-ed, e.g. the
+        ``planner.`` parameters of config/cell.yaml) over ``base``; unknown keys, wrong
+        types and out-of-range values raise :class:`UserError` naming ``source``/field."""
+        from dataclasses import fields
+
+        from truss_assembly.core.config import check_type
+        from truss_assembly.core.errors import UserError
+
+        kinds = {f.name: f.type for f in fields(cls)}
+        d = asdict(base or cls())
+        for key, value in mapping.items():
+            if prefix and not key.startswith(prefix):
+                continue
+            name = key[len(prefix):]
+            if name not in kinds:
+                raise UserError(source, key, f"unknown planner option (known: "
+                                             f"{', '.join(sorted(kinds))})")
+            kind = {"float": float, "int": int, "bool": bool}[str(kinds[name])]
+            d[name] = check_type(source, key, value, kind)
+        try:
+            return cls(**d)
+        except ValueError as exc:
+            raise UserError(source, prefix.rstrip(".") or "planner", str(exc)) from None
+
 
 @dataclass(frozen=True)
 class Verification:
