@@ -1,0 +1,171 @@
+"""The impulsive motion planner (paper §4): plans re-propagated with the nonlinear truth.
+
+Tolerances: a plan is computed with the linearized relative motion (Yamanaka-Ankersen
+STM); re-propagated with two-body dynamics (``propagate_nonlinear``) at a step ten times
+finer than the planner's, its final position must be within ``GOAL_TOL_M`` = 1 cm of the
+goal and its final velocity within 1 mm/s (at these tens-of-metres ranges the linearization
+error is micrometres). The robot body (``robot_radius_m``) must never touch a keep-out; the
+planner's extra ``safety_margin_m`` is what absorbs the linearization error.
+"""
+
+import json
+import time
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from truss_assembly.core.dynamics import propagate_nonlinear
+from truss_assembly.core.geometry import KeepOuts, MovingSphere, plume_hits
+from truss_assembly.core.planning import PlanGrid, Planner, PlannerOptions
+
+GOAL_TOL_M = 1e-2
+GOAL_TOL_MPS = 1e-3
+OPT = PlannerOptions(dt_s=1.0, t_max_s=300.0, time_budget_s=5.0)
+PLANNER = Planner(OPT)
+
+
+def check_against_truth(planner, res, keepouts, fine=10):
+    """Re-propagate ``res`` nonlinearly at dt/fine; check goal, keep-outs, plumes, dv."""
+    o = planner.options
+    assert res.success, res.reason
+    n = int(round(res.flight_time_s / o.dt_s)) * fine
+    te = res.t0 + np.arange(n + 1) * (o.dt_s / fine)
+    te[-1] = res.impulse_times[-1]          # the final burn is included at the end
+    X = propagate_nonlinear(planner.orbit, res.start, res.t0, te, impulses=res.impulses)
+    assert np.linalg.norm(X[-1, :3] - res.goal[:3]) < GOAL_TOL_M
+    assert np.linalg.norm(X[-1, 3:] - res.goal[3:]) < GOAL_TOL_MPS
+    if not keepouts.empty:
+        clear = keepouts.clearance(X[:, :3], te)
+        assert clear.min() >= o.robot_radius_m, clear.min()
+    for t, dv in res.impulses:
+        assert np.linalg.norm(dv) <= o.delta_v_max_mps * (1 + 1e-9)
+        k = int(np.argmin(np.abs(te - t)))
+        assert not plume_hits(X[k, :3], dv, t, keepouts, o.plume_half_angle_rad,
+                              o.plume_length_m)
+    assert res.feasible and res.delta_v_ok and res.collision_free and res.plume_free
+    # bookkeeping
+    assert_allclose(res.delta_v, np.abs(res.impulse_dvs).sum())
+    assert_allclose(res.cost_j, res.delta_v + o.k_weight * res.flight_time_s)
+    assert res.flight_time_s <= o.t_max_s + 1e-9
+    assert res.lower_bound_delta_v <= res.delta_v + 1e-9
+    assert res.lower_bound_delta_v <= res.unrefined_delta_v + 1e-9
+    assert res.delta_v <= res.unrefined_delta_v + 1e-9
+    return X
+
+
+def test_free_space_transfer_is_near_the_lower_bound():
+    start = np.array([0.0, -20.0, 0.0, 0.0, 0.0, 0.0])
+    goal = np.array([5.0, 20.0, 3.0, 0.0, 0.0, 0.0])
+    res = PLANNER.plan(start, goal, 100.0, rng=np.random.default_rng(0))
+    check_against_truth(PLANNER, res, KeepOuts())
+    assert res.delta_v <= 1.02 * res.lower_bound_delta_v
+    assert res.impulse_times[0] == 100.0
+
+
+def test_plan_around_a_sphere_is_safe_under_nonlinear_motion():
+    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 10.0)])
+    start = np.array([0.0, -30.0, 0.0, 0.0, 0.0, 0.0])
+    goal = np.array([0.0, 30.0, 0.0, 0.0, 0.0, 0.0])
+    for seed in (1, 2):
+        res = PLANNER.plan(start, goal, 600.0, keepouts=ko, rng=np.random.default_rng(seed))
+        check_against_truth(PLANNER, res, ko)
+        assert res.feasible_count >= 1
+        assert res.min_clearance_m >= OPT.safety_margin_m - 1e-9
+
+
+def test_struts_and_a_moving_robot_are_avoided_and_not_plumed():
+    other = MovingSphere(600.0 + np.array([0.0, 100.0, 200.0]),
+                         [(-15.0, 5.0, 0.0), (0.0, 0.0, 0.0), (15.0, -5.0, 0.0)], 0.5)
+    struts = [((-3.0, -2.0, -6.0), (-3.0, -2.0, 6.0), 0.05),
+              ((3.0, 2.0, -6.0), (3.0, 2.0, 6.0), 0.05),
+              ((-3.0, -2.0, 0.0), (3.0, 2.0, 0.0), 0.05)]
+    ko = KeepOuts.build(spheres=[((0.0, 12.0, 0.0), 4.0)], capsules=struts, moving=[other])
+    start = np.array([0.0, -25.0, 1.0, 0.0, 0.0, 0.0])
+    goal = np.array([0.0, 25.0, 1.0, 0.0, 0.0, 0.0])
+    res = PLANNER.plan(start, goal, 600.0, keepouts=ko, rng=np.random.default_rng(5))
+    check_against_truth(PLANNER, res, ko)
+
+
+def test_fine_dt_plan_verifies():
+    o = OPT.replace(dt_s=0.1, t_max_s=250.0)
+    planner = Planner(o)
+    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 6.0)])
+    res = planner.plan([2.0, -20.0, 0, 0, 0, 0], [-2.0, 20.0, 0, 0, 0, 0], 0.0, keepouts=ko,
+                       rng=np.random.default_rng(3))
+    check_against_truth(planner, res, ko)
+
+
+def test_same_seed_same_plan_and_json():
+    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 8.0)])
+    args = ([0.0, -25.0, 0, 0, 0, 0], [0.0, 25.0, 0, 0, 0, 0], 50.0)
+    a = PLANNER.plan(*args, keepouts=ko, rng=np.random.default_rng(11))
+    b = PLANNER.plan(*args, keepouts=ko, rng=np.random.default_rng(11))
+    assert a.success and b.success
+    assert_allclose(a.impulse_times, b.impulse_times)
+    assert_allclose(a.impulse_dvs, b.impulse_dvs)
+    assert a.feasible_count == b.feasible_count
+    d = json.loads(json.dumps(a.to_dict()))
+    assert d["impulses"][0]["t"] == 50.0 and len(d["impulses"][0]["dv"]) == 3
+
+
+def test_explicit_equation_matches_orbit_two_impulse():
+    grid = PlanGrid(PLANNER.orbit, OPT, 321.0, KeepOuts(), 300)
+    rng = np.random.default_rng(0)
+    m = rng.integers(0, 150, 50)
+    steps = rng.integers(10, 150, 50)
+    r0, v0, r1 = rng.normal(size=(50, 3)) * 20, rng.normal(size=(50, 3)) * 0.1, \
+        rng.normal(size=(50, 3)) * 20
+    vd, va, sing = grid.explicit_equation(m, steps, r0, v0, r1)
+    arc = PLANNER.orbit.two_impulse(r0, v0, r1, grid.times[m], steps * OPT.dt_s)
+    assert not sing.any()
+    assert_allclose(vd, arc.v_depart, rtol=1e-8, atol=1e-10)
+    assert_allclose(va, arc.v_arrive, rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("start,goal,reason", [
+    ([0.0, 0.5, 0, 0, 0, 0], [0.0, 30.0, 0, 0, 0, 0], "start_in_keepout"),
+    ([0.0, -30.0, 0, 0, 0, 0], [9.0, 0.0, 0, 0, 0, 0], "goal_in_keepout"),
+    ([0.0, -30.0, 0, 0, 0, 0], [0.0, 5000.0, 0, 0, 0, 0], "unreachable"),
+    ([0.0, -30.0, 0, 0, 0, np.nan], [0.0, 30.0, 0, 0, 0, 0], "invalid_request"),
+])
+def test_infeasible_requests_fail_with_reason(start, goal, reason):
+    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 10.0)])
+    planner = Planner(OPT.replace(delta_v_max_mps=0.1))
+    t = time.perf_counter()
+    res = planner.plan(start, goal, 0.0, keepouts=ko, rng=np.random.default_rng(0))
+    assert not res.success and res.reason == reason
+    assert time.perf_counter() - t < 2.0
+    assert len(res.impulse_times) == 0
+
+
+def _hopeless():
+    """Pre-check cannot rule it out (3 impulses could deliver the LP floor in free space)
+    but the 44 m detour around a 20 m sphere in 40 s needs far more than 3 x 0.5 m/s."""
+    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 20.0)])
+    o = OPT.replace(t_max_s=40.0, max_impulses=3, n_solutions=1)
+    return Planner(o), ko, [0.0, -22.0, 0, 0, 0, 0], [0.0, 22.0, 0, 0, 0, 0]
+
+
+def test_iteration_budget_fails_with_reason():
+    planner, ko, s, g = _hopeless()
+    res = planner.plan(s, g, 0.0, keepouts=ko, rng=np.random.default_rng(0), max_iterations=40)
+    assert not res.success and res.reason == "iterations_exhausted"
+    assert res.iterations == 40
+
+
+def test_time_budget_is_respected():
+    planner, ko, s, g = _hopeless()
+    res = planner.plan(s, g, 0.0, keepouts=ko, rng=np.random.default_rng(0),
+                       time_budget_s=0.2, max_iterations=10**9)
+    assert not res.success and res.reason == "budget_exhausted"
+    assert res.planning_time_s < 0.2 + 0.3
+
+
+def test_options_validation():
+    with pytest.raises(ValueError):
+        PlannerOptions(dt_s=0.0)
+    with pytest.raises(ValueError):
+        PlannerOptions(plume_half_angle_rad=2.0)
+    with pytest.raises(ValueError):
+        PlannerOptions(n_flight_times=0)
