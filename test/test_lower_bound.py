@@ -1,0 +1,100 @@
+"""LP lower bound on sum |dv|_1 and the SCP refinement (LVLH, SI)."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from truss_assembly.core.dynamics import Orbit
+from truss_assembly.core.geometry import KeepOuts
+from truss_assembly.core.lower_bound import (
+    delta_v_lower_bound,
+    lower_bound_convergence,
+    refine_plan,
+)
+from truss_assembly.core.planning import PlanGrid, Planner, PlannerOptions
+
+ORBIT = Orbit(7.1e6, 0.05)
+
+
+def _random_plan_dv(rng, start, goal, t0, T, n_imp):
+    """Delta V (sum |dv|_1) of a random feasible impulse schedule: random intermediate
+    impulses, then the two-impulse arc that closes the boundary conditions."""
+    times = np.sort(rng.uniform(t0, t0 + T, n_imp))
+    times[0] = t0
+    x = start.copy()
+    total = 0.0
+    t_prev = t0
+    for t in times[1:-1] if n_imp > 2 else []:
+        x = ORBIT.propagate(x, t_prev, t)
+        dv = rng.normal(size=3) * 0.05
+        x[3:] += dv
+        total += np.abs(dv).sum()
+        t_prev = t
+    # close with a two-impulse transfer from t_prev
+    arc = ORBIT.two_impulse(x[:3], x[3:], goal[:3], t_prev, t0 + T - t_prev)
+    return total + np.abs(arc.dv_depart).sum() + np.abs(arc.dv_arrive_to(goal[3:])).sum()
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000))
+def test_bound_below_every_feasible_schedule(seed):
+    rng = np.random.default_rng(seed)
+    start = np.concatenate([rng.normal(size=3) * 30, rng.normal(size=3) * 0.05])
+    goal = np.concatenate([rng.normal(size=3) * 30, rng.normal(size=3) * 0.05])
+    t0 = rng.uniform(0, 6000)
+    T = rng.uniform(60, 400)
+    lb = delta_v_lower_bound(ORBIT, start, goal, t0, T, n_grid=120)
+    assert lb.value <= lb.grid_value + 1e-12
+    for n_imp in (2, 3, 5):
+        assert lb.value <= _random_plan_dv(rng, start, goal, t0, T, n_imp) + 1e-9
+
+
+def test_bound_converges_as_the_grid_refines():
+    start = np.array([0.0, -30.0, 5.0, 0.01, 0.0, 0.0])
+    goal = np.array([10.0, 35.0, -5.0, 0.0, 0.0, 0.0])
+    res = lower_bound_convergence(ORBIT, start, goal, 500.0, 220.0, grids=(8, 32, 128, 512))
+    gaps = [r.grid_value - r.value for r in res]
+    assert all(g >= -1e-12 for g in gaps)
+    assert gaps[-1] < 0.02 * gaps[0] + 1e-9
+    assert gaps[-1] / res[-1].grid_value < 1e-3
+    # a certified floor never exceeds a grid optimum of any other resolution
+    assert max(r.value for r in res) <= min(r.grid_value for r in res) + 1e-12
+
+
+def test_zero_transfer_has_zero_bound():
+    x = np.array([0.0, 10.0, 0.0, 0.0, 0.0, 0.0])   # along-track offset is an equilibrium
+    lb = delta_v_lower_bound(Orbit(7.1e6, 0.0), x, x, 0.0, 100.0)
+    assert lb.value == pytest.approx(0.0, abs=1e-12)
+
+
+def test_refinement_never_returns_a_violating_or_worse_plan():
+    o = PlannerOptions(dt_s=1.0, t_max_s=300.0, refine=False)
+    planner = Planner(o, ORBIT)
+    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 10.0)],
+                        capsules=[((-20.0, 10.0, 0.0), (20.0, 10.0, 0.0), 0.1)])
+    start = np.array([0.0, -30.0, 0.0, 0.0, 0.0, 0.0])
+    goal = np.array([0.0, 30.0, 0.0, 0.0, 0.0, 0.0])
+    for seed in range(3):
+        res = planner.plan(start, goal, 0.0, keepouts=ko, rng=np.random.default_rng(seed))
+        assert res.success
+        grid = PlanGrid(ORBIT, o, 0.0, ko, int(o.t_max_s / o.dt_s))
+        idx = np.round((res.impulse_times - res.t0) / o.dt_s).astype(int)
+        j_end = idx[-1]
+        ver = grid.verify(start, goal, idx, res.impulse_dvs, j_end)
+        assert ver.feasible
+        idx2, dvs2, ver2, _ = refine_plan(grid, start, goal, idx, res.impulse_dvs, j_end, ver)
+        again = grid.verify(start, goal, idx2, dvs2, j_end)
+        assert again.feasible and ver2.feasible
+        assert np.abs(dvs2).sum() <= np.abs(res.impulse_dvs).sum() + 1e-12
+        lb = delta_v_lower_bound(ORBIT, start, goal, 0.0, j_end * o.dt_s).value
+        assert lb <= np.abs(dvs2).sum() + 1e-9
+
+
+def test_refinement_reaches_the_floor_in_free_space():
+    o = PlannerOptions(dt_s=1.0, t_max_s=300.0)
+    planner = Planner(o, ORBIT)
+    res = planner.plan([0.0, -40.0, 0, 0, 0, 0], [10.0, 40.0, 5.0, 0, 0, 0], 0.0,
+                       rng=np.random.default_rng(2))
+    assert res.success
+    assert res.delta_v <= 1.02 * res.lower_bound_delta_v
