@@ -358,6 +358,27 @@ class KeepOutGrid:
                                               keepouts._capsule_points])
         self.static_target_radii = np.concatenate([keepouts.sphere_radii,
                                                    keepouts._capsule_point_radii])
+        # bounding sphere of all struts (capsules and their plume sample points): points
+        # farther than a cutoff from it need no per-strut distance (see clearance)
+        if len(keepouts.capsule_radii):
+            ends = np.concatenate([keepouts.capsule_a, keepouts.capsule_b])
+            self.strut_center = 0.5 * (ends.min(axis=0) + ends.max(axis=0))
+            self.strut_radius = float(np.max(np.linalg.norm(ends - self.strut_center, axis=1))
+                                      + keepouts.capsule_radii.max()
+                                      + 0.5 * keepouts.plume_sample_spacing)
+        else:
+            self.strut_center = np.zeros(3)
+            self.strut_radius = 0.0
+        # segment data for the BLAS form of point-segment distances (clearance)
+        self._ab = keepouts.capsule_b - keepouts.capsule_a                 # (C,3)
+        self._den = np.maximum(np.einsum("ci,ci->c", self._ab, self._ab), 1e-300)
+        self._a_ab = np.einsum("ci,ci->c", keepouts.capsule_a, self._ab)
+        self._aa = np.einsum("ci,ci->c", keepouts.capsule_a, keepouts.capsule_a)
+        n_sph = len(keepouts.sphere_radii)
+        self.sphere_targets = self.static_targets[:n_sph]
+        self.sphere_target_radii = self.static_target_radii[:n_sph]
+        self.strut_targets = self.static_targets[n_sph:]
+        self.strut_target_radii = self.static_target_radii[n_sph:]
 
     def plume_clearance(self, apex, dv, j, half_angle: float, length: float) -> np.ndarray:
         """Smallest gap (m) between the plume of each burn and any keep-out body.
@@ -377,17 +398,32 @@ class KeepOutGrid:
             return out
         a, u, jj = apex[live, None, :], -dv[live, None, :], j[live]
         best = np.full(len(jj), np.inf)
-        if len(self.static_target_radii):
-            d = plume_distance(a, u, half_angle, length, self.static_targets[None])
-            best = np.minimum(best, (d - self.static_target_radii).min(axis=-1))
+        if len(self.sphere_target_radii):
+            d = plume_distance(a, u, half_angle, length, self.sphere_targets[None])
+            best = np.minimum(best, (d - self.sphere_target_radii).min(axis=-1))
+        if len(self.strut_target_radii):
+            # the plume lies within `length` of its apex: struts whose bounding sphere is
+            # farther away cannot be touched (gap >= that distance - length > 0)
+            far = np.linalg.norm(a[:, 0] - self.strut_center, axis=-1) - self.strut_radius
+            near = far <= length
+            best = np.minimum(best, np.where(near, np.inf, far - length))
+            if np.any(near):
+                d = plume_distance(a[near], u[near], half_angle, length,
+                                   self.strut_targets[None])
+                best[near] = np.minimum(best[near],
+                                        (d - self.strut_target_radii).min(axis=-1))
         if len(self.moving_bare_radii):
             d = plume_distance(a, u, half_angle, length, self.moving_centers[jj])
             best = np.minimum(best, (d - self.moving_bare_radii).min(axis=-1))
         out[live] = best
         return out
 
-    def clearance(self, points, j) -> np.ndarray:
-        """Signed clearance (m) of points (...,3) at grid indices j (...) (module doc)."""
+    def clearance(self, points, j, cutoff: float = np.inf) -> np.ndarray:
+        """Signed clearance (m) of points (...,3) at grid indices j (...) (module doc).
+
+        Exact wherever it is below ``cutoff`` (m); elsewhere it may be replaced by a lower
+        bound that is itself >= cutoff (points far from every strut skip the per-strut
+        distances) -- so any comparison against a threshold <= cutoff is unchanged."""
         p = np.asarray(points, dtype=float)
         ko = self.keepouts
         out = np.full(p.shape[:-1], np.inf)
@@ -396,14 +432,39 @@ class KeepOutGrid:
             d = np.sqrt(np.einsum("...ci,...ci->...c", diff, diff)) - ko.sphere_radii
             out = np.minimum(out, d.min(axis=-1))
         if len(ko.capsule_radii):
-            d = point_segment_distance(p, ko.capsule_a, ko.capsule_b) - ko.capsule_radii
-            out = np.minimum(out, d.min(axis=-1))
+            bound = np.linalg.norm(p - self.strut_center, axis=-1) - self.strut_radius
+            near = bound < cutoff
+            if np.all(near):
+                out = np.minimum(out, self._capsule_clearance(p))
+            else:
+                cap = bound.copy()
+                if np.any(near):
+                    cap[near] = self._capsule_clearance(p[near])
+                out = np.minimum(out, cap)
         if len(self.moving_radii):
             j = np.clip(np.asarray(j), 0, self.n_steps)
             diff = p[..., None, :] - self.moving_centers[j]
             d = np.sqrt(np.einsum("...ci,...ci->...c", diff, diff)) - self.moving_radii
             out = np.minimum(out, d.min(axis=-1))
         return out
+
+
+def _capsule_clearance_impl(grid, p):
+    """min over capsules of (distance to segment - radius) for points p (...,3), by
+    matrix products: |p-a|^2 - 2 s e + s^2 |ab|^2 with e = (p-a).ab, s = clip(e/|ab|^2)."""
+    ko = grid.keepouts
+    flat = p.reshape(-1, 3)
+    pa = flat @ ko.capsule_a.T                                  # (N,C)
+    pab = flat @ grid._ab.T
+    pp = np.einsum("ni,ni->n", flat, flat)[:, None]
+    e = pab - grid._a_ab
+    sgm = np.clip(e / grid._den, 0.0, 1.0)
+    d2 = pp - 2.0 * pa + grid._aa - 2.0 * sgm * e + sgm * sgm * grid._den
+    d = np.sqrt(np.maximum(d2, 0.0)) - ko.capsule_radii
+    return d.min(axis=-1).reshape(p.shape[:-1])
+
+
+KeepOutGrid._capsule_clearance = _capsule_clearance_impl
 
 
 def as_points(values: Sequence) -> np.ndarray:

@@ -15,10 +15,12 @@ u_i = b = x_f - Phi(t_f, t0) x0. Its dual is  max b.lam  s.t.  |W(tau)^T lam|_in
 all tau in [t0, t_f]. By weak duality *any* lam with ``max_tau |W(tau)^T lam|_inf <= s``
 certifies ``Delta V >= b.lam / s`` for every impulse schedule with flight time T -- with
 or without keep-outs, any number of impulses. :func:`delta_v_lower_bound` solves the dual
-on a grid of n impulse times with scipy's HiGHS, then certifies it between grid points: it
-evaluates ``g(tau) = W(tau)^T lam`` on a grid 8x finer, bounds the slope by twice the
-largest finite-difference slope there (g is smooth on the scale of the orbital period, far
-coarser than the fine cells) and takes ``s = max|g| + slope * h/2``. The grid primal value
+on a grid of n impulse times with scipy's HiGHS (as the primal with its 6
+equality rows; lam = the equality marginals), then certifies it between grid points: it
+evaluates ``g(tau) = W(tau)^T lam`` on a finer grid of step h, bounds |g''| by twice the
+largest second difference there (g is smooth on the scale of the orbital period, far
+coarser than h) and takes ``s = max|g| + |g''|_max h^2 / 8`` (a function cannot exceed the
+larger end of an interval by more than that). The grid primal value
 (= the grid dual optimum, also returned) is the least Delta V with impulses restricted to
 the grid -- an upper bound of the continuous optimum; the two meet as the grid refines
 (:func:`lower_bound_convergence`).
@@ -48,7 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linprog
 
-__all__ = ["LowerBound", "delta_v_lower_bound", "lower_bound_convergence",
+__all__ = ["LowerBound", "delta_v_lower_bound", "lower_bound_from_w", "lower_bound_convergence",
            "reachable_within", "refine_plan"]
 
 
@@ -76,7 +78,7 @@ def delta_v_lower_bound(orbit, start, goal, t0: float, T: float,
                         n_grid: int = 240) -> LowerBound:
     """Certified lower bound on sum |dv|_1 (m/s) of *any* impulsive transfer from ``start``
     (6, at t0 s) to ``goal`` (6, at t0 + T) -- m, m/s, LVLH -- under the linearized motion
-    (module doc). ``n_grid`` impulse times for the dual LP."""
+    (module doc). ``n_grid`` impulse times for the LP, certified on a 4x finer grid."""
     start = np.asarray(start, float)
     goal = np.asarray(goal, float)
     if T <= 0:
@@ -85,28 +87,42 @@ def delta_v_lower_bound(orbit, start, goal, t0: float, T: float,
         return LowerBound(v, v, 1, 1.0, np.zeros(6))
     n = max(int(n_grid), 2)
     b = goal - orbit.stm(t0, t0 + T) @ start
+    nf = 4 * (n - 1) + 1
+    _, Wf = _w_matrices(orbit, t0, T, nf)
+    return lower_bound_from_w(Wf[::4], Wf, T / (nf - 1), b)
+
+
+def lower_bound_from_w(W_lp: np.ndarray, W_cert: np.ndarray, h_cert: float,
+                       b: np.ndarray) -> LowerBound:
+    """The bound from impulse-response matrices: ``W_lp`` (n,6,3) at the LP's impulse
+    times, ``W_cert`` (m,6,3) on a grid of step ``h_cert`` (s) covering [t0, t0+T] that
+    contains them, ``b`` (6,) the state change to produce. Solves the primal grid LP
+    (6 equality rows; HiGHS dual simplex), reads the dual ``lam`` from its equality
+    marginals and certifies it on ``W_cert`` (module doc)."""
+    n = len(W_lp)
     if not np.any(np.abs(b) > 1e-14):
         return LowerBound(0.0, 0.0, n, 1.0, np.zeros(6))
-    _, W = _w_matrices(orbit, t0, T, n)
-    Wt = W.transpose(0, 2, 1).reshape(-1, 6)                  # rows W_i^T (3n, 6)
-    # scale lam's position and velocity parts so the LP is well conditioned
-    sc = np.concatenate([np.full(3, 1.0 / max(T, 1.0)), np.ones(3)])
-    A = Wt * sc
-    res = linprog(-(b * sc), A_ub=np.vstack([A, -A]), b_ub=np.ones(2 * len(A)),
-                  bounds=[(None, None)] * 6, method="highs")
+    A = W_lp.transpose(1, 0, 2).reshape(6, 3 * n)
+    # scale position rows so the LP is well conditioned (T-sized entries)
+    rs = np.concatenate([np.full(3, 1.0 / max(np.abs(A[:3]).max(), 1e-12)), np.ones(3)])
+    A_s = A * rs[:, None]
+    res = linprog(np.ones(6 * n), A_eq=np.hstack([A_s, -A_s]), b_eq=b * rs, bounds=(0, None),
+                  method="highs-ds", options={"presolve": False})
     if res.status != 0:                                       # pragma: no cover
         return LowerBound(0.0, math.inf, n, 1.0, np.zeros(6))
-    lam = res.x * sc
-    grid_value = float(b @ lam)
-    # certify between grid points on an 8x finer grid
-    nf = 8 * (n - 1) + 1
-    _, Wf = _w_matrices(orbit, t0, T, nf)
-    g = np.einsum("nij,i->nj", Wf, lam)                       # (nf, 3)
-    h = T / (nf - 1)
-    slope = np.abs(np.diff(g, axis=0)).max() / h
-    s = float(np.abs(g).max() + 2.0 * slope * h / 2.0)
-    value = max(0.0, grid_value) / max(1.0, s)
-    return LowerBound(value, grid_value, n, s, lam)
+    lam = np.asarray(res.eqlin.marginals) * rs
+    grid_value = float(res.fun)
+    g = np.einsum("nij,i->nj", W_cert, lam)                   # (m, 3)
+    if len(g) >= 3:
+        # between samples a function with |g''| <= M exceeds the larger endpoint by at
+        # most M h^2 / 8; M = twice the largest second difference / h^2
+        curv = 2.0 * np.abs(g[2:] - 2.0 * g[1:-1] + g[:-2]).max()
+        s = float(np.abs(g).max() + curv / 8.0)
+    else:
+        slope = np.abs(np.diff(g, axis=0)).max() if len(g) > 1 else 0.0
+        s = float(np.abs(g).max() + slope)
+    value = max(0.0, float(b @ lam)) / max(1.0, s)
+    return LowerBound(min(value, grid_value), grid_value, n, s, lam)
 
 
 def lower_bound_convergence(orbit, start, goal, t0: float, T: float,
@@ -121,7 +137,19 @@ def reachable_within(orbit, start, goal, t0: float, options, n_times: int = 4,
     """Pre-check: False when, at every one of ``n_times`` flight times evenly spread in
     (0, T_max], even the Delta V floor exceeds what ``max_impulses`` impulses of
     ``delta_v_max`` can deliver (``max_impulses * sqrt(3) * delta_v_max`` in the 1-norm),
-    by a 20 % margin (the test runs at sampled T only)."""
+    by a 20 % margin (the test runs at sampled T only). A two-impulse transfer within
+    eq. 12 at one of 16 flight times proves reachability without any LP."""
+    start = np.asarray(start, float)
+    goal = np.asarray(goal, float)
+    Tq = np.linspace(options.t_edge_min_s, options.t_max_s, 16)
+    arc = orbit.two_impulse(start[:3], start[3:], goal[:3], t0, Tq)
+    with np.errstate(invalid="ignore"):
+        ok = (~arc.singular
+              & (np.linalg.norm(arc.dv_depart, axis=-1) <= options.delta_v_max_mps)
+              & (np.linalg.norm(arc.dv_arrive_to(goal[3:]), axis=-1)
+                 <= options.delta_v_max_mps))
+    if np.any(ok):
+        return True
     cap = options.max_impulses * math.sqrt(3.0) * options.delta_v_max_mps
     Ts = options.t_max_s * np.arange(1, n_times + 1) / n_times
     for T in Ts:
@@ -133,21 +161,23 @@ def reachable_within(orbit, start, goal, t0: float, options, n_times: int = 4,
 
 
 # ------------------------------------------------------------------------- refinement
-def _lp_rows(grid, x0, lin_states, samples, j_end, pad_extra):
+def _lp_rows(grid, x0, lin_states, samples, j_end, pad_extra, act, per_sample=3):
     """Half-space rows (normals (R,3), anchors q (R,3), radius (R,), sample index (R,))
-    for every keep-out within ``refine_active_m`` of the linearisation path."""
-    o = grid.options
+    for every keep-out within ``act`` (m, per sample (S,)) of the linearisation path."""
     ko = grid.keepouts
-    act = o.refine_active_m
+    act = np.asarray(act, float)[:, None]
     rs = lin_states[samples, :3]                              # (S,3)
     normals, anchors, radii, where = [], [], [], []
     r_base = grid.r_req + pad_extra
 
-    def add(mask, n, q, rad):
+    clears = []
+
+    def add(mask, n, q, rad, d):
         if np.any(mask):
             normals.append(n[mask])
             anchors.append(q[mask])
             radii.append(rad[mask])
+            clears.append((d - rad)[mask])
             where.append(np.broadcast_to(samples[:, None], mask.shape)[mask])
 
     if len(ko.sphere_radii):
@@ -156,7 +186,7 @@ def _lp_rows(grid, x0, lin_states, samples, j_end, pad_extra):
         n = diff / np.maximum(d, 1e-9)[..., None]
         q = np.broadcast_to(ko.sphere_centers, diff.shape)
         rad = np.broadcast_to(ko.sphere_radii + r_base, d.shape)
-        add(d - ko.sphere_radii < act, n, q, rad)
+        add(d - ko.sphere_radii < act, n, q, rad, d)
     if len(ko.capsule_radii):
         ab = ko.capsule_b - ko.capsule_a
         den = np.maximum(np.einsum("ci,ci->c", ab, ab), 1e-12)
@@ -166,21 +196,27 @@ def _lp_rows(grid, x0, lin_states, samples, j_end, pad_extra):
         d = np.linalg.norm(diff, axis=-1)
         n = diff / np.maximum(d, 1e-9)[..., None]
         rad = np.broadcast_to(ko.capsule_radii + r_base, d.shape)
-        add(d - ko.capsule_radii < act, n, q, rad)
+        add(d - ko.capsule_radii < act, n, q, rad, d)
     if len(grid.grid.moving_radii):
         q = grid.grid.moving_centers[samples]                   # (S,M,3)
         diff = rs[:, None, :] - q
         d = np.linalg.norm(diff, axis=-1)
         n = diff / np.maximum(d, 1e-9)[..., None]
         rad = np.broadcast_to(grid.grid.moving_radii + r_base, d.shape)
-        add(d - grid.grid.moving_radii < act, n, q, rad)
+        add(d - grid.grid.moving_radii < act, n, q, rad, d)
     if not normals:
         return None
-    return (np.concatenate(normals), np.concatenate(anchors), np.concatenate(radii),
-            np.concatenate(where))
+    nrm, anc, rad, whr, clr = (np.concatenate(x) for x in (normals, anchors, radii, where,
+                                                             clears))
+    # at most `per_sample` rows per sample: its nearest keep-outs (verification adds more)
+    order = np.lexsort((clr, whr))
+    whr_s = whr[order]
+    first = np.searchsorted(whr_s, whr_s, side="left")
+    keep = order[np.arange(len(order)) - first < per_sample]
+    return nrm[keep], anc[keep], rad[keep], whr[keep]
 
 
-def _solve_lp(grid, x0, goal, imp, j_end, lin_states, samples, pad_extra):
+def _solve_lp(grid, x0, goal, imp, j_end, lin_states, samples, pad_extra, act):
     """One refinement LP on impulse indices ``imp``; returns impulses (n,3) or None."""
     o = grid.options
     n = len(imp)
@@ -195,7 +231,7 @@ def _solve_lp(grid, x0, goal, imp, j_end, lin_states, samples, pad_extra):
         L1[i, 3 * n + 3 * i:3 * n + 3 * i + 3] = 1.0
     A_ub = [L1]
     b_ub = [np.full(n, o.delta_v_max_mps)]
-    rows = _lp_rows(grid, x0, lin_states, samples, j_end, pad_extra) \
+    rows = _lp_rows(grid, x0, lin_states, samples, j_end, pad_extra, act) \
         if not grid.keepouts.empty else None
     if rows is not None:
         nrm, q, rad, s = rows
@@ -207,7 +243,8 @@ def _solve_lp(grid, x0, goal, imp, j_end, lin_states, samples, pad_extra):
         A_ub.append(np.hstack([-coef, coef]))
         b_ub.append(rhs)
     res = linprog(np.ones(6 * n), A_ub=np.vstack(A_ub), b_ub=np.concatenate(b_ub),
-                  A_eq=A_eq, b_eq=b_eq, bounds=(0, None), method="highs")
+                  A_eq=A_eq, b_eq=b_eq, bounds=(0, None), method="highs",
+                  options={"presolve": False})
     if res.status != 0:
         return None
     u = res.x[:3 * n] - res.x[3 * n:]
@@ -247,7 +284,9 @@ def refine_plan(grid, x0, goal, idx, dvs, j_end, ver, deadline=math.inf):
         vmax = float(np.linalg.norm(lin_states[:, 3:], axis=1).max())
         pad_extra = (1.5 * vmax + 0.02) * (h + 1) * grid.dt / 2.0
         samples = np.array(sorted(set(coarse.tolist()) | extra), int)
-        u = _solve_lp(grid, x0, goal, imp, j_end, lin_states, samples, pad_extra)
+        # keep-outs near the path everywhere; every keep-out at samples that violated
+        act = np.where(np.isin(samples, list(extra)), np.inf, o.refine_active_m + pad_extra)
+        u = _solve_lp(grid, x0, goal, imp, j_end, lin_states, samples, pad_extra, act)
         if u is None:
             break
         new_idx, new_dvs = _compact(imp, u)

@@ -71,7 +71,7 @@ from scipy.spatial import cKDTree
 
 from truss_assembly.core.dynamics import MU_EARTH, Orbit
 from truss_assembly.core.geometry import KeepOutGrid, KeepOuts, relative_accel_bound
-from truss_assembly.core.lower_bound import delta_v_lower_bound, reachable_within, refine_plan
+from truss_assembly.core.lower_bound import lower_bound_from_w, reachable_within, refine_plan
 
 __all__ = ["PlannerOptions", "PlanResult", "Planner", "PlanGrid", "Verification",
            "REASONS"]
@@ -124,10 +124,10 @@ class PlannerOptions:
     workspace_margin_m: float = 20.0      # x_rand box = start/goal box +- this (m)
     check_chunk: int = 32                 # candidate arcs checked per batch (lazy)
     refine: bool = True                   # LP/SCP refinement toward the lower bound
-    refine_impulses: int = 48             # impulse-time grid of the refinement LP
+    refine_impulses: int = 32             # impulse-time grid of the refinement LP
     refine_rounds: int = 6                # LP solves of the refinement at most
     refine_sample_step_s: float = 2.0     # keep-out linearisation sample step (s)
-    refine_active_m: float = 15.0         # linearise keep-outs within this clearance (m)
+    refine_active_m: float = 3.0          # linearise keep-outs within this clearance (m)
     lower_bound_grid: int = 240           # impulse times of the lower-bound LP
 
     def __post_init__(self):
@@ -398,8 +398,10 @@ class PlanGrid:
         if self.keepouts.empty:
             return np.ones(len(states), bool), np.full(len(states), np.inf)
         j = m0 + np.arange(states.shape[1])
-        clear = self.grid.clearance(states[..., :3], j[None, :])
-        slack = clear.min(axis=1) - self.r_req - self.arc_pad(states)
+        pad = self.arc_pad(states)
+        clear = self.grid.clearance(states[..., :3], j[None, :],
+                                    cutoff=self.r_req + float(pad.max()) + 1.0)
+        slack = clear.min(axis=1) - self.r_req - pad
         return slack >= 0.0, slack
 
     def arcs_clear_screened(self, m0: int, x_post: np.ndarray, steps: np.ndarray,
@@ -429,9 +431,6 @@ class PlanGrid:
         over = ks[None, :] > steps[:, None]
         st = np.where(over[..., None], end[:, None, :], st)
         jj = np.where(over, (m0 + steps)[:, None], m0 + ks[None, :])
-        clear = self.grid.clearance(st[..., :3], jj)
-        clear = np.minimum(clear, self.grid.clearance(end[:, None, :3],
-                                                      (m0 + steps)[:, None]))
         speed = np.sqrt(np.einsum("aki,aki->ak", st[..., 3:], st[..., 3:]))
         speed = np.maximum(speed.max(axis=1), np.linalg.norm(end[:, 3:], axis=1))
         rmax = np.sqrt(np.einsum("aki,aki->ak", st[..., :3], st[..., :3])).max(axis=1)
@@ -441,6 +440,10 @@ class PlanGrid:
         pad_lo = speed * self.dt / 2.0                          # <= the fine pad
         pad_up = (v_up + a_max * self.dt / 2.0) * self.dt / 2.0
         v_rel = v_up + self.grid.max_moving_speed
+        cutoff = self.r_req + float(np.max(pad_up + v_rel * half)) + 1.0
+        clear = self.grid.clearance(st[..., :3], jj, cutoff=cutoff)
+        clear = np.minimum(clear, self.grid.clearance(end[:, None, :3],
+                                                      (m0 + steps)[:, None], cutoff=cutoff))
         dmin = clear.min(axis=1)
         accept = dmin - v_rel * half >= self.r_req + pad_up
         reject = dmin < self.r_req + pad_lo
@@ -457,6 +460,15 @@ class PlanGrid:
         o = self.options
         gap = self.grid.plume_clearance(apex, dv, j, o.plume_half_angle_rad, o.plume_length_m)
         return gap >= o.plume_margin_m
+
+    def lower_bound(self, x0, goal, j_end: int, n_lp: int):
+        """LP floor on sum |dv|_1 for flight time ``j_end*dt`` (:mod:`lower_bound`), with
+        W(t_j) = G[j_end] Ginv[j] B from the table: LP on <= n_lp grid times, certified
+        on every grid time (step dt)."""
+        W = np.matmul(self.G[j_end], self.GinvB[:j_end + 1])      # (j_end+1, 6, 3)
+        b = np.asarray(goal, float) - self.G[j_end] @ np.asarray(x0, float)
+        pick = np.unique(np.round(np.linspace(0, j_end, min(n_lp, j_end + 1))).astype(int))
+        return lower_bound_from_w(W[pick], W, self.dt, b)
 
     # ------------------------------------------------------------------ whole plans
     def plan_states(self, x0: np.ndarray, idx: np.ndarray, dvs: np.ndarray,
@@ -922,10 +934,10 @@ class Planner:
         T = j_end * o.dt_s
         dv0 = float(np.abs(dvs).sum())
         steps = 0
-        if o.refine:
+        lb = grid.lower_bound(start, goal, j_end, o.lower_bound_grid).value
+        if o.refine and dv0 > lb * (1.0 + 1e-3):
             idx, dvs, ver, steps = refine_plan(grid, start, goal, idx, dvs, j_end, ver,
                                                deadline=t_start + budget + 0.5 * budget)
-        lb = delta_v_lower_bound(self.orbit, start, goal, t0, T, n_grid=o.lower_bound_grid).value
         dv = float(np.abs(dvs).sum())
         states = grid.plan_states(start, idx, dvs, j_end)
         return PlanResult(
