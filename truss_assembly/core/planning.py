@@ -608,49 +608,72 @@ class _Search:
         self.p_edge_max = max(self.p_min, int(math.floor(edge_max / grid.dt + 1e-9)))
         self.lo, self.hi = workspace
         self.stop_reason = ""
-        self._pools: dict = {}
+        self.pool_q = int(min(options.flight_time_pool,
+                              max(1, self.p_edge_max - self.p_min + 1)))
+        Q = self.pool_q
+        self.pool_n = np.zeros(0, int)
+        self.pool_steps = np.zeros((0, Q), int)
+        self.pool_K = np.zeros((0, Q, 3, 3))
+        self.pool_c = np.zeros((0, Q, 3))
+        self.pool_F = np.zeros((0, Q, 3, 3))
+        self.pool_e = np.zeros((0, Q, 3))
+        self.pool_sing = np.zeros((0, Q), bool)
         self.stride = max(1, int(round(2.0 / grid.dt)))
 
     # ----------------------------------------------------------------- helpers
     def _out_of_time(self) -> bool:
         return time.perf_counter() > self.deadline
 
-    def _pool(self, i: int):
+    def _pool(self, i: int) -> int:
         """Flight-time pool of milestone i: ``flight_time_pool`` grid step counts uniform
         in [p_min, min(p_edge_max, n_steps - j_i)] (all of them when fewer), drawn once
         when the milestone is first used, with the explicit-equation matrices of each:
         ``v_depart = K r1 + c`` (eq. 9, K = Phi12^-1, c = -K Phi11 r_i) and ``v_arrive =
         F r1 + e`` (eq. 10, F = Phi22 K, e = Phi21 r_i + Phi22 c). RandomTime() then
         draws N_s of them per query -- uniform random flight times on the dt grid whose
-        STM blocks are computed once per milestone instead of once per query."""
-        pool = self._pools.get(i)
-        if pool is not None:
-            return pool
+        STM blocks are computed once per milestone instead of once per query. Stored in
+        per-tree arrays (row i); returns the pool size (0: no flight time fits)."""
+        if i < len(self.pool_n) and self.pool_n[i] >= 0:
+            return int(self.pool_n[i])
         g, t = self.g, self.tree
+        if i >= len(self.pool_n):                              # grow the pool arrays
+            extra = max(i + 1, 2 * len(self.pool_n)) - len(self.pool_n)
+            Q = self.pool_q
+            self.pool_n = np.concatenate([self.pool_n, np.full(extra, -1)])
+            self.pool_steps = np.concatenate([self.pool_steps, np.zeros((extra, Q), int)])
+            self.pool_K = np.concatenate([self.pool_K, np.zeros((extra, Q, 3, 3))])
+            self.pool_c = np.concatenate([self.pool_c, np.zeros((extra, Q, 3))])
+            self.pool_F = np.concatenate([self.pool_F, np.zeros((extra, Q, 3, 3))])
+            self.pool_e = np.concatenate([self.pool_e, np.zeros((extra, Q, 3))])
+            self.pool_sing = np.concatenate([self.pool_sing, np.ones((extra, Q), bool)])
         m = int(t.j[i])
         hi = min(self.p_edge_max, g.n_steps - m)
         if hi < self.p_min:
-            pool = None
+            self.pool_n[i] = 0
+            return 0
+        count = hi - self.p_min + 1
+        if count <= self.pool_q:
+            steps = np.arange(self.p_min, hi + 1)
         else:
-            count = hi - self.p_min + 1
-            q = self.o.flight_time_pool
-            if count <= q:
-                steps = np.arange(self.p_min, hi + 1)
-            else:
-                steps = np.sort(self.p_min + self.rng.choice(count, q, replace=False))
-            phi = np.matmul(g.G[m + steps], g.Ginv[m])          # Phi(t_m+p, t_m) (Q,6,6)
-            p11, p12 = phi[:, :3, :3], phi[:, :3, 3:]
-            p21, p22 = phi[:, 3:, :3], phi[:, 3:, 3:]
-            det = np.linalg.det(p12)
-            scale = (np.sqrt(np.einsum("aij,aij->a", p12, p12)) / np.sqrt(3.0)) ** 3
-            sing = ~(np.abs(det) > 1e-10 * scale)
-            K = np.linalg.inv(np.where(sing[:, None, None], np.eye(3), p12))
-            c = -np.einsum("aij,aj->ai", K, np.einsum("aij,j->ai", p11, t.pos[i]))
-            F = np.matmul(p22, K)
-            e = np.einsum("aij,j->ai", p21, t.pos[i]) + np.einsum("aij,aj->ai", p22, c)
-            pool = (steps, K, c, F, e, sing)
-        self._pools[i] = pool
-        return pool
+            steps = np.sort(self.p_min + self.rng.choice(count, self.pool_q, replace=False))
+        n = len(steps)
+        phi = np.matmul(g.G[m + steps], g.Ginv[m])              # Phi(t_m+p, t_m) (n,6,6)
+        p11, p12 = phi[:, :3, :3], phi[:, :3, 3:]
+        p21, p22 = phi[:, 3:, :3], phi[:, 3:, 3:]
+        det = np.linalg.det(p12)
+        scale = (np.sqrt(np.einsum("aij,aij->a", p12, p12)) / np.sqrt(3.0)) ** 3
+        sing = ~(np.abs(det) > 1e-10 * scale)
+        K = np.linalg.inv(np.where(sing[:, None, None], np.eye(3), p12))
+        c = -np.einsum("aij,aj->ai", K, np.einsum("aij,j->ai", p11, t.pos[i]))
+        self.pool_steps[i, :n] = steps
+        self.pool_K[i, :n] = K
+        self.pool_c[i, :n] = c
+        self.pool_F[i, :n] = np.matmul(p22, K)
+        self.pool_e[i, :n] = np.einsum("aij,j->ai", p21, t.pos[i]) + np.einsum(
+            "aij,aj->ai", p22, c)
+        self.pool_sing[i, :n] = sing
+        self.pool_n[i] = n
+        return n
 
     def _lazy_pick(self, J, parent_ids, steps, x_post, dv, end_pos, final_dv=None):
         """Index of the least-J candidate whose arc and burns satisfy eqs. 13-14, checking
@@ -690,17 +713,17 @@ class _Search:
         o, g, t = self.o, self.g, self.tree
         if t.depth[i] + 2 > o.max_impulses:
             return None
-        pool = self._pool(i)
-        if pool is None:
+        n = self._pool(i)
+        if n == 0:
             return None
-        psteps, K, c, F, e, sing = pool
-        q = np.unique(self.rng.integers(0, len(psteps), o.n_flight_times))   # RandomTime
+        q = np.unique(self.rng.integers(0, n, o.n_flight_times))   # RandomTime
         r1 = self.goal[:3]
-        v_dep = np.einsum("aij,j->ai", K[q], r1) + c[q]
-        v_arr = np.einsum("aij,j->ai", F[q], r1) + e[q]
+        v_dep = np.einsum("aij,j->ai", self.pool_K[i, q], r1) + self.pool_c[i, q]
+        v_arr = np.einsum("aij,j->ai", self.pool_F[i, q], r1) + self.pool_e[i, q]
         dv_dep = v_dep - t.vel[i]
         dv_fin = self.goal[3:] - v_arr
-        good = ~sing[q]
+        psteps = self.pool_steps[i]
+        good = ~self.pool_sing[i, q]
         good &= np.einsum("ai,ai->a", dv_dep, dv_dep) <= o.delta_v_max_mps ** 2
         good &= np.einsum("ai,ai->a", dv_fin, dv_fin) <= o.delta_v_max_mps ** 2
         if not np.any(good):
@@ -752,21 +775,18 @@ class _Search:
                 continue
             nb = t.neighbours(x_rand, o.n_neighbors)              # N_n
             nb = nb[t.depth[nb] + 3 <= o.max_impulses]
-            pools = [(j, self._pool(int(j))) for j in nb]
-            pools = [(j, pl) for j, pl in pools if pl is not None]
-            if not pools:
+            sizes = np.array([self._pool(int(j)) for j in nb])
+            nb, sizes = nb[sizes > 0], sizes[sizes > 0]
+            if len(nb) == 0:
                 continue
-            par_l, q_l = [], []
-            for j, pl in pools:                                   # t_p <- RandomTime
-                par_l.append(np.full(o.n_flight_times, j))
-                q_l.append(self.rng.integers(0, len(pl[0]), o.n_flight_times))
-            par = np.concatenate(par_l)
-            qq = np.concatenate(q_l)
-            K = np.concatenate([pl[1][q] for (_, pl), q in zip(pools, q_l)])
-            c = np.concatenate([pl[2][q] for (_, pl), q in zip(pools, q_l)])
-            sing = np.concatenate([pl[5][q] for (_, pl), q in zip(pools, q_l)])
-            steps = np.concatenate([pl[0][q] for (_, pl), q in zip(pools, q_l)])
-            v_dep = np.einsum("aij,j->ai", K, x_rand) + c           # Explicit_Equation
+            u = self.rng.random((len(nb), o.n_flight_times))      # t_p <- RandomTime
+            qq = np.minimum((u * sizes[:, None]).astype(int), sizes[:, None] - 1).reshape(-1)
+            par = np.repeat(nb, o.n_flight_times)
+            K = self.pool_K[par, qq]
+            cc = self.pool_c[par, qq]
+            sing = self.pool_sing[par, qq]
+            steps = self.pool_steps[par, qq]
+            v_dep = np.einsum("aij,j->ai", K, x_rand) + cc          # Explicit_Equation
             dv = v_dep - t.vel[par]
             # leave room for the goal connection after the new milestone
             good = ~sing & (t.j[par] + steps <= g.n_steps - self.p_min)
@@ -781,8 +801,7 @@ class _Search:
                 continue                                          # V_pn empty: resample
             c = k[pick]
             pn = int(par[c])                                      # x_pn
-            _, _, _, F, e, _ = self._pools[pn]
-            v_arr = F[qq[c]] @ x_rand + e[qq[c]]                  # Delta V^+ (eq. 10)
+            v_arr = self.pool_F[pn, qq[c]] @ x_rand + self.pool_e[pn, qq[c]]  # dV^+ eq. 10
             i = t.add(x_rand, v_arr, int(t.j[pn] + steps[c]), float(J[pick]), pn,
                       dv[c], int(t.depth[pn] + 1), 1, int(steps[c]))
             self.n_first += 1
