@@ -108,7 +108,6 @@ class PlannerOptions:
     n_flight_times: int = 256             # N_s, flight times sampled per neighbour
     n_second: int = 1                     # n_s, second milestones per first milestone
     n_neighbors: int = 12                 # n_n, nearest milestones tried as parents
-    flight_time_pool: int = 512           # flight times cached per milestone (see doc)
     n_solutions: int = 1                  # I, solutions to collect before stopping
     dt_s: float = 1.0                     # delta t, sampling/simulation step (s)
     t_max_s: float = 400.0                # T_max, total flight time limit (s)
@@ -122,7 +121,8 @@ class PlannerOptions:
     max_iterations: int = 20000           # x_rand samples before giving up
     time_budget_s: float = 2.0            # wall time per plan (s)
     workspace_margin_m: float = 20.0      # x_rand box = start/goal box +- this (m)
-    check_chunk: int = 32                 # candidate arcs checked per batch (lazy)
+    check_chunk: int = 8                  # candidate arcs per x_rand checked per round
+    milestone_batch: int = 32             # x_rand samples evaluated together at most
     refine: bool = True                   # LP/SCP refinement toward the lower bound
     refine_impulses: int = 32             # impulse-time grid of the refinement LP
     refine_rounds: int = 6                # LP solves of the refinement at most
@@ -147,8 +147,9 @@ class PlannerOptions:
             raise ValueError("PlannerOptions.orbit_e must be in [0, 1)")
         if not 0 < self.plume_half_angle_rad <= math.pi / 2:
             raise ValueError("PlannerOptions.plume_half_angle_rad must be in (0, pi/2]")
-        ints = ["n_flight_times", "n_neighbors", "flight_time_pool", "n_solutions", "max_impulses",
-                "max_first_milestones", "max_iterations", "check_chunk", "refine_impulses",
+        ints = ["n_flight_times", "n_neighbors", "n_solutions", "max_impulses",
+                "max_first_milestones", "max_iterations", "check_chunk", "milestone_batch",
+                "refine_impulses",
                 "lower_bound_grid"]
         for name in ints:
             v = getattr(self, name)
@@ -404,9 +405,11 @@ class PlanGrid:
         slack = clear.min(axis=1) - self.r_req - pad
         return slack >= 0.0, slack
 
-    def arcs_clear_screened(self, m0: int, x_post: np.ndarray, steps: np.ndarray,
+    def arcs_clear_screened(self, m0, x_post: np.ndarray, steps: np.ndarray,
                             stride: int) -> np.ndarray:
-        """Same answer as :meth:`arcs_clear` on the full samples, computed coarse-first.
+        """Same answer as :meth:`arcs_clear` on the full samples, computed coarse-first,
+        for arcs leaving grid indices ``m0`` (A,) (or one int) with post-burn states
+        ``x_post`` (A,6) for ``steps`` (A,) grid steps.
 
         At every ``stride``-th grid sample (and the end) the clearance D_i and speed are
         evaluated. Fine samples are within ``stride*dt/2`` of a coarse one and clearance is
@@ -417,41 +420,65 @@ class PlanGrid:
         fully. Returns ok (A,)."""
         steps = np.asarray(steps, int)
         A = len(steps)
+        m0 = np.broadcast_to(np.asarray(m0, int), (A,))
         if self.keepouts.empty:
             return np.ones(A, bool)
         if stride <= 1 or steps.max() < 4 * stride:
-            return self.arcs_clear(m0, self.arc_states(m0, x_post, steps))[0]
+            return self._arcs_clear_fine(m0, x_post, steps, np.arange(A))
+        return self._arcs_clear_coarse(m0, x_post, steps, stride)
+
+    def _gather(self, m0, x_post, steps, ks):
+        """States (a,K,6) of arcs at offsets ks clipped to their ends, plus the end
+        sample, and their grid indices (a,K)."""
+        idx = np.concatenate([m0[:, None] + np.minimum(ks[None, :], steps[:, None]),
+                              (m0 + steps)[:, None]], axis=1)
+        y = np.einsum("aij,aj->ai", self.Ginv[m0], x_post)
+        return np.einsum("akij,aj->aki", self.G[idx], y), idx
+
+    def _arcs_clear_coarse(self, m0, x_post, steps, stride) -> np.ndarray:
+        A = len(steps)
+        ok = np.zeros(A, bool)
         L = int(steps.max())
         ks = np.arange(0, L + 1, stride)
-        y = x_post @ self.Ginv[m0].T
-        Gc = self.G[m0 + ks]                                     # (Kc,6,6)
-        st = np.einsum("lij,aj->ali", Gc, y)                     # (A,Kc,6)
-        # samples past an arc's end are replaced by its end state
-        end = np.einsum("aij,aj->ai", self.G[m0 + steps], y)     # (A,6)
-        over = ks[None, :] > steps[:, None]
-        st = np.where(over[..., None], end[:, None, :], st)
-        jj = np.where(over, (m0 + steps)[:, None], m0 + ks[None, :])
-        speed = np.sqrt(np.einsum("aki,aki->ak", st[..., 3:], st[..., 3:]))
-        speed = np.maximum(speed.max(axis=1), np.linalg.norm(end[:, 3:], axis=1))
-        rmax = np.sqrt(np.einsum("aki,aki->ak", st[..., :3], st[..., :3])).max(axis=1)
-        half = stride * self.dt / 2.0
-        a_max = relative_accel_bound(*self._acc, rmax + speed * half * 2, speed + 1.0)
-        v_up = speed + a_max * half
-        pad_lo = speed * self.dt / 2.0                          # <= the fine pad
-        pad_up = (v_up + a_max * self.dt / 2.0) * self.dt / 2.0
-        v_rel = v_up + self.grid.max_moving_speed
-        cutoff = self.r_req + float(np.max(pad_up + v_rel * half)) + 1.0
-        clear = self.grid.clearance(st[..., :3], jj, cutoff=cutoff)
-        clear = np.minimum(clear, self.grid.clearance(end[:, None, :3],
-                                                      (m0 + steps)[:, None], cutoff=cutoff))
-        dmin = clear.min(axis=1)
-        accept = dmin - v_rel * half >= self.r_req + pad_up
-        reject = dmin < self.r_req + pad_lo
-        ok = accept.copy()
-        todo = np.nonzero(~accept & ~reject)[0]
+        per = max(1, 400_000 // (len(ks) + 1))                    # arcs per gather block
+        todo_all = []
+        for s0 in range(0, A, per):
+            sl = slice(s0, min(A, s0 + per))
+            mm, stp = m0[sl], steps[sl]
+            st, idx = self._gather(mm, x_post[sl], stp, ks)        # (a, Kc+1, 6)
+            speed = np.sqrt(np.einsum("aki,aki->ak", st[..., 3:], st[..., 3:])).max(axis=1)
+            rmax = np.sqrt(np.einsum("aki,aki->ak", st[..., :3], st[..., :3])).max(axis=1)
+            half = stride * self.dt / 2.0
+            a_max = relative_accel_bound(*self._acc, rmax + speed * half * 2, speed + 1.0)
+            v_up = speed + a_max * half
+            pad_lo = speed * self.dt / 2.0                          # <= the fine pad
+            pad_up = (v_up + a_max * self.dt / 2.0) * self.dt / 2.0
+            v_rel = v_up + self.grid.max_moving_speed
+            cutoff = self.r_req + float(np.max(pad_up + v_rel * half)) + 1.0
+            dmin = self.grid.clearance(st[..., :3], idx, cutoff=cutoff).min(axis=1)
+            accept = dmin - v_rel * half >= self.r_req + pad_up
+            reject = dmin < self.r_req + pad_lo
+            ok[sl] = accept
+            todo_all.append(s0 + np.nonzero(~accept & ~reject)[0])
+        todo = np.concatenate(todo_all)
         if len(todo):
-            states = self.arc_states(m0, x_post[todo], steps[todo])
-            ok[todo] = self.arcs_clear(m0, states)[0]
+            ok[todo] = self._arcs_clear_fine(m0, x_post, steps, todo)[todo]
+        return ok
+
+    def _arcs_clear_fine(self, m0, x_post, steps, which) -> np.ndarray:
+        """Full-resolution test of :meth:`arcs_clear` (every grid sample, the arc's own
+        pad) for arcs ``which``, gathered in blocks."""
+        ok = np.zeros(len(steps), bool)
+        L = int(steps[which].max()) if len(which) else 0
+        ks = np.arange(L + 1)
+        per = max(1, 400_000 // (L + 2))
+        for s0 in range(0, len(which), per):
+            w = which[s0:s0 + per]
+            st, idx = self._gather(m0[w], x_post[w], steps[w], ks)
+            pad = self.arc_pad(st)
+            clear = self.grid.clearance(st[..., :3], idx,
+                                        cutoff=self.r_req + float(pad.max()) + 1.0)
+            ok[w] = clear.min(axis=1) - self.r_req - pad >= 0.0
         return ok
 
     def plume_ok(self, apex, dv, j) -> np.ndarray:
@@ -608,7 +635,7 @@ class _Search:
         self.p_edge_max = max(self.p_min, int(math.floor(edge_max / grid.dt + 1e-9)))
         self.lo, self.hi = workspace
         self.stop_reason = ""
-        self.pool_q = int(min(options.flight_time_pool,
+        self.pool_q = int(min(options.n_flight_times,
                               max(1, self.p_edge_max - self.p_min + 1)))
         Q = self.pool_q
         self.pool_n = np.zeros(0, int)
@@ -625,14 +652,16 @@ class _Search:
         return time.perf_counter() > self.deadline
 
     def _pool(self, i: int) -> int:
-        """Flight-time pool of milestone i: ``flight_time_pool`` grid step counts uniform
-        in [p_min, min(p_edge_max, n_steps - j_i)] (all of them when fewer), drawn once
-        when the milestone is first used, with the explicit-equation matrices of each:
-        ``v_depart = K r1 + c`` (eq. 9, K = Phi12^-1, c = -K Phi11 r_i) and ``v_arrive =
-        F r1 + e`` (eq. 10, F = Phi22 K, e = Phi21 r_i + Phi22 c). RandomTime() then
-        draws N_s of them per query -- uniform random flight times on the dt grid whose
-        STM blocks are computed once per milestone instead of once per query. Stored in
-        per-tree arrays (row i); returns the pool size (0: no flight time fits)."""
+        """RandomTime() of milestone i: its N_s flight times (grid steps uniform in
+        [p_min, min(p_edge_max, n_steps - j_i)], without repetition; all of them when
+        fewer), drawn once when the milestone is first used as a parent, with the
+        explicit-equation matrices of each: ``v_depart = K r1 + c`` (eq. 9, K =
+        Phi12^-1, c = -K Phi11 r_i) and ``v_arrive = F r1 + e`` (eq. 10, F = Phi22 K,
+        e = Phi21 r_i + Phi22 c). Every query against this parent (each x_rand, the goal)
+        then evaluates all N_s arcs with one small matrix product, and the STM blocks are
+        computed once per milestone instead of once per query. Stored in per-tree arrays
+        (row i); returns the number of flight times (0: none fits in T_max).
+        """
         if i < len(self.pool_n) and self.pool_n[i] >= 0:
             return int(self.pool_n[i])
         g, t = self.g, self.tree
@@ -675,137 +704,173 @@ class _Search:
         self.pool_n[i] = n
         return n
 
-    def _lazy_pick(self, J, parent_ids, steps, x_post, dv, end_pos, final_dv=None):
-        """Index of the least-J candidate whose arc and burns satisfy eqs. 13-14, checking
-        candidates in J order in chunks (same answer as checking all); -1 if none.
-        Candidates: parents (C,), steps (C,), post-burn states (C,6), departure burns
-        (C,3); final_dv (C,3) for goal connections (plume of the final burn at end_pos)."""
+    def _pick_batch(self, group, n_groups, J, par, steps, x_post, dv, end_pos,
+                    final_dv=None) -> np.ndarray:
+        """Per group (one x_rand, or one milestone's goal connection) the index of its
+        least-J candidate whose arc and burns satisfy eqs. 13-14, or -1.
+
+        Candidates (C,): group ids, cost J, parent milestone, flight steps, post-burn
+        state (C,6), departure burn (C,3), arrival point end_pos (C,3) and, for goal
+        connections, the final burn (C,3) whose plume is checked at the arrival. Each
+        group's candidates are checked lazily in J order, ``check_chunk`` at a time, all
+        groups' chunks in one vectorised batch: the answer equals checking every
+        candidate and taking the least-J feasible one per group."""
         g, t = self.g, self.tree
-        order = np.argsort(J, kind="stable")
+        best = np.full(n_groups, -1)
+        if len(J) == 0:
+            return best
+        order = np.lexsort((J, group))
+        gs = group[order]
+        start = np.searchsorted(gs, gs, side="left")
+        rank = np.arange(len(order)) - start
         chunk = self.o.check_chunk
-        for s in range(0, len(order), chunk):
+        open_ = np.ones(n_groups, bool)
+        r = 0
+        while True:
+            sel = (rank >= r * chunk) & (rank < (r + 1) * chunk)
+            sel &= open_[gs]
+            if not np.any(sel):
+                return best
             if self._out_of_time():
-                return -1
-            cand = order[s:s + chunk]
-            ok = np.ones(len(cand), bool)
-            # plume of the departure burn (at the parent, its time)
-            par = parent_ids[cand]
-            ok &= g.plume_ok(t.pos[par], dv[cand], t.j[par])
+                return best
+            cand = order[sel]
+            ok = g.plume_ok(t.pos[par[cand]], dv[cand], t.j[par[cand]])
             if final_dv is not None and np.any(ok):
-                jj = t.j[par] + steps[cand]
-                ok &= g.plume_ok(np.broadcast_to(end_pos, (len(cand), 3)), final_dv[cand], jj)
-            if not np.any(ok):
-                continue
-            # collision along each arc, one batch per parent
-            for p in np.unique(par[ok]):
-                sel = np.nonzero(ok & (par == p))[0]
-                good = g.arcs_clear_screened(int(t.j[p]), x_post[cand[sel]],
-                                             steps[cand[sel]], self.stride)
-                ok[sel[~good]] = False
+                k = np.nonzero(ok)[0]
+                ok[k] = g.plume_ok(end_pos[cand[k]], final_dv[cand[k]],
+                                   t.j[par[cand[k]]] + steps[cand[k]])
             if np.any(ok):
-                return int(cand[np.argmax(ok)])
-        return -1
+                k = np.nonzero(ok)[0]
+                c = cand[k]
+                ok[k] = g.arcs_clear_screened(t.j[par[c]], x_post[c], steps[c], self.stride)
+            # first feasible per group in J order (cand is sorted by group, then J)
+            hit = cand[ok]
+            if len(hit):
+                hg = group[hit]
+                first = np.unique(hg, return_index=True)[1]
+                best[hg[first]] = hit[first]
+                open_[hg[first]] = False
+            r += 1
 
     # ------------------------------------------------------------ goal connection
-    def connect_goal(self, i: int) -> _Solution | None:
-        """Is x_end reachable from milestone i (Build_Tree's loop test)? N_s flight times,
-        eq. 12 filter, least-J feasible arc (departure + final velocity-matching burn)."""
+    def connect_goals(self, nodes) -> list:
+        """Is x_end reachable from each milestone (Build_Tree's loop test)? Per node N_s
+        flight times from its pool (RandomTime), eq. 12 on both burns, then the least-J
+        feasible arc (departure + final velocity-matching burn); one batch for all
+        nodes. Returns a :class:`_Solution` or None per node."""
         o, g, t = self.o, self.g, self.tree
-        if t.depth[i] + 2 > o.max_impulses:
-            return None
-        n = self._pool(i)
-        if n == 0:
-            return None
-        q = np.unique(self.rng.integers(0, n, o.n_flight_times))   # RandomTime
-        r1 = self.goal[:3]
-        v_dep = np.einsum("aij,j->ai", self.pool_K[i, q], r1) + self.pool_c[i, q]
-        v_arr = np.einsum("aij,j->ai", self.pool_F[i, q], r1) + self.pool_e[i, q]
-        dv_dep = v_dep - t.vel[i]
-        dv_fin = self.goal[3:] - v_arr
-        psteps = self.pool_steps[i]
-        good = ~self.pool_sing[i, q]
-        good &= np.einsum("ai,ai->a", dv_dep, dv_dep) <= o.delta_v_max_mps ** 2
-        good &= np.einsum("ai,ai->a", dv_fin, dv_fin) <= o.delta_v_max_mps ** 2
-        if not np.any(good):
-            return None
-        k = np.nonzero(good)[0]
-        steps = psteps[q[k]]
-        J = (t.cost[i] + np.abs(dv_dep[k]).sum(1) + np.abs(dv_fin[k]).sum(1)
-             + o.k_weight * steps * g.dt)
-        x_post = np.concatenate([np.broadcast_to(t.pos[i], (len(k), 3)), v_dep[k]], axis=1)
-        pick = self._lazy_pick(J, np.full(len(k), i), steps, x_post, dv_dep[k],
-                               self.goal[:3], final_dv=dv_fin[k])
-        if pick < 0:
-            return None
-        return _Solution(i, int(steps[pick]), dv_dep[k[pick]].copy(), dv_fin[k[pick]].copy(),
-                         float(J[pick]))
+        nodes = [int(i) for i in nodes if t.depth[i] + 2 <= o.max_impulses]
+        sizes = np.array([self._pool(i) for i in nodes], int)
+        nodes = np.array(nodes, int)[sizes > 0] if len(nodes) else np.zeros(0, int)
+        sizes = sizes[sizes > 0] if len(sizes) else sizes
+        out = {}
+        if len(nodes):
+            Q = self.pool_q
+            valid = np.arange(Q)[None, :] < sizes[:, None]               # (N, Q)
+            grp = np.repeat(np.arange(len(nodes)), Q)[valid.reshape(-1)]
+            par = nodes[grp]
+            r1 = self.goal[:3]
+            vm = valid.reshape(-1)
+            v_dep = (np.einsum("nqij,j->nqi", self.pool_K[nodes], r1)
+                     + self.pool_c[nodes]).reshape(-1, 3)[vm]
+            v_arr = (np.einsum("nqij,j->nqi", self.pool_F[nodes], r1)
+                     + self.pool_e[nodes]).reshape(-1, 3)[vm]
+            dv_dep = v_dep - t.vel[par]
+            dv_fin = self.goal[3:] - v_arr
+            steps = self.pool_steps[nodes].reshape(-1)[vm]
+            good = ~self.pool_sing[nodes].reshape(-1)[vm]
+            good &= np.einsum("ai,ai->a", dv_dep, dv_dep) <= o.delta_v_max_mps ** 2
+            good &= np.einsum("ai,ai->a", dv_fin, dv_fin) <= o.delta_v_max_mps ** 2
+            k = np.nonzero(good)[0]
+            J = (t.cost[par[k]] + np.abs(dv_dep[k]).sum(1) + np.abs(dv_fin[k]).sum(1)
+                 + o.k_weight * steps[k] * g.dt)
+            x_post = np.concatenate([t.pos[par[k]], v_dep[k]], axis=1)
+            best = self._pick_batch(grp[k], len(nodes), J, par[k], steps[k], x_post,
+                                    dv_dep[k], np.broadcast_to(r1, (len(k), 3)),
+                                    final_dv=dv_fin[k])
+            for gi, b in enumerate(best):
+                if b >= 0:
+                    c = k[b]
+                    out[int(nodes[gi])] = _Solution(int(nodes[gi]), int(steps[c]),
+                                                    dv_dep[c].copy(), dv_fin[c].copy(),
+                                                    float(J[b]))
+        return out
 
-    def _try_goal(self, i: int) -> None:
-        sol = self.connect_goal(i)
-        if sol is not None:
-            self.feasible_count += 1
-            self.solutions.append(sol)
+    def _try_goals(self, nodes) -> None:
+        sols = self.connect_goals(nodes)
+        for i in nodes:
+            if int(i) in sols:
+                self.feasible_count += 1
+                self.solutions.append(sols[int(i)])
 
     # --------------------------------------------------------------- milestones
-    def _random_state(self) -> np.ndarray | None:
-        """RandomState(): a position uniform in the workspace box and in X_free."""
+    def _random_states(self, n: int) -> np.ndarray:
+        """RandomState(), n times: positions uniform in the workspace box and in X_free
+        (static keep-outs, and moving ones at t0); resampled up to 100 times."""
+        out = np.zeros((0, 3))
         for _ in range(100):
-            p = self.lo + (self.hi - self.lo) * self.rng.random(3)
-            if self.g.keepouts.empty:
-                return p
-            c = self.g.keepouts.clearance(p, self.g.t0)
-            if c >= self.g.r_req:
-                return p
-        return None
+            p = self.lo + (self.hi - self.lo) * self.rng.random((n - len(out), 3))
+            if not self.g.keepouts.empty:
+                p = p[self.g.keepouts.clearance(p, self.g.t0) >= self.g.r_req]
+            out = np.concatenate([out, p])
+            if len(out) >= n:
+                break
+        return out[:n]
 
-    def first_milestone(self) -> int:
-        """First_Milestone() (Table 3). Returns the new x_fms index, or -1 when a budget
-        ended first."""
+    def first_milestones(self, n: int) -> list[int]:
+        """First_Milestone() (Table 3) for ``n`` samples x_rand at once, each against the
+        tree as it stands (so none is another's parent). Per x_rand: neighbours N_n
+        (n_n nearest, cKDTree), N_s flight times per neighbour (RandomTime), the explicit
+        equation (eqs. 9-10), eq. 12, then the least-J feasible parent x_pn (V_pn) and
+        ``t_fms = t_pn + t_j``. An x_rand without feasible parent is dropped (the paper's
+        "sample a new x_rand"). Every x_rand counts as one iteration."""
         o, g, t = self.o, self.g, self.tree
-        while True:                                     # while V_pn is empty
-            if self._out_of_time():
-                self.stop_reason = "budget_exhausted"
-                return -1
-            if self.iterations >= self.max_iterations:
-                self.stop_reason = "iterations_exhausted"
-                return -1
-            self.iterations += 1
-            x_rand = self._random_state()
-            if x_rand is None:
-                continue
-            nb = t.neighbours(x_rand, o.n_neighbors)              # N_n
-            nb = nb[t.depth[nb] + 3 <= o.max_impulses]
-            sizes = np.array([self._pool(int(j)) for j in nb])
-            nb, sizes = nb[sizes > 0], sizes[sizes > 0]
-            if len(nb) == 0:
-                continue
-            u = self.rng.random((len(nb), o.n_flight_times))      # t_p <- RandomTime
-            qq = np.minimum((u * sizes[:, None]).astype(int), sizes[:, None] - 1).reshape(-1)
-            par = np.repeat(nb, o.n_flight_times)
-            K = self.pool_K[par, qq]
-            cc = self.pool_c[par, qq]
-            sing = self.pool_sing[par, qq]
-            steps = self.pool_steps[par, qq]
-            v_dep = np.einsum("aij,j->ai", K, x_rand) + cc          # Explicit_Equation
-            dv = v_dep - t.vel[par]
-            # leave room for the goal connection after the new milestone
-            good = ~sing & (t.j[par] + steps <= g.n_steps - self.p_min)
-            good &= np.einsum("ai,ai->a", dv, dv) <= o.delta_v_max_mps ** 2
-            if not np.any(good):
-                continue
-            k = np.nonzero(good)[0]
-            J = t.cost[par[k]] + np.abs(dv[k]).sum(1) + o.k_weight * steps[k] * g.dt
-            x_post = np.concatenate([t.pos[par[k]], v_dep[k]], axis=1)
-            pick = self._lazy_pick(J, par[k], steps[k], x_post, dv[k], x_rand)
-            if pick < 0:
-                continue                                          # V_pn empty: resample
-            c = k[pick]
-            pn = int(par[c])                                      # x_pn
-            v_arr = self.pool_F[pn, qq[c]] @ x_rand + self.pool_e[pn, qq[c]]  # dV^+ eq. 10
-            i = t.add(x_rand, v_arr, int(t.j[pn] + steps[c]), float(J[pick]), pn,
-                      dv[c], int(t.depth[pn] + 1), 1, int(steps[c]))
+        self.iterations += n
+        xr = self._random_states(n)
+        if len(xr) == 0:
+            return []
+        nb = t.neighbours(xr, o.n_neighbors).reshape(len(xr), -1)       # N_n
+        grp = np.repeat(np.arange(len(xr)), nb.shape[1])
+        nb = nb.reshape(-1)
+        ok = t.depth[nb] + 3 <= o.max_impulses
+        sizes = np.zeros(len(nb), int)
+        for j in np.unique(nb[ok]):
+            sizes[nb == j] = self._pool(int(j))
+        ok &= sizes > 0
+        grp, nb, sizes = grp[ok], nb[ok], sizes[ok]
+        if len(nb) == 0:
+            return []
+        Q = self.pool_q                                                 # t_p: the pools
+        valid = (np.arange(Q)[None, :] < sizes[:, None]).reshape(-1)
+        par = np.repeat(nb, Q)[valid]
+        grp_nb = grp
+        grp = np.repeat(grp, Q)[valid]
+        qq = np.tile(np.arange(Q), len(nb))[valid]
+        steps = self.pool_steps[nb].reshape(-1)[valid]
+        target = xr[grp]
+        v_dep = (np.einsum("pqij,pj->pqi", self.pool_K[nb], xr[grp_nb])       # eq. 9
+                 + self.pool_c[nb]).reshape(-1, 3)[valid]
+        dv = v_dep - t.vel[par]                                         # Explicit_Equation
+        # eq. 12, and room left for the goal connection after the new milestone
+        good = ~self.pool_sing[nb].reshape(-1)[valid]
+        good &= t.j[par] + steps <= g.n_steps - self.p_min
+        good &= np.einsum("ai,ai->a", dv, dv) <= o.delta_v_max_mps ** 2
+        k = np.nonzero(good)[0]
+        J = t.cost[par[k]] + np.abs(dv[k]).sum(1) + o.k_weight * steps[k] * g.dt
+        x_post = np.concatenate([t.pos[par[k]], v_dep[k]], axis=1)
+        best = self._pick_batch(grp[k], len(xr), J, par[k], steps[k], x_post, dv[k],
+                                target[k])
+        new = []
+        for gi, b in enumerate(best):
+            if b < 0:
+                continue                                        # V_pn empty: dropped
+            c = k[b]
+            pn = int(par[c])                                    # x_pn
+            v_arr = self.pool_F[pn, qq[c]] @ xr[gi] + self.pool_e[pn, qq[c]]  # dV^+ eq. 10
+            new.append(t.add(xr[gi], v_arr, int(t.j[pn] + steps[c]), float(J[b]), pn,
+                             dv[c], int(t.depth[pn] + 1), 1, int(steps[c])))
             self.n_first += 1
-            return i
+        return new
 
     def second_milestone(self, f: int) -> list[int]:
         """Second_Milestone(x_fms, dV_fms, t_fms) (Table 4): n_s splits of the verified
@@ -827,22 +892,35 @@ class _Search:
         return out
 
     def build_tree(self) -> None:
-        """Build_Tree (Table 2), repeated until I solutions (Table 1) or a budget ends."""
+        """Build_Tree (Table 2), repeated until I solutions (Table 1) or a budget ends.
+
+        The root x_init is tried first; then rounds of First_Milestone (a batch of
+        x_rand, 1, 2, 4, ... up to ``milestone_batch``), Second_Milestone for each new
+        x_fms, and the goal test from every new milestone (one batch)."""
         o = self.o
-        self._try_goal(0)
+        self._try_goals([0])
+        batch = 1
         while len(self.solutions) < o.n_solutions:
             if self.n_first >= o.max_first_milestones:
                 self.stop_reason = self.stop_reason or "milestones_exhausted"
                 return
-            f = self.first_milestone()
-            if f < 0:
+            if self._out_of_time():
+                self.stop_reason = "budget_exhausted"
                 return
-            new = [f] + self.second_milestone(f)
-            for i in new:
-                if self._out_of_time():
-                    self.stop_reason = "budget_exhausted"
-                    return
-                self._try_goal(i)
+            if self.iterations >= self.max_iterations:
+                self.stop_reason = "iterations_exhausted"
+                return
+            n = min(batch, o.max_first_milestones - self.n_first,
+                    self.max_iterations - self.iterations)
+            new = []
+            for f in self.first_milestones(n):
+                new += [f] + self.second_milestone(f)
+            if new:
+                self._try_goals(new)
+            if self._out_of_time() and len(self.solutions) < o.n_solutions:
+                self.stop_reason = "budget_exhausted"
+                return
+            batch = min(2 * batch, o.milestone_batch)
 
     def solution_plan(self, sol: _Solution) -> tuple[np.ndarray, np.ndarray, int]:
         """(impulse grid indices, impulses (n,3), end index) of a solution: the burns at
