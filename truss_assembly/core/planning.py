@@ -833,9 +833,10 @@ class _Search:
         grp = np.repeat(np.arange(len(xr)), nb.shape[1])
         nb = nb.reshape(-1)
         ok = t.depth[nb] + 3 <= o.max_impulses
-        sizes = np.zeros(len(nb), int)
         for j in np.unique(nb[ok]):
-            sizes[nb == j] = self._pool(int(j))
+            if j >= len(self.pool_n) or self.pool_n[j] < 0:
+                self._pool(int(j))
+        sizes = np.where(ok, self.pool_n[np.minimum(nb, len(self.pool_n) - 1)], 0)
         ok &= sizes > 0
         grp, nb, sizes = grp[ok], nb[ok], sizes[ok]
         if len(nb) == 0:
