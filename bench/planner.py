@@ -136,6 +136,8 @@ def cell_transfers(n: int, seed: int) -> None:
     committed = [None, None, None]
     t0 = 600.0
     times, ratios, dvs, fails, feas = [], [], [], [], 0
+    obstructed = []
+    all_struts = KeepOuts.build(capsules=[(nodes[i], nodes[j], strut_r) for i, j in struts])
     for k in range(n):
         r = k % 3
         s_idx = k % len(struts)
@@ -146,7 +148,7 @@ def cell_transfers(n: int, seed: int) -> None:
         away -= np.dot(away, b - a) / np.dot(b - a, b - a) * (b - a)
         if np.linalg.norm(away) < 1e-6:
             away = np.array([0.0, 0.0, 1.0])
-        goal_p = mid + 2.0 * away / np.linalg.norm(away) + rng.normal(size=3) * 0.2
+        jitter = rng.normal(size=3) * 0.2
         installed = [(nodes[i], nodes[j], strut_r) for i, j in struts[:s_idx]]
         moving = []
         for q in range(3):
@@ -159,6 +161,18 @@ def cell_transfers(n: int, seed: int) -> None:
                 moving.append(MovingSphere([t0], [pos[q]], o.robot_radius_m))
         ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 3.0)], capsules=installed,
                             moving=moving)
+        # the work site: 2 m from the strut, away from the truss (else above/below it),
+        # free of every keep-out (a site next to a parked robot is moved)
+        zhat = np.array([0.0, 0.0, 1.0])
+        dirs = [away, zhat, -zhat, -away] + list(rng.normal(size=(60, 3)))
+        for d in dirs:
+            if np.linalg.norm(d) < 1e-6:
+                continue
+            goal_p = mid + 2.0 * d / np.linalg.norm(d) + jitter
+            late = t0 + np.linspace(0.0, o.t_max_s, 41)
+            if (ko.clearance(np.broadcast_to(goal_p, (41, 3)), late).min() > 1.5
+                    and all_struts.clearance(goal_p, t0) > 1.5):
+                break
         start = np.concatenate([pos[r], np.zeros(3)])
         goal = np.concatenate([goal_p, np.zeros(3)])
         res = planner.plan(start, goal, t0, keepouts=ko, rng=np.random.default_rng([seed, k]))
@@ -167,6 +181,8 @@ def cell_transfers(n: int, seed: int) -> None:
             feas += 1
             dvs.append(res.delta_v)
             ratios.append(res.delta_v / max(res.lower_bound_delta_v, 1e-12))
+            if res.n_first > 0:
+                obstructed.append(ratios[-1])
             committed[r] = (res.sample_times, res.sample_states[:, :3])
             pos[r] = goal_p
         else:
@@ -188,6 +204,9 @@ def cell_transfers(n: int, seed: int) -> None:
         print(f"| median dV / LP bound after refinement | <= 1.10 | {np.median(ratios):.3f} |")
         print(f"| p95 dV / LP bound | - | {np.percentile(ratios, 95):.3f} |")
         print(f"| median dV (m/s) | - | {np.median(dvs):.3f} |")
+        print(f"| transfers needing milestones (no direct arc) | - | {len(obstructed)} |")
+        if obstructed:
+            print(f"| their median dV / LP bound | - | {np.median(obstructed):.3f} |")
     if fails:
         print(f"| failures | - | {', '.join(sorted(set(fails)))} |")
     print()

@@ -6,13 +6,13 @@
 # why) so that flight times and Delta V are of Table 6's order (~190-230 s, 0.3-0.8 m/s):
 #  * orbit: a = 7100 km, e = 0.05 (perigee altitude ~360 km, apogee ~1080 km: a clearly
 #    elliptical LEO, the paper's "arbitrary elliptical orbit"); t0 = 600 s after periapsis.
-#  * geometry: robots start ~70 m apart from their goals, on opposite sides of a 10 m
-#    obstacle in the along-track/radial plane, so the straight lines are blocked; with a
-#    ~210 s flight the two main burns are ~2 x 70 m / 210 s ~ 0.35-0.7 m/s (1-norm).
+#  * geometry: robots start ~37-40 m from their goals, on opposite sides of a 6 m
+#    obstacle (along-track), so the straight lines are blocked; with a ~220 s flight the
+#    burns are ~2 x 38 m / 220 s ~ 0.35 m/s plus the detour: 0.5-0.75 m/s (1-norm).
 #  * delta_v_max = 0.5 m/s per impulse (eq. 12): larger than one braking/launch burn, so
 #    the paper-size transfers are feasible in two or three impulses.
 #  * k = 2e-3 (m/s)/s (eq. 15): the two-burn cost 2d/T and kT balance at T = sqrt(2d/k)
-#    ~ 260 s for d = 70 m; T_max = 300 s keeps the search in Table 6's range.
+#    ~ 200 s for d = 38 m; T_max = 250 s keeps the search in Table 6's range.
 #  * plume: 15 deg half-angle, 8 m long -- the obstacle and the other robots (1 m bodies
 #    0.5 m radius) must stay out of it at every burn.
 # Robots are planned in order; each later robot treats the earlier robots' plans as moving
@@ -29,7 +29,7 @@ planner:                     # overrides of config/cell.yaml planner.ros__parame
   plume_length_m: 8.0
   k_weight: 0.002
   dt_s: 1.0
-  t_max_s: 300.0
+  t_max_s: 250.0
   t_edge_min_s: 10.0
   n_flight_times: 256        # N_s
   n_second: 1                # n_s: 200 first + 200 second milestones
@@ -39,14 +39,14 @@ planner:                     # overrides of config/cell.yaml planner.ros__parame
   robot_radius_m: 0.5
   safety_margin_m: 0.2
 obstacles:
-  - {center: [0.0, 0.0, 0.0], radius_m: 10.0}
+  - {center: [0.0, 0.0, 0.0], radius_m: 6.0}
 robots:
   - name: robot_1
-    start: [-8.0, -35.0, 0.0, 0.0, 0.0, 0.0]
-    goal: [8.0, 35.0, 0.0, 0.0, 0.0, 0.0]
+    start: [-4.0, -18.0, 0.0, 0.0, 0.0, 0.0]
+    goal: [4.0, 18.0, 0.0, 0.0, 0.0, 0.0]
   - name: robot_2
-    start: [0.0, -36.0, 4.0, 0.0, 0.0, 0.0]
-    goal: [0.0, 36.0, -4.0, 0.0, 0.0, 0.0]
+    start: [0.0, -19.0, 4.0, 0.0, 0.0, 0.0]
+    goal: [0.0, 19.0, -4.0, 0.0, 0.0, 0.0]
   - name: robot_3
-    start: [8.0, -35.0, 0.0, 0.0, 0.0, 0.0]
-    goal: [-8.0, 35.0, 0.0, 0.0, 0.0, 0.0]
+    start: [4.0, -18.0, 0.0, 0.0, 0.0, 0.0]
+    goal: [-4.0, 18.0, 0.0, 0.0, 0.0, 0.0]
