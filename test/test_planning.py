@@ -169,3 +169,41 @@ def test_options_validation():
         PlannerOptions(plume_half_angle_rad=2.0)
     with pytest.raises(ValueError):
         PlannerOptions(n_flight_times=0)
+
+
+def test_plan_command_json_and_user_errors(tmp_path, capsys):
+    from truss_assembly.cli import main
+
+    scen = tmp_path / "s.yaml"
+    scen.write_text("""
+orbit: {a_m: 7100000.0, e: 0.05}
+t0_s: 600.0
+planner: {max_first_milestones: 20, n_solutions: 1, t_max_s: 250.0}
+obstacles: [{center: [0.0, 0.0, 0.0], radius_m: 6.0}]
+robots:
+  - {name: r1, start: [-4, -18, 0, 0, 0, 0], goal: [4, 18, 0, 0, 0, 0]}
+  - {name: r2, start: [4, -18, 0, 0, 0, 0], goal: [-4, 18, 0, 0, 0, 0]}
+""")
+    assert main(["plan", str(scen), "--json", "--seed", "4"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["orbit"]["a"] == 7.1e6 and d["obstacles"][0]["radius"] == 6.0
+    assert set(d["plume"]) == {"half_angle_rad", "length_m"} and d["delta_v_max"] > 0
+    for p, name in zip(d["plans"], ("r1", "r2")):
+        assert p["robot"] == name and p["success"] and p["reason"] == ""
+        for key in ("t0", "start", "goal", "impulses", "flight_time_s", "delta_v_mps",
+                    "cost_j", "lower_bound_delta_v_mps", "planning_time_s",
+                    "feasible_count"):
+            assert key in p
+        assert p["lower_bound_delta_v_mps"] <= p["delta_v_mps"] + 1e-9
+        assert abs(sum(abs(v) for i in p["impulses"] for v in i["dv"])
+                   - p["delta_v_mps"]) < 1e-9
+    assert d["plans"][0]["impulses"][0]["t"] == 600.0
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("orbit: {a_m: -1.0, e: 0.1}\nrobots: [{start: [0,0,0,0,0,0], "
+                   "goal: [1,0,0,0,0,0]}]\n")
+    assert main(["plan", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("truss-cell: error:") and "orbit" in err and len(err.splitlines()) == 1
+    bad.write_text("orbit: {a_m: 7.1e+6}\nplanner: {dt_s: 'x'}\nrobots: []\n")
+    assert main(["plan", str(bad)]) == 2
+    assert "dt_s" in capsys.readouterr().err
