@@ -27,7 +27,10 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")          # one core, as the goals are stated
+
+import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -86,17 +89,19 @@ def table7(seed: int, dts) -> None:
           "'feasible' = milestones with a feasible goal connection (the paper's "
           "'feasible results'). Ratio = paper solution time / ours.\n")
     print("| dt (s) | paper t (s) | paper feasible | paper time (s) | feasible | "
-          "time, 3 robots (s) | per robot (s) | ratio |")
-    print("|---|---|---|---|---|---|---|---|")
+          "time, 3 robots (s) | CPU (s) | per robot (s) | ratio |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for dt in dts:
         o = sc.options.replace(dt_s=dt, time_budget_s=600.0)
         t = time.perf_counter()
+        c0 = time.process_time()
         res = plan_scenario(sc, seed=seed, options=o)
         el = time.perf_counter() - t
+        cp = time.process_time() - c0
         pt, pf, ps = PAPER_T7[dt]
         feas = ", ".join(str(r.feasible_count) for r in res)
         print(f"| {dt} | {pt} | {', '.join(map(str, pf))} | {ps} | {feas} | {el:.2f} | "
-              f"{el / 3:.2f} | {ps / el:.0f}x |")
+              f"{cp:.2f} | {el / 3:.2f} | {ps / el:.0f}x |")
     print()
 
 
@@ -138,6 +143,7 @@ def cell_transfers(n: int, seed: int) -> None:
     t0 = 600.0
     times, ratios, dvs, fails, feas = [], [], [], [], 0
     obstructed = []
+    cpu = []
     all_struts = KeepOuts.build(capsules=[(nodes[i], nodes[j], strut_r) for i, j in struts])
     for k in range(n):
         r = k % 3
@@ -176,7 +182,9 @@ def cell_transfers(n: int, seed: int) -> None:
                 break
         start = np.concatenate([pos[r], np.zeros(3)])
         goal = np.concatenate([goal_p, np.zeros(3)])
+        c0 = time.process_time()
         res = planner.plan(start, goal, t0, keepouts=ko, rng=np.random.default_rng([seed, k]))
+        cpu.append(time.process_time() - c0)
         times.append(res.planning_time_s)
         if res.success:
             feas += 1
@@ -201,6 +209,8 @@ def cell_transfers(n: int, seed: int) -> None:
     print(f"| solved | - | {feas}/{n} |")
     print(f"| median planning time (ms) | <= 50 | {1e3 * np.median(times):.1f} |")
     print(f"| p95 planning time (ms) | <= 250 | {1e3 * np.percentile(times, 95):.1f} |")
+    print(f"| median / p95 CPU time (ms) | - | {1e3 * np.median(cpu):.1f} / "
+          f"{1e3 * np.percentile(cpu, 95):.1f} |")
     if ratios:
         print(f"| median dV / LP bound after refinement | <= 1.10 | {np.median(ratios):.3f} |")
         print(f"| p95 dV / LP bound | - | {np.percentile(ratios, 95):.3f} |")

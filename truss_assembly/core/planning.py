@@ -712,9 +712,10 @@ class _Search:
         Candidates (C,): group ids, cost J, parent milestone, flight steps, post-burn
         state (C,6), departure burn (C,3), arrival point end_pos (C,3) and, for goal
         connections, the final burn (C,3) whose plume is checked at the arrival. Each
-        group's candidates are checked lazily in J order, ``check_chunk`` at a time, all
-        groups' chunks in one vectorised batch: the answer equals checking every
-        candidate and taking the least-J feasible one per group."""
+        group's candidates are checked lazily in J order in windows of ``check_chunk``,
+        then twice, four times ... as many, all groups' windows in one vectorised batch:
+        the answer equals checking every candidate and taking the least-J feasible one
+        per group."""
         g, t = self.g, self.tree
         best = np.full(n_groups, -1)
         if len(J) == 0:
@@ -725,9 +726,9 @@ class _Search:
         rank = np.arange(len(order)) - start
         chunk = self.o.check_chunk
         open_ = np.ones(n_groups, bool)
-        r = 0
+        lo, hi = 0, chunk
         while True:
-            sel = (rank >= r * chunk) & (rank < (r + 1) * chunk)
+            sel = (rank >= lo) & (rank < hi)
             sel &= open_[gs]
             if not np.any(sel):
                 return best
@@ -750,7 +751,7 @@ class _Search:
                 first = np.unique(hg, return_index=True)[1]
                 best[hg[first]] = hit[first]
                 open_[hg[first]] = False
-            r += 1
+            lo, hi = hi, hi + 2 * (hi - lo)               # windows of 8, 16, 32, ...
 
     # ------------------------------------------------------------ goal connection
     def connect_goals(self, nodes) -> list:
