@@ -662,11 +662,16 @@ class _Search:
         computed once per milestone instead of once per query. Stored in per-tree arrays
         (row i); returns the number of flight times (0: none fits in T_max).
         """
-        if i < len(self.pool_n) and self.pool_n[i] >= 0:
-            return int(self.pool_n[i])
+        self._ensure_pools(np.array([i]))
+        return int(self.pool_n[i])
+
+    def _ensure_pools(self, nodes) -> None:
+        """Compute the missing pools of ``nodes`` (see :meth:`_pool`), all in one batch."""
         g, t = self.g, self.tree
-        if i >= len(self.pool_n):                              # grow the pool arrays
-            extra = max(i + 1, 2 * len(self.pool_n)) - len(self.pool_n)
+        nodes = np.unique(np.asarray(nodes, int))
+        top = int(nodes.max()) + 1 if len(nodes) else 0
+        if top > len(self.pool_n):                              # grow the pool arrays
+            extra = max(top, 2 * len(self.pool_n)) - len(self.pool_n)
             Q = self.pool_q
             self.pool_n = np.concatenate([self.pool_n, np.full(extra, -1)])
             self.pool_steps = np.concatenate([self.pool_steps, np.zeros((extra, Q), int)])
@@ -675,34 +680,41 @@ class _Search:
             self.pool_F = np.concatenate([self.pool_F, np.zeros((extra, Q, 3, 3))])
             self.pool_e = np.concatenate([self.pool_e, np.zeros((extra, Q, 3))])
             self.pool_sing = np.concatenate([self.pool_sing, np.ones((extra, Q), bool)])
-        m = int(t.j[i])
-        hi = min(self.p_edge_max, g.n_steps - m)
-        if hi < self.p_min:
-            self.pool_n[i] = 0
-            return 0
-        count = hi - self.p_min + 1
-        if count <= self.pool_q:
-            steps = np.arange(self.p_min, hi + 1)
-        else:
-            steps = np.sort(self.p_min + self.rng.choice(count, self.pool_q, replace=False))
-        n = len(steps)
-        phi = np.matmul(g.G[m + steps], g.Ginv[m])              # Phi(t_m+p, t_m) (n,6,6)
-        p11, p12 = phi[:, :3, :3], phi[:, :3, 3:]
-        p21, p22 = phi[:, 3:, :3], phi[:, 3:, 3:]
+        nodes = nodes[self.pool_n[nodes] < 0]
+        if len(nodes) == 0:
+            return
+        Q = self.pool_q
+        steps = np.full((len(nodes), Q), self.p_min)
+        n = np.zeros(len(nodes), int)
+        for r, i in enumerate(nodes):                           # RandomTime draws
+            hi = min(self.p_edge_max, g.n_steps - int(t.j[i]))
+            count = hi - self.p_min + 1
+            if count <= 0:
+                continue
+            if count <= Q:
+                st = np.arange(self.p_min, hi + 1)
+            else:
+                st = np.sort(self.p_min + self.rng.choice(count, Q, replace=False))
+            steps[r, :len(st)] = st
+            n[r] = len(st)
+        m = t.j[nodes]
+        phi = np.matmul(g.G[m[:, None] + steps], g.Ginv[m][:, None])   # (N,Q,6,6)
+        p11, p12 = phi[..., :3, :3], phi[..., :3, 3:]
+        p21, p22 = phi[..., 3:, :3], phi[..., 3:, 3:]
         det = np.linalg.det(p12)
-        scale = (np.sqrt(np.einsum("aij,aij->a", p12, p12)) / np.sqrt(3.0)) ** 3
-        sing = ~(np.abs(det) > 1e-10 * scale)
-        K = np.linalg.inv(np.where(sing[:, None, None], np.eye(3), p12))
-        c = -np.einsum("aij,aj->ai", K, np.einsum("aij,j->ai", p11, t.pos[i]))
-        self.pool_steps[i, :n] = steps
-        self.pool_K[i, :n] = K
-        self.pool_c[i, :n] = c
-        self.pool_F[i, :n] = np.matmul(p22, K)
-        self.pool_e[i, :n] = np.einsum("aij,j->ai", p21, t.pos[i]) + np.einsum(
-            "aij,aj->ai", p22, c)
-        self.pool_sing[i, :n] = sing
-        self.pool_n[i] = n
-        return n
+        scale = (np.sqrt(np.einsum("nqij,nqij->nq", p12, p12)) / np.sqrt(3.0)) ** 3
+        sing = ~(np.abs(det) > 1e-10 * scale) | (np.arange(Q)[None, :] >= n[:, None])
+        K = np.linalg.inv(np.where(sing[..., None, None], np.eye(3), p12))
+        r0 = t.pos[nodes]
+        c = -np.einsum("nqij,nqj->nqi", K, np.einsum("nqij,nj->nqi", p11, r0))
+        self.pool_steps[nodes] = steps
+        self.pool_K[nodes] = K
+        self.pool_c[nodes] = c
+        self.pool_F[nodes] = np.matmul(p22, K)
+        self.pool_e[nodes] = np.einsum("nqij,nj->nqi", p21, r0) + np.einsum(
+            "nqij,nqj->nqi", p22, c)
+        self.pool_sing[nodes] = sing
+        self.pool_n[nodes] = n
 
     def _pick_batch(self, group, n_groups, J, par, steps, x_post, dv, end_pos,
                     final_dv=None) -> np.ndarray:
@@ -761,7 +773,9 @@ class _Search:
         nodes. Returns a :class:`_Solution` or None per node."""
         o, g, t = self.o, self.g, self.tree
         nodes = [int(i) for i in nodes if t.depth[i] + 2 <= o.max_impulses]
-        sizes = np.array([self._pool(i) for i in nodes], int)
+        if nodes:
+            self._ensure_pools(np.array(nodes))
+        sizes = np.array([self.pool_n[i] for i in nodes], int)
         nodes = np.array(nodes, int)[sizes > 0] if len(nodes) else np.zeros(0, int)
         sizes = sizes[sizes > 0] if len(sizes) else sizes
         out = {}
@@ -834,9 +848,7 @@ class _Search:
         grp = np.repeat(np.arange(len(xr)), nb.shape[1])
         nb = nb.reshape(-1)
         ok = t.depth[nb] + 3 <= o.max_impulses
-        for j in np.unique(nb[ok]):
-            if j >= len(self.pool_n) or self.pool_n[j] < 0:
-                self._pool(int(j))
+        self._ensure_pools(nb[ok])
         sizes = np.where(ok, self.pool_n[np.minimum(nb, len(self.pool_n) - 1)], 0)
         ok &= sizes > 0
         grp, nb, sizes = grp[ok], nb[ok], sizes[ok]
