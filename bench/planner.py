@@ -87,10 +87,11 @@ def table7(seed: int, dts) -> None:
     print("Each row plans all three robots (200 first + 200 second milestones each, "
           "every milestone tested for a goal connection, then refinement). "
           "'feasible' = milestones with a feasible goal connection (the paper's "
-          "'feasible results'). Ratio = paper solution time / ours.\n")
+          "'feasible results'). Ratio = paper solution time / ours (wall clock; "
+          "CPU = this process's CPU time, one BLAS thread).\n")
     print("| dt (s) | paper t (s) | paper feasible | paper time (s) | feasible | "
-          "time, 3 robots (s) | CPU (s) | per robot (s) | ratio |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "time, 3 robots (s) | CPU (s) | per robot (s) | ratio | ratio (CPU) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for dt in dts:
         o = sc.options.replace(dt_s=dt, time_budget_s=600.0)
         t = time.perf_counter()
@@ -101,7 +102,7 @@ def table7(seed: int, dts) -> None:
         pt, pf, ps = PAPER_T7[dt]
         feas = ", ".join(str(r.feasible_count) for r in res)
         print(f"| {dt} | {pt} | {', '.join(map(str, pf))} | {ps} | {feas} | {el:.2f} | "
-              f"{cp:.2f} | {el / 3:.2f} | {ps / el:.0f}x |")
+              f"{cp:.2f} | {el / 3:.2f} | {ps / el:.0f}x | {ps / cp:.0f}x |")
     print()
 
 
@@ -223,6 +224,25 @@ def cell_transfers(n: int, seed: int) -> None:
     print()
 
 
+def lb_convergence() -> None:
+    from truss_assembly.core.lower_bound import lower_bound_convergence
+
+    orbit = Orbit(7.1e6, 0.05)
+    start = np.array([0.0, -30.0, 5.0, 0.01, 0.0, 0.0])
+    goal = np.array([10.0, 35.0, -5.0, 0.0, 0.0, 0.0])
+    print("### LP lower bound: convergence as the impulse-time grid refines\n")
+    print("Transfer [0,-30,5] m (0.01 m/s radial) -> [10,35,-5] m at rest, T = 220 s, "
+          "t0 = 500 s. 'grid optimum' = least dV with impulses on the grid (achievable); "
+          "'certified floor' = the dual bound valid for any impulse times.\n")
+    print("| grid points | certified floor (m/s) | grid optimum (m/s) | gap |")
+    print("|---|---|---|---|")
+    for r in lower_bound_convergence(orbit, start, goal, 500.0, 220.0,
+                                     grids=(8, 16, 32, 64, 128, 256, 512)):
+        print(f"| {r.n_grid} | {r.value:.5f} | {r.grid_value:.5f} | "
+              f"{(r.grid_value - r.value) / r.grid_value:.2e} |")
+    print()
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer rows and transfers")
@@ -232,6 +252,7 @@ def main(argv=None) -> int:
     print(f"Machine: {machine()}\n")
     # warm-up (imports, caches) so the first row is not charged for them
     Planner(PlannerOptions()).plan([0, -10, 0, 0, 0, 0], [0, 10, 0, 0, 0, 0], 0.0)
+    lb_convergence()
     table6(args.seed)
     table7(args.seed, [0.5, 1.0, 2.0] if args.quick else [0.05, 0.1, 0.5, 1.0, 2.0])
     cell_transfers(args.transfers or (20 if args.quick else 60), args.seed)
