@@ -207,3 +207,8 @@ robots:
     bad.write_text("orbit: {a_m: 7.1e+6}\nplanner: {dt_s: 'x'}\nrobots: []\n")
     assert main(["plan", str(bad)]) == 2
     assert "dt_s" in capsys.readouterr().err
+
+
+def test_bad_overrides_are_an_answer_not_an_exception():
+    res = PLANNER.plan([0.0, -20, 0, 0, 0, 0], [0.0, 20, 0, 0, 0, 0], 0.0, t_max_s=-5.0)
+    assert not res.success and res.reason == "invalid_request"

@@ -216,7 +216,8 @@ def _lp_rows(grid, x0, lin_states, samples, j_end, pad_extra, act, per_sample=3)
     return nrm[keep], anc[keep], rad[keep], whr[keep]
 
 
-def _solve_lp(grid, x0, goal, imp, j_end, lin_states, samples, pad_extra, act):
+def _solve_lp(grid, x0, goal, imp, j_end, lin_states, samples, pad_extra, act,
+              time_limit=math.inf):
     """One refinement LP on impulse indices ``imp``; returns impulses (n,3) or None."""
     o = grid.options
     n = len(imp)
@@ -242,9 +243,11 @@ def _solve_lp(grid, x0, goal, imp, j_end, lin_states, samples, pad_extra, act):
         rhs = Hn @ x0 - np.einsum("ri,ri->r", nrm, q) - rad
         A_ub.append(np.hstack([-coef, coef]))
         b_ub.append(rhs)
+    opts = {"presolve": False}
+    if math.isfinite(time_limit):
+        opts["time_limit"] = float(max(time_limit, 1e-3))
     res = linprog(np.ones(6 * n), A_ub=np.vstack(A_ub), b_ub=np.concatenate(b_ub),
-                  A_eq=A_eq, b_eq=b_eq, bounds=(0, None), method="highs",
-                  options={"presolve": False})
+                  A_eq=A_eq, b_eq=b_eq, bounds=(0, None), method="highs", options=opts)
     if res.status != 0:
         return None
     u = res.x[:3 * n] - res.x[3 * n:]
@@ -286,7 +289,8 @@ def refine_plan(grid, x0, goal, idx, dvs, j_end, ver, deadline=math.inf):
         samples = np.array(sorted(set(coarse.tolist()) | extra), int)
         # keep-outs near the path everywhere; every keep-out at samples that violated
         act = np.where(np.isin(samples, list(extra)), np.inf, o.refine_active_m + pad_extra)
-        u = _solve_lp(grid, x0, goal, imp, j_end, lin_states, samples, pad_extra, act)
+        u = _solve_lp(grid, x0, goal, imp, j_end, lin_states, samples, pad_extra, act,
+                      time_limit=deadline - time.perf_counter())
         if u is None:
             break
         new_idx, new_dvs = _compact(imp, u)

@@ -994,7 +994,13 @@ class Planner:
         if time_budget_s:
             changes["time_budget_s"] = float(time_budget_s)
         if changes:
-            o = o.replace(**changes)
+            try:
+                o = o.replace(**changes)
+            except ValueError:
+                return PlanResult(success=False, reason="invalid_request", t0=float(t0),
+                                  start=np.asarray(start_state, float).reshape(-1),
+                                  goal=np.asarray(goal_state, float).reshape(-1),
+                                  planning_time_s=time.perf_counter() - t_start)
         budget = o.time_budget_s
         max_it = int(max_iterations) if max_iterations else o.max_iterations
         rng = rng if rng is not None else np.random.default_rng(0)
@@ -1048,7 +1054,7 @@ class Planner:
         lb = grid.lower_bound(start, goal, j_end, o.lower_bound_grid).value
         if o.refine and dv0 > lb * (1.0 + 1e-3):
             idx, dvs, ver, steps = refine_plan(grid, start, goal, idx, dvs, j_end, ver,
-                                               deadline=t_start + budget + 0.5 * budget)
+                                               deadline=t_start + budget)
         dv = float(np.abs(dvs).sum())
         states = grid.plan_states(start, idx, dvs, j_end)
         return PlanResult(
