@@ -35,7 +35,11 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from truss_assembly.commands.plan import load_scenario, plan_scenario  # noqa: E402
+from truss_assembly.commands.plan import (  # noqa: E402
+    load_scenario,
+    plan_scenario,
+    planner_params,
+)
 from truss_assembly.core.config import load_cell_config  # noqa: E402
 from truss_assembly.core.dynamics import Orbit  # noqa: E402
 from truss_assembly.core.geometry import KeepOuts, MovingSphere  # noqa: E402
@@ -131,7 +135,7 @@ def cell_truss():
 
 def cell_transfers(n: int, seed: int) -> None:
     cfg = load_cell_config(ROOT / "config" / "cell.yaml")
-    o = PlannerOptions.from_mapping(cfg.params_for("planner"), cfg.path, prefix="planner.")
+    o = PlannerOptions.from_mapping(planner_params(cfg), cfg.path, prefix="planner.")
     orbit = Orbit(7.1e6, 0.05)
     planner = Planner(o, orbit)
     nodes, struts = cell_truss()

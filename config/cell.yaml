@@ -25,7 +25,7 @@ sequencer:
       initial_pheromone: 1.0                  # sigma_0
       seed: 1
 
-planner:                                      # impulsive motion planner (paper section 4)
+/**/planner:                                  # every robot's planner (paper section 4)
   ros__parameters:
     planner:                                  # truss_assembly.core.planning.PlannerOptions
       delta_v_max_mps: 0.5                    # eq. 12: per-impulse limit |dv|_2 (m/s)
