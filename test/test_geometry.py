@@ -169,3 +169,20 @@ def test_accel_bound_holds_along_arcs():
                                      np.linalg.norm(xs[:, :3], axis=1).max(),
                                      np.linalg.norm(xs[:, 3:], axis=1).max())
         assert acc.max() <= bound
+
+
+def test_grid_clearance_cutoff_is_exact_below_it():
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(24, 3)) * 5 + [0, 20, 0]
+    b = a + rng.normal(size=(24, 3)) * 2
+    ko = KeepOuts.build(capsules=[(x, y, 0.05) for x, y in zip(a, b)],
+                        spheres=[((0, 0, 0), 3.0)])
+    grid = KeepOutGrid(ko, 0.0, 1.0, 10)
+    p = rng.normal(size=(2000, 3)) * 12 + [0, 15, 0]
+    exact = np.minimum((point_segment_distance(p, a, b) - 0.05).min(axis=1),
+                       np.linalg.norm(p, axis=1) - 3.0)
+    assert_allclose(grid.clearance(p, 0), exact, atol=1e-9)
+    cut = grid.clearance(p, 0, cutoff=1.5)
+    below = exact < 1.5
+    assert_allclose(cut[below], exact[below], atol=1e-9)
+    assert np.all(cut[~below] >= 1.5 - 1e-9) and np.all(cut <= exact + 1e-9)

@@ -253,18 +253,17 @@ def plume_distance(apex, axis, half_angle: float, length: float, points) -> np.n
     u = u / np.where(un > 0, un, 1.0)
     q = np.asarray(points, dtype=float) - apex
     q, u = np.broadcast_arrays(q, u)
-    d = np.linalg.norm(q, axis=-1)
+    d2 = np.einsum("...i,...i->...", q, q)
+    d = np.sqrt(d2)
     along = np.einsum("...i,...i->...", q, u)
-    cos_t = np.clip(along / np.where(d > 0, d, 1.0), -1.0, 1.0)
-    theta = np.arccos(cos_t)
-    phi = theta - half_angle                       # angle beyond the cone surface
-    inside = phi <= 0
-    s = d * np.cos(phi)                            # projection on the boundary ray
-    perp = d * np.abs(np.sin(phi))
-    to_end = np.sqrt(np.maximum(d * d + length * length - 2.0 * d * length * np.cos(phi), 0.0))
-    out_cone = np.where(phi >= np.pi / 2, d, np.where(s <= length, perp, to_end))
-    dist = np.where(inside, np.maximum(d - length, 0.0), out_cone)
-    return np.where(d > 0, dist, 0.0)
+    perp = np.sqrt(np.maximum(d2 - along * along, 0.0))
+    ca, sa = np.cos(half_angle), np.sin(half_angle)
+    # with phi = theta - alpha (theta: angle of q to the axis), no trigonometry per point:
+    s = along * ca + perp * sa                     # d cos(phi): along the boundary ray
+    off = perp * ca - along * sa                   # d sin(phi): off the boundary ray
+    to_end = np.sqrt(np.maximum(d2 + length * length - 2.0 * length * s, 0.0))
+    outside = np.where(s <= 0.0, d, np.where(s <= length, off, to_end))
+    return np.where(off <= 0.0, np.maximum(d - length, 0.0), outside)
 
 
 def plume_hits(position, dv, t: float, keepouts: KeepOuts, half_angle: float,
@@ -369,11 +368,28 @@ class KeepOutGrid:
         else:
             self.strut_center = np.zeros(3)
             self.strut_radius = 0.0
-        # segment data for the BLAS form of point-segment distances (clearance)
+        # segment data for the BLAS form of point-segment distances (clearance), in
+        # spatial groups of <= 6 struts (median splits) with bounding spheres
         self._ab = keepouts.capsule_b - keepouts.capsule_a                 # (C,3)
         self._den = np.maximum(np.einsum("ci,ci->c", self._ab, self._ab), 1e-300)
         self._a_ab = np.einsum("ci,ci->c", keepouts.capsule_a, self._ab)
         self._aa = np.einsum("ci,ci->c", keepouts.capsule_a, keepouts.capsule_a)
+        self._groups = []
+        if len(keepouts.capsule_radii):
+            mids = 0.5 * (keepouts.capsule_a + keepouts.capsule_b)
+            todo = [np.arange(len(mids))]
+            while todo:
+                ids = todo.pop()
+                if len(ids) <= 6:
+                    ends = np.concatenate([keepouts.capsule_a[ids], keepouts.capsule_b[ids]])
+                    c = 0.5 * (ends.min(axis=0) + ends.max(axis=0))
+                    r = float(np.max(np.linalg.norm(ends - c, axis=1))
+                              + keepouts.capsule_radii[ids].max())
+                    self._groups.append((ids, c, r))
+                    continue
+                ax = int(np.argmax(np.ptp(mids[ids], axis=0)))
+                order = ids[np.argsort(mids[ids, ax], kind="stable")]
+                todo += [order[:len(order) // 2], order[len(order) // 2:]]
         n_sph = len(keepouts.sphere_radii)
         self.sphere_targets = self.static_targets[:n_sph]
         self.sphere_target_radii = self.static_target_radii[:n_sph]
@@ -432,15 +448,7 @@ class KeepOutGrid:
             d = np.sqrt(np.einsum("...ci,...ci->...c", diff, diff)) - ko.sphere_radii
             out = np.minimum(out, d.min(axis=-1))
         if len(ko.capsule_radii):
-            bound = np.linalg.norm(p - self.strut_center, axis=-1) - self.strut_radius
-            near = bound < cutoff
-            if np.all(near):
-                out = np.minimum(out, self._capsule_clearance(p))
-            else:
-                cap = bound.copy()
-                if np.any(near):
-                    cap[near] = self._capsule_clearance(p[near])
-                out = np.minimum(out, cap)
+            out = np.minimum(out, self._capsule_clearance(p, cutoff))
         if len(self.moving_radii):
             j = np.clip(np.asarray(j), 0, self.n_steps)
             diff = p[..., None, :] - self.moving_centers[j]
@@ -449,19 +457,30 @@ class KeepOutGrid:
         return out
 
 
-def _capsule_clearance_impl(grid, p):
-    """min over capsules of (distance to segment - radius) for points p (...,3), by
-    matrix products: |p-a|^2 - 2 s e + s^2 |ab|^2 with e = (p-a).ab, s = clip(e/|ab|^2)."""
+def _capsule_clearance_impl(grid, p, cutoff=np.inf):
+    """min over capsules of (distance to segment - radius) for points p (...,3), exact
+    below ``cutoff`` (a strut group whose bounding sphere is farther contributes that
+    lower bound instead). Per group by matrix products: |p-a|^2 - 2 s e + s^2 |ab|^2
+    with e = (p-a).ab, s = clip(e/|ab|^2, 0, 1)."""
     ko = grid.keepouts
     flat = p.reshape(-1, 3)
-    pa = flat @ ko.capsule_a.T                                  # (N,C)
-    pab = flat @ grid._ab.T
-    pp = np.einsum("ni,ni->n", flat, flat)[:, None]
-    e = pab - grid._a_ab
-    sgm = np.clip(e / grid._den, 0.0, 1.0)
-    d2 = pp - 2.0 * pa + grid._aa - 2.0 * sgm * e + sgm * sgm * grid._den
-    d = np.sqrt(np.maximum(d2, 0.0)) - ko.capsule_radii
-    return d.min(axis=-1).reshape(p.shape[:-1])
+    out = np.full(len(flat), np.inf)
+    pp = np.einsum("ni,ni->n", flat, flat)
+    for ids, c, r in grid._groups:
+        bound = np.sqrt(np.einsum("ni,ni->n", flat - c, flat - c)) - r
+        near = bound < cutoff
+        out = np.minimum(out, np.where(near, np.inf, bound))
+        if not np.any(near):
+            continue
+        q = flat[near]
+        pa = q @ ko.capsule_a[ids].T                              # (n,g)
+        e = q @ grid._ab[ids].T - grid._a_ab[ids]
+        den = grid._den[ids]
+        sgm = np.clip(e / den, 0.0, 1.0)
+        d2 = pp[near, None] - 2.0 * pa + grid._aa[ids] - 2.0 * sgm * e + sgm * sgm * den
+        d = (np.sqrt(np.maximum(d2, 0.0)) - ko.capsule_radii[ids]).min(axis=-1)
+        out[near] = np.minimum(out[near], d)
+    return out.reshape(p.shape[:-1])
 
 
 KeepOutGrid._capsule_clearance = _capsule_clearance_impl
