@@ -8,17 +8,20 @@ must use the same split). Sets are grown from a pyramid at the origin octahedron
 strut-sharing SVE at a time, pruned by node/strut/type counts, deduplicated.
 
 Run: ``python bench/find_paper_case.py [--write config/trusses/paper_case.yaml]``.
-Among all solutions it prints the count and picks the one whose tetrahedra share no strut
-with each other, then the most compact (smallest sum of squared node distances from the
-node centroid), ties broken by the canonical order.
+Among all solutions it prints the count and picks one where every SVE has a strut no other
+SVE has (so, as in the paper's Table 5, every SVE installs struts in every order and needs
+its own crew), then the fewest tetrahedron pairs sharing a strut, then the most compact
+(smallest sum of squared node distances from the node centroid), then canonical order.
 
 Result (exhaustive within the window): with ``--disjoint`` (pyramid volumes may not
 overlap) there is NO rigid solution -- 4 sets reach 10 nodes / 24 struts but all have
 rank 23 (a flat-square mechanism). Allowing the three pyramids to be halves of one
-octahedron across its three different equatorial squares gives 700 rigid sets; the most
-symmetric one (no two tetrahedra sharing a strut) is the 2-frequency tetrahedron: one octahedron (described by 3 square pyramids,
-one on each equatorial square, sharing its 12 struts) with 4 tetrahedra on alternate
-faces -- 10 nodes, 24 struts, rank 24 = 3n - 6, exactly the paper's counts.
+octahedron across its three different equatorial squares gives 700 rigid sets, all of
+them one octahedron (described by 3 square pyramids, one on each equatorial square,
+sharing its 12 struts) with 4 tetrahedra on 4 of its faces -- 10 nodes, 24 struts,
+rank 24 = 3n - 6, exactly the paper's counts. (The most symmetric, the 2-frequency
+tetrahedron with tetrahedra on alternate faces, is not chosen: its 4 tetrahedra cover
+all 24 struts, so the pyramids never need a crew and the case degenerates.)
 """
 
 from __future__ import annotations
@@ -153,10 +156,16 @@ def main():
         tets = [n for n in s if cands[n][0] == "tetrahedron"]
         return sum(1 for x, y in itertools.combinations(tets, 2) if cands[x][2] & cands[y][2])
 
-    found.sort(key=lambda s: (tet_pairs(s), round(gyration(s), 9),
+    def covered(s):  # SVEs all of whose struts other SVEs also have
+        return sum(1 for n in s
+                   if cands[n][2] <= frozenset().union(*(cands[x][2] for x in s if x != n)))
+
+    found.sort(key=lambda s: (covered(s), tet_pairs(s), round(gyration(s), 9),
                               sorted(sorted(cands[n][1]) for n in s)))
     print(f"{len(found)} solutions (up to the fixed start pyramid, overlap={a.overlap}); "
-          f"chosen: {tet_pairs(found[0]) if found else 0} tet-tet strut pairs, sum of squared node distances from the centroid "
+          f"chosen: {covered(found[0]) if found else 0} SVEs without a strut of their own, "
+          f"{tet_pairs(found[0]) if found else 0} tet-tet strut pairs, "
+          f"sum of squared node distances from the centroid "
           f"{gyration(found[0]) if found else 0:.3f} lattice units^2")
     if found:
         text = to_yaml(cands, found[0])

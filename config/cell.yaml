@@ -8,6 +8,9 @@
       name: paper_case
       truss_file: trusses/paper_case.yaml     # relative to this file's folder
       num_robots: 3                           # paper section 5: three robots
+      # robot start ("depot") positions, m, structure frame; flat [x1, y1, z1, x2, ...]
+      # (ROS parameters have no nested lists); one triple per robot, robot ids 1..n
+      robot_depots_xyz: [-3.0, 0.0, 0.0, 1.4, -4.0, 0.0, 1.4, 4.0, 0.0]
     crew:                                     # robots an SVE type needs (paper section 5)
       tetrahedron: 2
       pyramid: 3
@@ -24,3 +27,17 @@ sequencer:
       evaporation_rho: 0.1                    # rho
       initial_pheromone: 1.0                  # sigma_0
       seed: 1
+      time_beta: 4.0                          # exponent of the lower-level time heuristic
+      elitist_weight: 0.0                     # best-so-far deposit, x W/L_best (0 = paper)
+      seed_with_greedy: true                  # greedy solution = initial best-so-far
+      max_sve_steps: 300000                   # cap on ants*iterations*SVEs (large trusses)
+    solver: aco                               # aco | exact | greedy | random
+    time:                                     # assembly-time model (L_k of eq. 5)
+      install_time_s: 60.0                    # s per strut (serial: one at a time)
+      crew_change_s: 30.0                     # s before an SVE with a different crew set
+      direction_change_s: 10.0                # s before an SVE with the other direction
+      robot_speed_mps: 0.05                   # m/s, default transfer-time estimate
+      transfer_overhead_s: 10.0               # s per transfer of that estimate
+    exact:
+      max_sves: 10                            # exact solver refuses larger trusses
+      max_listed: 1000                        # optimal SVE orders listed at most

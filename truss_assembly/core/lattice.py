@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from truss_assembly.core.truss import Truss
 
 _UNIT_EDGES_TET = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)]

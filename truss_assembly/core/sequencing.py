@@ -145,7 +145,7 @@ class AcoOptions:
     evaporation_rho: float = 0.1
     initial_pheromone: float = 1.0
     time_beta: float = 4.0
-    elitist_weight: float = 2.0
+    elitist_weight: float = 0.0
     seed_with_greedy: bool = True
     max_sve_steps: int = 300_000
 
@@ -880,11 +880,11 @@ def _exact(prob: _Problem):
         for j in _allowed(prob, base):
             j = int(j)
             st, rb, val, d, c, _ = prob.options(j, base.installed)
-            O, L = len(d), len(T)
-            li = np.repeat(np.arange(L), O)
-            oi = np.tile(np.arange(O), L)
+            n_opt, L = len(d), len(T)
+            li = np.repeat(np.arange(L), n_opt)
+            oi = np.tile(np.arange(n_opt), L)
             out = prob.simulate(P[li], F[li], T[li], ld[li], lc[li],
-                                np.full(L * O, base.first), st[oi], rb[oi], val[oi],
+                                np.full(L * n_opt, base.first), st[oi], rb[oi], val[oi],
                                 d[oi], c[oi])
             left = remaining - int(val[0].sum())
             ok = np.flatnonzero(out[2] + inst * left <= best["val"] + eps)
@@ -966,3 +966,62 @@ __all__ = ["CLOCKWISE", "COUNTER_CLOCKWISE", "SOLVERS", "TimeModel", "AcoOptions
            "SequencerOptions", "RobotFleet", "SiteTable", "TransferCost",
            "DistanceTransferCost", "PairwiseTransferCost", "Task", "SequenceResult",
            "Sequencer", "replace"]
+
+
+# ---------------------------------------------------------------------------- config
+def sequencer_options_from_config(cfg) -> SequencerOptions:
+    """:class:`SequencerOptions` from a :class:`~truss_assembly.core.config.CellConfig`
+    (``crew.*`` shared, ``aco.*``, ``time.*``, ``exact.*`` of node ``sequencer``).
+    Type errors are :class:`~truss_assembly.core.errors.UserError` naming the field."""
+    from truss_assembly.core.errors import UserError
+    node = "sequencer"
+    crew = {k.split(".", 1)[1]: cfg.get(k, kind=int) for k in cfg.shared if
+            k.startswith("crew.")}
+    if not crew:
+        raise UserError(cfg.path, "crew", "missing (robots per SVE type)")
+    d_aco, d_tm = AcoOptions(), TimeModel()
+
+    def g(name, default, kind):
+        return cfg.get(name, default, kind=kind, node=node)
+
+    try:
+        aco = AcoOptions(
+            ants=g("aco.ants", d_aco.ants, int),
+            iterations=g("aco.iterations", d_aco.iterations, int),
+            alpha=g("aco.alpha", d_aco.alpha, float), beta=g("aco.beta", d_aco.beta, float),
+            gamma=g("aco.gamma", d_aco.gamma, float),
+            deposit_w=g("aco.deposit_w", d_aco.deposit_w, float),
+            evaporation_rho=g("aco.evaporation_rho", d_aco.evaporation_rho, float),
+            initial_pheromone=g("aco.initial_pheromone", d_aco.initial_pheromone, float),
+            time_beta=g("aco.time_beta", d_aco.time_beta, float),
+            elitist_weight=g("aco.elitist_weight", d_aco.elitist_weight, float),
+            seed_with_greedy=g("aco.seed_with_greedy", d_aco.seed_with_greedy, bool),
+            max_sve_steps=g("aco.max_sve_steps", d_aco.max_sve_steps, int))
+        tm = TimeModel(**{f: g(f"time.{f}", getattr(d_tm, f), float) for f in (
+            "install_time_s", "crew_change_s", "direction_change_s", "robot_speed_mps",
+            "transfer_overhead_s")})
+        for k, v in crew.items():
+            if v < 1:
+                raise UserError(cfg.path, f"crew.{k}", f"must be >= 1, got {v}")
+        return SequencerOptions(crew=crew, time=tm, aco=aco,
+                                exact_max_sves=g("exact.max_sves", 10, int),
+                                exact_max_listed=g("exact.max_listed", 1000, int))
+    except ValueError as exc:
+        if isinstance(exc, UserError):
+            raise
+        raise UserError(cfg.path, "sequencer", str(exc)) from None
+
+
+def fleet_from_config(cfg) -> RobotFleet:
+    """Robots 1..``cell.num_robots`` at ``cell.robot_depots_xyz`` (m, structure frame),
+    free at t = 0."""
+    from truss_assembly.core.errors import UserError
+    n = cfg.get("cell.num_robots", kind=int)
+    xyz = cfg.get("cell.robot_depots_xyz", kind=list)
+    if n < 1:
+        raise UserError(cfg.path, "cell.num_robots", f"must be >= 1, got {n}")
+    if len(xyz) != 3 * n or any(isinstance(v, bool) or not isinstance(v, (int, float))
+                                or not math.isfinite(v) for v in xyz):
+        raise UserError(cfg.path, "cell.robot_depots_xyz",
+                        f"expected {3 * n} finite numbers (x, y, z per robot), got {xyz!r}")
+    return RobotFleet.at(np.array(xyz, float).reshape(n, 3))

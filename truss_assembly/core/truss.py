@@ -207,6 +207,17 @@ class Truss:
                      for v, t, st in zip(self.sve_ids, self.sve_types, self.sve_struts)},
         }
 
+    def subset(self, sve_ids, name: str | None = None) -> Truss:
+        """The sub-truss made of SVEs ``sve_ids`` (their struts and nodes, ids kept)."""
+        d = self.to_dict()
+        keep = [str(v) for v in sve_ids]
+        sves = {v: d["sves"][v] for v in keep}
+        struts = {s: d["struts"][s] for s in sorted({s for v in sves.values()
+                                                     for s in v["struts"]})}
+        nodes = {n: d["nodes"][n] for n in sorted({n for ab in struts.values() for n in ab})}
+        return Truss.from_dict({**d, "name": name or f"{self.name}_sub", "nodes": nodes,
+                                "struts": struts, "sves": sves}, source=self.source)
+
     # ------------------------------------------------------------------ validation
     def validate(self) -> Truss:
         """Check the truss; raise :class:`UserError` naming the id and field; return self.
