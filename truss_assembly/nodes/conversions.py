@@ -841,3 +841,50 @@ def status_from_msg(msg: AssemblyStatus) -> StatusData:
         min_separation_m=float(msg.min_separation_m),
         min_obstacle_clearance_m=float(msg.min_obstacle_clearance_m),
         total_delta_v_mps=float(msg.total_delta_v_mps))
+
+
+# --------------------------------------------------------------------------- core adapters
+def truss_data_from_core(truss, origin_m=(0.0, 0.0, 0.0), crew: dict | None = None,
+                         stamp_s: float = 0.0) -> TrussData:
+    """A :class:`truss_assembly.core.truss.Truss` placed in LVLH -> :class:`TrussData`.
+
+    ``origin_m`` (3,) m: LVLH position of the structure frame's origin (structure frame +
+    offset = LVLH; the axes are parallel). Sites are the core's ``Truss.strut_sites()``
+    moved by the same offset. ``crew``: SVE type -> robots it needs (``crew.*`` of the cell
+    config); each SveData gets its type's crew size (0 if the type is not listed).
+    """
+    off = _vec(origin_m, 3, "cell.truss_origin_m")
+    crew = {str(k): int(v) for k, v in (crew or {}).items()}
+    node_ids = np.asarray(truss.node_ids, dtype=np.int64)
+    strut_ids = np.asarray(truss.strut_ids, dtype=np.int64)
+    ends = np.asarray(truss.strut_nodes, dtype=np.int64)          # node *indices*
+    sves = [SveData(id=str(sid), type=str(typ),
+                    strut_ids=tuple(int(s) for s in strut_ids[np.asarray(rows, dtype=int)]),
+                    crew_size=crew.get(str(typ), 0))
+            for sid, typ, rows in zip(truss.sve_ids, truss.sve_types, truss.sve_struts)]
+    return TrussData(name=str(truss.name), node_ids=node_ids,
+                     node_positions=np.asarray(truss.nodes, dtype=np.float64) + off,
+                     strut_ids=strut_ids, strut_nodes=node_ids[ends],
+                     strut_sites=np.asarray(truss.strut_sites(), dtype=np.float64) + off,
+                     strut_radius_m=float(truss.strut_radius_m), sves=sves, crew=crew,
+                     stamp_s=stamp_s)
+
+
+def keep_outs_to_core(keep_outs: Sequence = (), struts: Sequence = (),
+                      plume_sample_spacing: float = 0.25):
+    """KeepOut msgs / KeepOutData and Capsule msgs / CapsuleData ->
+    :class:`truss_assembly.core.geometry.KeepOuts` (static spheres, moving spheres with
+    linear interpolation, capsules), all in m, LVLH, s sim time."""
+    from truss_assembly.core.geometry import KeepOuts, MovingSphere
+
+    spheres, moving = [], []
+    for k in keep_outs:
+        d = k if isinstance(k, KeepOutData) else keep_out_from_msg(k)
+        if d.is_static:
+            spheres.append((d.centers[0], d.radius_m))
+        else:
+            moving.append(MovingSphere(times=d.times_s, centers=d.centers, radius=d.radius_m,
+                                       label=d.label))
+    a, b, r = capsules_to_arrays(list(struts))
+    return KeepOuts.build(spheres=spheres, capsules=list(zip(a, b, r)), moving=moving,
+                          plume_sample_spacing=plume_sample_spacing)
