@@ -8,6 +8,16 @@
       name: paper_case
       truss_file: trusses/paper_case.yaml     # relative to this file's folder
       num_robots: 3                           # paper section 5: three robots
+      truss_origin_m: [0.0, 0.0, 0.0]         # m, LVLH position of the truss file's origin
+                                              # (structure frame + offset = LVLH, axes parallel)
+    orbit:                                    # target orbit (the paper gives none)
+      semi_major_axis_m: 7200000.0            # m
+      eccentricity: 0.1
+      mu_m3ps2: 398600441800000.0             # m^3/s^2, Earth
+    robots:
+      depot_positions_m: [-8.0, -8.0, 0.0,    # m, LVLH: robot 1's depot (x, y, z), then
+                          8.0, -8.0, 0.0,     # robot 2's, robot 3's, ... (3 numbers per
+                          0.0, -10.0, 6.0]    # robot, at least cell.num_robots robots)
     crew:                                     # robots an SVE type needs (paper section 5)
       tetrahedron: 2
       pyramid: 3
@@ -24,3 +34,14 @@ sequencer:
       evaporation_rho: 0.1                    # rho
       initial_pheromone: 1.0                  # sigma_0
       seed: 1
+
+simulator:                                    # the clock source: never uses sim time
+  ros__parameters:
+    sim:
+      rate: 50.0                              # sim seconds per wall second
+      tick_s: 1.0                             # s of sim time per step (and per /clock, odom)
+      start_time_s: 0.0                       # s since target periapsis at start
+      propagator: stm                         # stm (Yamanaka-Ankersen) or nonlinear
+      paused: false                           # true: /clock stops (settable at run time)
+      site_tolerance_m: 0.5                   # m, an install needs the robot this close to
+                                              # its strut's site (0: not checked)

@@ -2,7 +2,7 @@
 
 Isolation: a ROS_DOMAIN_ID derived from the pid (100..199), localhost-only discovery and a
 temporary ROS_LOG_DIR, set before the context is created; every node a test makes is
-destroyed and the context shut down at the end of the module.
+destroyed and the context shut down at the end of the test (also when it fails).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def ros(tmp_path_factory):
     """An initialised rclpy Context and a MultiThreadedExecutor bound to it; yields a
     :class:`Harness` that also destroys the nodes made with it."""

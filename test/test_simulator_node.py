@@ -1,0 +1,175 @@
+"""In-process tests of the simulator node (isolated DDS domain, localhost discovery)."""
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+pytest.importorskip("rclpy")
+pytest_plugins = ["node_harness"]      # the `ros` fixture
+
+from nav_msgs.msg import Odometry  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from truss_assembly_interfaces.msg import AssemblyStatus, RobotState  # noqa: E402
+from truss_assembly_interfaces.srv import CommandRobot  # noqa: E402
+
+from truss_assembly.core.dynamics import Orbit  # noqa: E402
+from truss_assembly.core.errors import UserError  # noqa: E402
+from truss_assembly.nodes import conversions as cv  # noqa: E402
+from truss_assembly.nodes.simulator import SimulatorNode  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+ORBIT = Orbit(7200000.0, 0.1)           # = config/cell.yaml
+DEPOT1 = np.array([-8.0, -8.0, 0.0])    # = config/cell.yaml robot 1
+SITE = np.array([-2.0, -1.0, 0.5])
+
+
+def _sim(ros, **params):
+    params.setdefault("sim.paused", True)
+    over = [Parameter(k, value=v) for k, v in params.items()]
+    return ros.add(SimulatorNode(context=ros.context, parameter_overrides=over))
+
+
+def _transfer(t0=5.0, dt=100.0, r0=DEPOT1, r1=SITE, robot=1):
+    arc = ORBIT.two_impulse(r0, np.zeros(3), r1, t0, dt)
+    ts = np.linspace(t0, t0 + dt, 21)
+    return cv.trajectory_msg(cv.TrajectoryData(
+        robot_id=robot, task_index=0, t_start_s=t0, t_end_s=t0 + dt,
+        start_state=np.r_[r0, 0, 0, 0], goal_state=np.r_[r1, 0, 0, 0],
+        impulse_times_s=[t0, t0 + dt], impulse_dv=[arc.dv_depart, arc.dv_arrive_to(np.zeros(3))],
+        sample_times_s=ts, sample_states=np.zeros((21, 6)), feasible=True))
+
+
+def _truss():
+    # strut 7 from (-3,-1,-0.25) to (-1,-1,-0.25): SITE is 0.75 m above its middle; strut 8 far away
+    return cv.truss_msg(cv.TrussData(
+        name="t", node_ids=[1, 2, 3], node_positions=[[-3, -1, -0.25], [-1, -1, -0.25], [5, 5, 5]],
+        strut_ids=[7, 8], strut_nodes=[[1, 2], [2, 3]], strut_sites=[SITE, [5, 6, 5]],
+        strut_radius_m=0.05))
+
+
+def test_clock_advances_and_odom_published(ros):
+    sim = _sim(ros, **{"sim.paused": False, "sim.rate": 500.0, "sim.tick_s": 0.5})
+    probe = ros.node("clock_probe")
+    clocks, odoms = [], []
+    probe.create_subscription(Clock, "/clock", lambda m: clocks.append(cv.from_stamp(m.clock)),
+                              cv.reliable_qos(100))
+    probe.create_subscription(Odometry, "/robot_2/odom", odoms.append, cv.reliable_qos(50))
+    assert ros.spin_until(lambda: len(clocks) >= 10, 10.0)
+    assert np.all(np.diff(clocks) > 0)
+    assert_allclose(np.diff(clocks), 0.5, atol=1e-9)       # ticks of sim.tick_s
+    assert not sim.get_parameter("use_sim_time").value      # the clock source itself
+    assert ros.spin_until(lambda: len(odoms) >= 3, 5.0)
+    assert odoms[-1].header.frame_id == "lvlh" and odoms[-1].child_frame_id == "robot_2"
+    assert_allclose(cv.odometry_state(odoms[-1])[1], [8.0, -8.0, 0.0, 0, 0, 0])
+    ros.remove(sim)
+    ros.remove(probe)
+
+
+def test_transfer_reaches_goal_and_install_marks_strut(ros):
+    sim = _sim(ros)
+    probe = ros.node("sim_probe")
+    pub = probe.create_publisher(type(_truss()), cv.TOPIC_TRUSS, cv.latched_qos())
+    pub.publish(_truss())
+    states, installed = [], []
+    probe.create_subscription(RobotState, "/robot_1/state", states.append, cv.reliable_qos(100))
+    probe.create_subscription(AssemblyStatus, cv.TOPIC_INSTALLED, installed.append,
+                              cv.latched_qos())
+    cli = probe.create_client(CommandRobot, cv.SERVICE_COMMAND)
+    assert ros.spin_until(lambda: installed and installed[-1].struts_total == 2, 10.0)
+    assert installed[-1].phase == "idle" and sim.truss.name == "t"
+
+    res = ros.call(cli, cv.transfer_command(1, _transfer(), task_index=0))
+    assert res.accepted, res.message
+    # installing before the committed arrival is refused; at the site after it is accepted
+    early = ros.call(cli, cv.install_command(1, 7, 50.0, 30.0, task_index=0))
+    assert not early.accepted and "busy" in early.message
+    res = ros.call(cli, cv.install_command(1, 7, 110.0, 30.0, task_index=0))
+    assert res.accepted, res.message
+    # wrong site: robot 2 is at its depot, far from strut 8's site
+    res = ros.call(cli, cv.install_command(2, 8, 10.0, 5.0))
+    assert not res.accepted and "site" in res.message
+    res = ros.call(cli, cv.install_command(2, 7, 200.0, 5.0))
+    assert not res.accepted and "already being installed" in res.message
+
+    for k in range(1, 151):
+        sim.step(float(k))
+    assert ros.spin_until(lambda: installed and list(installed[-1].assembled_strut_ids) == [7],
+                          10.0)
+    assert ros.spin_until(lambda: states and cv.from_stamp(states[-1].header.stamp) >= 150.0)
+    data = [cv.robot_state_from_msg(m) for m in states]
+    t = np.array([d.t_s for d in data])
+    assert np.all(np.diff(t) >= 0)
+    modes = {d.mode for d in data}
+    assert {RobotState.MODE_TRANSFERRING, RobotState.MODE_ASSEMBLING,
+            RobotState.MODE_HOLDING} <= modes
+    arrive = next(d for d in data if d.mode == RobotState.MODE_HOLDING)
+    assert arrive.t_s == pytest.approx(105.0)                 # exact event time
+    assert_allclose(arrive.state, np.r_[SITE, 0, 0, 0], atol=1e-6)
+    asm = [d for d in data if d.mode == RobotState.MODE_ASSEMBLING]
+    assert asm[0].t_s == pytest.approx(110.0) and asm[0].current_strut == 7
+    assert all(d.t_s <= 140.0 + 1e-9 for d in asm)
+    assert data[-1].impulses_applied == 2 and data[-1].delta_v_spent_mps > 0
+    last = installed[-1]
+    assert last.phase == "executing" and last.active_strut == 0
+    assert last.total_delta_v_mps == pytest.approx(data[-1].delta_v_spent_mps)
+    assert last.min_obstacle_clearance_m == pytest.approx(0.70)   # standoff - radius
+    # a second install of the same strut is refused
+    res = ros.call(cli, cv.install_command(1, 7, 200.0, 5.0))
+    assert not res.accepted and "already installed" in res.message
+    ros.remove(sim)
+    ros.remove(probe)
+
+
+def test_bad_commands_are_refused(ros):
+    sim = _sim(ros)
+    probe = ros.node("bad_probe")
+    cli = probe.create_client(CommandRobot, cv.SERVICE_COMMAND)
+    sim.step(10.0)
+    res = ros.call(cli, cv.transfer_command(1, _transfer(t0=5.0)))      # departure in past
+    assert not res.accepted and "before now" in res.message
+    res = ros.call(cli, cv.transfer_command(9, _transfer(t0=20.0)))
+    assert not res.accepted and "unknown" in res.message
+    res = ros.call(cli, cv.transfer_command(2, _transfer(t0=20.0, robot=1)))
+    assert not res.accepted and "robot 1's" in res.message
+    bad = CommandRobot.Request(robot_id=1, command=9)
+    assert not ros.call(cli, bad).accepted
+    res = ros.call(cli, cv.transfer_command(1, _transfer(t0=20.0)))
+    assert res.accepted
+    sim.step(30.0)
+    res = ros.call(cli, cv.hold_command(1))                   # emergency stop mid-transfer
+    assert res.accepted
+    assert sim.sim.status(1).mode == 3 and np.all(sim.sim.state(1)[3:] == 0)
+    ros.remove(sim)
+    ros.remove(probe)
+
+
+def test_parameter_validation(ros):
+    with pytest.raises(UserError, match="sim.propagator.*stm, nonlinear"):
+        _sim(ros, **{"sim.propagator": "rk4"})
+    with pytest.raises(UserError, match="sim.tick_s.*> 0"):
+        _sim(ros, **{"sim.tick_s": -1.0})
+    with pytest.raises(UserError, match="depot"):
+        _sim(ros, **{"cell.num_robots": 5})
+    sim = _sim(ros)
+    bad = sim.set_parameters([Parameter("sim.rate", value=-2.0)])[0]
+    assert not bad.successful and "sim.rate" in bad.reason
+    assert not sim.set_parameters([Parameter("sim.tick_s", value=2.0)])[0].successful
+    ok = sim.set_parameters([Parameter("sim.rate", value=100.0)])[0]
+    assert ok.successful and sim.timer.timer_period_ns == int(0.01 * 1e9)
+    ros.remove(sim)
+
+
+def test_main_bad_parameter_exits_2_with_one_line(tmp_path):
+    import os
+    import subprocess
+    import sys
+    env = dict(os.environ, ROS_LOG_DIR=str(tmp_path), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+               ROS_DOMAIN_ID=str(100 + os.getpid() % 100))
+    proc = subprocess.run([sys.executable, "-m", "truss_assembly.nodes.simulator", "--ros-args",
+                           "-p", "sim.propagator:=rk4"], env=env, capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if "error" in ln]
+    assert len(lines) == 1 and "sim.propagator" in lines[0] and "Traceback" not in proc.stderr

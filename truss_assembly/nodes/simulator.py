@@ -1,0 +1,333 @@
+"""Simulator node: the cell's physics and clock (wraps :mod:`truss_assembly.core.simulation`).
+
+Frame and units: target LVLH (x radial outward, y along-track, z orbit angular momentum),
+m, m/s; times in s of simulation time = s since the target's periapsis passage.
+
+The simulator is the clock source and never uses sim time itself. Every ``sim.tick_s`` of
+sim time -- one wall-clock timer period ``sim.tick_s / sim.rate`` -- it advances
+:class:`~truss_assembly.core.simulation.Simulation` by one tick (applying the impulses,
+arrivals and installation starts/ends that fall inside it, at their exact times) and
+publishes:
+
+* ``/clock`` (rosgraph_msgs/Clock) -- the new sim time;
+* ``/robot_<i>/odom`` (nav_msgs/Odometry, frame ``lvlh``, child ``robot_<i>``) and
+  ``/robot_<i>/state`` (RobotState) -- each robot's state at the tick, and also at the exact
+  time of each of its events (departure, each impulse -- the state right after the burn --,
+  arrival, installation start and end), so a bag holds every discontinuity with its stamp;
+* ``/simulator/installed`` (AssemblyStatus, latched) -- ground truth of installations:
+  published at every installation start (``active_*`` set) and end (strut appended to
+  ``assembled_strut_ids``, in installation order), with ``struts_total`` from
+  ``/truss/model``, ``min_separation_m`` (smallest distance between robots over every
+  published state so far), ``min_obstacle_clearance_m`` (smallest robot-centre distance to
+  an installed strut's capsule surface; static obstacles are not known here),
+  ``total_delta_v_mps``; ``phase`` "idle" (nothing installed yet), "executing", "done"
+  (every strut of the truss installed).
+
+Service ``/simulator/command`` (CommandRobot, reliable):
+
+* ``COMMAND_TRANSFER`` -- schedule the trajectory's impulses (absolute sim times); the
+  robot holds until the first one, coasts, and holds at the goal after ``t_end_s``. The
+  first impulse must not be in the past: send the command with some lead time (the sim
+  runs ``sim.rate`` times faster than the wall clock). Rejected while the robot is
+  transferring or installing past the departure.
+* ``COMMAND_INSTALL`` -- ``strut_id`` from ``start_time_s`` for ``duration_s``; the robot must
+  be (or by its committed arrival be) within ``sim.site_tolerance_m`` of the strut's site
+  (once ``/truss/model`` is known), the strut known and not installed or in progress.
+* ``COMMAND_HOLD`` -- station-keep now; a pending transfer or installation is cancelled.
+
+A rejected command answers ``accepted = false`` with the reason. Robots start held at their
+depots (``robots.depot_positions_m``, 3 numbers per robot) in mode IDLE.
+
+Parameters (dotted names as in ``config/cell.yaml``): ``cell.num_robots``,
+``robots.depot_positions_m``, ``orbit.semi_major_axis_m``, ``orbit.eccentricity``,
+``orbit.mu_m3ps2``, ``sim.rate`` (sim s per wall s; settable at run time), ``sim.tick_s``,
+``sim.start_time_s``, ``sim.propagator`` ("stm" or "nonlinear"), ``sim.paused`` (settable),
+``sim.site_tolerance_m`` (settable; 0 disables the site check).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from nav_msgs.msg import Odometry
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rosgraph_msgs.msg import Clock
+from truss_assembly_interfaces.msg import AssemblyStatus, RobotState, Truss
+from truss_assembly_interfaces.srv import CommandRobot
+
+from truss_assembly.core.dynamics import MU_EARTH, Orbit
+from truss_assembly.core.errors import UserError
+from truss_assembly.core.simulation import Mode, Simulation, SimulationOptions
+from truss_assembly.nodes import conversions as cv
+from truss_assembly.nodes.base import (
+    CellNode,
+    at_least,
+    in_range,
+    non_negative,
+    one_of,
+    positive,
+    run_node,
+    vector,
+)
+
+_INSTALL_KINDS = ("install_started", "install_done")
+
+
+class SimulatorNode(CellNode):
+    """The simulator (see module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__("simulator", sim_time=False, **kwargs)
+        n = self.param("cell.num_robots", 3, "robots in the cell", at_least(1), read_only=True)
+        depots = self.param("robots.depot_positions_m", [0.0, -10.0, 0.0],
+                            "m, LVLH depot of each robot (x, y, z per robot)",
+                            vector(multiple_of=3), read_only=True)
+        a = self.param("orbit.semi_major_axis_m", 7.2e6, "m, target orbit", positive,
+                       read_only=True)
+        e = self.param("orbit.eccentricity", 0.1, "target orbit", in_range(0.0, 0.99),
+                       read_only=True)
+        mu = self.param("orbit.mu_m3ps2", MU_EARTH, "m^3/s^2", positive, read_only=True)
+        self.param("sim.rate", 50.0, "sim seconds per wall second", positive)
+        tick = self.param("sim.tick_s", 1.0, "s of sim time per step", positive,
+                          read_only=True)
+        t0 = self.param("sim.start_time_s", 0.0, "s since target periapsis at start",
+                        non_negative, read_only=True)
+        prop = self.param("sim.propagator", "stm", "stm or nonlinear",
+                          one_of("stm", "nonlinear"), read_only=True)
+        self.param("sim.paused", False, "true: sim time stands still")
+        self.param("sim.site_tolerance_m", 0.5, "m, install site tolerance (0: off)",
+                   non_negative)
+
+        pos = np.asarray(depots, dtype=np.float64).reshape(-1, 3)
+        if len(pos) < n:
+            raise UserError(str(self.config_path), "robots.depot_positions_m",
+                            f"{len(pos)} depots for cell.num_robots = {n}")
+        self.tick_s = float(tick)
+        self.sim = Simulation(Orbit(a, e, mu), SimulationOptions(propagator=prop), t0=t0)
+        for i in range(n):
+            self.sim.add_robot(i + 1, np.r_[pos[i], 0.0, 0.0, 0.0], mode=Mode.IDLE)
+        self.robot_ids = self.sim.robot_ids
+        self._goal: dict[int, np.ndarray] = {}      # committed goal position per robot
+        self._dv = {r: 0.0 for r in self.robot_ids}
+        self._imp = {r: 0 for r in self.robot_ids}
+        self.truss: cv.TrussData | None = None
+        self.installed: list[int] = []
+        self.in_progress: dict[int, int] = {}       # strut -> robot, scheduled or running
+        self.active: tuple[int, int, int] | None = None   # (task, strut, robot)
+        self.min_separation_m = math.inf
+        self.min_clearance_m = math.inf
+        self._last_pos: dict[int, np.ndarray] = {}
+        self._installed_segments = (np.zeros((0, 3)), np.zeros((0, 3)))
+
+        group = MutuallyExclusiveCallbackGroup()    # tick, commands, truss: never concurrent
+        self.pub_clock = self.create_publisher(Clock, cv.TOPIC_CLOCK, cv.clock_qos())
+        self.pub_odom = {r: self.create_publisher(Odometry, cv.robot_topic(r, "odom"),
+                                                  cv.reliable_qos(50))
+                         for r in self.robot_ids}
+        self.pub_state = {r: self.create_publisher(RobotState, cv.robot_topic(r, "state"),
+                                                   cv.reliable_qos(50))
+                          for r in self.robot_ids}
+        self.pub_installed = self.create_publisher(AssemblyStatus, cv.TOPIC_INSTALLED,
+                                                   cv.latched_qos())
+        self.srv = self.create_service(CommandRobot, cv.SERVICE_COMMAND, self._on_command,
+                                       qos_profile=cv.reliable_qos(10), callback_group=group)
+        self.sub_truss = self.create_subscription(Truss, cv.TOPIC_TRUSS, self._on_truss,
+                                                  cv.latched_qos(), callback_group=group)
+        self.timer = self.create_timer(self.tick_s / self.p("sim.rate"), self._on_tick,
+                                       callback_group=group)
+        self.add_post_set_parameters_callback(self._after_set)
+        self._publish_states(self.sim.t)
+        self._publish_installed()
+        self.get_logger().info(
+            f"{n} robots, orbit a={a:.0f} m e={e}, {prop} propagator, tick {self.tick_s} s "
+            f"at {self.p('sim.rate')}x from t={t0} s")
+
+    # ------------------------------------------------------------------ parameters
+    def _after_set(self, params) -> None:
+        for prm in params:
+            if prm.name == "sim.rate":
+                self.timer.timer_period_ns = int(self.tick_s / prm.value * 1e9)
+
+    # ------------------------------------------------------------------ stepping
+    def _on_tick(self) -> None:
+        if self.p("sim.paused"):
+            return
+        self.step(self.sim.t + self.tick_s)
+
+    def step(self, t_s: float) -> list:
+        """Advance the simulation to ``t_s`` and publish (also used by tests directly)."""
+        events = self.sim.step_to(t_s)
+        for ev in events:
+            self._publish_event(ev)
+        self.pub_clock.publish(cv.clock_msg(self.sim.t))
+        self._publish_states(self.sim.t)
+        return events
+
+    def _publish_event(self, ev) -> None:
+        r = ev.robot_id
+        if ev.kind == "impulse":
+            self._dv[r] += float(np.abs(ev.dv).sum())
+            self._imp[r] += 1
+        mode, strut = int(ev.mode), int(ev.strut_id)
+        if ev.kind == "install_done":
+            mode, strut = int(Mode.HOLDING), 0
+        self._publish_robot(r, ev.t_s, ev.state, mode, ev.task_index, strut)
+        if ev.kind == "install_started":
+            self.active = (ev.task_index, ev.strut_id, r)
+            self._publish_installed(ev.t_s)
+        elif ev.kind == "install_done":
+            self.installed.append(int(ev.strut_id))
+            self.in_progress.pop(int(ev.strut_id), None)
+            self.active = None
+            self._refresh_segments()
+            self._update_metrics()
+            self._publish_installed(ev.t_s)
+        elif ev.kind == "aborted" and ev.strut_id:
+            self.in_progress.pop(int(ev.strut_id), None)
+            self.get_logger().warning(f"robot {r}: {ev.message} (strut {ev.strut_id})")
+        elif ev.kind == "arrived" and ev.miss_m > 0.05:
+            self.get_logger().warning(f"robot {r}: arrived {ev.miss_m:.3f} m from its goal")
+
+    def _publish_robot(self, r, t_s, state, mode, task, strut) -> None:
+        self.pub_odom[r].publish(cv.odometry_msg(r, t_s, state))
+        self.pub_state[r].publish(cv.robot_state_msg(cv.RobotStateData(
+            robot_id=r, t_s=t_s, state=state, mode=mode, current_task=task,
+            current_strut=strut, delta_v_spent_mps=self._dv[r],
+            impulses_applied=self._imp[r])))
+        self._last_pos[r] = np.asarray(state[:3], dtype=np.float64)
+        self._update_metrics()
+
+    def _publish_states(self, t_s: float) -> None:
+        for st in self.sim.statuses():
+            self._dv[st.robot_id] = st.delta_v_spent_mps
+            self._imp[st.robot_id] = st.impulses_applied
+            self._publish_robot(st.robot_id, t_s, st.state, int(st.mode), st.current_task,
+                                st.current_strut)
+
+    def _update_metrics(self) -> None:
+        """Separation and strut clearance over the latest published position of each
+        robot (called after every published state, so every state is covered)."""
+        pos = np.array([self._last_pos[r] for r in self.robot_ids if r in self._last_pos])
+        if len(pos) > 1:
+            d = np.linalg.norm(pos[:, None, :] - pos[None, :, :], axis=-1)
+            self.min_separation_m = min(self.min_separation_m,
+                                        float(d[np.triu_indices(len(pos), 1)].min()))
+        if self.truss is not None and len(self._installed_segments[0]):
+            a, b = self._installed_segments
+            dist = _segment_distance(a[None], b[None], pos[:, None])
+            self.min_clearance_m = min(self.min_clearance_m,
+                                       float(dist.min() - self.truss.strut_radius_m))
+
+    def _publish_installed(self, t_s: float | None = None) -> None:
+        total = len(self.truss.strut_ids) if self.truss is not None else 0
+        if not self.installed and self.active is None:
+            phase = "idle"
+        elif total and len(set(self.installed)) >= total:
+            phase = "done"
+        else:
+            phase = "executing"
+        task, strut, robot = self.active or (-1, 0, 0)
+        self.pub_installed.publish(cv.status_msg(cv.StatusData(
+            t_s=self.sim.t if t_s is None else t_s, phase=phase, struts_total=total,
+            assembled_strut_ids=list(self.installed), active_task=task, active_strut=strut,
+            active_robot=robot, min_separation_m=self.min_separation_m,
+            min_obstacle_clearance_m=self.min_clearance_m,
+            total_delta_v_mps=float(sum(self._dv.values())))))
+
+    # ------------------------------------------------------------------ inputs
+    def _on_truss(self, msg: Truss) -> None:
+        try:
+            self.truss = cv.truss_from_msg(msg)
+        except ValueError as exc:
+            self.get_logger().error(f"ignoring malformed /truss/model: {exc}")
+            return
+        self.get_logger().info(f"truss {self.truss.name!r}: {len(self.truss.strut_ids)} struts")
+        self._refresh_segments()
+        self._publish_installed()
+
+    def _refresh_segments(self) -> None:
+        if self.truss is not None:
+            known = [s for s in self.installed if s in set(self.truss.strut_ids.tolist())]
+            self._installed_segments = self.truss.strut_endpoints(known)
+
+    def _on_command(self, req: CommandRobot.Request, res: CommandRobot.Response):
+        try:
+            res.message = self._command(req)
+            res.accepted = True
+        except ValueError as exc:
+            res.accepted, res.message = False, str(exc)
+            self.get_logger().warning(f"command rejected: {exc}")
+        return res
+
+    def _command(self, req: CommandRobot.Request) -> str:
+        r = int(req.robot_id)
+        if r not in self.robot_ids:
+            raise ValueError(f"robot_id {r}: unknown (robots {self.robot_ids})")
+        if req.command == CommandRobot.Request.COMMAND_TRANSFER:
+            traj = cv.trajectory_from_msg(req.trajectory)
+            if traj.robot_id not in (0, r):
+                raise ValueError(f"trajectory is robot {traj.robot_id}'s, command is for "
+                                 f"robot {r}")
+            if len(traj.impulse_times_s) == 0:
+                raise ValueError("trajectory has no impulses")
+            task = int(req.task_index) if req.task_index >= 0 else traj.task_index
+            self.sim.command_transfer(r, zip(traj.impulse_times_s, traj.impulse_dv),
+                                      traj.t_end_s, goal_state=traj.goal_state,
+                                      task_index=task)
+            self._goal[r] = traj.goal_state[:3].copy()
+            return (f"robot {r}: transfer {traj.t_start_s:.1f}-{traj.t_end_s:.1f} s, "
+                    f"{len(traj.impulse_times_s)} impulses")
+        if req.command == CommandRobot.Request.COMMAND_INSTALL:
+            strut = int(req.strut_id)
+            self._check_install(r, strut)
+            self.sim.command_install(r, strut, req.start_time_s, req.duration_s,
+                                     task_index=int(req.task_index))
+            self.in_progress[strut] = r
+            return (f"robot {r}: install strut {strut} at {req.start_time_s:.1f} s for "
+                    f"{req.duration_s:.1f} s")
+        if req.command == CommandRobot.Request.COMMAND_HOLD:
+            for ev in self.sim.command_hold(r):
+                self._publish_event(ev)
+            self._goal.pop(r, None)
+            for s in [s for s, q in self.in_progress.items() if q == r]:
+                self.in_progress.pop(s)
+            return f"robot {r}: holding"
+        raise ValueError(f"command {req.command}: unknown (1 transfer, 2 install, 3 hold)")
+
+    def _check_install(self, r: int, strut: int) -> None:
+        if strut in self.installed:
+            raise ValueError(f"strut {strut}: already installed")
+        if strut in self.in_progress:
+            raise ValueError(f"strut {strut}: already being installed by robot "
+                             f"{self.in_progress[strut]}")
+        if self.truss is None:
+            return
+        try:
+            site = self.truss.site_of(strut)
+        except KeyError:
+            raise ValueError(f"strut {strut}: not in truss {self.truss.name!r}") from None
+        tol = float(self.p("sim.site_tolerance_m"))
+        # where the robot will hold: its committed transfer's goal, else where it holds now
+        where = self._goal.get(r, self.sim.status(r).hold_position)
+        if tol > 0 and np.all(np.isfinite(where)):
+            miss = float(np.linalg.norm(np.asarray(where) - site))
+            if miss > tol:
+                raise ValueError(f"robot {r} holds {miss:.2f} m from strut {strut}'s site "
+                                 f"(tolerance {tol} m)")
+
+
+def _segment_distance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Distance (m) from points ``p`` to segments ``a``-``b`` (broadcast over leading dims)."""
+    d = b - a
+    dd = np.maximum(np.einsum("...i,...i->...", d, d), 1e-24)
+    s = np.clip(np.einsum("...i,...i->...", p - a, d) / dd, 0.0, 1.0)
+    return np.linalg.norm(p - (a + s[..., None] * d), axis=-1)
+
+
+def main(args=None) -> int:
+    return run_node(lambda: SimulatorNode(), args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
