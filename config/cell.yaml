@@ -45,3 +45,35 @@ simulator:                                    # the clock source: never uses sim
       paused: false                           # true: /clock stops (settable at run time)
       site_tolerance_m: 0.5                   # m, an install needs the robot this close to
                                               # its strut's site (0: not checked)
+
+/**/planner:                                  # every robot's planner (namespace /robot_<i>)
+  ros__parameters:
+    robot_id: 1                               # set per process (launch: robot_id:=i)
+    planner:                                  # core PlannerOptions (same names and units)
+      delta_v_max_mps: 0.5                    # m/s, eq. 12 per-impulse limit |dv|_2
+      plume_half_angle_rad: 0.2618            # rad, eq. 14 exhaust cone half-angle (15 deg)
+      plume_length_m: 8.0                     # m, eq. 14 exhaust cone slant length
+      k_weight: 0.002                         # (m/s)/s, eq. 15 weight of flight time
+      n_flight_times: 256                     # N_s, flight times sampled per neighbour
+      n_second: 1                             # n_s, second milestones per first milestone
+      n_neighbors: 12                         # n_n, nearest milestones tried as parents
+      n_solutions: 1                          # I, solutions collected before stopping
+      dt_s: 1.0                               # s, sampling / simulation step
+      t_max_s: 400.0                          # s, T_max total flight time
+      t_edge_min_s: 10.0                      # s, shortest arc
+      robot_radius_m: 0.5                     # m
+      safety_margin_m: 0.2                    # m
+      max_impulses: 12
+      max_first_milestones: 200               # paper section 5: 200 first milestones
+      max_iterations: 20000
+      time_budget_s: 2.0                      # s of wall time per plan (request may override)
+      refine: true                            # LP/SCP refinement toward the lower bound
+    request:                                  # sanity limits of a PlanTrajectory request
+      max_keep_outs: 64
+      max_keep_out_samples: 20000             # centres summed over all keep-outs
+      max_struts: 2000
+      max_position_m: 1000.0                  # m, |coordinate| of states and keep-outs
+      max_speed_mps: 10.0                     # m/s, |velocity component| of states
+      max_flight_time_s: 20000.0              # s
+      max_delta_v_mps: 10.0                   # m/s
+      max_time_budget_s: 60.0                 # s

@@ -153,6 +153,11 @@ class CellNode(Node):
         """Current value of a declared parameter."""
         return self.get_parameter(name).value
 
+    def validate_parameters(self, params: list[Parameter]) -> str | None:
+        """Node-level check of a ``set_parameters`` batch that already passed the
+        per-parameter checks (e.g. building an options dataclass); a problem or None."""
+        return None
+
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         for prm in params:
             check = self._checks.get(prm.name)
@@ -161,6 +166,9 @@ class CellNode(Node):
                 if problem:
                     return SetParametersResult(successful=False,
                                                reason=f"{prm.name}: {problem}")
+        problem = self.validate_parameters(params)
+        if problem:
+            return SetParametersResult(successful=False, reason=problem)
         return SetParametersResult(successful=True)
 
 

@@ -888,3 +888,35 @@ def keep_outs_to_core(keep_outs: Sequence = (), struts: Sequence = (),
     a, b, r = capsules_to_arrays(list(struts))
     return KeepOuts.build(spheres=spheres, capsules=list(zip(a, b, r)), moving=moving,
                           plume_sample_spacing=plume_sample_spacing)
+
+
+def trajectory_data_from_plan(result, robot_id: int, task_index: int = -1) -> TrajectoryData:
+    """A :class:`truss_assembly.core.planning.PlanResult` -> :class:`TrajectoryData`.
+
+    ``t_start_s`` = the plan's t0, ``t_end_s`` = t0 + flight time (t0 when no plan was
+    found, with empty impulse/sample arrays); flags and costs are the core's. NaN costs of
+    a failed plan are sent as 0 (``min_clearance_m`` NaN as +inf: nothing was checked).
+    """
+    ok = bool(result.success)
+    t0 = float(result.t0) if math.isfinite(result.t0) else 0.0
+    flight = float(result.flight_time_s) if ok and math.isfinite(result.flight_time_s) else 0.0
+
+    def num(x, fallback=0.0):
+        x = float(x)
+        return x if math.isfinite(x) else fallback
+
+    start = np.array(result.start, dtype=np.float64).reshape(-1)
+    goal = np.array(result.goal, dtype=np.float64).reshape(-1)
+    return TrajectoryData(
+        robot_id=int(robot_id), task_index=int(task_index), t_start_s=t0, t_end_s=t0 + flight,
+        start_state=start if start.shape == (6,) else np.zeros(6),
+        goal_state=goal if goal.shape == (6,) else np.zeros(6),
+        impulse_times_s=np.asarray(result.impulse_times, dtype=np.float64),
+        impulse_dv=np.asarray(result.impulse_dvs, dtype=np.float64).reshape(-1, 3),
+        sample_times_s=np.asarray(result.sample_times, dtype=np.float64),
+        sample_states=np.asarray(result.sample_states, dtype=np.float64).reshape(-1, 6),
+        flight_time_s=flight, delta_v_mps=num(result.delta_v),
+        delta_v_max_used_mps=num(result.delta_v_max_used), cost_j=num(result.cost_j),
+        k_weight=num(result.k_weight), min_clearance_m=num(result.min_clearance_m, math.inf),
+        feasible=bool(result.feasible), delta_v_ok=bool(result.delta_v_ok),
+        collision_free=bool(result.collision_free), plume_free=bool(result.plume_free))
