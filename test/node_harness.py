@@ -1,49 +1,31 @@
-"""In-process node test harness: an isolated rclpy context and spin helpers.
+"""In-process node test harness on top of the foundation's isolation fixtures.
 
-Isolation: a ROS_DOMAIN_ID derived from the pid (100..199), localhost-only discovery and a
-temporary ROS_LOG_DIR, set before the context is created; every node a test makes is
-destroyed and the context shut down at the end of the test (also when it fails).
+``ros`` (fixture): a :class:`Harness` over ``rclpy_context`` (test/conftest.py: own
+ROS_DOMAIN_ID, localhost discovery, temporary ROS_LOG_DIR) with a 4-thread
+MultiThreadedExecutor; every node made or added with it is destroyed at teardown, also
+when the test fails. Load it in a test module with ``pytest_plugins = ["node_harness"]``.
 """
 
 from __future__ import annotations
 
-import os
 import time
 
 import pytest
+from ros_helpers import require_ros
 
-rclpy = pytest.importorskip("rclpy")
-pytest.importorskip("truss_assembly_interfaces.msg")
+rclpy = require_ros()
 
-from rclpy.context import Context  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 
 
 @pytest.fixture
-def ros(tmp_path_factory):
-    """An initialised rclpy Context and a MultiThreadedExecutor bound to it; yields a
-    :class:`Harness` that also destroys the nodes made with it."""
-    saved = {k: os.environ.get(k) for k in
-             ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_LOG_DIR",
-              "ROS_LOCALHOST_ONLY")}
-    os.environ["ROS_DOMAIN_ID"] = str(100 + os.getpid() % 100)
-    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    os.environ.pop("ROS_LOCALHOST_ONLY", None)
-    os.environ["ROS_LOG_DIR"] = str(tmp_path_factory.mktemp("roslog"))
-    context = Context()
-    rclpy.init(context=context)
-    harness = Harness(context)
+def ros(rclpy_context):
+    harness = Harness(rclpy_context)
     try:
         yield harness
     finally:
         harness.close()
-        rclpy.try_shutdown(context=context)
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
 
 
 class Harness:

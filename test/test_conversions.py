@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
+from ros_helpers import require_ros  # noqa: E402
 
-pytest.importorskip("rclpy")
-pytest.importorskip("truss_assembly_interfaces.msg")
+require_ros()
 
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 

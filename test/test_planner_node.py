@@ -5,8 +5,9 @@ import time
 
 import numpy as np
 import pytest
+from ros_helpers import require_ros  # noqa: E402
 
-pytest.importorskip("rclpy")
+require_ros()
 pytest_plugins = ["node_harness"]      # the `ros` fixture
 
 from rclpy.parameter import Parameter  # noqa: E402

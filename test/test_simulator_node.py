@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
+from ros_helpers import require_ros  # noqa: E402
 
-pytest.importorskip("rclpy")
+require_ros()
 pytest_plugins = ["node_harness"]      # the `ros` fixture
 
 from nav_msgs.msg import Odometry  # noqa: E402
@@ -161,14 +162,11 @@ def test_parameter_validation(ros):
     ros.remove(sim)
 
 
-def test_main_bad_parameter_exits_2_with_one_line(tmp_path):
-    import os
+def test_main_bad_parameter_exits_2_with_one_line(ros_env):
     import subprocess
     import sys
-    env = dict(os.environ, ROS_LOG_DIR=str(tmp_path), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-               ROS_DOMAIN_ID=str(100 + os.getpid() % 100))
     proc = subprocess.run([sys.executable, "-m", "truss_assembly.nodes.simulator", "--ros-args",
-                           "-p", "sim.propagator:=rk4"], env=env, capture_output=True,
+                           "-p", "sim.propagator:=rk4"], env=ros_env, capture_output=True,
                           text=True, timeout=60)
     assert proc.returncode == 2, proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if "error" in ln]
