@@ -1,0 +1,77 @@
+"""Parameters of the cell's nodes: config-file fallback, ROS override precedence, errors."""
+
+import pytest
+from ros_helpers import require_ros
+
+require_ros()
+pytest_plugins = ["node_harness"]      # the `ros` fixture
+
+from rclpy.parameter import Parameter  # noqa: E402
+
+from truss_assembly.core.errors import UserError  # noqa: E402
+from truss_assembly.nodes.planner import PlannerNode  # noqa: E402
+from truss_assembly.nodes.simulator import SimulatorNode  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+CONFIG = """
+/**:
+  ros__parameters:
+    use_sim_time: true
+    cell: {num_robots: 2}
+    orbit: {semi_major_axis_m: 7000000.0, eccentricity: 0.05, mu_m3ps2: 398600441800000.0}
+    robots: {depot_positions_m: [0.0, -5.0, 0.0, 0.0, 5.0, 0.0]}
+/**/planner:
+  ros__parameters:
+    planner: {t_max_s: 333.0, n_neighbors: NEIGHBORS}
+simulator:
+  ros__parameters:
+    sim: {tick_s: 2.0, paused: true}
+"""
+
+
+def _config(tmp_path, neighbors="7"):
+    path = tmp_path / "cell.yaml"
+    path.write_text(CONFIG.replace("NEIGHBORS", neighbors))
+    return str(path)
+
+
+def _planner(ros, cfg, **over):
+    params = [Parameter("config_file", value=cfg), Parameter("robot_id", value=1)]
+    params += [Parameter(k, value=v) for k, v in over.items()]
+    return ros.add(PlannerNode(context=ros.context, namespace="robot_1",
+                               parameter_overrides=params))
+
+
+def test_values_come_from_the_config_file(ros, tmp_path):
+    node = _planner(ros, _config(tmp_path))
+    assert node.p("planner.t_max_s") == 333.0          # from /**/planner
+    assert node.p("planner.n_neighbors") == 7
+    assert node.p("orbit.eccentricity") == 0.05         # from /**
+    assert node.p("planner.dt_s") == 1.0                # code default (not in the file)
+    assert node.get_parameter("use_sim_time").value is True
+    assert node.planner.options.t_max_s == 333.0 and node.planner.orbit.e == 0.05
+    sim = ros.add(SimulatorNode(context=ros.context, parameter_overrides=[
+        Parameter("config_file", value=_config(tmp_path))]))
+    assert sim.robot_ids == [1, 2] and sim.tick_s == 2.0
+    assert sim.get_parameter("use_sim_time").value is False   # the clock source
+
+
+def test_ros_overrides_win_over_the_file(ros, tmp_path):
+    node = _planner(ros, _config(tmp_path), **{"planner.t_max_s": 222.0,
+                                               "use_sim_time": False})
+    assert node.p("planner.t_max_s") == 222.0
+    assert node.get_parameter("use_sim_time").value is False
+
+
+def test_wrong_type_in_file_names_file_and_field(ros, tmp_path):
+    cfg = _config(tmp_path, neighbors="many")
+    with pytest.raises(UserError) as err:
+        _planner(ros, cfg)
+    assert str(err.value).startswith(cfg) and "planner.n_neighbors" in str(err.value)
+    assert "expected an integer" in str(err.value)
+
+
+def test_missing_config_file(ros, tmp_path):
+    with pytest.raises(UserError, match="not found"):
+        _planner(ros, str(tmp_path / "nope.yaml"))
