@@ -34,6 +34,14 @@ sequencer:
       evaporation_rho: 0.1                    # rho
       initial_pheromone: 1.0                  # sigma_0
       seed: 1
+    time:                                     # assembly-time model of the sequence (L_k)
+      install_time_s: 60.0                    # s per strut (the serial resource)
+      crew_change_s: 30.0                     # s before an SVE with another crew set
+      direction_change_s: 10.0                # s before an SVE with another direction
+      robot_speed_mps: 0.05                   # m/s, transfer time estimate = distance/speed
+      transfer_overhead_s: 10.0               # s, + this per transfer
+    sequencer:
+      solver: aco                             # aco, exact, greedy or random
 
 simulator:                                    # the clock source: never uses sim time
   ros__parameters:

@@ -920,3 +920,30 @@ def trajectory_data_from_plan(result, robot_id: int, task_index: int = -1) -> Tr
         k_weight=num(result.k_weight), min_clearance_m=num(result.min_clearance_m, math.inf),
         feasible=bool(result.feasible), delta_v_ok=bool(result.delta_v_ok),
         collision_free=bool(result.collision_free), plume_free=bool(result.plume_free))
+
+
+def sequence_data_from_core(result, sequence_id: int, truss_name: str, robot_ids,
+                            assembled_strut_ids=(), origin_m=(0.0, 0.0, 0.0),
+                            stamp_s: float = 0.0) -> SequenceData:
+    """A :class:`truss_assembly.core.sequencing.SequenceResult` -> :class:`SequenceData`.
+
+    Task sites move from the structure frame to LVLH by ``origin_m`` (m); task times stay
+    in s from the sequence start (the core's time model: ``planned_start_s`` = install
+    start, ``planned_transfer_s`` = transfer duration, ``planned_duration_s`` = install
+    time). ``seed`` None is sent as 0.
+    """
+    off = _vec(origin_m, 3, "cell.truss_origin_m")
+    tasks = [TaskData(index=i, strut_id=int(t.strut), sve_id=str(t.sve), robot_id=int(t.robot),
+                      direction=int(t.direction), site=np.asarray(t.site, dtype=float) + off,
+                      planned_start_s=float(t.start_s), planned_transfer_s=float(t.transfer_s),
+                      planned_duration_s=float(t.duration_s))
+             for i, t in enumerate(result.tasks)]
+    return SequenceData(
+        sequence_id=int(sequence_id), truss_name=str(truss_name), solver=str(result.solver),
+        seed=int(result.seed or 0), sve_order=[str(s) for s in result.sve_order], tasks=tasks,
+        robot_ids=[int(r) for r in robot_ids],
+        assembled_strut_ids=[int(s) for s in assembled_strut_ids],
+        assembly_time_s=float(result.assembly_time_s), iterations=int(result.iterations),
+        best_iteration=int(result.best_iteration), best_cost_s=float(result.assembly_time_s),
+        evaluations=int(result.evaluations), runtime_s=float(result.runtime_s),
+        stamp_s=float(stamp_s))
