@@ -56,7 +56,7 @@ simulator:                                    # the clock source: never uses sim
 
 /**/planner:                                  # every robot's planner (namespace /robot_<i>)
   ros__parameters:
-    robot_id: 1                               # set per process (launch: robot_id:=i)
+    # robot_id: not here -- set per process (-p robot_id:=i; launch does it)
     planner:                                  # core PlannerOptions (same names and units)
       delta_v_max_mps: 0.5                    # m/s, eq. 12 per-impulse limit |dv|_2
       plume_half_angle_rad: 0.2618            # rad, eq. 14 exhaust cone half-angle (15 deg)
