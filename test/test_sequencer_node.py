@@ -1,0 +1,133 @@
+"""In-process tests of the sequencer node on the paper case (isolated DDS domain)."""
+
+import numpy as np
+import pytest
+from ros_helpers import require_ros
+
+require_ros()
+pytest_plugins = ["node_harness"]      # the `ros` fixture
+
+from numpy.testing import assert_allclose  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from truss_assembly_interfaces.msg import MissionSequence, RobotState, Truss  # noqa: E402
+from truss_assembly_interfaces.srv import ReplanSequence  # noqa: E402
+
+from truss_assembly.core.config import default_config_path  # noqa: E402
+from truss_assembly.core.errors import UserError  # noqa: E402
+from truss_assembly.core.truss import load_truss  # noqa: E402
+from truss_assembly.nodes import conversions as cv  # noqa: E402
+from truss_assembly.nodes.sequencer import SequencerNode  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+ORIGIN = [1.0, 2.0, -3.0]
+PAPER = load_truss(default_config_path().parent / "trusses" / "paper_case.yaml")
+
+
+def _sequencer(ros, **params):
+    params.setdefault("aco.iterations", 5)
+    params.setdefault("cell.truss_origin_m", ORIGIN)
+    over = [Parameter(k, value=v) for k, v in params.items()]
+    return ros.add(SequencerNode(context=ros.context, parameter_overrides=over))
+
+
+def _check_sequence(seq: cv.SequenceData, truss: cv.TrussData, struts, robots):
+    assert sorted(t.strut_id for t in seq.tasks) == sorted(struts)       # each strut once
+    assert [t.index for t in seq.tasks] == list(range(len(seq.tasks)))
+    assert {t.robot_id for t in seq.tasks} <= set(robots)
+    for t in seq.tasks:
+        assert_allclose(t.site, truss.site_of(t.strut_id), atol=1e-9)      # LVLH sites
+        assert t.direction in (1, -1) and t.planned_duration_s == 60.0
+    starts = [t.planned_start_s for t in seq.tasks]
+    assert all(b >= a + 60.0 - 1e-9 for a, b in zip(starts, starts[1:]))  # serial
+    assert seq.assembly_time_s == pytest.approx(starts[-1] + 60.0)
+
+
+def test_latched_truss_and_sequence_reach_a_late_subscriber(ros):
+    node = _sequencer(ros)
+    node.initial.join(timeout=30.0)
+    assert node.sequence is not None
+    late = ros.node("late_joiner")
+    got = {}
+    late.create_subscription(Truss, cv.TOPIC_TRUSS, lambda m: got.setdefault("truss", m),
+                             cv.latched_qos())
+    late.create_subscription(MissionSequence, cv.TOPIC_SEQUENCE,
+                             lambda m: got.setdefault("seq", m), cv.latched_qos())
+    assert ros.spin_until(lambda: len(got) == 2, 10.0)
+    truss = cv.truss_from_msg(got["truss"])
+    assert truss.name == "paper_case" and len(truss.node_ids) == 10
+    assert len(truss.strut_ids) == 24 and len(truss.sves) == 7
+    assert_allclose(truss.node_positions, PAPER.nodes + ORIGIN)
+    assert_allclose(truss.strut_sites, PAPER.strut_sites() + ORIGIN)
+    assert truss.crew["pyramid"] == 3 and truss.crew["tetrahedron"] == 2
+    assert {s.type: s.crew_size for s in truss.sves} == {"pyramid": 3, "tetrahedron": 2}
+    seq = cv.sequence_from_msg(got["seq"])
+    assert seq.sequence_id == 1 and seq.solver == "aco" and seq.seed == 1
+    assert seq.truss_name == "paper_case" and seq.robot_ids == [1, 2, 3]
+    assert seq.iterations == 5 and sorted(seq.sve_order) == sorted(PAPER.sve_ids)
+    _check_sequence(seq, truss, truss.strut_ids.tolist(), [1, 2, 3])
+
+
+def test_replan_publishes_a_new_sequence(ros):
+    node = _sequencer(ros)
+    node.initial.join(timeout=30.0)
+    probe = ros.node("replan_probe")
+    seqs = []
+    probe.create_subscription(MissionSequence, cv.TOPIC_SEQUENCE,
+                              lambda m: seqs.append(cv.sequence_from_msg(m)), cv.latched_qos())
+    pub = probe.create_publisher(RobotState, cv.robot_topic(3, "state"), cv.reliable_qos(10))
+    cli = probe.create_client(ReplanSequence, cv.SERVICE_REPLAN)
+    assert ros.spin_until(lambda: seqs and seqs[-1].sequence_id == 1, 10.0)
+    # robot 3 reports a position: the replan starts it there
+    where = np.array(node.truss_data.site_of(int(node.truss_data.strut_ids[0])))
+    pub.publish(cv.robot_state_msg(cv.RobotStateData(3, 0.0, np.r_[where, 0, 0, 0])))
+    assert ros.spin_until(lambda: 3 in node.positions, 5.0)
+    done = [t.strut_id for t in node.sequence.tasks[:5]]
+    req = ReplanSequence.Request(robot_ids=[1, 3], assembled_strut_ids=done, solver="greedy",
+                                 seed=0)
+    res = ros.call(cli, req)
+    assert res.success, res.message
+    seq = cv.sequence_from_msg(res.sequence)
+    assert seq.sequence_id == 2 and seq.solver == "greedy" and seq.robot_ids == [1, 3]
+    assert seq.assembled_strut_ids == done
+    rest = sorted(set(node.truss_data.strut_ids.tolist()) - set(done))
+    _check_sequence(seq, node.truss_data, rest, [1, 3])
+    assert ros.spin_until(lambda: seqs[-1].sequence_id == 2, 10.0)
+    # the ACO again, with all robots (empty list = the current set [1, 3])
+    res = ros.call(cli, ReplanSequence.Request(seed=7))
+    assert res.success and res.sequence.sequence_id == 3 and list(res.sequence.robot_ids) == [1, 3]
+    assert res.sequence.seed == 7
+
+
+@pytest.mark.parametrize("req,match", [
+    (dict(robot_ids=[1, 9]), "robots \\[9\\]: no depot"),
+    (dict(assembled_strut_ids=[1, 99]), "struts \\[99\\]: not in truss"),
+    (dict(solver="simplex"), "solver 'simplex'"),
+])
+def test_bad_replan_refused_and_still_serving(ros, req, match):
+    import re
+    node = _sequencer(ros)
+    node.initial.join(timeout=30.0)
+    cli = ros.node("bad_replan").create_client(ReplanSequence, cv.SERVICE_REPLAN)
+    res = ros.call(cli, ReplanSequence.Request(**req))
+    assert not res.success and re.search(match, res.message), res.message
+    assert node.sequence.sequence_id == 1                   # nothing published
+    assert ros.call(cli, ReplanSequence.Request(solver="greedy")).success
+
+
+def test_parameter_validation(ros, tmp_path):
+    node = _sequencer(ros)
+    node.initial.join(timeout=30.0)
+    r = node.set_parameters([Parameter("aco.ants", value=0)])[0]
+    assert not r.successful and "ants" in r.reason
+    r = node.set_parameters([Parameter("crew.pyramid", value=0)])[0]
+    assert not r.successful and "crew.pyramid" in r.reason
+    r = node.set_parameters([Parameter("time.install_time_s", value=-1.0)])[0]
+    assert not r.successful and "install_time_s" in r.reason
+    assert not node.set_parameters([Parameter("cell.truss_file", value="x.yaml")])[0].successful
+    assert node.set_parameters([Parameter("aco.ants", value=4)])[0].successful
+    with pytest.raises(UserError, match="sequencer.solver"):
+        _sequencer(ros, **{"sequencer.solver": "simplex"})
+    missing = str(tmp_path / "none.yaml")
+    with pytest.raises(UserError, match="not found"):
+        _sequencer(ros, **{"cell.truss_file": missing})

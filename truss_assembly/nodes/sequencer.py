@@ -1,0 +1,228 @@
+"""Sequencer node: the truss model and the mission sequence (paper section 3).
+
+Frame and units: target LVLH (x radial outward, y along-track, z orbit angular momentum),
+m; sequence times in s from the sequence start (the core's time model); header stamps in
+s of sim time.
+
+At start it loads the truss file (``cell.truss_file``, relative to the config file's
+folder) with :func:`truss_assembly.core.truss.load_truss`, places it in LVLH
+(structure frame + ``cell.truss_origin_m`` = LVLH) and publishes it on ``/truss/model``
+(Truss: nodes, struts, install sites from the core's ``Truss.strut_sites()``, SVEs with
+their crew sizes, the crew table). Then, in a worker thread so the node is responsive at
+once, it runs :class:`truss_assembly.core.sequencing.Sequencer` (``sequencer.solver``,
+default the paper's ACO, eqs. 2-7) for robots ``1..cell.num_robots`` starting at their
+depots (``robots.depot_positions_m``) and publishes the MissionSequence on
+``/assembly/sequence`` (sequence_id 1). Both topics are latched (reliable, transient
+local, depth 1): late joiners get the last message.
+
+Service ``/assembly/replan`` (ReplanSequence): robots available from now on (empty: the
+current set; each needs a depot entry), struts already installed (not re-planned),
+solver ("" = configured) and seed (0 = ``aco.seed``). Each robot starts from its latest
+``/robot_<i>/state`` position when one was received (else its depot), free now. The new
+sequence gets the next sequence_id, is published on ``/assembly/sequence`` and returned.
+Bad requests (unknown robot or strut, unknown solver, a solver error) answer
+``success = false`` with the reason; nothing is published then.
+
+Parameters: ``cell.truss_file``, ``cell.truss_origin_m``, ``cell.num_robots``,
+``robots.depot_positions_m``, ``crew.<sve type>`` (tetrahedron, pyramid, octahedron),
+``aco.<AcoOptions field>`` and ``aco.seed``, ``time.<TimeModel field>`` (install time,
+crew/direction change gaps, transfer speed estimate), ``sequencer.solver``. The ACO,
+time and crew parameters can be changed at run time (used by the next replan; a change
+the core options refuse is refused with their message).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+
+import numpy as np
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.parameter import Parameter
+from truss_assembly_interfaces.msg import MissionSequence, RobotState, Truss
+from truss_assembly_interfaces.srv import ReplanSequence
+
+from truss_assembly.core.errors import UserError
+from truss_assembly.core.sequencing import (
+    SOLVERS,
+    AcoOptions,
+    RobotFleet,
+    Sequencer,
+    SequencerOptions,
+    TimeModel,
+)
+from truss_assembly.core.truss import SVE_TYPES, load_truss
+from truss_assembly.nodes import conversions as cv
+from truss_assembly.nodes.base import CellNode, at_least, one_of, run_node, vector
+
+_CREW_DEFAULTS = {"tetrahedron": 2, "pyramid": 3, "octahedron": 4}
+
+
+class SequencerNode(CellNode):
+    """The sequencer (see module docstring)."""
+
+    def __init__(self, **kwargs):
+        self._ready = False
+        super().__init__("sequencer", **kwargs)
+        truss_file = self.param("cell.truss_file", "trusses/paper_case.yaml",
+                                "truss YAML, relative to the config file's folder",
+                                read_only=True)
+        origin = self.param("cell.truss_origin_m", [0.0, 0.0, 0.0],
+                            "m, LVLH position of the truss file's origin", vector(3),
+                            read_only=True)
+        n = self.param("cell.num_robots", 3, "robots in the cell", at_least(1),
+                       read_only=True)
+        depots = self.param("robots.depot_positions_m", [0.0, -10.0, 0.0],
+                            "m, LVLH depot of each robot (x, y, z per robot)",
+                            vector(multiple_of=3), read_only=True)
+        for typ in SVE_TYPES:
+            self.param(f"crew.{typ}", _CREW_DEFAULTS.get(typ, 2),
+                       f"robots a {typ} SVE needs", at_least(1))
+        aco, tm = AcoOptions(), TimeModel()
+        self._aco_names = [f.name for f in dataclasses.fields(AcoOptions)]
+        self._time_names = [f.name for f in dataclasses.fields(TimeModel)]
+        for name in self._aco_names:
+            self.param(f"aco.{name}", getattr(aco, name), f"AcoOptions.{name}")
+        self.param("aco.seed", 1, "seed of the solver's numpy Generator", at_least(0))
+        for name in self._time_names:
+            self.param(f"time.{name}", float(getattr(tm, name)), f"TimeModel.{name} (SI)")
+        self.param("sequencer.solver", "aco", "aco, exact, greedy or random", one_of(*SOLVERS))
+        try:
+            self._options({})
+        except ValueError as exc:
+            raise UserError(str(self.config_path), "sequencer", str(exc)) from None
+
+        self.origin = np.asarray(origin, dtype=np.float64)
+        self.depots = np.asarray(depots, dtype=np.float64).reshape(-1, 3)
+        if len(self.depots) < n:
+            raise UserError(str(self.config_path), "robots.depot_positions_m",
+                            f"{len(self.depots)} depots for cell.num_robots = {n}")
+        path = self.cell_config.resolve(truss_file)
+        self.truss = load_truss(path)                      # UserError names file and field
+        self.truss_data = cv.truss_data_from_core(self.truss, self.origin, self._crew(),
+                                                  stamp_s=self._now())
+        self.robot_ids = list(range(1, n + 1))
+        self.positions: dict[int, np.ndarray] = {}        # latest LVLH position per robot
+        self.sequence_id = 0
+        self.sequence: cv.SequenceData | None = None
+        self._solve_lock = threading.Lock()
+
+        latched = cv.latched_qos()
+        self.pub_truss = self.create_publisher(Truss, cv.TOPIC_TRUSS, latched)
+        self.pub_sequence = self.create_publisher(MissionSequence, cv.TOPIC_SEQUENCE, latched)
+        states = MutuallyExclusiveCallbackGroup()
+        for r in range(1, len(self.depots) + 1):
+            self.create_subscription(RobotState, cv.robot_topic(r, "state"), self._on_state,
+                                     cv.reliable_qos(10), callback_group=states)
+        self.srv = self.create_service(ReplanSequence, cv.SERVICE_REPLAN, self._on_replan,
+                                       qos_profile=cv.reliable_qos(10),
+                                       callback_group=ReentrantCallbackGroup())
+        self.pub_truss.publish(cv.truss_msg(self.truss_data))
+        self._ready = True
+        self.get_logger().info(
+            f"truss {self.truss.name!r} ({self.truss.n_struts} struts, {self.truss.n_sves} "
+            f"SVEs) from {path} at {self.origin.tolist()} m; sequencing for robots "
+            f"{self.robot_ids}")
+        self.initial = threading.Thread(target=self._initial_sequence, daemon=True,
+                                        name="sequencer-initial")
+        self.initial.start()
+
+    # ------------------------------------------------------------------ options
+    def _crew(self, changes: dict | None = None) -> dict[str, int]:
+        changes = changes or {}
+        return {t: int(changes.get(f"crew.{t}", self.p(f"crew.{t}"))) for t in SVE_TYPES}
+
+    def _options(self, changes: dict) -> SequencerOptions:
+        def value(name):
+            return changes[name] if name in changes else self.p(name)
+        aco = AcoOptions(**{n: value(f"aco.{n}") for n in self._aco_names})
+        tm = TimeModel(**{n: value(f"time.{n}") for n in self._time_names})
+        return SequencerOptions(crew=self._crew(changes), time=tm, aco=aco)
+
+    def validate_parameters(self, params: list[Parameter]) -> str | None:
+        if not self._ready:
+            return None
+        changes = {p.name: p.value for p in params
+                   if p.name.split(".")[0] in ("aco", "time", "crew")}
+        if not changes:
+            return None
+        try:
+            self._options(changes)
+        except (ValueError, TypeError) as exc:
+            return str(exc)
+        return None
+
+    def _now(self) -> float:
+        return max(self.get_clock().now().nanoseconds * 1e-9, 0.0)
+
+    # ------------------------------------------------------------------ solving
+    def _initial_sequence(self) -> None:
+        try:
+            seq = self.solve(self.robot_ids, [], "", 0)
+            self.get_logger().info(
+                f"sequence {seq.sequence_id}: {seq.solver}, {len(seq.tasks)} tasks, "
+                f"assembly time {seq.assembly_time_s:.1f} s, SVEs {' '.join(seq.sve_order)} "
+                f"({seq.runtime_s:.2f} s)")
+        except Exception as exc:  # keep serving: a replan may succeed
+            self.get_logger().error(f"initial sequence failed: {exc}")
+
+    def solve(self, robot_ids: list[int], assembled: list[int], solver: str,
+              seed: int) -> cv.SequenceData:
+        """Run the core sequencer and publish the result (ValueError on bad input)."""
+        solver = solver or self.p("sequencer.solver")
+        if solver not in SOLVERS:
+            raise ValueError(f"solver {solver!r}: one of {', '.join(SOLVERS)}")
+        seed = int(seed) or int(self.p("aco.seed"))
+        ids = sorted({int(r) for r in robot_ids})
+        if not ids:
+            raise ValueError("no robots")
+        bad = [r for r in ids if not 1 <= r <= len(self.depots)]
+        if bad:
+            raise ValueError(f"robots {bad}: no depot in robots.depot_positions_m "
+                             f"(robots 1..{len(self.depots)})")
+        known = set(int(s) for s in self.truss.strut_ids)
+        unknown = sorted(set(int(s) for s in assembled) - known)
+        if unknown:
+            raise ValueError(f"assembled struts {unknown}: not in truss {self.truss.name!r}")
+        start = np.array([self.positions.get(r, self.depots[r - 1]) for r in ids]) - self.origin
+        with self._solve_lock:
+            result = Sequencer(self._options({})).solve(
+                self.truss, RobotFleet.at(start, ids=ids), solver=solver,
+                rng=np.random.default_rng(seed), assembled=list(assembled), seed=seed)
+            self.sequence_id += 1
+            seq = cv.sequence_data_from_core(result, self.sequence_id, self.truss.name, ids,
+                                             assembled, self.origin, self._now())
+            self.robot_ids = ids
+            self.sequence = seq
+            self.pub_sequence.publish(cv.sequence_msg(seq))
+        return seq
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_state(self, msg: RobotState) -> None:
+        s = np.asarray(msg.state, dtype=np.float64)
+        if np.all(np.isfinite(s)):
+            self.positions[int(msg.robot_id)] = s[:3].copy()
+
+    def _on_replan(self, req: ReplanSequence.Request, res: ReplanSequence.Response):
+        try:
+            ids = list(req.robot_ids) or list(self.robot_ids)
+            seq = self.solve(ids, list(req.assembled_strut_ids), req.solver, req.seed)
+            res.success = True
+            res.sequence = cv.sequence_msg(seq)
+            res.message = (f"sequence {seq.sequence_id}: {seq.solver} seed {seq.seed}, "
+                           f"{len(seq.tasks)} tasks for robots {seq.robot_ids}, assembly time "
+                           f"{seq.assembly_time_s:.1f} s")
+        except Exception as exc:  # bad request or solver error: answer, never raise
+            res.success = False
+            res.message = f"{type(exc).__name__}: {exc}" if not isinstance(exc, ValueError) \
+                else str(exc)
+            self.get_logger().warning(f"replan refused: {res.message}")
+        return res
+
+
+def main(args=None) -> int:
+    return run_node(lambda: SequencerNode(), args, threads=4)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
