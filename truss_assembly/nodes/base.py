@@ -227,6 +227,11 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
         return 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        # SIGINT/SIGTERM shut the context down under a spinning MultiThreadedExecutor:
+        # it may then fail to build its wait set (RCLError) -- a normal shutdown.
+        if rclpy.ok():
+            raise
     finally:
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)

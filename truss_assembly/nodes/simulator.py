@@ -153,7 +153,11 @@ class SimulatorNode(CellNode):
     def _on_tick(self) -> None:
         if self.p("sim.paused"):
             return
-        self.step(self.sim.t + self.tick_s)
+        try:
+            self.step(self.sim.t + self.tick_s)
+        except Exception:
+            if self.context.ok():
+                raise              # a real error; during shutdown publishing may fail
 
     def step(self, t_s: float) -> list:
         """Advance the simulation to ``t_s`` and publish (also used by tests directly)."""
