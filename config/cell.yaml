@@ -42,6 +42,13 @@ sequencer:
       transfer_overhead_s: 10.0               # s, + this per transfer
     sequencer:
       solver: aco                             # aco, exact, greedy or random
+      transfer_costs: distance                # distance (time-model estimate) or planner
+                                              # (flight times planned by the robots'
+                                              # planners: the two levels coupled, ~12 s
+                                              # for the paper case's 624 moves)
+      cost_time_budget_s: 0.2                 # s of planner wall time per cost query
+      cost_timeout_s: 120.0                   # s of wall time for all cost queries
+      cost_in_flight: 3                       # cost queries in flight per planner
 
 simulator:                                    # the clock source: never uses sim time
   ros__parameters:

@@ -131,3 +131,44 @@ def test_parameter_validation(ros, tmp_path):
     missing = str(tmp_path / "none.yaml")
     with pytest.raises(UserError, match="not found"):
         _sequencer(ros, **{"cell.truss_file": missing})
+
+
+TETRA = """
+name: one_tetrahedron
+strut_radius_m: 0.05
+site_standoff_m: 1.0
+nodes:
+  1: [0.0, 0.0, 0.0]
+  2: [2.0, 0.0, 0.0]
+  3: [1.0, 1.7320508075688772, 0.0]
+  4: [1.0, 0.5773502691896257, 1.632993161855452]
+struts: {1: [1, 2], 2: [2, 3], 3: [3, 1], 4: [1, 4], 5: [2, 4], 6: [3, 4]}
+sves: {a: {type: tetrahedron, struts: [1, 2, 3, 4, 5, 6]}}
+"""
+
+
+def test_transfer_costs_from_the_planners(ros, tmp_path):
+    from truss_assembly.nodes.planner import PlannerNode
+    truss_file = tmp_path / "tetra.yaml"
+    truss_file.write_text(TETRA)
+    for r in (1, 2):
+        ros.add(PlannerNode(context=ros.context, namespace=f"robot_{r}", parameter_overrides=[
+            Parameter("robot_id", value=r)]))
+    node = _sequencer(ros, **{"cell.truss_file": str(truss_file), "cell.num_robots": 2,
+                              "cell.truss_origin_m": [0.0, 0.0, 0.0],
+                              "sequencer.transfer_costs": "planner"})
+    # the initial sequence runs in a thread whose cost queries need the executor spinning
+    assert ros.spin_until(lambda: node.sequence is not None, 60.0), node.last_cost_report
+    assert node.last_cost_report.startswith("planner costs: 42 of 42 moves planned")
+    seq = node.sequence
+    assert sorted(t.strut_id for t in seq.tasks) == [1, 2, 3, 4, 5, 6]
+    moved = [t for t in seq.tasks if t.planned_transfer_s > 0]
+    assert moved
+    for t in moved:        # overhead 10 s + a planned flight time (a multiple of dt = 1 s)
+        flight = t.planned_transfer_s - 10.0
+        assert flight == pytest.approx(round(flight)) and flight >= 10.0
+    # and not the distance estimate 10 s + distance / 0.05 m/s
+    first = seq.tasks[0]
+    depot = np.array([-8.0, -8.0, 0.0]) if first.robot_id == 1 else np.array([8.0, -8.0, 0.0])
+    estimate = 10.0 + np.linalg.norm(first.site - depot) / 0.05
+    assert abs(first.planned_transfer_s - estimate) > 1.0

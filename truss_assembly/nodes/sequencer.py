@@ -26,7 +26,11 @@ Bad requests (unknown robot or strut, unknown solver, a solver error) answer
 Parameters: ``cell.truss_file``, ``cell.truss_origin_m``, ``cell.num_robots``,
 ``robots.depot_positions_m``, ``crew.<sve type>`` (tetrahedron, pyramid, octahedron),
 ``aco.<AcoOptions field>`` and ``aco.seed``, ``time.<TimeModel field>`` (install time,
-crew/direction change gaps, transfer speed estimate), ``sequencer.solver``. The ACO,
+crew/direction change gaps, transfer speed estimate), ``sequencer.solver``,
+``sequencer.transfer_costs`` ("distance": the time model's distance estimate; "planner":
+every move's flight time planned by the robots' planners -- see :meth:`_planner_costs`),
+``sequencer.cost_time_budget_s``, ``sequencer.cost_timeout_s``,
+``sequencer.cost_in_flight``. The ACO,
 time and crew parameters can be changed at run time (used by the next replan; a change
 the core options refuse is refused with their message).
 """
@@ -34,18 +38,22 @@ the core options refuse is refused with their message).
 from __future__ import annotations
 
 import dataclasses
+import math
 import threading
+import time
 
 import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.parameter import Parameter
 from truss_assembly_interfaces.msg import MissionSequence, RobotState, Truss
-from truss_assembly_interfaces.srv import ReplanSequence
+from truss_assembly_interfaces.srv import PlanTrajectory, ReplanSequence
 
 from truss_assembly.core.errors import UserError
 from truss_assembly.core.sequencing import (
     SOLVERS,
     AcoOptions,
+    DistanceTransferCost,
+    PairwiseTransferCost,
     RobotFleet,
     Sequencer,
     SequencerOptions,
@@ -53,7 +61,14 @@ from truss_assembly.core.sequencing import (
 )
 from truss_assembly.core.truss import SVE_TYPES, load_truss
 from truss_assembly.nodes import conversions as cv
-from truss_assembly.nodes.base import CellNode, at_least, one_of, run_node, vector
+from truss_assembly.nodes.base import (
+    CellNode,
+    at_least,
+    one_of,
+    positive,
+    run_node,
+    vector,
+)
 
 _CREW_DEFAULTS = {"tetrahedron": 2, "pyramid": 3, "octahedron": 4}
 
@@ -87,6 +102,15 @@ class SequencerNode(CellNode):
         for name in self._time_names:
             self.param(f"time.{name}", float(getattr(tm, name)), f"TimeModel.{name} (SI)")
         self.param("sequencer.solver", "aco", "aco, exact, greedy or random", one_of(*SOLVERS))
+        self.param("sequencer.transfer_costs", "distance",
+                   "distance (time-model estimate) or planner (flight times planned by the "
+                   "robots' planners)", one_of("distance", "planner"))
+        self.param("sequencer.cost_time_budget_s", 0.2, "s of planner wall time per cost query",
+                   positive)
+        self.param("sequencer.cost_timeout_s", 120.0, "s of wall time for all cost queries",
+                   positive)
+        self.param("sequencer.cost_in_flight", 3, "cost queries in flight per planner",
+                   at_least(1))
         try:
             self._options({})
         except ValueError as exc:
@@ -114,6 +138,12 @@ class SequencerNode(CellNode):
         for r in range(1, len(self.depots) + 1):
             self.create_subscription(RobotState, cv.robot_topic(r, "state"), self._on_state,
                                      cv.reliable_qos(10), callback_group=states)
+        self._clients_group = ReentrantCallbackGroup()
+        self.plan_clients = {r: self.create_client(PlanTrajectory,
+                                                   cv.robot_topic(r, "plan_trajectory"),
+                                                   callback_group=self._clients_group)
+                             for r in range(1, len(self.depots) + 1)}
+        self.last_cost_report = ""
         self.srv = self.create_service(ReplanSequence, cv.SERVICE_REPLAN, self._on_replan,
                                        qos_profile=cv.reliable_qos(10),
                                        callback_group=ReentrantCallbackGroup())
@@ -184,11 +214,16 @@ class SequencerNode(CellNode):
         unknown = sorted(set(int(s) for s in assembled) - known)
         if unknown:
             raise ValueError(f"assembled struts {unknown}: not in truss {self.truss.name!r}")
-        start = np.array([self.positions.get(r, self.depots[r - 1]) for r in ids]) - self.origin
+        start = np.array([self.positions.get(r, self.depots[r - 1]) for r in ids])
         with self._solve_lock:
-            result = Sequencer(self._options({})).solve(
-                self.truss, RobotFleet.at(start, ids=ids), solver=solver,
-                rng=np.random.default_rng(seed), assembled=list(assembled), seed=seed)
+            options = self._options({})
+            cost = None
+            if self.p("sequencer.transfer_costs") == "planner":
+                cost = self._planner_costs(ids, start, options, seed)
+            result = Sequencer(options).solve(
+                self.truss, RobotFleet.at(start - self.origin, ids=ids), solver=solver,
+                rng=np.random.default_rng(seed), cost=cost, assembled=list(assembled),
+                seed=seed)
             self.sequence_id += 1
             seq = cv.sequence_data_from_core(result, self.sequence_id, self.truss.name, ids,
                                              assembled, self.origin, self._now())
@@ -196,6 +231,89 @@ class SequencerNode(CellNode):
             self.sequence = seq
             self.pub_sequence.publish(cv.sequence_msg(seq))
         return seq
+
+    def _planner_costs(self, ids: list[int], start_lvlh: np.ndarray,
+                       options: SequencerOptions, seed: int) -> PairwiseTransferCost:
+        """Transfer times from the planners (the two planning levels coupled; an extension,
+        the paper does not do it).
+
+        Sites as in the core's SiteTable: strut sites (index < S), then each robot's start.
+        Every move the time model can ask for -- robot k's start to any strut site, any
+        strut site to another -- is planned once, at rest to at rest, at the current sim
+        time, with no keep-outs, by robot k's planner (strut-to-strut moves spread over
+        the planners; the dynamics are the same for every robot), all requests in flight
+        at once (``sequencer.cost_in_flight`` per planner). Cost (s) =
+        ``time.transfer_overhead_s`` + the planned flight time; a move that cannot be
+        planned in time falls back to the distance estimate (counted in the log).
+        """
+        S = len(self.truss_data.strut_ids)
+        xyz = np.vstack([self.truss_data.strut_sites, start_lvlh])
+        jobs = [(S + k, b, r) for k, r in enumerate(ids) for b in range(S)]
+        jobs += [(a, b, ids[(a * S + b) % len(ids)]) for a in range(S) for b in range(S)
+                 if a != b]
+        avail = [r for r in ids if self.plan_clients[r].wait_for_service(timeout_sec=2.0)]
+        table: dict[tuple[int, int], float] = {}
+        failed = 0
+        t_wall = time.monotonic()
+        if avail:
+            table, failed = self._query_costs(jobs, xyz, avail, seed)
+        tm = options.time
+        fallback = DistanceTransferCost(tm.robot_speed_mps, tm.transfer_overhead_s)
+        self.last_cost_report = (f"planner costs: {len(table)} of {len(jobs)} moves planned "
+                                 f"by robots {avail} in {time.monotonic() - t_wall:.1f} s, "
+                                 f"{len(jobs) - len(table)} by distance estimate "
+                                 f"({failed} plans failed)")
+        self.get_logger().info(self.last_cost_report)
+
+        def fn(robot_id, a, b, sites):
+            v = table.get((a, b))
+            if v is None:
+                return float(fallback(np.array([0]), np.array([a]), np.array([b]), sites)[0])
+            return tm.transfer_overhead_s + v
+        return PairwiseTransferCost(fn)
+
+    def _query_costs(self, jobs, xyz, planners, seed) -> tuple[dict, int]:
+        """Flight times (s) of the moves ``jobs`` [(from, to, robot)], asynchronously."""
+        done = threading.Condition()
+        table: dict[tuple[int, int], float] = {}
+        state = {"failed": 0, "pending": 0}
+        per = int(self.p("sequencer.cost_in_flight"))
+        queue = {r: [] for r in planners}
+        for i, (a, b, r) in enumerate(jobs):
+            queue[r if r in queue else planners[i % len(planners)]].append((a, b))
+        busy = {r: 0 for r in planners}
+        t0 = self._now()
+        deadline = time.monotonic() + float(self.p("sequencer.cost_timeout_s"))
+
+        def finished(fut, key, r):
+            with done:
+                busy[r] -= 1
+                state["pending"] -= 1
+                res = fut.result() if not fut.cancelled() and fut.exception() is None else None
+                if res is not None and res.success and math.isfinite(res.trajectory.flight_time_s):
+                    table[key] = float(res.trajectory.flight_time_s)
+                else:
+                    state["failed"] += 1
+                done.notify_all()
+
+        with done:
+            while time.monotonic() < deadline:
+                for r in planners:
+                    while queue[r] and busy[r] < per:
+                        a, b = queue[r].pop()
+                        req = cv.plan_request(cv.PlanRequestData(
+                            robot_id=r, start_state=np.r_[xyz[a], 0.0, 0.0, 0.0],
+                            goal_state=np.r_[xyz[b], 0.0, 0.0, 0.0], start_time_s=t0,
+                            time_budget_s=float(self.p("sequencer.cost_time_budget_s")),
+                            seed=seed + a * len(xyz) + b))
+                        fut = self.plan_clients[r].call_async(req)
+                        busy[r] += 1
+                        state["pending"] += 1
+                        fut.add_done_callback(lambda f, k=(a, b), q=r: finished(f, k, q))
+                if state["pending"] == 0 and not any(queue.values()):
+                    break
+                done.wait(timeout=0.5)
+        return table, state["failed"]
 
     # ------------------------------------------------------------------ callbacks
     def _on_state(self, msg: RobotState) -> None:
@@ -212,6 +330,8 @@ class SequencerNode(CellNode):
             res.message = (f"sequence {seq.sequence_id}: {seq.solver} seed {seq.seed}, "
                            f"{len(seq.tasks)} tasks for robots {seq.robot_ids}, assembly time "
                            f"{seq.assembly_time_s:.1f} s")
+            if self.p("sequencer.transfer_costs") == "planner":
+                res.message += f"; {self.last_cost_report}"
         except Exception as exc:  # bad request or solver error: answer, never raise
             res.success = False
             res.message = f"{type(exc).__name__}: {exc}" if not isinstance(exc, ValueError) \
