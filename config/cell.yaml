@@ -8,9 +8,16 @@
       name: paper_case
       truss_file: trusses/paper_case.yaml     # relative to this file's folder
       num_robots: 3                           # paper section 5: three robots
-      # robot start ("depot") positions, m, structure frame; flat [x1, y1, z1, x2, ...]
-      # (ROS parameters have no nested lists); one triple per robot, robot ids 1..n
-      robot_depots_xyz: [-3.0, 0.0, 0.0, 1.4, -4.0, 0.0, 1.4, 4.0, 0.0]
+      truss_origin_m: [0.0, 0.0, 0.0]         # m, LVLH position of the truss file's origin
+                                              # (structure frame + offset = LVLH, axes parallel)
+    orbit:                                    # target orbit (the paper gives none)
+      semi_major_axis_m: 7200000.0            # m
+      eccentricity: 0.1
+      mu_m3ps2: 398600441800000.0             # m^3/s^2, Earth
+    robots:
+      depot_positions_m: [-8.0, -8.0, 0.0,    # m, LVLH: robot 1's depot (x, y, z), then
+                          8.0, -8.0, 0.0,     # robot 2's, robot 3's, ... (3 numbers per
+                          0.0, -10.0, 6.0]    # robot, at least cell.num_robots robots)
     crew:                                     # robots an SVE type needs (paper section 5)
       tetrahedron: 2
       pyramid: 3
@@ -31,37 +38,66 @@ sequencer:
       elitist_weight: 0.0                     # best-so-far deposit, x W/L_best (0 = paper)
       seed_with_greedy: true                  # greedy solution = initial best-so-far
       max_sve_steps: 300000                   # cap on ants*iterations*SVEs (large trusses)
-    solver: aco                               # aco | exact | greedy | random
-    time:                                     # assembly-time model (L_k of eq. 5)
-      install_time_s: 60.0                    # s per strut (serial: one at a time)
-      crew_change_s: 30.0                     # s before an SVE with a different crew set
-      direction_change_s: 10.0                # s before an SVE with the other direction
-      robot_speed_mps: 0.05                   # m/s, default transfer-time estimate
-      transfer_overhead_s: 10.0               # s per transfer of that estimate
     exact:
       max_sves: 10                            # exact solver refuses larger trusses
       max_listed: 1000                        # optimal SVE orders listed at most
+    time:                                     # assembly-time model of the sequence (L_k)
+      install_time_s: 60.0                    # s per strut (the serial resource)
+      crew_change_s: 30.0                     # s before an SVE with another crew set
+      direction_change_s: 10.0                # s before an SVE with another direction
+      robot_speed_mps: 0.05                   # m/s, transfer time estimate = distance/speed
+      transfer_overhead_s: 10.0               # s, + this per transfer
+    sequencer:
+      solver: aco                             # aco, exact, greedy or random
+      transfer_costs: distance                # distance (time-model estimate) or planner
+                                              # (flight times planned by the robots'
+                                              # planners: the two levels coupled, ~12 s
+                                              # for the paper case's 624 moves)
+      cost_time_budget_s: 0.2                 # s of planner wall time per cost query
+      cost_timeout_s: 120.0                   # s of wall time for all cost queries
+      cost_in_flight: 3                       # cost queries in flight per planner
 
-/**/planner:                                  # every robot's planner (paper section 4)
+simulator:                                    # the clock source: never uses sim time
   ros__parameters:
-    planner:                                  # truss_assembly.core.planning.PlannerOptions
-      delta_v_max_mps: 0.5                    # eq. 12: per-impulse limit |dv|_2 (m/s)
-      plume_half_angle_rad: 0.2618            # eq. 14: exhaust cone half-angle (15 deg)
-      plume_length_m: 8.0                     # eq. 14: exhaust cone length (m)
-      plume_margin_m: 0.0                     # extra gap plume <-> bodies (m)
-      k_weight: 0.002                         # eq. 15: J = sum|dv|_1 + k T, (m/s)/s
-      n_flight_times: 256                     # N_s: flight times per neighbour
-      n_second: 1                             # n_s: second milestones per first one
-      n_neighbors: 12                         # n_n: nearest milestones tried as parents
-      n_solutions: 1                          # I: solutions collected before stopping
-      dt_s: 1.0                               # sampling step of constraint checks (s)
-      t_max_s: 400.0                          # T_max: longest transfer (s)
-      t_edge_min_s: 10.0                      # shortest coasting arc (s)
-      robot_radius_m: 0.5                     # robot body radius (m)
-      safety_margin_m: 0.2                    # extra keep-out margin (m)
-      max_impulses: 12                        # impulses per plan at most
-      max_first_milestones: 200               # first milestones before giving up
-      max_iterations: 20000                   # x_rand samples before giving up
-      time_budget_s: 2.0                      # wall time per plan (s)
-      workspace_margin_m: 20.0                # x_rand box around start/goal (m)
-      refine: true                            # LP/SCP refinement toward the LP bound
+    sim:
+      rate: 50.0                              # sim seconds per wall second
+      tick_s: 1.0                             # s of sim time per step (and per /clock, odom)
+      start_time_s: 0.0                       # s since target periapsis at start
+      propagator: stm                         # stm (Yamanaka-Ankersen) or nonlinear
+      paused: false                           # true: /clock stops (settable at run time)
+      site_tolerance_m: 0.5                   # m, an install needs the robot this close to
+                                              # its strut's site (0: not checked)
+
+/**/planner:                                  # every robot's planner (namespace /robot_<i>)
+  ros__parameters:
+    # robot_id: not here -- set per process (-p robot_id:=i; launch does it)
+    planner:                                  # core PlannerOptions (same names and units)
+      delta_v_max_mps: 0.5                    # m/s, eq. 12 per-impulse limit |dv|_2
+      plume_half_angle_rad: 0.2618            # rad, eq. 14 exhaust cone half-angle (15 deg)
+      plume_length_m: 8.0                     # m, eq. 14 exhaust cone slant length
+      plume_margin_m: 0.0                     # m, extra gap plume <-> bodies
+      k_weight: 0.002                         # (m/s)/s, eq. 15 weight of flight time
+      n_flight_times: 256                     # N_s, flight times sampled per neighbour
+      n_second: 1                             # n_s, second milestones per first milestone
+      n_neighbors: 12                         # n_n, nearest milestones tried as parents
+      n_solutions: 1                          # I, solutions collected before stopping
+      dt_s: 1.0                               # s, sampling / simulation step
+      t_max_s: 400.0                          # s, T_max total flight time
+      t_edge_min_s: 10.0                      # s, shortest arc
+      robot_radius_m: 0.5                     # m
+      safety_margin_m: 0.2                    # m
+      max_impulses: 12
+      max_first_milestones: 200               # paper section 5: 200 first milestones
+      max_iterations: 20000
+      time_budget_s: 2.0                      # s of wall time per plan (request may override)
+      workspace_margin_m: 20.0                # m, x_rand box around start/goal
+      refine: true                            # LP/SCP refinement toward the lower bound
+    request:                                  # sanity limits of a PlanTrajectory request
+      max_keep_outs: 64
+      max_keep_out_samples: 20000             # centres summed over all keep-outs
+      max_struts: 2000
+      max_position_m: 1000.0                  # m, |coordinate| of states and keep-outs
+      max_speed_mps: 10.0                     # m/s, |velocity component| of states
+      max_flight_time_s: 20000.0              # s
+      max_delta_v_mps: 10.0                   # m/s
+      max_time_budget_s: 60.0                 # s

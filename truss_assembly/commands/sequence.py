@@ -40,7 +40,7 @@ def handler(args) -> int:
     opts = sequencer_options_from_config(cfg)
     fleet = fleet_from_config(cfg)
     truss = load_truss(args.truss)
-    solver = args.solver or cfg.get("solver", "aco", kind=str, node="sequencer")
+    solver = args.solver or cfg.get("sequencer.solver", "aco", kind=str, node="sequencer")
     if solver not in SOLVERS:
         raise UserError(cfg.path, "sequencer.solver", f"unknown solver {solver!r}")
     seed = args.seed if args.seed is not None else cfg.get("aco.seed", 1, kind=int,

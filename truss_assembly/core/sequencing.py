@@ -1013,15 +1013,26 @@ def sequencer_options_from_config(cfg) -> SequencerOptions:
 
 
 def fleet_from_config(cfg) -> RobotFleet:
-    """Robots 1..``cell.num_robots`` at ``cell.robot_depots_xyz`` (m, structure frame),
-    free at t = 0."""
+    """Robots 1..``cell.num_robots`` at their depots, free at t = 0.
+
+    The depots are ``robots.depot_positions_m`` (m, LVLH, 3 numbers per robot, at least
+    ``cell.num_robots`` robots) -- the same key the sequencer and simulator nodes read --
+    expressed in the structure frame by subtracting ``cell.truss_origin_m`` (axes are
+    parallel, see ``config/cell.yaml``)."""
     from truss_assembly.core.errors import UserError
     n = cfg.get("cell.num_robots", kind=int)
-    xyz = cfg.get("cell.robot_depots_xyz", kind=list)
+    xyz = cfg.get("robots.depot_positions_m", kind=list)
+    origin = cfg.get("cell.truss_origin_m", [0.0, 0.0, 0.0], kind=list)
     if n < 1:
         raise UserError(cfg.path, "cell.num_robots", f"must be >= 1, got {n}")
-    if len(xyz) != 3 * n or any(isinstance(v, bool) or not isinstance(v, (int, float))
-                                or not math.isfinite(v) for v in xyz):
-        raise UserError(cfg.path, "cell.robot_depots_xyz",
-                        f"expected {3 * n} finite numbers (x, y, z per robot), got {xyz!r}")
-    return RobotFleet.at(np.array(xyz, float).reshape(n, 3))
+    for name, v, size in (("robots.depot_positions_m", xyz, None),
+                          ("cell.truss_origin_m", origin, 3)):
+        if (len(v) % 3 if size is None else len(v) != size) or any(
+                isinstance(c, bool) or not isinstance(c, (int, float)) or not math.isfinite(c)
+                for c in v):
+            raise UserError(cfg.path, name, f"expected finite numbers, 3 per point, got {v!r}")
+    if len(xyz) < 3 * n:
+        raise UserError(cfg.path, "robots.depot_positions_m",
+                        f"{len(xyz) // 3} depots for cell.num_robots = {n}")
+    depots = np.array(xyz[:3 * n], float).reshape(n, 3) - np.array(origin, float)
+    return RobotFleet.at(depots)
