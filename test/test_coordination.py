@@ -1,0 +1,282 @@
+"""Pure-core tests of truss_assembly.core.coordination (no ROS).
+
+The plan functions here are kinematic (straight line at constant speed, sampled every
+second): the scheduler under test treats the planner as a black box, so these make the
+conflicts it must resolve easy to construct by hand. Frame LVLH, m, s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+
+from truss_assembly.core.coordination import (
+    CapsuleKeepOut,
+    CellExecutor,
+    CellScheduler,
+    CoordinationOptions,
+    SchedulingError,
+    SphereKeepOut,
+    Task,
+    Track,
+    TransferPlan,
+    TransferRequest,
+    min_separation,
+    path_clearance,
+    segment_point_distance,
+    segment_segment_distance,
+)
+
+
+def straight_plan(flight_s: float = 100.0, dt: float = 1.0):
+    """Kinematic plan function: straight line start -> goal in ``flight_s`` seconds."""
+    calls: list[TransferRequest] = []
+
+    def plan(req: TransferRequest) -> TransferPlan:
+        calls.append(req)
+        n = int(round(flight_s / dt))
+        s = np.linspace(0.0, 1.0, n + 1)
+        p = req.start_state[:3] + s[:, None] * (req.goal_state[:3] - req.start_state[:3])
+        v = np.tile((req.goal_state[:3] - req.start_state[:3]) / flight_s, (n + 1, 1))
+        dv = float(2 * np.abs(v[0]).sum())
+        return TransferPlan(True, "", req.start_time_s + s * flight_s, np.hstack([p, v]),
+                            np.array([req.start_time_s, req.start_time_s + flight_s]),
+                            np.array([v[0], -v[0]]), dv)
+
+    plan.calls = calls
+    return plan
+
+
+def tasks_for(sites: dict[int, tuple[int, list[float]]], install_s: float = 50.0):
+    return [Task(i, strut, robot, np.array(site, float), install_s, sve_id="a",
+                 strut=None)
+            for i, (strut, (robot, site)) in enumerate(sites.items())]
+
+
+# ------------------------------------------------------------------------------ geometry
+def _brute_seg_seg(p0, p1, q0, q1, n=400):
+    s = np.linspace(0, 1, n)
+    a = p0 + s[:, None] * (p1 - p0)
+    b = q0 + s[:, None] * (q1 - q0)
+    return np.linalg.norm(a[:, None] - b[None], axis=-1).min()
+
+
+coord = st.floats(-5, 5, allow_nan=False, allow_infinity=False)
+point = st.tuples(coord, coord, coord).map(np.array)
+
+
+@settings(max_examples=150, deadline=None)
+@given(point, point, point, point)
+def test_segment_segment_distance_matches_dense_sampling(p0, p1, q0, q1):
+    d = float(segment_segment_distance(p0, p1, q0, q1))
+    brute = _brute_seg_seg(p0, p1, q0, q1)
+    assert d <= brute + 1e-9
+    assert brute - d < 0.05  # sampling resolution of the brute force
+
+
+def test_segment_distances_degenerate_and_known():
+    z = np.zeros(3)
+    x = np.array([1.0, 0, 0])
+    assert_allclose(segment_segment_distance(z, x, np.array([0.5, 1, 0]),
+                                             np.array([0.5, 1, 0])), 1.0)
+    assert_allclose(segment_segment_distance(z, z, x, x), 1.0)
+    # parallel segments offset by 2 in y, overlapping in x
+    assert_allclose(segment_segment_distance(z, x, np.array([0.5, 2, 0]),
+                                             np.array([3, 2, 0])), 2.0)
+    assert_allclose(segment_point_distance(z, x, np.array([2.0, 1, 0])), math.sqrt(2))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.floats(0.5, 10), point), min_size=1, max_size=5),
+       st.lists(st.tuples(st.floats(0.5, 10), point), min_size=1, max_size=5))
+def test_min_separation_is_exact_for_piecewise_linear_tracks(a_steps, b_steps):
+    def track(steps, t0):
+        t = t0 + np.cumsum([0.0] + [dt for dt, _ in steps])
+        p = np.vstack([np.zeros(3)] + [p for _, p in steps])
+        return Track(t, p)
+
+    a, b = track(a_steps, 0.0), track(b_steps, 1.3)
+    d, t_min = min_separation(a, b)
+    grid = np.linspace(-5, 60, 30001)
+    dense = np.linalg.norm(a.at(grid) - b.at(grid), axis=1)
+    assert d <= dense.min() + 1e-9
+    assert dense.min() - d < 0.02
+    assert_allclose(np.linalg.norm(a.at(t_min) - b.at(t_min)), d, atol=1e-9)
+
+
+def test_min_separation_from_time_ignores_the_past():
+    a = Track(np.array([0.0, 10.0]), np.array([[0, 0, 0], [10.0, 0, 0]]))
+    b = Track.hold([0.0, 1.0, 0.0])
+    assert_allclose(min_separation(a, b)[0], 1.0)
+    assert_allclose(min_separation(a, b, t_from=5.0)[0], math.hypot(5, 1))
+
+
+def test_path_clearance_spheres_and_capsules():
+    tr = Track(np.array([0.0, 10.0]), np.array([[-5, 0, 0], [5.0, 0, 0]]))
+    s = SphereKeepOut("obs", 1.0, np.array([[0.0, 3.0, 0.0]]))
+    c = CapsuleKeepOut(np.array([0, 0, 2.0]), np.array([0, 0, 8.0]), 0.5)
+    assert_allclose(path_clearance(tr, [s], []), 2.0)
+    assert_allclose(path_clearance(tr, [], [c]), 1.5)
+    assert_allclose(path_clearance(tr, [s], [c]), 1.5)
+    assert path_clearance(tr, [], []) == math.inf
+
+
+# ---------------------------------------------------------------------------- scheduling
+DEPOTS = {1: [0.0, -30.0, 0.0], 2: [0.0, 30.0, 0.0], 3: [30.0, 0.0, 0.0]}
+
+
+def test_serial_strategy_times():
+    plan = straight_plan(100.0)
+    tasks = tasks_for({11: (1, [0, -10, 5]), 5: (2, [0, 10, 5]), 7: (1, [-10, -10, 5]),
+                       6: (3, [10, 0, -5])}, install_s=50.0)
+    res = CellExecutor(CoordinationOptions(min_separation_m=2.0), DEPOTS, plan).run(tasks)
+    assert res.success and res.struts_assembled == 4
+    r = res.records
+    # first task: robot 1 leaves at t0, arrives after 100 s, installs 50 s
+    assert_allclose([r[0].transfer_start_s, r[0].arrive_s, r[0].install_start_s,
+                     r[0].install_end_s], [0, 100, 100, 150])
+    # robot 2 transfers in parallel with robot 1, installs after strut 11 is done
+    assert_allclose([r[1].transfer_start_s, r[1].arrive_s, r[1].install_start_s],
+                    [0, 100, 150])
+    # robot 1 leaves for its second strut as soon as its install ends (overlapping 2's)
+    assert_allclose(r[2].transfer_start_s, 150.0)
+    assert_allclose(r[2].install_start_s, max(250.0, r[1].install_end_s))
+    for prev, cur in zip(r, r[1:]):
+        assert cur.install_start_s >= prev.install_end_s - 1e-9
+        assert cur.install_start_s >= cur.arrive_s - 1e-9
+    assert res.min_separation_m >= 2.0
+    assert_allclose(res.makespan_s, r[-1].install_end_s)
+    assert_allclose(res.total_delta_v_mps, sum(x.delta_v_mps for x in r))
+    log = res.task_log()
+    assert [e["strut"] for e in log] == [11, 5, 7, 6]
+    assert set(log[0]) >= {"strut", "sve", "robot", "transfer_start_s", "arrive_s",
+                           "install_end_s", "delta_v_mps"}
+
+
+def test_request_carries_other_robots_as_keep_outs():
+    plan = straight_plan(100.0)
+    opts = CoordinationOptions(min_separation_m=2.0, keep_out_pad_m=0.5)
+    s = CellScheduler(opts, DEPOTS, plan)
+    s.commit_task(Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0))
+    s.commit_task(Task(1, 2, 2, np.array([0, 10, 5.0]), 50.0))
+    req = plan.calls[-1]
+    kos = {k.label: k for k in req.keep_outs}
+    assert set(kos) == {"robot_1", "robot_3"}
+    assert kos["robot_3"].moving is False           # holding at its depot
+    assert_allclose(kos["robot_3"].centers[0], DEPOTS[3])
+    assert kos["robot_1"].moving                    # robot 1 is transferring at t = 0
+    assert_allclose(kos["robot_1"].times[[0, -1]], [0.0, opts.keep_out_horizon_s])
+    assert_allclose(kos["robot_1"].centers[-1], [0, -10, 5.0])
+    assert all(k.radius_m == 2.5 for k in kos.values())
+    # a strut given to the task is a keep-out for later requests
+    s.commit_task(Task(2, 3, 3, np.array([10, 0, 5.0]), 50.0,
+                       strut=CapsuleKeepOut(np.array([20, 5, 0.0]), np.array([20, -5, 0.0]),
+                                            0.2)))
+    s.commit_task(Task(3, 4, 1, np.array([-10, 0, 5.0]), 50.0))
+    assert len(plan.calls[-1].struts) == 1
+
+
+def test_conflicting_transfer_is_delayed_not_committed():
+    """Robot 2 flies straight through robot 1's path at the same time: the first plan is
+    rejected, a delayed departure is committed."""
+    plan = straight_plan(100.0)
+    depots = {1: [-50.0, 0, 0], 2: [0, -50.0, 0]}
+    opts = CoordinationOptions(min_separation_m=3.0, replan_seeds=2, delay_step_s=20.0)
+    tasks = [Task(0, 1, 1, np.array([50.0, 0, 0]), 10.0),
+             Task(1, 2, 2, np.array([0, 50.0, 0]), 10.0)]
+    res = CellExecutor(opts, depots, plan).run(tasks)
+    assert res.success
+    rec = res.records[1]
+    assert rec.transfer_start_s > 0.0
+    assert any("delayed" in d for d in rec.decisions)
+    assert rec.attempts > 1
+    assert res.min_separation_m >= 3.0
+    # the rejected attempts used distinct seeds
+    seeds = [c.seed for c in plan.calls]
+    assert len(set(seeds)) == len(seeds)
+
+
+def test_waits_for_conflicting_robot_as_last_resort():
+    plan = straight_plan(100.0)
+    depots = {1: [-50.0, 0, 0], 2: [0, -50.0, 0]}
+    opts = CoordinationOptions(min_separation_m=3.0, replan_seeds=1, max_delays=0)
+    tasks = [Task(0, 1, 1, np.array([50.0, 0, 0]), 10.0),
+             Task(1, 2, 2, np.array([0, 50.0, 0]), 10.0)]
+    res = CellExecutor(opts, depots, plan).run(tasks)
+    assert res.success
+    assert_allclose(res.records[1].transfer_start_s, 100.0)  # robot 1 holds from 100 s
+    assert any("waited" in d for d in res.records[1].decisions)
+
+
+def test_never_commits_an_unverified_plan():
+    """A planner whose plans always end off-site is never committed; the error says why."""
+    good = straight_plan(100.0)
+
+    def bad(req):
+        p = good(req)
+        p.states = p.states.copy()
+        p.states[-1, :3] += 1.0
+        return p
+
+    s = CellScheduler(CoordinationOptions(max_delays=1), DEPOTS, bad)
+    with pytest.raises(SchedulingError, match="from the site"):
+        s.commit_task(Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0))
+    assert s.transfers == [] and s.records == []
+    assert_allclose(s.tracks[1].final_position, DEPOTS[1])
+
+
+def test_planner_failure_reason_is_reported():
+    def failing(req):
+        return TransferPlan(False, "budget exhausted")
+
+    res = CellExecutor(CoordinationOptions(max_delays=0, replan_seeds=2), DEPOTS,
+                       failing).run([Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0)])
+    assert not res.success and res.struts_assembled == 0
+    assert "budget exhausted" in res.message
+
+
+def test_plan_into_a_keep_out_is_rejected():
+    plan = straight_plan(100.0)
+    obstacle = SphereKeepOut("obstacle_1", 3.0, np.array([[0.0, -20.0, 2.5]]))
+    res = CellExecutor(CoordinationOptions(max_delays=0), DEPOTS, plan,
+                       static_keep_outs=[obstacle]).run(
+        [Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0)])
+    assert not res.success
+    assert "keep-out" in res.message
+
+
+def test_holding_robot_at_the_goal_site_is_evacuated():
+    plan = straight_plan(50.0)
+    depots = {1: [0.0, -30.0, 0.0], 2: [0.0, 30.0, 0.0]}
+    opts = CoordinationOptions(min_separation_m=4.0)
+    tasks = [Task(0, 1, 1, np.array([0.0, 0.0, 0.0]), 20.0),
+             Task(1, 2, 2, np.array([0.0, 2.0, 0.0]), 20.0)]  # 2 m from robot 1's hold
+    res = CellExecutor(opts, depots, plan).run(tasks)
+    assert res.success
+    rec = res.records[1]
+    assert len(rec.evacuations) == 1 and rec.evacuations[0].robot_id == 1
+    assert rec.evacuations[0].t_start_s >= res.records[0].install_end_s
+    assert_allclose(res.tracks[1].final_position, depots[1])
+    assert res.min_separation_m >= 4.0
+
+
+def test_lead_time_and_now_delay_departures():
+    plan = straight_plan(10.0)
+    s = CellScheduler(CoordinationOptions(lead_time_s=5.0), DEPOTS, plan)
+    rec = s.commit_task(Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0), now_s=100.0)
+    assert_allclose(rec.transfer_start_s, 105.0)
+
+
+def test_depots_too_close_rejected_and_options_validated():
+    with pytest.raises(ValueError, match="apart"):
+        CellScheduler(CoordinationOptions(min_separation_m=5.0),
+                      {1: [0, 0, 0], 2: [1, 0, 0]}, straight_plan())
+    with pytest.raises(ValueError):
+        CoordinationOptions(min_separation_m=-1.0)
+    with pytest.raises(ValueError):
+        CoordinationOptions(delay_step_s=math.nan)

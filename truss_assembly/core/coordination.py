@@ -1,0 +1,669 @@
+"""Coordination of several robots under the paper's serial assembly strategy (pure numpy).
+
+Frame and units: the target's LVLH/Hill frame (x radial outward, y along-track, z orbit
+angular momentum), metres, m/s; times are seconds of simulation time since the target's
+periapsis passage. A robot state is ``[x, y, z, vx, vy, vz]``.
+
+**Serial assembly strategy** (paper section 1 and 4): the strut installations of a mission
+sequence happen one at a time, in the sequence's order. Strut k's installation starts at
+``max(install_end[k-1], arrive[k])``; the robot of task k leaves its previous hold point
+(depot or the site of its previous strut) as soon as its own previous installation has
+ended, so transfers overlap other robots' installations and transfers -- but only when the
+inter-robot separation ``min_separation_m`` holds over the whole committed schedule.
+
+**Committed schedule.** Each robot has a *track*: a piecewise-linear position history
+(breakpoints = its transfers' sampled states), held constant before the first and after
+the last breakpoint. Holding at a site or depot is modelled without drift (station
+keeping, zero relative velocity), so the hold between two transfers is the constant piece
+between them. Commits only append to a robot's track, and each commit is verified against
+every other robot's *whole* track from the departure time on, including the open-ended
+hold after the arrival. Invariant: every pair of tracks keeps ``min_separation_m`` at all
+times; :func:`min_separation` computes the exact minimum between piecewise-linear tracks.
+
+**Decisions** when a candidate transfer fails verification (:class:`CellScheduler`):
+1. replan with another seed (the request always carries the other robots' committed
+   tracks as moving spherical keep-outs, holding robots as static spheres, radius
+   ``min_separation_m + keep_out_pad_m``);
+2. delay the departure by ``delay_step_s`` (up to ``max_delays`` times);
+3. last resort: depart when every conflicting robot has reached its final hold;
+4. a holding robot that blocks the goal site (closer than the separation to it) is first
+   sent back to its depot by a verified transfer of its own ("evacuation").
+A plan that is not verified is never committed; when all options fail the task fails
+with a reason.
+
+:class:`CellExecutor` runs a whole mission in-process with a plan function (the core
+planner directly, no ROS); the ROS coordinator drives the same :class:`CellScheduler`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+_EPS = 1e-24  # m^2: squared length below which a segment is a point
+
+
+# ----------------------------------------------------------------------------- geometry
+def segment_point_distance(p0: np.ndarray, p1: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Distance (m) from point(s) ``c`` to segment(s) ``p0``-``p1``; broadcasts ``(..., 3)``."""
+    d = p1 - p0
+    dd = np.einsum("...i,...i->...", d, d)
+    s = np.einsum("...i,...i->...", c - p0, d) / np.where(dd > _EPS, dd, 1.0)
+    s = np.clip(np.where(dd > _EPS, s, 0.0), 0.0, 1.0)
+    closest = p0 + s[..., None] * d
+    return np.linalg.norm(c - closest, axis=-1)
+
+
+def segment_segment_distance(p0: np.ndarray, p1: np.ndarray,
+                             q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
+    """Smallest distance (m) between segments ``p0-p1`` and ``q0-q1``; broadcasts ``(..., 3)``.
+
+    Closest points of two segments (Ericson, *Real-Time Collision Detection*, 5.1.9),
+    vectorized, with the degenerate (point) cases handled.
+    """
+    p0, p1, q0, q1 = np.broadcast_arrays(*(np.asarray(v, float) for v in (p0, p1, q0, q1)))
+    d1 = p1 - p0
+    d2 = q1 - q0
+    r = p0 - q0
+    a = np.einsum("...i,...i->...", d1, d1)
+    e = np.einsum("...i,...i->...", d2, d2)
+    f = np.einsum("...i,...i->...", d2, r)
+    c = np.einsum("...i,...i->...", d1, r)
+    b = np.einsum("...i,...i->...", d1, d2)
+    a_ok = a > _EPS
+    e_ok = e > _EPS
+    a_safe = np.where(a_ok, a, 1.0)
+    e_safe = np.where(e_ok, e, 1.0)
+    denom = a * e - b * b
+    s = np.where(denom > _EPS * np.maximum(a * e, 1.0),
+                 np.clip((b * f - c * e) / np.where(denom > 0, denom, 1.0), 0.0, 1.0), 0.0)
+    t = (b * s + f) / e_safe
+    s = np.where(t < 0.0, np.clip(-c / a_safe, 0.0, 1.0),
+                 np.where(t > 1.0, np.clip((b - c) / a_safe, 0.0, 1.0), s))
+    t = np.clip(t, 0.0, 1.0)
+    # Degenerate segments.
+    s = np.where(~a_ok, 0.0, s)
+    t = np.where(~a_ok, np.clip(f / e_safe, 0.0, 1.0), t)
+    t = np.where(~e_ok, 0.0, t)
+    s = np.where(~e_ok & a_ok, np.clip(-c / a_safe, 0.0, 1.0), s)
+    cp = p0 + s[..., None] * d1
+    cq = q0 + t[..., None] * d2
+    return np.linalg.norm(cp - cq, axis=-1)
+
+
+# ------------------------------------------------------------------------------- tracks
+@dataclass(frozen=True)
+class Track:
+    """A robot's piecewise-linear position history (m, LVLH) over sim time (s).
+
+    ``times`` (K,) strictly increasing, ``positions`` (K, 3). The position is linear
+    between breakpoints and constant before the first and after the last one (holding
+    without drift). ``K >= 1``.
+    """
+
+    times: np.ndarray
+    positions: np.ndarray
+
+    @staticmethod
+    def hold(position: Sequence[float], t: float = 0.0) -> Track:
+        """A robot holding at ``position`` (m) for all time."""
+        return Track(np.array([float(t)]), np.asarray(position, float).reshape(1, 3))
+
+    @property
+    def t_end(self) -> float:
+        """s, time of the last breakpoint (the robot holds from then on)."""
+        return float(self.times[-1])
+
+    @property
+    def final_position(self) -> np.ndarray:
+        return self.positions[-1]
+
+    def at(self, t: np.ndarray | float) -> np.ndarray:
+        """Positions (m) at times ``t`` (s): shape ``t.shape + (3,)``."""
+        t = np.asarray(t, float)
+        flat = t.reshape(-1)
+        out = np.stack([np.interp(flat, self.times, self.positions[:, i]) for i in range(3)],
+                       axis=-1)
+        return out.reshape(t.shape + (3,))
+
+    def appended(self, times: np.ndarray, positions: np.ndarray) -> Track:
+        """This track followed by a transfer sampled at ``times`` (must start after t_end)."""
+        times = np.asarray(times, float)
+        positions = np.asarray(positions, float)
+        if times[0] < self.t_end - 1e-9:
+            raise ValueError(f"transfer starts at {times[0]} s before the track ends "
+                             f"at {self.t_end} s")
+        keep = times > self.t_end + 1e-9
+        return Track(np.concatenate([self.times, times[keep]]),
+                     np.concatenate([self.positions, positions[keep]]))
+
+    def window(self, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray]:
+        """Breakpoints inside ``[t0, t1]`` plus the interpolated ends: ``(times, positions)``."""
+        inner = (self.times > t0) & (self.times < t1)
+        times = np.concatenate([[t0], self.times[inner], [t1]])
+        return times, self.at(times)
+
+
+def clean_samples(times: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Sampled states (K, >=3) -> strictly increasing times and positions (K', 3).
+
+    Duplicate times (pre/post impulse samples) keep the first sample; positions are
+    continuous through an impulse, so nothing is lost.
+    """
+    times = np.asarray(times, float).reshape(-1)
+    pos = np.asarray(states, float).reshape(len(times), -1)[:, :3]
+    order = np.argsort(times, kind="stable")
+    times, pos = times[order], pos[order]
+    keep = np.concatenate([[True], np.diff(times) > 1e-9])
+    return times[keep], pos[keep]
+
+
+def min_separation(a: Track, b: Track, t_from: float = -math.inf) -> tuple[float, float]:
+    """Exact smallest distance (m) between tracks ``a`` and ``b`` at times ``>= t_from``.
+
+    Both tracks are piecewise linear on their merged breakpoints, so on each interval the
+    relative position is linear and its minimum norm has a closed form. Returns
+    ``(distance_m, time_s)``.
+    """
+    grid = np.union1d(a.times, b.times)
+    if math.isfinite(t_from):
+        grid = np.union1d(grid[grid > t_from], [t_from])
+    d = a.at(grid) - b.at(grid)
+    if len(grid) == 1:
+        return float(np.linalg.norm(d[0])), float(grid[0])
+    d0, d1 = d[:-1], d[1:]
+    e = d1 - d0
+    ee = np.einsum("ij,ij->i", e, e)
+    s = np.clip(-np.einsum("ij,ij->i", d0, e) / np.where(ee > _EPS, ee, 1.0), 0.0, 1.0)
+    s = np.where(ee > _EPS, s, 0.0)
+    dist = np.linalg.norm(d0 + s[:, None] * e, axis=1)
+    i = int(np.argmin(dist))
+    return float(dist[i]), float(grid[i] + s[i] * (grid[i + 1] - grid[i]))
+
+
+# ---------------------------------------------------------------------------- keep-outs
+@dataclass(frozen=True)
+class SphereKeepOut:
+    """Spherical keep-out. Static when ``times`` is empty (one centre), else moving:
+    centres (m, LVLH) at ``times`` (s), linearly interpolated, end centres held outside.
+    ``radius_m`` already padded. Mirrors ``truss_assembly_interfaces/KeepOut``."""
+
+    label: str
+    radius_m: float
+    centers: np.ndarray               # (K, 3)
+    times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def moving(self) -> bool:
+        return len(self.times) > 0
+
+
+@dataclass(frozen=True)
+class CapsuleKeepOut:
+    """All points within ``radius_m`` (m) of segment ``a``-``b`` (an installed strut)."""
+
+    a: np.ndarray
+    b: np.ndarray
+    radius_m: float
+    label: str = ""
+
+
+def path_clearance(track: Track, spheres: Sequence[SphereKeepOut],
+                   capsules: Sequence[CapsuleKeepOut], t_from: float = -math.inf) -> float:
+    """Smallest distance (m) from a track's positions (times >= ``t_from``) to the surface
+    of the static keep-outs (spheres, capsules); negative inside; ``inf`` when none."""
+    times = track.times[track.times > t_from] if math.isfinite(t_from) else track.times
+    if math.isfinite(t_from):
+        times = np.concatenate([[t_from], times])
+    pts = track.at(times)
+    p0, p1 = (pts[:-1], pts[1:]) if len(pts) > 1 else (pts, pts)
+    best = math.inf
+    for s in spheres:
+        if s.moving:
+            continue
+        c = np.asarray(s.centers, float).reshape(-1, 3)[0]
+        best = min(best, float(segment_point_distance(p0, p1, c).min()) - s.radius_m)
+    if capsules:
+        a = np.array([c.a for c in capsules], float)
+        b = np.array([c.b for c in capsules], float)
+        rad = np.array([c.radius_m for c in capsules], float)
+        dist = segment_segment_distance(p0[:, None], p1[:, None], a[None], b[None])
+        best = min(best, float((dist - rad[None]).min()))
+    return best
+
+
+# ----------------------------------------------------------------------- plan interface
+@dataclass(frozen=True)
+class TransferRequest:
+    """What the coordinator asks a robot's planner (``PlanTrajectory.srv`` in numpy form).
+
+    States ``[x y z vx vy vz]`` (m, m/s, LVLH) at ``start_time_s`` (s sim time).
+    ``keep_outs``: static obstacles and the other robots (moving spheres);
+    ``struts``: struts installed or committed, as capsules. ``0`` for a limit = the
+    planner's configured value.
+    """
+
+    robot_id: int
+    start_state: np.ndarray
+    goal_state: np.ndarray
+    start_time_s: float
+    keep_outs: tuple[SphereKeepOut, ...]
+    struts: tuple[CapsuleKeepOut, ...]
+    seed: int
+    task_index: int = -1
+    max_flight_time_s: float = 0.0
+    delta_v_max_mps: float = 0.0
+    time_budget_s: float = 0.0
+
+
+@dataclass
+class TransferPlan:
+    """A planner's answer. ``times`` (K,) s and ``states`` (K, 6) sample the arc from the
+    departure to the arrival; ``impulse_times`` (M,) s and ``impulses`` (M, 3) m/s LVLH.
+    ``raw`` carries the planner's own object (e.g. the ``Trajectory`` message) through to
+    the commit, untouched."""
+
+    success: bool
+    reason: str = ""
+    times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    states: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
+    impulse_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    impulses: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    delta_v_mps: float = 0.0          # sum over impulses of ||dv||_1 (eq. 15)
+    planning_time_s: float = 0.0
+    raw: object = None
+
+
+PlanFunction = Callable[[TransferRequest], TransferPlan]
+
+
+# -------------------------------------------------------------------------- scheduling
+@dataclass(frozen=True)
+class CoordinationOptions:
+    """Options of the serial-strategy scheduler (SI units, sim time).
+
+    min_separation_m: smallest allowed distance between two robots' centres (m).
+    keep_out_pad_m: added to ``min_separation_m`` for the robot keep-outs sent to the
+        planner, so that the planner's own sampled check leaves margin (m).
+    clearance_tolerance_m: a plan whose path comes closer than ``-tolerance`` to a static
+        keep-out surface is rejected (m; the planner pads, this only absorbs rounding).
+    arrival_tolerance_m: a plan must start and end within this distance of the request (m).
+    replan_seeds: planner attempts (different seeds) per departure time.
+    delay_step_s / max_delays: departure delays tried after the seeds fail (s, count).
+    keep_out_horizon_s: how far beyond the departure other robots' tracks are sent as
+        moving keep-outs (s); they hold their end centre after it.
+    lead_time_s: smallest gap between "now" and a departure (s; ROS: covers planning and
+        command latency).
+    base_seed: seed of the first planner request; each request gets a distinct seed.
+    time_budget_s / max_flight_time_s / delta_v_max_mps: passed to the planner (0 =
+        planner's configured value).
+    """
+
+    min_separation_m: float = 2.0
+    keep_out_pad_m: float = 0.25
+    clearance_tolerance_m: float = 1e-6
+    arrival_tolerance_m: float = 1e-3
+    replan_seeds: int = 3
+    delay_step_s: float = 20.0
+    max_delays: int = 6
+    keep_out_horizon_s: float = 1.0e4
+    lead_time_s: float = 0.0
+    base_seed: int = 1
+    time_budget_s: float = 0.0
+    max_flight_time_s: float = 0.0
+    delta_v_max_mps: float = 0.0
+
+    def __post_init__(self):
+        for name in ("min_separation_m", "keep_out_pad_m", "clearance_tolerance_m",
+                     "arrival_tolerance_m", "delay_step_s", "keep_out_horizon_s",
+                     "lead_time_s", "time_budget_s", "max_flight_time_s", "delta_v_max_mps"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ValueError(f"CoordinationOptions.{name} must be finite and >= 0, "
+                                 f"got {v!r}")
+        if self.replan_seeds < 1 or self.max_delays < 0:
+            raise ValueError("CoordinationOptions: replan_seeds >= 1 and max_delays >= 0")
+
+
+@dataclass(frozen=True)
+class Task:
+    """One strut installation of the sequence: ``index`` = position in execution order,
+    ``site`` (m, LVLH) where the robot holds to install, ``install_s`` install time (s)."""
+
+    index: int
+    strut_id: int
+    robot_id: int
+    site: np.ndarray
+    install_s: float
+    sve_id: str = ""
+    strut: CapsuleKeepOut | None = None   # the strut once installed (for later keep-outs)
+
+
+@dataclass
+class CommittedTransfer:
+    """A verified transfer on the schedule (``plan.raw`` is what to send the simulator)."""
+
+    robot_id: int
+    task_index: int                   # -1 for an evacuation to the depot
+    t_start_s: float
+    t_end_s: float
+    plan: TransferPlan
+    min_separation_m: float           # over [t_start, inf) against the other robots
+    min_clearance_m: float            # to static keep-outs and committed struts
+
+
+@dataclass
+class TaskRecord:
+    """A committed task (times in s of sim time; ``transfer`` None when already at site)."""
+
+    task: Task
+    transfer_start_s: float
+    arrive_s: float
+    install_start_s: float
+    install_end_s: float
+    delta_v_mps: float
+    transfer: CommittedTransfer | None
+    evacuations: list[CommittedTransfer] = field(default_factory=list)
+    attempts: int = 0
+    decisions: list[str] = field(default_factory=list)
+
+
+class SchedulingError(RuntimeError):
+    """A task could not be committed: every option failed (``reasons`` lists why)."""
+
+    def __init__(self, task: Task, reasons: list[str]):
+        self.task = task
+        self.reasons = reasons
+        last = "; ".join(reasons[-3:])
+        super().__init__(f"task {task.index} (strut {task.strut_id}, robot {task.robot_id}) "
+                         f"could not be scheduled after {len(reasons)} attempts: {last}")
+
+
+class CellScheduler:
+    """The committed schedule plus the serial-strategy decisions (see module docstring).
+
+    ``depots``: robot id -> hold position (m, LVLH) at ``t0_s``; ``static_keep_outs``:
+    fixed obstacles; ``struts_installed``: capsules of struts already in place.
+    :meth:`commit_task` plans, verifies and commits one task, in sequence order.
+    """
+
+    def __init__(self, options: CoordinationOptions, depots: dict[int, Sequence[float]],
+                 plan_fn: PlanFunction, t0_s: float = 0.0,
+                 static_keep_outs: Sequence[SphereKeepOut] = (),
+                 struts_installed: Sequence[CapsuleKeepOut] = ()):
+        self.options = options
+        self.plan_fn = plan_fn
+        self.t0_s = float(t0_s)
+        self.depots = {int(r): np.asarray(p, float) for r, p in depots.items()}
+        self.tracks: dict[int, Track] = {r: Track.hold(p, t0_s) for r, p in self.depots.items()}
+        self.busy_until: dict[int, float] = {r: self.t0_s for r in self.depots}
+        self.static_keep_outs = tuple(static_keep_outs)
+        self.struts = list(struts_installed)
+        self.records: list[TaskRecord] = []
+        self.transfers: list[CommittedTransfer] = []
+        self.last_install_end_s = self.t0_s
+        self._seed = int(options.base_seed)
+        for r, p in self.depots.items():     # the start must satisfy the invariant
+            for q, pq in self.depots.items():
+                if q > r and np.linalg.norm(p - pq) < options.min_separation_m:
+                    raise ValueError(f"depots of robots {r} and {q} are "
+                                     f"{np.linalg.norm(p - pq):.3f} m apart, less than the "
+                                     f"separation {options.min_separation_m} m")
+
+    # -- keep-outs ---------------------------------------------------------------------
+    def robot_keep_outs(self, robot_id: int, t_from: float) -> list[SphereKeepOut]:
+        """Other robots' committed tracks over ``[t_from, t_from + horizon]`` as spheres of
+        radius ``min_separation_m + keep_out_pad_m``: static when the robot holds through
+        the window (and after), moving otherwise."""
+        radius = self.options.min_separation_m + self.options.keep_out_pad_m
+        out = []
+        t1 = t_from + self.options.keep_out_horizon_s
+        for r, tr in sorted(self.tracks.items()):
+            if r == robot_id:
+                continue
+            if tr.t_end <= t_from:
+                out.append(SphereKeepOut(f"robot_{r}", radius, tr.final_position[None].copy()))
+            else:
+                times, pos = tr.window(t_from, max(t1, tr.t_end))
+                out.append(SphereKeepOut(f"robot_{r}", radius, pos, times))
+        return out
+
+    def _next_seed(self) -> int:
+        self._seed += 1
+        return self._seed - 1
+
+    # -- verification ------------------------------------------------------------------
+    def verify(self, robot_id: int, plan: TransferPlan, start: np.ndarray, goal: np.ndarray,
+               t_dep: float) -> tuple[bool, str, float, float, list[int], Track | None]:
+        """Check a plan against the schedule: shape, endpoints, separation from every other
+        robot over ``[t_dep, inf)``, clearance to static keep-outs and committed struts.
+        Returns ``(ok, reason, min_sep, clearance, conflicting_robots, new_track)``."""
+        opt = self.options
+        if len(plan.times) < 2 or np.asarray(plan.states).shape != (len(plan.times), 6):
+            return False, "plan has no sampled states", math.nan, math.nan, [], None
+        times, pos = clean_samples(plan.times, plan.states)
+        if not (np.all(np.isfinite(times)) and np.all(np.isfinite(pos))):
+            return False, "plan has non-finite samples", math.nan, math.nan, [], None
+        if abs(times[0] - t_dep) > 1e-6:
+            return (False, f"plan starts at {times[0]:.3f} s, not at {t_dep:.3f} s",
+                    math.nan, math.nan, [], None)
+        if np.linalg.norm(pos[0] - start[:3]) > opt.arrival_tolerance_m:
+            return False, "plan does not start at the robot", math.nan, math.nan, [], None
+        miss = float(np.linalg.norm(pos[-1] - goal[:3]))
+        if miss > opt.arrival_tolerance_m:
+            return (False, f"plan ends {miss:.4f} m from the site", math.nan, math.nan, [],
+                    None)
+        track = self.tracks[robot_id].appended(times, pos)
+        seps = {r: min_separation(track, tr, t_dep)[0]
+                for r, tr in self.tracks.items() if r != robot_id}
+        sep = min(seps.values(), default=math.inf)
+        conflicts = [r for r, d in seps.items() if d < opt.min_separation_m]
+        clear = path_clearance(track, self.static_keep_outs, self.struts, t_dep)
+        if conflicts:
+            return (False, f"separation {sep:.3f} m < {opt.min_separation_m} m from robot(s) "
+                    f"{conflicts}", sep, clear, conflicts, track)
+        if clear < -opt.clearance_tolerance_m:
+            return (False, f"enters a keep-out (clearance {clear:.3f} m)", sep, clear, [],
+                    track)
+        return True, "", sep, clear, [], track
+
+    # -- decisions ---------------------------------------------------------------------
+    def _try_transfer(self, robot_id: int, goal_pos: np.ndarray, t_dep: float,
+                      task_index: int, reasons: list[str]) -> tuple[
+                          CommittedTransfer | None, list[int]]:
+        """Up to ``replan_seeds`` plans departing at ``t_dep``; commit the first verified."""
+        start = np.concatenate([self.tracks[robot_id].final_position, np.zeros(3)])
+        goal = np.concatenate([goal_pos, np.zeros(3)])
+        conflicts: list[int] = []
+        for _ in range(self.options.replan_seeds):
+            req = TransferRequest(
+                robot_id=robot_id, start_state=start, goal_state=goal, start_time_s=t_dep,
+                keep_outs=tuple(self.static_keep_outs) + tuple(
+                    self.robot_keep_outs(robot_id, t_dep)),
+                struts=tuple(self.struts), seed=self._next_seed(), task_index=task_index,
+                max_flight_time_s=self.options.max_flight_time_s,
+                delta_v_max_mps=self.options.delta_v_max_mps,
+                time_budget_s=self.options.time_budget_s)
+            plan = self.plan_fn(req)
+            if not plan.success:
+                reasons.append(f"t={t_dep:.1f}s seed={req.seed}: planner: {plan.reason}")
+                continue
+            ok, why, sep, clear, conf, track = self.verify(robot_id, plan, start, goal, t_dep)
+            if not ok:
+                reasons.append(f"t={t_dep:.1f}s seed={req.seed}: {why}")
+                conflicts = sorted(set(conflicts) | set(conf))
+                continue
+            self.tracks[robot_id] = track
+            ct = CommittedTransfer(robot_id, task_index, t_dep, float(track.t_end), plan,
+                                   sep, clear)
+            self.transfers.append(ct)
+            self.busy_until[robot_id] = ct.t_end_s
+            return ct, conflicts
+        return None, conflicts
+
+    def _transfer_with_fallbacks(self, robot_id: int, goal_pos: np.ndarray, t_ready: float,
+                                 task_index: int, reasons: list[str],
+                                 decisions: list[str]) -> CommittedTransfer | None:
+        opt = self.options
+        conflicts: set[int] = set()
+        for k in range(opt.max_delays + 1):
+            t_dep = t_ready + k * opt.delay_step_s
+            ct, conf = self._try_transfer(robot_id, goal_pos, t_dep, task_index, reasons)
+            if ct is not None:
+                if k:
+                    decisions.append(f"delayed departure by {k * opt.delay_step_s:.1f} s")
+                return ct
+            conflicts |= set(conf)
+        if conflicts:  # last resort: depart once every conflicting robot holds for good
+            t_dep = max([t_ready] + [self.tracks[r].t_end for r in conflicts])
+            tried = t_ready + opt.delay_step_s * np.arange(opt.max_delays + 1)
+            if np.min(np.abs(tried - t_dep)) > 1e-6:
+                ct, _ = self._try_transfer(robot_id, goal_pos, t_dep, task_index, reasons)
+                if ct is not None:
+                    decisions.append(f"waited for robot(s) {sorted(conflicts)} to hold "
+                                     f"(departure {t_dep:.1f} s)")
+                    return ct
+        return None
+
+    def commit_task(self, task: Task, now_s: float = -math.inf) -> TaskRecord:
+        """Plan, verify and commit ``task`` (the next one in sequence order).
+
+        ``now_s``: current sim time (s); departures are never earlier than
+        ``now_s + lead_time_s``. Raises :class:`SchedulingError` when every option fails.
+        """
+        opt = self.options
+        r = int(task.robot_id)
+        if r not in self.tracks:
+            raise SchedulingError(task, [f"unknown robot {r}"])
+        site = np.asarray(task.site, float)
+        reasons: list[str] = []
+        decisions: list[str] = []
+        evacuations: list[CommittedTransfer] = []
+        earliest = max(self.busy_until[r], now_s + opt.lead_time_s)
+        # Evacuate holding robots that sit within the separation of the goal site.
+        for q, tr in sorted(self.tracks.items()):
+            if q == r or np.linalg.norm(tr.final_position - site) >= opt.min_separation_m:
+                continue
+            depot = self.depots[q]
+            if np.linalg.norm(depot - site) < opt.min_separation_m:
+                raise SchedulingError(task, [f"site of strut {task.strut_id} is within the "
+                                             f"separation of robot {q}'s depot"])
+            t_q = max(self.busy_until[q], now_s + opt.lead_time_s)
+            ev = self._transfer_with_fallbacks(q, depot, t_q, -1, reasons, decisions)
+            if ev is None:
+                raise SchedulingError(task, reasons + [f"could not evacuate robot {q}"])
+            evacuations.append(ev)
+            decisions.append(f"evacuated robot {q} to its depot ({ev.t_start_s:.1f} s)")
+        if np.linalg.norm(self.tracks[r].final_position - site) <= opt.arrival_tolerance_m:
+            ct = None
+            t_dep = arrive = max(earliest, self.tracks[r].t_end)
+        else:
+            ct = self._transfer_with_fallbacks(r, site, earliest, task.index, reasons,
+                                               decisions)
+            if ct is None:
+                raise SchedulingError(task, reasons)
+            t_dep, arrive = ct.t_start_s, ct.t_end_s
+        start = max(arrive, self.last_install_end_s)
+        end = start + float(task.install_s)
+        self.last_install_end_s = end
+        self.busy_until[r] = end
+        if task.strut is not None:
+            self.struts.append(task.strut)
+        rec = TaskRecord(task, t_dep, arrive, start, end,
+                         float(ct.plan.delta_v_mps) if ct else 0.0, ct, evacuations,
+                         attempts=len(reasons) + 1, decisions=decisions)
+        self.records.append(rec)
+        return rec
+
+    # -- whole-schedule measures ---------------------------------------------------------
+    def min_separation_all(self) -> tuple[float, tuple[int, int], float]:
+        """Smallest inter-robot distance over the whole committed schedule:
+        ``(distance_m, (robot_a, robot_b), time_s)``."""
+        best = (math.inf, (0, 0), math.nan)
+        ids = sorted(self.tracks)
+        for i, a in enumerate(ids):
+            for b in ids[i + 1:]:
+                d, t = min_separation(self.tracks[a], self.tracks[b])
+                if d < best[0]:
+                    best = (d, (a, b), t)
+        return best
+
+    def min_clearance_all(self) -> float:
+        """Smallest distance (m) of any committed transfer to the static keep-outs and the
+        struts installed before it was committed (the planner's constraint set)."""
+        return min((t.min_clearance_m for t in self.transfers), default=math.inf)
+
+
+# ----------------------------------------------------------------------------- executor
+@dataclass
+class MissionResult:
+    """Outcome of a mission (times s sim time, ΔV m/s as sum of ||dv||_1)."""
+
+    success: bool
+    message: str
+    records: list[TaskRecord]
+    struts_total: int
+    min_separation_m: float
+    min_obstacle_clearance_m: float
+    total_delta_v_mps: float
+    makespan_s: float
+    tracks: dict[int, Track]
+
+    @property
+    def struts_assembled(self) -> int:
+        return len(self.records)
+
+    def task_log(self) -> list[dict]:
+        """Per strut in execution order: the ``summary.json`` ``task_log`` entries."""
+        return [task_log_entry(r) for r in self.records]
+
+
+def task_log_entry(rec: TaskRecord) -> dict:
+    """One ``summary.json`` ``task_log`` entry of a committed task."""
+    return {"index": rec.task.index, "strut": rec.task.strut_id, "sve": rec.task.sve_id,
+            "robot": rec.task.robot_id, "transfer_start_s": rec.transfer_start_s,
+            "arrive_s": rec.arrive_s, "install_start_s": rec.install_start_s,
+            "install_end_s": rec.install_end_s, "delta_v_mps": rec.delta_v_mps,
+            "decisions": list(rec.decisions)}
+
+
+class CellExecutor:
+    """Runs a whole mission in-process: every task of ``tasks`` (in order) through a
+    :class:`CellScheduler` with ``plan_fn`` -- the same decisions the ROS coordinator makes,
+    without ROS. ``on_task(record)`` is called after each commit."""
+
+    def __init__(self, options: CoordinationOptions, depots: dict[int, Sequence[float]],
+                 plan_fn: PlanFunction, t0_s: float = 0.0,
+                 static_keep_outs: Sequence[SphereKeepOut] = (),
+                 struts_installed: Sequence[CapsuleKeepOut] = ()):
+        self.scheduler = CellScheduler(options, depots, plan_fn, t0_s, static_keep_outs,
+                                       struts_installed)
+
+    def run(self, tasks: Sequence[Task],
+            on_task: Callable[[TaskRecord], None] | None = None) -> MissionResult:
+        s = self.scheduler
+        message = "all struts installed"
+        ok = True
+        for task in tasks:
+            try:
+                rec = s.commit_task(task)
+            except SchedulingError as exc:
+                ok, message = False, str(exc)
+                break
+            if on_task:
+                on_task(rec)
+        return mission_result(s, len(tasks), ok, message)
+
+
+def mission_result(s: CellScheduler, struts_total: int, ok: bool, message: str
+                   ) -> MissionResult:
+    """Summarise a scheduler's committed schedule."""
+    sep = s.min_separation_all()[0]
+    dv = float(sum(t.plan.delta_v_mps for t in s.transfers))
+    makespan = (s.last_install_end_s - s.t0_s) if s.records else 0.0
+    return MissionResult(ok and len(s.records) == struts_total, message, list(s.records),
+                         struts_total, sep, s.min_clearance_all(), dv, makespan,
+                         dict(s.tracks))
