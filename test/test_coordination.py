@@ -280,3 +280,21 @@ def test_depots_too_close_rejected_and_options_validated():
         CoordinationOptions(min_separation_m=-1.0)
     with pytest.raises(ValueError):
         CoordinationOptions(delay_step_s=math.nan)
+
+
+def test_snapshot_restore_undoes_commits():
+    plan = straight_plan(100.0)
+    s = CellScheduler(CoordinationOptions(), DEPOTS, plan)
+    s.commit_task(Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0))
+    snap = s.snapshot()
+    s.commit_task(Task(1, 2, 2, np.array([0, 10, 5.0]), 50.0))
+    s.restore(snap)
+    assert len(s.records) == 1 and len(s.transfers) == 1
+    assert_allclose(s.tracks[2].final_position, DEPOTS[2])
+    assert_allclose(s.last_install_end_s, 150.0)
+    rec = s.commit_task(Task(1, 2, 2, np.array([0, 10, 5.0]), 50.0))
+    assert_allclose(rec.install_start_s, 150.0)
+    # measures bounded in time: before any motion the depots' distance
+    d0 = s.min_separation_all(t_to=0.0)[0]
+    assert_allclose(d0, min(np.linalg.norm(np.subtract(DEPOTS[a], DEPOTS[b]))
+                            for a, b in [(1, 2), (1, 3), (2, 3)]))

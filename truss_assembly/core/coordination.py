@@ -161,8 +161,9 @@ def clean_samples(times: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np
     return times[keep], pos[keep]
 
 
-def min_separation(a: Track, b: Track, t_from: float = -math.inf) -> tuple[float, float]:
-    """Exact smallest distance (m) between tracks ``a`` and ``b`` at times ``>= t_from``.
+def min_separation(a: Track, b: Track, t_from: float = -math.inf,
+                   t_to: float = math.inf) -> tuple[float, float]:
+    """Exact smallest distance (m) between tracks ``a`` and ``b`` for ``t_from <= t <= t_to``.
 
     Both tracks are piecewise linear on their merged breakpoints, so on each interval the
     relative position is linear and its minimum norm has a closed form. Returns
@@ -171,6 +172,8 @@ def min_separation(a: Track, b: Track, t_from: float = -math.inf) -> tuple[float
     grid = np.union1d(a.times, b.times)
     if math.isfinite(t_from):
         grid = np.union1d(grid[grid > t_from], [t_from])
+    if math.isfinite(t_to):
+        grid = np.union1d(grid[grid < t_to], [t_to])
     d = a.at(grid) - b.at(grid)
     if len(grid) == 1:
         return float(np.linalg.norm(d[0])), float(grid[0])
@@ -578,23 +581,41 @@ class CellScheduler:
         self.records.append(rec)
         return rec
 
+    # -- rollback ------------------------------------------------------------------------
+    def snapshot(self) -> tuple:
+        """The schedule's state, for :meth:`restore` (e.g. when a commit turned out stale
+        because planning took longer than the lead time)."""
+        return (dict(self.tracks), dict(self.busy_until), list(self.struts),
+                len(self.records), len(self.transfers), self.last_install_end_s)
+
+    def restore(self, snap: tuple) -> None:
+        """Undo every commit made since ``snap`` was taken (seeds keep counting up)."""
+        tracks, busy, struts, n_rec, n_tr, last = snap
+        self.tracks, self.busy_until, self.struts = dict(tracks), dict(busy), list(struts)
+        del self.records[n_rec:]
+        del self.transfers[n_tr:]
+        self.last_install_end_s = last
+
     # -- whole-schedule measures ---------------------------------------------------------
-    def min_separation_all(self) -> tuple[float, tuple[int, int], float]:
-        """Smallest inter-robot distance over the whole committed schedule:
+    def min_separation_all(self, t_to: float = math.inf
+                           ) -> tuple[float, tuple[int, int], float]:
+        """Smallest inter-robot distance over the committed schedule up to ``t_to`` (s):
         ``(distance_m, (robot_a, robot_b), time_s)``."""
         best = (math.inf, (0, 0), math.nan)
         ids = sorted(self.tracks)
         for i, a in enumerate(ids):
             for b in ids[i + 1:]:
-                d, t = min_separation(self.tracks[a], self.tracks[b])
+                d, t = min_separation(self.tracks[a], self.tracks[b], self.t0_s, t_to)
                 if d < best[0]:
                     best = (d, (a, b), t)
         return best
 
-    def min_clearance_all(self) -> float:
-        """Smallest distance (m) of any committed transfer to the static keep-outs and the
-        struts installed before it was committed (the planner's constraint set)."""
-        return min((t.min_clearance_m for t in self.transfers), default=math.inf)
+    def min_clearance_all(self, t_to: float = math.inf) -> float:
+        """Smallest distance (m) of the committed transfers departing by ``t_to`` (s) to the
+        static keep-outs and the struts committed before them (the planner's constraint
+        set)."""
+        return min((t.min_clearance_m for t in self.transfers if t.t_start_s <= t_to),
+                   default=math.inf)
 
 
 # ----------------------------------------------------------------------------- executor

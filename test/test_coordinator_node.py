@@ -1,0 +1,217 @@
+"""In-process tests of the coordinator node: action goal -> feedback -> result, status
+publication, committed trajectories/paths, commands to the simulator in the serial order.
+
+The coordinator's neighbours here are small kinematic stand-ins written for this test (a
+straight-line planner service, a simulator that moves robots along the committed samples
+and publishes /clock, states and installations), so that the coordinator's own behaviour
+is what is checked. The whole graph with the real nodes is test/test_e2e_cell.py.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+import pytest
+from node_harness import ros  # noqa: F401 - fixture
+
+pytest.importorskip("rclpy")
+
+from rclpy.action import ActionClient  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
+from rosgraph_msgs.msg import Clock as ClockMsg  # noqa: E402
+from truss_assembly_interfaces.action import ExecuteAssembly  # noqa: E402
+from truss_assembly_interfaces.msg import (  # noqa: E402
+    AssemblyStatus,
+    MissionSequence,
+    RobotState,
+    Trajectory,
+    Truss,
+)
+from truss_assembly_interfaces.srv import CommandRobot, PlanTrajectory  # noqa: E402
+
+from truss_assembly.nodes import conversions as cv  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+DEPOTS = {1: [0.0, -30.0, 0.0], 2: [0.0, 30.0, 0.0]}
+FLIGHT_S = 50.0
+SIM_STEP_S = 2.0          # sim seconds per 5 ms wall tick: 400x real time
+
+
+class StraightPlanner(Node):
+    """PlanTrajectory: straight line in FLIGHT_S seconds, sampled every second."""
+
+    def __init__(self, robot_id: int, **kw):
+        super().__init__("planner", namespace=f"robot_{robot_id}", **kw)
+        self.requests = []
+        self.create_service(PlanTrajectory, "plan_trajectory", self.plan)
+
+    def plan(self, req, resp):
+        self.requests.append(req)
+        t0 = req.start_time_s
+        a, b = np.array(req.start_state[:3]), np.array(req.goal_state[:3])
+        s = np.linspace(0, 1, int(FLIGHT_S) + 1)
+        pos = a + s[:, None] * (b - a)
+        v = (b - a) / FLIGHT_S
+        states = np.hstack([pos, np.tile(v, (len(s), 1))])
+        data = cv.TrajectoryData(robot_id=req.robot_id, t_start_s=t0, t_end_s=t0 + FLIGHT_S,
+                                 start_state=req.start_state, goal_state=req.goal_state,
+                                 impulse_times_s=[t0, t0 + FLIGHT_S], impulse_dv=[v, -v],
+                                 sample_times_s=t0 + s * FLIGHT_S, sample_states=states,
+                                 feasible=True)
+        resp.success = True
+        resp.trajectory = cv.trajectory_msg(data)
+        return resp
+
+
+class KinematicSim(Node):
+    """/clock, /robot_<i>/state, /simulator/command and /simulator/installed."""
+
+    def __init__(self, **kw):
+        super().__init__("simulator", **kw)
+        self.t = 10.0
+        self.lock = threading.Lock()
+        self.pos = {r: np.array(p) for r, p in DEPOTS.items()}
+        self.transfers = {r: [] for r in DEPOTS}
+        self.installs = []          # (start, end, strut, robot)
+        self.installed = []
+        self.commands = []
+        self.clock_pub = self.create_publisher(ClockMsg, cv.TOPIC_CLOCK, cv.clock_qos())
+        self.state_pubs = {r: self.create_publisher(RobotState, cv.robot_topic(r, "state"),
+                                                    cv.reliable_qos(50)) for r in DEPOTS}
+        self.inst_pub = self.create_publisher(AssemblyStatus, cv.TOPIC_INSTALLED,
+                                              cv.latched_qos())
+        self.create_service(CommandRobot, cv.SERVICE_COMMAND, self.command)
+        self.create_timer(0.005, self.tick)
+
+    def command(self, req, resp):
+        with self.lock:
+            self.commands.append((self.t, req))
+            if req.command == CommandRobot.Request.COMMAND_TRANSFER:
+                d = cv.trajectory_from_msg(req.trajectory)
+                if d.t_start_s < self.t:
+                    resp.accepted, resp.message = False, "departure before now"
+                    return resp
+                self.transfers[req.robot_id].append(d)
+            elif req.command == CommandRobot.Request.COMMAND_INSTALL:
+                if req.start_time_s < self.t:
+                    resp.accepted, resp.message = False, "install start before now"
+                    return resp
+                self.installs.append((req.start_time_s, req.start_time_s + req.duration_s,
+                                      req.strut_id, req.robot_id))
+            resp.accepted = True
+            return resp
+
+    def tick(self):
+        with self.lock:
+            self.t += SIM_STEP_S
+            t = self.t
+            for r in DEPOTS:
+                for d in self.transfers[r]:
+                    if d.t_start_s <= t:
+                        self.pos[r] = d.position_at(min(t, d.t_end_s))
+            for _start, end, strut, _robot in self.installs:
+                if end <= t and strut not in self.installed:
+                    self.installed.append(strut)
+                    self.inst_pub.publish(AssemblyStatus(assembled_strut_ids=self.installed))
+            self.clock_pub.publish(cv.clock_msg(t))
+            for r, p in self.pos.items():
+                mode = RobotState.MODE_HOLDING
+                self.state_pubs[r].publish(cv.robot_state_msg(cv.RobotStateData(
+                    r, t, np.concatenate([p, np.zeros(3)]), mode=mode)))
+
+
+def _truss_and_sequence():
+    sites = np.array([[0, -10, 5.0], [0, 10, 5.0], [-10, -10, 5.0]])
+    truss = cv.TrussData(
+        name="t3", node_ids=[1, 2, 3, 4],
+        node_positions=[[5, -10, 0], [5, 10, 0], [-5, -10, 0], [-5, 10, 0]],
+        strut_ids=[1, 2, 3], strut_nodes=[[1, 3], [2, 4], [3, 4]], strut_sites=sites,
+        strut_radius_m=0.1)
+    tasks = [cv.TaskData(i, s, "a", r, 1, sites[s - 1], planned_duration_s=30.0)
+             for i, (s, r) in enumerate([(1, 1), (2, 2), (3, 1)])]
+    seq = cv.SequenceData(sequence_id=1, truss_name="t3", solver="greedy", seed=1,
+                          sve_order=["a"], tasks=tasks, robot_ids=[1, 2])
+    return truss, seq
+
+
+def test_coordinator_executes_sequence_with_feedback_and_status(ros, tmp_path):  # noqa: F811
+    from truss_assembly.nodes.coordinator import Coordinator
+
+    cfg = tmp_path / "cell.yaml"
+    cfg.write_text("/**:\n  ros__parameters:\n    use_sim_time: true\n"
+                   "    cell: {num_robots: 2}\n"
+                   "coordinator:\n  ros__parameters:\n    coordination:\n"
+                   "      min_separation_m: 3.0\n      lead_time_s: 20.0\n")
+    ctx = ros.context
+    sim = ros.add(KinematicSim(context=ctx))
+    planners = [ros.add(StraightPlanner(r, context=ctx)) for r in DEPOTS]
+    coord = ros.add(Coordinator(context=ctx, parameter_overrides=[
+        Parameter("config_file", value=str(cfg))]))
+    assert coord.options.min_separation_m == 3.0
+    client_node = ros.node("test_client")
+    truss, seq = _truss_and_sequence()
+    pub_t = client_node.create_publisher(Truss, cv.TOPIC_TRUSS, cv.latched_qos())
+    pub_s = client_node.create_publisher(MissionSequence, cv.TOPIC_SEQUENCE, cv.latched_qos())
+    pub_t.publish(cv.truss_msg(truss))
+    pub_s.publish(cv.sequence_msg(seq))
+    statuses, trajs, feedback = [], [], []
+    client_node.create_subscription(AssemblyStatus, cv.TOPIC_STATUS, statuses.append, 10)
+    for r in DEPOTS:
+        client_node.create_subscription(Trajectory, cv.robot_topic(r, "trajectory"),
+                                        trajs.append, 10)
+    action = ActionClient(client_node, ExecuteAssembly, cv.ACTION_EXECUTE)
+    assert ros.spin_until(lambda: action.server_is_ready(), 10.0)
+    send = action.send_goal_async(ExecuteAssembly.Goal(sequence_id=0),
+                                  feedback_callback=lambda f: feedback.append(f.feedback))
+    assert ros.spin_until(send.done, 10.0)
+    handle = send.result()
+    assert handle.accepted
+    res_future = handle.get_result_async()
+    assert ros.spin_until(res_future.done, 60.0), "mission did not finish"
+    result = res_future.result().result
+    assert result.success, result.message
+    assert result.struts_assembled == result.struts_total == 3
+    assert result.min_separation_m >= 3.0
+    assert result.makespan_s > 0
+
+    # Simulator saw transfers and installs; installs in sequence order, never overlapping.
+    assert sim.installed == [1, 2, 3]
+    inst = sorted(sim.installs)
+    assert [i[2] for i in inst] == [1, 2, 3]
+    for (_s0, e0, _, _), (s1, _, _, _) in zip(inst, inst[1:]):
+        assert s1 >= e0 - 1e-9
+    # every install starts after its robot's transfer ends
+    for start, _, strut, robot in inst:
+        arr = [d.t_end_s for d in sim.transfers[robot]
+               if np.linalg.norm(d.goal_state[:3] - truss.site_of(strut)) < 1e-6]
+        assert arr and start >= arr[0] - 1e-9
+    # each planner request carried the other robot as a keep-out
+    for p in planners:
+        assert all(any(k.label.startswith("robot_") for k in req.keep_outs)
+                   for req in p.requests)
+    # feedback and status
+    assert feedback and feedback[-1].struts_total == 3
+    assert max(f.struts_done for f in feedback) >= 2
+    assert {f.phase for f in feedback} <= {"transfer", "install", "waiting"}
+    assert ros.spin_until(lambda: statuses and statuses[-1].phase == "done", 5.0)
+    assert any(s.phase == "executing" for s in statuses)
+    assert list(statuses[-1].assembled_strut_ids) == [1, 2, 3]
+    assert len(trajs) == 3 and {t.task_index for t in trajs} == {0, 1, 2}
+    assert all(math.isfinite(s.min_separation_m) for s in statuses if s.phase == "executing")
+
+
+def test_coordinator_rejects_bad_parameter(ros, tmp_path):  # noqa: F811
+    from truss_assembly.core.errors import UserError
+    from truss_assembly.nodes.coordinator import Coordinator
+
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text("/**:\n  ros__parameters:\n    cell: {num_robots: 2}\n"
+                   "coordinator:\n  ros__parameters:\n    coordination:\n"
+                   "      min_separation_m: -1.0\n")
+    with pytest.raises(UserError, match="min_separation_m"):
+        Coordinator(context=ros.context,
+                    parameter_overrides=[Parameter("config_file", value=str(cfg))])

@@ -1,0 +1,631 @@
+"""``coordinator`` node: executes a mission sequence under the serial assembly strategy.
+
+Frame and units: target LVLH (x radial out, y along-track, z orbit normal), m, m/s; times
+in s of simulation time (``/clock``, s since the target's periapsis passage).
+
+Graph (names from :mod:`truss_assembly.nodes.conversions`):
+
+* subscribes ``/truss/model`` and ``/assembly/sequence`` (latched), ``/clock``,
+  ``/robot_<i>/state`` and the simulator's ``/simulator/installed`` (latched);
+* serves the ``ExecuteAssembly`` action on ``/assembly/execute`` (feedback: struts
+  done/total, current task, phase, sim time);
+* calls ``/robot_<i>/plan_trajectory`` for every transfer -- the other robots' committed
+  tracks as moving keep-outs, holding robots as static ones, installed/committed struts as
+  capsules -- and ``/simulator/command`` (transfer, install, hold);
+* publishes ``/assembly/status``, and each committed plan on ``/robot_<i>/trajectory``
+  and as ``nav_msgs/Path`` on ``/robot_<i>/path``.
+
+The decisions are those of :class:`truss_assembly.core.coordination.CellScheduler`
+(the in-process :class:`CellExecutor` makes the same ones): tasks in sequence order,
+installation k after installation k-1 and the robot's arrival, transfers overlapping only
+when the exact separation check over the whole committed schedule passes; replan with
+another seed, delay, wait for the conflicting robot, evacuate a robot that blocks a site.
+No plan reaches the simulator before it is verified.
+
+Threading. The mission runs in a worker thread per goal (the scheduler's plan function
+waits there on an *asynchronous* service call completed by the executor), so no executor
+callback ever blocks; a wall-clock timer dispatches the queued simulator commands at the
+right sim times: a robot's next transfer once it has arrived from the previous one (the
+simulator accepts one transfer at a time), its installation right after its transfer.
+A commit whose departure is already too close to "now" when planning ends (planning was
+slower than ``lead_time_s``) is rolled back and planned again from a later time.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from nav_msgs.msg import Path
+from rclpy.action import ActionServer, CancelResponse, GoalResponse
+from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.clock import Clock, ClockType
+from rclpy.task import Future
+from rosgraph_msgs.msg import Clock as ClockMsg
+from truss_assembly_interfaces.action import ExecuteAssembly
+from truss_assembly_interfaces.msg import (
+    AssemblyStatus,
+    AssemblyTask,
+    MissionSequence,
+    RobotState,
+    Trajectory,
+    Truss,
+)
+from truss_assembly_interfaces.srv import CommandRobot, PlanTrajectory
+
+from truss_assembly.core.coordination import (
+    CapsuleKeepOut,
+    CellScheduler,
+    CommittedTransfer,
+    CoordinationOptions,
+    SchedulingError,
+    SphereKeepOut,
+    Task,
+    TaskRecord,
+    TransferPlan,
+    TransferRequest,
+)
+from truss_assembly.nodes import conversions as cv
+from truss_assembly.nodes.base import CellNode, at_least, non_negative, positive, run_node
+
+
+@dataclass
+class _Command:
+    """A simulator command waiting for its moment (sim time ``ready_s``)."""
+
+    robot_id: int
+    kind: str                         # "transfer" | "install"
+    request: CommandRobot.Request
+    ready_s: float                    # s sim time from which the simulator can accept it
+    deadline_s: float                 # s sim time after which it is too late
+    label: str = ""
+
+
+@dataclass
+class _Mission:
+    goal_handle: object
+    sequence: cv.SequenceData
+    truss: cv.TrussData
+    tasks: list[Task]
+    scheduler: CellScheduler | None = None
+    queues: dict[int, deque] = field(default_factory=dict)
+    in_flight: dict[int, _Command | None] = field(default_factory=dict)
+    error: str = ""
+    t_start_s: float = 0.0
+    done: threading.Event = field(default_factory=threading.Event)
+
+
+class Coordinator(CellNode):
+    """The cell's coordinator (see module docstring)."""
+
+    def __init__(self, **kwargs):
+        super().__init__("coordinator", **kwargs)
+        self.num_robots = self.param("cell.num_robots", 3, "robots in the cell",
+                                     check=at_least(1), read_only=True)
+        P = "coordination."
+        self.options = CoordinationOptions(
+            min_separation_m=self.param(P + "min_separation_m", 2.0,
+                                        "m, smallest allowed robot-centre distance",
+                                        check=non_negative),
+            keep_out_pad_m=self.param(P + "keep_out_pad_m", 0.25,
+                                      "m, added to the separation in robot keep-outs",
+                                      check=non_negative),
+            replan_seeds=self.param(P + "replan_seeds", 3, "planner attempts per departure",
+                                    check=at_least(1)),
+            delay_step_s=self.param(P + "delay_step_s", 20.0, "s, departure delay step",
+                                    check=positive),
+            max_delays=self.param(P + "max_delays", 6, "departure delays tried",
+                                  check=at_least(0)),
+            keep_out_horizon_s=self.param(P + "keep_out_horizon_s", 2000.0,
+                                          "s, other robots' tracks sent to the planner",
+                                          check=positive),
+            lead_time_s=self.param(P + "lead_time_s", 60.0,
+                                   "s sim time between now and a departure",
+                                   check=non_negative),
+            base_seed=self.param(P + "base_seed", 1, "seed of the first plan request",
+                                 check=at_least(0)),
+            time_budget_s=self.param(P + "plan_time_budget_s", 0.0,
+                                     "s wall time per plan (0 = planner's value)",
+                                     check=non_negative),
+            max_flight_time_s=self.param(P + "max_flight_time_s", 0.0,
+                                         "s, T_max per transfer (0 = planner's value)",
+                                         check=non_negative))
+        self.install_time_s = self.param(P + "install_time_s", 60.0,
+                                         "s, install time when the task has none",
+                                         check=non_negative)
+        self.plan_timeout_s = self.param(P + "plan_timeout_s", 10.0,
+                                         "s wall time to wait for a planner answer",
+                                         check=positive)
+        self.dispatch_margin_s = self.param(P + "dispatch_margin_s", 1.0,
+                                            "s sim time a command must precede its action",
+                                            check=non_negative)
+        self.startup_timeout_s = self.param(P + "startup_timeout_s", 20.0,
+                                            "s wall time to wait for truss, sequence, "
+                                            "robots and services", check=positive)
+        self.completion_grace_s = self.param(P + "completion_grace_s", 120.0,
+                                             "s sim time after the last planned install "
+                                             "end before the mission fails",
+                                             check=positive)
+        self.status_period_s = self.param(P + "status_period_s", 0.1,
+                                          "s wall time between status messages",
+                                          check=positive)
+        centres = self.param("keep_outs.centers", [0.0], "m LVLH, static spheres, x y z "
+                             "per sphere ([] or [0.0] = none)")
+        radii = self.param("keep_outs.radii", [0.0], "m, radius of each static sphere")
+        self.static_keep_outs = _spheres(centres, radii)
+
+        self.cbg = ReentrantCallbackGroup()
+        latched, reliable = cv.latched_qos(), cv.reliable_qos(10)
+        self.truss: cv.TrussData | None = None
+        self.sequences: dict[int, cv.SequenceData] = {}
+        self.latest_sequence_id = 0
+        self.states: dict[int, cv.RobotStateData] = {}
+        self.installed: list[int] = []        # strut ids in installation order (truth)
+        self._installed_set: set[int] = set()
+        self._assembling: dict[int, int] = {}
+        self.sim_now_s = math.nan
+        self.lock = threading.RLock()
+        self.mission: _Mission | None = None
+        self.phase = "idle"
+        self.last_result: ExecuteAssembly.Result | None = None
+
+        self.create_subscription(Truss, cv.TOPIC_TRUSS, self._on_truss, latched,
+                                 callback_group=self.cbg)
+        self.create_subscription(MissionSequence, cv.TOPIC_SEQUENCE, self._on_sequence,
+                                 latched, callback_group=self.cbg)
+        self.create_subscription(AssemblyStatus, cv.TOPIC_INSTALLED, self._on_installed,
+                                 latched, callback_group=self.cbg)
+        self.create_subscription(ClockMsg, cv.TOPIC_CLOCK, self._on_clock, cv.clock_qos(),
+                                 callback_group=self.cbg)
+        self.robot_ids = list(range(1, self.num_robots + 1))
+        self.plan_clients, self.traj_pubs, self.path_pubs = {}, {}, {}
+        for r in self.robot_ids:
+            self.create_subscription(RobotState, cv.robot_topic(r, "state"), self._on_state,
+                                     cv.reliable_qos(50), callback_group=self.cbg)
+            self.plan_clients[r] = self.create_client(
+                PlanTrajectory, cv.robot_topic(r, "plan_trajectory"), callback_group=self.cbg)
+            self.traj_pubs[r] = self.create_publisher(Trajectory,
+                                                      cv.robot_topic(r, "trajectory"), reliable)
+            self.path_pubs[r] = self.create_publisher(Path, cv.robot_topic(r, "path"),
+                                                      reliable)
+        self.command_client = self.create_client(CommandRobot, cv.SERVICE_COMMAND,
+                                                 callback_group=self.cbg)
+        self.status_pub = self.create_publisher(AssemblyStatus, cv.TOPIC_STATUS, reliable)
+        self.action = ActionServer(self, ExecuteAssembly, cv.ACTION_EXECUTE,
+                                   execute_callback=self._execute,
+                                   goal_callback=self._on_goal,
+                                   cancel_callback=lambda _g: CancelResponse.ACCEPT,
+                                   callback_group=self.cbg)
+        self._wake = self.create_guard_condition(lambda: None, callback_group=self.cbg)
+        wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.005, self._dispatch, callback_group=self.cbg, clock=wall)
+        self.create_timer(self.status_period_s, self._publish_status, callback_group=self.cbg,
+                          clock=wall)
+
+    # ------------------------------------------------------------------ subscriptions
+    def _on_truss(self, msg: Truss) -> None:
+        try:
+            self.truss = cv.truss_from_msg(msg)
+        except ValueError as exc:
+            self.get_logger().error(f"bad truss message: {exc}")
+
+    def _on_sequence(self, msg: MissionSequence) -> None:
+        seq = cv.sequence_from_msg(msg)
+        with self.lock:
+            self.sequences[seq.sequence_id] = seq
+            self.latest_sequence_id = max(self.latest_sequence_id, seq.sequence_id)
+
+    def _on_clock(self, msg: ClockMsg) -> None:
+        self.sim_now_s = cv.from_stamp(msg.clock)
+
+    def _on_state(self, msg: RobotState) -> None:
+        d = cv.robot_state_from_msg(msg)
+        with self.lock:
+            self.states[d.robot_id] = d
+            # An installation ends when the robot leaves ASSEMBLING (backup of /installed).
+            prev = self._assembling.get(d.robot_id)
+            if d.mode == RobotState.MODE_ASSEMBLING and d.current_strut:
+                self._assembling[d.robot_id] = d.current_strut
+            elif prev:
+                self._assembling.pop(d.robot_id, None)
+                self._mark_installed([prev])
+
+    def _on_installed(self, msg: AssemblyStatus) -> None:
+        with self.lock:
+            self._mark_installed(list(msg.assembled_strut_ids))
+
+    def _mark_installed(self, ids) -> None:
+        for s in ids:
+            if int(s) not in self._installed_set:
+                self._installed_set.add(int(s))
+                self.installed.append(int(s))
+
+    def now(self) -> float:
+        """s, the latest sim time seen on /clock (NaN before the first)."""
+        return self.sim_now_s
+
+    # ------------------------------------------------------------------ action
+    def _on_goal(self, goal) -> GoalResponse:
+        with self.lock:
+            if self.mission is not None:
+                self.get_logger().warning("goal rejected: a mission is already executing")
+                return GoalResponse.REJECT
+        return GoalResponse.ACCEPT
+
+    async def _execute(self, goal_handle):
+        """Runs the mission in a worker thread; awaits its end without blocking."""
+        future = Future()
+
+        def worker():
+            try:
+                result = self._run_mission(goal_handle)
+            except Exception as exc:  # noqa: BLE001 - report, never kill the node
+                self.get_logger().error(f"mission failed: {exc!r}")
+                result = self._finish(goal_handle, False, f"internal error: {exc!r}")
+            future.set_result(result)
+            self._wake.trigger()
+
+        threading.Thread(target=worker, name="mission", daemon=True).start()
+        return await future
+
+    def _wait_ready(self, seq_id: int) -> tuple[str, cv.SequenceData | None]:
+        """Wait (worker thread) for clock, truss, sequence, robot states and services."""
+        end = time.monotonic() + self.startup_timeout_s
+        missing = ""
+        while time.monotonic() < end:
+            with self.lock:
+                sid = seq_id or self.latest_sequence_id
+                seq = self.sequences.get(sid)
+                robots = set(self.robot_ids) | ({t.robot_id for t in seq.tasks} if seq else set())
+                missing_robots = sorted(robots - set(self.states))
+            services = [c.srv_name for c in [self.command_client, *self.plan_clients.values()]
+                        if not c.service_is_ready()]
+            missing = ", ".join(filter(None, [
+                "clock" if math.isnan(self.sim_now_s) else "",
+                "truss" if self.truss is None else "",
+                f"sequence {seq_id or '(any)'}" if seq is None else "",
+                f"robot states {missing_robots}" if missing_robots else "",
+                f"services {services}" if services else ""]))
+            if not missing:
+                unknown = sorted({t.robot_id for t in seq.tasks} - set(self.robot_ids))
+                if unknown:
+                    return f"sequence assigns tasks to unknown robots {unknown}", None
+                return "", seq
+            time.sleep(0.01)
+        return f"not ready after {self.startup_timeout_s} s: waiting for {missing}", None
+
+    def _run_mission(self, goal_handle) -> ExecuteAssembly.Result:
+        why, seq = self._wait_ready(int(goal_handle.request.sequence_id))
+        if seq is None:
+            return self._finish(goal_handle, False, why)
+        truss = self.truss
+        try:
+            tasks = [self._task(t, truss) for t in seq.tasks
+                     if t.strut_id not in set(seq.assembled_strut_ids)]
+        except (KeyError, ValueError) as exc:
+            return self._finish(goal_handle, False, f"sequence does not match truss: {exc}")
+        with self.lock:
+            depots = {r: self.states[r].state[:3].copy() for r in self.robot_ids}
+            start = self.now()
+            already = list(seq.assembled_strut_ids)
+        pre = [_capsule(truss, s) for s in already]
+        try:
+            scheduler = CellScheduler(self.options, depots, self._plan_via_service, start,
+                                      self.static_keep_outs, pre)
+        except ValueError as exc:
+            return self._finish(goal_handle, False, str(exc))
+        m = _Mission(goal_handle, seq, truss, tasks, scheduler, t_start_s=start,
+                     queues={r: deque() for r in self.robot_ids},
+                     in_flight={r: None for r in self.robot_ids})
+        with self.lock:
+            self.mission = m
+            self.phase = "executing"
+        self.get_logger().info(f"executing sequence {seq.sequence_id}: {len(tasks)} tasks, "
+                               f"robots {self.robot_ids}, from t = {start:.1f} s")
+        for task in tasks:
+            if goal_handle.is_cancel_requested:
+                return self._abort(m, goal_handle, "canceled")
+            if m.error:
+                break
+            try:
+                self._commit(m, task)
+            except SchedulingError as exc:
+                m.error = str(exc)
+                break
+            self._feedback(m)
+        # Wait for the simulator to report every installation (truth), or fail.
+        target = {t.strut_id for t in tasks}
+        end_s = scheduler.last_install_end_s + self.completion_grace_s
+        while not m.error:
+            with self.lock:
+                if target <= self._installed_set:
+                    break
+            if goal_handle.is_cancel_requested:
+                return self._abort(m, goal_handle, "canceled")
+            if self.now() > end_s:
+                m.error = (f"struts {sorted(target - self._installed_set)} not reported "
+                           f"installed by t = {end_s:.1f} s")
+            self._feedback(m)
+            time.sleep(0.02)
+        if m.error:
+            self._hold_all(m)
+            return self._finish(goal_handle, False, m.error, m)
+        return self._finish(goal_handle, True, f"{len(tasks)} struts installed", m)
+
+    def _task(self, t: cv.TaskData, truss: cv.TrussData) -> Task:
+        site = np.asarray(t.site, float)
+        if not np.all(np.isfinite(site)):
+            raise ValueError(f"task {t.index}: site not finite")
+        duration = float(t.planned_duration_s) if t.planned_duration_s > 0 \
+            else float(self.install_time_s)
+        return Task(int(t.index), int(t.strut_id), int(t.robot_id), site, duration,
+                    sve_id=str(t.sve_id), strut=_capsule(truss, t.strut_id))
+
+    def _commit(self, m: _Mission, task: Task) -> TaskRecord:
+        """Commit one task; roll back and retry when planning outlasted the lead time."""
+        s = m.scheduler
+        for _attempt in range(5):
+            snap = s.snapshot()
+            rec = s.commit_task(task, now_s=self.now())
+            first = [ct for ct in rec.evacuations] + ([rec.transfer] if rec.transfer else [])
+            now = self.now()
+            stale = any(ct.t_start_s < now + self.dispatch_margin_s and
+                        self._robot_idle_for(m, ct.robot_id) for ct in first)
+            if not stale:
+                self._enqueue(m, rec)
+                return rec
+            s.restore(snap)
+            self.get_logger().warning(f"task {task.index}: planning outlasted the lead time; "
+                                      "planning again from a later departure")
+        raise SchedulingError(task, ["planning keeps outlasting the lead time"])
+
+    def _robot_idle_for(self, m: _Mission, robot_id: int) -> bool:
+        with self.lock:
+            return not m.queues[robot_id] and m.in_flight[robot_id] is None
+
+    # ------------------------------------------------------------------ planning
+    def _plan_via_service(self, req: TransferRequest) -> TransferPlan:
+        """The scheduler's plan function: an async PlanTrajectory call, awaited here in
+        the worker thread (the executor completes it)."""
+        client = self.plan_clients.get(req.robot_id)
+        if client is None:
+            return TransferPlan(False, f"no planner for robot {req.robot_id}")
+        data = cv.PlanRequestData(
+            robot_id=req.robot_id, start_state=req.start_state, goal_state=req.goal_state,
+            start_time_s=req.start_time_s, max_flight_time_s=req.max_flight_time_s,
+            delta_v_max_mps=req.delta_v_max_mps,
+            keep_outs=[cv.KeepOutData(k.label, k.radius_m, k.centers, k.times)
+                       for k in req.keep_outs],
+            struts=[cv.CapsuleData(c.a, c.b, c.radius_m) for c in req.struts],
+            time_budget_s=req.time_budget_s, seed=int(req.seed) % (2 ** 32))
+        done = threading.Event()
+        t0 = time.perf_counter()
+        future = client.call_async(cv.plan_request(data))
+        future.add_done_callback(lambda _f: done.set())
+        if not done.wait(self.plan_timeout_s):
+            client.remove_pending_request(future)
+            return TransferPlan(False, f"planner of robot {req.robot_id}: no answer within "
+                                       f"{self.plan_timeout_s} s")
+        resp = future.result()
+        if resp is None:
+            return TransferPlan(False, "planner call failed")
+        if not resp.success:
+            return TransferPlan(False, resp.reason or "planner failed",
+                                planning_time_s=time.perf_counter() - t0)
+        traj = resp.trajectory
+        traj.robot_id = int(req.robot_id)
+        traj.task_index = int(req.task_index)
+        try:
+            data = cv.trajectory_from_msg(traj)
+        except ValueError as exc:
+            return TransferPlan(False, f"malformed trajectory: {exc}")
+        return TransferPlan(True, "", data.sample_times_s, data.sample_states,
+                            data.impulse_times_s, data.impulse_dv, float(data.delta_v_mps),
+                            float(resp.planning_time_s), raw=traj)
+
+    # ------------------------------------------------------------------ dispatch
+    def _enqueue(self, m: _Mission, rec: TaskRecord) -> None:
+        with self.lock:
+            for ct in [*rec.evacuations, *([rec.transfer] if rec.transfer else [])]:
+                self._publish_plan(ct)
+                prev_end = self._robot_previous_end(m, ct)
+                m.queues[ct.robot_id].append(_Command(
+                    ct.robot_id, "transfer",
+                    cv.transfer_command(ct.robot_id, ct.plan.raw, ct.task_index),
+                    ready_s=prev_end, deadline_s=ct.t_start_s,
+                    label=f"transfer of robot {ct.robot_id} for task {ct.task_index}"))
+            t = rec.task
+            m.queues[t.robot_id].append(_Command(
+                t.robot_id, "install",
+                cv.install_command(t.robot_id, t.strut_id, rec.install_start_s, t.install_s,
+                                   t.index),
+                ready_s=-math.inf, deadline_s=rec.install_start_s,
+                label=f"install of strut {t.strut_id} (task {t.index})"))
+        self._wake.trigger()
+
+    @staticmethod
+    def _robot_previous_end(m: _Mission, ct: CommittedTransfer) -> float:
+        """s, arrival time of the robot's transfer committed before ``ct`` (-inf: none)."""
+        prev = [t.t_end_s for t in m.scheduler.transfers
+                if t.robot_id == ct.robot_id and t.t_end_s <= ct.t_start_s and t is not ct]
+        return max(prev, default=-math.inf)
+
+    def _dispatch(self) -> None:
+        """Wall timer: send each robot's next command once the simulator can take it."""
+        m = self.mission
+        if m is None or m.error:
+            return
+        now = self.now()
+        with self.lock:
+            for r, q in m.queues.items():
+                if not q or m.in_flight[r] is not None:
+                    continue
+                cmd = q[0]
+                if now < cmd.ready_s + 1e-6:
+                    continue
+                if now > cmd.deadline_s - self.dispatch_margin_s * 0.5 and \
+                        cmd.kind == "transfer":
+                    m.error = (f"{cmd.label}: sim time {now:.1f} s passed its departure "
+                               f"{cmd.deadline_s:.1f} s before the robot was free "
+                               "(raise coordination.lead_time_s or lower the sim rate)")
+                    return
+                q.popleft()
+                m.in_flight[r] = cmd
+                fut = self.command_client.call_async(cmd.request)
+                fut.add_done_callback(lambda f, cmd=cmd: self._on_command_done(m, cmd, f))
+
+    def _on_command_done(self, m: _Mission, cmd: _Command, fut) -> None:
+        resp = fut.result()
+        with self.lock:
+            m.in_flight[cmd.robot_id] = None
+            if resp is not None and resp.accepted:
+                return
+            why = resp.message if resp is not None else "no answer"
+            if cmd.kind == "transfer" and "transferring" in why and \
+                    self.now() < cmd.deadline_s - self.dispatch_margin_s:
+                m.queues[cmd.robot_id].appendleft(cmd)   # still arriving: retry shortly
+                return
+            m.error = f"simulator rejected {cmd.label}: {why}"
+
+    def _hold_all(self, m: _Mission) -> None:
+        for r in self.robot_ids:
+            self.command_client.call_async(cv.hold_command(r))
+
+    def _publish_plan(self, ct: CommittedTransfer) -> None:
+        traj = ct.plan.raw
+        if traj is None:
+            return
+        traj.header = cv.make_header(max(self.now(), 0.0))
+        self.traj_pubs[ct.robot_id].publish(traj)
+        self.path_pubs[ct.robot_id].publish(cv.path_msg(cv.trajectory_from_msg(traj)))
+
+    # ------------------------------------------------------------------ progress
+    def _active(self, m: _Mission, now: float) -> tuple[TaskRecord | None, str]:
+        """The task being installed at ``now`` (or the next one) and the phase."""
+        recs = m.scheduler.records if m.scheduler else []
+        for rec in recs:
+            if rec.install_end_s > now:
+                if rec.install_start_s <= now:
+                    return rec, "install"
+                if rec.transfer_start_s <= now < rec.arrive_s:
+                    return rec, "transfer"
+                return rec, "waiting"
+        return (recs[-1] if recs else None), "waiting"
+
+    def _feedback(self, m: _Mission) -> None:
+        now = self.now()
+        rec, phase = self._active(m, now)
+        fb = ExecuteAssembly.Feedback()
+        with self.lock:
+            fb.struts_done = len([s for s in self.installed
+                                  if s in {t.strut_id for t in m.tasks}])
+        fb.struts_total = len(m.tasks)
+        if rec is not None:
+            fb.current_task = _task_msg(m, rec)
+        fb.phase = phase
+        fb.sim_time_s = float(now)
+        m.goal_handle.publish_feedback(fb)
+
+    def _publish_status(self) -> None:
+        m = self.mission
+        now = self.now()
+        if math.isnan(now):
+            return
+        with self.lock:
+            st = cv.StatusData(t_s=max(now, 0.0), phase=self.phase,
+                               struts_total=len(m.tasks) if m else 0,
+                               assembled_strut_ids=list(self.installed))
+            st.total_delta_v_mps = float(sum(s.delta_v_spent_mps for s in self.states.values()))
+            if m is not None and m.scheduler is not None:
+                st.sequence_id = m.sequence.sequence_id
+                rec, phase = self._active(m, now)
+                if rec is not None and phase == "install":
+                    st.active_task, st.active_strut = rec.task.index, rec.task.strut_id
+                    st.active_robot = rec.task.robot_id
+                st.min_separation_m = m.scheduler.min_separation_all(t_to=now)[0]
+                st.min_obstacle_clearance_m = m.scheduler.min_clearance_all(t_to=now)
+            elif self.last_result is not None:
+                st.min_separation_m = self.last_result.min_separation_m
+                st.min_obstacle_clearance_m = self.last_result.min_obstacle_clearance_m
+        self.status_pub.publish(cv.status_msg(st))
+
+    def _abort(self, m: _Mission, goal_handle, why: str):
+        self._hold_all(m)
+        with self.lock:
+            self.mission = None
+            self.phase = "failed"
+        goal_handle.canceled()
+        return self._result(False, why, m)
+
+    def _result(self, ok: bool, message: str, m: _Mission | None) -> ExecuteAssembly.Result:
+        res = ExecuteAssembly.Result(success=bool(ok), message=message)
+        if m is not None and m.scheduler is not None:
+            s = m.scheduler
+            with self.lock:
+                target = {t.strut_id for t in m.tasks}
+                res.struts_assembled = len(target & self._installed_set)
+                res.total_delta_v_mps = float(sum(st.delta_v_spent_mps
+                                                  for st in self.states.values()))
+            res.struts_total = len(m.tasks)
+            res.makespan_s = float(s.last_install_end_s - m.t_start_s) if s.records else 0.0
+            sep = s.min_separation_all()[0]
+            res.min_separation_m = float(sep) if math.isfinite(sep) else 0.0
+            clear = s.min_clearance_all()
+            res.min_obstacle_clearance_m = float(clear) if math.isfinite(clear) else 0.0
+        return res
+
+    def _finish(self, goal_handle, ok: bool, message: str,
+                m: _Mission | None = None) -> ExecuteAssembly.Result:
+        res = self._result(ok, message, m)
+        with self.lock:
+            self.mission = None
+            self.phase = "done" if ok else "failed"
+            self.last_result = res
+        (self.get_logger().info if ok else self.get_logger().error)(
+            f"mission {'done' if ok else 'failed'}: {message}")
+        if ok:
+            goal_handle.succeed()
+        else:
+            goal_handle.abort()
+        return res
+
+
+def _task_msg(m: _Mission, rec: TaskRecord) -> AssemblyTask:
+    src = next((t for t in m.sequence.tasks if t.index == rec.task.index), None)
+    if src is not None:
+        return cv.task_msg(src)
+    return AssemblyTask(index=rec.task.index, strut_id=rec.task.strut_id,
+                        robot_id=rec.task.robot_id, direction=1,
+                        site=cv.to_point(rec.task.site))
+
+
+def _capsule(truss: cv.TrussData, strut_id: int) -> CapsuleKeepOut:
+    a, b = truss.strut_endpoints([int(strut_id)])
+    return CapsuleKeepOut(a[0], b[0], float(truss.strut_radius_m), f"strut_{int(strut_id)}")
+
+
+def _spheres(centres: list[float], radii: list[float]) -> list[SphereKeepOut]:
+    """Static spheres from flat parameter lists (``[0.0]`` / ``[]`` = none)."""
+    c = np.asarray(centres, float)
+    r = np.asarray(radii, float)
+    if (c.size <= 1 and not np.any(c)) and (r.size <= 1 and not np.any(r)):
+        return []
+    if c.size % 3 or c.size // 3 != r.size or not np.all(np.isfinite(c)) or np.any(r < 0):
+        from truss_assembly.core.errors import UserError
+        raise UserError("ros parameter", "keep_outs.centers/radii",
+                        f"need 3 finite numbers per sphere and one radius >= 0 each, got "
+                        f"{c.size} numbers and {r.size} radii")
+    return [SphereKeepOut(f"obstacle_{i + 1}", float(ri), ci[None])
+            for i, (ci, ri) in enumerate(zip(c.reshape(-1, 3), r))]
+
+
+def main(args=None) -> int:
+    return run_node(Coordinator, args, threads=4)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
