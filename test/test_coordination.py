@@ -298,3 +298,34 @@ def test_snapshot_restore_undoes_commits():
     d0 = s.min_separation_all(t_to=0.0)[0]
     assert_allclose(d0, min(np.linalg.norm(np.subtract(DEPOTS[a], DEPOTS[b]))
                             for a, b in [(1, 2), (1, 3), (2, 3)]))
+
+
+def test_cell_executor_with_the_core_planner():
+    """A small mission with the real impulsive planner (no ROS): every commit verified,
+    separation held, robots end at their last sites; same seeds, same schedule."""
+    from truss_assembly.core.coordination import planner_plan_function
+    from truss_assembly.core.planning import Planner, PlannerOptions
+
+    planner = Planner(PlannerOptions(time_budget_s=2.0, t_max_s=300.0, refine=False))
+    depots = {1: [-8.0, -8.0, 0.0], 2: [8.0, -8.0, 0.0], 3: [0.0, -10.0, 6.0]}
+    sites = [(1, [-3.0, 2.0, 1.0]), (2, [3.0, 2.0, 1.0]), (3, [0.0, 6.0, 3.0]),
+             (1, [-4.0, 8.0, -1.0])]
+    tasks = [Task(i, 10 + i, r, np.array(p), 40.0) for i, (r, p) in enumerate(sites)]
+    obstacle = SphereKeepOut("obstacle_1", 1.5, np.array([[0.0, 0.0, 8.0]]))
+    opts = CoordinationOptions(min_separation_m=2.0, base_seed=7)
+
+    def run():
+        ex = CellExecutor(opts, depots, planner_plan_function(planner),
+                          static_keep_outs=[obstacle])
+        return ex.run(tasks)
+
+    res = run()
+    assert res.success, res.message
+    assert res.min_separation_m >= 2.0
+    assert res.min_obstacle_clearance_m >= 0.0
+    for rec in res.records:
+        assert rec.transfer is not None and rec.transfer.plan.success
+        assert_allclose(res.tracks[rec.task.robot_id].at(rec.install_start_s),
+                        rec.task.site, atol=1e-6)
+    again = run()
+    assert [r.install_end_s for r in again.records] == [r.install_end_s for r in res.records]

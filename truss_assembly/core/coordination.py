@@ -688,3 +688,36 @@ def mission_result(s: CellScheduler, struts_total: int, ok: bool, message: str
     return MissionResult(ok and len(s.records) == struts_total, message, list(s.records),
                          struts_total, sep, s.min_clearance_all(), dv, makespan,
                          dict(s.tracks))
+
+
+def planner_plan_function(planner) -> PlanFunction:
+    """A :data:`PlanFunction` calling a :class:`truss_assembly.core.planning.Planner`
+    directly (no ROS): the request's static spheres, moving spheres (other robots) and
+    struts become its :class:`~truss_assembly.core.geometry.KeepOuts`, the seed its
+    ``np.random.default_rng(seed)``. Used by :class:`CellExecutor` for in-process runs."""
+    from truss_assembly.core.geometry import KeepOuts, MovingSphere
+
+    def plan(req: TransferRequest) -> TransferPlan:
+        spheres, moving = [], []
+        for k in req.keep_outs:
+            if k.moving:
+                moving.append(MovingSphere(k.times, k.centers, k.radius_m, k.label))
+            else:
+                spheres.append((np.asarray(k.centers, float).reshape(-1, 3)[0], k.radius_m))
+        capsules = [(c.a, c.b, c.radius_m) for c in req.struts]
+        keepouts = KeepOuts.build(spheres=spheres, capsules=capsules, moving=moving)
+        res = planner.plan(req.start_state, req.goal_state, t0=req.start_time_s,
+                           keepouts=keepouts, rng=np.random.default_rng(req.seed),
+                           time_budget_s=req.time_budget_s or None,
+                           t_max_s=req.max_flight_time_s or None,
+                           delta_v_max_mps=req.delta_v_max_mps or None)
+        if not res.success:
+            return TransferPlan(False, res.reason, planning_time_s=res.planning_time_s,
+                                raw=res)
+        return TransferPlan(True, "", np.asarray(res.sample_times, float),
+                            np.asarray(res.sample_states, float),
+                            np.asarray(res.impulse_times, float),
+                            np.asarray(res.impulse_dvs, float), float(res.delta_v),
+                            float(res.planning_time_s), raw=res)
+
+    return plan
