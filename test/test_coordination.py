@@ -329,3 +329,11 @@ def test_cell_executor_with_the_core_planner():
                         rec.task.site, atol=1e-6)
     again = run()
     assert [r.install_end_s for r in again.records] == [r.install_end_s for r in res.records]
+
+
+def test_turnaround_separates_install_end_and_departure():
+    plan = straight_plan(10.0)
+    s = CellScheduler(CoordinationOptions(turnaround_s=1.5), DEPOTS, plan)
+    a = s.commit_task(Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0))
+    b = s.commit_task(Task(1, 2, 1, np.array([0, -15, 5.0]), 50.0))
+    assert_allclose(b.transfer_start_s, a.install_end_s + 1.5)

@@ -124,6 +124,16 @@ class KinematicSim(Node):
                     r, t, np.concatenate([p, np.zeros(3)]), mode=mode)))
 
 
+@pytest.fixture
+def cell(ros):  # noqa: F811
+    """The module's harness; nodes added during a test are destroyed after it (the
+    graph of one test must not answer another's calls)."""
+    before = list(ros.nodes)
+    yield ros
+    for n in [n for n in ros.nodes if n not in before]:
+        ros.remove(n)
+
+
 def _truss_and_sequence():
     sites = np.array([[0, -10, 5.0], [0, 10, 5.0], [-10, -10, 5.0]])
     truss = cv.TrussData(
@@ -138,7 +148,8 @@ def _truss_and_sequence():
     return truss, seq
 
 
-def test_coordinator_executes_sequence_with_feedback_and_status(ros, tmp_path):  # noqa: F811
+def test_coordinator_executes_sequence_with_feedback_and_status(cell, tmp_path):
+    h = cell
     from truss_assembly.nodes.coordinator import Coordinator
 
     cfg = tmp_path / "cell.yaml"
@@ -146,13 +157,13 @@ def test_coordinator_executes_sequence_with_feedback_and_status(ros, tmp_path): 
                    "    cell: {num_robots: 2}\n"
                    "coordinator:\n  ros__parameters:\n    coordination:\n"
                    "      min_separation_m: 3.0\n      lead_time_s: 20.0\n")
-    ctx = ros.context
-    sim = ros.add(KinematicSim(context=ctx))
-    planners = [ros.add(StraightPlanner(r, context=ctx)) for r in DEPOTS]
-    coord = ros.add(Coordinator(context=ctx, parameter_overrides=[
+    ctx = h.context
+    sim = h.add(KinematicSim(context=ctx))
+    planners = [h.add(StraightPlanner(r, context=ctx)) for r in DEPOTS]
+    coord = h.add(Coordinator(context=ctx, parameter_overrides=[
         Parameter("config_file", value=str(cfg))]))
     assert coord.options.min_separation_m == 3.0
-    client_node = ros.node("test_client")
+    client_node = h.node("test_client")
     truss, seq = _truss_and_sequence()
     pub_t = client_node.create_publisher(Truss, cv.TOPIC_TRUSS, cv.latched_qos())
     pub_s = client_node.create_publisher(MissionSequence, cv.TOPIC_SEQUENCE, cv.latched_qos())
@@ -164,14 +175,14 @@ def test_coordinator_executes_sequence_with_feedback_and_status(ros, tmp_path): 
         client_node.create_subscription(Trajectory, cv.robot_topic(r, "trajectory"),
                                         trajs.append, 10)
     action = ActionClient(client_node, ExecuteAssembly, cv.ACTION_EXECUTE)
-    assert ros.spin_until(lambda: action.server_is_ready(), 10.0)
+    assert h.spin_until(lambda: action.server_is_ready(), 10.0)
     send = action.send_goal_async(ExecuteAssembly.Goal(sequence_id=0),
                                   feedback_callback=lambda f: feedback.append(f.feedback))
-    assert ros.spin_until(send.done, 10.0)
+    assert h.spin_until(send.done, 10.0)
     handle = send.result()
     assert handle.accepted
     res_future = handle.get_result_async()
-    assert ros.spin_until(res_future.done, 60.0), "mission did not finish"
+    assert h.spin_until(res_future.done, 60.0), "mission did not finish"
     result = res_future.result().result
     assert result.success, result.message
     assert result.struts_assembled == result.struts_total == 3
@@ -197,7 +208,7 @@ def test_coordinator_executes_sequence_with_feedback_and_status(ros, tmp_path): 
     assert feedback and feedback[-1].struts_total == 3
     assert max(f.struts_done for f in feedback) >= 2
     assert {f.phase for f in feedback} <= {"transfer", "install", "waiting"}
-    assert ros.spin_until(lambda: statuses and statuses[-1].phase == "done", 5.0)
+    assert h.spin_until(lambda: statuses and statuses[-1].phase == "done", 5.0)
     assert any(s.phase == "executing" for s in statuses)
     assert list(statuses[-1].assembled_strut_ids) == [1, 2, 3]
     assert len(trajs) == 3 and {t.task_index for t in trajs} == {0, 1, 2}
@@ -215,3 +226,87 @@ def test_coordinator_rejects_bad_parameter(ros, tmp_path):  # noqa: F811
     with pytest.raises(UserError, match="min_separation_m"):
         Coordinator(context=ros.context,
                     parameter_overrides=[Parameter("config_file", value=str(cfg))])
+
+
+class CorePlannerService(Node):
+    """PlanTrajectory backed by the core Planner (stands in for the planner node)."""
+
+    def __init__(self, robot_id: int, **kw):
+        from truss_assembly.core.coordination import planner_plan_function
+        from truss_assembly.core.planning import Planner, PlannerOptions
+
+        super().__init__("planner", namespace=f"robot_{robot_id}", **kw)
+        self.plan_fn = planner_plan_function(Planner(PlannerOptions(
+            orbit_a_m=7.2e6, orbit_e=0.1, time_budget_s=1.0, t_max_s=300.0, refine=False)))
+        self.create_service(PlanTrajectory, "plan_trajectory", self.plan)
+
+    def plan(self, req, resp):
+        from truss_assembly.core.coordination import (
+            CapsuleKeepOut,
+            SphereKeepOut,
+            TransferRequest,
+        )
+        d = cv.plan_request_from_msg(req)
+        tr = TransferRequest(
+            d.robot_id, d.start_state, d.goal_state, d.start_time_s,
+            tuple(SphereKeepOut(k.label, k.radius_m, k.centers, k.times_s)
+                  for k in d.keep_outs),
+            tuple(CapsuleKeepOut(c.a, c.b, c.radius_m) for c in d.struts), d.seed)
+        p = self.plan_fn(tr)
+        resp.success, resp.reason = p.success, p.reason
+        if p.success:
+            resp.trajectory = cv.trajectory_msg(cv.TrajectoryData(
+                robot_id=d.robot_id, t_start_s=float(p.times[0]), t_end_s=float(p.times[-1]),
+                start_state=d.start_state, goal_state=d.goal_state,
+                impulse_times_s=p.impulse_times, impulse_dv=p.impulses,
+                sample_times_s=p.times, sample_states=p.states, feasible=True))
+        return resp
+
+
+def test_coordinator_drives_the_real_simulator(cell, tmp_path):
+    h = cell
+    """Coordinator + the simulator node + core-planner services: the simulator accepts
+    every command (timing of the dispatch) and reports every installation."""
+    from truss_assembly.nodes.coordinator import Coordinator
+    from truss_assembly.nodes.simulator import SimulatorNode
+
+    cfg = tmp_path / "cell.yaml"
+    cfg.write_text(
+        "/**:\n  ros__parameters:\n    use_sim_time: true\n    cell: {num_robots: 3}\n"
+        "    orbit: {semi_major_axis_m: 7200000.0, eccentricity: 0.1}\n"
+        "    robots: {depot_positions_m: [-8.0, -8.0, 0.0, 8.0, -8.0, 0.0, 0.0, -10.0, 6.0]}\n"
+        "simulator:\n  ros__parameters:\n    sim: {rate: 200.0, tick_s: 1.0}\n"
+        "coordinator:\n  ros__parameters:\n    coordination:\n"
+        "      min_separation_m: 2.0\n      lead_time_s: 40.0\n")
+    ctx = h.context
+    over = [Parameter("config_file", value=str(cfg))]
+    sim = h.add(SimulatorNode(context=ctx, parameter_overrides=over))
+    for r in (1, 2, 3):
+        h.add(CorePlannerService(r, context=ctx))
+    h.add(Coordinator(context=ctx, parameter_overrides=over))
+    client_node = h.node("test_client2")
+    sites = np.array([[-3.0, 2.0, 1.0], [3.0, 2.0, 1.0], [0.0, 6.0, 3.0], [-4.0, 8.0, -1.0]])
+    truss = cv.TrussData(
+        name="t4", node_ids=[1, 2, 3, 4, 5],
+        node_positions=[[-3, 2, -1.5], [3, 2, -1.5], [0, 6, 0.5], [-4, 8, -3.5], [4, 8, -3.5]],
+        strut_ids=[1, 2, 3, 4], strut_nodes=[[1, 2], [2, 3], [3, 4], [4, 5]],
+        strut_sites=sites, strut_radius_m=0.05)
+    tasks = [cv.TaskData(i, i + 1, "a", r, 1, sites[i], planned_duration_s=40.0)
+             for i, r in enumerate([1, 2, 3, 1])]
+    seq = cv.SequenceData(1, "t4", "greedy", 1, ["a"], tasks, [1, 2, 3])
+    pub_t = client_node.create_publisher(Truss, cv.TOPIC_TRUSS, cv.latched_qos())
+    pub_s = client_node.create_publisher(MissionSequence, cv.TOPIC_SEQUENCE, cv.latched_qos())
+    pub_t.publish(cv.truss_msg(truss))
+    pub_s.publish(cv.sequence_msg(seq))
+    action = ActionClient(client_node, ExecuteAssembly, cv.ACTION_EXECUTE)
+    assert h.spin_until(lambda: action.server_is_ready(), 10.0)
+    send = action.send_goal_async(ExecuteAssembly.Goal(sequence_id=1))
+    assert h.spin_until(send.done, 10.0) and send.result().accepted
+    res = send.result().get_result_async()
+    assert h.spin_until(res.done, 90.0), "mission did not finish"
+    result = res.result().result
+    assert result.success, result.message
+    assert result.struts_assembled == 4
+    assert sim.installed == [1, 2, 3, 4]
+    assert result.total_delta_v_mps > 0
+    assert result.min_separation_m >= 2.0

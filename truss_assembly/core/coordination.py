@@ -300,6 +300,9 @@ class CoordinationOptions:
         moving keep-outs (s); they hold their end centre after it.
     lead_time_s: smallest gap between "now" and a departure (s; ROS: covers planning and
         command latency).
+    turnaround_s: smallest time between a robot's installation end and its next
+        departure (s; releasing the strut -- and it keeps a simulator from seeing the
+        departure burn and the installation end at the same instant).
     base_seed: seed of the first planner request; each request gets a distinct seed.
     time_budget_s / max_flight_time_s / delta_v_max_mps: passed to the planner (0 =
         planner's configured value).
@@ -314,6 +317,7 @@ class CoordinationOptions:
     max_delays: int = 6
     keep_out_horizon_s: float = 1.0e4
     lead_time_s: float = 0.0
+    turnaround_s: float = 0.0
     base_seed: int = 1
     time_budget_s: float = 0.0
     max_flight_time_s: float = 0.0
@@ -322,7 +326,8 @@ class CoordinationOptions:
     def __post_init__(self):
         for name in ("min_separation_m", "keep_out_pad_m", "clearance_tolerance_m",
                      "arrival_tolerance_m", "delay_step_s", "keep_out_horizon_s",
-                     "lead_time_s", "time_budget_s", "max_flight_time_s", "delta_v_max_mps"):
+                     "lead_time_s", "turnaround_s", "time_budget_s", "max_flight_time_s",
+                     "delta_v_max_mps"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"CoordinationOptions.{name} must be finite and >= 0, "
@@ -572,7 +577,7 @@ class CellScheduler:
         start = max(arrive, self.last_install_end_s)
         end = start + float(task.install_s)
         self.last_install_end_s = end
-        self.busy_until[r] = end
+        self.busy_until[r] = end + opt.turnaround_s
         if task.strut is not None:
             self.struts.append(task.strut)
         rec = TaskRecord(task, t_dep, arrive, start, end,
