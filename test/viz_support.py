@@ -101,7 +101,6 @@ def write_run_bag(bag_dir: Path, *, dt: float = 1.0, cell_config_text: str | Non
     from geometry_msgs.msg import Point, PoseStamped, Vector3
     from nav_msgs.msg import Odometry
     from nav_msgs.msg import Path as PathMsg
-    from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
     from truss_assembly_interfaces.msg import (
         AssemblyStatus,
@@ -147,8 +146,7 @@ def write_run_bag(bag_dir: Path, *, dt: float = 1.0, cell_config_text: str | Non
                              tbag.bag_qos())
 
         def put(topic: str, t: float, msg) -> None:
-            data = serialize_message(msg)
-            writer.write(topic, int(round(t * 1e9)), data)
+            data = writer.write_message(topic, int(round(t * 1e9)), msg)
             written.setdefault(topic, []).append(data)
 
         truss = Truss(name="test_truss", strut_radius_m=0.1)

@@ -216,6 +216,19 @@ def offered_qos_from_graph(node, topic: str) -> list:
 # --------------------------------------------------------------------------- writing
 
 
+def wire_form(data: bytes | memoryview) -> bytes:
+    """CDR bytes as a DDS subscriber receives them: padded with zeros to a multiple of 4.
+
+    RTPS serialized payloads are 4-byte aligned, so Fast DDS appends up to 3 zero bytes to
+    what ``rclpy.serialization.serialize_message`` returns; a raw subscription (and so any
+    recorder) gets the padded form. Decoders ignore the padding. Writing this form makes a
+    bag built from messages byte-identical to one recorded from the graph.
+    """
+    data = bytes(data)
+    return data + b"\0" * (-len(data) % 4)
+
+
+
 class BagWriter:
     """Writes a rosbag2 bag (version 9, MCAP) with definitions and QoS of every topic.
 
@@ -295,13 +308,16 @@ class BagWriter:
         self._writer.write(self._connections[topic], int(t_ns), bytes(data))
         self.counts[topic] += 1
 
-    def write_message(self, topic: str, t_ns: int, msg: Any) -> None:
-        """Serialize an rclpy message (``rclpy.serialization``) and append it."""
+    def write_message(self, topic: str, t_ns: int, msg: Any) -> bytes:
+        """Serialize an rclpy message (``rclpy.serialization``, :func:`wire_form`) and append
+        it; returns the bytes written."""
         from rclpy.serialization import serialize_message
 
         if topic not in self._connections:
             self.add_topic(topic, msgtype_of(msg))
-        self.write(topic, t_ns, serialize_message(msg))
+        data = wire_form(serialize_message(msg))
+        self.write(topic, t_ns, data)
+        return data
 
     def close(self) -> None:
         """Finish the MCAP file and write ``metadata.yaml``."""
