@@ -216,17 +216,22 @@ def offered_qos_from_graph(node, topic: str) -> list:
 # --------------------------------------------------------------------------- writing
 
 
-def wire_form(data: bytes | memoryview) -> bytes:
-    """CDR bytes as a DDS subscriber receives them: padded with zeros to a multiple of 4.
+def wire_form(data: bytes | memoryview, msgtype: str | None = None) -> bytes:
+    """CDR bytes of a message as a DDS subscriber receives them.
 
-    RTPS serialized payloads are 4-byte aligned, so Fast DDS appends up to 3 zero bytes to
-    what ``rclpy.serialization.serialize_message`` returns; a raw subscription (and so any
-    recorder) gets the padded form. Decoders ignore the padding. Writing this form makes a
-    bag built from messages byte-identical to one recorded from the graph.
+    Two differences from what ``rclpy.serialization.serialize_message`` returns: the
+    alignment padding inside the message is zero on the wire (rclpy leaves whatever was in
+    memory there), and RTPS pads the whole payload with zeros to a multiple of 4 bytes. With
+    ``msgtype`` the bytes are re-serialized through :func:`project_typestore` (zero padding);
+    then zeros are appended up to a multiple of 4. A raw subscription (so any recorder) gets
+    this form, and decoders read it back unchanged, so a bag built from messages with it is
+    byte-identical to one recorded from the graph.
     """
     data = bytes(data)
+    if msgtype is not None:
+        store = project_typestore()
+        data = bytes(store.serialize_cdr(store.deserialize_cdr(data, msgtype), msgtype))
     return data + b"\0" * (-len(data) % 4)
-
 
 
 class BagWriter:
@@ -315,7 +320,7 @@ class BagWriter:
 
         if topic not in self._connections:
             self.add_topic(topic, msgtype_of(msg))
-        data = wire_form(serialize_message(msg))
+        data = wire_form(serialize_message(msg), msgtype_of(msg))
         self.write(topic, t_ns, data)
         return data
 
