@@ -101,3 +101,27 @@ simulator:                                    # the clock source: never uses sim
       max_flight_time_s: 20000.0              # s
       max_delta_v_mps: 10.0                   # m/s
       max_time_budget_s: 60.0                 # s
+
+zenoh_bridge:                                 # node zenoh_bridge (README: Zenoh key expressions)
+  ros__parameters:
+    enabled: false                            # truss-cell run starts the bridge when true
+    zenoh:
+      key_prefix: truss                       # keys truss/<cell.name>/...
+      mode: peer
+      listen: ["tcp/127.0.0.1:7447"]          # loopback only
+      connect: [""]                           # peers to connect to ("" = none)
+      multicast_scouting: false
+      gossip: false
+    allow_plan_requests: false                # true: truss/<cell>/robot/<i>/plan forwards to the planner
+    plan_timeout_s: 30.0                      # s of wall time for a forwarded plan
+
+markers:                                      # node markers: /visualization/markers for RViz
+  ros__parameters:
+    markers:
+      rate_hz: 2.0                            # Hz of sim time
+      robot_radius_m: 0.5                     # m
+      plume_half_angle_deg: 15.0              # deg, plume cone drawn at burns
+      plume_length_m: 4.0                     # m
+      plume_show_s: 5.0                       # s a burn's cone stays visible
+      keep_out_centers_m: [.nan]              # flat x,y,z,... (m, LVLH); [.nan] = none
+      keep_out_radii_m: [.nan]                # m
