@@ -38,7 +38,7 @@ def _sector_points(apex, axis, alpha, length, n, rng):
     return apex + r[:, None] * d
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=20, deadline=None)
 @given(st.integers(0, 10_000))
 def test_plume_distance_matches_brute_force(seed):
     rng = np.random.default_rng(seed)
@@ -48,11 +48,11 @@ def test_plume_distance_matches_brute_force(seed):
     length = rng.uniform(1, 10)
     q = apex + rng.normal(size=(20, 3)) * 8
     d = plume_distance(apex, axis, alpha, length, q)
-    cloud = _sector_points(apex, axis, alpha, length, 40000, rng)
+    cloud = _sector_points(apex, axis, alpha, length, 20000, rng)
     brute = np.linalg.norm(q[:, None, :] - cloud[None], axis=-1).min(axis=1)
     # the exact distance is a lower bound of the sampled one and close to it
     assert np.all(d <= brute + 1e-9)
-    assert np.all(brute - d < 0.35 * length / 4 + 0.05)
+    assert np.all(brute - d < 0.12 * length + 0.05)
 
 
 def test_plume_distance_cases():

@@ -200,8 +200,10 @@ def handler(args) -> int:
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("plan", help="plan robot transfers of a scenario (paper sec. 4)",
-                              description=__doc__.split("\n\n")[0])
+    p = subparsers.add_parser(
+        "plan", help="plan robot transfers of a scenario (paper sec. 4)",
+        description="Plan every robot of a motion-planning scenario with the impulsive "
+                    "planner of paper section 4 and print each robot's plan.")
     p.add_argument("scenario", help="scenario YAML file (e.g. config/scenarios/paper_fig2.yaml)")
     p.add_argument("--seed", type=int, default=1, help="random seed (same seed, same plans)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
