@@ -86,6 +86,8 @@ REASONS = {
     "budget_exhausted": "the wall-time budget ended before a feasible plan was found",
     "iterations_exhausted": "the x_rand sample budget ended before a feasible plan was found",
     "milestones_exhausted": "max_first_milestones were added without a feasible plan",
+    "internal_error": "the assembled plan failed its final verification (a bug: please "
+                      "report the request)",
 }
 
 
@@ -1047,7 +1049,7 @@ class Planner:
         idx, dvs, j_end = search.solution_plan(best)
         ver = grid.verify(start, goal, idx, dvs, j_end, goal_tol_m=1e-5, goal_tol_mps=1e-7)
         if not ver.feasible:  # pragma: no cover - the search only keeps verified arcs
-            raise RuntimeError(f"internal error: search returned an infeasible plan {ver}")
+            return fail("internal_error", **stats)
         T = j_end * o.dt_s
         dv0 = float(np.abs(dvs).sum())
         steps = 0
