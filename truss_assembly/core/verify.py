@@ -189,7 +189,9 @@ class Sphere:
 @dataclass(frozen=True)
 class Capsule:
     """Capsule keep-out (an installed strut): points within ``radius`` (m) of segment
-    ``a``-``b`` (m, LVLH), present from ``active_from`` (s; ``-inf`` = always)."""
+    ``a``-``b`` (m, LVLH), present for times ``t > active_from`` (s; ``-inf`` = always).
+    Typically ``active_from`` = the install start: the installing robot's arrival burn
+    (at that instant) happens before the strut is there."""
 
     a: np.ndarray
     b: np.ndarray
@@ -637,7 +639,7 @@ class Verifier:
                     rs = np.array([s.radius for s in scene.spheres])
                     gaps.append(sector_point_distance(apex, axis, ha, L, cs) - rs)
                     names += [s.label or f"sphere_{i}" for i, s in enumerate(scene.spheres)]
-                live = [c for c in scene.capsules if c.active_from <= t + 1e-12]
+                live = [c for c in scene.capsules if c.active_from < t]
                 if live:
                     a = np.array([c.a for c in live])
                     b = np.array([c.b for c in live])
