@@ -14,10 +14,7 @@ from truss_assembly.core.montecarlo import MonteCarloOptions, generate_case, run
 # ranges (2-8 struts) over >= 200 seeds.
 SMALL = MonteCarloOptions(struts_min=2, struts_max=3, planner_time_budget_s=0.5,
                           verify_step_s=0.25)
-# Seeds with a known coordinator gap (see the regression test below), excluded here so the
-# sweep checks everything else; they are tested on their own.
-KNOWN_GAPS = {1}
-SEEDS = [s for s in range(100, 124) if s not in KNOWN_GAPS][:22]
+SEEDS = list(range(200, 222))   # disjoint from the bench's seeds 0-199
 
 
 def test_generated_cases_are_seeded_and_varied():
@@ -39,13 +36,21 @@ def test_monte_carlo_run_has_no_violations(seed):
     assert res.success, res.message
 
 
+# Every violation the 200-run bench found (bench/monte_carlo.py, seeds 0-199): all are
+# plume impingement of one robot's burn on another robot whose position at the burn time
+# comes from a transfer committed *after* the burning one.
+PLUME_GAP_SEEDS = [1, 91, 97, 107, 132, 135]
+
+
 @pytest.mark.xfail(strict=True, reason=(
     "coordinator gap (core/coordination.py CellScheduler.verify): a newly committed "
     "transfer is not checked against the plume cones of burns already committed by other "
-    "robots. Seed 1: robot 5 (task 3) is planned after robot 1's task-1 departure burn at "
-    "t = 1083.9 s was committed and holds at its site inside that burn's exhaust cone "
-    "(0.47 m deep). Remove this marker when the scheduler checks it."))
-def test_regression_seed_1_plume_from_a_committed_burn():
-    res = run_case(1)
+    "robots (the planner only checks its own burns). E.g. seed 1: robot 5 (task 3) is "
+    "planned after robot 1's task-1 departure burn at t = 1083.9 s was committed and holds "
+    "at its site inside that burn's exhaust cone (0.47 m deep). Remove this marker when "
+    "the scheduler checks it."))
+@pytest.mark.parametrize("seed", PLUME_GAP_SEEDS)
+def test_regression_plume_from_a_committed_burn(seed):
+    res = run_case(seed)
     plumes = [v for v in res.violations if v.kind == "plume"]
     assert not plumes, "; ".join(map(str, plumes))
