@@ -10,13 +10,12 @@ from __future__ import annotations
 import math
 import os
 
+import fuzz_support as fz
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from ros_helpers import Processes, allocate_domain_id, isolated_ros_env, require_ros
-
-import fuzz_support as fz
 
 require_ros()
 pytestmark = pytest.mark.ros
