@@ -1,0 +1,56 @@
+"""Small Monte Carlo (>= 20 seeded in-process cell runs) checked by the independent
+verifier, plus regression tests for violations the full bench found.
+
+Frame: target LVLH (x radial out, y along-track, z orbit normal); SI units.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from truss_assembly.core.montecarlo import MonteCarloOptions, generate_case, run_case
+
+# Small missions keep the test fast (~1 s per run); bench/monte_carlo.py runs the full
+# ranges (2-8 struts) over >= 200 seeds.
+SMALL = MonteCarloOptions(struts_min=2, struts_max=3, planner_time_budget_s=0.5,
+                          verify_step_s=0.25)
+SEEDS = list(range(200, 222))   # disjoint from the bench's seeds 0-199
+
+
+def test_generated_cases_are_seeded_and_varied():
+    a, b = generate_case(7), generate_case(7)
+    assert a.orbit == b.orbit and a.t0 == b.t0
+    assert [t.strut_id for t in a.tasks] == [t.strut_id for t in b.tasks]
+    counts = {len(generate_case(s).depots) for s in range(40)}
+    assert counts == {2, 3, 4, 5}
+    assert generate_case(8).orbit != a.orbit
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_monte_carlo_run_has_no_violations(seed):
+    res = run_case(seed, SMALL)
+    assert res.verification is not None
+    assert res.verification.n_plans == res.n_transfers
+    assert res.violations == [], res.verification.summary()
+    # a failed mission is not unsafe, but the small cases must all complete
+    assert res.success, res.message
+
+
+# Every violation the 200-run bench found (bench/monte_carlo.py, seeds 0-199): all are
+# plume impingement of one robot's burn on another robot whose position at the burn time
+# comes from a transfer committed *after* the burning one.
+PLUME_GAP_SEEDS = [1, 91, 97, 107, 132, 135]
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "coordinator gap (core/coordination.py CellScheduler.verify): a newly committed "
+    "transfer is not checked against the plume cones of burns already committed by other "
+    "robots (the planner only checks its own burns). E.g. seed 1: robot 5 (task 3) is "
+    "planned after robot 1's task-1 departure burn at t = 1083.9 s was committed and holds "
+    "at its site inside that burn's exhaust cone (0.47 m deep). Remove this marker when "
+    "the scheduler checks it."))
+@pytest.mark.parametrize("seed", PLUME_GAP_SEEDS)
+def test_regression_plume_from_a_committed_burn(seed):
+    res = run_case(seed)
+    plumes = [v for v in res.violations if v.kind == "plume"]
+    assert not plumes, "; ".join(map(str, plumes))
