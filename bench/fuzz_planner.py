@@ -7,10 +7,10 @@ ids, empty/huge/malformed keep-out lists, wild struts; see ``test/fuzz_support.p
 at a time, and checks each answer (well-formed, consistent, round trip bounded). Prints
 Markdown tables for README.md (section "Reliability"). States in m, m/s, LVLH.
 
-    python bench/fuzz_planner.py [--requests 10000] [--quick] [--seed 0] [--huge-t0]
+    python bench/fuzz_planner.py [--requests 10000] [--quick] [--seed 0]
 
-``--quick``: 1000 requests. ``--huge-t0`` also sends start times beyond 9e9 s, which are
-known to crash the node (the run then stops at the crash and reports it). Needs the ROS
+``--quick``: 1000 requests (start times up to 1e300 s included: the node refuses those
+beyond ``request.max_start_time_s``). Needs the ROS
 venv (``make install interfaces``).
 """
 
@@ -51,7 +51,6 @@ def main(argv=None) -> int:
     ap.add_argument("--requests", type=int, default=10000)
     ap.add_argument("--quick", action="store_true", help="1000 requests")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--huge-t0", action="store_true")
     args = ap.parse_args(argv)
     n = 1000 if args.quick else args.requests
     import rclpy
@@ -80,7 +79,7 @@ def main(argv=None) -> int:
                 print("planner did not come up:\n" + proc.output(), file=sys.stderr)
                 return 1
             for i in range(n):
-                spec = fz.random_spec(rng, huge_t0=args.huge_t0)
+                spec = fz.random_spec(rng)
                 res, latency = client.call(fz.build_request(spec), timeout_s=30.0)
                 if proc.poll() is not None:
                     crashed = f"request {i}: planner exited ({proc.poll()})"

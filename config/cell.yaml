@@ -99,6 +99,7 @@ simulator:                                    # the clock source: never uses sim
       max_position_m: 1000.0                  # m, |coordinate| of states and keep-outs
       max_speed_mps: 10.0                     # m/s, |velocity component| of states
       max_flight_time_s: 20000.0              # s
+      max_start_time_s: 1000000000.0          # s (stamps are int32 seconds)
       max_delta_v_mps: 10.0                   # m/s
       max_time_budget_s: 60.0                 # s
 

@@ -137,14 +137,10 @@ def valid_spec(rng: np.random.Generator) -> dict:
 
 
 SPECIAL = [math.nan, math.inf, -math.inf, 1e300, -1e300, 0.0, -0.0, 1e-300, -1.0, 5e3, -5e3]
-#: start_time_s magnitudes above this crash the planner node (int64 ns stamp overflow;
-#: see test_fuzz_planner.py), so the generators stay below it unless asked
-T0_CRASH_S = 9.0e9
 
 
-def random_spec(rng: np.random.Generator, huge_t0: bool = False) -> dict:
-    """A random request: ~30 % valid, the rest with one or more bad parts. ``huge_t0``:
-    also send start times beyond :data:`T0_CRASH_S` (known to crash the node)."""
+def random_spec(rng: np.random.Generator) -> dict:
+    """A random request: ~30 % valid, the rest with one or more bad parts."""
     spec = valid_spec(rng)
     if rng.random() < 0.3:
         return spec
@@ -164,10 +160,7 @@ def random_spec(rng: np.random.Generator, huge_t0: bool = False) -> dict:
             spec["goal"][rng.integers(0, 6)] = wild()
         elif part == 3:
             key = str(rng.choice(["t0", "t_max", "dv_max", "budget"]))
-            v = wild()
-            if key == "t0" and not huge_t0 and math.isfinite(v) and abs(v) > T0_CRASH_S:
-                v = math.copysign(T0_CRASH_S, v)
-            spec[key] = v
+            spec[key] = wild()
         elif part == 4:   # huge keep-out list
             n = int(rng.choice([65, 500, 5000]))
             spec["keep_outs"] = [("k", 1.0, [], [[100.0, 100.0, 100.0]])] * n

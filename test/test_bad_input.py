@@ -230,7 +230,7 @@ RUN_CONFIG_CASES = {
     "depots_too_few": (_set("robots.depot_positions_m", [0.0, 0.0, 0.0]),
                        "robots.depot_positions_m",
                        "run does not check robots.depot_positions_m (3 per robot)"),
-    "negative_delta_v_max": (_set("planner.delta_v_max_mps", -0.5, section="planner"),
+    "negative_delta_v_max": (_set("planner.delta_v_max_mps", -0.5, section="/**/planner"),
                              "planner.delta_v_max_mps",
                              "run does not check planner.* options up-front"),
 }
@@ -300,7 +300,7 @@ def test_plan_with_bad_scenario(case, tmp_path):
 
 def test_plan_with_bad_config(tmp_path):
     need("plan")
-    cfg = _cell_config(tmp_path, _set("planner.dt_s", -1.0, section="planner"))
+    cfg = _cell_config(tmp_path, _set("planner.dt_s", -1.0, section="/**/planner"))
     scen = _write_yaml(tmp_path / "ok.yaml", _scenario(lambda d: d["planner"].pop("dt_s")))
     # (the message names field "planner" and the problem "PlannerOptions.dt_s ...")
     assert_one_line_error(run_cli(["plan", scen, "--config", cfg], tmp_path), cfg, "dt_s")

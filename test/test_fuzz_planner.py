@@ -65,12 +65,6 @@ wild = st.one_of(st.sampled_from(fz.SPECIAL),
                  st.floats(allow_nan=True, allow_infinity=True, width=64),
                  st.floats(-2e3, 2e3))
 vec3 = st.lists(st.floats(-50, 50), min_size=3, max_size=3)
-# start_time_s beyond ~9.2e9 s (int64 ns) crashes the planner node: it accepts any finite
-# start_time_s and the response's header stamp overflows in send_response (see
-# test_regression_huge_start_time_does_not_kill_the_planner). Excluded here so the sweep
-# keeps testing everything else.
-T0_CRASH_S = 9.0e9
-wild_t0 = wild.filter(lambda v: not (math.isfinite(v) and abs(v) > T0_CRASH_S))
 
 
 @st.composite
@@ -92,7 +86,7 @@ def specs(draw):
             spec["goal"] = g
         elif part == 3:
             key = draw(st.sampled_from(["t0", "t_max", "dv_max", "budget"]))
-            spec[key] = draw(wild_t0 if key == "t0" else wild)
+            spec[key] = draw(wild)
         elif part == 4:                       # empty or huge keep-out lists
             n = draw(st.sampled_from([0, 64, 65, 300, 3000]))
             spec["keep_outs"] = [("k", 1.0, [], [[200.0, 200.0, 200.0]])] * n
@@ -108,7 +102,7 @@ def specs(draw):
         elif part == 7:                       # goal inside a keep-out
             spec["keep_outs"] = [("on_goal", 3.0, [], [list(spec["goal"][:3])])]
         else:                                 # wild moving keep-out
-            spec["keep_outs"] = [("robot_2", 2.25, [spec["t0"], draw(wild_t0)],
+            spec["keep_outs"] = [("robot_2", 2.25, [spec["t0"], draw(wild)],
                                   [draw(vec3), draw(vec3)])]
     return spec
 
@@ -143,12 +137,9 @@ def test_fuzz_ran_enough_and_node_still_serves(planner_client):
     assert math.isfinite(STATS["max_latency"])
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "planner node bug (nodes/planner.py request validation): a finite but huge "
-    "start_time_s (1e300 s) is accepted; the response's header stamp then overflows "
-    "(OverflowError in Time.nanosec inside send_response) and the node process dies. "
-    "Found by the fuzz test. Remove this marker when the node bounds start_time_s."))
 def test_regression_huge_start_time_does_not_kill_the_planner(ros_processes, rclpy_context):
+    """Found by the fuzz test: a finite but huge start_time_s (1e300 s) was accepted and the
+    answer's header stamp overflowed (int32 seconds), killing the node. Now refused."""
     proc = ros_processes.start(fz.planner_argv(), name="planner_t0")
     client = fz.Client(rclpy_context)
     try:

@@ -66,6 +66,9 @@ _LIMITS = {
     "request.max_position_m": (1000.0, "m, largest |coordinate| of states/keep-outs"),
     "request.max_speed_mps": (10.0, "m/s, largest |velocity component| of states"),
     "request.max_flight_time_s": (20000.0, "s, largest max_flight_time_s accepted"),
+    # builtin_interfaces/Time counts seconds in an int32: a start time near 2**31 s would
+    # overflow the stamps of the answer, so requests must stay well below it.
+    "request.max_start_time_s": (1.0e9, "s, largest start_time_s accepted"),
     "request.max_delta_v_mps": (10.0, "m/s, largest delta_v_max_mps accepted"),
     "request.max_time_budget_s": (60.0, "s, largest time_budget_s accepted"),
 }
@@ -179,7 +182,7 @@ class PlannerNode(CellNode):
         res.success = False
         res.reason = reason
         t0 = float(req.start_time_s)
-        t0 = t0 if math.isfinite(t0) and t0 >= 0 else 0.0
+        t0 = t0 if math.isfinite(t0) and 0 <= t0 <= self.p("request.max_start_time_s") else 0.0
         res.trajectory = cv.trajectory_msg(cv.TrajectoryData(
             robot_id=self.robot_id, t_start_s=t0, t_end_s=t0,
             start_state=np.array(req.start_state, dtype=np.float64),
@@ -203,7 +206,8 @@ class PlannerNode(CellNode):
             if np.abs(x[3:]).max() > lim["request.max_speed_mps"]:
                 return (f"{name} velocity beyond {lim['request.max_speed_mps']} m/s: "
                         f"{x[3:].tolist()}"), None
-        scalars = (("start_time_s", math.inf), ("max_flight_time_s", "request.max_flight_time_s"),
+        scalars = (("start_time_s", "request.max_start_time_s"),
+                   ("max_flight_time_s", "request.max_flight_time_s"),
                    ("delta_v_max_mps", "request.max_delta_v_mps"),
                    ("time_budget_s", "request.max_time_budget_s"))
         for name, limit in scalars:
