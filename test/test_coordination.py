@@ -337,3 +337,35 @@ def test_turnaround_separates_install_end_and_departure():
     a = s.commit_task(Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0))
     b = s.commit_task(Task(1, 2, 1, np.array([0, -15, 5.0]), 50.0))
     assert_allclose(b.transfer_start_s, a.install_end_s + 1.5)
+
+
+def test_holding_in_an_earlier_committed_burns_plume_is_rejected_then_delayed():
+    """Robot 2 would hold at its site 4 m down the exhaust of robot 1's arrival burn (the
+    burn was committed first, so robot 1's planner never saw robot 2 there): the scheduler
+    must reject that plan and commit a delayed one; without the plume check it is
+    committed as is (separation alone holds)."""
+    depots = {1: [-20.0, 0, 0], 2: [24.0, -30.0, 0]}
+    tasks = [Task(0, 1, 1, np.array([20.0, 0, 0]), 10.0),
+             Task(1, 2, 2, np.array([24.0, 0, 0]), 10.0)]
+    opts = CoordinationOptions(min_separation_m=2.0, replan_seeds=1, delay_step_s=20.0,
+                               plume_half_angle_rad=math.radians(15), plume_length_m=8.0,
+                               robot_radius_m=0.5)
+    res = CellExecutor(opts, depots, straight_plan(100.0)).run(tasks)
+    assert res.success
+    rec = res.records[1]
+    assert rec.transfer_start_s > 0.0 and any("delayed" in d for d in rec.decisions)
+    unchecked = CellExecutor(CoordinationOptions(min_separation_m=2.0, replan_seeds=1,
+                                                 plume_length_m=0.0),
+                             depots, straight_plan(100.0)).run(tasks)
+    assert unchecked.success and unchecked.records[1].transfer_start_s == 0.0
+
+
+def test_own_burn_into_a_holding_robot_is_never_committed():
+    """Robot 1's departure burn would fire its exhaust straight at robot 2 holding 4 m
+    behind it: no plan of that shape can be committed (robot 2 never moves)."""
+    depots = {1: [-20.0, 0, 0], 2: [-24.0, 0, 0]}
+    s = CellScheduler(CoordinationOptions(min_separation_m=2.0, max_delays=1,
+                                          replan_seeds=1), depots, straight_plan(100.0))
+    with pytest.raises(SchedulingError, match="plume impingement with robot"):
+        s.commit_task(Task(0, 1, 1, np.array([20.0, 0, 0]), 10.0))
+    assert s.transfers == []

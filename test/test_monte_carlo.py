@@ -36,19 +36,14 @@ def test_monte_carlo_run_has_no_violations(seed):
     assert res.success, res.message
 
 
-# Every violation the 200-run bench found (bench/monte_carlo.py, seeds 0-199): all are
-# plume impingement of one robot's burn on another robot whose position at the burn time
-# comes from a transfer committed *after* the burning one.
+# Every violation the 200-run bench found (bench/monte_carlo.py, seeds 0-199) before the
+# scheduler checked plumes between robots (CellScheduler._plume_gaps): all were plume
+# impingement of one robot's burn on another robot whose position at the burn time came
+# from a transfer committed *after* the burning one (e.g. seed 1: robot 5 held at its site
+# 0.47 m deep inside the exhaust cone of robot 1's departure burn at t = 1083.9 s).
 PLUME_GAP_SEEDS = [1, 91, 97, 107, 132, 135]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "coordinator gap (core/coordination.py CellScheduler.verify): a newly committed "
-    "transfer is not checked against the plume cones of burns already committed by other "
-    "robots (the planner only checks its own burns). E.g. seed 1: robot 5 (task 3) is "
-    "planned after robot 1's task-1 departure burn at t = 1083.9 s was committed and holds "
-    "at its site inside that burn's exhaust cone (0.47 m deep). Remove this marker when "
-    "the scheduler checks it."))
 @pytest.mark.parametrize("seed", PLUME_GAP_SEEDS)
 def test_regression_plume_from_a_committed_burn(seed):
     res = run_case(seed)

@@ -20,6 +20,14 @@ every other robot's *whole* track from the departure time on, including the open
 hold after the arrival. Invariant: every pair of tracks keeps ``min_separation_m`` at all
 times; :func:`min_separation` computes the exact minimum between piecewise-linear tracks.
 
+**Plumes between robots** (eq. 14). The planner checks its own burns against the other
+robots it is given, but a robot committed *later* may come to hold inside the exhaust of
+a burn committed *earlier*. So every commit is also checked both ways: the new plan's
+burns against every other robot's position at the burn time, and every burn the other
+robots have committed from the departure on against the new track (exhaust sector of
+half-angle ``plume_half_angle_rad`` and length ``plume_length_m`` along ``-dv``, which
+must stay ``robot_radius_m`` away from the other robot's centre).
+
 **Decisions** when a candidate transfer fails verification (:class:`CellScheduler`):
 1. replan with another seed (the request always carries the other robots' committed
    tracks as moving spherical keep-outs, holding robots as static spheres, radius
@@ -42,6 +50,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from truss_assembly.core.geometry import plume_distance
 
 _EPS = 1e-24  # m^2: squared length below which a segment is a point
 
@@ -304,6 +314,9 @@ class CoordinationOptions:
         departure (s; releasing the strut -- and it keeps a simulator from seeing the
         departure burn and the installation end at the same instant).
     base_seed: seed of the first planner request; each request gets a distinct seed.
+    plume_half_angle_rad / plume_length_m: exhaust sector of a burn (eq. 14; rad, m; a
+        length of 0 turns the robot-robot plume check off).
+    robot_radius_m: body radius that a plume must not touch (m).
     time_budget_s / max_flight_time_s / delta_v_max_mps: passed to the planner (0 =
         planner's configured value).
     """
@@ -319,6 +332,9 @@ class CoordinationOptions:
     lead_time_s: float = 0.0
     turnaround_s: float = 0.0
     base_seed: int = 1
+    plume_half_angle_rad: float = 0.2618
+    plume_length_m: float = 8.0
+    robot_radius_m: float = 0.5
     time_budget_s: float = 0.0
     max_flight_time_s: float = 0.0
     delta_v_max_mps: float = 0.0
@@ -327,11 +343,14 @@ class CoordinationOptions:
         for name in ("min_separation_m", "keep_out_pad_m", "clearance_tolerance_m",
                      "arrival_tolerance_m", "delay_step_s", "keep_out_horizon_s",
                      "lead_time_s", "turnaround_s", "time_budget_s", "max_flight_time_s",
-                     "delta_v_max_mps"):
+                     "delta_v_max_mps", "plume_length_m", "robot_radius_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"CoordinationOptions.{name} must be finite and >= 0, "
                                  f"got {v!r}")
+        if not 0 < self.plume_half_angle_rad <= math.pi / 2:
+            raise ValueError("CoordinationOptions.plume_half_angle_rad must be in (0, pi/2], "
+                             f"got {self.plume_half_angle_rad!r}")
         if self.replan_seeds < 1 or self.max_delays < 0:
             raise ValueError("CoordinationOptions: replan_seeds >= 1 and max_delays >= 0")
 
@@ -473,10 +492,45 @@ class CellScheduler:
         if conflicts:
             return (False, f"separation {sep:.3f} m < {opt.min_separation_m} m from robot(s) "
                     f"{conflicts}", sep, clear, conflicts, track)
+        plume_gaps = self._plume_gaps(robot_id, plan, track, t_dep)
+        hit = sorted(r for r, g in plume_gaps.items() if g < 0)
+        if hit:
+            return (False, f"plume impingement with robot(s) {hit} (gap "
+                    f"{min(plume_gaps[r] for r in hit):.3f} m)", sep, clear, hit, track)
         if clear < -opt.clearance_tolerance_m:
             return (False, f"enters a keep-out (clearance {clear:.3f} m)", sep, clear, [],
                     track)
         return True, "", sep, clear, [], track
+
+    def _plume_gaps(self, robot_id: int, plan: TransferPlan, track: Track,
+                    t_dep: float) -> dict[int, float]:
+        """Least gap (m; < 0: impingement) per other robot between a burn's exhaust sector
+        and a robot body, for the new plan's burns and the others' burns from ``t_dep``."""
+        opt = self.options
+        gaps: dict[int, float] = {}
+        if opt.plume_length_m <= 0:
+            return gaps
+
+        def gap(apex_track: Track, times, dvs, body_track: Track) -> float:
+            times = np.asarray(times, float).reshape(-1)
+            dvs = np.asarray(dvs, float).reshape(-1, 3)
+            keep = (times >= t_dep - 1e-9) & np.any(dvs != 0.0, axis=1)
+            if not keep.any():
+                return math.inf
+            t = times[keep]
+            d = plume_distance(apex_track.at(t), -dvs[keep], opt.plume_half_angle_rad,
+                               opt.plume_length_m, body_track.at(t))
+            return float(np.min(d)) - opt.robot_radius_m
+
+        for r, tr in self.tracks.items():
+            if r != robot_id:
+                gaps[r] = gap(track, plan.impulse_times, plan.impulses, tr)
+        for ct in self.transfers:
+            if ct.robot_id != robot_id:
+                g = gap(self.tracks[ct.robot_id], ct.plan.impulse_times, ct.plan.impulses,
+                        track)
+                gaps[ct.robot_id] = min(gaps.get(ct.robot_id, math.inf), g)
+        return gaps
 
     # -- decisions ---------------------------------------------------------------------
     def _try_transfer(self, robot_id: int, goal_pos: np.ndarray, t_dep: float,

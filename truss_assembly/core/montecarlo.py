@@ -226,7 +226,10 @@ def run_case(seed: int, options: MonteCarloOptions | None = None,
     popts = planner_options(o, case.orbit)
     planner = Planner(popts, case.orbit)
     copts = CoordinationOptions(min_separation_m=o.min_separation_m, base_seed=seed * 1000 + 1,
-                                time_budget_s=o.planner_time_budget_s)
+                                time_budget_s=o.planner_time_budget_s,
+                                plume_half_angle_rad=popts.plume_half_angle_rad,
+                                plume_length_m=popts.plume_length_m,
+                                robot_radius_m=popts.robot_radius_m)
     static = [SphereKeepOut(f"obstacle_{i}", r, np.asarray(c, float)[None])
               for i, (c, r) in enumerate(case.obstacles)]
     t_wall = time.perf_counter()

@@ -70,7 +70,14 @@ from truss_assembly.core.coordination import (
     TransferRequest,
 )
 from truss_assembly.nodes import conversions as cv
-from truss_assembly.nodes.base import CellNode, at_least, non_negative, positive, run_node
+from truss_assembly.nodes.base import (
+    CellNode,
+    at_least,
+    in_range,
+    non_negative,
+    positive,
+    run_node,
+)
 
 
 @dataclass
@@ -131,6 +138,16 @@ class Coordinator(CellNode):
                                     check=non_negative),
             base_seed=self.param(P + "base_seed", 1, "seed of the first plan request",
                                  check=at_least(0)),
+            # robot-robot plumes across commits (eq. 14): the planners' cone and body
+            plume_half_angle_rad=self.param(P + "plume_half_angle_rad", 0.2618,
+                                            "rad, exhaust cone half-angle (= planners')",
+                                            check=in_range(1e-6, math.pi / 2)),
+            plume_length_m=self.param(P + "plume_length_m", 8.0,
+                                      "m, exhaust cone length (= planners'; 0 = off)",
+                                      check=non_negative),
+            robot_radius_m=self.param(P + "robot_radius_m", 0.5,
+                                      "m, robot body radius a plume must not touch",
+                                      check=non_negative),
             time_budget_s=self.param(P + "plan_time_budget_s", 0.0,
                                      "s wall time per plan (0 = planner's value)",
                                      check=non_negative),
