@@ -555,6 +555,32 @@ class PlanGrid:
             bad_burns=bad_burns)
 
 
+def _inv3(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inverses (...,3,3) and determinants (...) of 3x3 matrices by cofactors, as
+    elementwise array operations (much faster than LAPACK per tiny matrix). Singular
+    matrices give inf/nan entries; the caller masks them."""
+    a00, a01, a02 = a[..., 0, 0], a[..., 0, 1], a[..., 0, 2]
+    a10, a11, a12 = a[..., 1, 0], a[..., 1, 1], a[..., 1, 2]
+    a20, a21, a22 = a[..., 2, 0], a[..., 2, 1], a[..., 2, 2]
+    c00 = a11 * a22 - a12 * a21
+    c01 = a12 * a20 - a10 * a22
+    c02 = a10 * a21 - a11 * a20
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv_det = 1.0 / det
+    out = np.empty(a.shape)
+    out[..., 0, 0] = c00 * inv_det
+    out[..., 1, 0] = c01 * inv_det
+    out[..., 2, 0] = c02 * inv_det
+    out[..., 0, 1] = (a02 * a21 - a01 * a22) * inv_det
+    out[..., 1, 1] = (a00 * a22 - a02 * a20) * inv_det
+    out[..., 2, 1] = (a01 * a20 - a00 * a21) * inv_det
+    out[..., 0, 2] = (a01 * a12 - a02 * a11) * inv_det
+    out[..., 1, 2] = (a02 * a10 - a00 * a12) * inv_det
+    out[..., 2, 2] = (a00 * a11 - a01 * a10) * inv_det
+    return out, det
+
+
 class _Tree:
     """Milestones V (paper Table 1): root x_init, first (x_fms) and second (x_sms)
     milestones. Per node: position (m), arrival velocity before any burn (m/s), grid
@@ -640,13 +666,25 @@ class _Search:
         self.pool_q = int(min(options.n_flight_times,
                               max(1, self.p_edge_max - self.p_min + 1)))
         Q = self.pool_q
+        # per milestone: its pool's flight steps, singular flags, c and e (module doc of
+        # _pool) and the row of the shared explicit-equation table holding its K, F
         self.pool_n = np.zeros(0, int)
         self.pool_steps = np.zeros((0, Q), int)
-        self.pool_K = np.zeros((0, Q, 3, 3))
         self.pool_c = np.zeros((0, Q, 3))
-        self.pool_F = np.zeros((0, Q, 3, 3))
         self.pool_e = np.zeros((0, Q, 3))
         self.pool_sing = np.zeros((0, Q), bool)
+        self.pool_row = np.zeros(0, int)
+        # explicit-equation rows (one per departure grid index m when the pool is every
+        # flight time, else one per milestone): K, F, M = -K Phi11, N = Phi21 + Phi22 M
+        self.n_rows = 0
+        self.row_K = np.zeros((0, Q, 3, 3))
+        self.row_F = np.zeros((0, Q, 3, 3))
+        self.row_M = np.zeros((0, Q, 3, 3))
+        self.row_N = np.zeros((0, Q, 3, 3))
+        self.row_steps = np.zeros((0, Q), int)
+        self.row_sing = np.zeros((0, Q), bool)
+        self.row_n = np.zeros(0, int)
+        self.row_of_m = np.full(grid.n_steps + 1, -1)
         self.stride = max(1, int(round(2.0 / grid.dt)))
 
     # ----------------------------------------------------------------- helpers
@@ -668,55 +706,95 @@ class _Search:
         return int(self.pool_n[i])
 
     def _ensure_pools(self, nodes) -> None:
-        """Compute the missing pools of ``nodes`` (see :meth:`_pool`), all in one batch."""
+        """Compute the missing pools of ``nodes`` (see :meth:`_pool`), all in one batch.
+
+        The matrices K, F, M, N of a flight time depend only on the departure grid index
+        m and the flight steps, not on the milestone: when a milestone's pool is every
+        admissible flight time (no random draw) its row is shared by all milestones at
+        the same m and computed once per request."""
         g, t = self.g, self.tree
         nodes = np.unique(np.asarray(nodes, int))
         top = int(nodes.max()) + 1 if len(nodes) else 0
+        Q = self.pool_q
         if top > len(self.pool_n):                              # grow the pool arrays
             extra = max(top, 2 * len(self.pool_n)) - len(self.pool_n)
-            Q = self.pool_q
             self.pool_n = np.concatenate([self.pool_n, np.full(extra, -1)])
             self.pool_steps = np.concatenate([self.pool_steps, np.zeros((extra, Q), int)])
-            self.pool_K = np.concatenate([self.pool_K, np.zeros((extra, Q, 3, 3))])
             self.pool_c = np.concatenate([self.pool_c, np.zeros((extra, Q, 3))])
-            self.pool_F = np.concatenate([self.pool_F, np.zeros((extra, Q, 3, 3))])
             self.pool_e = np.concatenate([self.pool_e, np.zeros((extra, Q, 3))])
             self.pool_sing = np.concatenate([self.pool_sing, np.ones((extra, Q), bool)])
+            self.pool_row = np.concatenate([self.pool_row, np.full(extra, -1)])
         nodes = nodes[self.pool_n[nodes] < 0]
         if len(nodes) == 0:
             return
-        Q = self.pool_q
-        steps = np.full((len(nodes), Q), self.p_min)
-        n = np.zeros(len(nodes), int)
+        new_m, new_steps, new_n = [], [], []                    # rows to compute
+        rows = np.zeros(len(nodes), int)
         for r, i in enumerate(nodes):                           # RandomTime draws
-            hi = min(self.p_edge_max, g.n_steps - int(t.j[i]))
+            m = int(t.j[i])
+            hi = min(self.p_edge_max, g.n_steps - m)
             count = hi - self.p_min + 1
-            if count <= 0:
-                continue
-            if count <= Q:
-                st = np.arange(self.p_min, hi + 1)
+            if count <= Q:                                      # every flight time
+                row = int(self.row_of_m[m])
+                if row < 0:
+                    row = self.n_rows + len(new_m)
+                    self.row_of_m[m] = row
+                    st = np.arange(self.p_min, hi + 1) if count > 0 else np.zeros(0, int)
+                    new_m.append(m)
+                    new_steps.append(st)
+                    new_n.append(max(count, 0))
             else:
                 st = np.sort(self.p_min + self.rng.choice(count, Q, replace=False))
-            steps[r, :len(st)] = st
-            n[r] = len(st)
-        m = t.j[nodes]
-        phi = np.matmul(g.G[m[:, None] + steps], g.Ginv[m][:, None])   # (N,Q,6,6)
+                row = self.n_rows + len(new_m)
+                new_m.append(m)
+                new_steps.append(st)
+                new_n.append(Q)
+            rows[r] = row
+        if new_m:
+            self._add_rows(np.array(new_m, int), new_steps, np.array(new_n, int))
+        self.pool_row[nodes] = rows
+        self.pool_steps[nodes] = self.row_steps[rows]
+        self.pool_sing[nodes] = self.row_sing[rows]
+        self.pool_n[nodes] = self.row_n[rows]
+        r0 = t.pos[nodes]
+        self.pool_c[nodes] = np.einsum("nqij,nj->nqi", self.row_M[rows], r0)
+        self.pool_e[nodes] = np.einsum("nqij,nj->nqi", self.row_N[rows], r0)
+
+    def _add_rows(self, m: np.ndarray, steps: list, n: np.ndarray) -> None:
+        """Explicit-equation rows for departure grid indices m (R,) and flight steps
+        (list of R arrays, <= Q each): ``Phi = G[m+p] Ginv[m]``, K = Phi12^-1 (3x3
+        cofactor inverse, vectorised), F = Phi22 K, M = -K Phi11, N = Phi21 + Phi22 M;
+        Phi12 with |det| < 1e-10 (|Phi12|_F/sqrt 3)^3 is marked singular."""
+        g, Q = self.g, self.pool_q
+        R = len(m)
+        need = self.n_rows + R
+        if need > len(self.row_K):
+            extra = max(need, 2 * len(self.row_K), 16) - len(self.row_K)
+            for name in ("row_K", "row_F", "row_M", "row_N", "row_steps", "row_sing",
+                         "row_n"):
+                arr = getattr(self, name)
+                setattr(self, name, np.concatenate(
+                    [arr, np.zeros((extra,) + arr.shape[1:], arr.dtype)]))
+        st = np.full((R, Q), self.p_min)
+        for r, s in enumerate(steps):
+            st[r, :len(s)] = s
+        phi = np.matmul(g.G[m[:, None] + np.minimum(st, g.n_steps - m[:, None])],
+                        g.Ginv[m][:, None])                              # (R,Q,6,6)
         p11, p12 = phi[..., :3, :3], phi[..., :3, 3:]
         p21, p22 = phi[..., 3:, :3], phi[..., 3:, 3:]
-        det = np.linalg.det(p12)
+        K, det = _inv3(p12)
         scale = (np.sqrt(np.einsum("nqij,nqij->nq", p12, p12)) / np.sqrt(3.0)) ** 3
         sing = ~(np.abs(det) > 1e-10 * scale) | (np.arange(Q)[None, :] >= n[:, None])
-        K = np.linalg.inv(np.where(sing[..., None, None], np.eye(3), p12))
-        r0 = t.pos[nodes]
-        c = -np.einsum("nqij,nqj->nqi", K, np.einsum("nqij,nj->nqi", p11, r0))
-        self.pool_steps[nodes] = steps
-        self.pool_K[nodes] = K
-        self.pool_c[nodes] = c
-        self.pool_F[nodes] = np.matmul(p22, K)
-        self.pool_e[nodes] = np.einsum("nqij,nj->nqi", p21, r0) + np.einsum(
-            "nqij,nqj->nqi", p22, c)
-        self.pool_sing[nodes] = sing
-        self.pool_n[nodes] = n
+        K[sing] = 0.0
+        M = -np.matmul(K, p11)
+        sl = slice(self.n_rows, need)
+        self.row_K[sl] = K
+        self.row_F[sl] = np.matmul(p22, K)
+        self.row_M[sl] = M
+        self.row_N[sl] = p21 + np.matmul(p22, M)
+        self.row_steps[sl] = st
+        self.row_sing[sl] = sing
+        self.row_n[sl] = n
+        self.n_rows = need
 
     def _pick_batch(self, group, n_groups, J, par, steps, x_post, dv, end_pos,
                     final_dv=None) -> np.ndarray:
@@ -788,9 +866,10 @@ class _Search:
             par = nodes[grp]
             r1 = self.goal[:3]
             vm = valid.reshape(-1)
-            v_dep = (np.einsum("nqij,j->nqi", self.pool_K[nodes], r1)
+            rows = self.pool_row[nodes]
+            v_dep = (np.einsum("nqij,j->nqi", self.row_K[rows], r1)
                      + self.pool_c[nodes]).reshape(-1, 3)[vm]
-            v_arr = (np.einsum("nqij,j->nqi", self.pool_F[nodes], r1)
+            v_arr = (np.einsum("nqij,j->nqi", self.row_F[rows], r1)
                      + self.pool_e[nodes]).reshape(-1, 3)[vm]
             dv_dep = v_dep - t.vel[par]
             dv_fin = self.goal[3:] - v_arr
@@ -864,7 +943,7 @@ class _Search:
         qq = np.tile(np.arange(Q), len(nb))[valid]
         steps = self.pool_steps[nb].reshape(-1)[valid]
         target = xr[grp]
-        v_dep = (np.einsum("pqij,pj->pqi", self.pool_K[nb], xr[grp_nb])       # eq. 9
+        v_dep = (np.einsum("pqij,pj->pqi", self.row_K[self.pool_row[nb]], xr[grp_nb])  # eq. 9
                  + self.pool_c[nb]).reshape(-1, 3)[valid]
         dv = v_dep - t.vel[par]                                         # Explicit_Equation
         # eq. 12, and room left for the goal connection after the new milestone
@@ -882,7 +961,8 @@ class _Search:
                 continue                                        # V_pn empty: dropped
             c = k[b]
             pn = int(par[c])                                    # x_pn
-            v_arr = self.pool_F[pn, qq[c]] @ xr[gi] + self.pool_e[pn, qq[c]]  # dV^+ eq. 10
+            v_arr = (self.row_F[self.pool_row[pn], qq[c]] @ xr[gi]
+                     + self.pool_e[pn, qq[c]])                          # dV^+ eq. 10
             new.append(t.add(xr[gi], v_arr, int(t.j[pn] + steps[c]), float(J[b]), pn,
                              dv[c], int(t.depth[pn] + 1), 1, int(steps[c])))
             self.n_first += 1
