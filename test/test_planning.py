@@ -212,3 +212,32 @@ robots:
 def test_bad_overrides_are_an_answer_not_an_exception():
     res = PLANNER.plan([0.0, -20, 0, 0, 0, 0], [0.0, 20, 0, 0, 0, 0], 0.0, t_max_s=-5.0)
     assert not res.success and res.reason == "invalid_request"
+
+
+@pytest.mark.parametrize("dt, stride", [(1.0, 16), (0.5, 7), (2.0, 8), (1.0, 1)])
+def test_adaptive_arc_screen_equals_the_full_check(dt, stride):
+    """PlanGrid.arcs_clear_screened (coarse samples, Lipschitz-proven intervals, local
+    refinement) gives exactly the answer of the full check at every grid step, on arcs
+    that graze, cross and miss spheres, struts and a moving robot."""
+    o = OPT.replace(dt_s=dt)
+    other = MovingSphere(600.0 + np.array([0.0, 150.0, 300.0]),
+                         [(-15.0, 5.0, 0.0), (0.0, 0.0, 0.0), (15.0, -5.0, 0.0)], 0.5)
+    struts = [((-3.0, -2.0, -6.0), (-3.0, -2.0, 6.0), 0.05),
+              ((3.0, 2.0, -6.0), (3.0, 2.0, 6.0), 0.05),
+              ((-3.0, -2.0, 0.0), (3.0, 2.0, 0.0), 0.05)]
+    ko = KeepOuts.build(spheres=[((0.0, 12.0, 0.0), 4.0), ((0.0, -8.0, 2.0), 2.5)],
+                        capsules=struts, moving=[other])
+    n_steps = int(round(300.0 / dt))
+    grid = PlanGrid(PLANNER.orbit, o, 600.0, ko, n_steps)
+    rng = np.random.default_rng(7)
+    A = 600
+    m0 = rng.integers(0, n_steps // 2, A)
+    steps = rng.integers(2, n_steps // 2, A)
+    r = rng.uniform(-20, 20, (A, 3))
+    aim = rng.uniform(-8, 8, (A, 3)) + np.array([0.0, 2.0, 0.0])     # towards the bodies
+    v = (aim - r) / rng.uniform(40, 200, (A, 1)) + rng.normal(0, 0.02, (A, 3))
+    x_post = np.concatenate([r, v], axis=1)
+    full = grid._arcs_clear_fine(m0, x_post, steps, np.arange(A))
+    fast = grid.arcs_clear_screened(m0, x_post, steps, stride)
+    assert 0.1 < full.mean() < 0.9           # a real mix of passing and failing arcs
+    assert np.array_equal(full, fast)

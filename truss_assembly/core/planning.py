@@ -76,6 +76,9 @@ from truss_assembly.core.lower_bound import lower_bound_from_w, reachable_within
 __all__ = ["PlannerOptions", "PlanResult", "Planner", "PlanGrid", "Verification",
            "REASONS"]
 
+# first-level sample spacing (s) of the adaptive arc screen (PlanGrid.arcs_clear_screened)
+_SCREEN_STRIDE_S = 16.0
+
 REASONS = {
     "": "a plan was found",
     "invalid_request": "start/goal/time not finite or of the wrong shape",
@@ -409,25 +412,99 @@ class PlanGrid:
 
     def arcs_clear_screened(self, m0, x_post: np.ndarray, steps: np.ndarray,
                             stride: int) -> np.ndarray:
-        """Same answer as :meth:`arcs_clear` on the full samples, computed coarse-first,
-        for arcs leaving grid indices ``m0`` (A,) (or one int) with post-burn states
-        ``x_post`` (A,6) for ``steps`` (A,) grid steps.
+        """Same answer as :meth:`arcs_clear` on the full samples (every grid step), for
+        arcs leaving grid indices ``m0`` (A,) (or one int) with post-burn states
+        ``x_post`` (A,6) for ``steps`` (A,) grid steps, computed coarse-first and refined
+        only where needed. Returns ok (A,).
 
-        At every ``stride``-th grid sample (and the end) the clearance D_i and speed are
-        evaluated. Fine samples are within ``stride*dt/2`` of a coarse one and clearance is
-        Lipschitz with constant ``V = v_robot + v_obstacle``, so when ``D_i - V stride dt/2
-        >= r_req + pad(V_up)`` everywhere (``V_up`` = coarse max speed + a_max stride dt/2)
-        the arc passes the fine test; when a coarse sample (itself a fine sample) fails
-        ``r_req + pad(coarse max speed)`` it fails it. Only undecided arcs are sampled
-        fully. Returns ok (A,)."""
+        Level 0 evaluates every ``stride``-th sample of each arc (and its end): the
+        clearance D and the speed. Clearance is Lipschitz in time with constant ``V =
+        v_up + v_obstacle`` (``v_up`` = coarse max speed + a_max stride dt/2 bounds the
+        robot's speed everywhere on the arc), so every fine sample strictly between two
+        evaluated samples a < b has clearance >= (D_a + D_b - V (b - a) dt) / 2. An
+        interval whose bound reaches ``r_req + pad(v_up)`` (>= the fine test's threshold)
+        is proven; the others are split in four and their new samples evaluated, until
+        every interval is proven or has no inner sample. An evaluated sample (itself a
+        fine sample) below ``r_req + pad(coarse max speed)`` (<= the fine threshold)
+        rejects its arc; an arc with a sample between the two thresholds gets the full
+        fine test. Accepted arcs therefore pass the fine test and rejected ones fail it."""
         steps = np.asarray(steps, int)
         A = len(steps)
         m0 = np.broadcast_to(np.asarray(m0, int), (A,))
-        if self.keepouts.empty:
+        if self.keepouts.empty or A == 0:
             return np.ones(A, bool)
-        if stride <= 1 or steps.max() < 4 * stride:
-            return self._arcs_clear_fine(m0, x_post, steps, np.arange(A))
-        return self._arcs_clear_coarse(m0, x_post, steps, stride)
+        stride = max(1, int(stride))
+        ok = np.zeros(A, bool)
+        L = int(steps.max())
+        ks = np.arange(0, L + 1, stride)
+        per = max(1, 400_000 // (len(ks) + 1))                    # arcs per gather block
+        dt = self.dt
+        half = stride * dt / 2.0
+        y_all = np.einsum("aij,aj->ai", self.Ginv[m0], x_post)
+        thr_up = np.empty(A)
+        thr_lo = np.empty(A)
+        v_rel = np.empty(A)
+        reject = np.zeros(A, bool)
+        ambiguous = np.zeros(A, bool)
+        pend = []
+        for s0 in range(0, A, per):
+            sl = slice(s0, min(A, s0 + per))
+            mm, stp = m0[sl], steps[sl]
+            off = np.concatenate([np.minimum(ks[None, :], stp[:, None]), stp[:, None]], axis=1)
+            idx = mm[:, None] + off
+            st = np.einsum("akij,aj->aki", self.G[idx], y_all[sl])   # (a, K+1, 6)
+            speed = np.sqrt(np.einsum("aki,aki->ak", st[..., 3:], st[..., 3:])).max(axis=1)
+            rmax = np.sqrt(np.einsum("aki,aki->ak", st[..., :3], st[..., :3])).max(axis=1)
+            a_max = relative_accel_bound(*self._acc, rmax + speed * half * 2, speed + 1.0)
+            v_up = speed + a_max * half
+            tu = self.r_req + (v_up + a_max * dt / 2.0) * dt / 2.0       # >= fine threshold
+            tl = self.r_req + speed * dt / 2.0                           # <= fine threshold
+            vr = v_up + self.grid.max_moving_speed
+            thr_up[sl], thr_lo[sl], v_rel[sl] = tu, tl, vr
+            cutoff = float(np.max(tu + vr * half)) + 1.0
+            D = self.grid.clearance(st[..., :3], idx, cutoff=cutoff)   # (a, K+1)
+            reject[sl] = (D < tl[:, None]).any(axis=1)
+            ambiguous[sl] = (D < tu[:, None]).any(axis=1)
+            # intervals between consecutive evaluated samples still to prove
+            ka, kb = off[:, :-1], off[:, 1:]
+            bound = 0.5 * (D[:, :-1] + D[:, 1:] - vr[:, None] * (kb - ka) * dt)
+            todo = (kb - ka >= 2) & (bound < tu[:, None]) & ~reject[sl][:, None]
+            ai, ci = np.nonzero(todo)
+            pend.append((s0 + ai, ka[ai, ci], kb[ai, ci], D[ai, ci], D[ai, ci + 1]))
+        arc, ka, kb, Da, Db = (np.concatenate(x) for x in zip(*pend))
+        frac = np.array([1, 2, 3])
+        while len(arc):
+            keep = ~reject[arc]
+            arc, ka, kb, Da, Db = arc[keep], ka[keep], kb[keep], Da[keep], Db[keep]
+            if len(arc) == 0:
+                break
+            ln = kb - ka
+            pts = ka[:, None] + np.where(ln[:, None] >= 4, (ln[:, None] * frac) // 4, frac)
+            valid = pts < kb[:, None]
+            pa = np.broadcast_to(arc[:, None], pts.shape)[valid]
+            pk = pts[valid]
+            j = m0[pa] + pk
+            pos = np.einsum("nij,nj->ni", self.G[j, :3, :], y_all[pa])
+            cutoff = float(np.max(thr_up[pa] + v_rel[pa] * half)) + 1.0
+            d = self.grid.clearance(pos, j, cutoff=cutoff)
+            reject[pa[d < thr_lo[pa]]] = True
+            ambiguous[pa[d < thr_up[pa]]] = True
+            Dp = np.broadcast_to(Db[:, None], pts.shape).copy()
+            Dp[valid] = d
+            P = np.where(valid, pts, kb[:, None])
+            Bk = np.concatenate([ka[:, None], P, kb[:, None]], axis=1)       # (n, 5)
+            BD = np.concatenate([Da[:, None], Dp, Db[:, None]], axis=1)
+            lk, rk = Bk[:, :-1], Bk[:, 1:]
+            bound = 0.5 * (BD[:, :-1] + BD[:, 1:] - v_rel[arc][:, None] * (rk - lk) * dt)
+            todo = (rk - lk >= 2) & (bound < thr_up[arc][:, None])
+            ii, ci = np.nonzero(todo)
+            arc, ka, kb = arc[ii], lk[ii, ci], rk[ii, ci]
+            Da, Db = BD[ii, ci], BD[ii, ci + 1]
+        ok = ~reject & ~ambiguous
+        fall = np.nonzero(ambiguous & ~reject)[0]
+        if len(fall):
+            ok[fall] = self._arcs_clear_fine(m0, x_post, steps, fall)[fall]
+        return ok
 
     def _gather(self, m0, x_post, steps, ks):
         """States (a,K,6) of arcs at offsets ks clipped to their ends, plus the end
@@ -436,36 +513,6 @@ class PlanGrid:
                               (m0 + steps)[:, None]], axis=1)
         y = np.einsum("aij,aj->ai", self.Ginv[m0], x_post)
         return np.einsum("akij,aj->aki", self.G[idx], y), idx
-
-    def _arcs_clear_coarse(self, m0, x_post, steps, stride) -> np.ndarray:
-        A = len(steps)
-        ok = np.zeros(A, bool)
-        L = int(steps.max())
-        ks = np.arange(0, L + 1, stride)
-        per = max(1, 400_000 // (len(ks) + 1))                    # arcs per gather block
-        todo_all = []
-        for s0 in range(0, A, per):
-            sl = slice(s0, min(A, s0 + per))
-            mm, stp = m0[sl], steps[sl]
-            st, idx = self._gather(mm, x_post[sl], stp, ks)        # (a, Kc+1, 6)
-            speed = np.sqrt(np.einsum("aki,aki->ak", st[..., 3:], st[..., 3:])).max(axis=1)
-            rmax = np.sqrt(np.einsum("aki,aki->ak", st[..., :3], st[..., :3])).max(axis=1)
-            half = stride * self.dt / 2.0
-            a_max = relative_accel_bound(*self._acc, rmax + speed * half * 2, speed + 1.0)
-            v_up = speed + a_max * half
-            pad_lo = speed * self.dt / 2.0                          # <= the fine pad
-            pad_up = (v_up + a_max * self.dt / 2.0) * self.dt / 2.0
-            v_rel = v_up + self.grid.max_moving_speed
-            cutoff = self.r_req + float(np.max(pad_up + v_rel * half)) + 1.0
-            dmin = self.grid.clearance(st[..., :3], idx, cutoff=cutoff).min(axis=1)
-            accept = dmin - v_rel * half >= self.r_req + pad_up
-            reject = dmin < self.r_req + pad_lo
-            ok[sl] = accept
-            todo_all.append(s0 + np.nonzero(~accept & ~reject)[0])
-        todo = np.concatenate(todo_all)
-        if len(todo):
-            ok[todo] = self._arcs_clear_fine(m0, x_post, steps, todo)[todo]
-        return ok
 
     def _arcs_clear_fine(self, m0, x_post, steps, which) -> np.ndarray:
         """Full-resolution test of :meth:`arcs_clear` (every grid sample, the arc's own
@@ -685,7 +732,7 @@ class _Search:
         self.row_sing = np.zeros((0, Q), bool)
         self.row_n = np.zeros(0, int)
         self.row_of_m = np.full(grid.n_steps + 1, -1)
-        self.stride = max(1, int(round(2.0 / grid.dt)))
+        self.stride = max(1, int(round(_SCREEN_STRIDE_S / grid.dt)))
 
     # ----------------------------------------------------------------- helpers
     def _out_of_time(self) -> bool:
