@@ -728,6 +728,8 @@ class _Search:
         self.row_F = np.zeros((0, Q, 3, 3))
         self.row_M = np.zeros((0, Q, 3, 3))
         self.row_N = np.zeros((0, Q, 3, 3))
+        self.row_Kg = np.zeros((0, Q, 3))                   # K r_goal, F r_goal
+        self.row_Fg = np.zeros((0, Q, 3))
         self.row_steps = np.zeros((0, Q), int)
         self.row_sing = np.zeros((0, Q), bool)
         self.row_n = np.zeros(0, int)
@@ -816,8 +818,8 @@ class _Search:
         need = self.n_rows + R
         if need > len(self.row_K):
             extra = max(need, 2 * len(self.row_K), 16) - len(self.row_K)
-            for name in ("row_K", "row_F", "row_M", "row_N", "row_steps", "row_sing",
-                         "row_n"):
+            for name in ("row_K", "row_F", "row_M", "row_N", "row_Kg", "row_Fg",
+                         "row_steps", "row_sing", "row_n"):
                 arr = getattr(self, name)
                 setattr(self, name, np.concatenate(
                     [arr, np.zeros((extra,) + arr.shape[1:], arr.dtype)]))
@@ -834,8 +836,11 @@ class _Search:
         K[sing] = 0.0
         M = -np.matmul(K, p11)
         sl = slice(self.n_rows, need)
+        F = np.matmul(p22, K)
         self.row_K[sl] = K
-        self.row_F[sl] = np.matmul(p22, K)
+        self.row_F[sl] = F
+        self.row_Kg[sl] = K @ self.goal[:3]
+        self.row_Fg[sl] = F @ self.goal[:3]
         self.row_M[sl] = M
         self.row_N[sl] = p21 + np.matmul(p22, M)
         self.row_steps[sl] = st
@@ -843,100 +848,103 @@ class _Search:
         self.row_n[sl] = n
         self.n_rows = need
 
-    def _pick_batch(self, group, n_groups, J, par, steps, x_post, dv, end_pos,
-                    final_dv=None) -> np.ndarray:
-        """Per group (one x_rand, or one milestone's goal connection) the index of its
+    def _pick_batch(self, J, par, steps, v_dep, dv, end_pos, final_dv=None) -> np.ndarray:
+        """Per group (one x_rand, or one milestone's goal connection) the column of its
         least-J candidate whose arc and burns satisfy eqs. 13-14, or -1.
 
-        Candidates (C,): group ids, cost J, parent milestone, flight steps, post-burn
-        state (C,6), departure burn (C,3), arrival point end_pos (C,3) and, for goal
-        connections, the final burn (C,3) whose plume is checked at the arrival. Each
-        group's candidates are checked lazily in J order in windows of ``check_chunk``,
-        then twice, four times ... as many, all groups' windows in one vectorised batch:
-        the answer equals checking every candidate and taking the least-J feasible one
-        per group."""
+        Candidates as dense (G, C) arrays: cost J (inf = excluded, e.g. eq. 12 failed),
+        parent milestone ``par``, flight ``steps``, post-burn velocity ``v_dep`` (G,C,3)
+        and departure burn ``dv`` (G,C,3) at the parent, arrival points ``end_pos`` (G,3)
+        and, for goal connections, the final burn ``final_dv`` (G,C,3) whose plume is
+        checked at the arrival. Each group's candidates are checked lazily in J order in
+        windows of ``check_chunk``, then three times as many, ... -- all groups' windows
+        in one vectorised batch (the window's ranks by a partial sort): the answer equals
+        checking every candidate and taking the least-J feasible one per group."""
         g, t = self.g, self.tree
-        best = np.full(n_groups, -1)
-        if len(J) == 0:
+        G, C = J.shape
+        best = np.full(G, -1)
+        if G == 0 or C == 0:
             return best
-        order = np.lexsort((J, group))
-        gs = group[order]
-        start = np.searchsorted(gs, gs, side="left")
-        rank = np.arange(len(order)) - start
-        chunk = self.o.check_chunk
-        open_ = np.ones(n_groups, bool)
-        lo, hi = 0, chunk
-        while True:
-            sel = (rank >= lo) & (rank < hi)
-            sel &= open_[gs]
-            if not np.any(sel):
+        open_ = np.isfinite(J).any(axis=1)
+        lo, hi = 0, self.o.check_chunk
+        while lo < C:
+            rows = np.nonzero(open_)[0]
+            if len(rows) == 0 or self._out_of_time():
                 return best
-            if self._out_of_time():
-                return best
-            cand = order[sel]
-            ok = g.plume_ok(t.pos[par[cand]], dv[cand], t.j[par[cand]])
-            if final_dv is not None and np.any(ok):
-                k = np.nonzero(ok)[0]
-                ok[k] = g.plume_ok(end_pos[cand[k]], final_dv[cand[k]],
-                                   t.j[par[cand[k]]] + steps[cand[k]])
-            if np.any(ok):
-                k = np.nonzero(ok)[0]
-                c = cand[k]
-                ok[k] = g.arcs_clear_screened(t.j[par[c]], x_post[c], steps[c], self.stride)
-            # first feasible per group in J order (cand is sorted by group, then J)
-            hit = cand[ok]
+            Jr = J[rows]
+            if hi < C:
+                part = np.argpartition(Jr, hi - 1, axis=1)[:, :hi]
+                o = np.argsort(np.take_along_axis(Jr, part, axis=1), axis=1, kind="stable")
+                cols = np.take_along_axis(part, o, axis=1)[:, lo:hi]
+            else:
+                cols = np.argsort(Jr, axis=1, kind="stable")[:, lo:hi]
+            live = np.isfinite(np.take_along_axis(Jr, cols, axis=1))
+            # a window reaching an excluded candidate ends its group after this round
+            open_[rows[~live.all(axis=1)]] = False
+            gi = np.broadcast_to(rows[:, None], cols.shape)[live]
+            ci = cols[live]
+            pn = par[gi, ci]
+            jp = t.j[pn]
+            if final_dv is None:
+                ok = g.plume_ok(t.pos[pn], dv[gi, ci], jp)
+            else:
+                n_c = len(gi)
+                both = g.plume_ok(np.concatenate([t.pos[pn], end_pos[gi]]),
+                                  np.concatenate([dv[gi, ci], final_dv[gi, ci]]),
+                                  np.concatenate([jp, jp + steps[gi, ci]]))
+                ok = both[:n_c] & both[n_c:]
+            k = np.nonzero(ok)[0]
+            if len(k):
+                x_post = np.concatenate([t.pos[pn[k]], v_dep[gi[k], ci[k]]], axis=1)
+                ok[k] = g.arcs_clear_screened(jp[k], x_post, steps[gi[k], ci[k]],
+                                              self.stride)
+            # first feasible per group in J order (gi is by group, then by J)
+            hit = np.nonzero(ok)[0]
             if len(hit):
-                hg = group[hit]
+                hg = gi[hit]
                 first = np.unique(hg, return_index=True)[1]
-                best[hg[first]] = hit[first]
+                best[hg[first]] = ci[hit[first]]
                 open_[hg[first]] = False
-            lo, hi = hi, hi + 2 * (hi - lo)               # windows of 8, 16, 32, ...
+            lo, hi = hi, hi + 2 * (hi - lo)               # windows of 8, 16, 48, ...
+        return best
 
     # ------------------------------------------------------------ goal connection
-    def connect_goals(self, nodes) -> list:
+    def connect_goals(self, nodes) -> dict:
         """Is x_end reachable from each milestone (Build_Tree's loop test)? Per node N_s
         flight times from its pool (RandomTime), eq. 12 on both burns, then the least-J
         feasible arc (departure + final velocity-matching burn); one batch for all
-        nodes. Returns a :class:`_Solution` or None per node."""
+        nodes. Returns {node: :class:`_Solution`} for the nodes with a connection."""
         o, g, t = self.o, self.g, self.tree
-        nodes = [int(i) for i in nodes if t.depth[i] + 2 <= o.max_impulses]
-        if nodes:
-            self._ensure_pools(np.array(nodes))
-        sizes = np.array([self.pool_n[i] for i in nodes], int)
-        nodes = np.array(nodes, int)[sizes > 0] if len(nodes) else np.zeros(0, int)
-        sizes = sizes[sizes > 0] if len(sizes) else sizes
+        nodes = np.asarray(nodes, int)
+        nodes = nodes[t.depth[nodes] + 2 <= o.max_impulses]
         out = {}
-        if len(nodes):
-            Q = self.pool_q
-            valid = np.arange(Q)[None, :] < sizes[:, None]               # (N, Q)
-            grp = np.repeat(np.arange(len(nodes)), Q)[valid.reshape(-1)]
-            par = nodes[grp]
-            r1 = self.goal[:3]
-            vm = valid.reshape(-1)
-            rows = self.pool_row[nodes]
-            v_dep = (np.einsum("nqij,j->nqi", self.row_K[rows], r1)
-                     + self.pool_c[nodes]).reshape(-1, 3)[vm]
-            v_arr = (np.einsum("nqij,j->nqi", self.row_F[rows], r1)
-                     + self.pool_e[nodes]).reshape(-1, 3)[vm]
-            dv_dep = v_dep - t.vel[par]
-            dv_fin = self.goal[3:] - v_arr
-            steps = self.pool_steps[nodes].reshape(-1)[vm]
-            good = ~self.pool_sing[nodes].reshape(-1)[vm]
-            good &= np.einsum("ai,ai->a", dv_dep, dv_dep) <= o.delta_v_max_mps ** 2
-            good &= np.einsum("ai,ai->a", dv_fin, dv_fin) <= o.delta_v_max_mps ** 2
-            k = np.nonzero(good)[0]
-            J = (t.cost[par[k]] + np.abs(dv_dep[k]).sum(1) + np.abs(dv_fin[k]).sum(1)
-                 + o.k_weight * steps[k] * g.dt)
-            x_post = np.concatenate([t.pos[par[k]], v_dep[k]], axis=1)
-            best = self._pick_batch(grp[k], len(nodes), J, par[k], steps[k], x_post,
-                                    dv_dep[k], np.broadcast_to(r1, (len(k), 3)),
-                                    final_dv=dv_fin[k])
-            for gi, b in enumerate(best):
-                if b >= 0:
-                    c = k[b]
-                    out[int(nodes[gi])] = _Solution(int(nodes[gi]), int(steps[c]),
-                                                    dv_dep[c].copy(), dv_fin[c].copy(),
-                                                    float(J[b]))
+        if len(nodes) == 0:
+            return out
+        self._ensure_pools(nodes)
+        nodes = nodes[self.pool_n[nodes] > 0]
+        if len(nodes) == 0:
+            return out
+        rows = self.pool_row[nodes]
+        v_dep = self.row_Kg[rows] + self.pool_c[nodes]                      # (N,Q,3) eq. 9
+        v_arr = self.row_Fg[rows] + self.pool_e[nodes]                      # eq. 10
+        dv_dep = v_dep - t.vel[nodes][:, None, :]
+        dv_fin = self.goal[3:] - v_arr
+        steps = self.pool_steps[nodes]
+        lim = o.delta_v_max_mps ** 2
+        good = ~self.pool_sing[nodes]
+        good &= np.einsum("nqi,nqi->nq", dv_dep, dv_dep) <= lim
+        good &= np.einsum("nqi,nqi->nq", dv_fin, dv_fin) <= lim
+        J = (t.cost[nodes][:, None] + np.abs(dv_dep).sum(-1) + np.abs(dv_fin).sum(-1)
+             + (o.k_weight * g.dt) * steps)
+        J = np.where(good, J, np.inf)
+        par = np.broadcast_to(nodes[:, None], J.shape)
+        end = np.broadcast_to(self.goal[:3], (len(nodes), 3))
+        best = self._pick_batch(J, par, steps, v_dep, dv_dep, end, final_dv=dv_fin)
+        for gi in np.nonzero(best >= 0)[0]:
+            c = best[gi]
+            out[int(nodes[gi])] = _Solution(int(nodes[gi]), int(steps[gi, c]),
+                                            dv_dep[gi, c].copy(), dv_fin[gi, c].copy(),
+                                            float(J[gi, c]))
         return out
 
     def _try_goals(self, nodes) -> None:
@@ -972,65 +980,63 @@ class _Search:
         xr = self._random_states(n)
         if len(xr) == 0:
             return []
-        nb = t.neighbours(xr, o.n_neighbors).reshape(len(xr), -1)       # N_n
-        grp = np.repeat(np.arange(len(xr)), nb.shape[1])
-        nb = nb.reshape(-1)
-        ok = t.depth[nb] + 3 <= o.max_impulses
-        self._ensure_pools(nb[ok])
-        sizes = np.where(ok, self.pool_n[np.minimum(nb, len(self.pool_n) - 1)], 0)
-        ok &= sizes > 0
-        grp, nb, sizes = grp[ok], nb[ok], sizes[ok]
-        if len(nb) == 0:
-            return []
+        nb = t.neighbours(xr, o.n_neighbors).reshape(len(xr), -1)       # N_n (X, k)
+        X, k = nb.shape
+        self._ensure_pools(nb.reshape(-1))
         Q = self.pool_q                                                 # t_p: the pools
-        valid = (np.arange(Q)[None, :] < sizes[:, None]).reshape(-1)
-        par = np.repeat(nb, Q)[valid]
-        grp_nb = grp
-        grp = np.repeat(grp, Q)[valid]
-        qq = np.tile(np.arange(Q), len(nb))[valid]
-        steps = self.pool_steps[nb].reshape(-1)[valid]
-        target = xr[grp]
-        v_dep = (np.einsum("pqij,pj->pqi", self.row_K[self.pool_row[nb]], xr[grp_nb])  # eq. 9
-                 + self.pool_c[nb]).reshape(-1, 3)[valid]
-        dv = v_dep - t.vel[par]                                         # Explicit_Equation
+        rows = self.pool_row[nb]
+        v_dep = (np.einsum("xkqij,xj->xkqi", self.row_K[rows], xr)          # eq. 9
+                 + self.pool_c[nb])                                         # (X,k,Q,3)
+        dv = v_dep - t.vel[nb][:, :, None, :]                               # Explicit_Equation
+        steps = self.pool_steps[nb]                                         # (X,k,Q)
         # eq. 12, and room left for the goal connection after the new milestone
-        good = ~self.pool_sing[nb].reshape(-1)[valid]
-        good &= t.j[par] + steps <= g.n_steps - self.p_min
-        good &= np.einsum("ai,ai->a", dv, dv) <= o.delta_v_max_mps ** 2
-        k = np.nonzero(good)[0]
-        J = t.cost[par[k]] + np.abs(dv[k]).sum(1) + o.k_weight * steps[k] * g.dt
-        x_post = np.concatenate([t.pos[par[k]], v_dep[k]], axis=1)
-        best = self._pick_batch(grp[k], len(xr), J, par[k], steps[k], x_post, dv[k],
-                                target[k])
+        good = ~self.pool_sing[nb]
+        good &= (t.depth[nb] + 3 <= o.max_impulses)[..., None]
+        good &= t.j[nb][..., None] + steps <= g.n_steps - self.p_min
+        good &= np.einsum("xkqi,xkqi->xkq", dv, dv) <= o.delta_v_max_mps ** 2
+        J = t.cost[nb][..., None] + np.abs(dv).sum(-1) + (o.k_weight * g.dt) * steps
+        J = np.where(good, J, np.inf).reshape(X, k * Q)
+        par = np.broadcast_to(nb[:, :, None], (X, k, Q)).reshape(X, k * Q)
+        best = self._pick_batch(J, par, steps.reshape(X, k * Q), v_dep.reshape(X, k * Q, 3),
+                                dv.reshape(X, k * Q, 3), xr)
         new = []
-        for gi, b in enumerate(best):
-            if b < 0:
-                continue                                        # V_pn empty: dropped
-            c = k[b]
-            pn = int(par[c])                                    # x_pn
-            v_arr = (self.row_F[self.pool_row[pn], qq[c]] @ xr[gi]
-                     + self.pool_e[pn, qq[c]])                          # dV^+ eq. 10
-            new.append(t.add(xr[gi], v_arr, int(t.j[pn] + steps[c]), float(J[b]), pn,
-                             dv[c], int(t.depth[pn] + 1), 1, int(steps[c])))
+        for gi in np.nonzero(best >= 0)[0]:                     # V_pn empty: dropped
+            c = int(best[gi])
+            pn, q = int(par[gi, c]), c % Q                          # x_pn
+            st = int(steps.reshape(X, -1)[gi, c])
+            v_arr = (self.row_F[self.pool_row[pn], q] @ xr[gi]
+                     + self.pool_e[pn, q])                              # dV^+ eq. 10
+            new.append(t.add(xr[gi], v_arr, int(t.j[pn] + st), float(J[gi, c]), pn,
+                             dv.reshape(X, -1, 3)[gi, c], int(t.depth[pn] + 1), 1, st))
             self.n_first += 1
         return new
 
     def second_milestone(self, f: int) -> list[int]:
         """Second_Milestone(x_fms, dV_fms, t_fms) (Table 4): n_s splits of the verified
         edge x_pn -> x_fms at t_rand in (0, t_fms - t_pn)."""
+        return self.second_milestones([f])
+
+    def second_milestones(self, fs) -> list[int]:
+        """Second_Milestone (Table 4) for several first milestones ``fs`` at once: per
+        x_fms, n_s splits of its verified edge x_pn -> x_fms at t_rand uniform in the
+        grid steps (0, t_fms - t_pn); the coasting state there is x_sms (same departure
+        burn at x_pn)."""
         o, g, t = self.o, self.g, self.tree
-        pn, p = int(t.parent[f]), int(t.steps[f])
+        fs = np.asarray([f for f in fs if t.steps[f] >= 2], int)
+        if len(fs) == 0 or o.n_second == 0:
+            return []
+        fs = np.repeat(fs, o.n_second)
+        pn, p = t.parent[fs], t.steps[fs]
+        t_rand = self.rng.integers(1, p)                                    # grid steps
+        x_post = np.concatenate([t.pos[pn], t.vel[pn] + t.dv[fs]], axis=1)
+        jp = t.j[pn]
+        m = jp + t_rand
+        x = np.einsum("nij,nj->ni", g.G[m], np.einsum("nij,nj->ni", g.Ginv[jp], x_post))
+        cost = t.cost[pn] + np.abs(t.dv[fs]).sum(1) + o.k_weight * t_rand * g.dt
         out = []
-        if p < 2:
-            return out
-        x_post = np.concatenate([t.pos[pn], t.vel[pn] + t.dv[f]])
-        for _ in range(o.n_second):
-            t_rand = int(self.rng.integers(1, p))                # grid steps
-            m = int(t.j[pn]) + t_rand
-            x = g.G[m] @ (g.Ginv[int(t.j[pn])] @ x_post)
-            cost = t.cost[pn] + np.abs(t.dv[f]).sum() + o.k_weight * t_rand * g.dt
-            out.append(t.add(x[:3], x[3:], m, float(cost), pn, t.dv[f], int(t.depth[pn] + 1),
-                             2, t_rand))
+        for r in range(len(fs)):
+            out.append(t.add(x[r, :3], x[r, 3:], int(m[r]), float(cost[r]), int(pn[r]),
+                             t.dv[fs[r]], int(t.depth[pn[r]] + 1), 2, int(t_rand[r])))
             self.n_second += 1
         return out
 
@@ -1055,9 +1061,8 @@ class _Search:
                 return
             n = min(batch, o.max_first_milestones - self.n_first,
                     self.max_iterations - self.iterations)
-            new = []
-            for f in self.first_milestones(n):
-                new += [f] + self.second_milestone(f)
+            firsts = self.first_milestones(n)
+            new = firsts + self.second_milestones(firsts)
             if new:
                 self._try_goals(new)
             if self._out_of_time() and len(self.solutions) < o.n_solutions:
