@@ -713,26 +713,31 @@ class _Search:
         self.pool_q = int(min(options.n_flight_times,
                               max(1, self.p_edge_max - self.p_min + 1)))
         Q = self.pool_q
-        # per milestone: its pool's flight steps, singular flags, c and e (module doc of
-        # _pool) and the row of the shared explicit-equation table holding its K, F
-        self.pool_n = np.zeros(0, int)
-        self.pool_steps = np.zeros((0, Q), int)
-        self.pool_c = np.zeros((0, Q, 3))
-        self.pool_e = np.zeros((0, Q, 3))
-        self.pool_sing = np.zeros((0, Q), bool)
-        self.pool_row = np.zeros(0, int)
+        # Pools in component-major ("structure of arrays") layout, flight times last, so
+        # the batched products below run over contiguous memory. Per milestone: its
+        # pool's flight steps, singular flags, c and e (see _pool) (N,3,Q) and the row
+        # of the shared explicit-equation table holding its K, F.
+        cap = options.max_first_milestones * (1 + options.n_second) + 1
+        self.pool_n = np.full(cap, -1)
+        self.pool_steps = np.zeros((cap, Q), int)
+        self.pool_c = np.zeros((cap, 3, Q))
+        self.pool_e = np.zeros((cap, 3, Q))
+        self.pool_sing = np.ones((cap, Q), bool)
+        self.pool_row = np.full(cap, -1)
         # explicit-equation rows (one per departure grid index m when the pool is every
-        # flight time, else one per milestone): K, F, M = -K Phi11, N = Phi21 + Phi22 M
+        # flight time, else one per milestone), (R,3,3,Q): K, F, M = -K Phi11,
+        # N = Phi21 + Phi22 M; (R,3,Q): K r_goal, F r_goal
+        rcap = min(cap, grid.n_steps + 1) if self.p_edge_max - self.p_min + 1 <= Q else cap
         self.n_rows = 0
-        self.row_K = np.zeros((0, Q, 3, 3))
-        self.row_F = np.zeros((0, Q, 3, 3))
-        self.row_M = np.zeros((0, Q, 3, 3))
-        self.row_N = np.zeros((0, Q, 3, 3))
-        self.row_Kg = np.zeros((0, Q, 3))                   # K r_goal, F r_goal
-        self.row_Fg = np.zeros((0, Q, 3))
-        self.row_steps = np.zeros((0, Q), int)
-        self.row_sing = np.zeros((0, Q), bool)
-        self.row_n = np.zeros(0, int)
+        self.row_K = np.zeros((rcap, 3, 3, Q))
+        self.row_F = np.zeros((rcap, 3, 3, Q))
+        self.row_M = np.zeros((rcap, 3, 3, Q))
+        self.row_N = np.zeros((rcap, 3, 3, Q))
+        self.row_Kg = np.zeros((rcap, 3, Q))
+        self.row_Fg = np.zeros((rcap, 3, Q))
+        self.row_steps = np.zeros((rcap, Q), int)
+        self.row_sing = np.ones((rcap, Q), bool)
+        self.row_n = np.zeros(rcap, int)
         self.row_of_m = np.full(grid.n_steps + 1, -1)
         self.stride = max(1, int(round(_SCREEN_STRIDE_S / grid.dt)))
 
@@ -769,8 +774,8 @@ class _Search:
             extra = max(top, 2 * len(self.pool_n)) - len(self.pool_n)
             self.pool_n = np.concatenate([self.pool_n, np.full(extra, -1)])
             self.pool_steps = np.concatenate([self.pool_steps, np.zeros((extra, Q), int)])
-            self.pool_c = np.concatenate([self.pool_c, np.zeros((extra, Q, 3))])
-            self.pool_e = np.concatenate([self.pool_e, np.zeros((extra, Q, 3))])
+            self.pool_c = np.concatenate([self.pool_c, np.zeros((extra, 3, Q))])
+            self.pool_e = np.concatenate([self.pool_e, np.zeros((extra, 3, Q))])
             self.pool_sing = np.concatenate([self.pool_sing, np.ones((extra, Q), bool)])
             self.pool_row = np.concatenate([self.pool_row, np.full(extra, -1)])
         nodes = nodes[self.pool_n[nodes] < 0]
@@ -805,8 +810,8 @@ class _Search:
         self.pool_sing[nodes] = self.row_sing[rows]
         self.pool_n[nodes] = self.row_n[rows]
         r0 = t.pos[nodes]
-        self.pool_c[nodes] = np.einsum("nqij,nj->nqi", self.row_M[rows], r0)
-        self.pool_e[nodes] = np.einsum("nqij,nj->nqi", self.row_N[rows], r0)
+        self.pool_c[nodes] = np.einsum("nijq,nj->niq", self.row_M[rows], r0)
+        self.pool_e[nodes] = np.einsum("nijq,nj->niq", self.row_N[rows], r0)
 
     def _add_rows(self, m: np.ndarray, steps: list, n: np.ndarray) -> None:
         """Explicit-equation rows for departure grid indices m (R,) and flight steps
@@ -816,8 +821,8 @@ class _Search:
         g, Q = self.g, self.pool_q
         R = len(m)
         need = self.n_rows + R
-        if need > len(self.row_K):
-            extra = max(need, 2 * len(self.row_K), 16) - len(self.row_K)
+        if need > len(self.row_K):                              # (rarely) grow
+            extra = max(need, 2 * len(self.row_K)) - len(self.row_K)
             for name in ("row_K", "row_F", "row_M", "row_N", "row_Kg", "row_Fg",
                          "row_steps", "row_sing", "row_n"):
                 arr = getattr(self, name)
@@ -837,12 +842,13 @@ class _Search:
         M = -np.matmul(K, p11)
         sl = slice(self.n_rows, need)
         F = np.matmul(p22, K)
-        self.row_K[sl] = K
-        self.row_F[sl] = F
-        self.row_Kg[sl] = K @ self.goal[:3]
-        self.row_Fg[sl] = F @ self.goal[:3]
-        self.row_M[sl] = M
-        self.row_N[sl] = p21 + np.matmul(p22, M)
+        soa = (0, 2, 3, 1)                                      # (R,Q,3,3) -> (R,3,3,Q)
+        self.row_K[sl] = K.transpose(soa)
+        self.row_F[sl] = F.transpose(soa)
+        self.row_Kg[sl] = (K @ self.goal[:3]).transpose(0, 2, 1)
+        self.row_Fg[sl] = (F @ self.goal[:3]).transpose(0, 2, 1)
+        self.row_M[sl] = M.transpose(soa)
+        self.row_N[sl] = (p21 + np.matmul(p22, M)).transpose(soa)
         self.row_steps[sl] = st
         self.row_sing[sl] = sing
         self.row_n[sl] = n
@@ -853,15 +859,17 @@ class _Search:
         least-J candidate whose arc and burns satisfy eqs. 13-14, or -1.
 
         Candidates as dense (G, C) arrays: cost J (inf = excluded, e.g. eq. 12 failed),
-        parent milestone ``par``, flight ``steps``, post-burn velocity ``v_dep`` (G,C,3)
-        and departure burn ``dv`` (G,C,3) at the parent, arrival points ``end_pos`` (G,3)
-        and, for goal connections, the final burn ``final_dv`` (G,C,3) whose plume is
-        checked at the arrival. Each group's candidates are checked lazily in J order in
+        parent milestone ``par``, flight ``steps``; post-burn velocity ``v_dep`` and
+        departure burn ``dv`` at the parent as (G, k, 3, Q) with C = k Q (column c =
+        neighbour c // Q, flight time c % Q); arrival points ``end_pos`` (G,3) and, for
+        goal connections, the final burn ``final_dv`` (G, k, 3, Q) whose plume is checked
+        at the arrival. Each group's candidates are checked lazily in J order in
         windows of ``check_chunk``, then three times as many, ... -- all groups' windows
         in one vectorised batch (the window's ranks by a partial sort): the answer equals
         checking every candidate and taking the least-J feasible one per group."""
         g, t = self.g, self.tree
         G, C = J.shape
+        Q = v_dep.shape[-1]
         best = np.full(G, -1)
         if G == 0 or C == 0:
             return best
@@ -883,19 +891,20 @@ class _Search:
             open_[rows[~live.all(axis=1)]] = False
             gi = np.broadcast_to(rows[:, None], cols.shape)[live]
             ci = cols[live]
+            cn, cq = np.divmod(ci, Q)
             pn = par[gi, ci]
             jp = t.j[pn]
             if final_dv is None:
-                ok = g.plume_ok(t.pos[pn], dv[gi, ci], jp)
+                ok = g.plume_ok(t.pos[pn], dv[gi, cn, :, cq], jp)
             else:
                 n_c = len(gi)
                 both = g.plume_ok(np.concatenate([t.pos[pn], end_pos[gi]]),
-                                  np.concatenate([dv[gi, ci], final_dv[gi, ci]]),
+                                  np.concatenate([dv[gi, cn, :, cq], final_dv[gi, cn, :, cq]]),
                                   np.concatenate([jp, jp + steps[gi, ci]]))
                 ok = both[:n_c] & both[n_c:]
             k = np.nonzero(ok)[0]
             if len(k):
-                x_post = np.concatenate([t.pos[pn[k]], v_dep[gi[k], ci[k]]], axis=1)
+                x_post = np.concatenate([t.pos[pn[k]], v_dep[gi[k], cn[k], :, cq[k]]], axis=1)
                 ok[k] = g.arcs_clear_screened(jp[k], x_post, steps[gi[k], ci[k]],
                                               self.stride)
             # first feasible per group in J order (gi is by group, then by J)
@@ -925,25 +934,26 @@ class _Search:
         if len(nodes) == 0:
             return out
         rows = self.pool_row[nodes]
-        v_dep = self.row_Kg[rows] + self.pool_c[nodes]                      # (N,Q,3) eq. 9
+        v_dep = self.row_Kg[rows] + self.pool_c[nodes]                      # (N,3,Q) eq. 9
         v_arr = self.row_Fg[rows] + self.pool_e[nodes]                      # eq. 10
-        dv_dep = v_dep - t.vel[nodes][:, None, :]
-        dv_fin = self.goal[3:] - v_arr
+        dv_dep = v_dep - t.vel[nodes][:, :, None]
+        dv_fin = self.goal[3:, None] - v_arr
         steps = self.pool_steps[nodes]
         lim = o.delta_v_max_mps ** 2
         good = ~self.pool_sing[nodes]
-        good &= np.einsum("nqi,nqi->nq", dv_dep, dv_dep) <= lim
-        good &= np.einsum("nqi,nqi->nq", dv_fin, dv_fin) <= lim
-        J = (t.cost[nodes][:, None] + np.abs(dv_dep).sum(-1) + np.abs(dv_fin).sum(-1)
+        good &= np.einsum("niq,niq->nq", dv_dep, dv_dep) <= lim
+        good &= np.einsum("niq,niq->nq", dv_fin, dv_fin) <= lim
+        J = (t.cost[nodes][:, None] + np.abs(dv_dep).sum(1) + np.abs(dv_fin).sum(1)
              + (o.k_weight * g.dt) * steps)
         J = np.where(good, J, np.inf)
         par = np.broadcast_to(nodes[:, None], J.shape)
         end = np.broadcast_to(self.goal[:3], (len(nodes), 3))
-        best = self._pick_batch(J, par, steps, v_dep, dv_dep, end, final_dv=dv_fin)
+        best = self._pick_batch(J, par, steps, v_dep[:, None], dv_dep[:, None], end,
+                                final_dv=dv_fin[:, None])
         for gi in np.nonzero(best >= 0)[0]:
             c = best[gi]
             out[int(nodes[gi])] = _Solution(int(nodes[gi]), int(steps[gi, c]),
-                                            dv_dep[gi, c].copy(), dv_fin[gi, c].copy(),
+                                            dv_dep[gi, :, c].copy(), dv_fin[gi, :, c].copy(),
                                             float(J[gi, c]))
         return out
 
@@ -985,29 +995,29 @@ class _Search:
         self._ensure_pools(nb.reshape(-1))
         Q = self.pool_q                                                 # t_p: the pools
         rows = self.pool_row[nb]
-        v_dep = (np.einsum("xkqij,xj->xkqi", self.row_K[rows], xr)          # eq. 9
-                 + self.pool_c[nb])                                         # (X,k,Q,3)
-        dv = v_dep - t.vel[nb][:, :, None, :]                               # Explicit_Equation
+        v_dep = (np.einsum("xkijq,xj->xkiq", self.row_K[rows], xr)          # eq. 9
+                 + self.pool_c[nb])                                         # (X,k,3,Q)
+        dv = v_dep - t.vel[nb][..., None]                                   # Explicit_Equation
         steps = self.pool_steps[nb]                                         # (X,k,Q)
         # eq. 12, and room left for the goal connection after the new milestone
         good = ~self.pool_sing[nb]
         good &= (t.depth[nb] + 3 <= o.max_impulses)[..., None]
         good &= t.j[nb][..., None] + steps <= g.n_steps - self.p_min
-        good &= np.einsum("xkqi,xkqi->xkq", dv, dv) <= o.delta_v_max_mps ** 2
-        J = t.cost[nb][..., None] + np.abs(dv).sum(-1) + (o.k_weight * g.dt) * steps
+        good &= np.einsum("xkiq,xkiq->xkq", dv, dv) <= o.delta_v_max_mps ** 2
+        J = t.cost[nb][..., None] + np.abs(dv).sum(2) + (o.k_weight * g.dt) * steps
         J = np.where(good, J, np.inf).reshape(X, k * Q)
         par = np.broadcast_to(nb[:, :, None], (X, k, Q)).reshape(X, k * Q)
-        best = self._pick_batch(J, par, steps.reshape(X, k * Q), v_dep.reshape(X, k * Q, 3),
-                                dv.reshape(X, k * Q, 3), xr)
+        best = self._pick_batch(J, par, steps.reshape(X, k * Q), v_dep, dv, xr)
         new = []
         for gi in np.nonzero(best >= 0)[0]:                     # V_pn empty: dropped
             c = int(best[gi])
-            pn, q = int(par[gi, c]), c % Q                          # x_pn
-            st = int(steps.reshape(X, -1)[gi, c])
-            v_arr = (self.row_F[self.pool_row[pn], q] @ xr[gi]
-                     + self.pool_e[pn, q])                              # dV^+ eq. 10
+            kk, q = divmod(c, Q)
+            pn = int(nb[gi, kk])                                        # x_pn
+            st = int(steps[gi, kk, q])
+            v_arr = (self.row_F[self.pool_row[pn], :, :, q] @ xr[gi]
+                     + self.pool_e[pn, :, q])                           # dV^+ eq. 10
             new.append(t.add(xr[gi], v_arr, int(t.j[pn] + st), float(J[gi, c]), pn,
-                             dv.reshape(X, -1, 3)[gi, c], int(t.depth[pn] + 1), 1, st))
+                             dv[gi, kk, :, q], int(t.depth[pn] + 1), 1, st))
             self.n_first += 1
         return new
 
