@@ -715,26 +715,23 @@ class _Search:
         Q = self.pool_q
         # Pools in component-major ("structure of arrays") layout, flight times last, so
         # the batched products below run over contiguous memory. Per milestone: its
-        # pool's flight steps, singular flags, c and e (see _pool) (N,3,Q) and the row
-        # of the shared explicit-equation table holding its K, F.
+        # pool's flight steps, singular flags, c and u (see _pool) (N,3,Q) and the row
+        # of the shared explicit-equation table holding its K, Phi22.
         cap = options.max_first_milestones * (1 + options.n_second) + 1
         self.pool_n = np.full(cap, -1)
         self.pool_steps = np.zeros((cap, Q), int)
         self.pool_c = np.zeros((cap, 3, Q))
-        self.pool_e = np.zeros((cap, 3, Q))
+        self.pool_u = np.zeros((cap, 3, Q))
         self.pool_sing = np.ones((cap, Q), bool)
         self.pool_row = np.full(cap, -1)
         # explicit-equation rows (one per departure grid index m when the pool is every
-        # flight time, else one per milestone), (R,3,3,Q): K, F, M = -K Phi11,
-        # N = Phi21 + Phi22 M; (R,3,Q): K r_goal, F r_goal
+        # flight time, else one per milestone), (R,3,3,Q): K = Phi12^-1, Phi22; (R,3,Q):
+        # K r_goal
         rcap = min(cap, grid.n_steps + 1) if self.p_edge_max - self.p_min + 1 <= Q else cap
         self.n_rows = 0
         self.row_K = np.zeros((rcap, 3, 3, Q))
-        self.row_F = np.zeros((rcap, 3, 3, Q))
-        self.row_M = np.zeros((rcap, 3, 3, Q))
-        self.row_N = np.zeros((rcap, 3, 3, Q))
+        self.row_P22 = np.zeros((rcap, 3, 3, Q))
         self.row_Kg = np.zeros((rcap, 3, Q))
-        self.row_Fg = np.zeros((rcap, 3, Q))
         self.row_steps = np.zeros((rcap, Q), int)
         self.row_sing = np.ones((rcap, Q), bool)
         self.row_n = np.zeros(rcap, int)
@@ -749,12 +746,15 @@ class _Search:
         """RandomTime() of milestone i: its N_s flight times (grid steps uniform in
         [p_min, min(p_edge_max, n_steps - j_i)], without repetition; all of them when
         fewer), drawn once when the milestone is first used as a parent, with the
-        explicit-equation matrices of each: ``v_depart = K r1 + c`` (eq. 9, K =
-        Phi12^-1, c = -K Phi11 r_i) and ``v_arrive = F r1 + e`` (eq. 10, F = Phi22 K,
-        e = Phi21 r_i + Phi22 c). Every query against this parent (each x_rand, the goal)
-        then evaluates all N_s arcs with one small matrix product, and the STM blocks are
-        computed once per milestone instead of once per query. Stored in per-tree arrays
-        (row i); returns the number of flight times (0: none fits in T_max).
+        explicit-equation terms of each (eqs. 9-10, ``Phi = Phi(t_j, t_i)`` =
+        ``G[j] Ginv[i]``): ``v_depart = K r1 + c`` with K = Phi12^-1, c = -K Phi11 r_i,
+        and ``v_arrive = u + Phi22 v_depart`` with u = Phi21 r_i. Phi11 r_i and Phi21 r_i
+        are the grid-table rows ``G[j] (Ginv[i][:, :3] r_i)`` -- one matrix-vector
+        product for all flight times -- and K, Phi22 depend only on (i's grid index,
+        flight time), so they are shared by milestones at the same grid time. Every
+        query against this parent (each x_rand, the goal) then evaluates all N_s arcs
+        with one small matrix product. Stored in per-tree arrays (row i); returns the
+        number of flight times (0: none fits in T_max).
         """
         self._ensure_pools(np.array([i]))
         return int(self.pool_n[i])
@@ -762,7 +762,7 @@ class _Search:
     def _ensure_pools(self, nodes) -> None:
         """Compute the missing pools of ``nodes`` (see :meth:`_pool`), all in one batch.
 
-        The matrices K, F, M, N of a flight time depend only on the departure grid index
+        The matrices K, Phi22 of a flight time depend only on the departure grid index
         m and the flight steps, not on the milestone: when a milestone's pool is every
         admissible flight time (no random draw) its row is shared by all milestones at
         the same m and computed once per request."""
@@ -770,12 +770,12 @@ class _Search:
         nodes = np.unique(np.asarray(nodes, int))
         top = int(nodes.max()) + 1 if len(nodes) else 0
         Q = self.pool_q
-        if top > len(self.pool_n):                              # grow the pool arrays
+        if top > len(self.pool_n):                              # (rarely) grow
             extra = max(top, 2 * len(self.pool_n)) - len(self.pool_n)
             self.pool_n = np.concatenate([self.pool_n, np.full(extra, -1)])
             self.pool_steps = np.concatenate([self.pool_steps, np.zeros((extra, Q), int)])
             self.pool_c = np.concatenate([self.pool_c, np.zeros((extra, 3, Q))])
-            self.pool_e = np.concatenate([self.pool_e, np.zeros((extra, 3, Q))])
+            self.pool_u = np.concatenate([self.pool_u, np.zeros((extra, 3, Q))])
             self.pool_sing = np.concatenate([self.pool_sing, np.ones((extra, Q), bool)])
             self.pool_row = np.concatenate([self.pool_row, np.full(extra, -1)])
         nodes = nodes[self.pool_n[nodes] < 0]
@@ -792,15 +792,14 @@ class _Search:
                 if row < 0:
                     row = self.n_rows + len(new_m)
                     self.row_of_m[m] = row
-                    st = np.arange(self.p_min, hi + 1) if count > 0 else np.zeros(0, int)
                     new_m.append(m)
-                    new_steps.append(st)
+                    new_steps.append(np.arange(self.p_min, hi + 1) if count > 0
+                                     else np.zeros(0, int))
                     new_n.append(max(count, 0))
             else:
-                st = np.sort(self.p_min + self.rng.choice(count, Q, replace=False))
                 row = self.n_rows + len(new_m)
                 new_m.append(m)
-                new_steps.append(st)
+                new_steps.append(np.sort(self.p_min + self.rng.choice(count, Q, replace=False)))
                 new_n.append(Q)
             rows[r] = row
         if new_m:
@@ -809,46 +808,60 @@ class _Search:
         self.pool_steps[nodes] = self.row_steps[rows]
         self.pool_sing[nodes] = self.row_sing[rows]
         self.pool_n[nodes] = self.row_n[rows]
-        r0 = t.pos[nodes]
-        self.pool_c[nodes] = np.einsum("nijq,nj->niq", self.row_M[rows], r0)
-        self.pool_e[nodes] = np.einsum("nijq,nj->niq", self.row_N[rows], r0)
+        # w = Phi11 r_i and u = Phi21 r_i for all flight times: G[m+p] (Ginv[m][:, :3] r_i)
+        a = np.einsum("nij,nj->ni", g.Ginv[t.j[nodes], :, :3], t.pos[nodes])   # (n,6)
+        wu = np.empty((len(nodes), Q, 6))
+        for r, i in enumerate(nodes):
+            n_i = int(self.pool_n[i])
+            if n_i == 0:
+                wu[r] = 0.0
+                continue
+            st = self.pool_steps[i, :n_i]
+            j0 = int(t.j[i])
+            Gs = (g.G[j0 + st[0]:j0 + st[0] + n_i] if st[-1] - st[0] == n_i - 1
+                  else g.G[j0 + st])
+            wu[r, :n_i] = (Gs.reshape(-1, 6) @ a[r]).reshape(n_i, 6)
+            wu[r, n_i:] = 0.0
+        wu = wu.transpose(0, 2, 1)                              # (n,6,Q)
+        self.pool_c[nodes] = -np.einsum("nijq,njq->niq", self.row_K[rows], wu[:, :3])
+        self.pool_u[nodes] = wu[:, 3:]
 
     def _add_rows(self, m: np.ndarray, steps: list, n: np.ndarray) -> None:
         """Explicit-equation rows for departure grid indices m (R,) and flight steps
-        (list of R arrays, <= Q each): ``Phi = G[m+p] Ginv[m]``, K = Phi12^-1 (3x3
-        cofactor inverse, vectorised), F = Phi22 K, M = -K Phi11, N = Phi21 + Phi22 M;
-        Phi12 with |det| < 1e-10 (|Phi12|_F/sqrt 3)^3 is marked singular."""
+        (list of R arrays, <= Q each): ``[Phi12; Phi22] = G[m+p] Ginv[m] [0; I]`` (one
+        matrix product per row), K = Phi12^-1 (3x3 cofactor inverse, vectorised); Phi12
+        with |det| < 1e-10 (|Phi12|_F/sqrt 3)^3 is marked singular (K = 0)."""
         g, Q = self.g, self.pool_q
         R = len(m)
         need = self.n_rows + R
         if need > len(self.row_K):                              # (rarely) grow
             extra = max(need, 2 * len(self.row_K)) - len(self.row_K)
-            for name in ("row_K", "row_F", "row_M", "row_N", "row_Kg", "row_Fg",
-                         "row_steps", "row_sing", "row_n"):
+            for name in ("row_K", "row_P22", "row_Kg", "row_steps", "row_sing", "row_n"):
                 arr = getattr(self, name)
                 setattr(self, name, np.concatenate(
                     [arr, np.zeros((extra,) + arr.shape[1:], arr.dtype)]))
         st = np.full((R, Q), self.p_min)
-        for r, s in enumerate(steps):
-            st[r, :len(s)] = s
-        phi = np.matmul(g.G[m[:, None] + np.minimum(st, g.n_steps - m[:, None])],
-                        g.Ginv[m][:, None])                              # (R,Q,6,6)
-        p11, p12 = phi[..., :3, :3], phi[..., :3, 3:]
-        p21, p22 = phi[..., 3:, :3], phi[..., 3:, 3:]
+        pb = np.zeros((R, Q, 6, 3))
+        pb[:, :, :3, :] = np.eye(3)                             # harmless filler (masked)
+        for r, s_ in enumerate(steps):
+            k = len(s_)
+            if k == 0:
+                continue
+            st[r, :k] = s_
+            j0 = int(m[r])
+            Gs = (g.G[j0 + s_[0]:j0 + s_[0] + k] if s_[-1] - s_[0] == k - 1
+                  else g.G[j0 + s_])
+            pb[r, :k] = (Gs.reshape(-1, 6) @ g.GinvB[j0]).reshape(k, 6, 3)
+        p12 = pb[:, :, :3, :]
         K, det = _inv3(p12)
         scale = (np.sqrt(np.einsum("nqij,nqij->nq", p12, p12)) / np.sqrt(3.0)) ** 3
         sing = ~(np.abs(det) > 1e-10 * scale) | (np.arange(Q)[None, :] >= n[:, None])
         K[sing] = 0.0
-        M = -np.matmul(K, p11)
         sl = slice(self.n_rows, need)
-        F = np.matmul(p22, K)
         soa = (0, 2, 3, 1)                                      # (R,Q,3,3) -> (R,3,3,Q)
         self.row_K[sl] = K.transpose(soa)
-        self.row_F[sl] = F.transpose(soa)
+        self.row_P22[sl] = pb[:, :, 3:, :].transpose(soa)
         self.row_Kg[sl] = (K @ self.goal[:3]).transpose(0, 2, 1)
-        self.row_Fg[sl] = (F @ self.goal[:3]).transpose(0, 2, 1)
-        self.row_M[sl] = M.transpose(soa)
-        self.row_N[sl] = (p21 + np.matmul(p22, M)).transpose(soa)
         self.row_steps[sl] = st
         self.row_sing[sl] = sing
         self.row_n[sl] = n
@@ -935,7 +948,8 @@ class _Search:
             return out
         rows = self.pool_row[nodes]
         v_dep = self.row_Kg[rows] + self.pool_c[nodes]                      # (N,3,Q) eq. 9
-        v_arr = self.row_Fg[rows] + self.pool_e[nodes]                      # eq. 10
+        v_arr = self.pool_u[nodes] + np.einsum("nijq,njq->niq", self.row_P22[rows],
+                                               v_dep)                       # eq. 10
         dv_dep = v_dep - t.vel[nodes][:, :, None]
         dv_fin = self.goal[3:, None] - v_arr
         steps = self.pool_steps[nodes]
@@ -1014,8 +1028,8 @@ class _Search:
             kk, q = divmod(c, Q)
             pn = int(nb[gi, kk])                                        # x_pn
             st = int(steps[gi, kk, q])
-            v_arr = (self.row_F[self.pool_row[pn], :, :, q] @ xr[gi]
-                     + self.pool_e[pn, :, q])                           # dV^+ eq. 10
+            v_arr = (self.pool_u[pn, :, q] + self.row_P22[self.pool_row[pn], :, :, q]
+                     @ v_dep[gi, kk, :, q])                             # dV^+ eq. 10
             new.append(t.add(xr[gi], v_arr, int(t.j[pn] + st), float(J[gi, c]), pn,
                              dv[gi, kk, :, q], int(t.depth[pn] + 1), 1, st))
             self.n_first += 1
