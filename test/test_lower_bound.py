@@ -98,3 +98,27 @@ def test_refinement_reaches_the_floor_in_free_space():
                        rng=np.random.default_rng(2))
     assert res.success
     assert res.delta_v <= 1.02 * res.lower_bound_delta_v
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_direct_highs_matches_linprog(seed):
+    """solve_lp (scipy's HiGHS called directly) = scipy.optimize.linprog on random LPs
+    with inequality and equality rows: same optimum, same equality duals."""
+    from truss_assembly.core.lower_bound import solve_lp
+
+    rng = np.random.default_rng(seed)
+    n = 40
+    A_eq = rng.normal(size=(6, n))
+    b_eq = A_eq @ rng.uniform(0, 1, n)
+    A_ub = rng.normal(size=(15, n))
+    b_ub = A_ub @ rng.uniform(0, 1, n) + rng.uniform(0.1, 1.0, 15)
+    c = rng.uniform(0.5, 2.0, n)
+    direct = solve_lp(c, A_ub, b_ub, A_eq, b_eq)
+    ref = solve_lp(c, A_ub, b_ub, A_eq, b_eq, use_linprog=True)
+    assert direct.ok and ref.ok
+    np.testing.assert_allclose(direct.fun, ref.fun, rtol=1e-9)
+    np.testing.assert_allclose(direct.eq_duals, ref.eq_duals, rtol=1e-6, atol=1e-9)
+    assert np.all(A_ub @ direct.x <= b_ub + 1e-7)
+    np.testing.assert_allclose(A_eq @ direct.x, b_eq, atol=1e-7)
+    infeasible = solve_lp(np.ones(2), A_eq=np.ones((1, 2)), b_eq=[-1.0])
+    assert not infeasible.ok

@@ -50,8 +50,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import linprog
 
-__all__ = ["LowerBound", "delta_v_lower_bound", "lower_bound_from_w", "lower_bound_convergence",
-           "reachable_within", "refine_plan"]
+try:  # HiGHS as bundled with scipy, called directly (scipy.optimize.linprog's wrapper
+    # costs ~1.5 ms per call in Python bookkeeping, more than these small LPs take)
+    from scipy.optimize._highspy import _core as _highs
+except ImportError:  # pragma: no cover - other scipy layouts: linprog is used
+    _highs = None
+
+__all__ = ["LPSolution", "solve_lp", "LowerBound", "delta_v_lower_bound", "lower_bound_from_w",
+           "lower_bound_convergence", "reachable_within", "refine_plan"]
 
 
 @dataclass(frozen=True)
@@ -66,6 +72,91 @@ class LowerBound:
     n_grid: int
     scale: float
     lam: np.ndarray
+
+
+@dataclass(frozen=True)
+class LPSolution:
+    """ok: an optimum was found; x (n,), fun (objective), eq_duals (m_eq,): the equality
+    rows' marginals (d fun / d b_eq, scipy's ``eqlin.marginals`` convention)."""
+
+    ok: bool
+    x: np.ndarray | None = None
+    fun: float = math.inf
+    eq_duals: np.ndarray | None = None
+
+
+def solve_lp(c, A_ub=None, b_ub=None, A_eq=None, b_eq=None, time_limit: float = math.inf,
+             dual_simplex: bool = False, use_linprog: bool = False) -> LPSolution:
+    """min c.x s.t. A_ub x <= b_ub, A_eq x = b_eq, x >= 0 (dense matrices), with HiGHS,
+    presolve off. Calls scipy's bundled HiGHS directly (same solver, same answer as
+    ``scipy.optimize.linprog(method="highs")``, without its per-call overhead); falls
+    back to ``linprog`` when that module is unavailable or ``use_linprog``."""
+    c = np.asarray(c, float)
+    n = len(c)
+    blocks, lo, hi = [], [], []
+    m_ub = 0
+    if A_ub is not None and len(A_ub):
+        A_ub = np.asarray(A_ub, float).reshape(-1, n)
+        m_ub = len(A_ub)
+        blocks.append(A_ub)
+        lo.append(np.full(m_ub, -np.inf))
+        hi.append(np.asarray(b_ub, float))
+    m_eq = 0
+    if A_eq is not None and len(A_eq):
+        A_eq = np.asarray(A_eq, float).reshape(-1, n)
+        m_eq = len(A_eq)
+        blocks.append(A_eq)
+        lo.append(np.asarray(b_eq, float))
+        hi.append(np.asarray(b_eq, float))
+    if _highs is None or use_linprog:
+        opts = {"presolve": False}
+        if math.isfinite(time_limit):
+            opts["time_limit"] = float(max(time_limit, 1e-3))
+        res = linprog(c, A_ub=A_ub if m_ub else None, b_ub=b_ub if m_ub else None,
+                      A_eq=A_eq if m_eq else None, b_eq=b_eq if m_eq else None,
+                      bounds=(0, None), method="highs-ds" if dual_simplex else "highs",
+                      options=opts)
+        if res.status != 0:
+            return LPSolution(False)
+        duals = np.asarray(res.eqlin.marginals) if m_eq else np.zeros(0)
+        return LPSolution(True, np.asarray(res.x), float(res.fun), duals)
+    A = np.concatenate(blocks) if blocks else np.zeros((0, n))
+    inf = _highs.kHighsInf
+    At = A.T
+    col, row = np.nonzero(At)                                  # CSC, column by column
+    start = np.zeros(n + 1, np.int32)
+    np.cumsum(np.bincount(col, minlength=n), out=start[1:])
+    lp = _highs.HighsLp()
+    lp.num_col_ = n
+    lp.num_row_ = len(A)
+    lp.a_matrix_.num_col_ = n
+    lp.a_matrix_.num_row_ = len(A)
+    lp.a_matrix_.format_ = _highs.MatrixFormat.kColwise
+    lp.a_matrix_.start_ = start
+    lp.a_matrix_.index_ = row.astype(np.int32)
+    lp.a_matrix_.value_ = At[col, row]
+    lp.col_cost_ = c
+    lp.col_lower_ = np.zeros(n)
+    lp.col_upper_ = np.full(n, inf)
+    rl = np.concatenate(lo) if lo else np.zeros(0)
+    ru = np.concatenate(hi) if hi else np.zeros(0)
+    lp.row_lower_ = np.where(np.isfinite(rl), rl, -inf)
+    lp.row_upper_ = np.where(np.isfinite(ru), ru, inf)
+    h = _highs._Highs()
+    h.setOptionValue("output_flag", False)
+    h.setOptionValue("presolve", "off")
+    h.setOptionValue("simplex_strategy", 1)                    # dual simplex, as linprog
+    if dual_simplex:
+        h.setOptionValue("solver", "simplex")
+    if math.isfinite(time_limit):
+        h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
+    h.passModel(lp)
+    h.run()
+    if h.getModelStatus() != _highs.HighsModelStatus.kOptimal:
+        return LPSolution(False)
+    sol = h.getSolution()
+    return LPSolution(True, np.array(sol.col_value), float(h.getInfo().objective_function_value),
+                      np.array(sol.row_dual)[m_ub:])
 
 
 def _w_matrices(orbit, t0: float, T: float, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -106,11 +197,11 @@ def lower_bound_from_w(W_lp: np.ndarray, W_cert: np.ndarray, h_cert: float,
     # scale position rows so the LP is well conditioned (T-sized entries)
     rs = np.concatenate([np.full(3, 1.0 / max(np.abs(A[:3]).max(), 1e-12)), np.ones(3)])
     A_s = A * rs[:, None]
-    res = linprog(np.ones(6 * n), A_eq=np.hstack([A_s, -A_s]), b_eq=b * rs, bounds=(0, None),
-                  method="highs-ds", options={"presolve": False})
-    if res.status != 0:                                       # pragma: no cover
+    res = solve_lp(np.ones(6 * n), A_eq=np.hstack([A_s, -A_s]), b_eq=b * rs,
+                   dual_simplex=True)
+    if not res.ok:                                            # pragma: no cover
         return LowerBound(0.0, math.inf, n, 1.0, np.zeros(6))
-    lam = np.asarray(res.eqlin.marginals) * rs
+    lam = res.eq_duals * rs
     grid_value = float(res.fun)
     g = np.einsum("nij,i->nj", W_cert, lam)                   # (m, 3)
     if len(g) >= 3:
@@ -243,12 +334,9 @@ def _solve_lp(grid, x0, goal, imp, j_end, lin_states, samples, pad_extra, act,
         rhs = Hn @ x0 - np.einsum("ri,ri->r", nrm, q) - rad
         A_ub.append(np.hstack([-coef, coef]))
         b_ub.append(rhs)
-    opts = {"presolve": False}
-    if math.isfinite(time_limit):
-        opts["time_limit"] = float(max(time_limit, 1e-3))
-    res = linprog(np.ones(6 * n), A_ub=np.vstack(A_ub), b_ub=np.concatenate(b_ub),
-                  A_eq=A_eq, b_eq=b_eq, bounds=(0, None), method="highs", options=opts)
-    if res.status != 0:
+    res = solve_lp(np.ones(6 * n), A_ub=np.vstack(A_ub), b_ub=np.concatenate(b_ub),
+                   A_eq=A_eq, b_eq=b_eq, time_limit=time_limit)
+    if not res.ok:
         return None
     u = res.x[:3 * n] - res.x[3 * n:]
     return u.reshape(n, 3)

@@ -469,8 +469,11 @@ class PlanGrid:
             ka, kb = off[:, :-1], off[:, 1:]
             bound = 0.5 * (D[:, :-1] + D[:, 1:] - vr[:, None] * (kb - ka) * dt)
             todo = (kb - ka >= 2) & (bound < tu[:, None]) & ~reject[sl][:, None]
-            ai, ci = np.nonzero(todo)
-            pend.append((s0 + ai, ka[ai, ci], kb[ai, ci], D[ai, ci], D[ai, ci + 1]))
+            fi = np.flatnonzero(todo)
+            ai, ci = np.divmod(fi, todo.shape[1])
+            fo = fi + ai                                        # flat index in (a, K+1)
+            pend.append((s0 + ai, off.ravel()[fo], off.ravel()[fo + 1], D.ravel()[fo],
+                         D.ravel()[fo + 1]))
         arc, ka, kb, Da, Db = (np.concatenate(x) for x in zip(*pend))
         frac = np.array([1, 2, 3])
         while len(arc):
@@ -927,7 +930,7 @@ class _Search:
                 first = np.unique(hg, return_index=True)[1]
                 best[hg[first]] = ci[hit[first]]
                 open_[hg[first]] = False
-            lo, hi = hi, hi + 2 * (hi - lo)               # windows of 8, 16, 48, ...
+            lo, hi = hi, hi + 8 * (hi - lo)               # windows of 8, 64, 576, ...
         return best
 
     # ------------------------------------------------------------ goal connection
