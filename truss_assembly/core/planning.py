@@ -718,12 +718,15 @@ class _Search:
         Q = self.pool_q
         # Pools in component-major ("structure of arrays") layout, flight times last, so
         # the batched products below run over contiguous memory. Per milestone: its
-        # pool's flight steps, singular flags, c and u (see _pool) (N,3,Q) and the row
-        # of the shared explicit-equation table holding its K, Phi22.
+        # pool's flight steps, singular flags, cv = c - v_i and u (see _pool) (N,3,Q),
+        # the part of a first-milestone cost J that does not depend on x_rand (N,Q) (inf
+        # where the flight time is excluded) and the row of the shared
+        # explicit-equation table holding its K, Phi22.
         cap = options.max_first_milestones * (1 + options.n_second) + 1
         self.pool_n = np.full(cap, -1)
         self.pool_steps = np.zeros((cap, Q), int)
-        self.pool_c = np.zeros((cap, 3, Q))
+        self.pool_cv = np.zeros((cap, 3, Q))
+        self.pool_base = np.full((cap, Q), np.inf)
         self.pool_u = np.zeros((cap, 3, Q))
         self.pool_sing = np.ones((cap, Q), bool)
         self.pool_row = np.full(cap, -1)
@@ -777,7 +780,8 @@ class _Search:
             extra = max(top, 2 * len(self.pool_n)) - len(self.pool_n)
             self.pool_n = np.concatenate([self.pool_n, np.full(extra, -1)])
             self.pool_steps = np.concatenate([self.pool_steps, np.zeros((extra, Q), int)])
-            self.pool_c = np.concatenate([self.pool_c, np.zeros((extra, 3, Q))])
+            self.pool_cv = np.concatenate([self.pool_cv, np.zeros((extra, 3, Q))])
+            self.pool_base = np.concatenate([self.pool_base, np.full((extra, Q), np.inf)])
             self.pool_u = np.concatenate([self.pool_u, np.zeros((extra, 3, Q))])
             self.pool_sing = np.concatenate([self.pool_sing, np.ones((extra, Q), bool)])
             self.pool_row = np.concatenate([self.pool_row, np.full(extra, -1)])
@@ -826,8 +830,16 @@ class _Search:
             wu[r, :n_i] = (Gs.reshape(-1, 6) @ a[r]).reshape(n_i, 6)
             wu[r, n_i:] = 0.0
         wu = wu.transpose(0, 2, 1)                              # (n,6,Q)
-        self.pool_c[nodes] = -np.einsum("nijq,njq->niq", self.row_K[rows], wu[:, :3])
+        self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq", self.row_K[rows], wu[:, :3])
+                               - t.vel[nodes][:, :, None])
         self.pool_u[nodes] = wu[:, 3:]
+        # first-milestone cost without the burn: cost-to-come + k * flight time, for
+        # flight times that leave room for a goal connection (Table 3, eq. 15)
+        base = t.cost[nodes][:, None] + (self.o.k_weight * g.dt) * self.pool_steps[nodes]
+        keep = ~self.pool_sing[nodes]
+        keep &= (t.depth[nodes] + 3 <= self.o.max_impulses)[:, None]
+        keep &= t.j[nodes][:, None] + self.pool_steps[nodes] <= g.n_steps - self.p_min
+        self.pool_base[nodes] = np.where(keep, base, np.inf)
 
     def _add_rows(self, m: np.ndarray, steps: list, n: np.ndarray) -> None:
         """Explicit-equation rows for departure grid indices m (R,) and flight steps
@@ -870,22 +882,22 @@ class _Search:
         self.row_n[sl] = n
         self.n_rows = need
 
-    def _pick_batch(self, J, par, steps, v_dep, dv, end_pos, final_dv=None) -> np.ndarray:
+    def _pick_batch(self, J, par, steps, dv, end_pos, final_dv=None) -> np.ndarray:
         """Per group (one x_rand, or one milestone's goal connection) the column of its
         least-J candidate whose arc and burns satisfy eqs. 13-14, or -1.
 
         Candidates as dense (G, C) arrays: cost J (inf = excluded, e.g. eq. 12 failed),
-        parent milestone ``par``, flight ``steps``; post-burn velocity ``v_dep`` and
-        departure burn ``dv`` at the parent as (G, k, 3, Q) with C = k Q (column c =
-        neighbour c // Q, flight time c % Q); arrival points ``end_pos`` (G,3) and, for
-        goal connections, the final burn ``final_dv`` (G, k, 3, Q) whose plume is checked
-        at the arrival. Each group's candidates are checked lazily in J order in
-        windows of ``check_chunk``, then three times as many, ... -- all groups' windows
+        parent milestone ``par``, flight ``steps``; departure burn ``dv`` at the parent
+        as (G, k, 3, Q) with C = k Q (column c = neighbour c // Q, flight time c % Q);
+        arrival points ``end_pos`` (G,3) and, for goal connections, the final burn
+        ``final_dv`` (G, k, 3, Q) whose plume is checked at the arrival. Each group's
+        candidates are checked lazily in J order in windows of ``check_chunk``, then
+        eight times as many, ... -- all groups' windows
         in one vectorised batch (the window's ranks by a partial sort): the answer equals
         checking every candidate and taking the least-J feasible one per group."""
         g, t = self.g, self.tree
         G, C = J.shape
-        Q = v_dep.shape[-1]
+        Q = dv.shape[-1]
         best = np.full(G, -1)
         if G == 0 or C == 0:
             return best
@@ -920,7 +932,8 @@ class _Search:
                 ok = both[:n_c] & both[n_c:]
             k = np.nonzero(ok)[0]
             if len(k):
-                x_post = np.concatenate([t.pos[pn[k]], v_dep[gi[k], cn[k], :, cq[k]]], axis=1)
+                x_post = np.concatenate([t.pos[pn[k]],
+                                         t.vel[pn[k]] + dv[gi[k], cn[k], :, cq[k]]], axis=1)
                 ok[k] = g.arcs_clear_screened(jp[k], x_post, steps[gi[k], ci[k]],
                                               self.stride)
             # first feasible per group in J order (gi is by group, then by J)
@@ -950,10 +963,10 @@ class _Search:
         if len(nodes) == 0:
             return out
         rows = self.pool_row[nodes]
-        v_dep = self.row_Kg[rows] + self.pool_c[nodes]                      # (N,3,Q) eq. 9
+        dv_dep = self.row_Kg[rows] + self.pool_cv[nodes]                    # (N,3,Q) eq. 9
+        v_dep = dv_dep + t.vel[nodes][:, :, None]
         v_arr = self.pool_u[nodes] + np.einsum("nijq,njq->niq", self.row_P22[rows],
                                                v_dep)                       # eq. 10
-        dv_dep = v_dep - t.vel[nodes][:, :, None]
         dv_fin = self.goal[3:, None] - v_arr
         steps = self.pool_steps[nodes]
         lim = o.delta_v_max_mps ** 2
@@ -965,8 +978,7 @@ class _Search:
         J = np.where(good, J, np.inf)
         par = np.broadcast_to(nodes[:, None], J.shape)
         end = np.broadcast_to(self.goal[:3], (len(nodes), 3))
-        best = self._pick_batch(J, par, steps, v_dep[:, None], dv_dep[:, None], end,
-                                final_dv=dv_fin[:, None])
+        best = self._pick_batch(J, par, steps, dv_dep[:, None], end, final_dv=dv_fin[:, None])
         for gi in np.nonzero(best >= 0)[0]:
             c = best[gi]
             out[int(nodes[gi])] = _Solution(int(nodes[gi]), int(steps[gi, c]),
@@ -1002,7 +1014,7 @@ class _Search:
         equation (eqs. 9-10), eq. 12, then the least-J feasible parent x_pn (V_pn) and
         ``t_fms = t_pn + t_j``. An x_rand without feasible parent is dropped (the paper's
         "sample a new x_rand"). Every x_rand counts as one iteration."""
-        o, g, t = self.o, self.g, self.tree
+        o, t = self.o, self.tree
         self.iterations += n
         xr = self._random_states(n)
         if len(xr) == 0:
@@ -1012,19 +1024,16 @@ class _Search:
         self._ensure_pools(nb.reshape(-1))
         Q = self.pool_q                                                 # t_p: the pools
         rows = self.pool_row[nb]
-        v_dep = (np.einsum("xkijq,xj->xkiq", self.row_K[rows], xr)          # eq. 9
-                 + self.pool_c[nb])                                         # (X,k,3,Q)
-        dv = v_dep - t.vel[nb][..., None]                                   # Explicit_Equation
+        # Explicit_Equation: dV^- = v_depart - v_parent = K x_rand + c - v_parent (eq. 9)
+        dv = np.einsum("xkijq,xj->xkiq", self.row_K[rows], xr) + self.pool_cv[nb]
         steps = self.pool_steps[nb]                                         # (X,k,Q)
-        # eq. 12, and room left for the goal connection after the new milestone
-        good = ~self.pool_sing[nb]
-        good &= (t.depth[nb] + 3 <= o.max_impulses)[..., None]
-        good &= t.j[nb][..., None] + steps <= g.n_steps - self.p_min
-        good &= np.einsum("xkiq,xkiq->xkq", dv, dv) <= o.delta_v_max_mps ** 2
-        J = t.cost[nb][..., None] + np.abs(dv).sum(2) + (o.k_weight * g.dt) * steps
-        J = np.where(good, J, np.inf).reshape(X, k * Q)
+        # J = cost-to-come + |dV^-|_1 + k t (eq. 15) where eq. 12 holds and the flight
+        # leaves room for the goal connection after the new milestone (pool_base)
+        J = self.pool_base[nb] + np.abs(dv).sum(2)
+        J[np.einsum("xkiq,xkiq->xkq", dv, dv) > o.delta_v_max_mps ** 2] = np.inf
+        J = J.reshape(X, k * Q)
         par = np.broadcast_to(nb[:, :, None], (X, k, Q)).reshape(X, k * Q)
-        best = self._pick_batch(J, par, steps.reshape(X, k * Q), v_dep, dv, xr)
+        best = self._pick_batch(J, par, steps.reshape(X, k * Q), dv, xr)
         new = []
         for gi in np.nonzero(best >= 0)[0]:                     # V_pn empty: dropped
             c = int(best[gi])
@@ -1032,7 +1041,7 @@ class _Search:
             pn = int(nb[gi, kk])                                        # x_pn
             st = int(steps[gi, kk, q])
             v_arr = (self.pool_u[pn, :, q] + self.row_P22[self.pool_row[pn], :, :, q]
-                     @ v_dep[gi, kk, :, q])                             # dV^+ eq. 10
+                     @ (dv[gi, kk, :, q] + t.vel[pn]))                  # dV^+ eq. 10
             new.append(t.add(xr[gi], v_arr, int(t.j[pn] + st), float(J[gi, c]), pn,
                              dv[gi, kk, :, q], int(t.depth[pn] + 1), 1, st))
             self.n_first += 1
