@@ -391,6 +391,13 @@ class KeepOutGrid:
                 order = ids[np.argsort(mids[ids, ax], kind="stable")]
                 todo += [order[:len(order) // 2], order[len(order) // 2:]]
         n_sph = len(keepouts.sphere_radii)
+        # bodies a plume must miss that are single spheres -- obstacles and other
+        # robots (bare radius) -- as one table per grid time: (J+1, S+M, 3), (S+M,)
+        self.body_targets = np.concatenate(
+            [np.broadcast_to(keepouts.sphere_centers, (self.n_steps + 1, n_sph, 3)),
+             self.moving_centers], axis=1)
+        self.body_target_radii = np.concatenate([keepouts.sphere_radii,
+                                                 self.moving_bare_radii])
         self.sphere_targets = self.static_targets[:n_sph]
         self.sphere_target_radii = self.static_target_radii[:n_sph]
         self.strut_targets = self.static_targets[n_sph:]
@@ -414,9 +421,9 @@ class KeepOutGrid:
             return out
         a, u, jj = apex[live, None, :], -dv[live, None, :], j[live]
         best = np.full(len(jj), np.inf)
-        if len(self.sphere_target_radii):
-            d = plume_distance(a, u, half_angle, length, self.sphere_targets[None])
-            best = np.minimum(best, (d - self.sphere_target_radii).min(axis=-1))
+        if len(self.body_target_radii):                 # obstacle spheres, other robots
+            d = plume_distance(a, u, half_angle, length, self.body_targets[jj])
+            best = np.minimum(best, (d - self.body_target_radii).min(axis=-1))
         if len(self.strut_target_radii):
             # the plume lies within `length` of its apex: struts whose bounding sphere is
             # farther away cannot be touched (gap >= that distance - length > 0)
@@ -428,9 +435,6 @@ class KeepOutGrid:
                                    self.strut_targets[None])
                 best[near] = np.minimum(best[near],
                                         (d - self.strut_target_radii).min(axis=-1))
-        if len(self.moving_bare_radii):
-            d = plume_distance(a, u, half_angle, length, self.moving_centers[jj])
-            best = np.minimum(best, (d - self.moving_bare_radii).min(axis=-1))
         out[live] = best
         return out
 
