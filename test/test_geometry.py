@@ -186,3 +186,29 @@ def test_grid_clearance_cutoff_is_exact_below_it():
     below = exact < 1.5
     assert_allclose(cut[below], exact[below], atol=1e-9)
     assert np.all(cut[~below] >= 1.5 - 1e-9) and np.all(cut <= exact + 1e-9)
+
+
+def test_grid_plume_clearance_matches_all_targets_below_cutoff():
+    """KeepOutGrid.plume_clearance (strut groups skipped by their bounding sphere) equals
+    the direct minimum over every plume target (plume_clearance of KeepOuts) wherever
+    that is below the cutoff, and is >= the cutoff elsewhere."""
+    from truss_assembly.core.geometry import plume_clearance
+
+    rng = np.random.default_rng(3)
+    struts = [(rng.uniform(-6, 6, 3), rng.uniform(-6, 6, 3), 0.05) for _ in range(20)]
+    m = MovingSphere([0.0, 100.0], [(0, -10, 0), (0, 10, 0)], 0.5)
+    ko = KeepOuts.build(spheres=[((0, 0, 8), 2.0)], capsules=struts, moving=[m])
+    dt = 1.0
+    grid = KeepOutGrid(ko, 0.0, dt, 100)
+    B = 400
+    apex = rng.uniform(-12, 12, (B, 3))
+    dv = rng.normal(size=(B, 3)) * 0.1
+    j = rng.integers(0, 101, B)
+    cutoff = 1.0
+    fast = grid.plume_clearance(apex, dv, j, 0.2618, 8.0, cutoff=cutoff)
+    ref = plume_clearance(apex, dv, j * dt, ko, 0.2618, 8.0)
+    low = ref < cutoff
+    assert 0.2 < low.mean() < 0.95
+    assert_allclose(fast[low], ref[low], atol=1e-12)
+    assert np.all(fast[~low] >= cutoff - 1e-12)
+    assert np.all(fast <= ref + 1e-12)

@@ -162,14 +162,17 @@ class KeepOuts:
         object.__setattr__(self, "capsule_radii", cr)
         object.__setattr__(self, "moving", moving)
         # Sample points along each strut for the plume test (conservative, see module doc).
-        pts, rad = [], []
+        pts, rad, owner = [], [], []
         h = float(self.plume_sample_spacing)
-        for a, b, r in zip(ca, cb, cr):
+        for c, (a, b, r) in enumerate(zip(ca, cb, cr)):
             n = max(2, int(np.ceil(np.linalg.norm(b - a) / h)) + 1)
             s = np.linspace(0.0, 1.0, n)[:, None]
             pts.append(a + s * (b - a))
             spacing = np.linalg.norm(b - a) / (n - 1)
             rad.append(np.full(n, r + 0.5 * spacing))
+            owner.append(np.full(n, c))
+        object.__setattr__(self, "_capsule_point_owner",
+                           np.concatenate(owner) if owner else np.zeros(0, int))
         object.__setattr__(self, "_capsule_points",
                            np.concatenate(pts) if pts else np.zeros((0, 3)))
         object.__setattr__(self, "_capsule_point_radii",
@@ -390,6 +393,17 @@ class KeepOutGrid:
                 ax = int(np.argmax(np.ptp(mids[ids], axis=0)))
                 order = ids[np.argsort(mids[ids, ax], kind="stable")]
                 todo += [order[:len(order) // 2], order[len(order) // 2:]]
+        # per strut group: its plume sample points and their bounding sphere (centre,
+        # radius including the points' inflated radii), for the plume test
+        self._plume_groups = []
+        owner = keepouts._capsule_point_owner
+        for ids, _, _ in self._groups:
+            sel = np.isin(owner, ids)
+            pts = keepouts._capsule_points[sel]
+            prad = keepouts._capsule_point_radii[sel]
+            c = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+            r = float(np.max(np.linalg.norm(pts - c, axis=1) + prad))
+            self._plume_groups.append((pts, prad, c, r))
         n_sph = len(keepouts.sphere_radii)
         # bodies a plume must miss that are single spheres -- obstacles and other
         # robots (bare radius) -- as one table per grid time: (J+1, S+M, 3), (S+M,)
@@ -403,12 +417,16 @@ class KeepOutGrid:
         self.strut_targets = self.static_targets[n_sph:]
         self.strut_target_radii = self.static_target_radii[n_sph:]
 
-    def plume_clearance(self, apex, dv, j, half_angle: float, length: float) -> np.ndarray:
+    def plume_clearance(self, apex, dv, j, half_angle: float, length: float,
+                        cutoff: float = np.inf) -> np.ndarray:
         """Smallest gap (m) between the plume of each burn and any keep-out body.
 
         Burns (A,): positions ``apex`` (A,3) m, impulses ``dv`` (A,3) m/s, grid indices
         ``j`` (A,) (other robots are taken at the burn's grid time, bare radius). Negative
         = the exhaust cone touches a body (eq. 14 violated); ``inf`` for a zero burn.
+        Exact wherever it is below ``cutoff`` (m); elsewhere it may be a lower bound that
+        is itself >= cutoff (a strut group whose bounding sphere is at least ``cutoff``
+        from the plume sector -- the sector distance is 1-Lipschitz -- is not sampled).
         """
         apex = np.asarray(apex, float).reshape(-1, 3)
         dv = np.asarray(dv, float).reshape(-1, 3)
@@ -424,17 +442,18 @@ class KeepOutGrid:
         if len(self.body_target_radii):                 # obstacle spheres, other robots
             d = plume_distance(a, u, half_angle, length, self.body_targets[jj])
             best = np.minimum(best, (d - self.body_target_radii).min(axis=-1))
-        if len(self.strut_target_radii):
-            # the plume lies within `length` of its apex: struts whose bounding sphere is
-            # farther away cannot be touched (gap >= that distance - length > 0)
-            far = np.linalg.norm(a[:, 0] - self.strut_center, axis=-1) - self.strut_radius
-            near = far <= length
-            best = np.minimum(best, np.where(near, np.inf, far - length))
-            if np.any(near):
-                d = plume_distance(a[near], u[near], half_angle, length,
-                                   self.strut_targets[None])
-                best[near] = np.minimum(best[near],
-                                        (d - self.strut_target_radii).min(axis=-1))
+        if self._plume_groups:
+            # per strut group: the exact sector distance to its bounding sphere is a lower
+            # bound of every point's gap; only groups closer than `cutoff` are sampled
+            gc = np.array([c for _, _, c, _ in self._plume_groups])             # (G,3)
+            gr = np.array([r for _, _, _, r in self._plume_groups])
+            lb = plume_distance(a, u, half_angle, length, gc[None]) - gr          # (B,G)
+            for k, (pts, prad, _, _) in enumerate(self._plume_groups):
+                near = lb[:, k] < cutoff
+                best = np.minimum(best, np.where(near, np.inf, lb[:, k]))
+                if np.any(near):
+                    d = plume_distance(a[near], u[near], half_angle, length, pts[None])
+                    best[near] = np.minimum(best[near], (d - prad).min(axis=-1))
         out[live] = best
         return out
 

@@ -537,7 +537,8 @@ class PlanGrid:
         """(A,) bool: burns dv (A,3) at positions apex (A,3), grid indices j, plume no
         body (eq. 14)."""
         o = self.options
-        gap = self.grid.plume_clearance(apex, dv, j, o.plume_half_angle_rad, o.plume_length_m)
+        gap = self.grid.plume_clearance(apex, dv, j, o.plume_half_angle_rad, o.plume_length_m,
+                                        cutoff=o.plume_margin_m + 1.0)
         return gap >= o.plume_margin_m
 
     def lower_bound(self, x0, goal, j_end: int, n_lp: int):
