@@ -354,6 +354,8 @@ class KeepOutGrid:
             self.moving_centers = np.zeros((self.n_steps + 1, 0, 3))
             self.moving_radii = np.zeros(0)
         self.moving_bare_radii = np.array([m.radius for m in keepouts.moving])
+        # moving centres per keep-out, component-major: (M, 3, J+1)
+        self._moving_soa = np.ascontiguousarray(self.moving_centers.transpose(1, 2, 0))
         self.max_moving_speed = max([min(m.max_speed, 1e6) for m in keepouts.moving],
                                     default=0.0)
         self.static_targets = np.concatenate([keepouts.sphere_centers,
@@ -462,22 +464,40 @@ class KeepOutGrid:
 
         Exact wherever it is below ``cutoff`` (m); elsewhere it may be replaced by a lower
         bound that is itself >= cutoff (points far from every strut skip the per-strut
-        distances) -- so any comparison against a threshold <= cutoff is unchanged."""
+        distances) -- so any comparison against a threshold <= cutoff is unchanged.
+        Few spheres / moving keep-outs are handled one at a time on component arrays
+        (contiguous, no tiny trailing axes); many by one matrix product."""
         p = np.asarray(points, dtype=float)
+        shape = p.shape[:-1]
+        flat = p.reshape(-1, 3)
+        n = len(flat)
         ko = self.keepouts
-        out = np.full(p.shape[:-1], np.inf)
-        if len(ko.sphere_radii):
-            diff = p[..., None, :] - ko.sphere_centers
-            d = np.sqrt(np.einsum("...ci,...ci->...c", diff, diff)) - ko.sphere_radii
-            out = np.minimum(out, d.min(axis=-1))
+        out = np.full(n, np.inf)
+        comp = None
+        if len(ko.sphere_radii) or len(self.moving_radii):
+            comp = np.ascontiguousarray(flat.T)                       # (3, n)
+        if 0 < len(ko.sphere_radii) <= 4:
+            for c, r in zip(ko.sphere_centers, ko.sphere_radii):
+                d = comp - c[:, None]
+                np.minimum(out, np.sqrt(np.einsum("in,in->n", d, d)) - r, out=out)
+        elif len(ko.sphere_radii):
+            c = ko.sphere_centers
+            d2 = (np.einsum("in,in->n", comp, comp)[:, None] - 2.0 * (flat @ c.T)
+                  + np.einsum("ci,ci->c", c, c))
+            out = np.minimum(out, (np.sqrt(np.maximum(d2, 0.0)) - ko.sphere_radii).min(axis=1))
         if len(ko.capsule_radii):
-            out = np.minimum(out, self._capsule_clearance(p, cutoff))
+            out = np.minimum(out, self._capsule_clearance(flat, cutoff))
         if len(self.moving_radii):
-            j = np.clip(np.asarray(j), 0, self.n_steps)
-            diff = p[..., None, :] - self.moving_centers[j]
-            d = np.sqrt(np.einsum("...ci,...ci->...c", diff, diff)) - self.moving_radii
-            out = np.minimum(out, d.min(axis=-1))
-        return out
+            jj = np.clip(np.broadcast_to(np.asarray(j), shape).reshape(-1), 0, self.n_steps)
+            if len(self.moving_radii) <= 8:
+                for m, r in enumerate(self.moving_radii):
+                    d = comp - self._moving_soa[m][:, jj]                 # (3, n)
+                    np.minimum(out, np.sqrt(np.einsum("in,in->n", d, d)) - r, out=out)
+            else:
+                diff = flat[:, None, :] - self.moving_centers[jj]
+                d = np.sqrt(np.einsum("nci,nci->nc", diff, diff)) - self.moving_radii
+                out = np.minimum(out, d.min(axis=-1))
+        return out.reshape(shape)
 
 
 def _capsule_clearance_impl(grid, p, cutoff=np.inf):
