@@ -162,14 +162,17 @@ class KeepOuts:
         object.__setattr__(self, "capsule_radii", cr)
         object.__setattr__(self, "moving", moving)
         # Sample points along each strut for the plume test (conservative, see module doc).
-        pts, rad = [], []
+        pts, rad, owner = [], [], []
         h = float(self.plume_sample_spacing)
-        for a, b, r in zip(ca, cb, cr):
+        for c, (a, b, r) in enumerate(zip(ca, cb, cr)):
             n = max(2, int(np.ceil(np.linalg.norm(b - a) / h)) + 1)
             s = np.linspace(0.0, 1.0, n)[:, None]
             pts.append(a + s * (b - a))
             spacing = np.linalg.norm(b - a) / (n - 1)
             rad.append(np.full(n, r + 0.5 * spacing))
+            owner.append(np.full(n, c))
+        object.__setattr__(self, "_capsule_point_owner",
+                           np.concatenate(owner) if owner else np.zeros(0, int))
         object.__setattr__(self, "_capsule_points",
                            np.concatenate(pts) if pts else np.zeros((0, 3)))
         object.__setattr__(self, "_capsule_point_radii",
@@ -351,6 +354,8 @@ class KeepOutGrid:
             self.moving_centers = np.zeros((self.n_steps + 1, 0, 3))
             self.moving_radii = np.zeros(0)
         self.moving_bare_radii = np.array([m.radius for m in keepouts.moving])
+        # moving centres per keep-out, component-major: (M, 3, J+1)
+        self._moving_soa = np.ascontiguousarray(self.moving_centers.transpose(1, 2, 0))
         self.max_moving_speed = max([min(m.max_speed, 1e6) for m in keepouts.moving],
                                     default=0.0)
         self.static_targets = np.concatenate([keepouts.sphere_centers,
@@ -390,18 +395,40 @@ class KeepOutGrid:
                 ax = int(np.argmax(np.ptp(mids[ids], axis=0)))
                 order = ids[np.argsort(mids[ids, ax], kind="stable")]
                 todo += [order[:len(order) // 2], order[len(order) // 2:]]
+        # per strut group: its plume sample points and their bounding sphere (centre,
+        # radius including the points' inflated radii), for the plume test
+        self._plume_groups = []
+        owner = keepouts._capsule_point_owner
+        for ids, _, _ in self._groups:
+            sel = np.isin(owner, ids)
+            pts = keepouts._capsule_points[sel]
+            prad = keepouts._capsule_point_radii[sel]
+            c = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+            r = float(np.max(np.linalg.norm(pts - c, axis=1) + prad))
+            self._plume_groups.append((pts, prad, c, r))
         n_sph = len(keepouts.sphere_radii)
+        # bodies a plume must miss that are single spheres -- obstacles and other
+        # robots (bare radius) -- as one table per grid time: (J+1, S+M, 3), (S+M,)
+        self.body_targets = np.concatenate(
+            [np.broadcast_to(keepouts.sphere_centers, (self.n_steps + 1, n_sph, 3)),
+             self.moving_centers], axis=1)
+        self.body_target_radii = np.concatenate([keepouts.sphere_radii,
+                                                 self.moving_bare_radii])
         self.sphere_targets = self.static_targets[:n_sph]
         self.sphere_target_radii = self.static_target_radii[:n_sph]
         self.strut_targets = self.static_targets[n_sph:]
         self.strut_target_radii = self.static_target_radii[n_sph:]
 
-    def plume_clearance(self, apex, dv, j, half_angle: float, length: float) -> np.ndarray:
+    def plume_clearance(self, apex, dv, j, half_angle: float, length: float,
+                        cutoff: float = np.inf) -> np.ndarray:
         """Smallest gap (m) between the plume of each burn and any keep-out body.
 
         Burns (A,): positions ``apex`` (A,3) m, impulses ``dv`` (A,3) m/s, grid indices
         ``j`` (A,) (other robots are taken at the burn's grid time, bare radius). Negative
         = the exhaust cone touches a body (eq. 14 violated); ``inf`` for a zero burn.
+        Exact wherever it is below ``cutoff`` (m); elsewhere it may be a lower bound that
+        is itself >= cutoff (a strut group whose bounding sphere is at least ``cutoff``
+        from the plume sector -- the sector distance is 1-Lipschitz -- is not sampled).
         """
         apex = np.asarray(apex, float).reshape(-1, 3)
         dv = np.asarray(dv, float).reshape(-1, 3)
@@ -414,23 +441,21 @@ class KeepOutGrid:
             return out
         a, u, jj = apex[live, None, :], -dv[live, None, :], j[live]
         best = np.full(len(jj), np.inf)
-        if len(self.sphere_target_radii):
-            d = plume_distance(a, u, half_angle, length, self.sphere_targets[None])
-            best = np.minimum(best, (d - self.sphere_target_radii).min(axis=-1))
-        if len(self.strut_target_radii):
-            # the plume lies within `length` of its apex: struts whose bounding sphere is
-            # farther away cannot be touched (gap >= that distance - length > 0)
-            far = np.linalg.norm(a[:, 0] - self.strut_center, axis=-1) - self.strut_radius
-            near = far <= length
-            best = np.minimum(best, np.where(near, np.inf, far - length))
-            if np.any(near):
-                d = plume_distance(a[near], u[near], half_angle, length,
-                                   self.strut_targets[None])
-                best[near] = np.minimum(best[near],
-                                        (d - self.strut_target_radii).min(axis=-1))
-        if len(self.moving_bare_radii):
-            d = plume_distance(a, u, half_angle, length, self.moving_centers[jj])
-            best = np.minimum(best, (d - self.moving_bare_radii).min(axis=-1))
+        if len(self.body_target_radii):                 # obstacle spheres, other robots
+            d = plume_distance(a, u, half_angle, length, self.body_targets[jj])
+            best = np.minimum(best, (d - self.body_target_radii).min(axis=-1))
+        if self._plume_groups:
+            # per strut group: the exact sector distance to its bounding sphere is a lower
+            # bound of every point's gap; only groups closer than `cutoff` are sampled
+            gc = np.array([c for _, _, c, _ in self._plume_groups])             # (G,3)
+            gr = np.array([r for _, _, _, r in self._plume_groups])
+            lb = plume_distance(a, u, half_angle, length, gc[None]) - gr          # (B,G)
+            for k, (pts, prad, _, _) in enumerate(self._plume_groups):
+                near = lb[:, k] < cutoff
+                best = np.minimum(best, np.where(near, np.inf, lb[:, k]))
+                if np.any(near):
+                    d = plume_distance(a[near], u[near], half_angle, length, pts[None])
+                    best[near] = np.minimum(best[near], (d - prad).min(axis=-1))
         out[live] = best
         return out
 
@@ -439,22 +464,40 @@ class KeepOutGrid:
 
         Exact wherever it is below ``cutoff`` (m); elsewhere it may be replaced by a lower
         bound that is itself >= cutoff (points far from every strut skip the per-strut
-        distances) -- so any comparison against a threshold <= cutoff is unchanged."""
+        distances) -- so any comparison against a threshold <= cutoff is unchanged.
+        Few spheres / moving keep-outs are handled one at a time on component arrays
+        (contiguous, no tiny trailing axes); many by one matrix product."""
         p = np.asarray(points, dtype=float)
+        shape = p.shape[:-1]
+        flat = p.reshape(-1, 3)
+        n = len(flat)
         ko = self.keepouts
-        out = np.full(p.shape[:-1], np.inf)
-        if len(ko.sphere_radii):
-            diff = p[..., None, :] - ko.sphere_centers
-            d = np.sqrt(np.einsum("...ci,...ci->...c", diff, diff)) - ko.sphere_radii
-            out = np.minimum(out, d.min(axis=-1))
+        out = np.full(n, np.inf)
+        comp = None
+        if len(ko.sphere_radii) or len(self.moving_radii):
+            comp = np.ascontiguousarray(flat.T)                       # (3, n)
+        if 0 < len(ko.sphere_radii) <= 4:
+            for c, r in zip(ko.sphere_centers, ko.sphere_radii):
+                d = comp - c[:, None]
+                np.minimum(out, np.sqrt(np.einsum("in,in->n", d, d)) - r, out=out)
+        elif len(ko.sphere_radii):
+            c = ko.sphere_centers
+            d2 = (np.einsum("in,in->n", comp, comp)[:, None] - 2.0 * (flat @ c.T)
+                  + np.einsum("ci,ci->c", c, c))
+            out = np.minimum(out, (np.sqrt(np.maximum(d2, 0.0)) - ko.sphere_radii).min(axis=1))
         if len(ko.capsule_radii):
-            out = np.minimum(out, self._capsule_clearance(p, cutoff))
+            out = np.minimum(out, self._capsule_clearance(flat, cutoff))
         if len(self.moving_radii):
-            j = np.clip(np.asarray(j), 0, self.n_steps)
-            diff = p[..., None, :] - self.moving_centers[j]
-            d = np.sqrt(np.einsum("...ci,...ci->...c", diff, diff)) - self.moving_radii
-            out = np.minimum(out, d.min(axis=-1))
-        return out
+            jj = np.clip(np.broadcast_to(np.asarray(j), shape).reshape(-1), 0, self.n_steps)
+            if len(self.moving_radii) <= 8:
+                for m, r in enumerate(self.moving_radii):
+                    d = comp - self._moving_soa[m][:, jj]                 # (3, n)
+                    np.minimum(out, np.sqrt(np.einsum("in,in->n", d, d)) - r, out=out)
+            else:
+                diff = flat[:, None, :] - self.moving_centers[jj]
+                d = np.sqrt(np.einsum("nci,nci->nc", diff, diff)) - self.moving_radii
+                out = np.minimum(out, d.min(axis=-1))
+        return out.reshape(shape)
 
 
 def _capsule_clearance_impl(grid, p, cutoff=np.inf):

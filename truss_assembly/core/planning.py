@@ -76,6 +76,9 @@ from truss_assembly.core.lower_bound import lower_bound_from_w, reachable_within
 __all__ = ["PlannerOptions", "PlanResult", "Planner", "PlanGrid", "Verification",
            "REASONS"]
 
+# first-level sample spacing (s) of the adaptive arc screen (PlanGrid.arcs_clear_screened)
+_SCREEN_STRIDE_S = 16.0
+
 REASONS = {
     "": "a plan was found",
     "invalid_request": "start/goal/time not finite or of the wrong shape",
@@ -409,25 +412,102 @@ class PlanGrid:
 
     def arcs_clear_screened(self, m0, x_post: np.ndarray, steps: np.ndarray,
                             stride: int) -> np.ndarray:
-        """Same answer as :meth:`arcs_clear` on the full samples, computed coarse-first,
-        for arcs leaving grid indices ``m0`` (A,) (or one int) with post-burn states
-        ``x_post`` (A,6) for ``steps`` (A,) grid steps.
+        """Same answer as :meth:`arcs_clear` on the full samples (every grid step), for
+        arcs leaving grid indices ``m0`` (A,) (or one int) with post-burn states
+        ``x_post`` (A,6) for ``steps`` (A,) grid steps, computed coarse-first and refined
+        only where needed. Returns ok (A,).
 
-        At every ``stride``-th grid sample (and the end) the clearance D_i and speed are
-        evaluated. Fine samples are within ``stride*dt/2`` of a coarse one and clearance is
-        Lipschitz with constant ``V = v_robot + v_obstacle``, so when ``D_i - V stride dt/2
-        >= r_req + pad(V_up)`` everywhere (``V_up`` = coarse max speed + a_max stride dt/2)
-        the arc passes the fine test; when a coarse sample (itself a fine sample) fails
-        ``r_req + pad(coarse max speed)`` it fails it. Only undecided arcs are sampled
-        fully. Returns ok (A,)."""
+        Level 0 evaluates every ``stride``-th sample of each arc (and its end): the
+        clearance D and the speed. Clearance is Lipschitz in time with constant ``V =
+        v_up + v_obstacle`` (``v_up`` = coarse max speed + a_max stride dt/2 bounds the
+        robot's speed everywhere on the arc), so every fine sample strictly between two
+        evaluated samples a < b has clearance >= (D_a + D_b - V (b - a) dt) / 2. An
+        interval whose bound reaches ``r_req + pad(v_up)`` (>= the fine test's threshold)
+        is proven; the others are split in four and their new samples evaluated, until
+        every interval is proven or has no inner sample. An evaluated sample (itself a
+        fine sample) below ``r_req + pad(coarse max speed)`` (<= the fine threshold)
+        rejects its arc; an arc with a sample between the two thresholds gets the full
+        fine test. Accepted arcs therefore pass the fine test and rejected ones fail it."""
         steps = np.asarray(steps, int)
         A = len(steps)
         m0 = np.broadcast_to(np.asarray(m0, int), (A,))
-        if self.keepouts.empty:
+        if self.keepouts.empty or A == 0:
             return np.ones(A, bool)
-        if stride <= 1 or steps.max() < 4 * stride:
-            return self._arcs_clear_fine(m0, x_post, steps, np.arange(A))
-        return self._arcs_clear_coarse(m0, x_post, steps, stride)
+        stride = max(1, int(stride))
+        ok = np.zeros(A, bool)
+        L = int(steps.max())
+        ks = np.arange(0, L + 1, stride)
+        per = max(1, 400_000 // (len(ks) + 1))                    # arcs per gather block
+        dt = self.dt
+        half = stride * dt / 2.0
+        y_all = np.einsum("aij,aj->ai", self.Ginv[m0], x_post)
+        thr_up = np.empty(A)
+        thr_lo = np.empty(A)
+        v_rel = np.empty(A)
+        reject = np.zeros(A, bool)
+        ambiguous = np.zeros(A, bool)
+        pend = []
+        for s0 in range(0, A, per):
+            sl = slice(s0, min(A, s0 + per))
+            mm, stp = m0[sl], steps[sl]
+            off = np.concatenate([np.minimum(ks[None, :], stp[:, None]), stp[:, None]], axis=1)
+            idx = mm[:, None] + off
+            st = np.einsum("akij,aj->aki", self.G[idx], y_all[sl])   # (a, K+1, 6)
+            speed = np.sqrt(np.einsum("aki,aki->ak", st[..., 3:], st[..., 3:])).max(axis=1)
+            rmax = np.sqrt(np.einsum("aki,aki->ak", st[..., :3], st[..., :3])).max(axis=1)
+            a_max = relative_accel_bound(*self._acc, rmax + speed * half * 2, speed + 1.0)
+            v_up = speed + a_max * half
+            tu = self.r_req + (v_up + a_max * dt / 2.0) * dt / 2.0       # >= fine threshold
+            tl = self.r_req + speed * dt / 2.0                           # <= fine threshold
+            vr = v_up + self.grid.max_moving_speed
+            thr_up[sl], thr_lo[sl], v_rel[sl] = tu, tl, vr
+            cutoff = float(np.max(tu + vr * half)) + 1.0
+            D = self.grid.clearance(st[..., :3], idx, cutoff=cutoff)   # (a, K+1)
+            reject[sl] = (D < tl[:, None]).any(axis=1)
+            ambiguous[sl] = (D < tu[:, None]).any(axis=1)
+            # intervals between consecutive evaluated samples still to prove
+            ka, kb = off[:, :-1], off[:, 1:]
+            bound = 0.5 * (D[:, :-1] + D[:, 1:] - vr[:, None] * (kb - ka) * dt)
+            todo = (kb - ka >= 2) & (bound < tu[:, None]) & ~reject[sl][:, None]
+            fi = np.flatnonzero(todo)
+            ai, ci = np.divmod(fi, todo.shape[1])
+            fo = fi + ai                                        # flat index in (a, K+1)
+            pend.append((s0 + ai, off.ravel()[fo], off.ravel()[fo + 1], D.ravel()[fo],
+                         D.ravel()[fo + 1]))
+        arc, ka, kb, Da, Db = (np.concatenate(x) for x in zip(*pend))
+        frac = np.array([1, 2, 3])
+        while len(arc):
+            keep = ~reject[arc]
+            arc, ka, kb, Da, Db = arc[keep], ka[keep], kb[keep], Da[keep], Db[keep]
+            if len(arc) == 0:
+                break
+            ln = kb - ka
+            pts = ka[:, None] + np.where(ln[:, None] >= 4, (ln[:, None] * frac) // 4, frac)
+            valid = pts < kb[:, None]
+            pa = np.broadcast_to(arc[:, None], pts.shape)[valid]
+            pk = pts[valid]
+            j = m0[pa] + pk
+            pos = np.einsum("nij,nj->ni", self.G[j, :3, :], y_all[pa])
+            cutoff = float(np.max(thr_up[pa] + v_rel[pa] * half)) + 1.0
+            d = self.grid.clearance(pos, j, cutoff=cutoff)
+            reject[pa[d < thr_lo[pa]]] = True
+            ambiguous[pa[d < thr_up[pa]]] = True
+            Dp = np.broadcast_to(Db[:, None], pts.shape).copy()
+            Dp[valid] = d
+            P = np.where(valid, pts, kb[:, None])
+            Bk = np.concatenate([ka[:, None], P, kb[:, None]], axis=1)       # (n, 5)
+            BD = np.concatenate([Da[:, None], Dp, Db[:, None]], axis=1)
+            lk, rk = Bk[:, :-1], Bk[:, 1:]
+            bound = 0.5 * (BD[:, :-1] + BD[:, 1:] - v_rel[arc][:, None] * (rk - lk) * dt)
+            todo = (rk - lk >= 2) & (bound < thr_up[arc][:, None])
+            ii, ci = np.nonzero(todo)
+            arc, ka, kb = arc[ii], lk[ii, ci], rk[ii, ci]
+            Da, Db = BD[ii, ci], BD[ii, ci + 1]
+        ok = ~reject & ~ambiguous
+        fall = np.nonzero(ambiguous & ~reject)[0]
+        if len(fall):
+            ok[fall] = self._arcs_clear_fine(m0, x_post, steps, fall)[fall]
+        return ok
 
     def _gather(self, m0, x_post, steps, ks):
         """States (a,K,6) of arcs at offsets ks clipped to their ends, plus the end
@@ -436,36 +516,6 @@ class PlanGrid:
                               (m0 + steps)[:, None]], axis=1)
         y = np.einsum("aij,aj->ai", self.Ginv[m0], x_post)
         return np.einsum("akij,aj->aki", self.G[idx], y), idx
-
-    def _arcs_clear_coarse(self, m0, x_post, steps, stride) -> np.ndarray:
-        A = len(steps)
-        ok = np.zeros(A, bool)
-        L = int(steps.max())
-        ks = np.arange(0, L + 1, stride)
-        per = max(1, 400_000 // (len(ks) + 1))                    # arcs per gather block
-        todo_all = []
-        for s0 in range(0, A, per):
-            sl = slice(s0, min(A, s0 + per))
-            mm, stp = m0[sl], steps[sl]
-            st, idx = self._gather(mm, x_post[sl], stp, ks)        # (a, Kc+1, 6)
-            speed = np.sqrt(np.einsum("aki,aki->ak", st[..., 3:], st[..., 3:])).max(axis=1)
-            rmax = np.sqrt(np.einsum("aki,aki->ak", st[..., :3], st[..., :3])).max(axis=1)
-            half = stride * self.dt / 2.0
-            a_max = relative_accel_bound(*self._acc, rmax + speed * half * 2, speed + 1.0)
-            v_up = speed + a_max * half
-            pad_lo = speed * self.dt / 2.0                          # <= the fine pad
-            pad_up = (v_up + a_max * self.dt / 2.0) * self.dt / 2.0
-            v_rel = v_up + self.grid.max_moving_speed
-            cutoff = self.r_req + float(np.max(pad_up + v_rel * half)) + 1.0
-            dmin = self.grid.clearance(st[..., :3], idx, cutoff=cutoff).min(axis=1)
-            accept = dmin - v_rel * half >= self.r_req + pad_up
-            reject = dmin < self.r_req + pad_lo
-            ok[sl] = accept
-            todo_all.append(s0 + np.nonzero(~accept & ~reject)[0])
-        todo = np.concatenate(todo_all)
-        if len(todo):
-            ok[todo] = self._arcs_clear_fine(m0, x_post, steps, todo)[todo]
-        return ok
 
     def _arcs_clear_fine(self, m0, x_post, steps, which) -> np.ndarray:
         """Full-resolution test of :meth:`arcs_clear` (every grid sample, the arc's own
@@ -487,7 +537,8 @@ class PlanGrid:
         """(A,) bool: burns dv (A,3) at positions apex (A,3), grid indices j, plume no
         body (eq. 14)."""
         o = self.options
-        gap = self.grid.plume_clearance(apex, dv, j, o.plume_half_angle_rad, o.plume_length_m)
+        gap = self.grid.plume_clearance(apex, dv, j, o.plume_half_angle_rad, o.plume_length_m,
+                                        cutoff=o.plume_margin_m + 1.0)
         return gap >= o.plume_margin_m
 
     def lower_bound(self, x0, goal, j_end: int, n_lp: int):
@@ -553,6 +604,32 @@ class PlanGrid:
             min_plume_gap_m=float(gaps.min()) if len(gaps) else float("inf"),
             max_dv_mps=max_dv, bad_samples=np.unique(np.array(bad, int)),
             bad_burns=bad_burns)
+
+
+def _inv3(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inverses (...,3,3) and determinants (...) of 3x3 matrices by cofactors, as
+    elementwise array operations (much faster than LAPACK per tiny matrix). Singular
+    matrices give inf/nan entries; the caller masks them."""
+    a00, a01, a02 = a[..., 0, 0], a[..., 0, 1], a[..., 0, 2]
+    a10, a11, a12 = a[..., 1, 0], a[..., 1, 1], a[..., 1, 2]
+    a20, a21, a22 = a[..., 2, 0], a[..., 2, 1], a[..., 2, 2]
+    c00 = a11 * a22 - a12 * a21
+    c01 = a12 * a20 - a10 * a22
+    c02 = a10 * a21 - a11 * a20
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv_det = 1.0 / det
+    out = np.empty(a.shape)
+    out[..., 0, 0] = c00 * inv_det
+    out[..., 1, 0] = c01 * inv_det
+    out[..., 2, 0] = c02 * inv_det
+    out[..., 0, 1] = (a02 * a21 - a01 * a22) * inv_det
+    out[..., 1, 1] = (a00 * a22 - a02 * a20) * inv_det
+    out[..., 2, 1] = (a01 * a20 - a00 * a21) * inv_det
+    out[..., 0, 2] = (a01 * a12 - a02 * a11) * inv_det
+    out[..., 1, 2] = (a02 * a10 - a00 * a12) * inv_det
+    out[..., 2, 2] = (a00 * a11 - a01 * a10) * inv_det
+    return out, det
 
 
 class _Tree:
@@ -640,14 +717,33 @@ class _Search:
         self.pool_q = int(min(options.n_flight_times,
                               max(1, self.p_edge_max - self.p_min + 1)))
         Q = self.pool_q
-        self.pool_n = np.zeros(0, int)
-        self.pool_steps = np.zeros((0, Q), int)
-        self.pool_K = np.zeros((0, Q, 3, 3))
-        self.pool_c = np.zeros((0, Q, 3))
-        self.pool_F = np.zeros((0, Q, 3, 3))
-        self.pool_e = np.zeros((0, Q, 3))
-        self.pool_sing = np.zeros((0, Q), bool)
-        self.stride = max(1, int(round(2.0 / grid.dt)))
+        # Pools in component-major ("structure of arrays") layout, flight times last, so
+        # the batched products below run over contiguous memory. Per milestone: its
+        # pool's flight steps, singular flags, cv = c - v_i and u (see _pool) (N,3,Q),
+        # the part of a first-milestone cost J that does not depend on x_rand (N,Q) (inf
+        # where the flight time is excluded) and the row of the shared
+        # explicit-equation table holding its K, Phi22.
+        cap = options.max_first_milestones * (1 + options.n_second) + 1
+        self.pool_n = np.full(cap, -1)
+        self.pool_steps = np.zeros((cap, Q), int)
+        self.pool_cv = np.zeros((cap, 3, Q))
+        self.pool_base = np.full((cap, Q), np.inf)
+        self.pool_u = np.zeros((cap, 3, Q))
+        self.pool_sing = np.ones((cap, Q), bool)
+        self.pool_row = np.full(cap, -1)
+        # explicit-equation rows (one per departure grid index m when the pool is every
+        # flight time, else one per milestone), (R,3,3,Q): K = Phi12^-1, Phi22; (R,3,Q):
+        # K r_goal
+        rcap = min(cap, grid.n_steps + 1) if self.p_edge_max - self.p_min + 1 <= Q else cap
+        self.n_rows = 0
+        self.row_K = np.zeros((rcap, 3, 3, Q))
+        self.row_P22 = np.zeros((rcap, 3, 3, Q))
+        self.row_Kg = np.zeros((rcap, 3, Q))
+        self.row_steps = np.zeros((rcap, Q), int)
+        self.row_sing = np.ones((rcap, Q), bool)
+        self.row_n = np.zeros(rcap, int)
+        self.row_of_m = np.full(grid.n_steps + 1, -1)
+        self.stride = max(1, int(round(_SCREEN_STRIDE_S / grid.dt)))
 
     # ----------------------------------------------------------------- helpers
     def _out_of_time(self) -> bool:
@@ -657,160 +753,238 @@ class _Search:
         """RandomTime() of milestone i: its N_s flight times (grid steps uniform in
         [p_min, min(p_edge_max, n_steps - j_i)], without repetition; all of them when
         fewer), drawn once when the milestone is first used as a parent, with the
-        explicit-equation matrices of each: ``v_depart = K r1 + c`` (eq. 9, K =
-        Phi12^-1, c = -K Phi11 r_i) and ``v_arrive = F r1 + e`` (eq. 10, F = Phi22 K,
-        e = Phi21 r_i + Phi22 c). Every query against this parent (each x_rand, the goal)
-        then evaluates all N_s arcs with one small matrix product, and the STM blocks are
-        computed once per milestone instead of once per query. Stored in per-tree arrays
-        (row i); returns the number of flight times (0: none fits in T_max).
+        explicit-equation terms of each (eqs. 9-10, ``Phi = Phi(t_j, t_i)`` =
+        ``G[j] Ginv[i]``): ``v_depart = K r1 + c`` with K = Phi12^-1, c = -K Phi11 r_i,
+        and ``v_arrive = u + Phi22 v_depart`` with u = Phi21 r_i. Phi11 r_i and Phi21 r_i
+        are the grid-table rows ``G[j] (Ginv[i][:, :3] r_i)`` -- one matrix-vector
+        product for all flight times -- and K, Phi22 depend only on (i's grid index,
+        flight time), so they are shared by milestones at the same grid time. Every
+        query against this parent (each x_rand, the goal) then evaluates all N_s arcs
+        with one small matrix product. Stored in per-tree arrays (row i); returns the
+        number of flight times (0: none fits in T_max).
         """
         self._ensure_pools(np.array([i]))
         return int(self.pool_n[i])
 
     def _ensure_pools(self, nodes) -> None:
-        """Compute the missing pools of ``nodes`` (see :meth:`_pool`), all in one batch."""
+        """Compute the missing pools of ``nodes`` (see :meth:`_pool`), all in one batch.
+
+        The matrices K, Phi22 of a flight time depend only on the departure grid index
+        m and the flight steps, not on the milestone: when a milestone's pool is every
+        admissible flight time (no random draw) its row is shared by all milestones at
+        the same m and computed once per request."""
         g, t = self.g, self.tree
         nodes = np.unique(np.asarray(nodes, int))
         top = int(nodes.max()) + 1 if len(nodes) else 0
-        if top > len(self.pool_n):                              # grow the pool arrays
+        Q = self.pool_q
+        if top > len(self.pool_n):                              # (rarely) grow
             extra = max(top, 2 * len(self.pool_n)) - len(self.pool_n)
-            Q = self.pool_q
             self.pool_n = np.concatenate([self.pool_n, np.full(extra, -1)])
             self.pool_steps = np.concatenate([self.pool_steps, np.zeros((extra, Q), int)])
-            self.pool_K = np.concatenate([self.pool_K, np.zeros((extra, Q, 3, 3))])
-            self.pool_c = np.concatenate([self.pool_c, np.zeros((extra, Q, 3))])
-            self.pool_F = np.concatenate([self.pool_F, np.zeros((extra, Q, 3, 3))])
-            self.pool_e = np.concatenate([self.pool_e, np.zeros((extra, Q, 3))])
+            self.pool_cv = np.concatenate([self.pool_cv, np.zeros((extra, 3, Q))])
+            self.pool_base = np.concatenate([self.pool_base, np.full((extra, Q), np.inf)])
+            self.pool_u = np.concatenate([self.pool_u, np.zeros((extra, 3, Q))])
             self.pool_sing = np.concatenate([self.pool_sing, np.ones((extra, Q), bool)])
+            self.pool_row = np.concatenate([self.pool_row, np.full(extra, -1)])
         nodes = nodes[self.pool_n[nodes] < 0]
         if len(nodes) == 0:
             return
-        Q = self.pool_q
-        steps = np.full((len(nodes), Q), self.p_min)
-        n = np.zeros(len(nodes), int)
+        new_m, new_steps, new_n = [], [], []                    # rows to compute
+        rows = np.zeros(len(nodes), int)
         for r, i in enumerate(nodes):                           # RandomTime draws
-            hi = min(self.p_edge_max, g.n_steps - int(t.j[i]))
+            m = int(t.j[i])
+            hi = min(self.p_edge_max, g.n_steps - m)
             count = hi - self.p_min + 1
-            if count <= 0:
-                continue
-            if count <= Q:
-                st = np.arange(self.p_min, hi + 1)
+            if count <= Q:                                      # every flight time
+                row = int(self.row_of_m[m])
+                if row < 0:
+                    row = self.n_rows + len(new_m)
+                    self.row_of_m[m] = row
+                    new_m.append(m)
+                    new_steps.append(np.arange(self.p_min, hi + 1) if count > 0
+                                     else np.zeros(0, int))
+                    new_n.append(max(count, 0))
             else:
-                st = np.sort(self.p_min + self.rng.choice(count, Q, replace=False))
-            steps[r, :len(st)] = st
-            n[r] = len(st)
-        m = t.j[nodes]
-        phi = np.matmul(g.G[m[:, None] + steps], g.Ginv[m][:, None])   # (N,Q,6,6)
-        p11, p12 = phi[..., :3, :3], phi[..., :3, 3:]
-        p21, p22 = phi[..., 3:, :3], phi[..., 3:, 3:]
-        det = np.linalg.det(p12)
+                row = self.n_rows + len(new_m)
+                new_m.append(m)
+                new_steps.append(np.sort(self.p_min + self.rng.choice(count, Q, replace=False)))
+                new_n.append(Q)
+            rows[r] = row
+        if new_m:
+            self._add_rows(np.array(new_m, int), new_steps, np.array(new_n, int))
+        self.pool_row[nodes] = rows
+        self.pool_steps[nodes] = self.row_steps[rows]
+        self.pool_sing[nodes] = self.row_sing[rows]
+        self.pool_n[nodes] = self.row_n[rows]
+        # w = Phi11 r_i and u = Phi21 r_i for all flight times: G[m+p] (Ginv[m][:, :3] r_i)
+        a = np.einsum("nij,nj->ni", g.Ginv[t.j[nodes], :, :3], t.pos[nodes])   # (n,6)
+        wu = np.empty((len(nodes), Q, 6))
+        for r, i in enumerate(nodes):
+            n_i = int(self.pool_n[i])
+            if n_i == 0:
+                wu[r] = 0.0
+                continue
+            st = self.pool_steps[i, :n_i]
+            j0 = int(t.j[i])
+            Gs = (g.G[j0 + st[0]:j0 + st[0] + n_i] if st[-1] - st[0] == n_i - 1
+                  else g.G[j0 + st])
+            wu[r, :n_i] = (Gs.reshape(-1, 6) @ a[r]).reshape(n_i, 6)
+            wu[r, n_i:] = 0.0
+        wu = wu.transpose(0, 2, 1)                              # (n,6,Q)
+        self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq", self.row_K[rows], wu[:, :3])
+                               - t.vel[nodes][:, :, None])
+        self.pool_u[nodes] = wu[:, 3:]
+        # first-milestone cost without the burn: cost-to-come + k * flight time, for
+        # flight times that leave room for a goal connection (Table 3, eq. 15)
+        base = t.cost[nodes][:, None] + (self.o.k_weight * g.dt) * self.pool_steps[nodes]
+        keep = ~self.pool_sing[nodes]
+        keep &= (t.depth[nodes] + 3 <= self.o.max_impulses)[:, None]
+        keep &= t.j[nodes][:, None] + self.pool_steps[nodes] <= g.n_steps - self.p_min
+        self.pool_base[nodes] = np.where(keep, base, np.inf)
+
+    def _add_rows(self, m: np.ndarray, steps: list, n: np.ndarray) -> None:
+        """Explicit-equation rows for departure grid indices m (R,) and flight steps
+        (list of R arrays, <= Q each): ``[Phi12; Phi22] = G[m+p] Ginv[m] [0; I]`` (one
+        matrix product per row), K = Phi12^-1 (3x3 cofactor inverse, vectorised); Phi12
+        with |det| < 1e-10 (|Phi12|_F/sqrt 3)^3 is marked singular (K = 0)."""
+        g, Q = self.g, self.pool_q
+        R = len(m)
+        need = self.n_rows + R
+        if need > len(self.row_K):                              # (rarely) grow
+            extra = max(need, 2 * len(self.row_K)) - len(self.row_K)
+            for name in ("row_K", "row_P22", "row_Kg", "row_steps", "row_sing", "row_n"):
+                arr = getattr(self, name)
+                setattr(self, name, np.concatenate(
+                    [arr, np.zeros((extra,) + arr.shape[1:], arr.dtype)]))
+        st = np.full((R, Q), self.p_min)
+        pb = np.zeros((R, Q, 6, 3))
+        pb[:, :, :3, :] = np.eye(3)                             # harmless filler (masked)
+        for r, s_ in enumerate(steps):
+            k = len(s_)
+            if k == 0:
+                continue
+            st[r, :k] = s_
+            j0 = int(m[r])
+            Gs = (g.G[j0 + s_[0]:j0 + s_[0] + k] if s_[-1] - s_[0] == k - 1
+                  else g.G[j0 + s_])
+            pb[r, :k] = (Gs.reshape(-1, 6) @ g.GinvB[j0]).reshape(k, 6, 3)
+        p12 = pb[:, :, :3, :]
+        K, det = _inv3(p12)
         scale = (np.sqrt(np.einsum("nqij,nqij->nq", p12, p12)) / np.sqrt(3.0)) ** 3
         sing = ~(np.abs(det) > 1e-10 * scale) | (np.arange(Q)[None, :] >= n[:, None])
-        K = np.linalg.inv(np.where(sing[..., None, None], np.eye(3), p12))
-        r0 = t.pos[nodes]
-        c = -np.einsum("nqij,nqj->nqi", K, np.einsum("nqij,nj->nqi", p11, r0))
-        self.pool_steps[nodes] = steps
-        self.pool_K[nodes] = K
-        self.pool_c[nodes] = c
-        self.pool_F[nodes] = np.matmul(p22, K)
-        self.pool_e[nodes] = np.einsum("nqij,nj->nqi", p21, r0) + np.einsum(
-            "nqij,nqj->nqi", p22, c)
-        self.pool_sing[nodes] = sing
-        self.pool_n[nodes] = n
+        K[sing] = 0.0
+        sl = slice(self.n_rows, need)
+        soa = (0, 2, 3, 1)                                      # (R,Q,3,3) -> (R,3,3,Q)
+        self.row_K[sl] = K.transpose(soa)
+        self.row_P22[sl] = pb[:, :, 3:, :].transpose(soa)
+        self.row_Kg[sl] = (K @ self.goal[:3]).transpose(0, 2, 1)
+        self.row_steps[sl] = st
+        self.row_sing[sl] = sing
+        self.row_n[sl] = n
+        self.n_rows = need
 
-    def _pick_batch(self, group, n_groups, J, par, steps, x_post, dv, end_pos,
-                    final_dv=None) -> np.ndarray:
-        """Per group (one x_rand, or one milestone's goal connection) the index of its
+    def _pick_batch(self, J, par, steps, dv, end_pos, final_dv=None) -> np.ndarray:
+        """Per group (one x_rand, or one milestone's goal connection) the column of its
         least-J candidate whose arc and burns satisfy eqs. 13-14, or -1.
 
-        Candidates (C,): group ids, cost J, parent milestone, flight steps, post-burn
-        state (C,6), departure burn (C,3), arrival point end_pos (C,3) and, for goal
-        connections, the final burn (C,3) whose plume is checked at the arrival. Each
-        group's candidates are checked lazily in J order in windows of ``check_chunk``,
-        then twice, four times ... as many, all groups' windows in one vectorised batch:
-        the answer equals checking every candidate and taking the least-J feasible one
-        per group."""
+        Candidates as dense (G, C) arrays: cost J (inf = excluded, e.g. eq. 12 failed),
+        parent milestone ``par``, flight ``steps``; departure burn ``dv`` at the parent
+        as (G, k, 3, Q) with C = k Q (column c = neighbour c // Q, flight time c % Q);
+        arrival points ``end_pos`` (G,3) and, for goal connections, the final burn
+        ``final_dv`` (G, k, 3, Q) whose plume is checked at the arrival. Each group's
+        candidates are checked lazily in J order in windows of ``check_chunk``, then
+        eight times as many, ... -- all groups' windows
+        in one vectorised batch (the window's ranks by a partial sort): the answer equals
+        checking every candidate and taking the least-J feasible one per group."""
         g, t = self.g, self.tree
-        best = np.full(n_groups, -1)
-        if len(J) == 0:
+        G, C = J.shape
+        Q = dv.shape[-1]
+        best = np.full(G, -1)
+        if G == 0 or C == 0:
             return best
-        order = np.lexsort((J, group))
-        gs = group[order]
-        start = np.searchsorted(gs, gs, side="left")
-        rank = np.arange(len(order)) - start
-        chunk = self.o.check_chunk
-        open_ = np.ones(n_groups, bool)
-        lo, hi = 0, chunk
-        while True:
-            sel = (rank >= lo) & (rank < hi)
-            sel &= open_[gs]
-            if not np.any(sel):
+        open_ = np.isfinite(J).any(axis=1)
+        lo, hi = 0, self.o.check_chunk
+        while lo < C:
+            rows = np.nonzero(open_)[0]
+            if len(rows) == 0 or self._out_of_time():
                 return best
-            if self._out_of_time():
-                return best
-            cand = order[sel]
-            ok = g.plume_ok(t.pos[par[cand]], dv[cand], t.j[par[cand]])
-            if final_dv is not None and np.any(ok):
-                k = np.nonzero(ok)[0]
-                ok[k] = g.plume_ok(end_pos[cand[k]], final_dv[cand[k]],
-                                   t.j[par[cand[k]]] + steps[cand[k]])
-            if np.any(ok):
-                k = np.nonzero(ok)[0]
-                c = cand[k]
-                ok[k] = g.arcs_clear_screened(t.j[par[c]], x_post[c], steps[c], self.stride)
-            # first feasible per group in J order (cand is sorted by group, then J)
-            hit = cand[ok]
+            Jr = J[rows]
+            if hi < C:
+                part = np.argpartition(Jr, hi - 1, axis=1)[:, :hi]
+                o = np.argsort(np.take_along_axis(Jr, part, axis=1), axis=1, kind="stable")
+                cols = np.take_along_axis(part, o, axis=1)[:, lo:hi]
+            else:
+                cols = np.argsort(Jr, axis=1, kind="stable")[:, lo:hi]
+            live = np.isfinite(np.take_along_axis(Jr, cols, axis=1))
+            # a window reaching an excluded candidate ends its group after this round
+            open_[rows[~live.all(axis=1)]] = False
+            gi = np.broadcast_to(rows[:, None], cols.shape)[live]
+            ci = cols[live]
+            cn, cq = np.divmod(ci, Q)
+            pn = par[gi, ci]
+            jp = t.j[pn]
+            if final_dv is None:
+                ok = g.plume_ok(t.pos[pn], dv[gi, cn, :, cq], jp)
+            else:
+                n_c = len(gi)
+                both = g.plume_ok(np.concatenate([t.pos[pn], end_pos[gi]]),
+                                  np.concatenate([dv[gi, cn, :, cq], final_dv[gi, cn, :, cq]]),
+                                  np.concatenate([jp, jp + steps[gi, ci]]))
+                ok = both[:n_c] & both[n_c:]
+            k = np.nonzero(ok)[0]
+            if len(k):
+                x_post = np.concatenate([t.pos[pn[k]],
+                                         t.vel[pn[k]] + dv[gi[k], cn[k], :, cq[k]]], axis=1)
+                ok[k] = g.arcs_clear_screened(jp[k], x_post, steps[gi[k], ci[k]],
+                                              self.stride)
+            # first feasible per group in J order (gi is by group, then by J)
+            hit = np.nonzero(ok)[0]
             if len(hit):
-                hg = group[hit]
+                hg = gi[hit]
                 first = np.unique(hg, return_index=True)[1]
-                best[hg[first]] = hit[first]
+                best[hg[first]] = ci[hit[first]]
                 open_[hg[first]] = False
-            lo, hi = hi, hi + 2 * (hi - lo)               # windows of 8, 16, 32, ...
+            lo, hi = hi, hi + 8 * (hi - lo)               # windows of 8, 64, 576, ...
+        return best
 
     # ------------------------------------------------------------ goal connection
-    def connect_goals(self, nodes) -> list:
+    def connect_goals(self, nodes) -> dict:
         """Is x_end reachable from each milestone (Build_Tree's loop test)? Per node N_s
         flight times from its pool (RandomTime), eq. 12 on both burns, then the least-J
         feasible arc (departure + final velocity-matching burn); one batch for all
-        nodes. Returns a :class:`_Solution` or None per node."""
+        nodes. Returns {node: :class:`_Solution`} for the nodes with a connection."""
         o, g, t = self.o, self.g, self.tree
-        nodes = [int(i) for i in nodes if t.depth[i] + 2 <= o.max_impulses]
-        if nodes:
-            self._ensure_pools(np.array(nodes))
-        sizes = np.array([self.pool_n[i] for i in nodes], int)
-        nodes = np.array(nodes, int)[sizes > 0] if len(nodes) else np.zeros(0, int)
-        sizes = sizes[sizes > 0] if len(sizes) else sizes
+        nodes = np.asarray(nodes, int)
+        nodes = nodes[t.depth[nodes] + 2 <= o.max_impulses]
         out = {}
-        if len(nodes):
-            Q = self.pool_q
-            valid = np.arange(Q)[None, :] < sizes[:, None]               # (N, Q)
-            grp = np.repeat(np.arange(len(nodes)), Q)[valid.reshape(-1)]
-            par = nodes[grp]
-            r1 = self.goal[:3]
-            vm = valid.reshape(-1)
-            v_dep = (np.einsum("nqij,j->nqi", self.pool_K[nodes], r1)
-                     + self.pool_c[nodes]).reshape(-1, 3)[vm]
-            v_arr = (np.einsum("nqij,j->nqi", self.pool_F[nodes], r1)
-                     + self.pool_e[nodes]).reshape(-1, 3)[vm]
-            dv_dep = v_dep - t.vel[par]
-            dv_fin = self.goal[3:] - v_arr
-            steps = self.pool_steps[nodes].reshape(-1)[vm]
-            good = ~self.pool_sing[nodes].reshape(-1)[vm]
-            good &= np.einsum("ai,ai->a", dv_dep, dv_dep) <= o.delta_v_max_mps ** 2
-            good &= np.einsum("ai,ai->a", dv_fin, dv_fin) <= o.delta_v_max_mps ** 2
-            k = np.nonzero(good)[0]
-            J = (t.cost[par[k]] + np.abs(dv_dep[k]).sum(1) + np.abs(dv_fin[k]).sum(1)
-                 + o.k_weight * steps[k] * g.dt)
-            x_post = np.concatenate([t.pos[par[k]], v_dep[k]], axis=1)
-            best = self._pick_batch(grp[k], len(nodes), J, par[k], steps[k], x_post,
-                                    dv_dep[k], np.broadcast_to(r1, (len(k), 3)),
-                                    final_dv=dv_fin[k])
-            for gi, b in enumerate(best):
-                if b >= 0:
-                    c = k[b]
-                    out[int(nodes[gi])] = _Solution(int(nodes[gi]), int(steps[c]),
-                                                    dv_dep[c].copy(), dv_fin[c].copy(),
-                                                    float(J[b]))
+        if len(nodes) == 0:
+            return out
+        self._ensure_pools(nodes)
+        nodes = nodes[self.pool_n[nodes] > 0]
+        if len(nodes) == 0:
+            return out
+        rows = self.pool_row[nodes]
+        dv_dep = self.row_Kg[rows] + self.pool_cv[nodes]                    # (N,3,Q) eq. 9
+        v_dep = dv_dep + t.vel[nodes][:, :, None]
+        v_arr = self.pool_u[nodes] + np.einsum("nijq,njq->niq", self.row_P22[rows],
+                                               v_dep)                       # eq. 10
+        dv_fin = self.goal[3:, None] - v_arr
+        steps = self.pool_steps[nodes]
+        lim = o.delta_v_max_mps ** 2
+        good = ~self.pool_sing[nodes]
+        good &= np.einsum("niq,niq->nq", dv_dep, dv_dep) <= lim
+        good &= np.einsum("niq,niq->nq", dv_fin, dv_fin) <= lim
+        J = (t.cost[nodes][:, None] + np.abs(dv_dep).sum(1) + np.abs(dv_fin).sum(1)
+             + (o.k_weight * g.dt) * steps)
+        J = np.where(good, J, np.inf)
+        par = np.broadcast_to(nodes[:, None], J.shape)
+        end = np.broadcast_to(self.goal[:3], (len(nodes), 3))
+        best = self._pick_batch(J, par, steps, dv_dep[:, None], end, final_dv=dv_fin[:, None])
+        for gi in np.nonzero(best >= 0)[0]:
+            c = best[gi]
+            out[int(nodes[gi])] = _Solution(int(nodes[gi]), int(steps[gi, c]),
+                                            dv_dep[gi, :, c].copy(), dv_fin[gi, :, c].copy(),
+                                            float(J[gi, c]))
         return out
 
     def _try_goals(self, nodes) -> None:
@@ -841,69 +1015,65 @@ class _Search:
         equation (eqs. 9-10), eq. 12, then the least-J feasible parent x_pn (V_pn) and
         ``t_fms = t_pn + t_j``. An x_rand without feasible parent is dropped (the paper's
         "sample a new x_rand"). Every x_rand counts as one iteration."""
-        o, g, t = self.o, self.g, self.tree
+        o, t = self.o, self.tree
         self.iterations += n
         xr = self._random_states(n)
         if len(xr) == 0:
             return []
-        nb = t.neighbours(xr, o.n_neighbors).reshape(len(xr), -1)       # N_n
-        grp = np.repeat(np.arange(len(xr)), nb.shape[1])
-        nb = nb.reshape(-1)
-        ok = t.depth[nb] + 3 <= o.max_impulses
-        self._ensure_pools(nb[ok])
-        sizes = np.where(ok, self.pool_n[np.minimum(nb, len(self.pool_n) - 1)], 0)
-        ok &= sizes > 0
-        grp, nb, sizes = grp[ok], nb[ok], sizes[ok]
-        if len(nb) == 0:
-            return []
+        nb = t.neighbours(xr, o.n_neighbors).reshape(len(xr), -1)       # N_n (X, k)
+        X, k = nb.shape
+        self._ensure_pools(nb.reshape(-1))
         Q = self.pool_q                                                 # t_p: the pools
-        valid = (np.arange(Q)[None, :] < sizes[:, None]).reshape(-1)
-        par = np.repeat(nb, Q)[valid]
-        grp_nb = grp
-        grp = np.repeat(grp, Q)[valid]
-        qq = np.tile(np.arange(Q), len(nb))[valid]
-        steps = self.pool_steps[nb].reshape(-1)[valid]
-        target = xr[grp]
-        v_dep = (np.einsum("pqij,pj->pqi", self.pool_K[nb], xr[grp_nb])       # eq. 9
-                 + self.pool_c[nb]).reshape(-1, 3)[valid]
-        dv = v_dep - t.vel[par]                                         # Explicit_Equation
-        # eq. 12, and room left for the goal connection after the new milestone
-        good = ~self.pool_sing[nb].reshape(-1)[valid]
-        good &= t.j[par] + steps <= g.n_steps - self.p_min
-        good &= np.einsum("ai,ai->a", dv, dv) <= o.delta_v_max_mps ** 2
-        k = np.nonzero(good)[0]
-        J = t.cost[par[k]] + np.abs(dv[k]).sum(1) + o.k_weight * steps[k] * g.dt
-        x_post = np.concatenate([t.pos[par[k]], v_dep[k]], axis=1)
-        best = self._pick_batch(grp[k], len(xr), J, par[k], steps[k], x_post, dv[k],
-                                target[k])
+        rows = self.pool_row[nb]
+        # Explicit_Equation: dV^- = v_depart - v_parent = K x_rand + c - v_parent (eq. 9)
+        dv = np.einsum("xkijq,xj->xkiq", self.row_K[rows], xr) + self.pool_cv[nb]
+        steps = self.pool_steps[nb]                                         # (X,k,Q)
+        # J = cost-to-come + |dV^-|_1 + k t (eq. 15) where eq. 12 holds and the flight
+        # leaves room for the goal connection after the new milestone (pool_base)
+        J = self.pool_base[nb] + np.abs(dv).sum(2)
+        J[np.einsum("xkiq,xkiq->xkq", dv, dv) > o.delta_v_max_mps ** 2] = np.inf
+        J = J.reshape(X, k * Q)
+        par = np.broadcast_to(nb[:, :, None], (X, k, Q)).reshape(X, k * Q)
+        best = self._pick_batch(J, par, steps.reshape(X, k * Q), dv, xr)
         new = []
-        for gi, b in enumerate(best):
-            if b < 0:
-                continue                                        # V_pn empty: dropped
-            c = k[b]
-            pn = int(par[c])                                    # x_pn
-            v_arr = self.pool_F[pn, qq[c]] @ xr[gi] + self.pool_e[pn, qq[c]]  # dV^+ eq. 10
-            new.append(t.add(xr[gi], v_arr, int(t.j[pn] + steps[c]), float(J[b]), pn,
-                             dv[c], int(t.depth[pn] + 1), 1, int(steps[c])))
+        for gi in np.nonzero(best >= 0)[0]:                     # V_pn empty: dropped
+            c = int(best[gi])
+            kk, q = divmod(c, Q)
+            pn = int(nb[gi, kk])                                        # x_pn
+            st = int(steps[gi, kk, q])
+            v_arr = (self.pool_u[pn, :, q] + self.row_P22[self.pool_row[pn], :, :, q]
+                     @ (dv[gi, kk, :, q] + t.vel[pn]))                  # dV^+ eq. 10
+            new.append(t.add(xr[gi], v_arr, int(t.j[pn] + st), float(J[gi, c]), pn,
+                             dv[gi, kk, :, q], int(t.depth[pn] + 1), 1, st))
             self.n_first += 1
         return new
 
     def second_milestone(self, f: int) -> list[int]:
         """Second_Milestone(x_fms, dV_fms, t_fms) (Table 4): n_s splits of the verified
         edge x_pn -> x_fms at t_rand in (0, t_fms - t_pn)."""
+        return self.second_milestones([f])
+
+    def second_milestones(self, fs) -> list[int]:
+        """Second_Milestone (Table 4) for several first milestones ``fs`` at once: per
+        x_fms, n_s splits of its verified edge x_pn -> x_fms at t_rand uniform in the
+        grid steps (0, t_fms - t_pn); the coasting state there is x_sms (same departure
+        burn at x_pn)."""
         o, g, t = self.o, self.g, self.tree
-        pn, p = int(t.parent[f]), int(t.steps[f])
+        fs = np.asarray([f for f in fs if t.steps[f] >= 2], int)
+        if len(fs) == 0 or o.n_second == 0:
+            return []
+        fs = np.repeat(fs, o.n_second)
+        pn, p = t.parent[fs], t.steps[fs]
+        t_rand = self.rng.integers(1, p)                                    # grid steps
+        x_post = np.concatenate([t.pos[pn], t.vel[pn] + t.dv[fs]], axis=1)
+        jp = t.j[pn]
+        m = jp + t_rand
+        x = np.einsum("nij,nj->ni", g.G[m], np.einsum("nij,nj->ni", g.Ginv[jp], x_post))
+        cost = t.cost[pn] + np.abs(t.dv[fs]).sum(1) + o.k_weight * t_rand * g.dt
         out = []
-        if p < 2:
-            return out
-        x_post = np.concatenate([t.pos[pn], t.vel[pn] + t.dv[f]])
-        for _ in range(o.n_second):
-            t_rand = int(self.rng.integers(1, p))                # grid steps
-            m = int(t.j[pn]) + t_rand
-            x = g.G[m] @ (g.Ginv[int(t.j[pn])] @ x_post)
-            cost = t.cost[pn] + np.abs(t.dv[f]).sum() + o.k_weight * t_rand * g.dt
-            out.append(t.add(x[:3], x[3:], m, float(cost), pn, t.dv[f], int(t.depth[pn] + 1),
-                             2, t_rand))
+        for r in range(len(fs)):
+            out.append(t.add(x[r, :3], x[r, 3:], int(m[r]), float(cost[r]), int(pn[r]),
+                             t.dv[fs[r]], int(t.depth[pn[r]] + 1), 2, int(t_rand[r])))
             self.n_second += 1
         return out
 
@@ -928,9 +1098,8 @@ class _Search:
                 return
             n = min(batch, o.max_first_milestones - self.n_first,
                     self.max_iterations - self.iterations)
-            new = []
-            for f in self.first_milestones(n):
-                new += [f] + self.second_milestone(f)
+            firsts = self.first_milestones(n)
+            new = firsts + self.second_milestones(firsts)
             if new:
                 self._try_goals(new)
             if self._out_of_time() and len(self.solutions) < o.n_solutions:
