@@ -23,7 +23,8 @@ from glob import glob
 from setuptools import find_packages, setup
 
 PACKAGE = "truss_assembly"
-NODES = ["sequencer", "planner", "coordinator", "simulator", "zenoh_bridge", "recorder"]
+NODES = ["sequencer", "planner", "coordinator", "simulator", "zenoh_bridge", "recorder",
+         "markers"]
 HERE = os.path.dirname(os.path.abspath(__file__))
 LAUNCHER_DIR = os.path.join("build", "ament_launchers")  # relative to HERE (gitignored)
 

@@ -17,7 +17,23 @@
     robots:
       depot_positions_m: [-8.0, -8.0, 0.0,    # m, LVLH: robot 1's depot (x, y, z), then
                           8.0, -8.0, 0.0,     # robot 2's, robot 3's, ... (3 numbers per
-                          0.0, -10.0, 6.0]    # robot, at least cell.num_robots robots)
+                          0.0, -10.0, 6.0]    # robot, at least cell.num_robots robots);
+                                              # 8-10 m from the truss (nodes within 3.5 m
+                                              # of the origin), >= 10 m apart, clear of
+                                              # the keep-out below
+      radius_m: 0.5                           # m, body radius (planners, coordinator,
+                                              # markers, the run's checks: one value)
+      safety_margin_m: 0.2                    # m, the planners keep the body this much
+                                              # farther from every keep-out
+      plume_half_angle_rad: 0.2618            # rad, eq. 14 exhaust cone half-angle (15 deg)
+      plume_length_m: 8.0                     # m, eq. 14 exhaust cone slant length
+    keep_outs:                                # static obstacles: spheres (m, LVLH), the
+                                              # radius is the body's (KeepOut.msg); used by
+                                              # the coordinator (sent to the planners),
+                                              # markers and the run's checks
+      centers_m: [1.4, -5.5, 0.0]             # x, y, z per sphere ([] = none): a service
+                                              # module between the depots and the truss
+      radii_m: [1.5]                          # m, one per sphere
     crew:                                     # robots an SVE type needs (paper section 5)
       tetrahedron: 2
       pyramid: 3
@@ -42,7 +58,9 @@ sequencer:
       max_sves: 10                            # exact solver refuses larger trusses
       max_listed: 1000                        # optimal SVE orders listed at most
     time:                                     # assembly-time model of the sequence (L_k)
-      install_time_s: 60.0                    # s per strut (the serial resource)
+      install_time_s: 60.0                    # s per strut (the serial resource); the
+                                              # only source: the sequence's tasks carry
+                                              # it to the coordinator and simulator
       crew_change_s: 30.0                     # s before an SVE with another crew set
       direction_change_s: 10.0                # s before an SVE with another direction
       robot_speed_mps: 0.05                   # m/s, transfer time estimate = distance/speed
@@ -60,8 +78,9 @@ sequencer:
 simulator:                                    # the clock source: never uses sim time
   ros__parameters:
     sim:
-      rate: 50.0                              # sim seconds per wall second
-      tick_s: 1.0                             # s of sim time per step (and per /clock, odom)
+      rate: 500.0                             # sim seconds per wall second
+      tick_s: 10.0                            # s of sim time per step (and per /clock, odom;
+                                              # 50 steps per wall second at rate 500)
       start_time_s: 0.0                       # s since target periapsis at start
       propagator: stm                         # stm (Yamanaka-Ankersen) or nonlinear
       paused: false                           # true: /clock stops (settable at run time)
@@ -71,10 +90,9 @@ simulator:                                    # the clock source: never uses sim
 /**/planner:                                  # every robot's planner (namespace /robot_<i>)
   ros__parameters:
     # robot_id: not here -- set per process (-p robot_id:=i; launch does it)
+    # orbit.*, robots.radius_m, robots.safety_margin_m and robots.plume_*: from /**
     planner:                                  # core PlannerOptions (same names and units)
       delta_v_max_mps: 0.5                    # m/s, eq. 12 per-impulse limit |dv|_2
-      plume_half_angle_rad: 0.2618            # rad, eq. 14 exhaust cone half-angle (15 deg)
-      plume_length_m: 8.0                     # m, eq. 14 exhaust cone slant length
       plume_margin_m: 0.0                     # m, extra gap plume <-> bodies
       k_weight: 0.002                         # (m/s)/s, eq. 15 weight of flight time
       n_flight_times: 256                     # N_s, flight times sampled per neighbour
@@ -84,12 +102,11 @@ simulator:                                    # the clock source: never uses sim
       dt_s: 1.0                               # s, sampling / simulation step
       t_max_s: 400.0                          # s, T_max total flight time
       t_edge_min_s: 10.0                      # s, shortest arc
-      robot_radius_m: 0.5                     # m
-      safety_margin_m: 0.2                    # m
       max_impulses: 12
       max_first_milestones: 200               # paper section 5: 200 first milestones
       max_iterations: 20000
-      time_budget_s: 2.0                      # s of wall time per plan (request may override)
+      time_budget_s: 2.0                      # s of wall time per plan (request may
+                                              # override: the coordinator sends 0.5 s)
       workspace_margin_m: 20.0                # m, x_rand box around start/goal
       refine: true                            # LP/SCP refinement toward the lower bound
     request:                                  # sanity limits of a PlanTrajectory request
@@ -101,6 +118,28 @@ simulator:                                    # the clock source: never uses sim
       max_flight_time_s: 20000.0              # s
       max_delta_v_mps: 10.0                   # m/s
       max_time_budget_s: 60.0                 # s
+
+coordinator:
+  ros__parameters:
+    coordination:                             # serial assembly strategy (core/coordination.py)
+      min_separation_m: 2.0                   # m, smallest robot centre-to-centre distance
+      keep_out_pad_m: 0.25                    # m, margin of the robot keep-outs sent to the
+                                              # planners (they keep centres >= 2.25 m apart)
+      plan_time_budget_s: 0.5                 # s of planner wall time per request
+      plan_timeout_s: 10.0                    # s of wall time to wait for an answer
+      replan_seeds: 3                         # planner attempts per departure time
+      delay_step_s: 20.0                      # s, departure delay step after failures
+      max_delays: 6                           # delays tried
+      lead_time_s: 200.0                      # s sim time between now and a departure
+                                              # (0.4 s wall at rate 500; doubled on retries)
+      turnaround_s: 20.0                      # s between an installation end or arrival and
+                                              # the robot's next departure
+      dispatch_margin_s: 10.0                 # s sim time a command precedes its action
+                                              # (20 ms wall at rate 500)
+      keep_out_horizon_s: 2000.0              # s of other robots' tracks sent as keep-outs
+      base_seed: 1                            # seed of the first plan request
+      completion_grace_s: 120.0               # s sim time after the last planned install
+      startup_timeout_s: 20.0                 # s wall time to wait for the cell
 
 zenoh_bridge:                                 # node zenoh_bridge (README: Zenoh key expressions)
   ros__parameters:
@@ -118,10 +157,6 @@ zenoh_bridge:                                 # node zenoh_bridge (README: Zenoh
 markers:                                      # node markers: /visualization/markers for RViz
   ros__parameters:
     markers:
-      rate_hz: 2.0                            # Hz of sim time
-      robot_radius_m: 0.5                     # m
-      plume_half_angle_deg: 15.0              # deg, plume cone drawn at burns
-      plume_length_m: 4.0                     # m
+      rate_hz: 5.0                            # Hz of wall time (none while time stands still)
       plume_show_s: 5.0                       # s a burn's cone stays visible
-      keep_out_centers_m: [.nan]              # flat x,y,z,... (m, LVLH); [.nan] = none
-      keep_out_radii_m: [.nan]                # m
+    # robot size, plume cone and keep-outs: robots.* and keep_outs.* of /**

@@ -3,8 +3,11 @@
     ros2 launch truss_assembly cell.launch.py [config_file:=/path/cell.yaml] [num_robots:=3]
 
 Starts the sequencer, one planner per robot (namespace ``/robot_<i>``, parameter
-``robot_id``), the coordinator and the simulator, all with ``--params-file`` = the cell
-config (default: ``share/truss_assembly/config/cell.yaml``). Every node but the simulator
+``robot_id``), the coordinator, the simulator and the markers node (RViz markers on
+``/visualization/markers``; robot size, plume cone and the static obstacles come from the
+config's shared ``robots.*`` and ``keep_outs.*``, the same values the coordinator and the
+planners use), all with ``--params-file`` = the cell config (default:
+``share/truss_assembly/config/cell.yaml``). Every node but the simulator
 uses sim time (``use_sim_time`` in the config's ``/**`` section); the simulator publishes
 ``/clock``. ``num_robots`` defaults to ``cell.num_robots`` of the config file.
 
@@ -53,6 +56,7 @@ def _nodes(context):
                             parameters=[config_file, {"config_file": config_file,
                                                       "robot_id": i}]))
     actions.append(Node(executable="coordinator", name="coordinator", **common))
+    actions.append(Node(executable="markers", name="markers", **common))
     return actions
 
 

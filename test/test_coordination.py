@@ -172,7 +172,9 @@ def test_request_carries_other_robots_as_keep_outs():
     assert kos["robot_1"].moving                    # robot 1 is transferring at t = 0
     assert_allclose(kos["robot_1"].times[[0, -1]], [0.0, opts.keep_out_horizon_s])
     assert_allclose(kos["robot_1"].centers[-1], [0, -10, 5.0])
-    assert all(k.radius_m == 2.5 for k in kos.values())
+    # body-radius semantics: min_separation - robot radius - safety margin + pad, so the
+    # planner (adding its own 0.5 m body and 0.2 m margin) keeps centres 2.5 m apart
+    assert all(k.radius_m == pytest.approx(2.0 - 0.5 - 0.2 + 0.5) for k in kos.values())
     # a strut given to the task is a keep-out for later requests
     s.commit_task(Task(2, 3, 3, np.array([10, 0, 5.0]), 50.0,
                        strut=CapsuleKeepOut(np.array([20, 5, 0.0]), np.array([20, -5, 0.0]),
@@ -250,10 +252,10 @@ def test_plan_into_a_keep_out_is_rejected():
     assert "keep-out" in res.message
 
 
-def test_holding_robot_at_the_goal_site_is_evacuated():
+def test_holding_robot_at_the_goal_site_makes_room_nearby():
     plan = straight_plan(50.0)
     depots = {1: [0.0, -30.0, 0.0], 2: [0.0, 30.0, 0.0]}
-    opts = CoordinationOptions(min_separation_m=4.0)
+    opts = CoordinationOptions(min_separation_m=4.0, keep_out_pad_m=0.25)
     tasks = [Task(0, 1, 1, np.array([0.0, 0.0, 0.0]), 20.0),
              Task(1, 2, 2, np.array([0.0, 2.0, 0.0]), 20.0)]  # 2 m from robot 1's hold
     res = CellExecutor(opts, depots, plan).run(tasks)
@@ -261,8 +263,45 @@ def test_holding_robot_at_the_goal_site_is_evacuated():
     rec = res.records[1]
     assert len(rec.evacuations) == 1 and rec.evacuations[0].robot_id == 1
     assert rec.evacuations[0].t_start_s >= res.records[0].install_end_s
-    assert_allclose(res.tracks[1].final_position, depots[1])
+    assert "standby point" in rec.decisions[0]
+    # straight away from the goal site, the separation + 2 pads + 0.5 m from it
+    assert_allclose(res.tracks[1].final_position, [0.0, 2.0 - 4.5 - 0.5, 0.0])
     assert res.min_separation_m >= 4.0
+
+
+def test_room_is_made_at_the_next_task_site_when_it_is_free():
+    plan = straight_plan(50.0)
+    depots = {1: [0.0, -30.0, 0.0], 2: [0.0, 30.0, 0.0]}
+    opts = CoordinationOptions(min_separation_m=4.0)
+    tasks = [Task(0, 1, 1, np.array([0.0, 0.0, 0.0]), 20.0),
+             Task(1, 2, 2, np.array([0.0, 2.0, 0.0]), 20.0),
+             Task(2, 3, 1, np.array([8.0, 0.0, 0.0]), 20.0)]  # robot 1's next site: free
+    res = CellExecutor(opts, depots, plan).run(tasks)
+    assert res.success, res.message
+    ev = res.records[1].evacuations[0]
+    assert ev.robot_id == 1 and ev.task_index == 2
+    assert "next task 2" in res.records[1].decisions[0]
+    last = res.records[2]
+    assert last.transfer is None                       # already there
+    assert (last.transfer_start_s, last.arrive_s) == (ev.t_start_s, ev.t_end_s)
+    assert last.delta_v_mps == ev.plan.delta_v_mps
+    assert_allclose(res.tracks[1].final_position, [8.0, 0.0, 0.0])
+    assert res.min_separation_m >= 4.0
+
+
+def test_room_is_made_at_the_depot_when_no_standby_point_is_free():
+    plan = straight_plan(50.0)
+    depots = {1: [0.0, -30.0, 0.0], 2: [0.0, 30.0, 0.0]}
+    opts = CoordinationOptions(min_separation_m=4.0)
+    # a big obstacle around the site (its body reaches 2 m from it) blocks every point
+    # the standby search tries, up to separation + 2 pads + 3 m from the site
+    wall = [SphereKeepOut(f"o{k}", 6.0, np.array([c])) for k, c in
+            enumerate([[0.0, 2.0 + 8.5, 0.0], [0.0, 2.0 - 8.5, 0.0], [8.5, 2.0, 0.0],
+                       [-8.5, 2.0, 0.0], [0.0, 2.0, 8.5], [0.0, 2.0, -8.5]])]
+    s = CellScheduler(opts, depots, plan, static_keep_outs=wall)
+    s.tracks[1] = Track.hold([0.0, 0.0, 0.0])
+    targets = s._standby_targets(1, 2, np.array([0.0, 2.0, 0.0]), [])
+    assert [t[0] for t in targets] == ["its depot"]
 
 
 def test_lead_time_and_now_delay_departures():

@@ -98,14 +98,17 @@ def test_no_plume_far_from_burns_and_empty_inputs():
 
 
 def test_markers_node_publishes(monkeypatch, tmp_path):
-    """The markers node subscribes to the cell's topics and publishes the array."""
+    """The markers node subscribes to the cell's topics and publishes the array -- once sim
+    time runs (nothing before the first /clock), with the keep-outs of its parameters."""
     import os
     import time
 
     import rclpy
+    from builtin_interfaces.msg import Time
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
     from truss_assembly_interfaces.msg import AssemblyStatus, RobotState, Truss
     from visualization_msgs.msg import MarkerArray
     from viz_support import ros_env
@@ -119,9 +122,9 @@ def test_markers_node_publishes(monkeypatch, tmp_path):
     rclpy.init(context=ctx)
     try:
         node = MarkersNode(context=ctx, parameter_overrides=[
-            Parameter("markers.rate_hz", value=20.0),
-            Parameter("markers.keep_out_centers_m", value=[-4.0, 1.0, 4.0]),
-            Parameter("markers.keep_out_radii_m", value=[1.5])])
+            Parameter("markers.rate_hz", value=20.0), Parameter("use_sim_time", value=True),
+            Parameter("keep_outs.centers_m", value=[-4.0, 1.0, 4.0]),
+            Parameter("keep_outs.radii_m", value=[1.5])])
         peer = rclpy.create_node("markers_peer", context=ctx)
         truss, status, states, _t, _k = _inputs()
         latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -131,17 +134,27 @@ def test_markers_node_publishes(monkeypatch, tmp_path):
         rs_pub = peer.create_publisher(RobotState, "/robot_2/state", 10)
         got = []
         peer.create_subscription(MarkerArray, "/visualization/markers", got.append, 10)
+        clock = peer.create_publisher(Clock, "/clock", 10)
         ex = SingleThreadedExecutor(context=ctx)
         ex.add_node(node)
         ex.add_node(peer)
+        quiet = time.monotonic() + 0.5           # 10 periods without sim time: nothing
+        while time.monotonic() < quiet:
+            st_pub.publish(status)
+            ex.spin_once(timeout_sec=0.05)
+        assert got == []
         deadline = time.monotonic() + 10
+        t_sim = 100.0
         while time.monotonic() < deadline:
+            t_sim += 1.0
+            clock.publish(Clock(clock=Time(sec=int(t_sim))))
             st_pub.publish(status)
             rs_pub.publish(states[1])
             ex.spin_once(timeout_sec=0.05)
             if got and {"robots", "struts_installed", "keep_outs"} <= set(_by_ns(got[-1])):
                 break
         ns = _by_ns(got[-1])
+        assert got[-1].markers[0].header.stamp.sec > 100     # stamped with sim time
         assert [m.id for m in ns["robots"]] == [2]
         assert ns["keep_outs"][0].scale.x == pytest.approx(3.0)
         assert len(ns["struts_installed"][0].points) == 2

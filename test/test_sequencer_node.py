@@ -81,7 +81,7 @@ def test_replan_publishes_a_new_sequence(ros):
     # robot 3 reports a position: the replan starts it there
     where = np.array(node.truss_data.site_of(int(node.truss_data.strut_ids[0])))
     pub.publish(cv.robot_state_msg(cv.RobotStateData(3, 0.0, np.r_[where, 0, 0, 0])))
-    assert ros.spin_until(lambda: 3 in node.positions, 5.0)
+    assert ros.spin_until(lambda: node.states[3].get() is not None, 5.0)
     done = [t.strut_id for t in node.sequence.tasks[:5]]
     req = ReplanSequence.Request(robot_ids=[1, 3], assembled_strut_ids=done, solver="greedy",
                                  seed=0)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numpy.testing import assert_allclose
 
 from truss_assembly.core.dynamics import Orbit
 from truss_assembly.core.simulation import Mode, Simulation, SimulationOptions
@@ -172,7 +173,7 @@ def test_bad_arguments():
         sim.command_transfer(1, [], 80.0)
     sim.command_transfer(1, [(60.0, [0, 0.01, 0])], 80.0)
     sim.step_to(70.0)
-    with pytest.raises(ValueError, match="already transferring"):
+    with pytest.raises(ValueError, match="transferring until 80.000 s"):
         sim.command_transfer(1, [(75.0, [0, 0, 0])], 80.0)
     with pytest.raises(ValueError, match="before the current time"):
         sim.step_to(10.0)
@@ -180,6 +181,27 @@ def test_bad_arguments():
         SimulationOptions(propagator="rk4")
     with pytest.raises(ValueError, match="Orbit"):
         Simulation("leo")
+
+
+def test_transfers_queue_behind_the_committed_one():
+    """A transfer may be committed while the robot still flies (or will install): it is
+    queued after the committed end; each arrival is measured against its own goal and
+    each departure carries its own task index."""
+    sim = Simulation(ORBIT)
+    sim.add_robot(1, np.r_[R0, 0, 0, 0])
+    out, _ = _plan(ORBIT, R0, R1, 0.0, 800.0)
+    sim.command_transfer(1, out, 800.0, goal_state=np.r_[R1, 0, 0, 0], task_index=3)
+    sim.command_install(1, strut_id=5, start_time_s=800.0, duration_s=100.0, task_index=3)
+    back, _ = _plan(ORBIT, R1, R0, 950.0, 700.0)
+    sim.command_transfer(1, back, 1650.0, goal_state=np.r_[R0, 0, 0, 0], task_index=4)
+    ev = sim.step_to(1700.0)
+    assert [e.kind for e in ev] == ["departed", "impulse", "impulse", "arrived",
+                                    "install_started", "install_done", "departed",
+                                    "impulse", "impulse", "arrived"]
+    arrived = [e for e in ev if e.kind == "arrived"]
+    assert all(e.miss_m < 1e-6 for e in arrived)
+    assert [e.task_index for e in ev if e.kind == "departed"] == [3, 4]
+    assert_allclose(sim.state(1)[:3], R0, atol=1e-6)
 
 
 def test_install_ending_at_the_next_departure_is_recorded_first():

@@ -158,7 +158,7 @@ def test_parameter_validation(ros):
     assert not bad.successful and "sim.rate" in bad.reason
     assert not sim.set_parameters([Parameter("sim.tick_s", value=2.0)])[0].successful
     ok = sim.set_parameters([Parameter("sim.rate", value=100.0)])[0]
-    assert ok.successful and sim.timer.timer_period_ns == int(0.01 * 1e9)
+    assert ok.successful and sim.timer.timer_period_ns == int(sim.tick_s / 100.0 * 1e9)
     ros.remove(sim)
 
 

@@ -11,9 +11,17 @@
 # Strut ids 1-24 and SVE letters a-g cannot reproduce the paper's Table 5 numbering
 # (unknowable without the figure).
 # Positions: metres, structure frame (= target LVLH unless the cell places it otherwise).
+# Install sites: 1.5 m from each strut's axis (site_standoff_m). A robot body (0.5 m) plus
+# the planners' safety margin (0.2 m) plus the strut radius is 0.75 m: a site closer than
+# that is inside the keep-out of the strut installed from it. At 1.5 m every site is
+# >= 1.18 m from every strut axis (>= 0.43 m clear of the planners' keep-outs) and
+# neighbouring sites are >= 1.29 m apart, so far fewer of them are within the cell's 2 m
+# robot separation of each other than at 0.75-1.0 m (27 pairs instead of 45-54): fewer
+# robots have to make room for the next installation (measured on the paper case: 9 moves
+# instead of 20 at 1.0 m; makespan 2600 s instead of 4100 s).
 name: paper_case
 strut_radius_m: 0.05
-site_standoff_m: 0.75
+site_standoff_m: 1.5        # m, robot centre from the strut axis (see below)
 nodes:
   1: [0.000000000000, -1.414213562373, -1.414213562373]
   2: [1.414213562373, 0.000000000000, -1.414213562373]

@@ -2,24 +2,39 @@
 
     truss-cell run [--config config/cell.yaml] [--out runs/NAME] [--seed N] [--timeout S]
 
+Prints ``config: <path>`` (the cell config it found) first, then:
+
 1. Starts every node as its own process over DDS on loopback: ``recorder`` (writing
-   ``OUT/bag/``, MCAP), ``simulator``, ``sequencer``, one ``planner`` per robot (namespace
-   ``/robot_<i>``) and the ``coordinator``, each with the cell config (``--params-file`` and
-   ``config_file``). The processes get an isolated ``ROS_DOMAIN_ID`` (unless the user set
-   one), ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` and ``ROS_LOG_DIR=OUT/ros_log``; their
-   output goes to ``OUT/logs/<node>.log``.
-2. Waits for the action server and for the recorder to be subscribed to the cell's topics,
-   sends the ``ExecuteAssembly`` goal on ``/assembly/execute`` and shows the feedback
-   (struts installed / total, current task, sim time).
-3. Always (``finally``) stops every process it started: SIGINT, then SIGTERM, then
-   SIGKILL; the recorder last, so the bag is closed with everything in it.
-4. Reads the bag back (:mod:`truss_assembly.core.runlog`), checks the run from it and
-   writes ``OUT/summary.json``: ``truss``, ``robots``, ``struts_total``,
-   ``struts_assembled``, ``task_log`` (per strut in execution order: ``strut``, ``sve``,
-   ``robot``, ``transfer_start_s``, ``arrive_s``, ``install_start_s``, ``install_end_s``,
+   ``OUT/bag/``, MCAP, with the config text in its custom data), ``simulator`` (started
+   paused), ``sequencer``, one ``planner`` per robot (namespace ``/robot_<i>``), the
+   ``coordinator``, ``markers`` (RViz markers on ``/visualization/markers``) and, when
+   ``zenoh_bridge.enabled`` is true in the config, ``zenoh_bridge``; each with the cell
+   config (``--params-file`` and ``config_file``). The processes get an isolated
+   ``ROS_DOMAIN_ID`` (unless the user set one), ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``
+   and ``ROS_LOG_DIR=OUT/ros_log``; their output goes to ``OUT/logs/<node>.log``.
+2. Waits for the action server and for the recorder to be subscribed to every cell topic,
+   then lets sim time run (``sim.paused`` false): nothing is published on the volatile
+   topics before the recorder listens, so the bag holds every message (each node prints
+   its publish counts when it ends; the run compares them with the bag). Sends the
+   ``ExecuteAssembly`` goal on ``/assembly/execute`` and shows the feedback (struts
+   installed / total, current task, sim time).
+3. Pauses the simulator when the mission ends, then always (``finally``) stops every
+   process it started: SIGINT, then SIGTERM, then SIGKILL; the recorder last, so the bag
+   is closed with everything in it.
+4. Reads the bag back (:mod:`truss_assembly.core.runlog`), checks the run from it against
+   the config's limits (:class:`~truss_assembly.core.runlog.RunLimits`) and writes
+   ``OUT/summary.json``: ``truss``, ``robots``, ``struts_total``, ``struts_assembled``,
+   ``task_log`` (per strut in execution order: ``strut``, ``sve``, ``robot``,
+   ``transfer_start_s``, ``arrive_s``, ``install_start_s``, ``install_end_s``,
    ``delta_v_mps``), ``min_separation_m``, ``min_obstacle_clearance_m``,
-   ``total_delta_v_mps``, ``makespan_s`` (s of sim time), ``wall_time_s``, plus the
-   action's result, the domain id and the checks' findings.
+   ``total_delta_v_mps``, ``makespan_s`` (s of sim time), ``wall_time_s`` (start to the
+   cell stopped), plus the action's result, the domain id, ``published`` (the nodes' own
+   counts) and the checks' findings. Then writes the report (``OUT/report/``:
+   :func:`truss_assembly.report.write_report`).
+
+``--dry-run`` does the config checks a run does first (the same core functions the nodes
+use), prints the config path, the cell and the processes a run would start, and starts
+nothing (exit 0; 1 when the interfaces are not importable).
 
 Exit status 0 only when every strut is installed (from the bag) and the checks pass; 1
 otherwise; 2 for a bad config or output folder (one line, no traceback).
@@ -41,13 +56,15 @@ from truss_assembly.core.config import CellConfig, default_config_path, load_cel
 from truss_assembly.core.errors import UserError
 
 NODE_MODULE = "truss_assembly.nodes.{}"
+PUBLISH_COUNTS_PREFIX = "published message counts: "   # = nodes.base.PUBLISH_COUNTS_PREFIX
+CPU_TIME_PREFIX = "cpu time s: "                        # = nodes.base.CPU_TIME_PREFIX
 
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "run", help="run the whole cell (node graph) and record it",
         description="Run the assembly cell as separate ROS 2 processes, record a bag and "
-                    "write OUT/summary.json.")
+                    "write OUT/summary.json and OUT/report/.")
     p.add_argument("--config", type=Path, default=None,
                    help="cell configuration (ros__parameters YAML); default config/cell.yaml")
     p.add_argument("--out", type=Path, default=None,
@@ -58,7 +75,10 @@ def add_parser(subparsers) -> None:
                         "(coordination.base_seed); default: the config's")
     p.add_argument("--timeout", type=float, default=300.0,
                    help="s of wall time for the whole mission (default 300)")
-    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--no-report", action="store_true", help="skip OUT/report/")
+    p.add_argument("--dry-run", action="store_true",
+                   help="check the config, print what a run would start, start nothing")
     p.set_defaults(func=handler)
 
 
@@ -70,11 +90,27 @@ class Cell:
         self.procs: list[tuple[str, subprocess.Popen]] = []
         (out / "logs").mkdir(parents=True, exist_ok=True)
 
-    def start(self, label: str, node: str, ros_args: list[str]) -> subprocess.Popen:
-        log = open(self.out / "logs" / f"{label}.log", "wb")  # noqa: SIM115 - closed by stop
+    def log_path(self, label: str) -> Path:
+        return self.out / "logs" / f"{label}.log"
+
+    def start(self, label: str, node: str, ros_args: list[str] = (),
+              params: dict | None = None) -> subprocess.Popen:
+        """Start node module ``node`` as process ``label``. ``params`` (dotted name ->
+        value) go into a second params file ``OUT/params/<label>.yaml`` under the node's
+        own name: ROS lets a node's section of a params file win over ``-p`` overrides, so
+        only a later params file overrides what the cell config sets for that node."""
+        log = open(self.log_path(label), "wb")  # noqa: SIM115 - closed by stop
         cmd = [sys.executable, "-m", NODE_MODULE.format(node), "--ros-args",
-               "--params-file", str(self.config), "-p", f"config_file:={self.config}",
-               *ros_args]
+               "--params-file", str(self.config)]
+        if params:
+            import yaml
+
+            folder = self.out / "params"
+            folder.mkdir(exist_ok=True)
+            path = folder / f"{label}.yaml"
+            path.write_text(yaml.safe_dump({node: {"ros__parameters": dict(params)}}))
+            cmd += ["--params-file", str(path)]
+        cmd += ["-p", f"config_file:={self.config}", *ros_args]
         proc = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL, start_new_session=True)
         proc._log = log  # type: ignore[attr-defined]
@@ -93,6 +129,33 @@ class Cell:
             _stop_group([p for _, p in group], grace)
         for _, p in self.procs:
             p._log.close()  # type: ignore[attr-defined]
+
+    def publish_counts(self) -> dict[str, int]:
+        """Messages published per topic, summed over the nodes' own counts (the line each
+        node prints when it ends, see :mod:`truss_assembly.nodes.base`)."""
+        return publish_counts(self.out / "logs")
+
+
+def publish_counts(log_dir: Path) -> dict[str, int]:
+    """Sum of the ``published message counts: {...}`` lines in ``log_dir/*.log``."""
+    total: dict[str, int] = {}
+    for path in sorted(Path(log_dir).glob("*.log")):
+        for line in path.read_text(errors="replace").splitlines():
+            if line.startswith(PUBLISH_COUNTS_PREFIX):
+                for topic, n in json.loads(line[len(PUBLISH_COUNTS_PREFIX):]).items():
+                    total[topic] = total.get(topic, 0) + int(n)
+    return dict(sorted(total.items()))
+
+
+def cpu_times(log_dir: Path) -> dict[str, float]:
+    """CPU time (s, user + system) of each process, from the ``cpu time s: X`` line its node
+    prints when it ends (``{label: seconds}``)."""
+    out: dict[str, float] = {}
+    for path in sorted(Path(log_dir).glob("*.log")):
+        for line in path.read_text(errors="replace").splitlines():
+            if line.startswith(CPU_TIME_PREFIX):
+                out[path.stem] = float(line[len(CPU_TIME_PREFIX):])
+    return out
 
 
 def _stop_group(procs: list[subprocess.Popen], grace_s: float) -> None:
@@ -128,29 +191,78 @@ def run_env(out: Path) -> dict:
     return env
 
 
-def _static_keep_outs(cfg: CellConfig) -> list[tuple[list[float], float]]:
-    c = cfg.get("keep_outs.centers", [], node="coordinator")
-    r = cfg.get("keep_outs.radii", [], node="coordinator")
-    if not isinstance(c, list) or not isinstance(r, list) or len(c) != 3 * len(r):
-        if (c in ([], [0.0]) and r in ([], [0.0])):
-            return []
-        raise UserError(cfg.path, "keep_outs.centers/radii", "need 3 numbers per sphere "
-                        "and one radius each")
-    if not any(r):
-        return []
-    return [([float(x) for x in c[3 * i:3 * i + 3]], float(r[i])) for i in range(len(r))]
+def cell_topics(n: int) -> list[str]:
+    """Every topic a run records (the recorder must be subscribed to all before time runs)."""
+    from truss_assembly.nodes import conversions as cv
+    from truss_assembly.nodes.markers import TOPIC as MARKERS
+
+    topics = [cv.TOPIC_CLOCK, cv.TOPIC_TRUSS, cv.TOPIC_SEQUENCE, cv.TOPIC_STATUS,
+              cv.TOPIC_INSTALLED, MARKERS]
+    for r in range(1, n + 1):
+        topics += [cv.robot_topic(r, leaf) for leaf in ("odom", "state", "trajectory", "path")]
+    return topics
+
+
+def check_config(cfg: CellConfig) -> dict:
+    """The checks a run makes before it starts anything, with the core functions the nodes
+    use: robots, crews (none larger than the cell), depots, truss file, limits. Returns
+    ``{name, num_robots, truss, crew, limits, zenoh}``; raises :class:`UserError` (file,
+    field, problem) for the first problem."""
+    from truss_assembly.core.runlog import RunLimits
+    from truss_assembly.core.sequencing import fleet_from_config, sequencer_options_from_config
+    from truss_assembly.core.truss import load_truss
+
+    n = cfg.get("cell.num_robots", kind=int)
+    if n < 1:
+        raise UserError(cfg.path, "cell.num_robots", f"must be >= 1, got {n}")
+    name = cfg.get("cell.name", "cell", kind=str)
+    crew = dict(sequencer_options_from_config(cfg).crew)
+    for typ, k in sorted(crew.items()):
+        if k > n:
+            raise UserError(cfg.path, f"crew.{typ}", f"{k} robots per {typ}, but "
+                            f"cell.num_robots is {n}")
+    fleet_from_config(cfg)
+    truss = load_truss(cfg.resolve(cfg.get("cell.truss_file", kind=str)))
+    for typ in sorted(set(truss.sve_types) - set(crew)):
+        raise UserError(cfg.path, f"crew.{typ}", f"missing: the truss has {typ} SVEs")
+    return {"name": name, "num_robots": n, "truss": truss, "crew": crew,
+            "limits": RunLimits.from_config(cfg),
+            "zenoh": cfg.get("enabled", False, kind=bool, node="zenoh_bridge")}
+
+
+def process_labels(n: int, zenoh: bool) -> list[str]:
+    """The processes of a run, in start order."""
+    return (["recorder", "simulator", "sequencer"] + [f"planner_{r}" for r in range(1, n + 1)]
+            + ["coordinator", "markers"] + (["zenoh_bridge"] if zenoh else []))
+
+
+def _dry_run(config: Path, info: dict) -> int:
+    t = info["truss"]
+    crew = ", ".join(f"{k} {v}" for k, v in sorted(info["crew"].items()))
+    print(f"cell {info['name']!r}: {info['num_robots']} robots, truss {t.name} "
+          f"({t.n_struts} struts, {t.n_sves} SVEs), crew: {crew}")
+    lim = info["limits"]
+    print(f"limits: separation {lim.min_separation_m} m, robot radius {lim.robot_radius_m} m, "
+          f"{len(lim.keep_outs)} static keep-out(s)")
+    print("would start: " + ", ".join(process_labels(info["num_robots"], info["zenoh"])))
+    try:
+        from truss_assembly_interfaces.action import ExecuteAssembly  # noqa: F401
+    except ImportError as exc:
+        print(f"interfaces truss_assembly_interfaces: NOT importable ({exc})")
+        return 1
+    print("interfaces truss_assembly_interfaces: importable")
+    return 0
 
 
 def handler(args) -> int:
     wall0 = time.monotonic()
     config = Path(args.config or default_config_path()).resolve()
+    print(f"config: {config}", flush=True)
     cfg = load_cell_config(config)
-    n = cfg.get("cell.num_robots", kind=int)
-    if n < 1:
-        raise UserError(config, "cell.num_robots", f"must be >= 1, got {n}")
-    name = cfg.get("cell.name", "cell", kind=str)
-    min_sep = cfg.get("coordination.min_separation_m", 2.0, kind=float, node="coordinator")
-    keep_outs = _static_keep_outs(cfg)
+    info = check_config(cfg)
+    if args.dry_run:
+        return _dry_run(config, info)
+    n, name, limits, zenoh = info["num_robots"], info["name"], info["limits"], info["zenoh"]
     if args.timeout <= 0 or not math.isfinite(args.timeout):
         raise UserError("--timeout", "value", f"must be > 0 s, got {args.timeout}")
     out = Path(args.out or Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}")
@@ -169,16 +281,19 @@ def handler(args) -> int:
     result = None
     error = ""
     try:
-        cell.start("recorder", "recorder", ["-p", f"bag_path:={out / 'bag'}"])
-        cell.start("simulator", "simulator", [])
-        seed = [] if args.seed is None else ["-p", f"aco.seed:={args.seed}"]
-        cell.start("sequencer", "sequencer", seed)
+        cell.start("recorder", "recorder", params={"bag_path": str(out / "bag")})
+        cell.start("simulator", "simulator", params={"sim.paused": True})
+        seed = None if args.seed is None else {"aco.seed": args.seed}
+        cell.start("sequencer", "sequencer", params=seed)
         for r in range(1, n + 1):
             cell.start(f"planner_{r}", "planner", ["-r", "__node:=planner",
                                                     "-r", f"__ns:=/robot_{r}",
                                                     "-p", f"robot_id:={r}"])
-        seed = [] if args.seed is None else ["-p", f"coordination.base_seed:={args.seed}"]
-        cell.start("coordinator", "coordinator", seed)
+        seed = None if args.seed is None else {"coordination.base_seed": args.seed}
+        cell.start("coordinator", "coordinator", params=seed)
+        cell.start("markers", "markers")
+        if zenoh:
+            cell.start("zenoh_bridge", "zenoh_bridge")
         result, error = _execute(cell, n, wall0 + args.timeout, say, args.quiet)
     except KeyboardInterrupt:
         error = "interrupted"
@@ -186,12 +301,25 @@ def handler(args) -> int:
         say("stopping the cell ...")
         cell.stop()
     wall = time.monotonic() - wall0
-    return _report(out, result, error, min_sep, keep_outs, wall, env, say)
+    status = _report(out, result, error, limits, wall, env, cell.publish_counts(),
+                     cpu_times(out / "logs"), say)
+    if not args.no_report and (out / "bag" / "metadata.yaml").exists():
+        try:
+            from truss_assembly.report import write_report
+
+            rep = write_report(out, separation_limit_m=limits.min_separation_m)
+            say(f"report: {rep.markdown}")
+        except UserError as exc:
+            print(f"truss-cell run: no report: {exc}", file=sys.stderr)
+    return status
 
 
 def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool):
-    """Send the goal and follow it (this process's own rclpy node)."""
+    """Start time, send the goal and follow it (this process's own rclpy node)."""
     import rclpy
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+    from rcl_interfaces.srv import SetParameters
     from rclpy.action import ActionClient
     from rclpy.executors import SingleThreadedExecutor
     from truss_assembly_interfaces.action import ExecuteAssembly
@@ -203,30 +331,45 @@ def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool):
     node = rclpy.create_node("truss_cell_run", context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
-    try:
-        def spin_until(pred, what: str) -> bool:
-            while not pred():
-                dead = cell.dead()
-                if dead:
-                    raise RuntimeError(f"{', '.join(dead)} ended while waiting for {what} "
-                                       f"(see {cell.out / 'logs'})")
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f"timed out waiting for {what}")
-                ex.spin_once(timeout_sec=0.02)
-            return True
+    sim_params = node.create_client(SetParameters, "/simulator/set_parameters")
 
+    def spin_until(pred, what: str, limit: float | None = None) -> bool:
+        end = deadline if limit is None else min(deadline, limit)
+        while not pred():
+            dead = cell.dead()
+            if dead:
+                raise RuntimeError(f"{', '.join(dead)} ended while waiting for {what} "
+                                   f"(see {cell.out / 'logs'})")
+            if time.monotonic() > end:
+                raise TimeoutError(f"timed out waiting for {what}")
+            ex.spin_once(timeout_sec=0.02)
+        return True
+
+    def set_paused(paused: bool) -> None:
+        spin_until(sim_params.service_is_ready, "the simulator's parameter service")
+        req = SetParameters.Request(parameters=[ParameterMsg(
+            name="sim.paused", value=ParameterValue(type=ParameterType.PARAMETER_BOOL,
+                                                    bool_value=bool(paused)))])
+        fut = sim_params.call_async(req)
+        spin_until(fut.done, "the simulator to take sim.paused", time.monotonic() + 10.0)
+        res = fut.result()
+        if res is None or not res.results or not res.results[0].successful:
+            raise RuntimeError(f"the simulator refused sim.paused={paused}")
+
+    running = False
+    try:
         client = ActionClient(node, ExecuteAssembly, cv.ACTION_EXECUTE)
         spin_until(client.server_is_ready, "the coordinator's action server")
-        topics = [cv.TOPIC_CLOCK, cv.TOPIC_TRUSS, cv.TOPIC_SEQUENCE, cv.TOPIC_STATUS,
-                  cv.TOPIC_INSTALLED]
-        for r in range(1, n + 1):
-            topics += [cv.robot_topic(r, leaf) for leaf in ("odom", "state", "trajectory",
-                                                             "path")]
+        topics = cell_topics(n)
 
         def recorder_ready() -> bool:
             return all(any(i.node_name == "recorder"
                            for i in node.get_subscriptions_info_by_topic(t)) for t in topics)
         spin_until(recorder_ready, "the recorder to subscribe to the cell's topics")
+        settle = time.monotonic() + 0.3          # let every publisher match the recorder
+        spin_until(lambda: time.monotonic() > settle, "discovery to settle")
+        set_paused(False)
+        running = True
         state = {"last": None}
 
         def on_feedback(msg):
@@ -259,13 +402,21 @@ def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool):
     except (RuntimeError, TimeoutError) as exc:
         return None, str(exc)
     finally:
+        if running:                    # stop time, then let the last messages arrive
+            try:
+                set_paused(True)
+                drain = time.monotonic() + 0.5
+                while time.monotonic() < drain:
+                    ex.spin_once(timeout_sec=0.02)
+            except (RuntimeError, TimeoutError):
+                pass
         ex.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
 
 
-def _report(out: Path, result, error: str, min_sep: float, keep_outs, wall: float, env,
-            say) -> int:
+def _report(out: Path, result, error: str, limits, wall: float, env, published: dict,
+            cpu: dict, say) -> int:
     from truss_assembly.core import runlog
 
     bag = out / "bag"
@@ -274,7 +425,13 @@ def _report(out: Path, result, error: str, min_sep: float, keep_outs, wall: floa
               f"see {out / 'logs'})", file=sys.stderr)
         return 1
     log = runlog.read_run(bag)
-    check = runlog.check_run(log, min_sep, keep_outs)
+    check = runlog.check_run(log, limits.min_separation_m, limits.keep_outs,
+                             site_tolerance_m=limits.site_tolerance_m,
+                             robot_radius_m=limits.robot_radius_m)
+    for topic, n_pub in published.items():
+        n_rec = log.topics.get(topic, 0)
+        if n_rec != n_pub:
+            check.problems.append(f"{topic}: {n_pub} messages published, {n_rec} recorded")
     action = None
     if result is not None:
         action = {k: getattr(result, k) for k in (
@@ -282,14 +439,18 @@ def _report(out: Path, result, error: str, min_sep: float, keep_outs, wall: floa
             "total_delta_v_mps", "min_separation_m", "min_obstacle_clearance_m")}
     data = runlog.summary(log, check, wall, domain_id=int(env["ROS_DOMAIN_ID"]),
                           action_result=action, error=error,
-                          min_separation_limit_m=min_sep)
+                          min_separation_limit_m=limits.min_separation_m,
+                          published=published, cpu_time_s=cpu)
     (out / "summary.json").write_text(json.dumps(data, indent=2) + "\n")
     ok = (not error and check.ok and data["struts_total"] > 0
           and data["struts_assembled"] == data["struts_total"])
+
+    def m(x):
+        return "-" if x is None else f"{x:.3f} m"
     say(f"{data['struts_assembled']}/{data['struts_total']} struts installed, makespan "
         f"{data['makespan_s']:.1f} s sim, total dV {data['total_delta_v_mps']:.3f} m/s, "
-        f"min separation {data['min_separation_m']} m, min clearance "
-        f"{data['min_obstacle_clearance_m']} m, wall {wall:.1f} s")
+        f"min separation {m(data['min_separation_m'])}, min clearance "
+        f"{m(data['min_obstacle_clearance_m'])}, wall {wall:.1f} s")
     for p in check.problems:
         print(f"truss-cell run: check failed: {p}", file=sys.stderr)
     if error:

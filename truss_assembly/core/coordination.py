@@ -20,14 +20,30 @@ every other robot's *whole* track from the departure time on, including the open
 hold after the arrival. Invariant: every pair of tracks keeps ``min_separation_m`` at all
 times; :func:`min_separation` computes the exact minimum between piecewise-linear tracks.
 
+**Keep-out semantics** (the same in ``KeepOut.msg``, ``Capsule.msg``,
+:mod:`truss_assembly.core.geometry` and here): a keep-out's radius is the radius of the
+*body* to avoid; the planner keeps its own robot's centre at least ``radius +
+robot_radius_m + safety_margin_m`` (plus its sampling pad) from the keep-out's centre or
+axis. So obstacles are sent with their body radius and struts with the strut radius;
+another robot is sent as a sphere of radius ``min_separation_m - robot_radius_m -
+safety_margin_m + keep_out_pad_m`` -- a body grown so that the planner's own body radius
+and margin complete the separation: the planner keeps robot centres ``min_separation_m +
+keep_out_pad_m`` apart (plus its sampling pad; the exact check below is against
+``min_separation_m``). ``robot_radius_m`` and ``safety_margin_m`` are the planners' values
+(``robots.*`` of the cell config, one source). The scheduler's verification keeps the
+robot *body* (``robot_radius_m``) out of every static keep-out and committed strut.
+
 **Decisions** when a candidate transfer fails verification (:class:`CellScheduler`):
 1. replan with another seed (the request always carries the other robots' committed
-   tracks as moving spherical keep-outs, holding robots as static spheres, radius
-   ``min_separation_m + keep_out_pad_m``);
+   tracks as moving spherical keep-outs, holding robots as static spheres);
 2. delay the departure by ``delay_step_s`` (up to ``max_delays`` times);
 3. last resort: depart when every conflicting robot has reached its final hold;
 4. a holding robot that blocks the goal site (closer than the separation to it) is first
-   sent back to its depot by a verified transfer of its own ("evacuation").
+   moved away by a verified transfer of its own ("evacuation"): to the site of its own
+   next task when that site is clear of the goal site and of the other robots (the
+   transfer it has to make anyway), else to a standby point near it (straight away from
+   the goal site or from the structure, ``standby_distances_m`` beyond the separation
+   from the goal site), and only as the last resort to its depot.
 A plan that is not verified is never committed; when all options fail the task fails
 with a reason.
 
@@ -214,6 +230,28 @@ class CapsuleKeepOut:
     label: str = ""
 
 
+def sphere_keep_outs(centres: Sequence[float], radii: Sequence[float]
+                     ) -> list[SphereKeepOut]:
+    """Static obstacles from the cell config's flat lists: ``keep_outs.centers_m`` (x y z
+    per sphere, m LVLH) and ``keep_outs.radii_m`` (body radius of each, m). Both ``[]``,
+    ``[0.0]`` or ``[nan]`` = none (a ROS array parameter cannot be an empty typed list).
+    Labels ``obstacle_<k>`` from 1. Raises ``ValueError`` for malformed lists."""
+    c = np.asarray(list(centres), float).reshape(-1)
+    r = np.asarray(list(radii), float).reshape(-1)
+
+    def none(v):
+        return v.size == 0 or (v.size == 1 and (v[0] == 0.0 or math.isnan(v[0])))
+
+    if none(c) and none(r):
+        return []
+    if c.size % 3 or c.size // 3 != r.size or not np.all(np.isfinite(c)) or \
+            not np.all(np.isfinite(r)) or np.any(r < 0):
+        raise ValueError(f"need 3 finite numbers per sphere and one finite radius >= 0 "
+                         f"each, got {c.size} numbers and {r.size} radii")
+    return [SphereKeepOut(f"obstacle_{i + 1}", float(ri), ci[None].copy())
+            for i, (ci, ri) in enumerate(zip(c.reshape(-1, 3), r))]
+
+
 def path_clearance(track: Track, spheres: Sequence[SphereKeepOut],
                    capsules: Sequence[CapsuleKeepOut], t_from: float = -math.inf) -> float:
     """Smallest distance (m) from a track's positions (times >= ``t_from``) to the surface
@@ -288,11 +326,22 @@ PlanFunction = Callable[[TransferRequest], TransferPlan]
 class CoordinationOptions:
     """Options of the serial-strategy scheduler (SI units, sim time).
 
-    min_separation_m: smallest allowed distance between two robots' centres (m).
-    keep_out_pad_m: added to ``min_separation_m`` for the robot keep-outs sent to the
-        planner, so that the planner's own sampled check leaves margin (m).
-    clearance_tolerance_m: a plan whose path comes closer than ``-tolerance`` to a static
-        keep-out surface is rejected (m; the planner pads, this only absorbs rounding).
+    min_separation_m: smallest allowed distance between two robots' centres (m); at
+        least ``2 robot_radius_m``.
+    robot_radius_m: radius of every robot's body (m; ``robots.radius_m`` of the cell
+        config, the same value the planners use); the verification keeps the body out of
+        static keep-outs and struts.
+    safety_margin_m: the planners' extra keep-out margin (m; ``robots.safety_margin_m``).
+        Robot keep-outs are sent with radius ``min_separation_m - robot_radius_m -
+        safety_margin_m + keep_out_pad_m`` (module docstring).
+    keep_out_pad_m: added to the robot keep-outs sent to the planner (m), so that the
+        planner's own sampled check leaves margin above the exact separation check.
+    clearance_tolerance_m: a plan whose robot body comes closer than ``-tolerance`` to a
+        static keep-out or strut surface is rejected (m; the planner pads, this only
+        absorbs rounding).
+    standby_distances_m: distances (m) from the goal site of the standby points tried
+        when a holding robot has to make room (beyond ``min_separation_m``: each value is
+        added to it).
     arrival_tolerance_m: a plan must start and end within this distance of the request (m).
     replan_seeds: planner attempts (different seeds) per departure time.
     delay_step_s / max_delays: departure delays tried after the seeds fail (s, count).
@@ -300,15 +349,18 @@ class CoordinationOptions:
         moving keep-outs (s); they hold their end centre after it.
     lead_time_s: smallest gap between "now" and a departure (s; ROS: covers planning and
         command latency).
-    turnaround_s: smallest time between a robot's installation end and its next
-        departure (s; releasing the strut -- and it keeps a simulator from seeing the
-        departure burn and the installation end at the same instant).
+    turnaround_s: smallest time between a robot's installation end or arrival and its
+        next departure (s; releasing the strut, settling -- and it keeps a simulator from
+        seeing a departure burn at the instant of an installation end or an arrival: a
+        simulator that takes one transfer at a time needs that gap to accept the next).
     base_seed: seed of the first planner request; each request gets a distinct seed.
     time_budget_s / max_flight_time_s / delta_v_max_mps: passed to the planner (0 =
         planner's configured value).
     """
 
     min_separation_m: float = 2.0
+    robot_radius_m: float = 0.5
+    safety_margin_m: float = 0.2
     keep_out_pad_m: float = 0.25
     clearance_tolerance_m: float = 1e-6
     arrival_tolerance_m: float = 1e-3
@@ -322,9 +374,11 @@ class CoordinationOptions:
     time_budget_s: float = 0.0
     max_flight_time_s: float = 0.0
     delta_v_max_mps: float = 0.0
+    standby_distances_m: tuple[float, ...] = (0.5, 1.5, 3.0)
 
     def __post_init__(self):
-        for name in ("min_separation_m", "keep_out_pad_m", "clearance_tolerance_m",
+        for name in ("min_separation_m", "robot_radius_m", "safety_margin_m",
+                     "keep_out_pad_m", "clearance_tolerance_m",
                      "arrival_tolerance_m", "delay_step_s", "keep_out_horizon_s",
                      "lead_time_s", "turnaround_s", "time_budget_s", "max_flight_time_s",
                      "delta_v_max_mps"):
@@ -334,6 +388,14 @@ class CoordinationOptions:
                                  f"got {v!r}")
         if self.replan_seeds < 1 or self.max_delays < 0:
             raise ValueError("CoordinationOptions: replan_seeds >= 1 and max_delays >= 0")
+        if self.min_separation_m < 2.0 * self.robot_radius_m:
+            raise ValueError(f"CoordinationOptions.min_separation_m "
+                             f"({self.min_separation_m} m) must be at least twice "
+                             f"robot_radius_m ({self.robot_radius_m} m): bodies would touch")
+        d = tuple(float(x) for x in self.standby_distances_m)
+        if not all(math.isfinite(x) and x >= 0 for x in d):
+            raise ValueError("CoordinationOptions.standby_distances_m must be finite >= 0")
+        object.__setattr__(self, "standby_distances_m", d)
 
 
 @dataclass(frozen=True)
@@ -355,12 +417,12 @@ class CommittedTransfer:
     """A verified transfer on the schedule (``plan.raw`` is what to send the simulator)."""
 
     robot_id: int
-    task_index: int                   # -1 for an evacuation to the depot
+    task_index: int                   # the task it serves; -1: only making room
     t_start_s: float
     t_end_s: float
     plan: TransferPlan
     min_separation_m: float           # over [t_start, inf) against the other robots
-    min_clearance_m: float            # to static keep-outs and committed struts
+    min_clearance_m: float            # robot body to static keep-outs and committed struts
 
 
 @dataclass
@@ -413,6 +475,7 @@ class CellScheduler:
         self.records: list[TaskRecord] = []
         self.transfers: list[CommittedTransfer] = []
         self.last_install_end_s = self.t0_s
+        self._prepositioned: dict[int, CommittedTransfer] = {}  # robot -> move to next site
         self._seed = int(options.base_seed)
         for r, p in self.depots.items():     # the start must satisfy the invariant
             for q, pq in self.depots.items():
@@ -422,11 +485,27 @@ class CellScheduler:
                                      f"separation {options.min_separation_m} m")
 
     # -- keep-outs ---------------------------------------------------------------------
+    @property
+    def robot_keep_out_radius_m(self) -> float:
+        """m, radius of the sphere another robot is sent as: ``min_separation_m -
+        robot_radius_m - safety_margin_m + keep_out_pad_m`` (the planner adds its own body
+        radius and safety margin, see the module docstring), at least 0."""
+        o = self.options
+        return max(0.0, o.min_separation_m - o.robot_radius_m - o.safety_margin_m
+                   + o.keep_out_pad_m)
+
+    @property
+    def room_m(self) -> float:
+        """m, a holding robot closer than this to a goal site is moved away first, and a
+        standby point keeps this distance: ``min_separation_m + 2 keep_out_pad_m`` (the
+        planner needs ``min_separation_m + keep_out_pad_m`` at the goal)."""
+        return self.options.min_separation_m + 2.0 * self.options.keep_out_pad_m
+
     def robot_keep_outs(self, robot_id: int, t_from: float) -> list[SphereKeepOut]:
         """Other robots' committed tracks over ``[t_from, t_from + horizon]`` as spheres of
-        radius ``min_separation_m + keep_out_pad_m``: static when the robot holds through
-        the window (and after), moving otherwise."""
-        radius = self.options.min_separation_m + self.options.keep_out_pad_m
+        radius :attr:`robot_keep_out_radius_m`: static when the robot holds through the
+        window (and after), moving otherwise."""
+        radius = self.robot_keep_out_radius_m
         out = []
         t1 = t_from + self.options.keep_out_horizon_s
         for r, tr in sorted(self.tracks.items()):
@@ -447,7 +526,8 @@ class CellScheduler:
     def verify(self, robot_id: int, plan: TransferPlan, start: np.ndarray, goal: np.ndarray,
                t_dep: float) -> tuple[bool, str, float, float, list[int], Track | None]:
         """Check a plan against the schedule: shape, endpoints, separation from every other
-        robot over ``[t_dep, inf)``, clearance to static keep-outs and committed struts.
+        robot over ``[t_dep, inf)``, clearance of the robot body (``robot_radius_m``) to
+        static keep-outs and committed struts.
         Returns ``(ok, reason, min_sep, clearance, conflicting_robots, new_track)``."""
         opt = self.options
         if len(plan.times) < 2 or np.asarray(plan.states).shape != (len(plan.times), 6):
@@ -469,7 +549,8 @@ class CellScheduler:
                 for r, tr in self.tracks.items() if r != robot_id}
         sep = min(seps.values(), default=math.inf)
         conflicts = [r for r, d in seps.items() if d < opt.min_separation_m]
-        clear = path_clearance(track, self.static_keep_outs, self.struts, t_dep)
+        clear = path_clearance(track, self.static_keep_outs, self.struts, t_dep) \
+            - opt.robot_radius_m
         if conflicts:
             return (False, f"separation {sep:.3f} m < {opt.min_separation_m} m from robot(s) "
                     f"{conflicts}", sep, clear, conflicts, track)
@@ -508,7 +589,7 @@ class CellScheduler:
             ct = CommittedTransfer(robot_id, task_index, t_dep, float(track.t_end), plan,
                                    sep, clear)
             self.transfers.append(ct)
-            self.busy_until[robot_id] = ct.t_end_s
+            self.busy_until[robot_id] = ct.t_end_s + self.options.turnaround_s
             return ct, conflicts
         return None, conflicts
 
@@ -536,11 +617,59 @@ class CellScheduler:
                     return ct
         return None
 
-    def commit_task(self, task: Task, now_s: float = -math.inf) -> TaskRecord:
+    def _standby_targets(self, q: int, r: int, site: np.ndarray,
+                         upcoming: Sequence[Task]) -> list[tuple[str, np.ndarray, int]]:
+        """Where holding robot ``q`` may go to make room at ``site`` for robot ``r``:
+        ``(label, position, task_index)`` candidates in order of preference (module
+        docstring; ``task_index`` is the next task's when the target is its site, else -1).
+        Each is at least :attr:`room_m` from ``site`` and from the other robots' final
+        positions, its body clear of the static keep-outs and struts
+        by ``keep_out_pad_m``; the depot is always the last candidate."""
+        opt = self.options
+        need = self.room_m
+        p_q = self.tracks[q].final_position
+        others = [tr.final_position for k, tr in self.tracks.items() if k not in (q, r)]
+
+        def free(p: np.ndarray) -> bool:
+            if np.linalg.norm(p - site) < need or any(
+                    np.linalg.norm(p - o) < need for o in others):
+                return False
+            clear = path_clearance(Track.hold(p), self.static_keep_outs, self.struts)
+            return clear - opt.robot_radius_m >= opt.keep_out_pad_m
+
+        out: list[tuple[str, np.ndarray, int]] = []
+        nxt = next((t for t in upcoming if int(t.robot_id) == q), None)
+        if nxt is not None and free(np.asarray(nxt.site, float)):
+            out.append((f"the site of its next task {nxt.index}", np.asarray(nxt.site, float),
+                        int(nxt.index)))
+        mids = [0.5 * (c.a + c.b) for c in self.struts]
+        centre = np.mean(mids, axis=0) if mids else site
+        dirs = []
+        for v in (p_q - site, p_q - centre):
+            n = np.linalg.norm(v)
+            if n > 1e-9:
+                dirs.append(v / n)
+        if len(dirs) == 2 and np.linalg.norm(dirs[0] + dirs[1]) > 1e-9:
+            dirs.insert(1, (dirs[0] + dirs[1]) / np.linalg.norm(dirs[0] + dirs[1]))
+        for extra in opt.standby_distances_m:
+            for u in dirs:
+                p = site + (need + extra) * u
+                if free(p):
+                    out.append(("a standby point", p, -1))
+                    break
+            if len(out) >= 3:
+                break
+        out.append(("its depot", self.depots[q], -1))
+        return out
+
+    def commit_task(self, task: Task, now_s: float = -math.inf,
+                    upcoming: Sequence[Task] = ()) -> TaskRecord:
         """Plan, verify and commit ``task`` (the next one in sequence order).
 
         ``now_s``: current sim time (s); departures are never earlier than
-        ``now_s + lead_time_s``. Raises :class:`SchedulingError` when every option fails.
+        ``now_s + lead_time_s``. ``upcoming``: the tasks after this one, in order (a robot
+        that has to make room goes to its next task's site when it can). Raises
+        :class:`SchedulingError` when every option fails.
         """
         opt = self.options
         r = int(task.robot_id)
@@ -551,23 +680,31 @@ class CellScheduler:
         decisions: list[str] = []
         evacuations: list[CommittedTransfer] = []
         earliest = max(self.busy_until[r], now_s + opt.lead_time_s)
-        # Evacuate holding robots that sit within the separation of the goal site.
+        # Make room: move holding robots that sit within the separation of the goal site.
         for q, tr in sorted(self.tracks.items()):
-            if q == r or np.linalg.norm(tr.final_position - site) >= opt.min_separation_m:
+            if q == r or np.linalg.norm(tr.final_position - site) >= self.room_m:
                 continue
-            depot = self.depots[q]
-            if np.linalg.norm(depot - site) < opt.min_separation_m:
+            if np.linalg.norm(self.depots[q] - site) < opt.min_separation_m:
                 raise SchedulingError(task, [f"site of strut {task.strut_id} is within the "
                                              f"separation of robot {q}'s depot"])
             t_q = max(self.busy_until[q], now_s + opt.lead_time_s)
-            ev = self._transfer_with_fallbacks(q, depot, t_q, -1, reasons, decisions)
+            ev = None
+            for label, target, index in self._standby_targets(q, r, site, upcoming):
+                ev = self._transfer_with_fallbacks(q, target, t_q, index, reasons, decisions)
+                if ev is not None:
+                    if index >= 0:
+                        self._prepositioned[q] = ev
+                    decisions.append(f"moved robot {q} to {label} ({ev.t_start_s:.1f} s)")
+                    break
             if ev is None:
-                raise SchedulingError(task, reasons + [f"could not evacuate robot {q}"])
+                raise SchedulingError(task, reasons + [f"could not move robot {q} away"])
             evacuations.append(ev)
-            decisions.append(f"evacuated robot {q} to its depot ({ev.t_start_s:.1f} s)")
+        pre = self._prepositioned.pop(r, None)
         if np.linalg.norm(self.tracks[r].final_position - site) <= opt.arrival_tolerance_m:
             ct = None
             t_dep = arrive = max(earliest, self.tracks[r].t_end)
+            if pre is not None and pre.task_index == task.index:   # moved here earlier
+                t_dep, arrive = pre.t_start_s, pre.t_end_s
         else:
             ct = self._transfer_with_fallbacks(r, site, earliest, task.index, reasons,
                                                decisions)
@@ -580,8 +717,9 @@ class CellScheduler:
         self.busy_until[r] = end + opt.turnaround_s
         if task.strut is not None:
             self.struts.append(task.strut)
-        rec = TaskRecord(task, t_dep, arrive, start, end,
-                         float(ct.plan.delta_v_mps) if ct else 0.0, ct, evacuations,
+        dv = ct.plan.delta_v_mps if ct else (
+            pre.plan.delta_v_mps if pre is not None and pre.task_index == task.index else 0.0)
+        rec = TaskRecord(task, t_dep, arrive, start, end, float(dv), ct, evacuations,
                          attempts=len(reasons) + 1, decisions=decisions)
         self.records.append(rec)
         return rec
@@ -591,12 +729,14 @@ class CellScheduler:
         """The schedule's state, for :meth:`restore` (e.g. when a commit turned out stale
         because planning took longer than the lead time)."""
         return (dict(self.tracks), dict(self.busy_until), list(self.struts),
-                len(self.records), len(self.transfers), self.last_install_end_s)
+                len(self.records), len(self.transfers), self.last_install_end_s,
+                dict(self._prepositioned))
 
     def restore(self, snap: tuple) -> None:
         """Undo every commit made since ``snap`` was taken (seeds keep counting up)."""
-        tracks, busy, struts, n_rec, n_tr, last = snap
+        tracks, busy, struts, n_rec, n_tr, last, pre = snap
         self.tracks, self.busy_until, self.struts = dict(tracks), dict(busy), list(struts)
+        self._prepositioned = dict(pre)
         del self.records[n_rec:]
         del self.transfers[n_tr:]
         self.last_install_end_s = last
@@ -616,9 +756,9 @@ class CellScheduler:
         return best
 
     def min_clearance_all(self, t_to: float = math.inf) -> float:
-        """Smallest distance (m) of the committed transfers departing by ``t_to`` (s) to the
-        static keep-outs and the struts committed before them (the planner's constraint
-        set)."""
+        """Smallest distance (m) of the robot body on the committed transfers departing by
+        ``t_to`` (s) to the static keep-outs and the struts committed before them (the
+        planner's constraint set)."""
         return min((t.min_clearance_m for t in self.transfers if t.t_start_s <= t_to),
                    default=math.inf)
 
@@ -673,9 +813,9 @@ class CellExecutor:
         s = self.scheduler
         message = "all struts installed"
         ok = True
-        for task in tasks:
+        for i, task in enumerate(tasks):
             try:
-                rec = s.commit_task(task)
+                rec = s.commit_task(task, upcoming=tasks[i + 1:])
             except SchedulingError as exc:
                 ok, message = False, str(exc)
                 break

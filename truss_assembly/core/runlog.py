@@ -9,7 +9,9 @@ in s of simulation time (message header stamps = s since the target's periapsis)
 :func:`check_run` verifies the run from that record alone -- not from any node's claims:
 every strut installed once and in the sequence's order, installations never overlapping,
 each robot at its strut's site during its installation, inter-robot separation and
-keep-out clearance over all recorded states. :func:`summary` builds ``summary.json``.
+keep-out clearance over all recorded states. :class:`RunLimits` holds the limits those
+checks use, read from the cell config (one source with the nodes). :func:`summary` builds
+``summary.json``.
 
 Installation intervals come from ``/robot_<i>/state``: the simulator publishes a state at
 the exact time of every event, so an installation runs from the first state in mode
@@ -36,6 +38,7 @@ from truss_assembly.core.coordination import (
     clean_samples,
     min_separation,
     path_clearance,
+    sphere_keep_outs,
 )
 
 MODE_ASSEMBLING = 2
@@ -48,6 +51,40 @@ def _t(stamp) -> float:
 
 def _p(point) -> np.ndarray:
     return np.array([point.x, point.y, point.z], float)
+
+
+@dataclass(frozen=True)
+class RunLimits:
+    """What a run is checked against (m): ``min_separation_m`` between robot centres,
+    ``robot_radius_m`` (the body must stay out of every keep-out), ``keep_outs`` (static
+    obstacle spheres, body radii), ``site_tolerance_m`` (a robot's largest distance from
+    its strut's site while installing)."""
+
+    min_separation_m: float = 2.0
+    robot_radius_m: float = 0.0
+    keep_outs: tuple[SphereKeepOut, ...] = ()
+    site_tolerance_m: float = 0.05
+
+    @classmethod
+    def from_config(cls, cfg) -> RunLimits:
+        """From a :class:`~truss_assembly.core.config.CellConfig`: the coordinator's
+        ``coordination.min_separation_m``, the shared ``robots.radius_m`` and
+        ``keep_outs.centers_m`` / ``keep_outs.radii_m`` -- the values the nodes use.
+        Raises :class:`~truss_assembly.core.errors.UserError` for bad values."""
+        from truss_assembly.core.errors import UserError
+
+        sep = cfg.get("coordination.min_separation_m", 2.0, kind=float, node="coordinator")
+        radius = cfg.get("robots.radius_m", 0.5, kind=float)
+        for name, v in (("coordination.min_separation_m", sep), ("robots.radius_m", radius)):
+            if v < 0:
+                raise UserError(cfg.path, name, f"must be >= 0, got {v}")
+        centres = cfg.get("keep_outs.centers_m", [], kind=list, node="coordinator")
+        radii = cfg.get("keep_outs.radii_m", [], kind=list, node="coordinator")
+        try:
+            spheres = sphere_keep_outs(centres, radii)
+        except (TypeError, ValueError) as exc:
+            raise UserError(cfg.path, "keep_outs.centers_m/radii_m", str(exc)) from None
+        return cls(sep, radius, tuple(spheres))
 
 
 @dataclass
@@ -83,6 +120,7 @@ class RunLog:
     strut_sites: dict[int, np.ndarray] = field(default_factory=dict)
     strut_radius_m: float = 0.0
     tasks: list[dict] = field(default_factory=list)     # sequence tasks in order
+    pre_assembled: list[int] = field(default_factory=list)  # struts in place before it
     sequence_id: int = 0
     odom: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     installs: list[Install] = field(default_factory=list)
@@ -133,6 +171,7 @@ def read_run(bag: str | Path) -> RunLog:
                 log.strut_radius_m = float(msg.strut_radius_m)
             elif topic == "/assembly/sequence":
                 log.sequence_id = int(msg.sequence_id)
+                log.pre_assembled = [int(s) for s in msg.assembled_strut_ids]
                 log.tasks = [{"index": int(t.index), "strut": int(t.strut_id),
                               "sve": str(t.sve_id), "robot": int(t.robot_id),
                               "site": _p(t.site), "duration_s": float(t.planned_duration_s)}
@@ -207,6 +246,11 @@ def check_run(log: RunLog, min_separation_m: float, static_keep_outs=(),
         problems.append(f"struts installed more than once: {dup}")
     if order != expected:
         problems.append(f"installation order {order} differs from the sequence {expected}")
+    if not log.strut_nodes:
+        problems.append("no /truss/model in the bag")
+    missing = sorted(set(log.strut_nodes) - set(order) - set(log.pre_assembled))
+    if log.strut_nodes and missing:
+        problems.append(f"struts of the truss never installed: {missing}")
     if log.installed_order and log.installed_order != order:
         problems.append(f"/simulator/installed order {log.installed_order} differs from the "
                         f"robots' states {order}")

@@ -141,8 +141,6 @@ class _Robot:
     impulses: int = 0
     busy_until: float = -math.inf
     generation: int = 0             # increments on command_hold: cancels queued actions
-    goal: np.ndarray | None = None
-    arrive_mode: Mode = Mode.HOLDING
 
 
 class Simulation:
@@ -219,7 +217,8 @@ class Simulation:
     def command_transfer(self, robot_id: int, impulses: Iterable, t_arrive: float,
                          goal_state=None, task_index: int = -1,
                          arrive_mode: Mode = Mode.HOLDING) -> None:
-        """Commit an impulsive transfer for a robot that is not transferring.
+        """Commit an impulsive transfer; it may be queued behind what the robot is already
+        committed to (a transfer or an installation ending by its first impulse).
 
         ``impulses``: ``(t_s, dv)`` pairs (s since periapsis, m/s LVLH), all at times
         ``>= t`` (now) and ``<= t_arrive``, usually the departure burn and the final
@@ -228,12 +227,10 @@ class Simulation:
         (event ``"departed"``), coasts between impulses, and at ``t_arrive`` (after an
         impulse at that same time) holds where it is, in ``arrive_mode`` (event
         ``"arrived"`` with the miss distance to ``goal_state[:3]`` when given).
-        Raises ValueError for bad arguments or a robot already transferring.
+        Raises ValueError for bad arguments or a first impulse before the end of the
+        robot's committed transfer or installation (``busy_until_s``).
         """
         r = self._robot(robot_id)
-        if r.mode == Mode.TRANSFERRING:
-            raise ValueError(f"robot {r.robot_id}: already transferring (until "
-                             f"{r.busy_until:.3f} s); command_hold first to abort")
         t_arrive = _finite_scalar("t_arrive", t_arrive)
         imps = _impulses(impulses)
         if not imps:
@@ -245,20 +242,18 @@ class Simulation:
             raise ValueError(f"t_arrive: {t_arrive} s is before the last impulse at "
                              f"{imps[-1][0]} s")
         if r.busy_until > imps[0][0]:
-            raise ValueError(f"robot {r.robot_id}: busy (installing) until "
-                             f"{r.busy_until:.3f} s, after the departure at "
-                             f"{imps[0][0]:.3f} s")
+            what = "transferring" if r.mode == Mode.TRANSFERRING else "busy"
+            raise ValueError(f"robot {r.robot_id}: {what} until {r.busy_until:.3f} s, after "
+                             f"the departure at {imps[0][0]:.3f} s; command_hold first to "
+                             "abort")
         arrive_mode = Mode(arrive_mode)
         if arrive_mode not in _HELD:
             raise ValueError(f"arrive_mode: must be a held mode, got {arrive_mode.name}")
         goal = None if goal_state is None else _state("goal_state", goal_state)
-        r.goal = goal
-        r.arrive_mode = arrive_mode
         r.busy_until = t_arrive
-        r.task = int(task_index)
         for k, (ti, dv) in enumerate(imps):
-            self._push(ti, _P_IMPULSE, r, "impulse", (dv, k == 0))
-        self._push(t_arrive, _P_ARRIVE, r, "arrive", None)
+            self._push(ti, _P_IMPULSE, r, "impulse", (dv, k == 0, int(task_index)))
+        self._push(t_arrive, _P_ARRIVE, r, "arrive", (goal, arrive_mode))
 
     def command_install(self, robot_id: int, strut_id: int, start_time_s: float,
                         duration_s: float, task_index: int = -1) -> None:
@@ -368,23 +363,24 @@ class Simulation:
     def _apply(self, r: _Robot, t: float, kind: str, data) -> list[Event]:
         out = []
         if kind == "impulse":
-            dv, first = data
+            dv, first, task = data
             x = self._rebase(r, t)
             if first:
                 r.mode = Mode.TRANSFERRING
                 r.strut = 0
+                r.task = task
                 out.append(self._event(r, "departed", x.copy(), t=t))
             x[3:] += dv
             r.dv_spent += float(np.abs(dv).sum())
             r.impulses += 1
             out.append(self._event(r, "impulse", x.copy(), dv=dv.copy(), t=t))
         elif kind == "arrive":
+            goal, arrive_mode = data
             x = self._rebase(r, t)
             residual = float(np.linalg.norm(x[3:]))
-            miss = float("nan") if r.goal is None else float(np.linalg.norm(x[:3] -
-                                                                          r.goal[:3]))
+            miss = float("nan") if goal is None else float(np.linalg.norm(x[:3] - goal[:3]))
             x[3:] = 0.0
-            r.mode = r.arrive_mode
+            r.mode = arrive_mode
             out.append(self._event(r, "arrived", x.copy(), t=t, miss_m=miss,
                                    residual_mps=residual))
         elif kind == "install_start":

@@ -14,12 +14,22 @@ At start-up a bad value raises :class:`UserError` naming the file (or "ros param
 the parameter; :func:`run_node` prints that one line and exits with status 2. At run time
 ``set_parameters`` with a bad value is rejected with the same message (and rclpy itself
 rejects a value of the wrong type); parameters marked ``read_only`` cannot be changed.
+
+Publish counts. Every publisher a :class:`CellNode` creates counts the messages it
+published (:attr:`CellNode.publish_counts`, topic -> count; rclpy's own
+``/parameter_events`` and ``/rosout`` are not counted); :func:`run_node` prints them as
+one line ``published message counts: {json}`` (:data:`PUBLISH_COUNTS_PREFIX`) on stdout
+when the node ends, so a run can compare what was published with what its bag holds, and
+its process's CPU time (``cpu time s: <user + system>``, :data:`CPU_TIME_PREFIX`).
 """
 
 from __future__ import annotations
 
+import json
 import math
+import resource
 import sys
+import threading
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -34,6 +44,9 @@ from truss_assembly.core.config import CellConfig, default_config_path, load_cel
 from truss_assembly.core.errors import UserError
 
 Check = Callable[[Any], "str | None"]
+
+PUBLISH_COUNTS_PREFIX = "published message counts: "
+CPU_TIME_PREFIX = "cpu time s: "
 
 
 # ----------------------------------------------------------------------------- checks
@@ -93,6 +106,8 @@ class CellNode(Node):
     def __init__(self, node_name: str, *, namespace: str | None = None,
                  sim_time: bool | None = None, **kwargs):
         super().__init__(node_name, namespace=namespace, **kwargs)
+        self.publish_counts: dict[str, int] = {}
+        self._count_lock = threading.Lock()
         self._checks: dict[str, Check] = {}
         self._read_only: set[str] = set()
         self.declare_parameter(
@@ -112,6 +127,23 @@ class CellNode(Node):
         else:  # forced (the simulator is the clock source and never uses sim time)
             self.set_parameters([Parameter("use_sim_time", value=bool(sim_time))])
         self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
+        """``Node.create_publisher`` whose ``publish`` also counts (module docstring)."""
+        pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+        if not hasattr(self, "_count_lock"):       # rclpy's own, from Node.__init__
+            return pub
+        name = pub.topic_name
+        publish = pub.publish
+        with self._count_lock:
+            self.publish_counts.setdefault(name, 0)
+
+        def counted(msg) -> None:
+            publish(msg)
+            with self._count_lock:
+                self.publish_counts[name] += 1
+        pub.publish = counted
+        return pub
 
     def _params_from_file(self, name: str) -> dict[str, Any]:
         cfg = self.cell_config
@@ -206,6 +238,41 @@ def _coerce(source: str, name: str, value: Any, default: Any) -> Any:
     return value
 
 
+class LatestMessage:
+    """The newest message of a topic, kept as raw CDR bytes and decoded on demand.
+
+    A raw subscription (``raw=True``): a message that is never asked for is never
+    deserialized -- for high-rate topics (the robots' states, one per tick per robot) of
+    which a node only needs the latest sample now and then. :meth:`get` returns the
+    decoded message (None before the first one); thread-safe for one writer (the
+    subscription) and any number of readers.
+    """
+
+    def __init__(self, node: Node, msg_type, topic: str, qos, callback_group=None):
+        self.msg_type = msg_type
+        self._latest: tuple[bytes, Any] | None = None
+        self.count = 0
+        self.subscription = node.create_subscription(msg_type, topic, self._on_raw, qos,
+                                                     raw=True, callback_group=callback_group)
+
+    def _on_raw(self, raw: bytes) -> None:
+        self._latest = (raw, None)
+        self.count += 1
+
+    def get(self):
+        latest = self._latest
+        if latest is None:
+            return None
+        raw, msg = latest
+        if msg is None:
+            from rclpy.serialization import deserialize_message
+
+            msg = deserialize_message(raw, self.msg_type)
+            if self._latest is latest:
+                self._latest = (raw, msg)
+        return msg
+
+
 # ----------------------------------------------------------------------------- main
 def run_node(factory: Callable[[], Node], args: list[str] | None = None,
              threads: int | None = None) -> int:
@@ -236,6 +303,12 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
         if executor is not None:
             executor.shutdown(timeout_sec=1.0)
         if node is not None:
+            counts = getattr(node, "publish_counts", None)
+            if counts is not None:
+                print(PUBLISH_COUNTS_PREFIX + json.dumps(dict(sorted(counts.items()))),
+                      flush=True)
+                ru = resource.getrusage(resource.RUSAGE_SELF)
+                print(f"{CPU_TIME_PREFIX}{ru.ru_utime + ru.ru_stime:.3f}", flush=True)
             node.destroy_node()
         rclpy.try_shutdown()
     return 0

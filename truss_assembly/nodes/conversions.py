@@ -127,9 +127,10 @@ def robot_frame(robot_id: int) -> str:
 
 
 # --------------------------------------------------------------------------- QoS
-def latched_qos() -> QoSProfile:
-    """Reliable, transient-local, keep-last 1: late joiners get the last message."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+def latched_qos(depth: int = 1) -> QoSProfile:
+    """Reliable, transient-local, keep-last ``depth`` (1: late joiners get the last message;
+    more: a publisher of back-to-back messages keeps them for a slow reader too)."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(depth),
                       reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -142,8 +143,16 @@ def reliable_qos(depth: int = 10) -> QoSProfile:
 
 
 def clock_qos() -> QoSProfile:
-    """Profile of ``/clock``: reliable, volatile, depth 1 (rclpy's time source accepts it)."""
+    """Subscription profile of ``/clock``: reliable, volatile, depth 1 (only the latest
+    matters; rclpy's time source accepts it)."""
     return reliable_qos(1)
+
+
+def clock_pub_qos() -> QoSProfile:
+    """Publisher profile of ``/clock``: reliable, volatile, depth 100 -- a reliable writer
+    drops what falls out of its history before a slow reader (a recorder) acknowledged
+    it, so the simulator keeps 100 ticks for the readers that want every one."""
+    return reliable_qos(100)
 
 
 # --------------------------------------------------------------------------- time

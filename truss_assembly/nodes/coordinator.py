@@ -24,11 +24,11 @@ No plan reaches the simulator before it is verified.
 
 Threading. The mission runs in a worker thread per goal (the scheduler's plan function
 waits there on an *asynchronous* service call completed by the executor), so no executor
-callback ever blocks; a wall-clock timer dispatches the queued simulator commands at the
-right sim times: a robot's next transfer once it has arrived from the previous one (the
-simulator accepts one transfer at a time), its installation right after its transfer.
-A commit whose departure is already too close to "now" when planning ends (planning was
-slower than ``lead_time_s``) is rolled back and planned again from a later time.
+callback ever blocks; a wall-clock timer sends each robot's queued simulator commands
+in commit order, one in flight per robot, as soon as they are committed (the simulator
+queues a transfer behind the robot's committed transfer or installation). A commit whose
+departure is already too close to "now" when planning ends (planning was slower than
+``lead_time_s``) is rolled back and planned again with more lead.
 """
 
 from __future__ import annotations
@@ -63,14 +63,22 @@ from truss_assembly.core.coordination import (
     CommittedTransfer,
     CoordinationOptions,
     SchedulingError,
-    SphereKeepOut,
     Task,
     TaskRecord,
     TransferPlan,
     TransferRequest,
+    sphere_keep_outs,
 )
+from truss_assembly.core.errors import UserError
 from truss_assembly.nodes import conversions as cv
-from truss_assembly.nodes.base import CellNode, at_least, non_negative, positive, run_node
+from truss_assembly.nodes.base import (
+    CellNode,
+    LatestMessage,
+    at_least,
+    non_negative,
+    positive,
+    run_node,
+)
 
 
 @dataclass
@@ -111,6 +119,11 @@ class Coordinator(CellNode):
             min_separation_m=self.param(P + "min_separation_m", 2.0,
                                         "m, smallest allowed robot-centre distance",
                                         check=non_negative),
+            robot_radius_m=self.param("robots.radius_m", 0.5, "m, robot body radius",
+                                      check=non_negative, read_only=True),
+            safety_margin_m=self.param("robots.safety_margin_m", 0.2,
+                                       "m, the planners' extra keep-out margin",
+                                       check=non_negative, read_only=True),
             keep_out_pad_m=self.param(P + "keep_out_pad_m", 0.25,
                                       "m, added to the separation in robot keep-outs",
                                       check=non_negative),
@@ -137,9 +150,6 @@ class Coordinator(CellNode):
             max_flight_time_s=self.param(P + "max_flight_time_s", 0.0,
                                          "s, T_max per transfer (0 = planner's value)",
                                          check=non_negative))
-        self.install_time_s = self.param(P + "install_time_s", 60.0,
-                                         "s, install time when the task has none",
-                                         check=non_negative)
         self.plan_timeout_s = self.param(P + "plan_timeout_s", 10.0,
                                          "s wall time to wait for a planner answer",
                                          check=positive)
@@ -156,25 +166,31 @@ class Coordinator(CellNode):
         self.status_period_s = self.param(P + "status_period_s", 0.1,
                                           "s wall time between status messages",
                                           check=positive)
-        centres = self.param("keep_outs.centers", [0.0], "m LVLH, static spheres, x y z "
-                             "per sphere ([] or [0.0] = none)")
-        radii = self.param("keep_outs.radii", [0.0], "m, radius of each static sphere")
-        self.static_keep_outs = _spheres(centres, radii)
+        centres = self.param("keep_outs.centers_m", [0.0], "m LVLH, static spheres, x y z "
+                             "per sphere ([] or [0.0] = none)", read_only=True)
+        radii = self.param("keep_outs.radii_m", [0.0], "m, body radius of each static "
+                           "sphere", read_only=True)
+        try:
+            self.static_keep_outs = sphere_keep_outs(centres, radii)
+        except ValueError as exc:
+            raise UserError(str(self.config_path), "keep_outs.centers_m/radii_m",
+                            str(exc)) from None
 
         self.cbg = ReentrantCallbackGroup()
         latched, reliable = cv.latched_qos(), cv.reliable_qos(10)
         self.truss: cv.TrussData | None = None
         self.sequences: dict[int, cv.SequenceData] = {}
         self.latest_sequence_id = 0
-        self.states: dict[int, cv.RobotStateData] = {}
+        self._latest_states: dict[int, LatestMessage] = {}
         self.installed: list[int] = []        # strut ids in installation order (truth)
         self._installed_set: set[int] = set()
-        self._assembling: dict[int, int] = {}
         self.sim_now_s = math.nan
         self.lock = threading.RLock()
         self.mission: _Mission | None = None
         self.phase = "idle"
         self.last_result: ExecuteAssembly.Result | None = None
+        self._last_status_key: tuple | None = None
+        self.plan_stats = {"requests": 0, "failed": 0, "planning_s": 0.0, "round_trip_s": 0.0}
 
         self.create_subscription(Truss, cv.TOPIC_TRUSS, self._on_truss, latched,
                                  callback_group=self.cbg)
@@ -187,8 +203,8 @@ class Coordinator(CellNode):
         self.robot_ids = list(range(1, self.num_robots + 1))
         self.plan_clients, self.traj_pubs, self.path_pubs = {}, {}, {}
         for r in self.robot_ids:
-            self.create_subscription(RobotState, cv.robot_topic(r, "state"), self._on_state,
-                                     cv.reliable_qos(50), callback_group=self.cbg)
+            self._latest_states[r] = LatestMessage(self, RobotState, cv.robot_topic(r, "state"),
+                                                   cv.reliable_qos(50), callback_group=self.cbg)
             self.plan_clients[r] = self.create_client(
                 PlanTrajectory, cv.robot_topic(r, "plan_trajectory"), callback_group=self.cbg)
             self.traj_pubs[r] = self.create_publisher(Trajectory,
@@ -225,17 +241,16 @@ class Coordinator(CellNode):
     def _on_clock(self, msg: ClockMsg) -> None:
         self.sim_now_s = cv.from_stamp(msg.clock)
 
-    def _on_state(self, msg: RobotState) -> None:
-        d = cv.robot_state_from_msg(msg)
-        with self.lock:
-            self.states[d.robot_id] = d
-            # An installation ends when the robot leaves ASSEMBLING (backup of /installed).
-            prev = self._assembling.get(d.robot_id)
-            if d.mode == RobotState.MODE_ASSEMBLING and d.current_strut:
-                self._assembling[d.robot_id] = d.current_strut
-            elif prev:
-                self._assembling.pop(d.robot_id, None)
-                self._mark_installed([prev])
+    @property
+    def states(self) -> dict[int, cv.RobotStateData]:
+        """The latest ``/robot_<i>/state`` of each robot heard from (decoded on demand:
+        the topics carry one state per robot and tick, the coordinator needs a few)."""
+        out = {}
+        for r, latest in self._latest_states.items():
+            msg = latest.get()
+            if msg is not None:
+                out[r] = cv.robot_state_from_msg(msg)
+        return out
 
     def _on_installed(self, msg: AssemblyStatus) -> None:
         with self.lock:
@@ -312,7 +327,8 @@ class Coordinator(CellNode):
         except (KeyError, ValueError) as exc:
             return self._finish(goal_handle, False, f"sequence does not match truss: {exc}")
         with self.lock:
-            depots = {r: self.states[r].state[:3].copy() for r in self.robot_ids}
+            states = self.states
+            depots = {r: states[r].state[:3].copy() for r in self.robot_ids}
             start = self.now()
             already = list(seq.assembled_strut_ids)
         pre = [_capsule(truss, s) for s in already]
@@ -329,13 +345,13 @@ class Coordinator(CellNode):
             self.phase = "executing"
         self.get_logger().info(f"executing sequence {seq.sequence_id}: {len(tasks)} tasks, "
                                f"robots {self.robot_ids}, from t = {start:.1f} s")
-        for task in tasks:
+        for i, task in enumerate(tasks):
             if goal_handle.is_cancel_requested:
                 return self._abort(m, goal_handle, "canceled")
             if m.error:
                 break
             try:
-                self._commit(m, task)
+                self._commit(m, task, tasks[i + 1:])
             except SchedulingError as exc:
                 m.error = str(exc)
                 break
@@ -363,32 +379,32 @@ class Coordinator(CellNode):
         site = np.asarray(t.site, float)
         if not np.all(np.isfinite(site)):
             raise ValueError(f"task {t.index}: site not finite")
-        duration = float(t.planned_duration_s) if t.planned_duration_s > 0 \
-            else float(self.install_time_s)
+        if not (math.isfinite(t.planned_duration_s) and t.planned_duration_s > 0):
+            raise ValueError(f"task {t.index}: no install time (planned_duration_s)")
+        duration = float(t.planned_duration_s)
         return Task(int(t.index), int(t.strut_id), int(t.robot_id), site, duration,
                     sve_id=str(t.sve_id), strut=_capsule(truss, t.strut_id))
 
-    def _commit(self, m: _Mission, task: Task) -> TaskRecord:
-        """Commit one task; roll back and retry when planning outlasted the lead time."""
+    def _commit(self, m: _Mission, task: Task, upcoming: list[Task]) -> TaskRecord:
+        """Commit one task; roll back and retry when planning outlasted the lead time,
+        each retry with twice the extra lead of the one before (1, 2, 4, 8 x
+        ``lead_time_s`` on top of it)."""
         s = m.scheduler
+        extra = 0.0
         for _attempt in range(5):
             snap = s.snapshot()
-            rec = s.commit_task(task, now_s=self.now())
+            rec = s.commit_task(task, now_s=self.now() + extra, upcoming=upcoming)
             first = [ct for ct in rec.evacuations] + ([rec.transfer] if rec.transfer else [])
             now = self.now()
-            stale = any(ct.t_start_s < now + self.dispatch_margin_s and
-                        self._robot_idle_for(m, ct.robot_id) for ct in first)
+            stale = any(ct.t_start_s < now + self.dispatch_margin_s for ct in first)
             if not stale:
                 self._enqueue(m, rec)
                 return rec
             s.restore(snap)
+            extra = 2.0 * extra + self.options.lead_time_s
             self.get_logger().warning(f"task {task.index}: planning outlasted the lead time; "
-                                      "planning again from a later departure")
+                                      f"planning again with {extra:.0f} s more lead")
         raise SchedulingError(task, ["planning keeps outlasting the lead time"])
-
-    def _robot_idle_for(self, m: _Mission, robot_id: int) -> bool:
-        with self.lock:
-            return not m.queues[robot_id] and m.in_flight[robot_id] is None
 
     # ------------------------------------------------------------------ planning
     def _plan_via_service(self, req: TransferRequest) -> TransferPlan:
@@ -414,6 +430,14 @@ class Coordinator(CellNode):
             return TransferPlan(False, f"planner of robot {req.robot_id}: no answer within "
                                        f"{self.plan_timeout_s} s")
         resp = future.result()
+        rtt = time.perf_counter() - t0
+        with self.lock:
+            st = self.plan_stats
+            st["requests"] += 1
+            st["round_trip_s"] += rtt
+            if resp is not None:
+                st["planning_s"] += float(resp.planning_time_s)
+                st["failed"] += 0 if resp.success else 1
         if resp is None:
             return TransferPlan(False, "planner call failed")
         if not resp.success:
@@ -435,11 +459,10 @@ class Coordinator(CellNode):
         with self.lock:
             for ct in [*rec.evacuations, *([rec.transfer] if rec.transfer else [])]:
                 self._publish_plan(ct)
-                prev_end = self._robot_previous_end(m, ct)
                 m.queues[ct.robot_id].append(_Command(
                     ct.robot_id, "transfer",
                     cv.transfer_command(ct.robot_id, ct.plan.raw, ct.task_index),
-                    ready_s=prev_end, deadline_s=ct.t_start_s,
+                    ready_s=-math.inf, deadline_s=ct.t_start_s,
                     label=f"transfer of robot {ct.robot_id} for task {ct.task_index}"))
             t = rec.task
             m.queues[t.robot_id].append(_Command(
@@ -449,13 +472,6 @@ class Coordinator(CellNode):
                 ready_s=-math.inf, deadline_s=rec.install_start_s,
                 label=f"install of strut {t.strut_id} (task {t.index})"))
         self._wake.trigger()
-
-    @staticmethod
-    def _robot_previous_end(m: _Mission, ct: CommittedTransfer) -> float:
-        """s, arrival time of the robot's transfer committed before ``ct`` (-inf: none)."""
-        prev = [t.t_end_s for t in m.scheduler.transfers
-                if t.robot_id == ct.robot_id and t.t_end_s <= ct.t_start_s and t is not ct]
-        return max(prev, default=-math.inf)
 
     def _dispatch(self) -> None:
         """Wall timer: send each robot's next command once the simulator can take it."""
@@ -534,11 +550,17 @@ class Coordinator(CellNode):
         m.goal_handle.publish_feedback(fb)
 
     def _publish_status(self) -> None:
+        """Status every ``status_period_s`` of wall time -- when something changed (sim
+        time, phase, installed struts): a paused cell publishes nothing."""
         m = self.mission
         now = self.now()
         if math.isnan(now):
             return
         with self.lock:
+            key = (now, self.phase, len(self.installed), id(m))
+            if key == self._last_status_key:
+                return
+            self._last_status_key = key
             st = cv.StatusData(t_s=max(now, 0.0), phase=self.phase,
                                struts_total=len(m.tasks) if m else 0,
                                assembled_strut_ids=list(self.installed))
@@ -590,6 +612,10 @@ class Coordinator(CellNode):
             self.last_result = res
         (self.get_logger().info if ok else self.get_logger().error)(
             f"mission {'done' if ok else 'failed'}: {message}")
+        st = self.plan_stats
+        self.get_logger().info(
+            f"plan requests: {st['requests']} ({st['failed']} failed), planning "
+            f"{st['planning_s']:.2f} s, round trips {st['round_trip_s']:.2f} s of wall time")
         if ok:
             goal_handle.succeed()
         else:
@@ -609,21 +635,6 @@ def _task_msg(m: _Mission, rec: TaskRecord) -> AssemblyTask:
 def _capsule(truss: cv.TrussData, strut_id: int) -> CapsuleKeepOut:
     a, b = truss.strut_endpoints([int(strut_id)])
     return CapsuleKeepOut(a[0], b[0], float(truss.strut_radius_m), f"strut_{int(strut_id)}")
-
-
-def _spheres(centres: list[float], radii: list[float]) -> list[SphereKeepOut]:
-    """Static spheres from flat parameter lists (``[0.0]`` / ``[]`` = none)."""
-    c = np.asarray(centres, float)
-    r = np.asarray(radii, float)
-    if (c.size <= 1 and not np.any(c)) and (r.size <= 1 and not np.any(r)):
-        return []
-    if c.size % 3 or c.size // 3 != r.size or not np.all(np.isfinite(c)) or np.any(r < 0):
-        from truss_assembly.core.errors import UserError
-        raise UserError("ros parameter", "keep_outs.centers/radii",
-                        f"need 3 finite numbers per sphere and one radius >= 0 each, got "
-                        f"{c.size} numbers and {r.size} radii")
-    return [SphereKeepOut(f"obstacle_{i + 1}", float(ri), ci[None])
-            for i, (ci, ri) in enumerate(zip(c.reshape(-1, 3), r))]
 
 
 def main(args=None) -> int:

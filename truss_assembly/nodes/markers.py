@@ -241,26 +241,30 @@ class MarkersNode:
 
 
 try:  # the node needs rclpy; build_markers only needs the message packages
-    from rclpy.node import Node as _Node
+    from truss_assembly.nodes.base import CellNode as _CellNode
 except ImportError:  # pragma: no cover - rclpy missing
-    _Node = None
+    _CellNode = None
 
-if _Node is not None:
+if _CellNode is not None:
 
-    class MarkersNode(_Node):  # noqa: F811
+    class MarkersNode(_CellNode):  # noqa: F811
         """Publishes :func:`build_markers` of the cell's latest messages on
-        ``/visualization/markers`` every ``1/rate_hz`` s.
+        ``/visualization/markers`` every ``1/rate_hz`` s of sim time.
 
         Subscribes ``/truss/model`` (latched), ``/assembly/status`` and, for robots
         ``1..cell.num_robots``, ``/robot_<i>/state`` and ``/robot_<i>/trajectory``.
-        Parameters: ``cell.num_robots``; ``markers.rate_hz`` (Hz); static keep-outs
-        ``markers.keep_out_centers_m`` (flat x,y,z,... m LVLH) and
-        ``markers.keep_out_radii_m`` (m); ``markers.robot_radius_m``,
-        ``markers.plume_half_angle_deg``, ``markers.plume_length_m``,
-        ``markers.plume_show_s``.
+        Parameters (typed defaults here, values from the cell config like every node):
+        ``cell.num_robots``; ``markers.rate_hz`` (Hz of wall time: RViz wants a steady
+        refresh whatever the sim rate; nothing is published while sim time stands
+        still), ``markers.plume_show_s``
+        (s); shared with the planners and the coordinator (one source, ``/**`` of the
+        config): ``robots.radius_m`` (m), ``robots.plume_half_angle_rad`` (rad),
+        ``robots.plume_length_m`` (m) and the static obstacles ``keep_outs.centers_m``
+        (x y z per sphere, m LVLH) / ``keep_outs.radii_m`` (m; ``[0.0]`` = none).
         """
 
         def __init__(self, **kwargs):
+            from rclpy.clock import Clock, ClockType
             from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
             from truss_assembly_interfaces.msg import (
                 AssemblyStatus,
@@ -271,32 +275,47 @@ if _Node is not None:
             )
             from visualization_msgs.msg import MarkerArray
 
+            from truss_assembly.core.coordination import sphere_keep_outs
+            from truss_assembly.core.errors import UserError
+            from truss_assembly.nodes.base import (
+                LatestMessage,
+                at_least,
+                in_range,
+                non_negative,
+                positive,
+            )
+
             super().__init__("markers", **kwargs)
-            n = self.declare_parameter("cell.num_robots", 3).value
-            rate = self.declare_parameter("markers.rate_hz", 2.0).value
-            # [nan] = none (a ROS array parameter cannot default to an empty typed list)
-            centers = list(self.declare_parameter("markers.keep_out_centers_m",
-                                                  [float("nan")]).value)
-            radii = list(self.declare_parameter("markers.keep_out_radii_m",
-                                                [float("nan")]).value)
+            n = self.param("cell.num_robots", 3, "robots in the cell", at_least(1),
+                           read_only=True)
+            rate = self.param("markers.rate_hz", 5.0, "Hz of wall time", positive,
+                              read_only=True)
             d = MarkerOptions()
             self.options = MarkerOptions(
-                robot_radius_m=self.declare_parameter("markers.robot_radius_m",
-                                                      d.robot_radius_m).value,
-                plume_half_angle_rad=math.radians(self.declare_parameter(
-                    "markers.plume_half_angle_deg", math.degrees(d.plume_half_angle_rad)).value),
-                plume_length_m=self.declare_parameter("markers.plume_length_m",
-                                                      d.plume_length_m).value,
-                plume_show_s=self.declare_parameter("markers.plume_show_s",
-                                                    d.plume_show_s).value)
-            self.keep_outs = []
-            radii = [r for r in radii if math.isfinite(r)]
-            centers = [c for c in centers if math.isfinite(c)]
-            for k, r in enumerate(radii):
-                if len(centers) >= 3 * (k + 1):
-                    x, y, z = centers[3 * k:3 * k + 3]
-                    self.keep_outs.append(KeepOut(label=f"obstacle_{k + 1}", radius_m=float(r),
-                                                  centers=[_point((x, y, z))]))
+                robot_radius_m=self.param("robots.radius_m", d.robot_radius_m,
+                                          "m, robot body radius", non_negative,
+                                          read_only=True),
+                plume_half_angle_rad=self.param("robots.plume_half_angle_rad",
+                                                d.plume_half_angle_rad,
+                                                "rad, plume cone half-angle",
+                                                in_range(1e-6, math.pi / 2), read_only=True),
+                plume_length_m=self.param("robots.plume_length_m", d.plume_length_m,
+                                          "m, plume cone slant length", non_negative,
+                                          read_only=True),
+                plume_show_s=self.param("markers.plume_show_s", d.plume_show_s,
+                                        "s a burn's cone stays visible", non_negative,
+                                        read_only=True))
+            centers = self.param("keep_outs.centers_m", [0.0], "m LVLH, static spheres, "
+                                 "x y z per sphere ([0.0] = none)", read_only=True)
+            radii = self.param("keep_outs.radii_m", [0.0], "m, body radius of each sphere",
+                               read_only=True)
+            try:
+                spheres = sphere_keep_outs(centers, radii)
+            except ValueError as exc:
+                raise UserError(str(self.config_path), "keep_outs.centers_m/radii_m",
+                                str(exc)) from None
+            self.keep_outs = [KeepOut(label=k.label, radius_m=float(k.radius_m),
+                                      centers=[_point(k.centers[0])]) for k in spheres]
             self.truss = None
             self.status = None
             self.states: dict[int, object] = {}
@@ -307,36 +326,38 @@ if _Node is not None:
                                      lambda m: setattr(self, "truss", m), latched)
             self.create_subscription(AssemblyStatus, "/assembly/status",
                                      lambda m: setattr(self, "status", m), 10)
-            for i in range(1, int(n) + 1):
-                self.create_subscription(RobotState, f"/robot_{i}/state",
-                                         lambda m: self.states.__setitem__(m.robot_id, m), 10)
+            for i in range(1, int(n) + 1):   # states: decoded only when drawn
+                self.states[i] = LatestMessage(self, RobotState, f"/robot_{i}/state", 10)
                 self.create_subscription(Trajectory, f"/robot_{i}/trajectory",
                                          lambda m: self.trajectories.__setitem__(m.robot_id, m),
                                          10)
             self.pub = self.create_publisher(MarkerArray, TOPIC, 10)
-            self.timer = self.create_timer(1.0 / float(rate), self.publish_markers)
+            self._last_now_s: float | None = None
+            self.timer = self.create_timer(1.0 / float(rate), self.publish_markers,
+                                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 
         def publish_markers(self) -> None:
+            """One array per wall period, stamped with sim time -- only when sim time moved
+            (a paused cell, or one without ``/clock`` yet -- sim time 0 --, publishes
+            nothing)."""
             now_s = self.get_clock().now().nanoseconds * 1e-9
+            if now_s == self._last_now_s or (now_s == 0.0 and self.get_parameter(
+                    "use_sim_time").value):            # no /clock yet
+                return
+            self._last_now_s = now_s
             self.pub.publish(build_markers(
                 self.truss, status=self.status,
-                robot_states=[self.states[k] for k in sorted(self.states)],
+                robot_states=[m for m in (self.states[k].get() for k in sorted(self.states))
+                              if m is not None],
                 trajectories=[self.trajectories[k] for k in sorted(self.trajectories)],
                 keep_outs=self.keep_outs, now_s=now_s, options=self.options))
 
 
-def main(args=None) -> None:
-    import rclpy
-    from rclpy.executors import ExternalShutdownException
+def main(args=None) -> int:
+    from truss_assembly.nodes.base import run_node
 
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = MarkersNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node(MarkersNode, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

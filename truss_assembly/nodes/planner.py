@@ -29,8 +29,11 @@ Threading: the service runs in a Reentrant callback group on a MultiThreadedExec
 plans themselves are serialized by a lock (one CPU-bound plan at a time per robot).
 
 Parameters: ``robot_id``; ``orbit.semi_major_axis_m``, ``orbit.eccentricity``,
-``orbit.mu_m3ps2`` (shared); ``planner.<field>`` for every field of
-:class:`~truss_assembly.core.planning.PlannerOptions` except the orbit (same names, units
+``orbit.mu_m3ps2``, ``robots.radius_m`` (body radius, m), ``robots.safety_margin_m`` (m),
+``robots.plume_half_angle_rad`` and ``robots.plume_length_m`` -- shared with the other
+nodes (the coordinator sizes the robot keep-outs it sends with the radius and margin, see
+``KeepOut.msg``; the markers draw the plume), read-only; ``planner.<field>`` for every
+other field of :class:`~truss_assembly.core.planning.PlannerOptions` (same names, units
 and defaults, e.g. ``planner.delta_v_max_mps``, ``planner.t_max_s``, ``planner.dt_s``,
 ``planner.time_budget_s``), settable at run time (a change that makes the options invalid
 is refused with the options' message); ``request.*`` limits above.
@@ -52,10 +55,21 @@ from truss_assembly.core.dynamics import MU_EARTH
 from truss_assembly.core.errors import UserError
 from truss_assembly.core.planning import REASONS, Planner, PlannerOptions
 from truss_assembly.nodes import conversions as cv
-from truss_assembly.nodes.base import CellNode, at_least, in_range, positive, run_node
+from truss_assembly.nodes.base import (
+    CellNode,
+    at_least,
+    in_range,
+    non_negative,
+    positive,
+    run_node,
+)
 
-_ORBIT_FIELDS = {"orbit_a_m": "orbit.semi_major_axis_m", "orbit_e": "orbit.eccentricity",
-                 "orbit_mu": "orbit.mu_m3ps2"}
+# PlannerOptions fields set from the cell-wide (/**) section: field -> parameter
+_SHARED_FIELDS = {"orbit_a_m": "orbit.semi_major_axis_m", "orbit_e": "orbit.eccentricity",
+                  "orbit_mu": "orbit.mu_m3ps2", "robot_radius_m": "robots.radius_m",
+                  "safety_margin_m": "robots.safety_margin_m",
+                  "plume_half_angle_rad": "robots.plume_half_angle_rad",
+                  "plume_length_m": "robots.plume_length_m"}
 _P = "planner."
 
 # request sanity limits: name -> (default, description)
@@ -85,14 +99,23 @@ class PlannerNode(CellNode):
                             f"robot_id {self.robot_id} in namespace {ns}; expected "
                             f"{cv.robot_ns(self.robot_id)}")
         defaults = PlannerOptions()
-        self.param(_ORBIT_FIELDS["orbit_a_m"], defaults.orbit_a_m, "m, target orbit",
+        self.param(_SHARED_FIELDS["orbit_a_m"], defaults.orbit_a_m, "m, target orbit",
                    positive, read_only=True)
-        self.param(_ORBIT_FIELDS["orbit_e"], defaults.orbit_e, "target orbit",
+        self.param(_SHARED_FIELDS["orbit_e"], defaults.orbit_e, "target orbit",
                    in_range(0.0, 0.99), read_only=True)
-        self.param(_ORBIT_FIELDS["orbit_mu"], float(MU_EARTH), "m^3/s^2", positive,
+        self.param(_SHARED_FIELDS["orbit_mu"], float(MU_EARTH), "m^3/s^2", positive,
                    read_only=True)
+        self.param(_SHARED_FIELDS["robot_radius_m"], defaults.robot_radius_m,
+                   "m, robot body radius", non_negative, read_only=True)
+        self.param(_SHARED_FIELDS["safety_margin_m"], defaults.safety_margin_m,
+                   "m, extra keep-out margin of the planners", non_negative, read_only=True)
+        self.param(_SHARED_FIELDS["plume_half_angle_rad"], defaults.plume_half_angle_rad,
+                   "rad, eq. 14 plume cone half-angle", in_range(1e-6, math.pi / 2),
+                   read_only=True)
+        self.param(_SHARED_FIELDS["plume_length_m"], defaults.plume_length_m,
+                   "m, eq. 14 plume cone slant length", non_negative, read_only=True)
         self._option_names = [f.name for f in dataclasses.fields(PlannerOptions)
-                              if f.name not in _ORBIT_FIELDS]
+                              if f.name not in _SHARED_FIELDS]
         for name in self._option_names:
             self.param(_P + name, getattr(defaults, name), f"PlannerOptions.{name}")
         for name, (default, text) in _LIMITS.items():
@@ -120,13 +143,13 @@ class PlannerNode(CellNode):
         """PlannerOptions from the current parameters overlaid by ``changes`` (name->value)."""
         def value(pname):
             return changes[pname] if pname in changes else self.p(pname)
-        kw = {f: value(p) for f, p in _ORBIT_FIELDS.items()}
+        kw = {f: value(p) for f, p in _SHARED_FIELDS.items()}
         kw.update({n: value(_P + n) for n in self._option_names})
         return PlannerOptions(**kw)
 
     def validate_parameters(self, params: list[Parameter]) -> str | None:
         changes = {p.name: p.value for p in params
-                   if p.name.startswith(_P) or p.name in _ORBIT_FIELDS.values()}
+                   if p.name.startswith(_P) or p.name in _SHARED_FIELDS.values()}
         if not changes or not self._ready:
             return None
         try:

@@ -63,6 +63,7 @@ from truss_assembly.core.truss import SVE_TYPES, load_truss
 from truss_assembly.nodes import conversions as cv
 from truss_assembly.nodes.base import (
     CellNode,
+    LatestMessage,
     at_least,
     one_of,
     positive,
@@ -135,9 +136,9 @@ class SequencerNode(CellNode):
         self.pub_truss = self.create_publisher(Truss, cv.TOPIC_TRUSS, latched)
         self.pub_sequence = self.create_publisher(MissionSequence, cv.TOPIC_SEQUENCE, latched)
         states = MutuallyExclusiveCallbackGroup()
-        for r in range(1, len(self.depots) + 1):
-            self.create_subscription(RobotState, cv.robot_topic(r, "state"), self._on_state,
-                                     cv.reliable_qos(10), callback_group=states)
+        self.states = {r: LatestMessage(self, RobotState, cv.robot_topic(r, "state"),
+                                         cv.reliable_qos(10), callback_group=states)
+                        for r in range(1, len(self.depots) + 1)}
         self._clients_group = ReentrantCallbackGroup()
         self.plan_clients = {r: self.create_client(PlanTrajectory,
                                                    cv.robot_topic(r, "plan_trajectory"),
@@ -214,6 +215,7 @@ class SequencerNode(CellNode):
         unknown = sorted(set(int(s) for s in assembled) - known)
         if unknown:
             raise ValueError(f"assembled struts {unknown}: not in truss {self.truss.name!r}")
+        self._update_positions()
         start = np.array([self.positions.get(r, self.depots[r - 1]) for r in ids])
         with self._solve_lock:
             options = self._options({})
@@ -316,10 +318,14 @@ class SequencerNode(CellNode):
         return table, state["failed"]
 
     # ------------------------------------------------------------------ callbacks
-    def _on_state(self, msg: RobotState) -> None:
-        s = np.asarray(msg.state, dtype=np.float64)
-        if np.all(np.isfinite(s)):
-            self.positions[int(msg.robot_id)] = s[:3].copy()
+    def _update_positions(self) -> None:
+        """Latest ``/robot_<i>/state`` positions into :attr:`positions` (decoded only now)."""
+        for r, latest in self.states.items():
+            msg = latest.get()
+            if msg is not None:
+                pos = np.asarray(msg.state, dtype=np.float64)[:3]
+                if np.all(np.isfinite(pos)):
+                    self.positions[r] = pos.copy()
 
     def _on_replan(self, req: ReplanSequence.Request, res: ReplanSequence.Response):
         try:

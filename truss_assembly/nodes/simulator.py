@@ -121,15 +121,19 @@ class SimulatorNode(CellNode):
         self._installed_segments = (np.zeros((0, 3)), np.zeros((0, 3)))
 
         group = MutuallyExclusiveCallbackGroup()    # tick, commands, truss: never concurrent
-        self.pub_clock = self.create_publisher(Clock, cv.TOPIC_CLOCK, cv.clock_qos())
+        self.pub_clock = self.create_publisher(Clock, cv.TOPIC_CLOCK, cv.clock_pub_qos())
         self.pub_odom = {r: self.create_publisher(Odometry, cv.robot_topic(r, "odom"),
-                                                  cv.reliable_qos(50))
+                                                  cv.reliable_qos(200))
                          for r in self.robot_ids}
         self.pub_state = {r: self.create_publisher(RobotState, cv.robot_topic(r, "state"),
-                                                   cv.reliable_qos(50))
+                                                   cv.reliable_qos(200))
                           for r in self.robot_ids}
+        # latched, depth 20: an installation's end and the next one's start can come in
+        # one step; depth 1 would let the second replace the first before a slow reader
+        # (the recorder) has it. Every message is cumulative, so a late joiner may get
+        # several, the newest last.
         self.pub_installed = self.create_publisher(AssemblyStatus, cv.TOPIC_INSTALLED,
-                                                   cv.latched_qos())
+                                                   cv.latched_qos(20))
         self.srv = self.create_service(CommandRobot, cv.SERVICE_COMMAND, self._on_command,
                                        qos_profile=cv.reliable_qos(10), callback_group=group)
         self.sub_truss = self.create_subscription(Truss, cv.TOPIC_TRUSS, self._on_truss,
@@ -137,7 +141,8 @@ class SimulatorNode(CellNode):
         self.timer = self.create_timer(self.tick_s / self.p("sim.rate"), self._on_tick,
                                        callback_group=group)
         self.add_post_set_parameters_callback(self._after_set)
-        self._publish_states(self.sim.t)
+        if not self.p("sim.paused"):    # started paused: nothing until time runs, so a
+            self._publish_states(self.sim.t)  # recorder started with it misses nothing
         self._publish_installed()
         self.get_logger().info(
             f"{n} robots, orbit a={a:.0f} m e={e}, {prop} propagator, tick {self.tick_s} s "
@@ -148,6 +153,8 @@ class SimulatorNode(CellNode):
         for prm in params:
             if prm.name == "sim.rate":
                 self.timer.timer_period_ns = int(self.tick_s / prm.value * 1e9)
+            elif prm.name == "sim.paused":
+                self.get_logger().info(f"sim.paused = {prm.value} at t = {self.sim.t:.1f} s")
 
     # ------------------------------------------------------------------ stepping
     def _on_tick(self) -> None:
