@@ -78,9 +78,9 @@ sequencer:
 simulator:                                    # the clock source: never uses sim time
   ros__parameters:
     sim:
-      rate: 500.0                             # sim seconds per wall second
+      rate: 400.0                             # sim seconds per wall second
       tick_s: 10.0                            # s of sim time per step (and per /clock, odom;
-                                              # 50 steps per wall second at rate 500)
+                                              # 40 steps per wall second at rate 400)
       start_time_s: 0.0                       # s since target periapsis at start
       propagator: stm                         # stm (Yamanaka-Ankersen) or nonlinear
       paused: false                           # true: /clock stops (settable at run time)
@@ -89,6 +89,8 @@ simulator:                                    # the clock source: never uses sim
 
 /**/planner:                                  # every robot's planner (namespace /robot_<i>)
   ros__parameters:
+    use_sim_time: false                       # a planner never reads a clock (a request
+                                              # carries its times): no /clock subscription
     # robot_id: not here -- set per process (-p robot_id:=i; launch does it)
     # orbit.*, robots.radius_m, robots.safety_margin_m and robots.plume_*: from /**
     planner:                                  # core PlannerOptions (same names and units)
@@ -131,11 +133,11 @@ coordinator:
       delay_step_s: 20.0                      # s, departure delay step after failures
       max_delays: 6                           # delays tried
       lead_time_s: 200.0                      # s sim time between now and a departure
-                                              # (0.4 s wall at rate 500; doubled on retries)
+                                              # (0.5 s wall at rate 400; doubled on retries)
       turnaround_s: 20.0                      # s between an installation end or arrival and
                                               # the robot's next departure
-      dispatch_margin_s: 10.0                 # s sim time a command precedes its action
-                                              # (20 ms wall at rate 500)
+      dispatch_margin_s: 60.0                 # s sim time a command precedes its action
+                                              # (0.15 s wall at rate 400)
       keep_out_horizon_s: 2000.0              # s of other robots' tracks sent as keep-outs
       base_seed: 1                            # seed of the first plan request
       completion_grace_s: 120.0               # s sim time after the last planned install

@@ -1,17 +1,25 @@
 """End to end: ``truss-cell run`` on the paper case with 3 robots, real processes over DDS
 (isolated domain, localhost discovery), checked FROM THE BAG with rosbags -- not from the
-nodes' own claims (the run's summary is compared against the independent check)."""
+nodes' own claims (the run's summary is compared against the independent check).
+
+One run per session (module-scoped fixture), with the cell config copied and the Zenoh
+bridge enabled on a free loopback port: a separate Zenoh client process listens to the
+cell's status while the run goes on."""
 
 from __future__ import annotations
 
 import json
+import math
 import os
+import shutil
 import subprocess
 import sys
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 pytest.importorskip("rclpy")
 pytest.importorskip("rosbags")
@@ -20,46 +28,89 @@ pytest.importorskip("truss_assembly_interfaces")
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[1]
-NODES = ["sequencer", "planner", "coordinator", "simulator", "recorder"]
+ZENOH_CLIENT = Path(__file__).with_name("zenoh_client.py")
 
 
-def _have_nodes() -> bool:
-    return all((ROOT / "truss_assembly" / "nodes" / f"{n}.py").exists() for n in NODES) and \
-        (ROOT / "config" / "trusses" / "paper_case.yaml").exists()
+@dataclass
+class PaperRun:
+    proc: subprocess.CompletedProcess
+    out: Path
+    config: Path
+    zenoh_events: list
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
 
 
 @pytest.fixture(scope="module")
-def paper_run(tmp_path_factory):
-    if not _have_nodes():
-        pytest.skip("the node graph is not complete in this checkout")
-    out = tmp_path_factory.mktemp("run") / "paper"
+def paper_run(tmp_path_factory) -> PaperRun:
+    base = tmp_path_factory.mktemp("run")
+    cfg_dir = base / "config"
+    shutil.copytree(ROOT / "config", cfg_dir)
+    config = cfg_dir / "cell.yaml"
+    port = _free_port()
+    raw = yaml.safe_load(config.read_text())
+    zb = raw["zenoh_bridge"]["ros__parameters"]
+    zb["enabled"] = True
+    zb["zenoh"]["listen"] = [f"tcp/127.0.0.1:{port}"]
+    config.write_text(yaml.safe_dump(raw, sort_keys=False))
+    out = base / "paper"
     env = dict(os.environ)
     env["ROS_DOMAIN_ID"] = str(1 + (os.getpid() * 7) % 100)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
-    proc = subprocess.run(
-        [sys.executable, "-m", "truss_assembly.cli", "run", "--config",
-         str(ROOT / "config" / "cell.yaml"), "--out", str(out), "--seed", "1", "--quiet",
-         "--timeout", "240"],
-        env=env, capture_output=True, text=True, timeout=300)
-    return proc, out
+    run = subprocess.Popen(
+        [sys.executable, "-m", "truss_assembly.cli", "run", "--config", str(config),
+         "--out", str(out), "--seed", "1", "--timeout", "240"],
+        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    client = subprocess.Popen(
+        [sys.executable, str(ZENOH_CLIENT), "--connect", f"tcp/127.0.0.1:{port}",
+         "--sub", "truss/paper_case/status", "--until", "phase=done", "--timeout", "240"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        stdout, stderr = run.communicate(timeout=300)
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+    try:
+        zout, _ = client.communicate(timeout=20)
+    except subprocess.TimeoutExpired:
+        client.kill()
+        zout, _ = client.communicate()
+    events = [json.loads(line) for line in zout.splitlines() if line.startswith("{")]
+    proc = subprocess.CompletedProcess(run.args, run.returncode, stdout, stderr)
+    return PaperRun(proc, out, config, events)
+
+
+def _ok(run: PaperRun) -> None:
+    assert run.proc.returncode == 0, run.proc.stderr[-3000:] + run.proc.stdout[-2000:]
 
 
 def test_run_exits_zero_and_writes_summary(paper_run):
-    proc, out = paper_run
-    assert proc.returncode == 0, proc.stderr[-3000:] + proc.stdout[-2000:]
-    s = json.loads((out / "summary.json").read_text())
+    _ok(paper_run)
+    lines = paper_run.proc.stdout.splitlines()
+    assert lines[0] == f"config: {paper_run.config}"
+    assert any(line.startswith("[ 24/24]") for line in lines), paper_run.proc.stdout
+    s = json.loads((paper_run.out / "summary.json").read_text())
     for key in ("truss", "robots", "struts_total", "struts_assembled", "task_log",
                 "min_separation_m", "min_obstacle_clearance_m", "total_delta_v_mps",
                 "makespan_s", "wall_time_s"):
         assert key in s
     assert s["truss"] == "paper_case" and s["robots"] == [1, 2, 3]
     assert s["struts_total"] == s["struts_assembled"] == 24
-    assert len(s["task_log"]) == 24
+    assert len(s["task_log"]) == 24 and s["checks_passed"] and not s["problems"]
     for e in s["task_log"]:
         assert set(e) >= {"strut", "sve", "robot", "transfer_start_s", "arrive_s",
                           "install_end_s", "delta_v_mps"}
-    assert s["total_delta_v_mps"] > 0 and s["makespan_s"] > 0
+    assert s["total_delta_v_mps"] > 0 and s["makespan_s"] > 0 and s["wall_time_s"] > 0
+    assert set(s["cpu_time_s"]) >= {"simulator", "coordinator", "recorder", "markers",
+                                    "sequencer", "planner_1", "planner_2", "planner_3"}
 
 
 def test_bag_shows_a_correct_assembly(paper_run):
@@ -67,31 +118,31 @@ def test_bag_shows_a_correct_assembly(paper_run):
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
-    from truss_assembly.commands.run import _static_keep_outs
     from truss_assembly.core.config import load_cell_config
-    from truss_assembly.core.coordination import SphereKeepOut, min_separation, path_clearance
-    from truss_assembly.core.runlog import read_run
+    from truss_assembly.core.coordination import min_separation, path_clearance
+    from truss_assembly.core.runlog import RunLimits, read_run
 
-    proc, out = paper_run
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    bag = out / "bag"
+    _ok(paper_run)
+    bag = paper_run.out / "bag"
     assert (bag / "metadata.yaml").exists() and list(bag.glob("*.mcap"))
     # self-describing: a reader with only the standard types decodes the project's types
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as rd:
         types = {c.topic: c.msgtype for c in rd.connections}
     assert types["/assembly/sequence"] == "truss_assembly_interfaces/msg/MissionSequence"
+    assert types["/visualization/markers"] == "visualization_msgs/msg/MarkerArray"
     for r in (1, 2, 3):
         assert types[f"/robot_{r}/odom"] == "nav_msgs/msg/Odometry"
 
     log = read_run(bag)
-    cfg = load_cell_config(ROOT / "config" / "cell.yaml")
-    min_sep = cfg.get("coordination.min_separation_m", 2.0, kind=float, node="coordinator")
+    lim = RunLimits.from_config(load_cell_config(paper_run.config))
+    assert lim.min_separation_m == 2.0 and lim.robot_radius_m == 0.5 and lim.keep_outs
     seq = [t["strut"] for t in log.tasks]
-    assert len(seq) == 24 and sorted(seq) == sorted(log.strut_sites)
+    assert len(seq) == 24 and sorted(seq) == sorted(log.strut_sites) == list(range(1, 25))
 
     # every strut installed exactly once, in the sequence's order
     done = [i for i in log.installs if np.isfinite(i.end_s)]
     assert [i.strut_id for i in done] == seq
+    assert len(log.installs) == 24
     # never two installations overlapping
     for a, b in zip(done, done[1:]):
         assert b.start_s >= a.end_s - 1e-6, (a, b)
@@ -100,6 +151,7 @@ def test_bag_shows_a_correct_assembly(paper_run):
     for ins in done:
         task = by_strut[ins.strut_id]
         assert ins.robot_id == task["robot"]
+        assert ins.end_s - ins.start_s == pytest.approx(task["duration_s"])
         t, p = log.odom[ins.robot_id]
         inside = (t >= ins.start_s) & (t <= ins.end_s)
         assert inside.sum() >= 2
@@ -107,20 +159,137 @@ def test_bag_shows_a_correct_assembly(paper_run):
     # separation over all recorded states (piecewise-linear between odometry samples)
     tracks = {r: log.track(r) for r in log.robots}
     assert all(len(tr.times) > 10 for tr in tracks.values())
+    seps = []
     for a in log.robots:
         for b in log.robots:
             if a < b:
                 d, _ = min_separation(tracks[a], tracks[b])
-                assert d >= min_sep - 1e-9, (a, b, d)
-    # keep-out clearance: installed struts (after their installation) and static spheres
-    spheres = [SphereKeepOut("obstacle", rad, np.array([c])) for c, rad in
-               _static_keep_outs(cfg)]
+                seps.append(d)
+                assert d >= lim.min_separation_m - 1e-9, (a, b, d)
+    # keep-out clearance of the robot body: static spheres all along, installed struts
+    # after their installation
     for r in log.robots:
-        assert path_clearance(tracks[r], spheres, []) >= 0.0
+        c = path_clearance(tracks[r], lim.keep_outs, []) - lim.robot_radius_m
+        assert c >= 0.0, (r, c)
         for ins in done:
             c = path_clearance(tracks[r], [], [log.capsule(ins.strut_id)], ins.end_s)
-            assert c >= 0.0, (r, ins.strut_id, c)
+            assert c - lim.robot_radius_m >= 0.0, (r, ins.strut_id, c)
     # the summary agrees with the bag
-    s = json.loads((out / "summary.json").read_text())
-    assert s["min_separation_m"] >= min_sep
+    s = json.loads((paper_run.out / "summary.json").read_text())
+    assert s["min_separation_m"] == pytest.approx(min(seps))
     assert [e["strut"] for e in s["task_log"]] == seq
+
+
+def test_runlog_checks_pass_on_the_run_and_catch_broken_records(paper_run):
+    """core.runlog's checks on the real bag pass -- and fail on doctored copies of it."""
+    from truss_assembly.core.config import load_cell_config
+    from truss_assembly.core.runlog import RunLimits, check_run, read_run
+
+    _ok(paper_run)
+    log = read_run(paper_run.out / "bag")
+    lim = RunLimits.from_config(load_cell_config(paper_run.config))
+
+    def check(lg):
+        return check_run(lg, lim.min_separation_m, lim.keep_outs,
+                         site_tolerance_m=lim.site_tolerance_m,
+                         robot_radius_m=lim.robot_radius_m)
+
+    good = check(log)
+    assert good.ok, good.problems
+    assert good.struts_installed == 24 and good.min_separation_m >= 2.0
+    assert good.min_obstacle_clearance_m >= 0.0
+
+    swapped = replace(log, installs=[log.installs[1], log.installs[0], *log.installs[2:]])
+    assert any("differs from the sequence" in p for p in check(swapped).problems)
+    first = log.installs[0]
+    overlap = replace(first, end_s=log.installs[1].start_s + 1.0)
+    assert any("overlap" in p for p in
+               check(replace(log, installs=[overlap, *log.installs[1:]])).problems)
+    dropped = replace(log, installs=log.installs[:-1])
+    assert any("never installed" in p for p in check(dropped).problems)
+    t, p = log.odom[first.robot_id]
+    off = p.copy()
+    off[(t >= first.start_s) & (t <= first.end_s)] += [0.2, 0.0, 0.0]
+    moved = replace(log, odom={**log.odom, first.robot_id: (t, off)})
+    assert any("from strut" in q for q in check(moved).problems)
+    # a robot put where another one is: separation broken
+    a, b = log.robots[:2]
+    ta, pa = log.odom[a]
+    tb, pb = log.odom[b]
+    clash = replace(log, odom={**log.odom, b: (ta, pa + [0.5, 0.0, 0.0])})
+    assert any("came" in q and "close" in q for q in check(clash).problems)
+    # a static keep-out around a robot's depot: clearance broken
+    from truss_assembly.core.coordination import SphereKeepOut
+
+    ko = SphereKeepOut("x", 1.0, pb[:1].copy())
+    bad = check_run(log, lim.min_separation_m, [ko], robot_radius_m=lim.robot_radius_m)
+    assert any("keep-out" in q for q in bad.problems)
+
+
+def test_every_published_message_is_in_the_bag(paper_run):
+    """The nodes' own publish counters (printed when each process ended) against the bag's
+    message counts, read here with rosbags."""
+    from rosbags.highlevel import AnyReader
+
+    _ok(paper_run)
+    published: dict[str, int] = {}
+    per_node = {}
+    for log in sorted((paper_run.out / "logs").glob("*.log")):
+        lines = [ln for ln in log.read_text().splitlines()
+                 if ln.startswith("published message counts: ")]
+        if log.stem != "zenoh_bridge":           # a plain Node: no counters, publishes none
+            assert len(lines) == 1, f"{log.name}: no publish counts (did it end cleanly?)"
+        for ln in lines:
+            counts = json.loads(ln.split(": ", 1)[1])
+            per_node[log.stem] = counts
+            for topic, n in counts.items():
+                published[topic] = published.get(topic, 0) + n
+    with AnyReader([paper_run.out / "bag"]) as rd:
+        recorded = {c.topic: 0 for c in rd.connections}
+        for conn, _t, _raw in rd.messages():
+            recorded[conn.topic] += 1
+    assert set(recorded) == set(published), (set(recorded) ^ set(published))
+    for topic in sorted(published):
+        assert recorded[topic] == published[topic], (topic, published[topic], recorded[topic])
+    assert published["/clock"] > 100 and published["/visualization/markers"] > 5
+    assert per_node["simulator"]["/robot_1/odom"] == published["/robot_1/odom"]
+    assert published["/truss/model"] == published["/assembly/sequence"] == 1
+
+
+def test_report_of_the_real_run_has_nontrivial_figures(paper_run, tmp_path):
+    import matplotlib.image as mpimg
+
+    _ok(paper_run)
+    assert (paper_run.out / "report" / "report.md").is_file()      # written by the run
+    out = tmp_path / "report"
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])), MPLBACKEND="Agg")
+    proc = subprocess.run([sys.executable, "-m", "truss_assembly.cli", "report",
+                           str(paper_run.out), "--out", str(out)], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    md = (out / "report.md").read_text()
+    assert "paper_case" in md and "| struts assembled | 24 |" in md
+    pngs = sorted(out.glob("*.png"))
+    assert {p.name for p in pngs} >= {"trajectories.png", "distances.png", "gantt.png",
+                                      "delta_v.png"}
+    for png in pngs:
+        img = mpimg.imread(png)
+        assert img.shape[0] >= 300 and img.shape[1] >= 300, png.name
+        rgb = img[..., :3].reshape(-1, 3)
+        colours = np.unique((rgb * 255).astype(np.uint8), axis=0)
+        assert len(colours) > 50, (png.name, len(colours))         # more than axes
+        assert float(rgb.std()) > 0.05, png.name
+
+
+def test_zenoh_bridge_served_the_run(paper_run):
+    _ok(paper_run)
+    assert (paper_run.out / "logs" / "zenoh_bridge.log").is_file()
+    samples = [e for e in paper_run.zenoh_events if e["event"] == "sample"]
+    assert len(samples) >= 3, paper_run.zenoh_events
+    assert all(e["key"] == "truss/paper_case/status" for e in samples)
+    last = samples[-1]["value"]                  # the client stopped at phase "done"
+    assert last["phase"] == "done" and last["struts_total"] == 24
+    assert sorted(last["assembled_strut_ids"]) == list(range(1, 25))
+    stamps = [e["value"]["header"]["stamp"]["sec"] for e in samples]
+    assert all(math.isfinite(t) for t in stamps) and stamps == sorted(stamps)

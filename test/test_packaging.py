@@ -106,13 +106,17 @@ def _check_share(prefix: Path, source: Path) -> None:
 
 
 def _check_truss_cell_uses_installed_config(exe: Path, prefix: Path, cwd: Path) -> None:
-    """The installed truss-cell runs from that prefix and reads the prefix's config."""
+    """The installed truss-cell runs from that prefix and reads the prefix's config (and
+    the truss file next to it): ``run --dry-run`` checks the config as a run does and names
+    the file it found on its first line."""
     env = dict(os.environ, PYTHONPATH=str(prefix / "lib" / PYVER / "site-packages"))
-    proc = subprocess.run([str(exe), "run"], cwd=cwd, env=env, capture_output=True, text=True,
-                          timeout=120)
-    assert proc.returncode == 1, proc.stdout + proc.stderr  # 1: node graph not there yet
+    proc = subprocess.run([str(exe), "run", "--dry-run"], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
     expected = prefix / "share/truss_assembly/config/cell.yaml"
-    assert f"loaded {expected}" in proc.stdout, proc.stdout + proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines[0] == f"config: {expected}", proc.stdout + proc.stderr
+    assert any(line.startswith("would start: recorder, simulator") for line in lines)
 
 
 @pytest.mark.parametrize("isolation", [False, True], ids=["no-build-isolation", "isolated"])
@@ -142,8 +146,12 @@ def test_prefix_install_has_launch_files(source_copy, tmp_path):
     prefix = tmp_path / "P"
     _run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--ignore-installed",
           "--no-build-isolation", "--prefix", str(prefix), str(source_copy)], cwd=tmp_path)
-    installed = sorted(p.name for p in (prefix / "share/truss_assembly/launch").iterdir())
+    share = prefix / "share/truss_assembly/launch"
+    # pip byte-compiles the .py data files it installs (share/.../launch/__pycache__):
+    # compare the files, that cache aside
+    installed = sorted(p.name for p in share.iterdir() if p.name != "__pycache__")
     assert installed == [p.name for p in launch_files]
+    assert all(p.is_file() for p in share.glob("*.launch.py"))
 
 
 def test_colcon_ament_python_build_layout(source_copy, tmp_path):

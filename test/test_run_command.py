@@ -1,5 +1,6 @@
-"""``truss-cell run`` (make run) before the node graph exists: it checks the config, says
-what it did and what is missing, and exits 1 -- never a success it did not earn."""
+"""``truss-cell run`` before it starts anything: it names the config it found, checks it
+with the nodes' own core functions (a bad one is one line naming file and field, exit 2)
+and ``--dry-run`` lists the processes a run starts. The run itself is test_e2e_cell.py."""
 
 from __future__ import annotations
 
@@ -10,44 +11,73 @@ from pathlib import Path
 import pytest
 
 from truss_assembly.cli import main
+from truss_assembly.commands.run import check_config, process_labels, publish_counts
+from truss_assembly.core.config import load_cell_config
 
 REPO = Path(__file__).resolve().parents[1]
 
 
-def test_run_loads_the_cell_config_and_fails_plainly(capsys):
-    assert main(["run"]) == 1
-    out = capsys.readouterr().out
-    assert f"loaded {REPO / 'config' / 'cell.yaml'}" in out
-    assert "cell 'paper_case': 3 robots" in out
-    assert "crew: pyramid 3, tetrahedron 2" in out
-    assert "not implemented yet" in out
-    assert "node modules missing:" in out
+def test_dry_run_names_the_config_and_the_processes(capsys):
+    assert main(["run", "--dry-run"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == f"config: {REPO / 'config' / 'cell.yaml'}"
+    assert "cell 'paper_case': 3 robots, truss paper_case (24 struts, 7 SVEs), " \
+           "crew: pyramid 3, tetrahedron 2" in lines
+    assert "would start: recorder, simulator, sequencer, planner_1, planner_2, planner_3, " \
+           "coordinator, markers" in lines
+
+
+def test_check_config_reads_the_limits_the_nodes_use():
+    info = check_config(load_cell_config(REPO / "config" / "cell.yaml"))
+    lim = info["limits"]
+    assert lim.min_separation_m == 2.0 and lim.robot_radius_m == 0.5
+    assert [k.label for k in lim.keep_outs] == ["obstacle_1"]
+    assert lim.keep_outs[0].radius_m == 1.5
+    assert process_labels(2, True)[-1] == "zenoh_bridge"
+    assert "zenoh_bridge" not in process_labels(2, False)
+
+
+def test_publish_counts_sum_the_nodes_lines(tmp_path):
+    (tmp_path / "a.log").write_text('x\npublished message counts: {"/t": 3, "/u": 1}\n')
+    (tmp_path / "b.log").write_text('published message counts: {"/t": 2}\nnoise\n')
+    (tmp_path / "c.txt").write_text('published message counts: {"/t": 100}\n')
+    assert publish_counts(tmp_path) == {"/t": 5, "/u": 1}
+
+
+CELL = "/**:\n  ros__parameters:\n"
 
 
 @pytest.mark.parametrize("text, field", [
-    ("/**:\n  ros__parameters:\n    cell: {name: x, truss_file: t.yaml, num_robots: 0}\n"
+    (CELL + "    cell: {name: x, truss_file: t.yaml, num_robots: 0}\n"
      "    crew: {tetrahedron: 2}\n", "cell.num_robots"),
-    ("/**:\n  ros__parameters:\n    cell: {name: x, truss_file: t.yaml, num_robots: 2}\n"
+    (CELL + "    cell: {name: x, truss_file: t.yaml, num_robots: 2}\n"
      "    crew: {pyramid: 3}\n", "crew.pyramid"),
-    ("/**:\n  ros__parameters:\n    cell: {name: x, num_robots: 2}\n", "cell.truss_file"),
-    ("/**:\n  ros__parameters:\n    cell: {name: x, truss_file: t.yaml, num_robots: two}\n",
-     "cell.num_robots"),
+    (CELL + "    cell: {name: x, num_robots: 2}\n    crew: {pyramid: 2}\n"
+     "    robots: {depot_positions_m: [0, 0, 0, 9, 0, 0]}\n", "cell.truss_file"),
+    (CELL + "    cell: {name: x, truss_file: t.yaml, num_robots: two}\n", "cell.num_robots"),
+    (CELL + "    cell: {name: x, truss_file: t.yaml, num_robots: 2}\n    crew: {pyramid: 2}\n"
+     "    robots: {depot_positions_m: [0, 0, 0]}\n", "robots.depot_positions_m"),
+    (CELL + "    cell: {name: x, truss_file: nowhere.yaml, num_robots: 1}\n"
+     "    crew: {pyramid: 1}\n    robots: {depot_positions_m: [0, 0, 0]}\n", "file"),
     ("/**: [1, 2\n", "line 2"),
 ])
 def test_bad_config_is_one_line_and_status_2(tmp_path, capsys, text, field):
     path = tmp_path / "cell.yaml"
     path.write_text(text)
-    assert main(["run", "--config", str(path)]) == 2
+    assert main(["run", "--config", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith(f"truss-cell: error: {path}: {field}:"), err
+    assert err.startswith("truss-cell: error: ") and f": {field}:" in err, err
+    assert str(path if field != "file" else tmp_path / "nowhere.yaml") in err
     assert "\n" not in err
+    assert not (tmp_path / "out").exists()          # nothing started, nothing written
 
 
 def test_console_script_is_installed():
     exe = Path(sys.prefix, "bin", "truss-cell")
     if not exe.exists():
         pytest.skip(f"truss-cell not installed in {sys.prefix} (make install)")
-    proc = subprocess.run([str(exe), "run"], capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 1, proc.stdout + proc.stderr
-    assert "not implemented yet" in proc.stdout
+    proc = subprocess.run([str(exe), "run", "--dry-run"], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stdout.splitlines()[0] == f"config: {REPO / 'config' / 'cell.yaml'}"
     assert "interfaces truss_assembly_interfaces: importable" in proc.stdout

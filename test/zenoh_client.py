@@ -1,7 +1,8 @@
 """A stand-alone Zenoh client process for test_zenoh_bridge (no ROS imported).
 
 Connects as a peer to ``--connect`` (loopback, no scouting), subscribes to ``--sub`` until
-``--count`` samples arrived (or ``--timeout``), then runs each ``--get KEY`` and each
+``--count`` samples arrived, or with ``--until FIELD=VALUE`` until a sample's JSON field has
+that value (or ``--timeout``), then runs each ``--get KEY`` and each
 ``--plan KEY JSON`` query; prints one JSON line per event:
 ``{"event": "sample"|"reply"|"error"|"done", "key": ..., "value": ...}``.
 """
@@ -19,6 +20,7 @@ def main() -> int:
     ap.add_argument("--connect", required=True)
     ap.add_argument("--sub", default=None)
     ap.add_argument("--count", type=int, default=0)
+    ap.add_argument("--until", default=None, metavar="FIELD=VALUE")
     ap.add_argument("--get", action="append", default=[])
     ap.add_argument("--plan", nargs=2, action="append", default=[], metavar=("KEY", "JSON"))
     ap.add_argument("--timeout", type=float, default=20.0)
@@ -39,13 +41,17 @@ def main() -> int:
             seen = []
             sub = session.declare_subscriber(args.sub)
             print(json.dumps({"event": "subscribed"}), flush=True)
-            while len(seen) < args.count and time.monotonic() < deadline:
+            field, _, want = (args.until or "").partition("=")
+            while time.monotonic() < deadline and (len(seen) < args.count or args.until):
                 sample = sub.try_recv()
                 if sample is None:
                     time.sleep(0.005)
                     continue
                 seen.append(1)
-                emit("sample", str(sample.key_expr), json.loads(sample.payload.to_string()))
+                value = json.loads(sample.payload.to_string())
+                emit("sample", str(sample.key_expr), value)
+                if args.until and str(value.get(field)) == want:
+                    break
             sub.undeclare()
         for key in args.get:
             for reply in session.get(key, timeout=5.0):

@@ -12,10 +12,13 @@ Keep-outs (paper eq. 13, ``Obs[r(t), t] < 0``) come in three kinds:
   with linear interpolation between samples (the end centre holds before the first and
   after the last time stamp), like ``KeepOut.msg``.
 
-A keep-out's radius is the size of the body it protects (already padded by whoever sent
-it). The planner keeps the *centre* of its own robot at least ``radius + robot_radius +
-safety_margin`` away, and keeps every burn's exhaust cone from touching the bare keep-out
-(eq. 14).
+A keep-out's radius is the radius of the *body* to avoid (``KeepOut.msg``, ``Capsule.msg``:
+one semantics for every sender). The planner keeps the *centre* of its own robot at least
+``radius + robot_radius + safety_margin`` away (plus the sampling pad below), and keeps every
+burn's exhaust cone from touching the bare keep-out (eq. 14). Obstacles and struts are sent
+with their body radii; the coordinator sends another robot as a body of radius
+``min_separation - robot_radius - safety_margin + pad``, so the robot centres stay
+``min_separation + pad`` apart (:mod:`truss_assembly.core.coordination`).
 
 Plume model (eq. 14, ``Plu[r(t), dV, t] < 0``): the exhaust of a burn dV at robot position
 p is the solid *spherical sector* {q : |q - p| <= L, angle(q - p, -dV) <= alpha} -- a cone

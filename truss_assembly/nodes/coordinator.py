@@ -67,6 +67,7 @@ from truss_assembly.core.coordination import (
     TaskRecord,
     TransferPlan,
     TransferRequest,
+    min_separation,
     sphere_keep_outs,
 )
 from truss_assembly.core.errors import UserError
@@ -105,6 +106,8 @@ class _Mission:
     error: str = ""
     t_start_s: float = 0.0
     done: threading.Event = field(default_factory=threading.Event)
+    sep_t_s: float = -math.inf        # status: separation computed up to this sim time
+    sep_min_m: float = math.inf       # ... and its value
 
 
 class Coordinator(CellNode):
@@ -190,6 +193,7 @@ class Coordinator(CellNode):
         self.phase = "idle"
         self.last_result: ExecuteAssembly.Result | None = None
         self._last_status_key: tuple | None = None
+        self._last_total = 0              # struts of the last mission (status after it)
         self.plan_stats = {"requests": 0, "failed": 0, "planning_s": 0.0, "round_trip_s": 0.0}
 
         self.create_subscription(Truss, cv.TOPIC_TRUSS, self._on_truss, latched,
@@ -221,7 +225,7 @@ class Coordinator(CellNode):
                                    callback_group=self.cbg)
         self._wake = self.create_guard_condition(lambda: None, callback_group=self.cbg)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(0.005, self._dispatch, callback_group=self.cbg, clock=wall)
+        self.create_timer(0.02, self._dispatch, callback_group=self.cbg, clock=wall)
         self.create_timer(self.status_period_s, self._publish_status, callback_group=self.cbg,
                           clock=wall)
 
@@ -373,6 +377,7 @@ class Coordinator(CellNode):
         if m.error:
             self._hold_all(m)
             return self._finish(goal_handle, False, m.error, m)
+        self._feedback(m, phase="done")           # the last one shows every strut in
         return self._finish(goal_handle, True, f"{len(tasks)} struts installed", m)
 
     def _task(self, t: cv.TaskData, truss: cv.TrussData) -> Task:
@@ -441,6 +446,9 @@ class Coordinator(CellNode):
         if resp is None:
             return TransferPlan(False, "planner call failed")
         if not resp.success:
+            self.get_logger().info(
+                f"plan for robot {req.robot_id} (task {req.task_index}) from t = "
+                f"{req.start_time_s:.1f} s, seed {req.seed}: {resp.reason}")
             return TransferPlan(False, resp.reason or "planner failed",
                                 planning_time_s=time.perf_counter() - t0)
         traj = resp.trajectory
@@ -535,9 +543,10 @@ class Coordinator(CellNode):
                 return rec, "waiting"
         return (recs[-1] if recs else None), "waiting"
 
-    def _feedback(self, m: _Mission) -> None:
+    def _feedback(self, m: _Mission, phase: str | None = None) -> None:
         now = self.now()
-        rec, phase = self._active(m, now)
+        rec, active = self._active(m, now)
+        phase = phase or active
         fb = ExecuteAssembly.Feedback()
         with self.lock:
             fb.struts_done = len([s for s in self.installed
@@ -562,7 +571,7 @@ class Coordinator(CellNode):
                 return
             self._last_status_key = key
             st = cv.StatusData(t_s=max(now, 0.0), phase=self.phase,
-                               struts_total=len(m.tasks) if m else 0,
+                               struts_total=len(m.tasks) if m else self._last_total,
                                assembled_strut_ids=list(self.installed))
             st.total_delta_v_mps = float(sum(s.delta_v_spent_mps for s in self.states.values()))
             if m is not None and m.scheduler is not None:
@@ -571,12 +580,26 @@ class Coordinator(CellNode):
                 if rec is not None and phase == "install":
                     st.active_task, st.active_strut = rec.task.index, rec.task.strut_id
                     st.active_robot = rec.task.robot_id
-                st.min_separation_m = m.scheduler.min_separation_all(t_to=now)[0]
+                st.min_separation_m = self._separation_so_far(m, now)
                 st.min_obstacle_clearance_m = m.scheduler.min_clearance_all(t_to=now)
             elif self.last_result is not None:
                 st.min_separation_m = self.last_result.min_separation_m
                 st.min_obstacle_clearance_m = self.last_result.min_obstacle_clearance_m
         self.status_pub.publish(cv.status_msg(st))
+
+    def _separation_so_far(self, m: _Mission, now: float) -> float:
+        """m, smallest robot distance of the committed schedule up to ``now``: computed
+        over the time since the last call only (the past of a schedule never changes)."""
+        s = m.scheduler
+        t_from = max(m.sep_t_s, s.t0_s)
+        best = m.sep_min_m
+        if now > t_from:
+            ids = sorted(s.tracks)
+            for i, a in enumerate(ids):
+                for b in ids[i + 1:]:
+                    best = min(best, min_separation(s.tracks[a], s.tracks[b], t_from, now)[0])
+            m.sep_t_s, m.sep_min_m = now, best
+        return best
 
     def _abort(self, m: _Mission, goal_handle, why: str):
         self._hold_all(m)
@@ -607,6 +630,8 @@ class Coordinator(CellNode):
                 m: _Mission | None = None) -> ExecuteAssembly.Result:
         res = self._result(ok, message, m)
         with self.lock:
+            if m is not None:
+                self._last_total = len(m.tasks)
             self.mission = None
             self.phase = "done" if ok else "failed"
             self.last_result = res
