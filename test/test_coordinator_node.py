@@ -207,7 +207,8 @@ def test_coordinator_executes_sequence_with_feedback_and_status(cell, tmp_path):
     # feedback and status
     assert feedback and feedback[-1].struts_total == 3
     assert max(f.struts_done for f in feedback) >= 2
-    assert {f.phase for f in feedback} <= {"transfer", "install", "waiting"}
+    assert {f.phase for f in feedback} <= {"transfer", "install", "waiting", "done"}
+    assert feedback[-1].phase == "done" and feedback[-1].struts_done == 3   # the last one
     assert h.spin_until(lambda: statuses and statuses[-1].phase == "done", 5.0)
     assert any(s.phase == "executing" for s in statuses)
     assert list(statuses[-1].assembled_strut_ids) == [1, 2, 3]
