@@ -229,7 +229,8 @@ def run_case(seed: int, options: MonteCarloOptions | None = None,
                                 time_budget_s=o.planner_time_budget_s,
                                 plume_half_angle_rad=popts.plume_half_angle_rad,
                                 plume_length_m=popts.plume_length_m,
-                                robot_radius_m=popts.robot_radius_m)
+                                robot_radius_m=popts.robot_radius_m,
+                                safety_margin_m=popts.safety_margin_m)
     static = [SphereKeepOut(f"obstacle_{i}", r, np.asarray(c, float)[None])
               for i, (c, r) in enumerate(case.obstacles)]
     t_wall = time.perf_counter()
