@@ -255,7 +255,9 @@ def test_plan_into_a_keep_out_is_rejected():
 def test_holding_robot_at_the_goal_site_makes_room_nearby():
     plan = straight_plan(50.0)
     depots = {1: [0.0, -30.0, 0.0], 2: [0.0, 30.0, 0.0]}
-    opts = CoordinationOptions(min_separation_m=4.0, keep_out_pad_m=0.25)
+    # plume check off: the kinematic plan's arrival burn fires straight down the y axis,
+    # at the standby point robot 1 makes room at (plumes: the two tests further below)
+    opts = CoordinationOptions(min_separation_m=4.0, keep_out_pad_m=0.25, plume_length_m=0.0)
     tasks = [Task(0, 1, 1, np.array([0.0, 0.0, 0.0]), 20.0),
              Task(1, 2, 2, np.array([0.0, 2.0, 0.0]), 20.0)]  # 2 m from robot 1's hold
     res = CellExecutor(opts, depots, plan).run(tasks)
