@@ -120,7 +120,9 @@ def test_infeasible_request_reason_and_time_budget(ros, client):
                          Parameter("planner.max_iterations", value=10**9)])
     t = time.monotonic()
     res = ros.call(cli, _request(time_budget_s=0.4))
-    assert time.monotonic() - t < 3.0
+    # the budget check is the planner's own clock (planning_time_s); the round trip only
+    # guards against a hang -- on a loaded 2-core CI machine it takes seconds at times
+    assert time.monotonic() - t < 8.0
     assert 0.3 < res.planning_time_s < 1.5
 
 
