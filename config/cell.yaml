@@ -128,6 +128,7 @@ coordinator:
       keep_out_pad_m: 0.25                    # m, margin of the robot keep-outs sent to the
                                               # planners (they keep centres >= 2.25 m apart)
       plan_time_budget_s: 0.5                 # s of planner wall time per request
+      plan_time_budget_max_s: 2.0             # s, doubled up to this after a budget ran out
       plan_timeout_s: 10.0                    # s of wall time to wait for an answer
       replan_seeds: 3                         # planner attempts per departure time
       delay_step_s: 20.0                      # s, departure delay step after failures
@@ -138,7 +139,8 @@ coordinator:
                                               # the robot's next departure
       dispatch_margin_s: 60.0                 # s sim time a command precedes its action
                                               # (0.15 s wall at rate 400)
-      keep_out_horizon_s: 2000.0              # s of other robots' tracks sent as keep-outs
+      keep_out_horizon_s: 450.0               # s of other robots' tracks sent as keep-outs
+                                              # (a transfer lasts <= planner t_max_s 400 s)
       base_seed: 1                            # seed of the first plan request
       completion_grace_s: 120.0               # s sim time after the last planned install
       startup_timeout_s: 20.0                 # s wall time to wait for the cell

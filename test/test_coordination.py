@@ -170,7 +170,7 @@ def test_request_carries_other_robots_as_keep_outs():
     assert kos["robot_3"].moving is False           # holding at its depot
     assert_allclose(kos["robot_3"].centers[0], DEPOTS[3])
     assert kos["robot_1"].moving                    # robot 1 is transferring at t = 0
-    assert_allclose(kos["robot_1"].times[[0, -1]], [0.0, opts.keep_out_horizon_s])
+    assert_allclose(kos["robot_1"].times[[0, -1]], [0.0, 100.0])   # to its arrival
     assert_allclose(kos["robot_1"].centers[-1], [0, -10, 5.0])
     # body-radius semantics: min_separation - robot radius - safety margin + pad, so the
     # planner (adding its own 0.5 m body and 0.2 m margin) keeps centres 2.5 m apart
@@ -181,6 +181,16 @@ def test_request_carries_other_robots_as_keep_outs():
                                             0.2)))
     s.commit_task(Task(3, 4, 1, np.array([-10, 0, 5.0]), 50.0))
     assert len(plan.calls[-1].struts) == 1
+
+
+def test_robot_keep_outs_stop_at_the_horizon():
+    plan = straight_plan(100.0)
+    s = CellScheduler(CoordinationOptions(keep_out_horizon_s=30.0), DEPOTS, plan)
+    s.commit_task(Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0))
+    (ko,) = [k for k in s.robot_keep_outs(2, 10.0) if k.label == "robot_1"]
+    assert_allclose(ko.times[[0, -1]], [10.0, 40.0])
+    assert_allclose(ko.centers[-1], s.tracks[1].at(40.0))
+    assert len(ko.times) == 31                     # the 1 s samples inside the window
 
 
 def test_conflicting_transfer_is_delayed_not_committed():
@@ -215,6 +225,20 @@ def test_waits_for_conflicting_robot_as_last_resort():
     assert any("waited" in d for d in res.records[1].decisions)
 
 
+def test_a_robot_passing_the_goal_after_the_arrival_is_waited_for_at_once():
+    """The conflict is in the hold after the arrival: no other seed or small delay can
+    avoid it, so the scheduler waits for the passing robot right away."""
+    plan = straight_plan(100.0)
+    opts = CoordinationOptions(min_separation_m=2.0, replan_seeds=3, max_delays=6)
+    s = CellScheduler(opts, {1: [0.0, -30.0, 0.0], 2: [10.0, 0.0, 0.0]}, plan)
+    s.tracks[2] = Track(np.array([200.0, 300.0]), np.array([[10.0, 0, 0], [-10.0, 0, 0]]))
+    rec = s.commit_task(Task(0, 1, 1, np.array([0.0, 0.0, 0.0]), 50.0))
+    assert len(plan.calls) == 2                   # rejected once, then after the wait
+    assert "after the arrival" in s.rejected[0]
+    assert rec.transfer_start_s == 300.0 and "waited for robot(s) [2]" in rec.decisions[0]
+    assert s.min_separation_all()[0] >= 2.0
+
+
 def test_never_commits_an_unverified_plan():
     """A planner whose plans always end off-site is never committed; the error says why."""
     good = straight_plan(100.0)
@@ -240,6 +264,26 @@ def test_planner_failure_reason_is_reported():
                        failing).run([Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0)])
     assert not res.success and res.struts_assembled == 0
     assert "budget exhausted" in res.message
+
+
+def test_a_plan_out_of_time_is_retried_with_a_doubled_budget():
+    budgets = []
+    ok = straight_plan(100.0)
+
+    def slow(req):
+        budgets.append(req.time_budget_s)
+        if req.time_budget_s < 1.0:
+            return TransferPlan(False, "budget_exhausted: the wall-time budget ended")
+        return ok(req)
+
+    opts = CoordinationOptions(replan_seeds=4, time_budget_s=0.3, time_budget_max_s=1.0)
+    res = CellExecutor(opts, DEPOTS, slow).run([Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0)])
+    assert res.success
+    assert budgets == [0.3, 0.6, 1.0]              # doubled, capped at the maximum
+    no_growth = CoordinationOptions(replan_seeds=2, max_delays=0, time_budget_s=0.3)
+    budgets.clear()
+    CellExecutor(no_growth, DEPOTS, slow).run([Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0)])
+    assert budgets == [0.3, 0.3]
 
 
 def test_plan_into_a_keep_out_is_rejected():

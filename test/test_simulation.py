@@ -204,6 +204,25 @@ def test_transfers_queue_behind_the_committed_one():
     assert_allclose(sim.state(1)[:3], R0, atol=1e-6)
 
 
+def test_a_plan_that_coasts_before_its_first_burn_leaves_at_its_start():
+    """``t_depart`` before the first impulse: the robot drifts freely from t_depart (as
+    the planner propagated it), not held until the burn."""
+    sim = Simulation(ORBIT)
+    sim.add_robot(1, np.r_[R0, 0, 0, 0])
+    dv = np.array([0.0, 0.01, 0.0])
+    sim.command_transfer(1, [(50.0, dv)], 100.0, t_depart=20.0)
+    kinds = [(e.kind, e.t_s) for e in sim.step_to(100.0)]
+    assert kinds[:2] == [("departed", 20.0), ("impulse", 50.0)]
+    x50 = ORBIT.propagate(np.r_[R0, 0, 0, 0], 20.0, 50.0)
+    x50[3:] += dv
+    expect = ORBIT.propagate(x50, 50.0, 100.0)
+    assert_allclose(sim.state(1)[:3], expect[:3], atol=1e-9)
+    held = ORBIT.propagate(np.r_[R0, dv], 50.0, 100.0)      # what a hold until 50 s gives
+    assert np.linalg.norm(held[:3] - expect[:3]) > 1e-3     # so the test tells them apart
+    with pytest.raises(ValueError, match="after the first impulse"):
+        sim.command_transfer(1, [(150.0, dv)], 200.0, t_depart=160.0)
+
+
 def test_install_ending_at_the_next_departure_is_recorded_first():
     """An installation that ends at the very instant of the robot's next departure burn
     completes (install_done) before the robot departs (regression: the burn came first and

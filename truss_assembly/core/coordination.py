@@ -354,6 +354,8 @@ class CoordinationOptions:
         seeing a departure burn at the instant of an installation end or an arrival: a
         simulator that takes one transfer at a time needs that gap to accept the next).
     base_seed: seed of the first planner request; each request gets a distinct seed.
+    time_budget_max_s: a request whose planner ran out of time is tried again with twice
+        the budget, up to this (s; at most ``time_budget_s`` = no growth).
     time_budget_s / max_flight_time_s / delta_v_max_mps: passed to the planner (0 =
         planner's configured value).
     """
@@ -372,6 +374,7 @@ class CoordinationOptions:
     turnaround_s: float = 0.0
     base_seed: int = 1
     time_budget_s: float = 0.0
+    time_budget_max_s: float = 0.0
     max_flight_time_s: float = 0.0
     delta_v_max_mps: float = 0.0
     standby_distances_m: tuple[float, ...] = (0.5, 1.5, 3.0)
@@ -380,7 +383,8 @@ class CoordinationOptions:
         for name in ("min_separation_m", "robot_radius_m", "safety_margin_m",
                      "keep_out_pad_m", "clearance_tolerance_m",
                      "arrival_tolerance_m", "delay_step_s", "keep_out_horizon_s",
-                     "lead_time_s", "turnaround_s", "time_budget_s", "max_flight_time_s",
+                     "lead_time_s", "turnaround_s", "time_budget_s", "time_budget_max_s",
+                     "max_flight_time_s",
                      "delta_v_max_mps"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -476,6 +480,7 @@ class CellScheduler:
         self.transfers: list[CommittedTransfer] = []
         self.last_install_end_s = self.t0_s
         self._prepositioned: dict[int, CommittedTransfer] = {}  # robot -> move to next site
+        self.rejected: list[str] = []       # why planner answers failed verification
         self._seed = int(options.base_seed)
         for r, p in self.depots.items():     # the start must satisfy the invariant
             for q, pq in self.depots.items():
@@ -503,8 +508,10 @@ class CellScheduler:
 
     def robot_keep_outs(self, robot_id: int, t_from: float) -> list[SphereKeepOut]:
         """Other robots' committed tracks over ``[t_from, t_from + horizon]`` as spheres of
-        radius :attr:`robot_keep_out_radius_m`: static when the robot holds through the
-        window (and after), moving otherwise."""
+        radius :attr:`robot_keep_out_radius_m`: static when the robot holds from
+        ``t_from`` on, moving otherwise -- sampled up to the end of its track or of the
+        horizon, whichever comes first (a keep-out's end centre holds after its last time,
+        ``KeepOut.msg``; the horizon should cover a transfer's longest flight time)."""
         radius = self.robot_keep_out_radius_m
         out = []
         t1 = t_from + self.options.keep_out_horizon_s
@@ -514,7 +521,7 @@ class CellScheduler:
             if tr.t_end <= t_from:
                 out.append(SphereKeepOut(f"robot_{r}", radius, tr.final_position[None].copy()))
             else:
-                times, pos = tr.window(t_from, max(t1, tr.t_end))
+                times, pos = tr.window(t_from, min(t1, tr.t_end))   # end centre holds
                 out.append(SphereKeepOut(f"robot_{r}", radius, pos, times))
         return out
 
@@ -524,49 +531,65 @@ class CellScheduler:
 
     # -- verification ------------------------------------------------------------------
     def verify(self, robot_id: int, plan: TransferPlan, start: np.ndarray, goal: np.ndarray,
-               t_dep: float) -> tuple[bool, str, float, float, list[int], Track | None]:
+               t_dep: float) -> tuple[bool, str, float, float, list[int], Track | None,
+                                      bool]:
         """Check a plan against the schedule: shape, endpoints, separation from every other
         robot over ``[t_dep, inf)``, clearance of the robot body (``robot_radius_m``) to
         static keep-outs and committed struts.
-        Returns ``(ok, reason, min_sep, clearance, conflicting_robots, new_track)``."""
+        Returns ``(ok, reason, min_sep, clearance, conflicting_robots, new_track,
+        hold_conflict)``; ``hold_conflict``: every separation conflict happens after the
+        arrival, while the robot holds at the goal (another robot's committed track passes
+        by later) -- no other plan from the same departure can avoid it."""
         opt = self.options
         if len(plan.times) < 2 or np.asarray(plan.states).shape != (len(plan.times), 6):
-            return False, "plan has no sampled states", math.nan, math.nan, [], None
+            return False, "plan has no sampled states", math.nan, math.nan, [], None, False
         times, pos = clean_samples(plan.times, plan.states)
         if not (np.all(np.isfinite(times)) and np.all(np.isfinite(pos))):
-            return False, "plan has non-finite samples", math.nan, math.nan, [], None
+            return False, "plan has non-finite samples", math.nan, math.nan, [], None, False
         if abs(times[0] - t_dep) > 1e-6:
             return (False, f"plan starts at {times[0]:.3f} s, not at {t_dep:.3f} s",
-                    math.nan, math.nan, [], None)
+                    math.nan, math.nan, [], None, False)
         if np.linalg.norm(pos[0] - start[:3]) > opt.arrival_tolerance_m:
-            return False, "plan does not start at the robot", math.nan, math.nan, [], None
+            return (False, "plan does not start at the robot", math.nan, math.nan, [], None,
+                    False)
         miss = float(np.linalg.norm(pos[-1] - goal[:3]))
         if miss > opt.arrival_tolerance_m:
             return (False, f"plan ends {miss:.4f} m from the site", math.nan, math.nan, [],
-                    None)
+                    None, False)
         track = self.tracks[robot_id].appended(times, pos)
-        seps = {r: min_separation(track, tr, t_dep)[0]
-                for r, tr in self.tracks.items() if r != robot_id}
+        closest = {r: min_separation(track, tr, t_dep)
+                   for r, tr in self.tracks.items() if r != robot_id}
+        seps = {r: d for r, (d, _t) in closest.items()}
         sep = min(seps.values(), default=math.inf)
         conflicts = [r for r, d in seps.items() if d < opt.min_separation_m]
+        # the closest approach is the first time the separation is broken, or after it
+        hold = bool(conflicts) and all(
+            min_separation(track, self.tracks[r], t_dep, track.t_end)[0]
+            >= opt.min_separation_m for r in conflicts)
         clear = path_clearance(track, self.static_keep_outs, self.struts, t_dep) \
             - opt.robot_radius_m
         if conflicts:
             return (False, f"separation {sep:.3f} m < {opt.min_separation_m} m from robot(s) "
-                    f"{conflicts}", sep, clear, conflicts, track)
+                    f"{conflicts}{' after the arrival' if hold else ''}", sep, clear,
+                    conflicts, track, hold)
         if clear < -opt.clearance_tolerance_m:
             return (False, f"enters a keep-out (clearance {clear:.3f} m)", sep, clear, [],
-                    track)
-        return True, "", sep, clear, [], track
+                    track, False)
+        return True, "", sep, clear, [], track, False
 
     # -- decisions ---------------------------------------------------------------------
     def _try_transfer(self, robot_id: int, goal_pos: np.ndarray, t_dep: float,
                       task_index: int, reasons: list[str]) -> tuple[
-                          CommittedTransfer | None, list[int]]:
-        """Up to ``replan_seeds`` plans departing at ``t_dep``; commit the first verified."""
+                          CommittedTransfer | None, list[int], bool]:
+        """Up to ``replan_seeds`` plans departing at ``t_dep``; commit the first verified.
+        A planner that ran out of its time budget gets twice the budget on the next seed
+        (up to ``time_budget_max_s``). Returns ``(transfer or None, conflicting robots,
+        hold_conflict)``: on a conflict after the arrival (see :meth:`verify`) no other
+        seed is tried."""
         start = np.concatenate([self.tracks[robot_id].final_position, np.zeros(3)])
         goal = np.concatenate([goal_pos, np.zeros(3)])
         conflicts: list[int] = []
+        budget = self.options.time_budget_s
         for _ in range(self.options.replan_seeds):
             req = TransferRequest(
                 robot_id=robot_id, start_state=start, goal_state=goal, start_time_s=t_dep,
@@ -575,42 +598,52 @@ class CellScheduler:
                 struts=tuple(self.struts), seed=self._next_seed(), task_index=task_index,
                 max_flight_time_s=self.options.max_flight_time_s,
                 delta_v_max_mps=self.options.delta_v_max_mps,
-                time_budget_s=self.options.time_budget_s)
+                time_budget_s=budget)
             plan = self.plan_fn(req)
             if not plan.success:
                 reasons.append(f"t={t_dep:.1f}s seed={req.seed}: planner: {plan.reason}")
+                if plan.reason.startswith("budget_exhausted") and budget > 0:
+                    budget = max(budget, min(2.0 * budget, self.options.time_budget_max_s))
                 continue
-            ok, why, sep, clear, conf, track = self.verify(robot_id, plan, start, goal, t_dep)
+            ok, why, sep, clear, conf, track, hold = self.verify(robot_id, plan, start, goal,
+                                                                 t_dep)
             if not ok:
                 reasons.append(f"t={t_dep:.1f}s seed={req.seed}: {why}")
+                self.rejected.append(f"robot {robot_id} task {task_index} t={t_dep:.1f}s: {why}")
                 conflicts = sorted(set(conflicts) | set(conf))
+                if hold:
+                    return None, conflicts, True
                 continue
             self.tracks[robot_id] = track
             ct = CommittedTransfer(robot_id, task_index, t_dep, float(track.t_end), plan,
                                    sep, clear)
             self.transfers.append(ct)
             self.busy_until[robot_id] = ct.t_end_s + self.options.turnaround_s
-            return ct, conflicts
-        return None, conflicts
+            return ct, conflicts, False
+        return None, conflicts, False
 
     def _transfer_with_fallbacks(self, robot_id: int, goal_pos: np.ndarray, t_ready: float,
                                  task_index: int, reasons: list[str],
                                  decisions: list[str]) -> CommittedTransfer | None:
         opt = self.options
         conflicts: set[int] = set()
+        tried: list[float] = []
         for k in range(opt.max_delays + 1):
             t_dep = t_ready + k * opt.delay_step_s
-            ct, conf = self._try_transfer(robot_id, goal_pos, t_dep, task_index, reasons)
+            tried.append(t_dep)
+            ct, conf, hold = self._try_transfer(robot_id, goal_pos, t_dep, task_index,
+                                                reasons)
             if ct is not None:
                 if k:
                     decisions.append(f"delayed departure by {k * opt.delay_step_s:.1f} s")
                 return ct
             conflicts |= set(conf)
+            if hold:       # another robot passes the goal later: wait for it (below)
+                break
         if conflicts:  # last resort: depart once every conflicting robot holds for good
             t_dep = max([t_ready] + [self.tracks[r].t_end for r in conflicts])
-            tried = t_ready + opt.delay_step_s * np.arange(opt.max_delays + 1)
-            if np.min(np.abs(tried - t_dep)) > 1e-6:
-                ct, _ = self._try_transfer(robot_id, goal_pos, t_dep, task_index, reasons)
+            if np.min(np.abs(np.asarray(tried) - t_dep)) > 1e-6:
+                ct, _, _ = self._try_transfer(robot_id, goal_pos, t_dep, task_index, reasons)
                 if ct is not None:
                     decisions.append(f"waited for robot(s) {sorted(conflicts)} to hold "
                                      f"(departure {t_dep:.1f} s)")

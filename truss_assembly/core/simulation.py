@@ -216,19 +216,22 @@ class Simulation:
     # ---------------------------------------------------------------- commands
     def command_transfer(self, robot_id: int, impulses: Iterable, t_arrive: float,
                          goal_state=None, task_index: int = -1,
-                         arrive_mode: Mode = Mode.HOLDING) -> None:
+                         arrive_mode: Mode = Mode.HOLDING,
+                         t_depart: float | None = None) -> None:
         """Commit an impulsive transfer; it may be queued behind what the robot is already
         committed to (a transfer or an installation ending by its first impulse).
 
         ``impulses``: ``(t_s, dv)`` pairs (s since periapsis, m/s LVLH), all at times
         ``>= t`` (now) and ``<= t_arrive``, usually the departure burn and the final
         velocity-matching burn at ``t_arrive`` (objects with ``t_s`` and ``dv`` attributes
-        are accepted too). The robot keeps its hold until the first impulse
-        (event ``"departed"``), coasts between impulses, and at ``t_arrive`` (after an
-        impulse at that same time) holds where it is, in ``arrive_mode`` (event
-        ``"arrived"`` with the miss distance to ``goal_state[:3]`` when given).
-        Raises ValueError for bad arguments or a first impulse before the end of the
-        robot's committed transfer or installation (``busy_until_s``).
+        are accepted too). The robot keeps its hold until ``t_depart`` (default: the first
+        impulse; event ``"departed"``) -- a plan that starts with a coast (its first burn
+        after its start time) leaves the hold at its start and drifts freely until that
+        burn --, coasts between impulses, and at ``t_arrive`` (after an impulse at that same
+        time) holds where it is, in ``arrive_mode`` (event ``"arrived"`` with the miss
+        distance to ``goal_state[:3]`` when given). Raises ValueError for bad arguments or a
+        departure before the end of the robot's committed transfer or installation
+        (``busy_until_s``).
         """
         r = self._robot(robot_id)
         t_arrive = _finite_scalar("t_arrive", t_arrive)
@@ -238,21 +241,31 @@ class Simulation:
         if imps[0][0] < self._t:
             raise ValueError(f"impulses: first impulse at {imps[0][0]:.6f} s is before now "
                              f"({self._t:.6f} s)")
+        t_dep = imps[0][0] if t_depart is None else _finite_scalar("t_depart", t_depart)
+        if t_dep > imps[0][0]:
+            raise ValueError(f"t_depart: {t_dep} s is after the first impulse at "
+                             f"{imps[0][0]} s")
+        if t_dep < self._t:
+            raise ValueError(f"t_depart: departure at {t_dep:.6f} s is before now "
+                             f"({self._t:.6f} s)")
         if t_arrive < imps[-1][0]:
             raise ValueError(f"t_arrive: {t_arrive} s is before the last impulse at "
                              f"{imps[-1][0]} s")
-        if r.busy_until > imps[0][0]:
+        if r.busy_until > t_dep:
             what = "transferring" if r.mode == Mode.TRANSFERRING else "busy"
             raise ValueError(f"robot {r.robot_id}: {what} until {r.busy_until:.3f} s, after "
-                             f"the departure at {imps[0][0]:.3f} s; command_hold first to "
-                             "abort")
+                             f"the departure at {t_dep:.3f} s; command_hold first to abort")
         arrive_mode = Mode(arrive_mode)
         if arrive_mode not in _HELD:
             raise ValueError(f"arrive_mode: must be a held mode, got {arrive_mode.name}")
         goal = None if goal_state is None else _state("goal_state", goal_state)
         r.busy_until = t_arrive
+        coast_first = t_dep < imps[0][0]
+        if coast_first:
+            self._push(t_dep, _P_IMPULSE, r, "depart", int(task_index))
         for k, (ti, dv) in enumerate(imps):
-            self._push(ti, _P_IMPULSE, r, "impulse", (dv, k == 0, int(task_index)))
+            self._push(ti, _P_IMPULSE, r, "impulse",
+                       (dv, k == 0 and not coast_first, int(task_index)))
         self._push(t_arrive, _P_ARRIVE, r, "arrive", (goal, arrive_mode))
 
     def command_install(self, robot_id: int, strut_id: int, start_time_s: float,
@@ -362,7 +375,13 @@ class Simulation:
 
     def _apply(self, r: _Robot, t: float, kind: str, data) -> list[Event]:
         out = []
-        if kind == "impulse":
+        if kind == "depart":                 # leaves the hold: coasts from here on
+            x = self._rebase(r, t)
+            r.mode = Mode.TRANSFERRING
+            r.strut = 0
+            r.task = data
+            out.append(self._event(r, "departed", x.copy(), t=t))
+        elif kind == "impulse":
             dv, first, task = data
             x = self._rebase(r, t)
             if first:

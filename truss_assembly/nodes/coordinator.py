@@ -150,6 +150,9 @@ class Coordinator(CellNode):
             time_budget_s=self.param(P + "plan_time_budget_s", 0.0,
                                      "s wall time per plan (0 = planner's value)",
                                      check=non_negative),
+            time_budget_max_s=self.param(P + "plan_time_budget_max_s", 0.0,
+                                         "s, budget doubled up to this after a plan ran "
+                                         "out of time", check=non_negative),
             max_flight_time_s=self.param(P + "max_flight_time_s", 0.0,
                                          "s, T_max per transfer (0 = planner's value)",
                                          check=non_negative))
@@ -223,9 +226,11 @@ class Coordinator(CellNode):
                                    goal_callback=self._on_goal,
                                    cancel_callback=lambda _g: CancelResponse.ACCEPT,
                                    callback_group=self.cbg)
-        self._wake = self.create_guard_condition(lambda: None, callback_group=self.cbg)
+        # commands go out when queued or when the previous one is answered (the guard
+        # condition), the timer only retries
+        self._wake = self.create_guard_condition(self._dispatch, callback_group=self.cbg)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(0.02, self._dispatch, callback_group=self.cbg, clock=wall)
+        self.create_timer(0.1, self._dispatch, callback_group=self.cbg, clock=wall)
         self.create_timer(self.status_period_s, self._publish_status, callback_group=self.cbg,
                           clock=wall)
 
@@ -482,7 +487,7 @@ class Coordinator(CellNode):
         self._wake.trigger()
 
     def _dispatch(self) -> None:
-        """Wall timer: send each robot's next command once the simulator can take it."""
+        """Send each robot's next queued command (one in flight per robot)."""
         m = self.mission
         if m is None or m.error:
             return
@@ -510,6 +515,7 @@ class Coordinator(CellNode):
         with self.lock:
             m.in_flight[cmd.robot_id] = None
             if resp is not None and resp.accepted:
+                self._wake.trigger()                     # the robot's next command
                 return
             why = resp.message if resp is not None else "no answer"
             if cmd.kind == "transfer" and "transferring" in why and \
@@ -638,9 +644,13 @@ class Coordinator(CellNode):
         (self.get_logger().info if ok else self.get_logger().error)(
             f"mission {'done' if ok else 'failed'}: {message}")
         st = self.plan_stats
+        rejected = m.scheduler.rejected if m is not None and m.scheduler is not None else []
         self.get_logger().info(
-            f"plan requests: {st['requests']} ({st['failed']} failed), planning "
-            f"{st['planning_s']:.2f} s, round trips {st['round_trip_s']:.2f} s of wall time")
+            f"plan requests: {st['requests']} ({st['failed']} failed, {len(rejected)} "
+            f"rejected by the schedule's checks), planning {st['planning_s']:.2f} s, round "
+            f"trips {st['round_trip_s']:.2f} s of wall time")
+        for why in rejected[:20]:
+            self.get_logger().info(f"rejected plan: {why}")
         if ok:
             goal_handle.succeed()
         else:

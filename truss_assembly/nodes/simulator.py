@@ -26,10 +26,11 @@ publishes:
 Service ``/simulator/command`` (CommandRobot, reliable):
 
 * ``COMMAND_TRANSFER`` -- schedule the trajectory's impulses (absolute sim times); the
-  robot holds until the first one, coasts, and holds at the goal after ``t_end_s``. The
-  first impulse must not be in the past: send the command with some lead time (the sim
-  runs ``sim.rate`` times faster than the wall clock). Rejected while the robot is
-  transferring or installing past the departure.
+  robot holds until ``t_start_s`` (the planner's start: a plan may coast before its
+  first burn), coasts, and holds at the goal after ``t_end_s``. The departure must not be
+  in the past: send the command with some lead time (the sim runs ``sim.rate`` times
+  faster than the wall clock). It may be sent while the robot still flies or installs:
+  it is queued when it departs after the committed end (else rejected).
 * ``COMMAND_INSTALL`` -- ``strut_id`` from ``start_time_s`` for ``duration_s``; the robot must
   be (or by its committed arrival be) within ``sim.site_tolerance_m`` of the strut's site
   (once ``/truss/model`` is known), the strut known and not installed or in progress.
@@ -283,9 +284,12 @@ class SimulatorNode(CellNode):
             if len(traj.impulse_times_s) == 0:
                 raise ValueError("trajectory has no impulses")
             task = int(req.task_index) if req.task_index >= 0 else traj.task_index
+            t_dep = float(traj.t_start_s)
             self.sim.command_transfer(r, zip(traj.impulse_times_s, traj.impulse_dv),
                                       traj.t_end_s, goal_state=traj.goal_state,
-                                      task_index=task)
+                                      task_index=task,
+                                      t_depart=t_dep if math.isfinite(t_dep) and
+                                      t_dep <= traj.impulse_times_s[0] else None)
             self._goal[r] = traj.goal_state[:3].copy()
             return (f"robot {r}: transfer {traj.t_start_s:.1f}-{traj.t_end_s:.1f} s, "
                     f"{len(traj.impulse_times_s)} impulses")
