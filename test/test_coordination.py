@@ -239,6 +239,25 @@ def test_a_robot_passing_the_goal_after_the_arrival_is_waited_for_at_once():
     assert s.min_separation_all()[0] >= 2.0
 
 
+def test_a_goal_blocked_by_a_holding_robot_is_planned_when_it_clears():
+    ok = straight_plan(100.0)
+    calls = []
+
+    def plan(req):                      # a planner that finds the goal blocked until 300 s
+        calls.append(req.start_time_s)
+        if req.start_time_s < 300.0:
+            return TransferPlan(False, "goal_in_keepout: the goal position is inside ...")
+        return ok(req)
+
+    s = CellScheduler(CoordinationOptions(), {1: [0.0, -30.0, 0.0], 2: [1.0, 0.0, 0.0]}, plan)
+    s.tracks[2] = Track(np.array([0.0, 250.0, 300.0]),
+                        np.array([[1.0, 0, 0], [1.0, 0, 0], [20.0, 0, 0]]))
+    assert s.site_clear_from(np.zeros(3), 1) == 300.0
+    rec = s.commit_task(Task(0, 1, 1, np.array([0.0, 0.0, 0.0]), 50.0))
+    assert calls == [0.0, 300.0]                  # no seeds or delays wasted on it
+    assert rec.transfer_start_s == 300.0 and "site to clear" in rec.decisions[0]
+
+
 def test_never_commits_an_unverified_plan():
     """A planner whose plans always end off-site is never committed; the error says why."""
     good = straight_plan(100.0)

@@ -577,6 +577,25 @@ class CellScheduler:
                     track, False)
         return True, "", sep, clear, [], track, False
 
+    def site_clear_from(self, site: np.ndarray, robot_id: int) -> float:
+        """s, time from which every other robot's committed track stays at least
+        :attr:`room_m` from ``site`` (``-inf``: always; ``inf``: a robot holds there for
+        good): the end of the last breakpoint interval that comes closer."""
+        need = self.room_m
+        site = np.asarray(site, float)
+        t_clear = -math.inf
+        for q, tr in self.tracks.items():
+            if q == robot_id:
+                continue
+            if np.linalg.norm(tr.final_position - site) < need:
+                return math.inf
+            if len(tr.times) < 2:
+                continue
+            close = segment_point_distance(tr.positions[:-1], tr.positions[1:], site) < need
+            if close.any():
+                t_clear = max(t_clear, float(tr.times[1:][close][-1]))
+        return t_clear
+
     # -- decisions ---------------------------------------------------------------------
     def _try_transfer(self, robot_id: int, goal_pos: np.ndarray, t_dep: float,
                       task_index: int, reasons: list[str]) -> tuple[
@@ -584,8 +603,9 @@ class CellScheduler:
         """Up to ``replan_seeds`` plans departing at ``t_dep``; commit the first verified.
         A planner that ran out of its time budget gets twice the budget on the next seed
         (up to ``time_budget_max_s``). Returns ``(transfer or None, conflicting robots,
-        hold_conflict)``: on a conflict after the arrival (see :meth:`verify`) no other
-        seed is tried."""
+        wait)``: on a conflict after the arrival (see :meth:`verify`) or a goal the
+        planner finds blocked all along (``goal_in_keepout``: another robot holds near it)
+        no other seed is tried -- ``wait`` is then True."""
         start = np.concatenate([self.tracks[robot_id].final_position, np.zeros(3)])
         goal = np.concatenate([goal_pos, np.zeros(3)])
         conflicts: list[int] = []
@@ -604,6 +624,8 @@ class CellScheduler:
                 reasons.append(f"t={t_dep:.1f}s seed={req.seed}: planner: {plan.reason}")
                 if plan.reason.startswith("budget_exhausted") and budget > 0:
                     budget = max(budget, min(2.0 * budget, self.options.time_budget_max_s))
+                if plan.reason.startswith("goal_in_keepout"):
+                    return None, conflicts, True
                 continue
             ok, why, sep, clear, conf, track, hold = self.verify(robot_id, plan, start, goal,
                                                                  t_dep)
@@ -638,7 +660,18 @@ class CellScheduler:
                     decisions.append(f"delayed departure by {k * opt.delay_step_s:.1f} s")
                 return ct
             conflicts |= set(conf)
-            if hold:       # another robot passes the goal later: wait for it (below)
+            if hold:       # another robot is at or passes the goal later: wait for it
+                t_clear = self.site_clear_from(goal_pos, robot_id)
+                if conf or not math.isfinite(t_clear) or t_clear <= t_dep:
+                    break
+                t_dep = t_clear                    # the goal was blocked: leave when clear
+                tried.append(t_dep)
+                ct, conf, _ = self._try_transfer(robot_id, goal_pos, t_dep, task_index,
+                                                 reasons)
+                if ct is not None:
+                    decisions.append(f"waited for the site to clear (departure {t_dep:.1f} s)")
+                    return ct
+                conflicts |= set(conf)
                 break
         if conflicts:  # last resort: depart once every conflicting robot holds for good
             t_dep = max([t_ready] + [self.tracks[r].t_end for r in conflicts])
