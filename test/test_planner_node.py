@@ -158,3 +158,23 @@ def test_parameter_validation(ros):
         _planner(ros, robot_id=3, namespace="robot_3", **{"planner.t_max_s": 1.0})
     with pytest.raises(UserError, match="planner.delta_v_max_mps"):
         _planner(ros, robot_id=3, namespace="robot_3", **{"planner.delta_v_max_mps": 1})
+
+
+def test_body_size_and_plume_come_from_the_shared_robots_section(ros, tmp_path):
+    """robots.radius_m / safety_margin_m / plume_* (/** of the config, one source with the
+    coordinator and markers) set the planner's options; planner.<that field> is refused."""
+    import yaml
+
+    from truss_assembly.core.config import DEFAULT_CONFIG
+
+    node = _planner(ros, **{"robots.radius_m": 0.8, "robots.safety_margin_m": 0.1})
+    o = node.planner.options
+    assert (o.robot_radius_m, o.safety_margin_m) == (0.8, 0.1)
+    assert o.plume_length_m == 8.0 and o.plume_half_angle_rad == pytest.approx(0.2618)
+    raw = yaml.safe_load(DEFAULT_CONFIG.read_text())
+    raw["/**/planner"]["ros__parameters"]["planner"]["robot_radius_m"] = 0.8
+    bad = tmp_path / "cell.yaml"
+    bad.write_text(yaml.safe_dump(raw))
+    (tmp_path / "trusses").symlink_to(DEFAULT_CONFIG.parent / "trusses")
+    with pytest.raises(UserError, match="planner.robot_radius_m: set robots.radius_m"):
+        _planner(ros, robot_id=3, namespace="robot_3", config_file=str(bad))

@@ -114,6 +114,11 @@ class PlannerNode(CellNode):
                    read_only=True)
         self.param(_SHARED_FIELDS["plume_length_m"], defaults.plume_length_m,
                    "m, eq. 14 plume cone slant length", non_negative, read_only=True)
+        for field_name, shared in _SHARED_FIELDS.items():   # one source: /** only
+            if _P + field_name in self._file_params:
+                raise UserError(str(self.config_path), _P + field_name,
+                                f"set {shared} in the /** section instead (shared with the "
+                                "other nodes)")
         self._option_names = [f.name for f in dataclasses.fields(PlannerOptions)
                               if f.name not in _SHARED_FIELDS]
         for name in self._option_names:
