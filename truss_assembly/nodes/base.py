@@ -36,7 +36,11 @@ from typing import Any
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import (
+    ExternalShutdownException,
+    MultiThreadedExecutor,
+    SingleThreadedExecutor,
+)
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -275,8 +279,15 @@ class LatestMessage:
 
 # ----------------------------------------------------------------------------- main
 def run_node(factory: Callable[[], Node], args: list[str] | None = None,
-             threads: int | None = None) -> int:
-    """``main()`` of every node: init, build, spin a MultiThreadedExecutor, shut down.
+             threads: int = 1) -> int:
+    """``main()`` of every node: init, build, spin, shut down.
+
+    ``threads`` 1 (default): a SingleThreadedExecutor -- for nodes whose callbacks never
+    block (the coordinator's mission runs in a worker thread). More: a
+    MultiThreadedExecutor with that many threads, for nodes with a callback that blocks
+    (a planner's CPU-bound plan, the sequencer's replan waiting for cost queries). rclpy
+    7.1.6's MultiThreadedExecutor re-checks every pending task on each wake-up, which
+    costs seconds of CPU in a node woken hundreds of times a second.
 
     A :class:`UserError` while building the node (bad config or parameter) prints one line
     ``<exe>: error: <source>: <field>: <problem>`` and returns 2.
@@ -286,7 +297,8 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     executor = None
     try:
         node = factory()
-        executor = MultiThreadedExecutor(num_threads=threads)
+        executor = (SingleThreadedExecutor() if threads == 1
+                    else MultiThreadedExecutor(num_threads=threads))
         executor.add_node(node)
         executor.spin()
     except UserError as exc:

@@ -24,11 +24,11 @@ No plan reaches the simulator before it is verified.
 
 Threading. The mission runs in a worker thread per goal (the scheduler's plan function
 waits there on an *asynchronous* service call completed by the executor), so no executor
-callback ever blocks; a wall-clock timer sends each robot's queued simulator commands
-in commit order, one in flight per robot, as soon as they are committed (the simulator
-queues a transfer behind the robot's committed transfer or installation). A commit whose
-departure is already too close to "now" when planning ends (planning was slower than
-``lead_time_s``) is rolled back and planned again with more lead.
+callback ever blocks and one executor thread serves them all. Each robot's simulator
+commands go out in commit order, one in flight per robot, as soon as they are committed
+(the simulator queues a transfer behind the robot's committed transfer or installation).
+A commit whose departure is already too close to "now" when planning ends (planning was
+slower than ``lead_time_s``) is rolled back and planned again with more lead.
 """
 
 from __future__ import annotations
@@ -673,7 +673,7 @@ def _capsule(truss: cv.TrussData, strut_id: int) -> CapsuleKeepOut:
 
 
 def main(args=None) -> int:
-    return run_node(Coordinator, args, threads=4)
+    return run_node(Coordinator, args)         # no callback blocks: one thread
 
 
 if __name__ == "__main__":
