@@ -57,7 +57,8 @@ def one_run(out: Path, seed: int, config: Path) -> dict:
             "makespan": s["makespan_s"], "dv": s["total_delta_v_mps"],
             "sep": s["min_separation_m"], "requests": req, "failed": failed,
             "rejected": rejected, "plan_s": plan_s, "rtt_s": rtt_s,
-            "cpu": s.get("cpu_time_s", {})}
+            "cpu": s.get("cpu_time_s", {}),
+            "why": "; ".join(filter(None, [s.get("error", "")] + s.get("problems", [])))}
 
 
 def main() -> int:
@@ -82,6 +83,9 @@ def main() -> int:
         print(f"| {k} | {r['exit']} | {r['struts']} | {r['wall']:.1f} | {r['command']:.1f} "
               f"| {r['makespan']:.0f} | {r['dv']:.2f} | {sep} | {r['requests']} "
               f"({r['failed']}, {r['rejected']}) | {r['plan_s']} | {r['rtt_s']} |")
+    for k, r in enumerate(rows, 1):
+        if r["exit"] != 0:
+            print(f"\nRun {k} failed: {r['why'][:600]}")
     procs = sorted({p for r in rows for p in r["cpu"]})
     print("\nCPU time per process (s, user + system):\n")
     print("| run | " + " | ".join(procs) + " | total |")
