@@ -147,6 +147,7 @@ class AcoOptions:
     time_beta: float = 4.0
     elitist_weight: float = 0.0
     seed_with_greedy: bool = True
+    local_search: bool = False
     max_sve_steps: int = 300_000
 
     def __post_init__(self):
@@ -321,6 +322,8 @@ class SequenceResult:
     runtime_s: float
     optimal_orders: tuple[tuple[str, ...], ...] = ()
     history: tuple[float, ...] = ()
+    ants_best_s: float = math.nan
+    local_search_gain_s: float = 0.0
 
     def table(self) -> str:
         """Table-5-like text: one row per SVE, ``c  (11,1), (5,2), ...`` = (strut, robot)."""
@@ -351,8 +354,90 @@ class SequenceResult:
 
 
 # ---------------------------------------------------------------------------- problem
+class _Pool:
+    """Growable arrays holding every lower-level option built so far (all SVEs).
+
+    Per option o: ``crew[o, i]`` robot (fleet index; the dummy robot R pads), ``cmask``
+    real crew slots, ``fsite`` / ``lsite`` the first / last strut site of slot i,
+    ``M[o]`` the (K+1) x (K+1) max-plus transfer matrix (module doc), ``dir``, ``bits``
+    (crew set as a bit mask), ``low`` (direction, start strut, crew tuple id), ``st`` /
+    ``rb`` the struts in execution order and their robots (padded with -1).
+    """
+
+    FIELDS = ("crew", "cmask", "fsite", "lsite", "M", "dir", "bits", "low", "st", "rb")
+
+    def __init__(self):
+        self.n = 0
+        self.cap = 0
+        for f in self.FIELDS:
+            setattr(self, f, None)
+
+    def add(self, **arrays) -> tuple[int, int]:
+        k = len(arrays["dir"])
+        if self.n + k > self.cap:
+            cap = max(256, 2 * (self.n + k))
+            for f in self.FIELDS:
+                a = arrays[f]
+                new = np.empty((cap,) + a.shape[1:], a.dtype)
+                old = getattr(self, f)
+                if old is not None:
+                    new[:self.n] = old[:self.n]
+                setattr(self, f, new)
+            self.cap = cap
+        for f in self.FIELDS:
+            getattr(self, f)[self.n:self.n + k] = arrays[f]
+        lo = self.n
+        self.n += k
+        return lo, self.n
+
+
+class _OptionSet:
+    """Options of SVE ``j`` for one set of remaining struts: pool indices [lo, hi),
+    ``inst`` the strut indices it installs, ``k`` crew size, ``nr`` strut count."""
+
+    __slots__ = ("j", "lo", "hi", "inst", "k", "nr")
+
+    def __init__(self, j, lo, hi, inst, k, nr):
+        self.j, self.lo, self.hi, self.inst, self.k, self.nr = j, lo, hi, inst, k, nr
+
+
+class _Trie:
+    """Memo of decoded SVE-order prefixes: the lower-level rule is deterministic, so the
+    step "prefix node, next SVE j" always yields the same option and times. Node 0 is the
+    empty prefix; ``step(nodes, js)`` returns the child node ids (-1 = not known yet),
+    ``add`` stores a computed step (its option pool index and ``evaluate`` row)."""
+
+    def __init__(self, width: int):
+        self.kids: dict[tuple[int, int], int] = {}
+        self.oi = np.zeros(1024, np.int64)
+        self.out = np.zeros((1024, width))
+        self.n = 1
+
+    def step(self, nodes, js) -> np.ndarray:
+        g = self.kids.get
+        return np.array([g((a, b), -1) for a, b in zip(nodes.tolist(), js.tolist())],
+                        np.int64)
+
+    def add(self, nodes, js, ois, outs) -> np.ndarray:
+        k = len(ois)
+        if self.n + k > len(self.oi):
+            cap = 2 * (self.n + k)
+            self.oi = np.resize(self.oi, cap)
+            self.out = np.resize(self.out, (cap, self.out.shape[1]))
+        ids = np.arange(self.n, self.n + k)
+        self.oi[ids], self.out[ids] = ois, outs
+        for a, b, c in zip(nodes.tolist(), js.tolist(), ids.tolist()):
+            self.kids[(a, b)] = c
+        self.n += k
+        return ids
+
+
 class _Problem:
-    """Compiled instance: arrays the solvers share."""
+    """Compiled instance: arrays the solvers share.
+
+    Robot arrays (positions ``P`` as site indices, free times ``F`` in s) carry one extra
+    dummy robot at index R that pads crews shorter than K (never moved, never costed).
+    """
 
     def __init__(self, truss: Truss, fleet: RobotFleet, opts: SequencerOptions,
                  cost: TransferCost, assembled_struts):
@@ -363,31 +448,40 @@ class _Problem:
         self.need = np.array([opts.crew_size(t) for t in truss.sve_types])
         self.order = [_polar_order(truss, j) for j in range(self.n)]
         self.Q = max(len(o) for o in self.order)
+        self.K = int(min(self.R, self.need.max()))
         self.centroids = truss.sve_centroids()
         g = truss.sve_graph()
         self.nbrs = [g.neighbors(j) for j in range(self.n)]
-        self.nb_ptr = np.concatenate([[0], np.cumsum([len(x) for x in self.nbrs])])
-        self.nb_idx = (np.concatenate(self.nbrs) if self.n > 1 else np.zeros(0, int)
-                       ).astype(np.int64)
+        deg = max(1, max(len(x) for x in self.nbrs))
+        self.nbr_pad = np.full((self.n, deg), self.n, np.int64)
+        for j, x in enumerate(self.nbrs):
+            self.nbr_pad[j, :len(x)] = x
         self.sve_strut_pad = np.full((self.n, self.Q), self.S, np.int64)
         for j, st in enumerate(truss.sve_struts):
             self.sve_strut_pad[j, :len(st)] = st
+        # how many SVEs hold each strut (a strut of one SVE only is that SVE's own)
+        self.strut_share = np.bincount(np.concatenate(truss.sve_struts), minlength=self.S)
         inst = np.zeros(self.S + 1, bool)
         inst[self.S] = True
         for sid in assembled_struts:
             inst[truss.strut_index(sid)] = True
         self.installed0 = inst
-        self.tuples = {}
-        self.max_tuples = 1
-        for k in range(1, self.R + 1):
-            self.tuples[k] = np.array(list(permutations(range(self.R), k)), np.int64)
-            self.max_tuples = max(self.max_tuples, len(self.tuples[k]))
+        self.tuples = {k: np.array(list(permutations(range(self.R), k)), np.int64)
+                       for k in range(1, self.K + 1)}
+        self.max_tuples = max(len(t) for t in self.tuples.values())
         self.n_low = 2 * self.Q * self.max_tuples
+        self.pool = _Pool()
         self._opt_cache: dict = {}
-        self.max_steps = (self.installed0[:self.S] == 0).sum()
+        self.trie = _Trie(self.K + 1)
 
     # -- options of SVE j given which of its struts are installed
-    def options(self, j: int, installed: np.ndarray):
+    def options(self, j: int, installed: np.ndarray) -> _OptionSet:
+        """Every (direction, start strut, crew tuple) option of SVE j over its remaining
+        struts, with its max-plus matrix: for inputs ``x_0`` = earliest start of the SVE's
+        first install (end of the previous install + gap) and ``x_i`` = arrival of crew
+        slot i at its first strut (free time + transfer), the SVE's last install ends at
+        ``max_c(M[0, c] + x_c)`` and slot i's robot is free at ``max_c(M[1 + i, c] + x_c)``
+        -- the serial time model (module doc) is max-plus linear in these inputs."""
         order = self.order[j]
         rem_mask = ~installed[order]
         key = (j, rem_mask.tobytes())
@@ -396,14 +490,10 @@ class _Problem:
             return hit
         pos = np.flatnonzero(rem_mask)          # positions in the full CCW order
         nr = len(pos)
-        Q = self.Q
         if nr == 0:
-            res = (np.full((1, Q), 0, np.int64), np.zeros((1, Q), np.int64),
-                   np.zeros((1, Q), bool), np.zeros(1, np.int64), np.zeros(1, np.int64),
-                   np.zeros(1, np.int64))
-            self._opt_cache[key] = res
-            return res
-        k = int(min(self.need[j], self.R, nr))
+            raise AssertionError("internal: options of a complete SVE")
+        Q, K, R = self.Q, self.K, self.R
+        k = int(min(self.need[j], R, nr))
         tup = self.tuples[k]
         seqs, dirs, starts = [], [], []
         for d in (COUNTER_CLOCKWISE, CLOCKWISE):
@@ -414,65 +504,92 @@ class _Problem:
                 starts.append(p[s])
         seqs = np.array(seqs)                    # (2 nr, nr) positions
         n_sq, n_t = len(seqs), len(tup)
-        st = np.zeros((n_sq * n_t, Q), np.int64)
-        rb = np.zeros((n_sq * n_t, Q), np.int64)
-        val = np.zeros((n_sq * n_t, Q), bool)
-        st[:, :nr] = np.repeat(order[seqs], n_t, axis=0)
-        rb[:, :nr] = np.tile(tup[:, np.arange(nr) % k], (n_sq, 1))
-        val[:, :nr] = True
-        d_arr = np.repeat(np.array(dirs), n_t)
-        crew_bits = np.tile((1 << tup).sum(axis=1), n_sq)
-        d01 = (d_arr > 0).astype(np.int64)
-        low = (d01 * Q + np.repeat(np.array(starts), n_t)) * self.max_tuples + np.tile(
-            np.arange(n_t), n_sq)
-        res = (st, rb, val, d_arr.astype(np.int64), crew_bits.astype(np.int64), low)
+        N = n_sq * n_t
+        struts = np.repeat(order[seqs], n_t, axis=0)           # (N, nr)
+        robots = np.tile(tup[:, np.arange(nr) % k], (n_sq, 1))  # (N, nr)
+        st = np.full((N, Q), -1, np.int64)
+        rb = np.full((N, Q), -1, np.int64)
+        st[:, :nr], rb[:, :nr] = struts, robots
+        crew = np.full((N, K), R, np.int64)
+        crew[:, :k] = np.tile(tup, (n_sq, 1))
+        cmask = np.zeros((N, K), bool)
+        cmask[:, :k] = True
+        fsite = np.zeros((N, K), np.int64)
+        fsite[:, :k] = struts[:, :k]
+        qlast = np.arange(k) + k * ((nr - 1 - np.arange(k)) // k)
+        lsite = np.zeros((N, K), np.int64)
+        lsite[:, :k] = struts[:, qlast]
+        # max-plus matrix by propagating unit inputs through the serial recurrence
+        inst = self.tm.install_time_s
+        if nr > k:
+            qq = np.arange(k, nr)
+            intra = self.cost(robots[:, qq].ravel(), struts[:, qq - k].ravel(),
+                              struts[:, qq].ravel(), self.sites).reshape(N, nr - k)
+        ends = []
+        earliest = np.full((N, K + 1), -np.inf)
+        earliest[:, 0] = 0.0
+        for q in range(nr):
+            if q < k:
+                avail = np.full((N, K + 1), -np.inf)
+                avail[:, 1 + q] = 0.0
+            else:
+                avail = ends[q - k] + intra[:, q - k, None]
+            end = np.maximum(avail, earliest) + inst
+            ends.append(end)
+            earliest = end
+        M = np.full((N, K + 1, K + 1), -np.inf)
+        M[:, 0, :] = ends[-1]
+        for i in range(k):
+            M[:, 1 + i, :] = ends[qlast[i]]
+        d_arr = np.repeat(np.array(dirs, np.int64), n_t)
+        bits = np.tile((1 << tup).sum(axis=1), n_sq).astype(np.int64)
+        low = ((d_arr > 0).astype(np.int64) * Q + np.repeat(np.array(starts), n_t)) \
+            * self.max_tuples + np.tile(np.arange(n_t), n_sq)
+        lo, hi = self.pool.add(crew=crew, cmask=cmask, fsite=fsite, lsite=lsite, M=M,
+                               dir=d_arr, bits=bits, low=low, st=st, rb=rb)
+        res = _OptionSet(j, lo, hi, order[pos], k, nr)
         self._opt_cache[key] = res
         return res
 
-    def initial_state(self):
-        P = (self.S + np.arange(self.R))[None, :].copy()
-        F = self.fleet.free_at_s[None, :].astype(float).copy()
+    def initial_robots(self):
+        """(P, F) rows of the start state, dummy robot included."""
+        P = np.concatenate([self.S + np.arange(self.R), [self.S]]).astype(np.int64)
+        F = np.concatenate([self.fleet.free_at_s.astype(float), [0.0]])
         return P, F
 
     def initially_assembled(self) -> np.ndarray:
         inst = self.installed0
         return inst[self.sve_strut_pad].all(axis=1)
 
-    # -- vectorized time model over lanes
-    def simulate(self, P, F, T, last_dir, last_crew, first, st, rb, val, dirs, crew,
-                 record=False):
-        tm = self.tm
-        L = len(T)
-        P = P.copy()
-        F = F.copy()
-        lanes = np.arange(L)
-        has = val[:, 0]
-        gap = np.where(first | ~has, 0.0,
-                       tm.crew_change_s * (crew != last_crew)
-                       + tm.direction_change_s * (dirs != last_dir))
-        earliest = T + gap
-        rec = [] if record else None
-        for q in range(st.shape[1]):
-            v = val[:, q]
-            if not v.any():
-                break
-            r = rb[:, q]
-            s = st[:, q]
-            frm = P[lanes, r]
-            c = self.cost(r, frm, s, self.sites)
-            f0 = F[lanes, r]
-            start = np.maximum(f0 + c, earliest)
-            end = start + tm.install_time_s
-            lv, rv = lanes[v], r[v]
-            F[lv, rv] = end[v]
-            P[lv, rv] = s[v]
-            earliest = np.where(v, end, earliest)
-            if record:
-                rec.append((f0, c, start))
-        T_new = np.where(has, earliest, T)
-        new_dir = np.where(has, dirs, last_dir)
-        new_crew = np.where(has, crew, last_crew)
-        return P, F, T_new, new_dir, new_crew, rec
+    # -- vectorized time model over lanes (one option per lane)
+    def evaluate(self, P, F, T, last_dir, last_crew, first, oi):
+        """Apply option ``oi[l]`` (pool index) to state lane l: ``P``, ``F`` (L, R+1) robot
+        sites / free times, ``T`` end of the last install (s), the last SVE's direction
+        and crew bits, ``first`` (nothing installed yet: no gap). Returns ``out`` (L, K+1):
+        column 0 the new T, column 1 + i the new free time of crew slot i."""
+        pool, tm = self.pool, self.tm
+        crew = pool.crew[oi]
+        cm = pool.cmask[oi]
+        rows = np.arange(len(oi))[:, None]
+        Pc = P[rows, crew]
+        x = np.empty((len(oi), self.K + 1))
+        x[:, 1:] = -np.inf
+        c = self.cost(crew[cm], Pc[cm], pool.fsite[oi][cm], self.sites)
+        x[:, 1:][cm] = F[rows, crew][cm] + c
+        gap = (tm.crew_change_s * (pool.bits[oi] != last_crew)
+               + tm.direction_change_s * (pool.dir[oi] != last_dir))
+        x[:, 0] = T + np.where(first, 0.0, gap)
+        return (pool.M[oi] + x[:, None, :]).max(axis=2)
+
+    def commit(self, P, F, rows, oi, out):
+        """Write the robot part of ``evaluate``'s result for lanes ``out`` of state rows
+        ``rows`` (in place; crew padding goes to the dummy robot and is undone)."""
+        pool = self.pool
+        crew = pool.crew[oi]
+        cm = pool.cmask[oi]
+        r2 = np.broadcast_to(np.asarray(rows)[:, None], crew.shape)
+        F[r2[cm], crew[cm]] = out[:, 1:][cm]
+        P[r2[cm], crew[cm]] = pool.lsite[oi][cm]
 
     def complete_sves(self, installed, assembled, cands):
         """Of candidate SVE indices ``cands``, those not assembled but fully installed."""
@@ -480,6 +597,29 @@ class _Problem:
             return cands
         c = cands[~assembled[cands]]
         return c[installed[self.sve_strut_pad[c]].all(axis=1)]
+
+    def crew_gap_bound(self, installed, assembled, last_k: int) -> float:
+        """Admissible lower bound on the crew-change time still to come: the SVEs still to
+        be assembled that surely have tasks (a remaining strut of their own) and a surely
+        known crew size ``min(need, R, remaining)`` (own struts >= that size), together with
+        the last crew size (0 = none yet), take d distinct sizes, so the crew set changes
+        at least d - 1 times, each costing ``crew_change_s``."""
+        if self.tm.crew_change_s == 0:
+            return 0.0
+        todo = np.flatnonzero(~assembled)
+        if len(todo) == 0:
+            return 0.0
+        pad = self.sve_strut_pad[todo]
+        rem = ~installed[pad]
+        own = (rem & (self.strut_share[np.minimum(pad, self.S - 1)] == 1)
+               & (pad < self.S)).sum(axis=1)
+        nr = rem.sum(axis=1)
+        kmax = np.minimum(np.minimum(self.need[todo], self.R), nr)
+        kmin = np.minimum(np.minimum(self.need[todo], self.R), own)
+        sizes = set(kmax[(own > 0) & (kmin == kmax)].tolist())
+        if last_k > 0:
+            sizes.add(last_k)
+        return self.tm.crew_change_s * max(0, len(sizes) - 1)
 
 
 def _polar_order(truss: Truss, j: int) -> np.ndarray:
@@ -548,103 +688,139 @@ class Sequencer:
 
 
 # ---------------------------------------------------------------------------- state
-class _State:
-    """One partial plan (scalar, used by greedy / exact / result replay)."""
+class _Batch:
+    """Partial plans of m lanes (ants; m = 1 for greedy / exact / replay), as arrays.
 
-    __slots__ = ("P", "F", "T", "ldir", "lcrew", "first", "installed", "assembled",
-                 "frontier", "order", "choices")
+    P, F: (m, R+1) robot sites and free times (s), dummy robot last; T: end of the last
+    install (s); ldir, lcrew, lk: last SVE's direction, crew bits, crew size (0 = none);
+    first: nothing installed yet; installed (m, S+1), assembled / frontier (m, n+1)
+    (padding columns S and n are always True / ignored); last: last SVE with tasks (n =
+    the virtual start); order / choice: the SVE order and each SVE's option (pool index,
+    -1 = complete for free); npos: SVEs in the order so far.
+    """
 
-    def copy(self):
-        s = _State.__new__(_State)
-        s.P, s.F = self.P.copy(), self.F.copy()
-        s.T, s.ldir, s.lcrew, s.first = self.T, self.ldir, self.lcrew, self.first
-        s.installed, s.assembled = self.installed.copy(), self.assembled.copy()
-        s.frontier = self.frontier.copy()
-        s.order, s.choices = list(self.order), list(self.choices)
-        return s
+    __slots__ = ("P", "F", "T", "ldir", "lcrew", "lk", "first", "installed", "assembled",
+                 "frontier", "last", "order", "choice", "npos")
+
+    @classmethod
+    def start(cls, prob: _Problem, m: int) -> _Batch:
+        b = cls.__new__(cls)
+        P, F = prob.initial_robots()
+        n = prob.n
+        b.P, b.F = np.tile(P, (m, 1)), np.tile(F, (m, 1))
+        b.T = np.zeros(m)
+        b.ldir = np.zeros(m, np.int64)
+        b.lcrew = np.zeros(m, np.int64)
+        b.lk = np.zeros(m, np.int64)
+        any0 = bool(prob.installed0[:prob.S].any())
+        b.first = np.full(m, not any0)
+        b.installed = np.tile(prob.installed0, (m, 1))
+        asm = np.concatenate([prob.initially_assembled(), [True]])
+        fr = np.zeros(n + 1, bool)
+        for j in np.flatnonzero(asm[:n]):
+            fr[prob.nbrs[j]] = True
+        if any0:        # SVEs touching already-installed struts
+            nodes = np.unique(prob.truss.strut_nodes[prob.installed0[:prob.S]])
+            touch = np.isin(prob.truss.strut_nodes, nodes).any(axis=1)
+            for j, st in enumerate(prob.truss.sve_struts):
+                if touch[st].any():
+                    fr[j] = True
+        fr &= ~asm
+        b.assembled, b.frontier = np.tile(asm, (m, 1)), np.tile(fr, (m, 1))
+        b.last = np.full(m, n, np.int64)
+        b.order = np.full((m, n), -1, np.int64)
+        b.choice = np.full((m, n), -1, np.int64)
+        b.npos = np.zeros(m, np.int64)
+        return b
+
+    def copy(self) -> _Batch:
+        b = _Batch.__new__(_Batch)
+        for f in self.__slots__:
+            setattr(b, f, getattr(self, f).copy())
+        return b
+
+    def done(self) -> np.ndarray:
+        return self.assembled.all(axis=1)
+
+    def allowed(self, row: int) -> np.ndarray:
+        """Allowed set of one lane: SVEs sharing a node with the assembled part (all
+        unassembled ones when nothing is assembled), ascending."""
+        n = self.order.shape[1]
+        fr = self.frontier[row, :n] & ~self.assembled[row, :n]
+        if fr.any():
+            return np.flatnonzero(fr)
+        return np.flatnonzero(~self.assembled[row, :n])
+
+    def apply(self, prob: _Problem, rows, js, ois, out) -> None:
+        """Lanes ``rows`` assemble SVEs ``js`` with options ``ois`` (pool indices) whose
+        ``evaluate`` results are ``out``; SVEs completed for free by it follow at once."""
+        rows = np.asarray(rows, np.int64)
+        js = np.asarray(js, np.int64)
+        ois = np.asarray(ois, np.int64)
+        prob.commit(self.P, self.F, rows, ois, out)
+        self.T[rows] = out[:, 0]
+        self.ldir[rows] = prob.pool.dir[ois]
+        self.lcrew[rows] = prob.pool.bits[ois]
+        self.lk[rows] = prob.pool.cmask[ois].sum(axis=1)
+        self.first[rows] = False
+        self.last[rows] = js
+        self.installed[rows[:, None], prob.sve_strut_pad[js]] = True
+        self._mark(prob, rows, js, ois)
+
+    def _mark(self, prob, rows, js, ois):
+        n = prob.n
+        self.assembled[rows, js] = True
+        self.order[rows, self.npos[rows]] = js
+        self.choice[rows, self.npos[rows]] = ois
+        self.npos[rows] += 1
+        new_r, new_j = rows, js
+        while len(new_r):
+            nb = prob.nbr_pad[new_j]                        # (l, deg), padded with n
+            r2 = np.broadcast_to(new_r[:, None], nb.shape)
+            self.frontier[r2, nb] = True
+            cand = ~self.assembled[r2, nb] & (nb < n)
+            full = self.installed[r2[..., None], prob.sve_strut_pad[np.minimum(nb, n - 1)]
+                                  ].all(axis=2)
+            cr, cc = np.nonzero(cand & full)
+            if len(cr) == 0:
+                break
+            rr, jj = new_r[cr], nb[cr, cc]
+            key = np.unique(rr * (n + 1) + jj)               # one SVE may complete twice
+            rr, jj = key // (n + 1), key % (n + 1)
+            for r, j in zip(rr.tolist(), jj.tolist()):      # rare: SVEs complete for free
+                self.assembled[r, j] = True
+                self.order[r, self.npos[r]] = j
+                self.choice[r, self.npos[r]] = -1
+                self.npos[r] += 1
+            new_r, new_j = rr, jj
+        self.frontier[rows, :n] &= ~self.assembled[rows, :n]
 
 
-def _start_state(prob: _Problem) -> _State:
-    s = _State.__new__(_State)
-    P, F = prob.initial_state()
-    s.P, s.F = P[0], F[0]
-    s.T, s.ldir, s.lcrew, s.first = 0.0, 0, 0, True
-    s.installed = prob.installed0.copy()
-    s.assembled = prob.initially_assembled()
-    s.frontier = np.zeros(prob.n, bool)
-    for j in np.flatnonzero(s.assembled):
-        s.frontier[prob.nbrs[j]] = True
-    # SVEs touching already-installed struts
-    if (prob.installed0[:prob.S]).any():
-        nodes = np.unique(prob.truss.strut_nodes[prob.installed0[:prob.S]])
-        touch = np.isin(prob.truss.strut_nodes, nodes).any(axis=1)
-        for j, st in enumerate(prob.truss.sve_struts):
-            if touch[st].any():
-                s.frontier[j] = True
-    s.frontier &= ~s.assembled
-    s.first = not prob.installed0[:prob.S].any()
-    s.order, s.choices = [], []
-    return s
-
-
-def _allowed(prob: _Problem, s: _State) -> np.ndarray:
-    """Allowed set: SVEs sharing a node with the assembled part; all if nothing is."""
-    if s.frontier.any():
-        return np.flatnonzero(s.frontier)
-    return np.flatnonzero(~s.assembled)
-
-
-def _apply(prob: _Problem, s: _State, j: int, o: int, out) -> None:
-    """Commit option o of SVE j (with simulate() outputs ``out`` at lane o) to s."""
-    P, F, T, nd, nc, _ = out
-    if prob.options(j, s.installed)[2][o, 0]:
-        s.first = False
-    s.P, s.F, s.T, s.ldir, s.lcrew = P[o], F[o], float(T[o]), int(nd[o]), int(nc[o])
-    st, _, val, _, _, _ = prob.options(j, s.installed)
-    s.installed[st[o][val[o]]] = True
-    _mark(prob, s, j, o)
-
-
-def _mark(prob, s, j, o):
-    s.assembled[j] = True
-    s.order.append(j)
-    s.choices.append(o)
-    new = [j]
-    while new:
-        nb = np.unique(np.concatenate([prob.nbrs[x] for x in new]))
-        s.frontier[nb] = True
-        done = prob.complete_sves(s.installed, s.assembled, nb)
-        for x in done:
-            s.assembled[x] = True
-            s.order.append(int(x))
-            s.choices.append(-1)
-        new = list(done)
-    s.frontier &= ~s.assembled
-
-
-def _expand(prob, s: _State, j: int):
-    st, rb, val, d, c, low = prob.options(j, s.installed)
-    L = len(d)
-    out = prob.simulate(np.broadcast_to(s.P, (L, prob.R)), np.broadcast_to(s.F, (L, prob.R)),
-                        np.full(L, s.T), np.full(L, s.ldir), np.full(L, s.lcrew),
-                        np.full(L, s.first), st, rb, val, d, c)
-    return out
+def _options_of(prob: _Problem, b: _Batch, row: int, js) -> np.ndarray:
+    """Pool indices of every option of SVEs ``js`` for lane ``row`` and each one's SVE."""
+    sets = [prob.options(int(j), b.installed[row]) for j in js]
+    idx = np.concatenate([np.arange(s.lo, s.hi) for s in sets])
+    owner = np.repeat(np.asarray(js, np.int64), [s.hi - s.lo for s in sets])
+    return idx, owner
 
 
 def _greedy(prob: _Problem):
-    """Time-greedy: at each step the (SVE, option) in the allowed set that ends its last
-    install earliest (ties: lowest SVE index, then option index)."""
-    s = _start_state(prob)
-    while not s.assembled.all():
-        best = None
-        for j in _allowed(prob, s):
-            out = _expand(prob, s, int(j))
-            o = int(np.argmin(out[2]))
-            if best is None or out[2][o] < best[0] - 1e-9:
-                best = (out[2][o], int(j), o, out)
-        _, j, o, out = best
-        _apply(prob, s, j, o, out)
-    return (s.order, s.choices), s.T
+    """Time-greedy: at each step the (SVE, option) of the allowed set that ends its last
+    install earliest (ties as in :func:`_segment_best`, SVEs in ascending index). Returns (order, choices), assembly time."""
+    b = _Batch.start(prob, 1)
+    while not b.assembled[0].all():
+        idx, owner = _options_of(prob, b, 0, b.allowed(0))
+        L = len(idx)
+        z = np.zeros(L, np.int64)
+        out = prob.evaluate(b.P[z], b.F[z], b.T[z], b.ldir[z], b.lcrew[z], b.first[z], idx)
+        o = int(_segment_best(np.zeros(L, np.int64), out, 1)[0])
+        b.apply(prob, [0], [owner[o]], [idx[o]], out[o:o + 1])
+    return _plan_of(b, 0), float(b.T[0])
+
+
+def _plan_of(b: _Batch, row: int):
+    k = int(b.npos[row])
+    return b.order[row, :k].tolist(), b.choice[row, :k].tolist()
 
 
 # ---------------------------------------------------------------------------- colony
@@ -663,6 +839,115 @@ def _segment_choice(seg: np.ndarray, w: np.ndarray, nseg: int, rng) -> np.ndarra
     return np.where(has, idx, -1)
 
 
+def _segment_best(seg: np.ndarray, out: np.ndarray, nseg: int) -> np.ndarray:
+    """Per segment (``seg`` sorted), the lane of :func:`_lower_key` order (the lower-level
+    choice): earliest end of the SVE's last install (rounded to 1 us), then the smallest
+    sum of the crew's free times, then the lowest lane; -1 for an empty segment."""
+    t = np.round(out[:, 0], 6)
+    fsum = np.where(np.isfinite(out[:, 1:]), out[:, 1:], 0.0).sum(axis=1)
+    o = np.lexsort((np.arange(len(t)), fsum, t, seg))
+    lo = np.searchsorted(seg[o], np.arange(nseg), "left")
+    hi = np.searchsorted(seg[o], np.arange(nseg), "right")
+    return np.where(hi > lo, o[np.minimum(lo, len(o) - 1)], -1)
+
+
+def _lower_step(prob: _Problem, b: _Batch, rows, js, nodes) -> np.ndarray:
+    """Lanes ``rows`` (at trie nodes ``nodes``) assemble SVEs ``js`` with the lower-level
+    rule (:func:`_segment_best`: every option of the SVE evaluated at once, memoised in
+    the prefix trie). Returns the lanes' new trie nodes."""
+    rows = np.asarray(rows, np.int64)
+    js = np.asarray(js, np.int64)
+    kid = prob.trie.step(nodes, js)
+    miss = np.flatnonzero(kid < 0)
+    if len(miss):
+        mr, mj = rows[miss], js[miss]
+        sets = [prob.options(int(j), b.installed[r]) for r, j in zip(mr, mj)]
+        cnt = np.array([s.hi - s.lo for s in sets])
+        idx = np.concatenate([np.arange(s.lo, s.hi) for s in sets])
+        seg = np.repeat(np.arange(len(mr)), cnt)
+        lr = mr[seg]
+        out = prob.evaluate(b.P[lr], b.F[lr], b.T[lr], b.ldir[lr], b.lcrew[lr],
+                            b.first[lr], idx)
+        sel = _segment_best(seg, out, len(mr))
+        kid[miss] = prob.trie.add(nodes[miss], mj, idx[sel], out[sel])
+    b.apply(prob, rows, js, prob.trie.oi[kid], prob.trie.out[kid])
+    return kid
+
+
+def _decode(prob: _Problem, orders) -> tuple[np.ndarray, list]:
+    """Assembly times of SVE orders (lists of SVE indices) with the lower-level rule of
+    :func:`_segment_best`, all orders as lanes of one batch. SVEs already assembled when
+    their turn comes (complete for free) are skipped; an order that names an SVE outside
+    the allowed set, or leaves SVEs unassembled, gets ``inf``. Returns the times and the
+    plans (None for infeasible ones)."""
+    m = len(orders)
+    b = _Batch.start(prob, m)
+    ok = np.ones(m, bool)
+    node = np.zeros(m, np.int64)
+    steps = max(len(o) for o in orders)
+    for t in range(steps):
+        rows, js = [], []
+        for r in range(m):
+            if not ok[r] or t >= len(orders[r]):
+                continue
+            j = orders[r][t]
+            if b.assembled[r, j]:
+                continue
+            fr = b.frontier[r, :prob.n] & ~b.assembled[r, :prob.n]
+            if fr.any() and not fr[j]:
+                ok[r] = False
+                continue
+            rows.append(r)
+            js.append(j)
+        if not rows:
+            continue
+        rows = np.asarray(rows, np.int64)
+        node[rows] = _lower_step(prob, b, rows, js, node[rows])
+    ok &= b.done()
+    T = np.where(ok, b.T, np.inf)
+    return T, [_plan_of(b, r) if ok[r] else None for r in range(m)]
+
+
+def _local_search(prob: _Problem, plan, val: float, max_rounds: int = 50):
+    """Best-improvement local search on the SVE order (extension, "past the paper"): the
+    neighbourhood is every insertion move (one SVE with tasks moved to another position)
+    and every swap of two SVEs; all neighbours are decoded at once by :func:`_decode`
+    (same objective, same lower-level rule); repeat while the best neighbour is strictly
+    better. Returns (plan, value, neighbours evaluated)."""
+    evals = 0
+    for _ in range(max_rounds):
+        seq = [j for j, c in zip(*plan) if c >= 0]
+        n = len(seq)
+        if n < 2:
+            break
+        cands = set()
+        for i in range(n):
+            rest = seq[:i] + seq[i + 1:]
+            for p in range(n):
+                if p != i:
+                    cands.add(tuple(rest[:p] + [seq[i]] + rest[p:]))
+            for q in range(i + 1, n):
+                s2 = list(seq)
+                s2[i], s2[q] = s2[q], s2[i]
+                cands.add(tuple(s2))
+        cands.discard(tuple(seq))
+        cands = sorted(cands)
+        T, plans = _decode(prob, [list(c) for c in cands])
+        evals += len(cands)
+        i = int(np.argmin(T))
+        if not T[i] < val - 1e-9:
+            break
+        plan, val = plans[i], float(T[i])
+    return plan, val, evals
+
+
+def _transitions(plan, n: int):
+    """(i, j) pheromone entries of a plan: consecutive SVEs with tasks, i = n before the
+    first (the virtual start row)."""
+    js = [j for j, c in zip(*plan) if c >= 0]
+    return np.array([n] + js[:-1], np.int64), np.array(js, np.int64)
+
+
 def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
     """ACO (uniform=False) or random restarts (uniform=True); the m ants walk in lockstep
     so every step is one vectorized evaluation of all ants' options."""
@@ -671,153 +956,86 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
     tm = prob.tm
     iters = max(1, min(ao.iterations, ao.max_sve_steps // max(1, m * n)))
     sigma = np.full((n + 1, n), ao.initial_pheromone)
-    tau = np.full((n, prob.n_low), ao.initial_pheromone)
-    best_plan, best_val, best_it, evals, best_marks = None, math.inf, 0, 0, None
+    b0 = _Batch.start(prob, 1)
+    t_ref = max(1e-9, tm.install_time_s * float((~b0.installed[0, :prob.S]).sum()))
+    best_plan, best_val, best_it, evals = None, math.inf, 0, 0
     if ao.seed_with_greedy and not uniform:
         best_plan, best_val = _greedy(prob)
-        best_marks = _marks_of(prob, best_plan)
         evals += 1
-    s0 = _start_state(prob)
-    history = []
+    history, ants_best = [], math.inf
     for it in range(1, iters + 1):
-        P = np.tile(s0.P, (m, 1))
-        F = np.tile(s0.F, (m, 1))
-        T = np.full(m, s0.T)
-        ldir = np.zeros(m, np.int64)
-        lcrew = np.zeros(m, np.int64)
-        first = np.full(m, s0.first)
-        installed = np.tile(s0.installed, (m, 1))
-        assembled = np.tile(s0.assembled, (m, 1))
-        frontier = np.tile(s0.frontier, (m, 1))
-        last = np.full(m, n)             # n = the virtual start row of sigma
-        lastk = np.zeros(m, np.int64)
-        orders = [[] for _ in range(m)]
-        choices = [[] for _ in range(m)]
-        marks = [([], [], []) for _ in range(m)]   # sigma rows, cols; tau (j, low)
+        b = _Batch.start(prob, m)
+        node = np.zeros(m, np.int64)
+        tr_k, tr_i, tr_j = [], [], []
         while True:
-            active = ~assembled.all(axis=1)
-            if not active.any():
+            act = np.flatnonzero(~b.done())
+            if len(act) == 0:
                 break
-            fr = frontier & active[:, None]
-            empty = active & ~fr.any(axis=1)
+            fr = b.frontier[act, :n] & ~b.assembled[act, :n]
+            empty = ~fr.any(axis=1)
             if empty.any():                          # first SVE free
-                fr[empty] = ~assembled[empty]
+                fr[empty] = ~b.assembled[act[empty], :n]
             ka, jj = np.nonzero(fr)
+            kr = act[ka]
             # ---- eq. 2: next SVE
             if uniform:
                 w = np.ones(len(ka))
             else:
-                sg = sigma[last[ka], jj]
+                sg = sigma[b.last[kr], jj]
                 w = sg if ao.alpha == 1 else sg ** ao.alpha
-                dist = np.linalg.norm(prob.sites.xyz[P[ka]] - prob.centroids[jj][:, None, :],
-                                      axis=2)
-                arr = np.sort(F[ka] + tm.transfer_overhead_s + dist / tm.robot_speed_mps,
-                              axis=1)
+                dist = np.linalg.norm(prob.sites.xyz[b.P[kr, :R]]
+                                      - prob.centroids[jj][:, None, :], axis=2)
+                arr = np.sort(b.F[kr, :R] + tm.transfer_overhead_s
+                              + dist / tm.robot_speed_mps, axis=1)
                 kj = np.minimum(prob.need[jj], R)
                 qs = np.arange(R)[None, :]
-                ok = (arr <= T[ka][:, None] + qs * tm.install_time_s + 1e-9) | (
+                ok = (arr <= b.T[kr][:, None] + qs * tm.install_time_s + 1e-9) | (
                     qs >= kj[:, None])
                 omega = np.where(ok.all(axis=1), 1.0, 0.1)          # eq. 3
-                lk = lastk[ka]
-                S = np.where(last[ka] == n, 0.5,                      # eq. 4
+                lk = b.lk[kr]
+                S = np.where(lk == 0, 0.5,                            # eq. 4
                              np.where(kj < lk, 1.0, np.where(kj == lk, 0.5, 0.1)))
                 w = w * omega ** ao.beta * S ** ao.gamma
-            pick = _segment_choice(ka, w, m, rng)
-            act = np.flatnonzero(pick >= 0)
-            chosen = jj[pick[act]]
-            # ---- lower level: direction, start strut, crew
-            opts = [prob.options(int(j), installed[k]) for k, j in zip(act, chosen)]
-            counts = np.array([len(o[3]) for o in opts])
-            off = np.concatenate([[0], np.cumsum(counts)[:-1]])
-            cat = [np.concatenate([o[f] for o in opts]) for f in range(6)]
+            pick = _segment_choice(ka, w, len(act), rng)
+            chosen = jj[pick]
+            # ---- lower level: direction, start strut, crew (time heuristic)
+            tr_k.append(act)
+            tr_i.append(b.last[act].copy())
+            tr_j.append(chosen)
             if uniform:
-                oi = (rng.random(len(act)) * counts).astype(np.int64)
-                lanes = off + oi
-                st, rb, val, dd, cc, lo = (x[lanes] for x in cat)
-                ak = act
-                out = prob.simulate(P[ak], F[ak], T[ak], ldir[ak], lcrew[ak], first[ak],
-                                    st, rb, val, dd, cc)
-                sel = np.arange(len(act))
+                sets = [prob.options(int(j), b.installed[r]) for r, j in zip(act, chosen)]
+                cnt = np.array([s.hi - s.lo for s in sets])
+                oi = np.array([s.lo for s in sets]) + (rng.random(len(act)) * cnt).astype(
+                    np.int64)
+                out = prob.evaluate(b.P[act], b.F[act], b.T[act], b.ldir[act],
+                                    b.lcrew[act], b.first[act], oi)
+                b.apply(prob, act, chosen, oi, out)
             else:
-                st, rb, val, dd, cc, lo = cat
-                owner = np.repeat(np.arange(len(act)), counts)
-                ak = act[owner]
-                out = prob.simulate(P[ak], F[ak], T[ak], ldir[ak], lcrew[ak], first[ak],
-                                    st, rb, val, dd, cc)
-                dt = np.maximum(out[2] - T[ak], 1e-9)
-                dtmin = np.minimum.reduceat(dt, off)
-                eta = (dtmin[owner] / dt) ** ao.time_beta
-                tw = tau[chosen[owner], lo]
-                wl = (tw if ao.alpha == 1 else tw ** ao.alpha) * eta
-                sel = _segment_choice(owner, wl, len(act), rng)
-                oi = sel - off
-            P[act], F[act], T[act] = out[0][sel], out[1][sel], out[2][sel]
-            ldir[act], lcrew[act] = out[3][sel], out[4][sel]
-            first[act] &= ~val[sel, 0]
-            for idx, k in enumerate(act):
-                j = int(chosen[idx])
-                li = sel[idx]
-                installed[k, st[li][val[li]]] = True
-                mk = marks[k]
-                mk[0].append(int(last[k]))
-                mk[1].append(j)
-                mk[2].append(int(lo[li]))
-                orders[k].append(j)
-                choices[k].append(int(oi[idx]))
-                assembled[k, j] = True
-                new = [j]
-                while new:
-                    nb = np.unique(np.concatenate([prob.nbrs[x] for x in new]))
-                    frontier[k, nb] = True
-                    done = prob.complete_sves(installed[k], assembled[k], nb)
-                    for x in done:
-                        assembled[k, x] = True
-                        orders[k].append(int(x))
-                        choices[k].append(-1)
-                    new = list(done)
-                frontier[k] &= ~assembled[k]
-                last[k] = j
-                lastk[k] = min(prob.need[j], R)
+                node[act] = _lower_step(prob, b, act, chosen, node[act])
         evals += m
+        T = b.T
         ib = int(np.argmin(T))
         history.append(float(T[ib]))
+        ants_best = min(ants_best, float(T[ib]))
         if T[ib] < best_val - 1e-9:
-            best_val, best_plan, best_it = float(T[ib]), (orders[ib], choices[ib]), it
-            best_marks = marks[ib]
+            best_val, best_plan, best_it = float(T[ib]), _plan_of(b, ib), it
         if not uniform:   # eqs. 5-7 (+ elitist deposit, see module doc)
             sigma *= 1.0 - ao.evaporation_rho
-            tau *= 1.0 - ao.evaporation_rho
-            for k in range(m):
-                dep = ao.deposit_w / T[k]
-                rows, cols, lows = marks[k]
-                np.add.at(sigma, (np.array(rows), np.array(cols)), dep)
-                np.add.at(tau, (np.array(cols), np.array(lows)), dep)
-            if ao.elitist_weight > 0 and best_marks is not None:
-                dep = ao.elitist_weight * ao.deposit_w / best_val
-                rows, cols, lows = best_marks
-                np.add.at(sigma, (np.array(rows), np.array(cols)), dep)
-                np.add.at(tau, (np.array(cols), np.array(lows)), dep)
+            k = np.concatenate(tr_k)
+            np.add.at(sigma, (np.concatenate(tr_i), np.concatenate(tr_j)),
+                      ao.deposit_w * t_ref / T[k])
+            if ao.elitist_weight > 0 and best_plan is not None:
+                i, j = _transitions(best_plan, n)
+                sigma[i, j] += ao.elitist_weight * ao.deposit_w * t_ref / best_val
+    ls_gain = 0.0
+    if ao.local_search and not uniform:
+        aco_val = best_val
+        best_plan, best_val, ls_evals = _local_search(prob, best_plan, best_val)
+        evals += ls_evals
+        ls_gain = aco_val - best_val
     info = dict(iterations=iters, best_iteration=best_it, evaluations=evals,
-                history=tuple(history))
+                history=tuple(history), ants_best=ants_best, local_search_gain=ls_gain)
     return best_plan, best_val, info
-
-
-def _marks_of(prob: _Problem, plan):
-    """sigma / tau entries a plan uses (for the elitist deposit of a greedy seed)."""
-    order, choices = plan
-    s = _start_state(prob)
-    rows, cols, lows = [], [], []
-    last = prob.n
-    for j, o in zip(order, choices):
-        if o < 0:
-            continue
-        opt = prob.options(j, s.installed)
-        rows.append(last)
-        cols.append(j)
-        lows.append(int(opt[5][o]))
-        s.installed[opt[0][o][opt[2][o]]] = True
-        last = j
-    return rows, cols, lows
 
 
 # ---------------------------------------------------------------------------- exact
@@ -856,54 +1074,63 @@ def _exact(prob: _Problem):
         raise ValueError(f"exact solver: {prob.n} SVEs > exact_max_sves="
                          f"{prob.opts.exact_max_sves}")
     ub_plan, ub = _greedy(prob)
+    ub_plan, ub, _ = _local_search(prob, ub_plan, ub)
     inst = prob.tm.install_time_s
     eps = 1e-6
     max_listed = prob.opts.exact_max_listed
     best = {"val": ub, "found": {}}      # order tuple -> (value, choices)
     nodes = [0]
-    s0 = _start_state(prob)
 
-    def dfs(base: _State, P, F, T, ld, lc, hist):
+    def dfs(base: _Batch, P, F, T, ld, lc, hist):
         nodes[0] += 1
-        if base.assembled.all():
+        if base.assembled[0].all():
             i = int(np.argmin(T))
             v = float(T[i])
             if v < best["val"] - eps:
                 best["val"] = v
                 best["found"] = {k: x for k, x in best["found"].items() if x[0] <= v + eps}
             if v <= best["val"] + eps and len(best["found"]) < max_listed:
+                order, choice = _plan_of(base, 0)
                 it = iter(hist[i].tolist())
-                ch = [next(it) if c >= 0 else -1 for c in base.choices]
-                best["found"][tuple(base.order)] = (v, ch)
+                ch = [next(it) if c >= 0 else -1 for c in choice]
+                best["found"][tuple(order)] = (v, ch)
             return
-        remaining = int((~base.installed[:prob.S]).sum())
-        for j in _allowed(prob, base):
-            j = int(j)
-            st, rb, val, d, c, _ = prob.options(j, base.installed)
-            n_opt, L = len(d), len(T)
+        remaining = int((~base.installed[0, :prob.S]).sum())
+        kids = []
+        for j in base.allowed(0):
+            s = prob.options(int(j), base.installed[0])
+            n_opt, L = s.hi - s.lo, len(T)
             li = np.repeat(np.arange(L), n_opt)
-            oi = np.tile(np.arange(n_opt), L)
-            out = prob.simulate(P[li], F[li], T[li], ld[li], lc[li],
-                                np.full(L * n_opt, base.first), st[oi], rb[oi], val[oi],
-                                d[oi], c[oi])
-            left = remaining - int(val[0].sum())
-            ok = np.flatnonzero(out[2] + inst * left <= best["val"] + eps)
+            oi = np.tile(np.arange(s.lo, s.hi), L)
+            out = prob.evaluate(P[li], F[li], T[li], ld[li], lc[li],
+                                np.full(len(li), base.first[0]), oi)
+            child = base.copy()
+            child.apply(prob, [0], [int(j)], [s.lo], out[:1])
+            lb = out[:, 0] + inst * (remaining - s.nr) + prob.crew_gap_bound(
+                child.installed[0], child.assembled[0], s.k)
+            ok = np.flatnonzero(lb <= best["val"] + eps)
             if ok.size == 0:
                 continue
-            keep = ok[_pareto(out[0][ok], out[1][ok], out[2][ok], out[3][ok], out[4][ok])]
-            child = base.copy()
-            child.installed[st[0][val[0]]] = True
-            child.first = base.first and not bool(val[0, 0])
-            _mark(prob, child, j, 0)
-            dfs(child, out[0][keep], out[1][keep], out[2][keep], out[3][keep], out[4][keep],
-                np.column_stack([hist[li[keep]], oi[keep]]))
+            P2, F2 = P[li[ok]], F[li[ok]]
+            prob.commit(P2, F2, np.arange(len(ok)), oi[ok], out[ok])
+            T2 = out[ok, 0]
+            ld2, lc2 = prob.pool.dir[oi[ok]], prob.pool.bits[oi[ok]]
+            keep = _pareto(P2, F2, T2, ld2, lc2)
+            kids.append((float(lb[ok].min()), int(j), child, P2[keep], F2[keep], T2[keep],
+                         ld2[keep], lc2[keep],
+                         np.column_stack([hist[li[ok[keep]]], oi[ok[keep]]]), lb[ok[keep]]))
+        kids.sort(key=lambda x: (x[0], x[1]))
+        for lb0, _, child, P2, F2, T2, ld2, lc2, h2, lb2 in kids:
+            if lb0 > best["val"] + eps:
+                continue
+            k = lb2 <= best["val"] + eps
+            dfs(child, P2[k], F2[k], T2[k], ld2[k], lc2[k], h2[k])
 
-    P0, F0 = s0.P[None, :], s0.F[None, :]
-    dfs(s0, P0, F0, np.array([s0.T]), np.zeros(1, np.int64), np.zeros(1, np.int64),
-        np.zeros((1, 0), np.int64))
+    s0 = _Batch.start(prob, 1)
+    dfs(s0, s0.P, s0.F, s0.T, s0.ldir, s0.lcrew, np.zeros((1, 0), np.int64))
     v = best["val"]
     found = {o: x for o, x in best["found"].items() if x[0] <= v + eps}
-    if not found:   # the greedy bound was already optimal and nothing beat it strictly
+    if not found:   # cannot happen (the incumbent's order is re-found), but stay safe
         found = {tuple(ub_plan[0]): (ub, ub_plan[1])}
     orders = sorted(found)
     plan = (list(orders[0]), found[orders[0]][1])
@@ -914,13 +1141,13 @@ def _exact(prob: _Problem):
 
 # ---------------------------------------------------------------------------- replay
 def _build_result(prob: _Problem, plan, solver, seed, runtime, info) -> SequenceResult:
-    """Replay a plan with the scalar time model (independent of the vectorized one)."""
+    """Replay a plan with the scalar time model (independent of the max-plus one)."""
     order, choices = plan
-    truss, tm = prob.truss, prob.tm
-    s = _start_state(prob)
-    pos = list(s.P.tolist())
-    free = list(s.F.tolist())
-    T, ldir, lcrew, first = 0.0, 0, None, s.first
+    truss, tm, pool = prob.truss, prob.tm, prob.pool
+    P, F = prob.initial_robots()
+    pos, free = P.tolist(), F.tolist()
+    T, ldir, lcrew = 0.0, 0, None
+    first = not prob.installed0[:prob.S].any()
     tasks, directions = [], {}
     sites = prob.sites.xyz
     for j, o in zip(order, choices):
@@ -928,11 +1155,10 @@ def _build_result(prob: _Problem, plan, solver, seed, runtime, info) -> Sequence
         if o < 0:
             directions[sid] = 0
             continue
-        st, rb, val, d, c, _ = prob.options(j, s.installed)
-        struts = st[o][val[o]]
-        robots = rb[o][val[o]]
+        val = pool.st[o] >= 0
+        struts, robots = pool.st[o][val], pool.rb[o][val]
         crew = set(robots.tolist())
-        d = int(d[o])
+        d = int(pool.dir[o])
         directions[sid] = d
         gap = 0.0
         if not first:
@@ -949,7 +1175,6 @@ def _build_result(prob: _Problem, plan, solver, seed, runtime, info) -> Sequence
             free[r] = start + tm.install_time_s
             pos[r] = sidx
             earliest = free[r]
-            s.installed[sidx] = True
         T = earliest
         ldir, lcrew, first = d, crew, False
     return SequenceResult(
@@ -959,7 +1184,9 @@ def _build_result(prob: _Problem, plan, solver, seed, runtime, info) -> Sequence
         evaluations=int(info["evaluations"]), runtime_s=float(runtime),
         optimal_orders=tuple(tuple(truss.sve_ids[j] for j in o)
                              for o in info.get("optimal_orders", ())),
-        history=tuple(info.get("history", ())))
+        history=tuple(info.get("history", ())),
+        ants_best_s=float(info.get("ants_best", math.nan)),
+        local_search_gain_s=float(info.get("local_search_gain", 0.0)))
 
 
 __all__ = ["CLOCKWISE", "COUNTER_CLOCKWISE", "SOLVERS", "TimeModel", "AcoOptions",
