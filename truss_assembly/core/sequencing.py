@@ -144,10 +144,12 @@ class AcoOptions:
     deposit_w: float = 10.0
     evaporation_rho: float = 0.1
     initial_pheromone: float = 1.0
-    time_beta: float = 4.0
-    elitist_weight: float = 0.0
+    time_beta: float = 2.0
+    elitist_weight: float = 1.0
     seed_with_greedy: bool = True
-    local_search: bool = False
+    local_search_ants: int = 3
+    local_search_max_sves: int = 12
+    candidates: int = 6
     max_sve_steps: int = 300_000
 
     def __post_init__(self):
@@ -323,7 +325,6 @@ class SequenceResult:
     optimal_orders: tuple[tuple[str, ...], ...] = ()
     history: tuple[float, ...] = ()
     ants_best_s: float = math.nan
-    local_search_gain_s: float = 0.0
 
     def table(self) -> str:
         """Table-5-like text: one row per SVE, ``c  (11,1), (5,2), ...`` = (strut, robot)."""
@@ -359,12 +360,14 @@ class _Pool:
 
     Per option o: ``crew[o, i]`` robot (fleet index; the dummy robot R pads), ``cmask``
     real crew slots, ``fsite`` / ``lsite`` the first / last strut site of slot i,
-    ``M[o]`` the (K+1) x (K+1) max-plus transfer matrix (module doc), ``dir``, ``bits``
+    ``fidx`` the index of slot i's first strut in the option set's ``inst`` (remaining
+    struts), ``M[o]`` the (K+1) x (K+1) max-plus transfer matrix (module doc), ``dir``, ``bits``
     (crew set as a bit mask), ``low`` (direction, start strut, crew tuple id), ``st`` /
     ``rb`` the struts in execution order and their robots (padded with -1).
     """
 
-    FIELDS = ("crew", "cmask", "fsite", "lsite", "M", "dir", "bits", "low", "st", "rb")
+    FIELDS = ("crew", "cmask", "fsite", "fidx", "lsite", "M", "dir", "bits", "low", "st",
+              "rb")
 
     def __init__(self):
         self.n = 0
@@ -409,6 +412,7 @@ class _Trie:
 
     def __init__(self, width: int):
         self.kids: dict[tuple[int, int], int] = {}
+        self.free: dict[int, tuple] = {}     # node -> SVEs its step completed for free
         self.oi = np.zeros(1024, np.int64)
         self.out = np.zeros((1024, width))
         self.n = 1
@@ -448,6 +452,13 @@ class _Problem:
         self.need = np.array([opts.crew_size(t) for t in truss.sve_types])
         self.order = [_polar_order(truss, j) for j in range(self.n)]
         self.Q = max(len(o) for o in self.order)
+        if self.Q > 60:
+            raise ValueError(f"SVEs of more than 60 struts are not supported ({self.Q})")
+        self.order_pad = np.full((self.n, self.Q), self.S, np.int64)
+        for j, o in enumerate(self.order):
+            self.order_pad[j, :len(o)] = o
+        self.bit_w = (1 << np.arange(self.Q)).astype(np.int64)
+        self.code_base = 1 << self.Q
         self.K = int(min(self.R, self.need.max()))
         self.centroids = truss.sve_centroids()
         g = truss.sve_graph()
@@ -473,8 +484,28 @@ class _Problem:
         self.pool = _Pool()
         self._opt_cache: dict = {}
         self.trie = _Trie(self.K + 1)
+        self.order_memo: dict = {}
 
     # -- options of SVE j given which of its struts are installed
+    def option_sets(self, installed_rows: np.ndarray, js) -> list[_OptionSet]:
+        """:meth:`options` of SVE ``js[i]`` given installed-strut row ``installed_rows[i]``
+        (one cache key per pair computed vectorized: the SVE and the bit mask of its
+        remaining struts)."""
+        js = np.asarray(js, np.int64)
+        if len(js) == 0:
+            return []
+        pad = self.order_pad[js]
+        rem = ~installed_rows[np.arange(len(js))[:, None], pad]
+        code = (rem * self.bit_w).sum(axis=1) + js * self.code_base
+        get = self._opt_cache.get
+        out = []
+        for c, j, r in zip(code.tolist(), js.tolist(), range(len(js))):
+            hit = get(c)
+            if hit is None:
+                hit = self._build_options(j, rem[r, :len(self.order[j])], c)
+            out.append(hit)
+        return out
+
     def options(self, j: int, installed: np.ndarray) -> _OptionSet:
         """Every (direction, start strut, crew tuple) option of SVE j over its remaining
         struts, with its max-plus matrix: for inputs ``x_0`` = earliest start of the SVE's
@@ -482,12 +513,10 @@ class _Problem:
         slot i at its first strut (free time + transfer), the SVE's last install ends at
         ``max_c(M[0, c] + x_c)`` and slot i's robot is free at ``max_c(M[1 + i, c] + x_c)``
         -- the serial time model (module doc) is max-plus linear in these inputs."""
+        return self.option_sets(installed[None, :], [j])[0]
+
+    def _build_options(self, j: int, rem_mask: np.ndarray, key: int) -> _OptionSet:
         order = self.order[j]
-        rem_mask = ~installed[order]
-        key = (j, rem_mask.tobytes())
-        hit = self._opt_cache.get(key)
-        if hit is not None:
-            return hit
         pos = np.flatnonzero(rem_mask)          # positions in the full CCW order
         nr = len(pos)
         if nr == 0:
@@ -495,14 +524,11 @@ class _Problem:
         Q, K, R = self.Q, self.K, self.R
         k = int(min(self.need[j], R, nr))
         tup = self.tuples[k]
-        seqs, dirs, starts = [], [], []
-        for d in (COUNTER_CLOCKWISE, CLOCKWISE):
-            p = pos if d == COUNTER_CLOCKWISE else pos[::-1]
-            for s in range(nr):
-                seqs.append(np.roll(p, -s))
-                dirs.append(d)
-                starts.append(p[s])
-        seqs = np.array(seqs)                    # (2 nr, nr) positions
+        rot = (np.arange(nr)[:, None] + np.arange(nr)[None, :]) % nr   # row s: start s
+        ridx = np.concatenate([rot, (nr - 1) - rot])        # indices into pos
+        seqs = pos[ridx]                                    # (2 nr, nr) positions
+        dirs = [COUNTER_CLOCKWISE] * nr + [CLOCKWISE] * nr
+        starts = seqs[:, 0]
         n_sq, n_t = len(seqs), len(tup)
         N = n_sq * n_t
         struts = np.repeat(order[seqs], n_t, axis=0)           # (N, nr)
@@ -516,6 +542,8 @@ class _Problem:
         cmask[:, :k] = True
         fsite = np.zeros((N, K), np.int64)
         fsite[:, :k] = struts[:, :k]
+        fidx = np.zeros((N, K), np.int64)
+        fidx[:, :k] = np.repeat(ridx[:, :k], n_t, axis=0)
         qlast = np.arange(k) + k * ((nr - 1 - np.arange(k)) // k)
         lsite = np.zeros((N, K), np.int64)
         lsite[:, :k] = struts[:, qlast]
@@ -545,7 +573,7 @@ class _Problem:
         bits = np.tile((1 << tup).sum(axis=1), n_sq).astype(np.int64)
         low = ((d_arr > 0).astype(np.int64) * Q + np.repeat(np.array(starts), n_t)) \
             * self.max_tuples + np.tile(np.arange(n_t), n_sq)
-        lo, hi = self.pool.add(crew=crew, cmask=cmask, fsite=fsite, lsite=lsite, M=M,
+        lo, hi = self.pool.add(crew=crew, cmask=cmask, fsite=fsite, fidx=fidx, lsite=lsite, M=M,
                                dir=d_arr, bits=bits, low=low, st=st, rb=rb)
         res = _OptionSet(j, lo, hi, order[pos], k, nr)
         self._opt_cache[key] = res
@@ -560,6 +588,63 @@ class _Problem:
     def initially_assembled(self) -> np.ndarray:
         inst = self.installed0
         return inst[self.sve_strut_pad].all(axis=1)
+
+    # -- vectorized time model: every option of G (state, option set) segments
+    def evaluate_sets(self, P, F, T, last_dir, last_crew, first, sets):
+        """Segment g = state row g (``P``, ``F`` (G, R+1), ``T``, last direction / crew
+        bits, ``first``) with option set ``sets[g]``; its lanes are all that set's options.
+        Arrivals ``F_r + cost(r, P_r, s)`` are computed once per (segment, robot, remaining
+        strut) -- the only state-dependent transfers -- and gathered per option.
+
+        Returns ``idx`` (L,) pool indices, ``seg`` (L,) segment of each lane, ``x`` (L, K+1)
+        max-plus inputs and ``tend`` (L,) the end of each option's last install; the full
+        result of lanes ``sub`` is :meth:`full` ``(idx[sub], x[sub])``."""
+        pool, tm, R, Q = self.pool, self.tm, self.R, self.Q
+        G = len(sets)
+        cnt = np.fromiter((s.hi - s.lo for s in sets), np.int64, G)
+        lo = np.fromiter((s.lo for s in sets), np.int64, G)
+        seg = np.repeat(np.arange(G), cnt)
+        start = np.cumsum(cnt) - cnt
+        idx = lo[seg] + (np.arange(len(seg)) - start[seg])
+        # arrivals (G, R, Q) at each segment's remaining struts
+        nr = np.fromiter((s.nr for s in sets), np.int64, G)
+        inst = np.zeros((G, Q), np.int64)
+        for g, s in enumerate(sets):
+            inst[g, :s.nr] = s.inst
+        valid = np.arange(Q)[None, :] < nr[:, None]
+        gg, qq = np.nonzero(valid)
+        rr = np.repeat(np.arange(R)[None, :], len(gg), axis=0).ravel()
+        g3, q3 = np.repeat(gg, R), np.repeat(qq, R)
+        c = self.cost(rr, P[g3, rr], inst[g3, q3], self.sites)
+        A = np.full((G, R + 1, Q), -np.inf)
+        A[g3, rr, q3] = F[g3, rr] + c
+        crew = pool.crew[idx]
+        x = np.empty((len(idx), self.K + 1))
+        x[:, 1:] = A[seg[:, None], crew, pool.fidx[idx]]       # dummy robot row: -inf
+        gap = (tm.crew_change_s * (pool.bits[idx] != last_crew[seg])
+               + tm.direction_change_s * (pool.dir[idx] != last_dir[seg]))
+        x[:, 0] = T[seg] + np.where(first[seg], 0.0, gap)
+        tend = (pool.M[idx, 0, :] + x).max(axis=1)
+        return idx, seg, x, tend
+
+    def full(self, idx, x):
+        """(L, K+1) results of options ``idx`` with max-plus inputs ``x``: column 0 the new
+        T, column 1 + i the new free time of crew slot i (see :meth:`options`)."""
+        return (self.pool.M[idx] + x[:, None, :]).max(axis=2)
+
+    def best_of_sets(self, P, F, T, last_dir, last_crew, first, sets):
+        """Per segment, the lower-level choice (:func:`_segment_best` order: earliest end,
+        then smallest sum of crew free times, then lowest option): (pool index, full
+        result row) for every segment; full results are computed for near-ties only."""
+        idx, seg, x, tend = self.evaluate_sets(P, F, T, last_dir, last_crew, first, sets)
+        G = len(sets)
+        t = np.round(tend, 6)
+        tmin = np.full(G, np.inf)
+        np.minimum.at(tmin, seg, t)
+        near = np.flatnonzero(t <= tmin[seg])
+        out = self.full(idx[near], x[near])
+        sel = _segment_best(seg[near], out, G)
+        return idx[near[sel]], out[sel]
 
     # -- vectorized time model over lanes (one option per lane)
     def evaluate(self, P, F, T, last_dir, last_crew, first, oi):
@@ -798,7 +883,8 @@ class _Batch:
 
 def _options_of(prob: _Problem, b: _Batch, row: int, js) -> np.ndarray:
     """Pool indices of every option of SVEs ``js`` for lane ``row`` and each one's SVE."""
-    sets = [prob.options(int(j), b.installed[row]) for j in js]
+    sets = prob.option_sets(np.broadcast_to(b.installed[row], (len(js), b.installed.shape[1])),
+                            js)
     idx = np.concatenate([np.arange(s.lo, s.hi) for s in sets])
     owner = np.repeat(np.asarray(js, np.int64), [s.hi - s.lo for s in sets])
     return idx, owner
@@ -806,15 +892,18 @@ def _options_of(prob: _Problem, b: _Batch, row: int, js) -> np.ndarray:
 
 def _greedy(prob: _Problem):
     """Time-greedy: at each step the (SVE, option) of the allowed set that ends its last
-    install earliest (ties as in :func:`_segment_best`, SVEs in ascending index). Returns (order, choices), assembly time."""
+    install earliest (ties as in :func:`_segment_best`, SVEs in ascending index).
+    Returns (order, choices), assembly time."""
     b = _Batch.start(prob, 1)
     while not b.assembled[0].all():
-        idx, owner = _options_of(prob, b, 0, b.allowed(0))
-        L = len(idx)
-        z = np.zeros(L, np.int64)
-        out = prob.evaluate(b.P[z], b.F[z], b.T[z], b.ldir[z], b.lcrew[z], b.first[z], idx)
-        o = int(_segment_best(np.zeros(L, np.int64), out, 1)[0])
-        b.apply(prob, [0], [owner[o]], [idx[o]], out[o:o + 1])
+        js = b.allowed(0)
+        G = len(js)
+        z = np.zeros(G, np.int64)
+        sets = prob.option_sets(b.installed[z], js)
+        oi, out = prob.best_of_sets(b.P[z], b.F[z], b.T[z], b.ldir[z], b.lcrew[z],
+                                    b.first[z], sets)
+        g = int(_segment_best(z, out, 1)[0])
+        b.apply(prob, [0], [js[g]], [oi[g]], out[g:g + 1])
     return _plan_of(b, 0), float(b.T[0])
 
 
@@ -851,27 +940,70 @@ def _segment_best(seg: np.ndarray, out: np.ndarray, nseg: int) -> np.ndarray:
     return np.where(hi > lo, o[np.minimum(lo, len(o) - 1)], -1)
 
 
-def _lower_step(prob: _Problem, b: _Batch, rows, js, nodes) -> np.ndarray:
-    """Lanes ``rows`` (at trie nodes ``nodes``) assemble SVEs ``js`` with the lower-level
-    rule (:func:`_segment_best`: every option of the SVE evaluated at once, memoised in
-    the prefix trie). Returns the lanes' new trie nodes."""
+def _children(prob: _Problem, b: _Batch, rows, js, nodes) -> np.ndarray:
+    """Trie nodes of "lane ``rows[i]`` (at node ``nodes[i]``) assembles SVE ``js[i]``"
+    with the lower-level rule (:func:`_segment_best`: every option of the SVE evaluated
+    at once); unknown ones are computed, all misses in one :meth:`_Problem.evaluate`."""
     rows = np.asarray(rows, np.int64)
     js = np.asarray(js, np.int64)
     kid = prob.trie.step(nodes, js)
     miss = np.flatnonzero(kid < 0)
     if len(miss):
-        mr, mj = rows[miss], js[miss]
-        sets = [prob.options(int(j), b.installed[r]) for r, j in zip(mr, mj)]
-        cnt = np.array([s.hi - s.lo for s in sets])
-        idx = np.concatenate([np.arange(s.lo, s.hi) for s in sets])
-        seg = np.repeat(np.arange(len(mr)), cnt)
-        lr = mr[seg]
-        out = prob.evaluate(b.P[lr], b.F[lr], b.T[lr], b.ldir[lr], b.lcrew[lr],
-                            b.first[lr], idx)
-        sel = _segment_best(seg, out, len(mr))
-        kid[miss] = prob.trie.add(nodes[miss], mj, idx[sel], out[sel])
-    b.apply(prob, rows, js, prob.trie.oi[kid], prob.trie.out[kid])
+        mr, mj, mn = rows[miss], js[miss], nodes[miss]
+        # one computation per distinct (node, SVE) among the misses
+        key = mn * (prob.n + 1) + mj
+        _, first, inv = np.unique(key, return_index=True, return_inverse=True)
+        mr, mj, mn = mr[first], mj[first], mn[first]
+        sets = prob.option_sets(b.installed[mr], mj)
+        oi, out = prob.best_of_sets(b.P[mr], b.F[mr], b.T[mr], b.ldir[mr], b.lcrew[mr],
+                                    b.first[mr], sets)
+        kid[miss] = prob.trie.add(mn, mj, oi, out)[inv.reshape(-1)]
     return kid
+
+
+def _lower_step(prob: _Problem, b: _Batch, rows, js, nodes) -> np.ndarray:
+    """Lanes ``rows`` (at trie nodes ``nodes``) assemble SVEs ``js`` by the lower-level
+    rule (:func:`_children`). Returns the lanes' new trie nodes."""
+    rows = np.asarray(rows, np.int64)
+    kid = _children(prob, b, rows, js, nodes)
+    before = b.npos[rows].copy()
+    b.apply(prob, rows, js, prob.trie.oi[kid], prob.trie.out[kid])
+    _note_free(prob, b, rows, kid, before)
+    return kid
+
+
+def _note_free(prob: _Problem, b: _Batch, rows, kid, before) -> None:
+    """Remember, per trie node, the SVEs its step completed for free (for :func:`_walk`)."""
+    free = prob.trie.free
+    for r, k, n0 in zip(rows.tolist(), kid.tolist(), before.tolist()):
+        if k not in free:
+            free[k] = tuple(b.order[r, n0 + 1:b.npos[r]].tolist())
+
+
+def _walk(prob: _Problem, order):
+    """(value, plan) of an SVE order whose every step is already in the prefix trie (and
+    that starts from scratch: nothing pre-assembled), else None."""
+    trie, free, n = prob.trie, prob.trie.free, prob.n
+    if prob.installed0[:prob.S].any():
+        return None
+    node, done, seq, ch = 0, set(), [], []
+    for j in order:
+        if j in done:
+            continue
+        k = trie.kids.get((node, j))
+        if k is None or k not in free:
+            return None
+        node = k
+        seq.append(j)
+        ch.append(int(trie.oi[k]))
+        done.add(j)
+        for x in free[k]:
+            seq.append(x)
+            ch.append(-1)
+            done.add(x)
+    if len(done) != n:
+        return None
+    return float(trie.out[node, 0]), (seq, ch)
 
 
 def _decode(prob: _Problem, orders) -> tuple[np.ndarray, list]:
@@ -879,36 +1011,70 @@ def _decode(prob: _Problem, orders) -> tuple[np.ndarray, list]:
     :func:`_segment_best`, all orders as lanes of one batch. SVEs already assembled when
     their turn comes (complete for free) are skipped; an order that names an SVE outside
     the allowed set, or leaves SVEs unassembled, gets ``inf``. Returns the times and the
-    plans (None for infeasible ones)."""
-    m = len(orders)
+    plans (None for infeasible ones). Whole orders are memoised per problem."""
+    memo = prob.order_memo
+    T = np.full(len(orders), np.inf)
+    plans: list = [None] * len(orders)
+    todo = []
+    for i, o in enumerate(orders):
+        hit = memo.get(tuple(o))
+        if hit is None:
+            hit = _walk(prob, o)
+        if hit is None:
+            todo.append(i)
+        else:
+            T[i], plans[i] = hit
+    if not todo:
+        return T, plans
+    m, n = len(todo), prob.n
+    steps = max(len(orders[i]) for i in todo)
+    J = np.full((m, max(steps, 1)), n, np.int64)
+    for r, i in enumerate(todo):
+        J[r, :len(orders[i])] = orders[i]
     b = _Batch.start(prob, m)
     ok = np.ones(m, bool)
     node = np.zeros(m, np.int64)
-    steps = max(len(o) for o in orders)
+    lanes = np.arange(m)
     for t in range(steps):
-        rows, js = [], []
-        for r in range(m):
-            if not ok[r] or t >= len(orders[r]):
-                continue
-            j = orders[r][t]
-            if b.assembled[r, j]:
-                continue
-            fr = b.frontier[r, :prob.n] & ~b.assembled[r, :prob.n]
-            if fr.any() and not fr[j]:
-                ok[r] = False
-                continue
-            rows.append(r)
-            js.append(j)
-        if not rows:
-            continue
-        rows = np.asarray(rows, np.int64)
-        node[rows] = _lower_step(prob, b, rows, js, node[rows])
+        j = J[:, t]
+        go = ok & (j < n)
+        go &= ~b.assembled[lanes, j]                      # complete for free: skip
+        fr = b.frontier[:, :n] & ~b.assembled[:, :n]
+        bad = go & fr.any(axis=1) & ~fr[lanes, np.minimum(j, n - 1)]
+        ok &= ~bad
+        rows = np.flatnonzero(go & ~bad)
+        if len(rows):
+            node[rows] = _lower_step(prob, b, rows, j[rows], node[rows])
     ok &= b.done()
-    T = np.where(ok, b.T, np.inf)
-    return T, [_plan_of(b, r) if ok[r] else None for r in range(m)]
+    for r, i in enumerate(todo):
+        res = (float(b.T[r]), _plan_of(b, r)) if ok[r] else (math.inf, None)
+        memo[tuple(orders[i])] = res
+        T[i], plans[i] = res
+    return T, plans
 
 
-def _local_search(prob: _Problem, plan, val: float, max_rounds: int = 50):
+def _neighbours(seq: list, block: int) -> set:
+    """Insertion (blocks of 1..``block`` consecutive SVEs moved elsewhere, kept in order),
+    swap and segment-reversal neighbours of an SVE order."""
+    n = len(seq)
+    cands = set()
+    for ln in range(1, min(block, n - 1) + 1):
+        for i in range(n - ln + 1):
+            blk, rest = seq[i:i + ln], seq[:i] + seq[i + ln:]
+            for p in range(len(rest) + 1):
+                if p != i:
+                    cands.add(tuple(rest[:p] + blk + rest[p:]))
+    for i in range(n):
+        for q in range(i + 1, n):
+            s2 = list(seq)
+            s2[i], s2[q] = s2[q], s2[i]
+            cands.add(tuple(s2))
+            if q > i + 1:
+                cands.add(tuple(seq[:i] + seq[i:q + 1][::-1] + seq[q + 1:]))
+    return cands
+
+
+def _local_search(prob: _Problem, plan, val: float, max_rounds: int = 50, block: int = 1):
     """Best-improvement local search on the SVE order (extension, "past the paper"): the
     neighbourhood is every insertion move (one SVE with tasks moved to another position)
     and every swap of two SVEs; all neighbours are decoded at once by :func:`_decode`
@@ -920,16 +1086,7 @@ def _local_search(prob: _Problem, plan, val: float, max_rounds: int = 50):
         n = len(seq)
         if n < 2:
             break
-        cands = set()
-        for i in range(n):
-            rest = seq[:i] + seq[i + 1:]
-            for p in range(n):
-                if p != i:
-                    cands.add(tuple(rest[:p] + [seq[i]] + rest[p:]))
-            for q in range(i + 1, n):
-                s2 = list(seq)
-                s2[i], s2[q] = s2[q], s2[i]
-                cands.add(tuple(s2))
+        cands = _neighbours(seq, block)
         cands.discard(tuple(seq))
         cands = sorted(cands)
         T, plans = _decode(prob, [list(c) for c in cands])
@@ -948,21 +1105,45 @@ def _transitions(plan, n: int):
     return np.array([n] + js[:-1], np.int64), np.array(js, np.int64)
 
 
+def _root_bound(prob: _Problem) -> float:
+    """Admissible lower bound on the assembly time from the start state: every remaining
+    strut installed back to back (serial strategy), no earlier than the first robot can
+    reach any uninstalled strut site, plus the unavoidable crew changes
+    (:meth:`_Problem.crew_gap_bound`)."""
+    b = _Batch.start(prob, 1)
+    todo = np.flatnonzero(~b.installed[0, :prob.S])
+    if len(todo) == 0:
+        return 0.0
+    R = prob.R
+    rr = np.repeat(np.arange(R), len(todo))
+    c = prob.cost(rr, b.P[0, rr], np.tile(todo, R), prob.sites)
+    first = float((b.F[0, rr] + c).min())
+    return (first + prob.tm.install_time_s * len(todo)
+            + prob.crew_gap_bound(b.installed[0], b.assembled[0], 0))
+
+
 def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
     """ACO (uniform=False) or random restarts (uniform=True); the m ants walk in lockstep
-    so every step is one vectorized evaluation of all ants' options."""
+    so every step is one vectorized evaluation of all ants' candidate SVEs."""
     ao = prob.opts.aco
     n, R, m = prob.n, prob.R, ao.ants
     tm = prob.tm
+    inst = tm.install_time_s
     iters = max(1, min(ao.iterations, ao.max_sve_steps // max(1, m * n)))
     sigma = np.full((n + 1, n), ao.initial_pheromone)
-    b0 = _Batch.start(prob, 1)
-    t_ref = max(1e-9, tm.install_time_s * float((~b0.installed[0, :prob.S]).sum()))
+    t_lb = _root_bound(prob)
+
+    def quality(T):
+        """L_k of eq. 5 (see module doc): 1 + avoidable time in install durations."""
+        return 1.0 + np.maximum(T - t_lb, 0.0) / max(inst, 1e-9)
+
     best_plan, best_val, best_it, evals = None, math.inf, 0, 0
     if ao.seed_with_greedy and not uniform:
         best_plan, best_val = _greedy(prob)
         evals += 1
+    use_ls = not uniform and ao.local_search_ants > 0 and n <= ao.local_search_max_sves
     history, ants_best = [], math.inf
+    ls_memo: dict = {}
     for it in range(1, iters + 1):
         b = _Batch.start(prob, m)
         node = np.zeros(m, np.int64)
@@ -976,42 +1157,63 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
             if empty.any():                          # first SVE free
                 fr[empty] = ~b.assembled[act[empty], :n]
             ka, jj = np.nonzero(fr)
-            kr = act[ka]
-            # ---- eq. 2: next SVE
             if uniform:
-                w = np.ones(len(ka))
-            else:
-                sg = sigma[b.last[kr], jj]
-                w = sg if ao.alpha == 1 else sg ** ao.alpha
-                dist = np.linalg.norm(prob.sites.xyz[b.P[kr, :R]]
-                                      - prob.centroids[jj][:, None, :], axis=2)
-                arr = np.sort(b.F[kr, :R] + tm.transfer_overhead_s
-                              + dist / tm.robot_speed_mps, axis=1)
-                kj = np.minimum(prob.need[jj], R)
-                qs = np.arange(R)[None, :]
-                ok = (arr <= b.T[kr][:, None] + qs * tm.install_time_s + 1e-9) | (
-                    qs >= kj[:, None])
-                omega = np.where(ok.all(axis=1), 1.0, 0.1)          # eq. 3
-                lk = b.lk[kr]
-                S = np.where(lk == 0, 0.5,                            # eq. 4
-                             np.where(kj < lk, 1.0, np.where(kj == lk, 0.5, 0.1)))
-                w = w * omega ** ao.beta * S ** ao.gamma
-            pick = _segment_choice(ka, w, len(act), rng)
-            chosen = jj[pick]
-            # ---- lower level: direction, start strut, crew (time heuristic)
-            tr_k.append(act)
-            tr_i.append(b.last[act].copy())
-            tr_j.append(chosen)
-            if uniform:
-                sets = [prob.options(int(j), b.installed[r]) for r, j in zip(act, chosen)]
+                pick = _segment_choice(ka, np.ones(len(ka)), len(act), rng)
+                chosen = jj[pick]
+                sets = prob.option_sets(b.installed[act], chosen)
                 cnt = np.array([s.hi - s.lo for s in sets])
                 oi = np.array([s.lo for s in sets]) + (rng.random(len(act)) * cnt).astype(
                     np.int64)
                 out = prob.evaluate(b.P[act], b.F[act], b.T[act], b.ldir[act],
                                     b.lcrew[act], b.first[act], oi)
                 b.apply(prob, act, chosen, oi, out)
-            else:
+                continue
+            if ao.candidates > 0 and len(ka) > ao.candidates:   # candidate list
+                lastj = b.last[act][ka]
+                d = np.linalg.norm(prob.centroids[jj] - prob.centroids[np.minimum(lastj, n - 1)],
+                                   axis=1)
+                o = np.lexsort((jj, d, ka))
+                ka, jj, lastj = ka[o], jj[o], lastj[o]
+                rank = np.arange(len(ka)) - np.searchsorted(ka, ka, "left")
+                keep = (rank < ao.candidates) | (lastj == n)   # first SVE: all allowed
+                ka, jj = ka[keep], jj[keep]
+            kr = act[ka]
+            # ---- eq. 2: next SVE, numerator sigma^a omega^b S^c (eta^time_beta)
+            sg = sigma[b.last[kr], jj]
+            w = sg if ao.alpha == 1 else sg ** ao.alpha
+            dist = np.linalg.norm(prob.sites.xyz[b.P[kr, :R]]
+                                  - prob.centroids[jj][:, None, :], axis=2)
+            arr = np.sort(b.F[kr, :R] + tm.transfer_overhead_s
+                          + dist / tm.robot_speed_mps, axis=1)
+            kj = np.minimum(prob.need[jj], R)
+            qs = np.arange(R)[None, :]
+            ok = (arr <= b.T[kr][:, None] + qs * inst + 1e-9) | (qs >= kj[:, None])
+            omega = np.where(ok.all(axis=1), 1.0, 0.1)                  # eq. 3
+            lk = b.lk[kr]
+            S = np.where(lk == 0, 0.5,                                    # eq. 4
+                         np.where(kj < lk, 1.0, np.where(kj == lk, 0.5, 0.1)))
+            w = w * omega ** ao.beta * S ** ao.gamma
+            kid = None
+            if ao.time_beta > 0:        # time heuristic: idle time the SVE adds
+                kid = _children(prob, b, kr, jj, node[kr])
+                oi = prob.trie.oi[kid]
+                nins = (prob.pool.st[oi] >= 0).sum(axis=1)
+                idle = prob.trie.out[kid, 0] - b.T[kr] - nins * inst
+                w = w * (1.0 + np.maximum(idle, 0.0) / max(inst, 1e-9)) ** -ao.time_beta
+            pick = _segment_choice(ka, w, len(act), rng)
+            chosen = jj[pick]
+            tr_k.append(act)
+            tr_i.append(b.last[act].copy())
+            tr_j.append(chosen)
+            # ---- lower level: direction, start strut, crew (time, see module doc)
+            if kid is None:
                 node[act] = _lower_step(prob, b, act, chosen, node[act])
+            else:
+                kc = kid[pick]
+                before = b.npos[act].copy()
+                b.apply(prob, act, chosen, prob.trie.oi[kc], prob.trie.out[kc])
+                _note_free(prob, b, act, kc, before)
+                node[act] = kc
         evals += m
         T = b.T
         ib = int(np.argmin(T))
@@ -1019,22 +1221,33 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
         ants_best = min(ants_best, float(T[ib]))
         if T[ib] < best_val - 1e-9:
             best_val, best_plan, best_it = float(T[ib]), _plan_of(b, ib), it
+        if use_ls:      # the best distinct ants (all ants in the first iteration)
+            want = m if it == 1 else ao.local_search_ants
+            seen: set = set()
+            for r in np.argsort(T, kind="stable").tolist():
+                key = tuple(b.order[r, :b.npos[r]].tolist())
+                if key in seen:
+                    continue
+                seen.add(key)
+                hit = ls_memo.get(key)
+                if hit is None:
+                    p2, v2, e2 = _local_search(prob, _plan_of(b, r), float(T[r]))
+                    evals += e2
+                    hit = ls_memo[key] = (p2, v2)
+                if hit[1] < best_val - 1e-9:
+                    best_plan, best_val, best_it = hit[0], hit[1], it
+                if len(seen) >= want:
+                    break
         if not uniform:   # eqs. 5-7 (+ elitist deposit, see module doc)
             sigma *= 1.0 - ao.evaporation_rho
             k = np.concatenate(tr_k)
             np.add.at(sigma, (np.concatenate(tr_i), np.concatenate(tr_j)),
-                      ao.deposit_w * t_ref / T[k])
+                      ao.deposit_w / quality(T[k]))
             if ao.elitist_weight > 0 and best_plan is not None:
                 i, j = _transitions(best_plan, n)
-                sigma[i, j] += ao.elitist_weight * ao.deposit_w * t_ref / best_val
-    ls_gain = 0.0
-    if ao.local_search and not uniform:
-        aco_val = best_val
-        best_plan, best_val, ls_evals = _local_search(prob, best_plan, best_val)
-        evals += ls_evals
-        ls_gain = aco_val - best_val
+                sigma[i, j] += ao.elitist_weight * ao.deposit_w / quality(best_val)
     info = dict(iterations=iters, best_iteration=best_it, evaluations=evals,
-                history=tuple(history), ants_best=ants_best, local_search_gain=ls_gain)
+                history=tuple(history), ants_best=ants_best)
     return best_plan, best_val, info
 
 
@@ -1185,8 +1398,7 @@ def _build_result(prob: _Problem, plan, solver, seed, runtime, info) -> Sequence
         optimal_orders=tuple(tuple(truss.sve_ids[j] for j in o)
                              for o in info.get("optimal_orders", ())),
         history=tuple(info.get("history", ())),
-        ants_best_s=float(info.get("ants_best", math.nan)),
-        local_search_gain_s=float(info.get("local_search_gain", 0.0)))
+        ants_best_s=float(info.get("ants_best", math.nan)))
 
 
 __all__ = ["CLOCKWISE", "COUNTER_CLOCKWISE", "SOLVERS", "TimeModel", "AcoOptions",
@@ -1223,6 +1435,10 @@ def sequencer_options_from_config(cfg) -> SequencerOptions:
             time_beta=g("aco.time_beta", d_aco.time_beta, float),
             elitist_weight=g("aco.elitist_weight", d_aco.elitist_weight, float),
             seed_with_greedy=g("aco.seed_with_greedy", d_aco.seed_with_greedy, bool),
+            local_search_ants=g("aco.local_search_ants", d_aco.local_search_ants, int),
+            local_search_max_sves=g("aco.local_search_max_sves", d_aco.local_search_max_sves,
+                                    int),
+            candidates=g("aco.candidates", d_aco.candidates, int),
             max_sve_steps=g("aco.max_sve_steps", d_aco.max_sve_steps, int))
         tm = TimeModel(**{f: g(f"time.{f}", getattr(d_tm, f), float) for f in (
             "install_time_s", "crew_change_s", "direction_change_s", "robot_speed_mps",
