@@ -34,12 +34,13 @@ sequencer:
       evaporation_rho: 0.1                    # rho
       initial_pheromone: 1.0                  # sigma_0
       seed: 1
-      time_beta: 2.0                          # exponent of the time heuristic in eq. 2 (0 = paper)
+      time_beta: 4.0                          # exponent of the time heuristic in eq. 2 (0 = paper)
       elitist_weight: 1.0                     # best-so-far deposit, x W/L_best (0 = paper)
       seed_with_greedy: true                  # greedy solution = initial best-so-far
       local_search_ants: 3                    # ants improved by local search per iteration (0 = off)
       local_search_max_sves: 12               # local search only up to this many SVEs
-      candidates: 6                           # candidate list: nearest allowed SVEs (0 = all)
+      candidates: 4                           # candidate list: nearest allowed SVEs when more
+                                              # than twice as many are allowed (0 = all)
       max_sve_steps: 300000                   # cap on ants*iterations*SVEs (large trusses)
     exact:
       max_sves: 10                            # exact solver refuses larger trusses

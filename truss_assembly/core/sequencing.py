@@ -93,6 +93,9 @@ from truss_assembly.core.truss import Truss
 CLOCKWISE = 1          #: paper's "+" assembly direction
 COUNTER_CLOCKWISE = -1  #: paper's "-" assembly direction
 SOLVERS = ("aco", "exact", "greedy", "random")
+#: options kept in the cache before the colony drops it between iterations (memory bound:
+#: ~150 bytes each; large trusses build a new option set per SVE and remaining-strut set)
+POOL_LIMIT = 300_000
 
 
 # ---------------------------------------------------------------------------- options
@@ -144,12 +147,12 @@ class AcoOptions:
     deposit_w: float = 10.0
     evaporation_rho: float = 0.1
     initial_pheromone: float = 1.0
-    time_beta: float = 2.0
+    time_beta: float = 4.0
     elitist_weight: float = 1.0
     seed_with_greedy: bool = True
     local_search_ants: int = 3
     local_search_max_sves: int = 12
-    candidates: int = 6
+    candidates: int = 4
     max_sve_steps: int = 300_000
 
     def __post_init__(self):
@@ -366,8 +369,7 @@ class _Pool:
     ``rb`` the struts in execution order and their robots (padded with -1).
     """
 
-    FIELDS = ("crew", "cmask", "fsite", "fidx", "lsite", "M", "dir", "bits", "low", "st",
-              "rb")
+    FIELDS = ("crew", "cmask", "fsite", "fidx", "lsite", "M", "dir", "bits", "oset", "nins")
 
     def __init__(self):
         self.n = 0
@@ -396,12 +398,14 @@ class _Pool:
 
 class _OptionSet:
     """Options of SVE ``j`` for one set of remaining struts: pool indices [lo, hi),
-    ``inst`` the strut indices it installs, ``k`` crew size, ``nr`` strut count."""
+    ``inst`` the strut indices it installs, ``k`` crew size, ``nr`` strut count, ``key``
+    its cache key (SVE and remaining-strut bit mask, enough to rebuild it)."""
 
-    __slots__ = ("j", "lo", "hi", "inst", "k", "nr")
+    __slots__ = ("j", "lo", "hi", "inst", "k", "nr", "key")
 
-    def __init__(self, j, lo, hi, inst, k, nr):
+    def __init__(self, j, lo, hi, inst, k, nr, key):
         self.j, self.lo, self.hi, self.inst, self.k, self.nr = j, lo, hi, inst, k, nr
+        self.key = key
 
 
 class _Trie:
@@ -483,6 +487,8 @@ class _Problem:
         self.n_low = 2 * self.Q * self.max_tuples
         self.pool = _Pool()
         self._opt_cache: dict = {}
+        self.sets: list[_OptionSet] = []
+        self._templates: dict = {}
         self.trie = _Trie(self.K + 1)
         self.order_memo: dict = {}
 
@@ -515,37 +521,52 @@ class _Problem:
         -- the serial time model (module doc) is max-plus linear in these inputs."""
         return self.option_sets(installed[None, :], [j])[0]
 
+    def _template(self, nr: int, k: int) -> dict:
+        """The parts of an option set that depend only on (remaining struts, crew size):
+        option o = (direction, start, crew tuple) with ``ridx[o]`` the execution order
+        as indices into the remaining struts (CCW: rotations; CW: reversed rotations)."""
+        key = (nr, k)
+        tp = self._templates.get(key)
+        if tp is not None:
+            return tp
+        K, R = self.K, self.R
+        tup = self.tuples[k]
+        rot = (np.arange(nr)[:, None] + np.arange(nr)[None, :]) % nr   # row s: start s
+        ridx = np.concatenate([rot, (nr - 1) - rot])                   # (2 nr, nr)
+        n_sq, n_t = len(ridx), len(tup)
+        N = n_sq * n_t
+        crew = np.full((N, K), R, np.int16)
+        crew[:, :k] = np.tile(tup, (n_sq, 1))
+        cmask = np.zeros((N, K), bool)
+        cmask[:, :k] = True
+        fidx = np.zeros((N, K), np.int16)
+        fidx[:, :k] = np.repeat(ridx[:, :k], n_t, axis=0)
+        d_arr = np.repeat(np.array([COUNTER_CLOCKWISE] * nr + [CLOCKWISE] * nr, np.int8), n_t)
+        tp = dict(N=N, ridx=np.repeat(ridx, n_t, axis=0),
+                  robots=np.tile(tup[:, np.arange(nr) % k], (n_sq, 1)), crew=crew,
+                  cmask=cmask, fidx=fidx, qlast=np.arange(k) + k * ((nr - 1 - np.arange(k)) // k),
+                  dir=d_arr, d01=(d_arr > 0).astype(np.int64),
+                  bits=np.tile((1 << tup).sum(axis=1), n_sq).astype(np.int64),
+                  tidx=np.tile(np.arange(n_t), n_sq))
+        self._templates[key] = tp
+        return tp
+
     def _build_options(self, j: int, rem_mask: np.ndarray, key: int) -> _OptionSet:
         order = self.order[j]
         pos = np.flatnonzero(rem_mask)          # positions in the full CCW order
         nr = len(pos)
         if nr == 0:
             raise AssertionError("internal: options of a complete SVE")
-        Q, K, R = self.Q, self.K, self.R
+        K, R = self.K, self.R
         k = int(min(self.need[j], R, nr))
-        tup = self.tuples[k]
-        rot = (np.arange(nr)[:, None] + np.arange(nr)[None, :]) % nr   # row s: start s
-        ridx = np.concatenate([rot, (nr - 1) - rot])        # indices into pos
-        seqs = pos[ridx]                                    # (2 nr, nr) positions
-        dirs = [COUNTER_CLOCKWISE] * nr + [CLOCKWISE] * nr
-        starts = seqs[:, 0]
-        n_sq, n_t = len(seqs), len(tup)
-        N = n_sq * n_t
-        struts = np.repeat(order[seqs], n_t, axis=0)           # (N, nr)
-        robots = np.tile(tup[:, np.arange(nr) % k], (n_sq, 1))  # (N, nr)
-        st = np.full((N, Q), -1, np.int64)
-        rb = np.full((N, Q), -1, np.int64)
-        st[:, :nr], rb[:, :nr] = struts, robots
-        crew = np.full((N, K), R, np.int64)
-        crew[:, :k] = np.tile(tup, (n_sq, 1))
-        cmask = np.zeros((N, K), bool)
-        cmask[:, :k] = True
-        fsite = np.zeros((N, K), np.int64)
+        tp = self._template(nr, k)
+        N = tp["N"]
+        struts = order[pos[tp["ridx"]]]                          # (N, nr)
+        robots = tp["robots"]
+        fsite = np.zeros((N, K), np.int32)
         fsite[:, :k] = struts[:, :k]
-        fidx = np.zeros((N, K), np.int64)
-        fidx[:, :k] = np.repeat(ridx[:, :k], n_t, axis=0)
-        qlast = np.arange(k) + k * ((nr - 1 - np.arange(k)) // k)
-        lsite = np.zeros((N, K), np.int64)
+        qlast = tp["qlast"]
+        lsite = np.zeros((N, K), np.int32)
         lsite[:, :k] = struts[:, qlast]
         # max-plus matrix by propagating unit inputs through the serial recurrence
         inst = self.tm.install_time_s
@@ -569,15 +590,55 @@ class _Problem:
         M[:, 0, :] = ends[-1]
         for i in range(k):
             M[:, 1 + i, :] = ends[qlast[i]]
-        d_arr = np.repeat(np.array(dirs, np.int64), n_t)
-        bits = np.tile((1 << tup).sum(axis=1), n_sq).astype(np.int64)
-        low = ((d_arr > 0).astype(np.int64) * Q + np.repeat(np.array(starts), n_t)) \
-            * self.max_tuples + np.tile(np.arange(n_t), n_sq)
-        lo, hi = self.pool.add(crew=crew, cmask=cmask, fsite=fsite, fidx=fidx, lsite=lsite, M=M,
-                               dir=d_arr, bits=bits, low=low, st=st, rb=rb)
-        res = _OptionSet(j, lo, hi, order[pos], k, nr)
+        lo, hi = self.pool.add(crew=tp["crew"], cmask=tp["cmask"], fsite=fsite,
+                               fidx=tp["fidx"], lsite=lsite, M=M, dir=tp["dir"],
+                               bits=tp["bits"], oset=np.full(N, len(self.sets), np.int32),
+                               nins=np.full(N, nr, np.int16))
+        res = _OptionSet(j, lo, hi, order[pos], k, nr, key)
+        self.sets.append(res)
         self._opt_cache[key] = res
         return res
+
+    def tasks_of(self, o: int):
+        """(strut indices in execution order, robot of each) of pool option ``o``."""
+        s = self.sets[int(self.pool.oset[o])]
+        tp = self._template(s.nr, s.k)
+        i = int(o) - s.lo
+        return s.inst[tp["ridx"][i]], tp["robots"][i]
+
+    # -- the cache of options (and everything holding pool indices) can be dropped
+    def reset_cache(self) -> None:
+        """Forget every option set, the prefix trie and the order memo (memory bound
+        for large trusses; plans must be made :meth:`portable` first)."""
+        self.pool = _Pool()
+        self._opt_cache = {}
+        self.sets = []
+        self.trie = _Trie(self.K + 1)
+        self.order_memo = {}
+
+    def portable(self, plan):
+        """A plan with its options as (option-set key, index in the set)."""
+        order, choices = plan
+        return list(order), [None if c < 0 else (
+            self.sets[int(self.pool.oset[c])].key, int(c) - self.sets[int(self.pool.oset[c])].lo)
+            for c in choices]
+
+    def resolve(self, pplan):
+        """Inverse of :meth:`portable` with the current cache (rebuilding option sets)."""
+        order, pc = pplan
+        out = []
+        for c in pc:
+            if c is None:
+                out.append(-1)
+                continue
+            key, i = c
+            s = self._opt_cache.get(key)
+            if s is None:
+                jj = key >> self.Q
+                mask = ((key & (self.code_base - 1)) >> np.arange(len(self.order[jj]))) & 1
+                s = self._build_options(jj, mask.astype(bool), key)
+            out.append(s.lo + i)
+        return list(order), out
 
     def initial_robots(self):
         """(P, F) rows of the start state, dummy robot included."""
@@ -1175,7 +1236,8 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
                 o = np.lexsort((jj, d, ka))
                 ka, jj, lastj = ka[o], jj[o], lastj[o]
                 rank = np.arange(len(ka)) - np.searchsorted(ka, ka, "left")
-                keep = (rank < ao.candidates) | (lastj == n)   # first SVE: all allowed
+                big = np.bincount(ka, minlength=len(act))[ka] > 2 * ao.candidates
+                keep = (rank < ao.candidates) | (lastj == n) | ~big   # first SVE: all
                 ka, jj = ka[keep], jj[keep]
             kr = act[ka]
             # ---- eq. 2: next SVE, numerator sigma^a omega^b S^c (eta^time_beta)
@@ -1197,7 +1259,7 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
             if ao.time_beta > 0:        # time heuristic: idle time the SVE adds
                 kid = _children(prob, b, kr, jj, node[kr])
                 oi = prob.trie.oi[kid]
-                nins = (prob.pool.st[oi] >= 0).sum(axis=1)
+                nins = prob.pool.nins[oi]
                 idle = prob.trie.out[kid, 0] - b.T[kr] - nins * inst
                 w = w * (1.0 + np.maximum(idle, 0.0) / max(inst, 1e-9)) ** -ao.time_beta
             pick = _segment_choice(ka, w, len(act), rng)
@@ -1238,6 +1300,11 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
                     best_plan, best_val, best_it = hit[0], hit[1], it
                 if len(seen) >= want:
                     break
+        if prob.pool.n > POOL_LIMIT:        # bound the memory of large trusses
+            pp = prob.portable(best_plan) if best_plan is not None else None
+            prob.reset_cache()
+            ls_memo.clear()
+            best_plan = prob.resolve(pp) if pp is not None else None
         if not uniform:   # eqs. 5-7 (+ elitist deposit, see module doc)
             sigma *= 1.0 - ao.evaporation_rho
             k = np.concatenate(tr_k)
@@ -1277,24 +1344,17 @@ def _pareto(P, F, T, ld, lc):
     return np.flatnonzero(keep)
 
 
-def _exact(prob: _Problem):
-    """Exact optimum and all optimal SVE orders (see module doc for the method).
-
-    Labels of one prefix share the installed / assembled sets (they depend on the SVE
-    order only) and are held as arrays, expanded and filtered vectorized.
-    """
-    if prob.n > prob.opts.exact_max_sves:
-        raise ValueError(f"exact solver: {prob.n} SVEs > exact_max_sves="
-                         f"{prob.opts.exact_max_sves}")
-    ub_plan, ub = _greedy(prob)
-    ub_plan, ub, _ = _local_search(prob, ub_plan, ub)
+def _label_search(prob: _Problem, ub: float, fixed=None, max_listed: int = 1):
+    """Depth-first search over SVE orders (only ``fixed``, an SVE order, if given) with
+    Pareto sets of labels per prefix, cut at the bound ``ub`` (module doc, exact solver).
+    Returns (best value, {order tuple: (value, choices)} of every order reaching it (at
+    most ``max_listed``), nodes visited); the dict is empty if nothing beats or ties ub."""
     inst = prob.tm.install_time_s
     eps = 1e-6
-    max_listed = prob.opts.exact_max_listed
-    best = {"val": ub, "found": {}}      # order tuple -> (value, choices)
+    best = {"val": ub, "found": {}}
     nodes = [0]
 
-    def dfs(base: _Batch, P, F, T, ld, lc, hist):
+    def dfs(base: _Batch, P, F, T, ld, lc, hist, depth):
         nodes[0] += 1
         if base.assembled[0].all():
             i = int(np.argmin(T))
@@ -1309,45 +1369,82 @@ def _exact(prob: _Problem):
                 best["found"][tuple(order)] = (v, ch)
             return
         remaining = int((~base.installed[0, :prob.S]).sum())
+        if fixed is None:
+            cands = base.allowed(0)
+        else:
+            while base.assembled[0, fixed[depth]]:
+                depth += 1
+            cands = [fixed[depth]]
         kids = []
-        for j in base.allowed(0):
+        L = len(T)
+        for j in cands:
             s = prob.options(int(j), base.installed[0])
-            n_opt, L = s.hi - s.lo, len(T)
-            li = np.repeat(np.arange(L), n_opt)
-            oi = np.tile(np.arange(s.lo, s.hi), L)
-            out = prob.evaluate(P[li], F[li], T[li], ld[li], lc[li],
-                                np.full(len(li), base.first[0]), oi)
+            idx, seg, x, tend = prob.evaluate_sets(P, F, T, ld, lc, np.full(L, base.first[0]),
+                                                   [s] * L)
             child = base.copy()
-            child.apply(prob, [0], [int(j)], [s.lo], out[:1])
-            lb = out[:, 0] + inst * (remaining - s.nr) + prob.crew_gap_bound(
+            child.apply(prob, [0], [int(j)], [s.lo], np.zeros((1, prob.K + 1)))
+            lb = tend + inst * (remaining - s.nr) + prob.crew_gap_bound(
                 child.installed[0], child.assembled[0], s.k)
             ok = np.flatnonzero(lb <= best["val"] + eps)
             if ok.size == 0:
                 continue
-            P2, F2 = P[li[ok]], F[li[ok]]
-            prob.commit(P2, F2, np.arange(len(ok)), oi[ok], out[ok])
-            T2 = out[ok, 0]
-            ld2, lc2 = prob.pool.dir[oi[ok]], prob.pool.bits[oi[ok]]
+            out = prob.full(idx[ok], x[ok])
+            li, oi = seg[ok], idx[ok]
+            P2, F2 = P[li], F[li]
+            prob.commit(P2, F2, np.arange(len(ok)), oi, out)
+            T2 = out[:, 0]
+            ld2, lc2 = prob.pool.dir[oi], prob.pool.bits[oi]
             keep = _pareto(P2, F2, T2, ld2, lc2)
             kids.append((float(lb[ok].min()), int(j), child, P2[keep], F2[keep], T2[keep],
-                         ld2[keep], lc2[keep],
-                         np.column_stack([hist[li[ok[keep]]], oi[ok[keep]]]), lb[ok[keep]]))
+                         ld2[keep], lc2[keep], np.column_stack([hist[li[keep]], oi[keep]]),
+                         lb[ok[keep]]))
         kids.sort(key=lambda x: (x[0], x[1]))
         for lb0, _, child, P2, F2, T2, ld2, lc2, h2, lb2 in kids:
             if lb0 > best["val"] + eps:
                 continue
             k = lb2 <= best["val"] + eps
-            dfs(child, P2[k], F2[k], T2[k], ld2[k], lc2[k], h2[k])
+            dfs(child, P2[k], F2[k], T2[k], ld2[k], lc2[k], h2[k], depth + 1)
 
     s0 = _Batch.start(prob, 1)
-    dfs(s0, s0.P, s0.F, s0.T, s0.ldir, s0.lcrew, np.zeros((1, 0), np.int64))
+    dfs(s0, s0.P, s0.F, s0.T, s0.ldir, s0.lcrew, np.zeros((1, 0), np.int64), 0)
     v = best["val"]
-    found = {o: x for o, x in best["found"].items() if x[0] <= v + eps}
+    return v, {o: x for o, x in best["found"].items() if x[0] <= v + eps}, nodes[0]
+
+
+def _polish(prob: _Problem, plans, val: float, plan):
+    """Exact lower level for given SVE orders (extension): :func:`_label_search` along
+    each order of ``plans`` (list of plans), cut at the best value so far. Returns the
+    best (plan, value) and the nodes visited."""
+    nodes = 0
+    for p in plans:
+        order = [j for j, c in zip(*p) if c >= 0]
+        v, found, nn = _label_search(prob, val, fixed=order)
+        nodes += nn
+        if found and v < val - 1e-9:
+            o = next(iter(found))
+            plan, val = (list(o), found[o][1]), v
+    return plan, val, nodes
+
+
+def _exact(prob: _Problem):
+    """Exact optimum and all optimal SVE orders (see module doc for the method).
+
+    Labels of one prefix share the installed / assembled sets (they depend on the SVE
+    order only) and are held as arrays, expanded and filtered vectorized. The incumbent
+    (first bound) is greedy, improved by local search and the exact lower level.
+    """
+    if prob.n > prob.opts.exact_max_sves:
+        raise ValueError(f"exact solver: {prob.n} SVEs > exact_max_sves="
+                         f"{prob.opts.exact_max_sves}")
+    ub_plan, ub = _greedy(prob)
+    ub_plan, ub, _ = _local_search(prob, ub_plan, ub)
+    ub_plan, ub, _ = _polish(prob, [ub_plan], ub, ub_plan)
+    v, found, nodes = _label_search(prob, ub, max_listed=prob.opts.exact_max_listed)
     if not found:   # cannot happen (the incumbent's order is re-found), but stay safe
         found = {tuple(ub_plan[0]): (ub, ub_plan[1])}
     orders = sorted(found)
     plan = (list(orders[0]), found[orders[0]][1])
-    info = dict(iterations=1, best_iteration=1, evaluations=nodes[0],
+    info = dict(iterations=1, best_iteration=1, evaluations=nodes,
                 optimal_orders=tuple(orders))
     return plan, float(found[orders[0]][0]), info
 
@@ -1368,8 +1465,7 @@ def _build_result(prob: _Problem, plan, solver, seed, runtime, info) -> Sequence
         if o < 0:
             directions[sid] = 0
             continue
-        val = pool.st[o] >= 0
-        struts, robots = pool.st[o][val], pool.rb[o][val]
+        struts, robots = prob.tasks_of(o)
         crew = set(robots.tolist())
         d = int(pool.dir[o])
         directions[sid] = d
