@@ -114,15 +114,17 @@ def test_exact_lists_all_optima_of_symmetric_case():
 
 
 def test_same_seed_same_answer_and_aco_not_worse_than_greedy():
-    s = Sequencer(SMALL_ACO)
-    a = s.solve(PAPER, FLEET, solver="aco", rng=np.random.default_rng(7))
-    b = s.solve(PAPER, FLEET, solver="aco", rng=np.random.default_rng(7))
-    assert a.tasks == b.tasks and a.assembly_time_s == b.assembly_time_s
-    g = s.solve(PAPER, FLEET, solver="greedy")
-    assert a.assembly_time_s <= g.assembly_time_s + 1e-9
-    check_sequence(PAPER, a, SMALL_ACO, FLEET)
-    assert a.evaluations == 8 * 30 + 1
-    assert "(" in a.table() and len(a.table().splitlines()) == 7
+    for opts in (SMALL_ACO, replace(SMALL_ACO, aco=replace(SMALL_ACO.aco,
+                                                           local_search_ants=0))):
+        s = Sequencer(opts)
+        a = s.solve(PAPER, FLEET, solver="aco", rng=np.random.default_rng(7))
+        b = s.solve(PAPER, FLEET, solver="aco", rng=np.random.default_rng(7))
+        assert a.tasks == b.tasks and a.assembly_time_s == b.assembly_time_s
+        g = s.solve(PAPER, FLEET, solver="greedy")
+        assert a.assembly_time_s <= g.assembly_time_s + 1e-9
+        check_sequence(PAPER, a, opts, FLEET)
+        assert "(" in a.table() and len(a.table().splitlines()) == 7
+    assert a.evaluations == 8 * 30 + 1      # ACO alone: ants x iterations + greedy seed
 
 
 def test_assembled_struts_are_not_replanned():
@@ -171,3 +173,154 @@ def test_config_defaults_are_the_papers():
             a.initial_pheromone) == (15, 100, 1.0, 0.8, 0.1, 10.0, 0.1, 1.0)
     assert o.crew_size("pyramid") == 3 and o.crew_size("tetrahedron") == 2
     assert len(fleet_from_config(cfg)) == 3
+
+
+# ------------------------------------------------------------------ round 2: engine
+def _problem(truss, fleet, opts=None):
+    from truss_assembly.core import sequencing as sq
+    opts = opts or SequencerOptions()
+    cost = DistanceTransferCost(opts.time.robot_speed_mps, opts.time.transfer_overhead_s)
+    return sq, sq._Problem(truss, fleet, opts, cost, ())
+
+
+@pytest.fixture(scope="module")
+def paper_cell():
+    """The paper case with the robots and time model of config/cell.yaml (the bench's)."""
+    from truss_assembly.core.config import default_config_path, load_cell_config
+    from truss_assembly.core.sequencing import fleet_from_config, sequencer_options_from_config
+    cfg = load_cell_config(default_config_path())
+    opts = sequencer_options_from_config(cfg)
+    fleet = fleet_from_config(cfg)
+    ex = Sequencer(opts).solve(PAPER, fleet, solver="exact")
+    return opts, fleet, ex
+
+
+def test_aco_reaches_exact_optimum_on_paper_case(paper_cell):
+    opts, fleet, ex = paper_cell
+    check_sequence(PAPER, ex, opts, fleet)
+    g = Sequencer(opts).solve(PAPER, fleet, solver="greedy")
+    assert ex.assembly_time_s < g.assembly_time_s - 1.0      # not a trivial instance
+    for seed in (0, 1, 2):
+        r = Sequencer(opts).solve(PAPER, fleet, solver="aco", seed=seed)
+        check_sequence(PAPER, r, opts, fleet)
+        assert r.assembly_time_s == pytest.approx(ex.assembly_time_s, abs=1e-6)
+        assert tuple(r.sve_order) in ex.optimal_orders
+    alone = replace(opts, aco=replace(opts.aco, local_search_ants=0))
+    r = Sequencer(alone).solve(PAPER, fleet, solver="aco", seed=0)
+    assert ex.assembly_time_s - 1e-6 <= r.assembly_time_s <= g.assembly_time_s + 1e-9
+
+
+def test_exact_optimal_orders_are_all_optimal_and_complete(paper_cell):
+    """Every listed order attains the optimum with the exact lower level; no order does
+    better with the greedy lower level (a random sample of orders), and those of the
+    sample that reach the optimum are listed."""
+    opts, fleet, ex = paper_cell
+    sq, prob = _problem(PAPER, fleet, opts)
+    ids = list(PAPER.sve_ids)
+    assert len(ex.optimal_orders) >= 1
+    for order in ex.optimal_orders:
+        v, found, _ = sq._label_search(prob, np.inf, fixed=[ids.index(x) for x in order])
+        assert v == pytest.approx(ex.assembly_time_s, abs=1e-6)
+    from itertools import permutations
+    perms = [list(p) for p in permutations(range(PAPER.n_sves))]
+    pick = np.random.default_rng(0).choice(len(perms), 400, replace=False)
+    orders = [perms[i] for i in pick] + [[ids.index(x) for x in o] for o in ex.optimal_orders]
+    T, _ = sq._decode(prob, orders)
+    assert T.min() >= ex.assembly_time_s - 1e-6
+    for i in np.flatnonzero(T <= ex.assembly_time_s + 1e-6):
+        assert tuple(ids[j] for j in orders[i]) in ex.optimal_orders
+
+
+def _brute_force(sq, prob):
+    """Every SVE order x every option of every SVE, by the per-lane evaluator."""
+    from itertools import permutations, product
+    best, arg = np.inf, set()
+    for order in permutations(range(prob.n)):
+        b = sq._Batch.start(prob, 1)
+        if not _connected_order(prob, order):
+            continue
+        rows = [(b.P[0], b.F[0], b.T[0], b.ldir[0], b.lcrew[0], b.first[0], b.installed[0])]
+        for j in order:
+            nxt = []
+            for P, F, T, ld, lc, first, inst in rows:
+                s = prob.options(j, inst)
+                for o in range(s.lo, s.hi):
+                    out = prob.evaluate(P[None], F[None], np.array([T]), np.array([ld]),
+                                        np.array([lc]), np.array([first]), np.array([o]))
+                    P2, F2 = P[None].copy(), F[None].copy()
+                    prob.commit(P2, F2, [0], np.array([o]), out)
+                    i2 = inst.copy()
+                    i2[prob.sve_strut_pad[j]] = True
+                    nxt.append((P2[0], F2[0], out[0, 0], int(prob.pool.dir[o]),
+                                int(prob.pool.bits[o]), False, i2))
+            rows = nxt
+        v = min(r[2] for r in rows)
+        if v < best - 1e-6:
+            best, arg = v, {order}
+        elif v <= best + 1e-6:
+            arg.add(order)
+    del product
+    return best, arg
+
+
+def _connected_order(prob, order):
+    nodes = set()
+    for k, j in enumerate(order):
+        nj = set(prob.truss.sve_nodes(j).tolist())
+        if k and not nodes & nj:
+            return False
+        nodes |= nj
+    return True
+
+
+@pytest.mark.parametrize("sves", [["d", "e"], ["a", "d"], ["f", "g"]])
+def test_exact_agrees_with_brute_force(sves):
+    t = PAPER.subset(sves)
+    sq, prob = _problem(t, FLEET)
+    best, arg = _brute_force(sq, prob)
+    ex = Sequencer(SequencerOptions()).solve(t, FLEET, solver="exact")
+    assert ex.assembly_time_s == pytest.approx(best, abs=1e-6)
+    ids = list(t.sve_ids)
+    assert {tuple(ids.index(x) for x in o) for o in ex.optimal_orders} == arg
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(length=st.integers(1, 2), robots=st.integers(1, 4), seed=st.integers(0, 2**31 - 1))
+def test_max_plus_decode_equals_scalar_replay(length, robots, seed):
+    """The vectorized max-plus evaluation of random SVE orders equals the independent
+    scalar replay of the time model (the one that builds the tasks)."""
+    t = octet_truss(1, 1, length)
+    rng = np.random.default_rng(seed)
+    fleet = RobotFleet.at(rng.uniform(-6, 6, size=(robots, 3)),
+                          free_at_s=rng.uniform(0, 100, size=robots))
+    sq, prob = _problem(t, fleet)
+    orders = []
+    for _ in range(3):   # random connected orders: grow from a random SVE
+        b = sq._Batch.start(prob, 1)
+        o, node = [], np.zeros(1, np.int64)
+        while not b.assembled[0].all():
+            j = int(rng.choice(b.allowed(0)))
+            o.append(j)
+            node = sq._lower_step(prob, b, [0], [j], node)
+        orders.append(o)
+    T, plans = sq._decode(prob, orders)
+    for v, plan in zip(T, plans):
+        res = sq._build_result(prob, plan, "test", None, 0.0,
+                               dict(iterations=1, best_iteration=1, evaluations=1))
+        assert res.assembly_time_s == pytest.approx(v, rel=1e-12, abs=1e-9)
+        check_sequence(t, res, SequencerOptions(), fleet)
+
+
+def test_large_truss_aco_beats_baselines_quickly():
+    """A 40-SVE beam with few iterations: the ants themselves (not the greedy seed) are
+    no worse than greedy, and far better than random restarts."""
+    t = octet_truss(1, 1, 4)
+    c = t.nodes.mean(axis=0)
+    fleet = RobotFleet.at(c + np.array([[-6.0, 0, 0], [0, -6.0, 0], [0, 6.0, 0]]))
+    opts = SequencerOptions(aco=AcoOptions(iterations=8))
+    aco = Sequencer(opts).solve(t, fleet, solver="aco", seed=1)
+    g = Sequencer(opts).solve(t, fleet, solver="greedy")
+    r = Sequencer(opts).solve(t, fleet, solver="random", seed=1)
+    check_sequence(t, aco, opts, fleet)
+    assert aco.ants_best_s <= g.assembly_time_s + 1e-9
+    assert aco.assembly_time_s < r.assembly_time_s
