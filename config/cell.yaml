@@ -41,7 +41,7 @@ sequencer:
       local_search_max_sves: 12               # local search only up to this many SVEs
       candidates: 4                           # candidate list: nearest allowed SVEs when more
                                               # than twice as many are allowed (0 = all)
-      max_sve_steps: 300000                   # cap on ants*iterations*SVEs (large trusses)
+      max_sve_steps: 150000                   # cap on ants*iterations*SVEs (large trusses)
     exact:
       max_sves: 10                            # exact solver refuses larger trusses
       max_listed: 1000                        # optimal SVE orders listed at most

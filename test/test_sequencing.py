@@ -324,3 +324,15 @@ def test_large_truss_aco_beats_baselines_quickly():
     check_sequence(t, aco, opts, fleet)
     assert aco.ants_best_s <= g.assembly_time_s + 1e-9
     assert aco.assembly_time_s < r.assembly_time_s
+
+
+def test_cache_reset_keeps_the_answer(monkeypatch):
+    """Dropping the option cache mid-run (memory bound of large trusses) changes nothing."""
+    from truss_assembly.core import sequencing as sq
+    t = octet_truss(1, 1, 3)
+    fleet = RobotFleet.at([[-6.0, 0, 0], [0, -6.0, 3], [0, 6.0, 3]])
+    o = SequencerOptions(aco=AcoOptions(iterations=3))
+    a = Sequencer(o).solve(t, fleet, solver="aco", seed=2)
+    monkeypatch.setattr(sq, "POOL_LIMIT", 1500)
+    b = Sequencer(o).solve(t, fleet, solver="aco", seed=2)
+    assert a.tasks == b.tasks and a.assembly_time_s == b.assembly_time_s

@@ -95,7 +95,7 @@ COUNTER_CLOCKWISE = -1  #: paper's "-" assembly direction
 SOLVERS = ("aco", "exact", "greedy", "random")
 #: options kept in the cache before the colony drops it between iterations (memory bound:
 #: ~150 bytes each; large trusses build a new option set per SVE and remaining-strut set)
-POOL_LIMIT = 300_000
+POOL_LIMIT = 400_000
 
 
 # ---------------------------------------------------------------------------- options
@@ -153,7 +153,7 @@ class AcoOptions:
     local_search_ants: int = 3
     local_search_max_sves: int = 12
     candidates: int = 4
-    max_sve_steps: int = 300_000
+    max_sve_steps: int = 150_000
 
     def __post_init__(self):
         if self.ants < 1 or self.iterations < 1:
@@ -426,6 +426,11 @@ class _Trie:
         return np.array([g((a, b), -1) for a, b in zip(nodes.tolist(), js.tolist())],
                         np.int64)
 
+    def detached(self, k: int) -> np.ndarray:
+        """k fresh nodes for prefixes not in the trie (after a cache reset)."""
+        return self.add(np.full(k, -1), np.arange(-k, 0), np.zeros(k, np.int64),
+                        np.zeros((k, self.out.shape[1])))
+
     def add(self, nodes, js, ois, outs) -> np.ndarray:
         k = len(ois)
         if self.n + k > len(self.oi):
@@ -574,22 +579,19 @@ class _Problem:
             qq = np.arange(k, nr)
             intra = self.cost(robots[:, qq].ravel(), struts[:, qq - k].ravel(),
                               struts[:, qq].ravel(), self.sites).reshape(N, nr - k)
-        ends = []
-        earliest = np.full((N, K + 1), -np.inf)
-        earliest[:, 0] = 0.0
-        for q in range(nr):
-            if q < k:
-                avail = np.full((N, K + 1), -np.inf)
-                avail[:, 1 + q] = 0.0
-            else:
-                avail = ends[q - k] + intra[:, q - k, None]
-            end = np.maximum(avail, earliest) + inst
-            ends.append(end)
-            earliest = end
+        E = np.empty((N, nr, K + 1))
+        earliest = np.full(K + 1, -np.inf)     # the first k installs: same for all options
+        earliest[0] = 0.0
+        for q in range(min(k, nr)):
+            avail = np.full(K + 1, -np.inf)
+            avail[1 + q] = 0.0
+            earliest = np.maximum(avail, earliest) + inst
+            E[:, q] = earliest
+        for q in range(k, nr):
+            E[:, q] = np.maximum(E[:, q - k] + intra[:, q - k, None], E[:, q - 1]) + inst
         M = np.full((N, K + 1, K + 1), -np.inf)
-        M[:, 0, :] = ends[-1]
-        for i in range(k):
-            M[:, 1 + i, :] = ends[qlast[i]]
+        M[:, 0, :] = E[:, nr - 1]
+        M[:, 1:1 + k, :] = E[:, qlast]
         lo, hi = self.pool.add(crew=tp["crew"], cmask=tp["cmask"], fsite=fsite,
                                fidx=tp["fidx"], lsite=lsite, M=M, dir=tp["dir"],
                                bits=tp["bits"], oset=np.full(N, len(self.sets), np.int32),
@@ -619,26 +621,30 @@ class _Problem:
     def portable(self, plan):
         """A plan with its options as (option-set key, index in the set)."""
         order, choices = plan
-        return list(order), [None if c < 0 else (
-            self.sets[int(self.pool.oset[c])].key, int(c) - self.sets[int(self.pool.oset[c])].lo)
-            for c in choices]
+        return list(order), [self.portable_choice(c) for c in choices]
+
+    def portable_choice(self, c: int):
+        if c < 0:
+            return None
+        s = self.sets[int(self.pool.oset[c])]
+        return s.key, int(c) - s.lo
+
+    def resolve_choice(self, pc) -> int:
+        """Pool index of a :meth:`portable_choice` with the current cache (rebuilt)."""
+        if pc is None:
+            return -1
+        key, i = pc
+        s = self._opt_cache.get(key)
+        if s is None:
+            jj = key >> self.Q
+            mask = ((key & (self.code_base - 1)) >> np.arange(len(self.order[jj]))) & 1
+            s = self._build_options(jj, mask.astype(bool), key)
+        return s.lo + i
 
     def resolve(self, pplan):
         """Inverse of :meth:`portable` with the current cache (rebuilding option sets)."""
         order, pc = pplan
-        out = []
-        for c in pc:
-            if c is None:
-                out.append(-1)
-                continue
-            key, i = c
-            s = self._opt_cache.get(key)
-            if s is None:
-                jj = key >> self.Q
-                mask = ((key & (self.code_base - 1)) >> np.arange(len(self.order[jj]))) & 1
-                s = self._build_options(jj, mask.astype(bool), key)
-            out.append(s.lo + i)
-        return list(order), out
+        return list(order), [self.resolve_choice(c) for c in pc]
 
     def initial_robots(self):
         """(P, F) rows of the start state, dummy robot included."""
@@ -1183,6 +1189,17 @@ def _root_bound(prob: _Problem) -> float:
             + prob.crew_gap_bound(b.installed[0], b.assembled[0], 0))
 
 
+def _reset_cache(prob: _Problem, best_plan, b: _Batch):
+    """Drop the option cache mid-run, keeping the best plan and the lanes' choices valid
+    (re-expressed through portable choices). Returns the best plan."""
+    pp = prob.portable(best_plan) if best_plan is not None else None
+    rows, cols = np.nonzero(b.choice >= 0)
+    pcs = [prob.portable_choice(int(c)) for c in b.choice[rows, cols]]
+    prob.reset_cache()
+    b.choice[rows, cols] = [prob.resolve_choice(c) for c in pcs]
+    return prob.resolve(pp) if pp is not None else None
+
+
 def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
     """ACO (uniform=False) or random restarts (uniform=True); the m ants walk in lockstep
     so every step is one vectorized evaluation of all ants' candidate SVEs."""
@@ -1276,6 +1293,10 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
                 b.apply(prob, act, chosen, prob.trie.oi[kc], prob.trie.out[kc])
                 _note_free(prob, b, act, kc, before)
                 node[act] = kc
+            if prob.pool.n > POOL_LIMIT:        # bound the memory of large trusses
+                best_plan = _reset_cache(prob, best_plan, b)
+                node = prob.trie.detached(m)
+                ls_memo.clear()
         evals += m
         T = b.T
         ib = int(np.argmin(T))
@@ -1300,11 +1321,6 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
                     best_plan, best_val, best_it = hit[0], hit[1], it
                 if len(seen) >= want:
                     break
-        if prob.pool.n > POOL_LIMIT:        # bound the memory of large trusses
-            pp = prob.portable(best_plan) if best_plan is not None else None
-            prob.reset_cache()
-            ls_memo.clear()
-            best_plan = prob.resolve(pp) if pp is not None else None
         if not uniform:   # eqs. 5-7 (+ elitist deposit, see module doc)
             sigma *= 1.0 - ao.evaporation_rho
             k = np.concatenate(tr_k)
