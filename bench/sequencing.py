@@ -1,11 +1,15 @@
 """Benchmark of the mission sequencer; prints Markdown tables for the README.
 
 1. Paper case (config/trusses/paper_case.yaml, robots and time model from
-   config/cell.yaml): the exact optimum, then how many of 20 ACO seeds reach it and the
-   ACO time per run.
+   config/cell.yaml): the exact optimum, then how many of 20 ACO seeds reach it -- the
+   ACO alone (``local_search_ants = 0``) and ACO + local search (the config default) --
+   and the time per run.
 2. Generated octet beams of 10, 100 and 1,000 SVEs: ACO time and assembly time against
-   greedy and random restarts (random gets the ACO's number of evaluations).
+   greedy and random restarts (random gets the ACO's ants x iterations evaluations). "ants"
+   is the best sequence the ants built themselves (not the greedy seed).
 
+Times: CPU seconds of this process (``time.process_time``; numpy runs single-threaded
+here) -- the machine is shared, wall times are noisier and shown for the paper case.
 ``--quick``: 5 seeds and no 1,000-SVE row. Run: ``python bench/sequencing.py [--quick]``.
 """
 
@@ -16,6 +20,7 @@ import os
 import platform
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -34,39 +39,56 @@ from truss_assembly.core.sequencing import (  # noqa: E402
 from truss_assembly.core.truss import load_truss  # noqa: E402
 
 
+def timed(seq, *args, **kw):
+    c0 = time.process_time()
+    r = seq.solve(*args, **kw)
+    return r, time.process_time() - c0
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
     cfg = load_cell_config(ROOT / "config" / "cell.yaml")
     opts = sequencer_options_from_config(cfg)
+    alone = replace(opts, aco=replace(opts.aco, local_search_ants=0))
     fleet = fleet_from_config(cfg)
     seq = Sequencer(opts)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores "
-          f"(shared), python {platform.python_version()}, numpy {np.__version__}\n")
+          f"(shared, load average {load:.1f} at start), python {platform.python_version()}, "
+          f"numpy {np.__version__}\n")
 
     paper = load_truss(ROOT / "config" / "trusses" / "paper_case.yaml")
-    t0 = time.perf_counter()
-    ex = seq.solve(paper, fleet, solver="exact")
-    t_ex = time.perf_counter() - t0
-    seeds = range(5 if a.quick else 20)
-    runs = [seq.solve(paper, fleet, solver="aco", seed=s) for s in seeds]
-    hits = sum(abs(r.assembly_time_s - ex.assembly_time_s) < 1e-6 for r in runs)
-    times = np.array([r.runtime_s for r in runs])
-    vals = np.array([r.assembly_time_s for r in runs])
+    ex, t_ex = timed(seq, paper, fleet, solver="exact")
     g = seq.solve(paper, fleet, solver="greedy")
-    print("### Paper case (7 SVEs, 24 struts, 3 robots)\n")
-    print("| exact optimum (s) | optimal SVE orders | exact runtime (s) | ACO seeds at optimum "
-          "| ACO mean / worst (s) | ACO time per run (s) | greedy (s) |")
-    print("|---|---|---|---|---|---|---|")
-    print(f"| {ex.assembly_time_s:.1f} | {len(ex.optimal_orders)} | {t_ex:.1f} | "
-          f"{hits}/{len(runs)} | {vals.mean():.1f} / {vals.max():.1f} | "
-          f"{times.mean():.3f} (max {times.max():.3f}) | {g.assembly_time_s:.1f} |\n")
+    seeds = range(5 if a.quick else 20)
+    print(f"### Paper case (7 SVEs, 24 struts, 3 robots; {len(seeds)} seeds)\n")
+    print(f"exact optimum {ex.assembly_time_s:.1f} s, {len(ex.optimal_orders)} optimal SVE "
+          f"orders ({', '.join(''.join(o) for o in ex.optimal_orders)}), exact solver "
+          f"{t_ex:.1f} s CPU; greedy {g.assembly_time_s:.1f} s.\n")
+    print("| solver | seeds at the optimum | mean / worst (s) | evaluations per run "
+          "| CPU per run (s) | wall per run (s) |")
+    print("|---|---|---|---|---|---|")
+    for name, o, solver in (("ACO alone (paper eqs. 2-7 + documented extensions)", alone,
+                             "aco"),
+                            ("ACO + local search", opts, "aco"),
+                            ("random restarts (m x N_max evaluations)", opts, "random")):
+        s = Sequencer(o)
+        runs = [timed(s, paper, fleet, solver=solver, seed=k) for k in seeds]
+        vals = np.array([r.assembly_time_s for r, _ in runs])
+        hits = int(np.sum(np.abs(vals - ex.assembly_time_s) < 1e-6))
+        cpu = np.array([c for _, c in runs])
+        wall = np.array([r.runtime_s for r, _ in runs])
+        ev = np.mean([r.evaluations for r, _ in runs])
+        print(f"| {name} | {hits}/{len(runs)} | {vals.mean():.1f} / {vals.max():.1f} | "
+              f"{ev:.0f} | {cpu.mean():.3f} (max {cpu.max():.3f}) | {wall.mean():.3f} |",
+              flush=True)
 
-    print("### Generated octet beams (1 x 1 x L cells)\n")
-    print("| SVEs | struts | ACO iterations x ants | ACO time (s) | ACO (s) | greedy (s) "
-          "| random, same evaluations (s) | random time (s) |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("\n### Generated octet beams (1 x 1 x L cells)\n")
+    print("| SVEs | struts | ACO iterations x ants | ACO CPU (s) | ACO (s) | ants' own best (s) "
+          "| greedy (s) | greedy CPU (s) | random, same evaluations (s) | random CPU (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for length in ([1, 10] if a.quick else [1, 10, 100]):
         t = octet_truss(1, 1, length)
         c = t.nodes.mean(axis=0)
@@ -74,12 +96,13 @@ def main() -> None:
         fl = RobotFleet.at(c + np.array([[-span[0], 0, 0], [0, -span[1], 0],
                                          [0, span[1], 0]]) * 0.5 + [[-3, 0, 0], [0, -3, 0],
                                                                     [0, 3, 0]])
-        aco = seq.solve(t, fl, solver="aco", seed=1)
-        gr = seq.solve(t, fl, solver="greedy")
-        rnd = seq.solve(t, fl, solver="random", seed=1)
+        aco, t_aco = timed(seq, t, fl, solver="aco", seed=1)
+        gr, t_gr = timed(seq, t, fl, solver="greedy")
+        rnd, t_rnd = timed(seq, t, fl, solver="random", seed=1)
         print(f"| {t.n_sves} | {t.n_struts} | {aco.iterations} x {opts.aco.ants} | "
-              f"{aco.runtime_s:.2f} | {aco.assembly_time_s:.1f} | {gr.assembly_time_s:.1f} | "
-              f"{rnd.assembly_time_s:.1f} | {rnd.runtime_s:.2f} |", flush=True)
+              f"{t_aco:.2f} | {aco.assembly_time_s:.1f} | {aco.ants_best_s:.1f} | "
+              f"{gr.assembly_time_s:.1f} | {t_gr:.2f} | {rnd.assembly_time_s:.1f} | "
+              f"{t_rnd:.2f} |", flush=True)
 
 
 if __name__ == "__main__":

@@ -24,7 +24,8 @@ The decision (what a "sequence" is)
      The SVE's crew size is thus exactly k -- the paper's "each tetrahedron is assembled
      by two astronauts, each pentahedron by three". Round-robin is this model's choice: it
      lets each robot's transfer overlap the other crew members' installs.
-   Every solver here optimises over exactly this decision space.
+   The exact solver optimises over exactly this decision space; the ACO, greedy and
+   random solvers search it with the lower-level rules below.
 
 The time model (L_k of eq. 5), :class:`TimeModel`
 -------------------------------------------------
@@ -38,43 +39,73 @@ it ends. ``gap`` is 0 except before the first install of an SVE: ``crew_change_s
 SVE's crew set differs from the previous SVE's, plus ``direction_change_s`` if its
 direction differs. Assembly time = end of the last install (makespan).
 
+Evaluation (how it is fast): within one SVE option the recurrence is max-plus linear in
+its inputs -- ``x_0`` = end of the previous install + gap and ``x_i`` = arrival of crew
+slot i at its first strut -- so each option is compiled once (per SVE and set of
+remaining struts) into a (K+1) x (K+1) max-plus matrix M (K = largest crew). Applying an
+option to a state is ``max_c(M[:, c] + x_c)``; all options of all lanes (ants x candidate
+SVEs, or labels x options in the exact solver) are one array operation, and the only
+state-dependent transfers, one per (lane, robot, remaining strut), are computed once.
+The scalar replay that builds the :class:`Task` list is independent and checked against
+the search value on every solve.
+
 ACO (eqs. 2-7), :class:`AcoOptions`
 -----------------------------------
 Ant k at SVE i picks the next SVE j in its allowed set with probability (eq. 2)
-``sigma_ij^a omega_ij^b S_ij^c / sum_{l in allowed} sigma_il^a omega_il^b S_il^c`` (the
-paper's denominator repeats sigma three times -- a typo; the evident intent, the
-normalisation of the numerator, is implemented). From the virtual start the row of a
-virtual SVE "start" is used.
+``sigma_ij^a omega_ij^b S_ij^c eta_ij^time_beta / sum over the allowed set`` (the paper's
+denominator repeats sigma three times -- a typo; the evident intent, the normalisation
+of the numerator, is implemented). From the virtual start the row "start" is used;
+i is the last SVE with tasks.
 
 * omega (eq. 3, "1 if no mission, 0.1 otherwise"), read as the robot-mission conflict:
   1 when the robots SVE j needs are free for it -- the q-th earliest robot to reach j's
   centroid (free time + distance estimate) arrives no later than the q-th install could
   start, ``T + q * install_time_s``, for q < k_j -- else 0.1 (robots still busy on other
   missions or too far away).
-* S (eq. 4): 1 if j's crew size is smaller than i's, 0.5 equal, 0.1 larger.
-* Lower level ("assembly direction and time as heuristic information"): having chosen j,
-  the ant evaluates every (direction, start, crew) option of j by the time model and picks
-  one with probability proportional to ``tau_jo^a * (dt_min / dt_o)^time_beta`` where
-  ``dt_o`` is the time option o adds (waits, gaps for crew / direction changes, installs)
-  and tau a second pheromone table on (SVE, option).
-* After all m ants: evaporation ``sigma <- (1 - rho) sigma`` (eq. 7) and each ant deposits
-  ``W / L_k`` on every transition (i, j) of its sequence (eqs. 5, 6) and on every
-  (SVE, option) it used. Extension (documented, ``elitist_weight``, 0 = pure paper): the
-  best-so-far sequence also deposits ``elitist_weight * W / L_best``.
-* ``seed_with_greedy`` (extension, on by default): the greedy solution is the initial
-  best-so-far, so the ACO result is never worse than greedy. The greedy run is counted
-  as one evaluation.
-* ``max_sve_steps`` (scaling, documented): iterations are capped at
-  ``max(1, max_sve_steps // (ants * n_sves))`` so a 1,000-SVE run stays within its time
-  goal; the paper case (7 SVEs) always runs the full N_max.
+* S (eq. 4): 1 if j's crew size is smaller than i's, 0.5 equal, 0.1 larger (0.5 first).
+* eta ("assembly direction and time as heuristic information", section 3): with j's
+  lower-level choice below, ``eta = 1 / (1 + idle / install_time_s)`` where idle = time
+  j adds beyond its own installs (waits for robots, crew / direction-change gaps: the
+  direction enters here). ``time_beta = 0`` gives the paper's eq. 2 exactly.
+* Lower level (direction, start strut, crew), a deterministic rule: every option of j is
+  evaluated and the one whose last install ends earliest is used (ties: smallest sum of
+  the crew's free times, then direction / start / crew order). An ant's plan is thus a
+  function of its SVE order; a trie of order prefixes memoises the steps.
+  This rule is greedy per SVE: an instance can need a non-greedy lower-level choice to
+  reach the exact optimum (the exact solver does not have that restriction).
+* Deposit (eqs. 5-7): after all m ants, ``sigma <- (1 - rho) sigma`` and each ant adds
+  ``W / L_k`` on every transition (i, j) it used, with ``L_k = 1 + (T_k - T_lb) /
+  install_time_s``: the assembly quality measured as the time above an admissible lower
+  bound T_lb of the instance (all installs back to back after the first robot can reach
+  a strut, plus the unavoidable crew changes) in install durations. The paper leaves the
+  unit of L_k open; with L_k in seconds (~1600 s) W / L_k ~ 0.006 against sigma_0 = 1,
+  so the pheromone never learns (the evident intent is deposits comparable to sigma_0),
+  and a ratio to a fixed reference would only distinguish sequences by a few percent.
+* Extensions, each documented and switchable: ``elitist_weight`` (the best-so-far
+  sequence also deposits ``elitist_weight * W / L_best``; 0 = paper), ``time_beta`` (eta
+  above; 0 = paper), ``seed_with_greedy`` (greedy is the initial best-so-far: never worse
+  than greedy; the ants' own best is reported separately as ``ants_best_s``),
+  ``candidates`` (restricted candidate list: when an ant's allowed set has more than
+  2 x candidates SVEs -- large trusses -- only the ``candidates`` nearest to its last SVE
+  by centroid distance are considered; the first SVE is chosen from all),
+  ``local_search_ants`` ("past the paper": best-improvement local search on the SVE
+  order -- insertion, swap and segment-reversal moves, every neighbour decoded with the
+  same lower-level rule and objective -- from the ``local_search_ants`` best distinct ants
+  of every iteration and from every ant of the first; only for at most
+  ``local_search_max_sves`` SVEs; 0 = ACO alone) and ``max_sve_steps`` (iterations are
+  capped at ``max(1, max_sve_steps // (ants * n_sves))``: 10 at 1,000 SVEs; the paper
+  case always runs the full N_max).
 
 Exact solver: depth-first search over SVE orders with, at each prefix, the Pareto set of
 partial plans (labels). A label is (robot sites, robot free times, end of last install,
 last crew set, last direction); label A dominates B at the same prefix when the discrete
 parts are equal and A's times are all <= B's -- the time model is monotone in them, so
-every completion of B is no better than the same completion of A. Prefixes whose lower
-bound ``T + remaining struts * install_time_s`` exceeds the best known value (greedy to
-start) are cut. This returns the optimum and ALL SVE orders that attain it (up to
+every completion of B is no better than the same completion of A. A label is cut when
+its lower bound ``T + remaining struts * install_time_s + unavoidable crew changes``
+(the sizes the remaining SVEs surely need, see :meth:`_Problem.crew_gap_bound`) exceeds
+the incumbent: greedy, improved by the local search and by the exact lower level along
+its order. Children are expanded best bound first. Labels of different orders are never
+merged, so the search returns the optimum and ALL SVE orders that attain it (up to
 ``exact_max_listed``), each with one optimal plan.
 """
 
@@ -133,9 +164,12 @@ class AcoOptions:
 
     ants (m), iterations (N_max), alpha (a), beta (b, omega), gamma (c, S), deposit_w (W),
     evaporation_rho (rho), initial_pheromone (sigma_0): the paper's symbols.
-    time_beta: exponent of the lower-level time heuristic (dt_min / dt_o).
+    time_beta: exponent of the time heuristic eta in eq. 2 (0 = the paper's eq. 2).
     elitist_weight: extra deposit of the best-so-far (multiples of W / L_best); 0 = paper.
     seed_with_greedy: start best-so-far from the greedy solution.
+    local_search_ants: ants per iteration improved by local search (0 = ACO alone).
+    local_search_max_sves: no local search on trusses with more SVEs.
+    candidates: candidate-list size for large allowed sets (0 = always all).
     max_sve_steps: cap on ants * iterations * n_sves (iterations reduced above it).
     """
 
