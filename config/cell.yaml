@@ -37,7 +37,7 @@ sequencer:
       time_beta: 4.0                          # exponent of the time heuristic in eq. 2 (0 = paper)
       elitist_weight: 1.0                     # best-so-far deposit, x W/L_best (0 = paper)
       seed_with_greedy: true                  # greedy solution = initial best-so-far
-      local_search_ants: 3                    # ants improved by local search per iteration (0 = off)
+      local_search_ants: 1                    # ants improved by local search per iteration (0 = off)
       local_search_max_sves: 12               # local search only up to this many SVEs
       candidates: 4                           # candidate list: nearest allowed SVEs when more
                                               # than twice as many are allowed (0 = all)

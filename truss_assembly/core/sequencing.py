@@ -184,7 +184,7 @@ class AcoOptions:
     time_beta: float = 4.0
     elitist_weight: float = 1.0
     seed_with_greedy: bool = True
-    local_search_ants: int = 3
+    local_search_ants: int = 1
     local_search_max_sves: int = 12
     candidates: int = 4
     max_sve_steps: int = 150_000
