@@ -336,3 +336,9 @@ def test_cache_reset_keeps_the_answer(monkeypatch):
     monkeypatch.setattr(sq, "POOL_LIMIT", 1500)
     b = Sequencer(o).solve(t, fleet, solver="aco", seed=2)
     assert a.tasks == b.tasks and a.assembly_time_s == b.assembly_time_s
+
+
+@pytest.mark.parametrize("field", ["time_beta", "local_search_ants", "candidates"])
+def test_aco_options_reject_negative(field):
+    with pytest.raises(ValueError, match=field):
+        AcoOptions(**{field: -1})

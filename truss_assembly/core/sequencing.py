@@ -196,6 +196,11 @@ class AcoOptions:
             raise ValueError("AcoOptions.evaporation_rho must be in [0, 1]")
         if self.initial_pheromone <= 0 or self.deposit_w < 0:
             raise ValueError("AcoOptions: initial_pheromone > 0 and deposit_w >= 0 required")
+        for k in ("time_beta", "elitist_weight", "local_search_ants", "local_search_max_sves",
+                  "candidates", "max_sve_steps"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"AcoOptions.{k} must be finite and >= 0, got {v!r}")
 
 
 @dataclass(frozen=True)
