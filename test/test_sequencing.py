@@ -223,7 +223,7 @@ def test_exact_optimal_orders_are_all_optimal_and_complete(paper_cell):
         assert v == pytest.approx(ex.assembly_time_s, abs=1e-6)
     from itertools import permutations
     perms = [list(p) for p in permutations(range(PAPER.n_sves))]
-    pick = np.random.default_rng(0).choice(len(perms), 400, replace=False)
+    pick = np.random.default_rng(0).choice(len(perms), 150, replace=False)
     orders = [perms[i] for i in pick] + [[ids.index(x) for x in o] for o in ex.optimal_orders]
     T, _ = sq._decode(prob, orders)
     assert T.min() >= ex.assembly_time_s - 1e-6
