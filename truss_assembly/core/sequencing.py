@@ -24,7 +24,8 @@ The decision (what a "sequence" is)
      The SVE's crew size is thus exactly k -- the paper's "each tetrahedron is assembled
      by two astronauts, each pentahedron by three". Round-robin is this model's choice: it
      lets each robot's transfer overlap the other crew members' installs.
-   Every solver here optimises over exactly this decision space.
+   The exact solver optimises over exactly this decision space; the ACO, greedy and
+   random solvers search it with the lower-level rules below.
 
 The time model (L_k of eq. 5), :class:`TimeModel`
 -------------------------------------------------
@@ -38,43 +39,73 @@ it ends. ``gap`` is 0 except before the first install of an SVE: ``crew_change_s
 SVE's crew set differs from the previous SVE's, plus ``direction_change_s`` if its
 direction differs. Assembly time = end of the last install (makespan).
 
+Evaluation (how it is fast): within one SVE option the recurrence is max-plus linear in
+its inputs -- ``x_0`` = end of the previous install + gap and ``x_i`` = arrival of crew
+slot i at its first strut -- so each option is compiled once (per SVE and set of
+remaining struts) into a (K+1) x (K+1) max-plus matrix M (K = largest crew). Applying an
+option to a state is ``max_c(M[:, c] + x_c)``; all options of all lanes (ants x candidate
+SVEs, or labels x options in the exact solver) are one array operation, and the only
+state-dependent transfers, one per (lane, robot, remaining strut), are computed once.
+The scalar replay that builds the :class:`Task` list is independent and checked against
+the search value on every solve.
+
 ACO (eqs. 2-7), :class:`AcoOptions`
 -----------------------------------
 Ant k at SVE i picks the next SVE j in its allowed set with probability (eq. 2)
-``sigma_ij^a omega_ij^b S_ij^c / sum_{l in allowed} sigma_il^a omega_il^b S_il^c`` (the
-paper's denominator repeats sigma three times -- a typo; the evident intent, the
-normalisation of the numerator, is implemented). From the virtual start the row of a
-virtual SVE "start" is used.
+``sigma_ij^a omega_ij^b S_ij^c eta_ij^time_beta / sum over the allowed set`` (the paper's
+denominator repeats sigma three times -- a typo; the evident intent, the normalisation
+of the numerator, is implemented). From the virtual start the row "start" is used;
+i is the last SVE with tasks.
 
 * omega (eq. 3, "1 if no mission, 0.1 otherwise"), read as the robot-mission conflict:
   1 when the robots SVE j needs are free for it -- the q-th earliest robot to reach j's
   centroid (free time + distance estimate) arrives no later than the q-th install could
   start, ``T + q * install_time_s``, for q < k_j -- else 0.1 (robots still busy on other
   missions or too far away).
-* S (eq. 4): 1 if j's crew size is smaller than i's, 0.5 equal, 0.1 larger.
-* Lower level ("assembly direction and time as heuristic information"): having chosen j,
-  the ant evaluates every (direction, start, crew) option of j by the time model and picks
-  one with probability proportional to ``tau_jo^a * (dt_min / dt_o)^time_beta`` where
-  ``dt_o`` is the time option o adds (waits, gaps for crew / direction changes, installs)
-  and tau a second pheromone table on (SVE, option).
-* After all m ants: evaporation ``sigma <- (1 - rho) sigma`` (eq. 7) and each ant deposits
-  ``W / L_k`` on every transition (i, j) of its sequence (eqs. 5, 6) and on every
-  (SVE, option) it used. Extension (documented, ``elitist_weight``, 0 = pure paper): the
-  best-so-far sequence also deposits ``elitist_weight * W / L_best``.
-* ``seed_with_greedy`` (extension, on by default): the greedy solution is the initial
-  best-so-far, so the ACO result is never worse than greedy. The greedy run is counted
-  as one evaluation.
-* ``max_sve_steps`` (scaling, documented): iterations are capped at
-  ``max(1, max_sve_steps // (ants * n_sves))`` so a 1,000-SVE run stays within its time
-  goal; the paper case (7 SVEs) always runs the full N_max.
+* S (eq. 4): 1 if j's crew size is smaller than i's, 0.5 equal, 0.1 larger (0.5 first).
+* eta ("assembly direction and time as heuristic information", section 3): with j's
+  lower-level choice below, ``eta = 1 / (1 + idle / install_time_s)`` where idle = time
+  j adds beyond its own installs (waits for robots, crew / direction-change gaps: the
+  direction enters here). ``time_beta = 0`` gives the paper's eq. 2 exactly.
+* Lower level (direction, start strut, crew), a deterministic rule: every option of j is
+  evaluated and the one whose last install ends earliest is used (ties: smallest sum of
+  the crew's free times, then direction / start / crew order). An ant's plan is thus a
+  function of its SVE order; a trie of order prefixes memoises the steps.
+  This rule is greedy per SVE: an instance can need a non-greedy lower-level choice to
+  reach the exact optimum (the exact solver does not have that restriction).
+* Deposit (eqs. 5-7): after all m ants, ``sigma <- (1 - rho) sigma`` and each ant adds
+  ``W / L_k`` on every transition (i, j) it used, with ``L_k = 1 + (T_k - T_lb) /
+  install_time_s``: the assembly quality measured as the time above an admissible lower
+  bound T_lb of the instance (all installs back to back after the first robot can reach
+  a strut, plus the unavoidable crew changes) in install durations. The paper leaves the
+  unit of L_k open; with L_k in seconds (~1600 s) W / L_k ~ 0.006 against sigma_0 = 1,
+  so the pheromone never learns (the evident intent is deposits comparable to sigma_0),
+  and a ratio to a fixed reference would only distinguish sequences by a few percent.
+* Extensions, each documented and switchable: ``elitist_weight`` (the best-so-far
+  sequence also deposits ``elitist_weight * W / L_best``; 0 = paper), ``time_beta`` (eta
+  above; 0 = paper), ``seed_with_greedy`` (greedy is the initial best-so-far: never worse
+  than greedy; the ants' own best is reported separately as ``ants_best_s``),
+  ``candidates`` (restricted candidate list: when an ant's allowed set has more than
+  2 x candidates SVEs -- large trusses -- only the ``candidates`` nearest to its last SVE
+  by centroid distance are considered; the first SVE is chosen from all),
+  ``local_search_ants`` ("past the paper": best-improvement local search on the SVE
+  order -- insertion, swap and segment-reversal moves, every neighbour decoded with the
+  same lower-level rule and objective -- from the ``local_search_ants`` best distinct ants
+  of every iteration and from every ant of the first; only for at most
+  ``local_search_max_sves`` SVEs; 0 = ACO alone) and ``max_sve_steps`` (iterations are
+  capped at ``max(1, max_sve_steps // (ants * n_sves))``: 10 at 1,000 SVEs; the paper
+  case always runs the full N_max).
 
 Exact solver: depth-first search over SVE orders with, at each prefix, the Pareto set of
 partial plans (labels). A label is (robot sites, robot free times, end of last install,
 last crew set, last direction); label A dominates B at the same prefix when the discrete
 parts are equal and A's times are all <= B's -- the time model is monotone in them, so
-every completion of B is no better than the same completion of A. Prefixes whose lower
-bound ``T + remaining struts * install_time_s`` exceeds the best known value (greedy to
-start) are cut. This returns the optimum and ALL SVE orders that attain it (up to
+every completion of B is no better than the same completion of A. A label is cut when
+its lower bound ``T + remaining struts * install_time_s + unavoidable crew changes``
+(the sizes the remaining SVEs surely need, see :meth:`_Problem.crew_gap_bound`) exceeds
+the incumbent: greedy, improved by the local search and by the exact lower level along
+its order. Children are expanded best bound first. Labels of different orders are never
+merged, so the search returns the optimum and ALL SVE orders that attain it (up to
 ``exact_max_listed``), each with one optimal plan.
 """
 
@@ -93,6 +124,9 @@ from truss_assembly.core.truss import Truss
 CLOCKWISE = 1          #: paper's "+" assembly direction
 COUNTER_CLOCKWISE = -1  #: paper's "-" assembly direction
 SOLVERS = ("aco", "exact", "greedy", "random")
+#: options kept in the cache before the colony drops it between iterations (memory bound:
+#: ~150 bytes each; large trusses build a new option set per SVE and remaining-strut set)
+POOL_LIMIT = 400_000
 
 
 # ---------------------------------------------------------------------------- options
@@ -130,9 +164,12 @@ class AcoOptions:
 
     ants (m), iterations (N_max), alpha (a), beta (b, omega), gamma (c, S), deposit_w (W),
     evaporation_rho (rho), initial_pheromone (sigma_0): the paper's symbols.
-    time_beta: exponent of the lower-level time heuristic (dt_min / dt_o).
+    time_beta: exponent of the time heuristic eta in eq. 2 (0 = the paper's eq. 2).
     elitist_weight: extra deposit of the best-so-far (multiples of W / L_best); 0 = paper.
     seed_with_greedy: start best-so-far from the greedy solution.
+    local_search_ants: ants per iteration improved by local search (0 = ACO alone).
+    local_search_max_sves: no local search on trusses with more SVEs.
+    candidates: candidate-list size for large allowed sets (0 = always all).
     max_sve_steps: cap on ants * iterations * n_sves (iterations reduced above it).
     """
 
@@ -145,9 +182,12 @@ class AcoOptions:
     evaporation_rho: float = 0.1
     initial_pheromone: float = 1.0
     time_beta: float = 4.0
-    elitist_weight: float = 0.0
+    elitist_weight: float = 1.0
     seed_with_greedy: bool = True
-    max_sve_steps: int = 300_000
+    local_search_ants: int = 1
+    local_search_max_sves: int = 12
+    candidates: int = 4
+    max_sve_steps: int = 150_000
 
     def __post_init__(self):
         if self.ants < 1 or self.iterations < 1:
@@ -156,6 +196,11 @@ class AcoOptions:
             raise ValueError("AcoOptions.evaporation_rho must be in [0, 1]")
         if self.initial_pheromone <= 0 or self.deposit_w < 0:
             raise ValueError("AcoOptions: initial_pheromone > 0 and deposit_w >= 0 required")
+        for k in ("time_beta", "elitist_weight", "local_search_ants", "local_search_max_sves",
+                  "candidates", "max_sve_steps"):
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"AcoOptions.{k} must be finite and >= 0, got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -321,6 +366,7 @@ class SequenceResult:
     runtime_s: float
     optimal_orders: tuple[tuple[str, ...], ...] = ()
     history: tuple[float, ...] = ()
+    ants_best_s: float = math.nan
 
     def table(self) -> str:
         """Table-5-like text: one row per SVE, ``c  (11,1), (5,2), ...`` = (strut, robot)."""
@@ -351,8 +397,99 @@ class SequenceResult:
 
 
 # ---------------------------------------------------------------------------- problem
+class _Pool:
+    """Growable arrays holding every lower-level option built so far (all SVEs).
+
+    Per option o: ``crew[o, i]`` robot (fleet index; the dummy robot R pads), ``cmask``
+    real crew slots, ``fsite`` / ``lsite`` the first / last strut site of slot i,
+    ``fidx`` the index of slot i's first strut in the option set's ``inst`` (remaining
+    struts), ``M[o]`` the (K+1) x (K+1) max-plus transfer matrix (module doc), ``dir``, ``bits``
+    (crew set as a bit mask), ``low`` (direction, start strut, crew tuple id), ``st`` /
+    ``rb`` the struts in execution order and their robots (padded with -1).
+    """
+
+    FIELDS = ("crew", "cmask", "fsite", "fidx", "lsite", "M", "dir", "bits", "oset", "nins")
+
+    def __init__(self):
+        self.n = 0
+        self.cap = 0
+        for f in self.FIELDS:
+            setattr(self, f, None)
+
+    def add(self, **arrays) -> tuple[int, int]:
+        k = len(arrays["dir"])
+        if self.n + k > self.cap:
+            cap = max(256, 2 * (self.n + k))
+            for f in self.FIELDS:
+                a = arrays[f]
+                new = np.empty((cap,) + a.shape[1:], a.dtype)
+                old = getattr(self, f)
+                if old is not None:
+                    new[:self.n] = old[:self.n]
+                setattr(self, f, new)
+            self.cap = cap
+        for f in self.FIELDS:
+            getattr(self, f)[self.n:self.n + k] = arrays[f]
+        lo = self.n
+        self.n += k
+        return lo, self.n
+
+
+class _OptionSet:
+    """Options of SVE ``j`` for one set of remaining struts: pool indices [lo, hi),
+    ``inst`` the strut indices it installs, ``k`` crew size, ``nr`` strut count, ``key``
+    its cache key (SVE and remaining-strut bit mask, enough to rebuild it)."""
+
+    __slots__ = ("j", "lo", "hi", "inst", "k", "nr", "key")
+
+    def __init__(self, j, lo, hi, inst, k, nr, key):
+        self.j, self.lo, self.hi, self.inst, self.k, self.nr = j, lo, hi, inst, k, nr
+        self.key = key
+
+
+class _Trie:
+    """Memo of decoded SVE-order prefixes: the lower-level rule is deterministic, so the
+    step "prefix node, next SVE j" always yields the same option and times. Node 0 is the
+    empty prefix; ``step(nodes, js)`` returns the child node ids (-1 = not known yet),
+    ``add`` stores a computed step (its option pool index and ``evaluate`` row)."""
+
+    def __init__(self, width: int):
+        self.kids: dict[tuple[int, int], int] = {}
+        self.free: dict[int, tuple] = {}     # node -> SVEs its step completed for free
+        self.oi = np.zeros(1024, np.int64)
+        self.out = np.zeros((1024, width))
+        self.n = 1
+
+    def step(self, nodes, js) -> np.ndarray:
+        g = self.kids.get
+        return np.array([g((a, b), -1) for a, b in zip(nodes.tolist(), js.tolist())],
+                        np.int64)
+
+    def detached(self, k: int) -> np.ndarray:
+        """k fresh nodes for prefixes not in the trie (after a cache reset)."""
+        return self.add(np.full(k, -1), np.arange(-k, 0), np.zeros(k, np.int64),
+                        np.zeros((k, self.out.shape[1])))
+
+    def add(self, nodes, js, ois, outs) -> np.ndarray:
+        k = len(ois)
+        if self.n + k > len(self.oi):
+            cap = 2 * (self.n + k)
+            self.oi = np.resize(self.oi, cap)
+            self.out = np.resize(self.out, (cap, self.out.shape[1]))
+        ids = np.arange(self.n, self.n + k)
+        self.oi[ids], self.out[ids] = ois, outs
+        for a, b, c in zip(nodes.tolist(), js.tolist(), ids.tolist()):
+            self.kids[(a, b)] = c
+        self.n += k
+        return ids
+
+
 class _Problem:
-    """Compiled instance: arrays the solvers share."""
+    """Compiled instance: arrays the solvers share.
+
+    Robot arrays (positions ``P`` as site indices, free times ``F`` in s) carry one extra
+    dummy robot at index R that pads crews shorter than K (never moved, never costed).
+    """
 
     def __init__(self, truss: Truss, fleet: RobotFleet, opts: SequencerOptions,
                  cost: TransferCost, assembled_struts):
@@ -363,116 +500,287 @@ class _Problem:
         self.need = np.array([opts.crew_size(t) for t in truss.sve_types])
         self.order = [_polar_order(truss, j) for j in range(self.n)]
         self.Q = max(len(o) for o in self.order)
+        if self.Q > 60:
+            raise ValueError(f"SVEs of more than 60 struts are not supported ({self.Q})")
+        self.order_pad = np.full((self.n, self.Q), self.S, np.int64)
+        for j, o in enumerate(self.order):
+            self.order_pad[j, :len(o)] = o
+        self.bit_w = (1 << np.arange(self.Q)).astype(np.int64)
+        self.code_base = 1 << self.Q
+        self.K = int(min(self.R, self.need.max()))
         self.centroids = truss.sve_centroids()
         g = truss.sve_graph()
         self.nbrs = [g.neighbors(j) for j in range(self.n)]
-        self.nb_ptr = np.concatenate([[0], np.cumsum([len(x) for x in self.nbrs])])
-        self.nb_idx = (np.concatenate(self.nbrs) if self.n > 1 else np.zeros(0, int)
-                       ).astype(np.int64)
+        deg = max(1, max(len(x) for x in self.nbrs))
+        self.nbr_pad = np.full((self.n, deg), self.n, np.int64)
+        for j, x in enumerate(self.nbrs):
+            self.nbr_pad[j, :len(x)] = x
         self.sve_strut_pad = np.full((self.n, self.Q), self.S, np.int64)
         for j, st in enumerate(truss.sve_struts):
             self.sve_strut_pad[j, :len(st)] = st
+        # how many SVEs hold each strut (a strut of one SVE only is that SVE's own)
+        self.strut_share = np.bincount(np.concatenate(truss.sve_struts), minlength=self.S)
         inst = np.zeros(self.S + 1, bool)
         inst[self.S] = True
         for sid in assembled_struts:
             inst[truss.strut_index(sid)] = True
         self.installed0 = inst
-        self.tuples = {}
-        self.max_tuples = 1
-        for k in range(1, self.R + 1):
-            self.tuples[k] = np.array(list(permutations(range(self.R), k)), np.int64)
-            self.max_tuples = max(self.max_tuples, len(self.tuples[k]))
+        self.tuples = {k: np.array(list(permutations(range(self.R), k)), np.int64)
+                       for k in range(1, self.K + 1)}
+        self.max_tuples = max(len(t) for t in self.tuples.values())
         self.n_low = 2 * self.Q * self.max_tuples
+        self.pool = _Pool()
         self._opt_cache: dict = {}
-        self.max_steps = (self.installed0[:self.S] == 0).sum()
+        self.sets: list[_OptionSet] = []
+        self._templates: dict = {}
+        self.trie = _Trie(self.K + 1)
+        self.order_memo: dict = {}
 
     # -- options of SVE j given which of its struts are installed
-    def options(self, j: int, installed: np.ndarray):
+    def option_sets(self, installed_rows: np.ndarray, js) -> list[_OptionSet]:
+        """:meth:`options` of SVE ``js[i]`` given installed-strut row ``installed_rows[i]``
+        (one cache key per pair computed vectorized: the SVE and the bit mask of its
+        remaining struts)."""
+        js = np.asarray(js, np.int64)
+        if len(js) == 0:
+            return []
+        pad = self.order_pad[js]
+        rem = ~installed_rows[np.arange(len(js))[:, None], pad]
+        code = (rem * self.bit_w).sum(axis=1) + js * self.code_base
+        get = self._opt_cache.get
+        out = []
+        for c, j, r in zip(code.tolist(), js.tolist(), range(len(js))):
+            hit = get(c)
+            if hit is None:
+                hit = self._build_options(j, rem[r, :len(self.order[j])], c)
+            out.append(hit)
+        return out
+
+    def options(self, j: int, installed: np.ndarray) -> _OptionSet:
+        """Every (direction, start strut, crew tuple) option of SVE j over its remaining
+        struts, with its max-plus matrix: for inputs ``x_0`` = earliest start of the SVE's
+        first install (end of the previous install + gap) and ``x_i`` = arrival of crew
+        slot i at its first strut (free time + transfer), the SVE's last install ends at
+        ``max_c(M[0, c] + x_c)`` and slot i's robot is free at ``max_c(M[1 + i, c] + x_c)``
+        -- the serial time model (module doc) is max-plus linear in these inputs."""
+        return self.option_sets(installed[None, :], [j])[0]
+
+    def _template(self, nr: int, k: int) -> dict:
+        """The parts of an option set that depend only on (remaining struts, crew size):
+        option o = (direction, start, crew tuple) with ``ridx[o]`` the execution order
+        as indices into the remaining struts (CCW: rotations; CW: reversed rotations)."""
+        key = (nr, k)
+        tp = self._templates.get(key)
+        if tp is not None:
+            return tp
+        K, R = self.K, self.R
+        tup = self.tuples[k]
+        rot = (np.arange(nr)[:, None] + np.arange(nr)[None, :]) % nr   # row s: start s
+        ridx = np.concatenate([rot, (nr - 1) - rot])                   # (2 nr, nr)
+        n_sq, n_t = len(ridx), len(tup)
+        N = n_sq * n_t
+        crew = np.full((N, K), R, np.int16)
+        crew[:, :k] = np.tile(tup, (n_sq, 1))
+        cmask = np.zeros((N, K), bool)
+        cmask[:, :k] = True
+        fidx = np.zeros((N, K), np.int16)
+        fidx[:, :k] = np.repeat(ridx[:, :k], n_t, axis=0)
+        d_arr = np.repeat(np.array([COUNTER_CLOCKWISE] * nr + [CLOCKWISE] * nr, np.int8), n_t)
+        tp = dict(N=N, ridx=np.repeat(ridx, n_t, axis=0),
+                  robots=np.tile(tup[:, np.arange(nr) % k], (n_sq, 1)), crew=crew,
+                  cmask=cmask, fidx=fidx, qlast=np.arange(k) + k * ((nr - 1 - np.arange(k)) // k),
+                  dir=d_arr, d01=(d_arr > 0).astype(np.int64),
+                  bits=np.tile((1 << tup).sum(axis=1), n_sq).astype(np.int64),
+                  tidx=np.tile(np.arange(n_t), n_sq))
+        self._templates[key] = tp
+        return tp
+
+    def _build_options(self, j: int, rem_mask: np.ndarray, key: int) -> _OptionSet:
         order = self.order[j]
-        rem_mask = ~installed[order]
-        key = (j, rem_mask.tobytes())
-        hit = self._opt_cache.get(key)
-        if hit is not None:
-            return hit
         pos = np.flatnonzero(rem_mask)          # positions in the full CCW order
         nr = len(pos)
-        Q = self.Q
         if nr == 0:
-            res = (np.full((1, Q), 0, np.int64), np.zeros((1, Q), np.int64),
-                   np.zeros((1, Q), bool), np.zeros(1, np.int64), np.zeros(1, np.int64),
-                   np.zeros(1, np.int64))
-            self._opt_cache[key] = res
-            return res
-        k = int(min(self.need[j], self.R, nr))
-        tup = self.tuples[k]
-        seqs, dirs, starts = [], [], []
-        for d in (COUNTER_CLOCKWISE, CLOCKWISE):
-            p = pos if d == COUNTER_CLOCKWISE else pos[::-1]
-            for s in range(nr):
-                seqs.append(np.roll(p, -s))
-                dirs.append(d)
-                starts.append(p[s])
-        seqs = np.array(seqs)                    # (2 nr, nr) positions
-        n_sq, n_t = len(seqs), len(tup)
-        st = np.zeros((n_sq * n_t, Q), np.int64)
-        rb = np.zeros((n_sq * n_t, Q), np.int64)
-        val = np.zeros((n_sq * n_t, Q), bool)
-        st[:, :nr] = np.repeat(order[seqs], n_t, axis=0)
-        rb[:, :nr] = np.tile(tup[:, np.arange(nr) % k], (n_sq, 1))
-        val[:, :nr] = True
-        d_arr = np.repeat(np.array(dirs), n_t)
-        crew_bits = np.tile((1 << tup).sum(axis=1), n_sq)
-        d01 = (d_arr > 0).astype(np.int64)
-        low = (d01 * Q + np.repeat(np.array(starts), n_t)) * self.max_tuples + np.tile(
-            np.arange(n_t), n_sq)
-        res = (st, rb, val, d_arr.astype(np.int64), crew_bits.astype(np.int64), low)
+            raise AssertionError("internal: options of a complete SVE")
+        K, R = self.K, self.R
+        k = int(min(self.need[j], R, nr))
+        tp = self._template(nr, k)
+        N = tp["N"]
+        struts = order[pos[tp["ridx"]]]                          # (N, nr)
+        robots = tp["robots"]
+        fsite = np.zeros((N, K), np.int32)
+        fsite[:, :k] = struts[:, :k]
+        qlast = tp["qlast"]
+        lsite = np.zeros((N, K), np.int32)
+        lsite[:, :k] = struts[:, qlast]
+        # max-plus matrix by propagating unit inputs through the serial recurrence
+        inst = self.tm.install_time_s
+        if nr > k:
+            qq = np.arange(k, nr)
+            intra = self.cost(robots[:, qq].ravel(), struts[:, qq - k].ravel(),
+                              struts[:, qq].ravel(), self.sites).reshape(N, nr - k)
+        E = np.empty((N, nr, K + 1))
+        earliest = np.full(K + 1, -np.inf)     # the first k installs: same for all options
+        earliest[0] = 0.0
+        for q in range(min(k, nr)):
+            avail = np.full(K + 1, -np.inf)
+            avail[1 + q] = 0.0
+            earliest = np.maximum(avail, earliest) + inst
+            E[:, q] = earliest
+        for q in range(k, nr):
+            E[:, q] = np.maximum(E[:, q - k] + intra[:, q - k, None], E[:, q - 1]) + inst
+        M = np.full((N, K + 1, K + 1), -np.inf)
+        M[:, 0, :] = E[:, nr - 1]
+        M[:, 1:1 + k, :] = E[:, qlast]
+        lo, hi = self.pool.add(crew=tp["crew"], cmask=tp["cmask"], fsite=fsite,
+                               fidx=tp["fidx"], lsite=lsite, M=M, dir=tp["dir"],
+                               bits=tp["bits"], oset=np.full(N, len(self.sets), np.int32),
+                               nins=np.full(N, nr, np.int16))
+        res = _OptionSet(j, lo, hi, order[pos], k, nr, key)
+        self.sets.append(res)
         self._opt_cache[key] = res
         return res
 
-    def initial_state(self):
-        P = (self.S + np.arange(self.R))[None, :].copy()
-        F = self.fleet.free_at_s[None, :].astype(float).copy()
+    def tasks_of(self, o: int):
+        """(strut indices in execution order, robot of each) of pool option ``o``."""
+        s = self.sets[int(self.pool.oset[o])]
+        tp = self._template(s.nr, s.k)
+        i = int(o) - s.lo
+        return s.inst[tp["ridx"][i]], tp["robots"][i]
+
+    # -- the cache of options (and everything holding pool indices) can be dropped
+    def reset_cache(self) -> None:
+        """Forget every option set, the prefix trie and the order memo (memory bound
+        for large trusses; plans must be made :meth:`portable` first)."""
+        self.pool = _Pool()
+        self._opt_cache = {}
+        self.sets = []
+        self.trie = _Trie(self.K + 1)
+        self.order_memo = {}
+
+    def portable(self, plan):
+        """A plan with its options as (option-set key, index in the set)."""
+        order, choices = plan
+        return list(order), [self.portable_choice(c) for c in choices]
+
+    def portable_choice(self, c: int):
+        if c < 0:
+            return None
+        s = self.sets[int(self.pool.oset[c])]
+        return s.key, int(c) - s.lo
+
+    def resolve_choice(self, pc) -> int:
+        """Pool index of a :meth:`portable_choice` with the current cache (rebuilt)."""
+        if pc is None:
+            return -1
+        key, i = pc
+        s = self._opt_cache.get(key)
+        if s is None:
+            jj = key >> self.Q
+            mask = ((key & (self.code_base - 1)) >> np.arange(len(self.order[jj]))) & 1
+            s = self._build_options(jj, mask.astype(bool), key)
+        return s.lo + i
+
+    def resolve(self, pplan):
+        """Inverse of :meth:`portable` with the current cache (rebuilding option sets)."""
+        order, pc = pplan
+        return list(order), [self.resolve_choice(c) for c in pc]
+
+    def initial_robots(self):
+        """(P, F) rows of the start state, dummy robot included."""
+        P = np.concatenate([self.S + np.arange(self.R), [self.S]]).astype(np.int64)
+        F = np.concatenate([self.fleet.free_at_s.astype(float), [0.0]])
         return P, F
 
     def initially_assembled(self) -> np.ndarray:
         inst = self.installed0
         return inst[self.sve_strut_pad].all(axis=1)
 
-    # -- vectorized time model over lanes
-    def simulate(self, P, F, T, last_dir, last_crew, first, st, rb, val, dirs, crew,
-                 record=False):
-        tm = self.tm
-        L = len(T)
-        P = P.copy()
-        F = F.copy()
-        lanes = np.arange(L)
-        has = val[:, 0]
-        gap = np.where(first | ~has, 0.0,
-                       tm.crew_change_s * (crew != last_crew)
-                       + tm.direction_change_s * (dirs != last_dir))
-        earliest = T + gap
-        rec = [] if record else None
-        for q in range(st.shape[1]):
-            v = val[:, q]
-            if not v.any():
-                break
-            r = rb[:, q]
-            s = st[:, q]
-            frm = P[lanes, r]
-            c = self.cost(r, frm, s, self.sites)
-            f0 = F[lanes, r]
-            start = np.maximum(f0 + c, earliest)
-            end = start + tm.install_time_s
-            lv, rv = lanes[v], r[v]
-            F[lv, rv] = end[v]
-            P[lv, rv] = s[v]
-            earliest = np.where(v, end, earliest)
-            if record:
-                rec.append((f0, c, start))
-        T_new = np.where(has, earliest, T)
-        new_dir = np.where(has, dirs, last_dir)
-        new_crew = np.where(has, crew, last_crew)
-        return P, F, T_new, new_dir, new_crew, rec
+    # -- vectorized time model: every option of G (state, option set) segments
+    def evaluate_sets(self, P, F, T, last_dir, last_crew, first, sets):
+        """Segment g = state row g (``P``, ``F`` (G, R+1), ``T``, last direction / crew
+        bits, ``first``) with option set ``sets[g]``; its lanes are all that set's options.
+        Arrivals ``F_r + cost(r, P_r, s)`` are computed once per (segment, robot, remaining
+        strut) -- the only state-dependent transfers -- and gathered per option.
+
+        Returns ``idx`` (L,) pool indices, ``seg`` (L,) segment of each lane, ``x`` (L, K+1)
+        max-plus inputs and ``tend`` (L,) the end of each option's last install; the full
+        result of lanes ``sub`` is :meth:`full` ``(idx[sub], x[sub])``."""
+        pool, tm, R, Q = self.pool, self.tm, self.R, self.Q
+        G = len(sets)
+        cnt = np.fromiter((s.hi - s.lo for s in sets), np.int64, G)
+        lo = np.fromiter((s.lo for s in sets), np.int64, G)
+        seg = np.repeat(np.arange(G), cnt)
+        start = np.cumsum(cnt) - cnt
+        idx = lo[seg] + (np.arange(len(seg)) - start[seg])
+        # arrivals (G, R, Q) at each segment's remaining struts
+        nr = np.fromiter((s.nr for s in sets), np.int64, G)
+        inst = np.zeros((G, Q), np.int64)
+        for g, s in enumerate(sets):
+            inst[g, :s.nr] = s.inst
+        valid = np.arange(Q)[None, :] < nr[:, None]
+        gg, qq = np.nonzero(valid)
+        rr = np.repeat(np.arange(R)[None, :], len(gg), axis=0).ravel()
+        g3, q3 = np.repeat(gg, R), np.repeat(qq, R)
+        c = self.cost(rr, P[g3, rr], inst[g3, q3], self.sites)
+        A = np.full((G, R + 1, Q), -np.inf)
+        A[g3, rr, q3] = F[g3, rr] + c
+        crew = pool.crew[idx]
+        x = np.empty((len(idx), self.K + 1))
+        x[:, 1:] = A[seg[:, None], crew, pool.fidx[idx]]       # dummy robot row: -inf
+        gap = (tm.crew_change_s * (pool.bits[idx] != last_crew[seg])
+               + tm.direction_change_s * (pool.dir[idx] != last_dir[seg]))
+        x[:, 0] = T[seg] + np.where(first[seg], 0.0, gap)
+        tend = (pool.M[idx, 0, :] + x).max(axis=1)
+        return idx, seg, x, tend
+
+    def full(self, idx, x):
+        """(L, K+1) results of options ``idx`` with max-plus inputs ``x``: column 0 the new
+        T, column 1 + i the new free time of crew slot i (see :meth:`options`)."""
+        return (self.pool.M[idx] + x[:, None, :]).max(axis=2)
+
+    def best_of_sets(self, P, F, T, last_dir, last_crew, first, sets):
+        """Per segment, the lower-level choice (:func:`_segment_best` order: earliest end,
+        then smallest sum of crew free times, then lowest option): (pool index, full
+        result row) for every segment; full results are computed for near-ties only."""
+        idx, seg, x, tend = self.evaluate_sets(P, F, T, last_dir, last_crew, first, sets)
+        G = len(sets)
+        t = np.round(tend, 6)
+        tmin = np.full(G, np.inf)
+        np.minimum.at(tmin, seg, t)
+        near = np.flatnonzero(t <= tmin[seg])
+        out = self.full(idx[near], x[near])
+        sel = _segment_best(seg[near], out, G)
+        return idx[near[sel]], out[sel]
+
+    # -- vectorized time model over lanes (one option per lane)
+    def evaluate(self, P, F, T, last_dir, last_crew, first, oi):
+        """Apply option ``oi[l]`` (pool index) to state lane l: ``P``, ``F`` (L, R+1) robot
+        sites / free times, ``T`` end of the last install (s), the last SVE's direction
+        and crew bits, ``first`` (nothing installed yet: no gap). Returns ``out`` (L, K+1):
+        column 0 the new T, column 1 + i the new free time of crew slot i."""
+        pool, tm = self.pool, self.tm
+        crew = pool.crew[oi]
+        cm = pool.cmask[oi]
+        rows = np.arange(len(oi))[:, None]
+        Pc = P[rows, crew]
+        x = np.empty((len(oi), self.K + 1))
+        x[:, 1:] = -np.inf
+        c = self.cost(crew[cm], Pc[cm], pool.fsite[oi][cm], self.sites)
+        x[:, 1:][cm] = F[rows, crew][cm] + c
+        gap = (tm.crew_change_s * (pool.bits[oi] != last_crew)
+               + tm.direction_change_s * (pool.dir[oi] != last_dir))
+        x[:, 0] = T + np.where(first, 0.0, gap)
+        return (pool.M[oi] + x[:, None, :]).max(axis=2)
+
+    def commit(self, P, F, rows, oi, out):
+        """Write the robot part of ``evaluate``'s result for lanes ``out`` of state rows
+        ``rows`` (in place; crew padding goes to the dummy robot and is undone)."""
+        pool = self.pool
+        crew = pool.crew[oi]
+        cm = pool.cmask[oi]
+        r2 = np.broadcast_to(np.asarray(rows)[:, None], crew.shape)
+        F[r2[cm], crew[cm]] = out[:, 1:][cm]
+        P[r2[cm], crew[cm]] = pool.lsite[oi][cm]
 
     def complete_sves(self, installed, assembled, cands):
         """Of candidate SVE indices ``cands``, those not assembled but fully installed."""
@@ -480,6 +788,29 @@ class _Problem:
             return cands
         c = cands[~assembled[cands]]
         return c[installed[self.sve_strut_pad[c]].all(axis=1)]
+
+    def crew_gap_bound(self, installed, assembled, last_k: int) -> float:
+        """Admissible lower bound on the crew-change time still to come: the SVEs still to
+        be assembled that surely have tasks (a remaining strut of their own) and a surely
+        known crew size ``min(need, R, remaining)`` (own struts >= that size), together with
+        the last crew size (0 = none yet), take d distinct sizes, so the crew set changes
+        at least d - 1 times, each costing ``crew_change_s``."""
+        if self.tm.crew_change_s == 0:
+            return 0.0
+        todo = np.flatnonzero(~assembled)
+        if len(todo) == 0:
+            return 0.0
+        pad = self.sve_strut_pad[todo]
+        rem = ~installed[pad]
+        own = (rem & (self.strut_share[np.minimum(pad, self.S - 1)] == 1)
+               & (pad < self.S)).sum(axis=1)
+        nr = rem.sum(axis=1)
+        kmax = np.minimum(np.minimum(self.need[todo], self.R), nr)
+        kmin = np.minimum(np.minimum(self.need[todo], self.R), own)
+        sizes = set(kmax[(own > 0) & (kmin == kmax)].tolist())
+        if last_k > 0:
+            sizes.add(last_k)
+        return self.tm.crew_change_s * max(0, len(sizes) - 1)
 
 
 def _polar_order(truss: Truss, j: int) -> np.ndarray:
@@ -548,103 +879,143 @@ class Sequencer:
 
 
 # ---------------------------------------------------------------------------- state
-class _State:
-    """One partial plan (scalar, used by greedy / exact / result replay)."""
+class _Batch:
+    """Partial plans of m lanes (ants; m = 1 for greedy / exact / replay), as arrays.
 
-    __slots__ = ("P", "F", "T", "ldir", "lcrew", "first", "installed", "assembled",
-                 "frontier", "order", "choices")
+    P, F: (m, R+1) robot sites and free times (s), dummy robot last; T: end of the last
+    install (s); ldir, lcrew, lk: last SVE's direction, crew bits, crew size (0 = none);
+    first: nothing installed yet; installed (m, S+1), assembled / frontier (m, n+1)
+    (padding columns S and n are always True / ignored); last: last SVE with tasks (n =
+    the virtual start); order / choice: the SVE order and each SVE's option (pool index,
+    -1 = complete for free); npos: SVEs in the order so far.
+    """
 
-    def copy(self):
-        s = _State.__new__(_State)
-        s.P, s.F = self.P.copy(), self.F.copy()
-        s.T, s.ldir, s.lcrew, s.first = self.T, self.ldir, self.lcrew, self.first
-        s.installed, s.assembled = self.installed.copy(), self.assembled.copy()
-        s.frontier = self.frontier.copy()
-        s.order, s.choices = list(self.order), list(self.choices)
-        return s
+    __slots__ = ("P", "F", "T", "ldir", "lcrew", "lk", "first", "installed", "assembled",
+                 "frontier", "last", "order", "choice", "npos")
+
+    @classmethod
+    def start(cls, prob: _Problem, m: int) -> _Batch:
+        b = cls.__new__(cls)
+        P, F = prob.initial_robots()
+        n = prob.n
+        b.P, b.F = np.tile(P, (m, 1)), np.tile(F, (m, 1))
+        b.T = np.zeros(m)
+        b.ldir = np.zeros(m, np.int64)
+        b.lcrew = np.zeros(m, np.int64)
+        b.lk = np.zeros(m, np.int64)
+        any0 = bool(prob.installed0[:prob.S].any())
+        b.first = np.full(m, not any0)
+        b.installed = np.tile(prob.installed0, (m, 1))
+        asm = np.concatenate([prob.initially_assembled(), [True]])
+        fr = np.zeros(n + 1, bool)
+        for j in np.flatnonzero(asm[:n]):
+            fr[prob.nbrs[j]] = True
+        if any0:        # SVEs touching already-installed struts
+            nodes = np.unique(prob.truss.strut_nodes[prob.installed0[:prob.S]])
+            touch = np.isin(prob.truss.strut_nodes, nodes).any(axis=1)
+            for j, st in enumerate(prob.truss.sve_struts):
+                if touch[st].any():
+                    fr[j] = True
+        fr &= ~asm
+        b.assembled, b.frontier = np.tile(asm, (m, 1)), np.tile(fr, (m, 1))
+        b.last = np.full(m, n, np.int64)
+        b.order = np.full((m, n), -1, np.int64)
+        b.choice = np.full((m, n), -1, np.int64)
+        b.npos = np.zeros(m, np.int64)
+        return b
+
+    def copy(self) -> _Batch:
+        b = _Batch.__new__(_Batch)
+        for f in self.__slots__:
+            setattr(b, f, getattr(self, f).copy())
+        return b
+
+    def done(self) -> np.ndarray:
+        return self.assembled.all(axis=1)
+
+    def allowed(self, row: int) -> np.ndarray:
+        """Allowed set of one lane: SVEs sharing a node with the assembled part (all
+        unassembled ones when nothing is assembled), ascending."""
+        n = self.order.shape[1]
+        fr = self.frontier[row, :n] & ~self.assembled[row, :n]
+        if fr.any():
+            return np.flatnonzero(fr)
+        return np.flatnonzero(~self.assembled[row, :n])
+
+    def apply(self, prob: _Problem, rows, js, ois, out) -> None:
+        """Lanes ``rows`` assemble SVEs ``js`` with options ``ois`` (pool indices) whose
+        ``evaluate`` results are ``out``; SVEs completed for free by it follow at once."""
+        rows = np.asarray(rows, np.int64)
+        js = np.asarray(js, np.int64)
+        ois = np.asarray(ois, np.int64)
+        prob.commit(self.P, self.F, rows, ois, out)
+        self.T[rows] = out[:, 0]
+        self.ldir[rows] = prob.pool.dir[ois]
+        self.lcrew[rows] = prob.pool.bits[ois]
+        self.lk[rows] = prob.pool.cmask[ois].sum(axis=1)
+        self.first[rows] = False
+        self.last[rows] = js
+        self.installed[rows[:, None], prob.sve_strut_pad[js]] = True
+        self._mark(prob, rows, js, ois)
+
+    def _mark(self, prob, rows, js, ois):
+        n = prob.n
+        self.assembled[rows, js] = True
+        self.order[rows, self.npos[rows]] = js
+        self.choice[rows, self.npos[rows]] = ois
+        self.npos[rows] += 1
+        new_r, new_j = rows, js
+        while len(new_r):
+            nb = prob.nbr_pad[new_j]                        # (l, deg), padded with n
+            r2 = np.broadcast_to(new_r[:, None], nb.shape)
+            self.frontier[r2, nb] = True
+            cand = ~self.assembled[r2, nb] & (nb < n)
+            full = self.installed[r2[..., None], prob.sve_strut_pad[np.minimum(nb, n - 1)]
+                                  ].all(axis=2)
+            cr, cc = np.nonzero(cand & full)
+            if len(cr) == 0:
+                break
+            rr, jj = new_r[cr], nb[cr, cc]
+            key = np.unique(rr * (n + 1) + jj)               # one SVE may complete twice
+            rr, jj = key // (n + 1), key % (n + 1)
+            for r, j in zip(rr.tolist(), jj.tolist()):      # rare: SVEs complete for free
+                self.assembled[r, j] = True
+                self.order[r, self.npos[r]] = j
+                self.choice[r, self.npos[r]] = -1
+                self.npos[r] += 1
+            new_r, new_j = rr, jj
+        self.frontier[rows, :n] &= ~self.assembled[rows, :n]
 
 
-def _start_state(prob: _Problem) -> _State:
-    s = _State.__new__(_State)
-    P, F = prob.initial_state()
-    s.P, s.F = P[0], F[0]
-    s.T, s.ldir, s.lcrew, s.first = 0.0, 0, 0, True
-    s.installed = prob.installed0.copy()
-    s.assembled = prob.initially_assembled()
-    s.frontier = np.zeros(prob.n, bool)
-    for j in np.flatnonzero(s.assembled):
-        s.frontier[prob.nbrs[j]] = True
-    # SVEs touching already-installed struts
-    if (prob.installed0[:prob.S]).any():
-        nodes = np.unique(prob.truss.strut_nodes[prob.installed0[:prob.S]])
-        touch = np.isin(prob.truss.strut_nodes, nodes).any(axis=1)
-        for j, st in enumerate(prob.truss.sve_struts):
-            if touch[st].any():
-                s.frontier[j] = True
-    s.frontier &= ~s.assembled
-    s.first = not prob.installed0[:prob.S].any()
-    s.order, s.choices = [], []
-    return s
-
-
-def _allowed(prob: _Problem, s: _State) -> np.ndarray:
-    """Allowed set: SVEs sharing a node with the assembled part; all if nothing is."""
-    if s.frontier.any():
-        return np.flatnonzero(s.frontier)
-    return np.flatnonzero(~s.assembled)
-
-
-def _apply(prob: _Problem, s: _State, j: int, o: int, out) -> None:
-    """Commit option o of SVE j (with simulate() outputs ``out`` at lane o) to s."""
-    P, F, T, nd, nc, _ = out
-    if prob.options(j, s.installed)[2][o, 0]:
-        s.first = False
-    s.P, s.F, s.T, s.ldir, s.lcrew = P[o], F[o], float(T[o]), int(nd[o]), int(nc[o])
-    st, _, val, _, _, _ = prob.options(j, s.installed)
-    s.installed[st[o][val[o]]] = True
-    _mark(prob, s, j, o)
-
-
-def _mark(prob, s, j, o):
-    s.assembled[j] = True
-    s.order.append(j)
-    s.choices.append(o)
-    new = [j]
-    while new:
-        nb = np.unique(np.concatenate([prob.nbrs[x] for x in new]))
-        s.frontier[nb] = True
-        done = prob.complete_sves(s.installed, s.assembled, nb)
-        for x in done:
-            s.assembled[x] = True
-            s.order.append(int(x))
-            s.choices.append(-1)
-        new = list(done)
-    s.frontier &= ~s.assembled
-
-
-def _expand(prob, s: _State, j: int):
-    st, rb, val, d, c, low = prob.options(j, s.installed)
-    L = len(d)
-    out = prob.simulate(np.broadcast_to(s.P, (L, prob.R)), np.broadcast_to(s.F, (L, prob.R)),
-                        np.full(L, s.T), np.full(L, s.ldir), np.full(L, s.lcrew),
-                        np.full(L, s.first), st, rb, val, d, c)
-    return out
+def _options_of(prob: _Problem, b: _Batch, row: int, js) -> np.ndarray:
+    """Pool indices of every option of SVEs ``js`` for lane ``row`` and each one's SVE."""
+    sets = prob.option_sets(np.broadcast_to(b.installed[row], (len(js), b.installed.shape[1])),
+                            js)
+    idx = np.concatenate([np.arange(s.lo, s.hi) for s in sets])
+    owner = np.repeat(np.asarray(js, np.int64), [s.hi - s.lo for s in sets])
+    return idx, owner
 
 
 def _greedy(prob: _Problem):
-    """Time-greedy: at each step the (SVE, option) in the allowed set that ends its last
-    install earliest (ties: lowest SVE index, then option index)."""
-    s = _start_state(prob)
-    while not s.assembled.all():
-        best = None
-        for j in _allowed(prob, s):
-            out = _expand(prob, s, int(j))
-            o = int(np.argmin(out[2]))
-            if best is None or out[2][o] < best[0] - 1e-9:
-                best = (out[2][o], int(j), o, out)
-        _, j, o, out = best
-        _apply(prob, s, j, o, out)
-    return (s.order, s.choices), s.T
+    """Time-greedy: at each step the (SVE, option) of the allowed set that ends its last
+    install earliest (ties as in :func:`_segment_best`, SVEs in ascending index).
+    Returns (order, choices), assembly time."""
+    b = _Batch.start(prob, 1)
+    while not b.assembled[0].all():
+        js = b.allowed(0)
+        G = len(js)
+        z = np.zeros(G, np.int64)
+        sets = prob.option_sets(b.installed[z], js)
+        oi, out = prob.best_of_sets(b.P[z], b.F[z], b.T[z], b.ldir[z], b.lcrew[z],
+                                    b.first[z], sets)
+        g = int(_segment_best(z, out, 1)[0])
+        b.apply(prob, [0], [js[g]], [oi[g]], out[g:g + 1])
+    return _plan_of(b, 0), float(b.T[0])
+
+
+def _plan_of(b: _Batch, row: int):
+    k = int(b.npos[row])
+    return b.order[row, :k].tolist(), b.choice[row, :k].tolist()
 
 
 # ---------------------------------------------------------------------------- colony
@@ -663,161 +1034,343 @@ def _segment_choice(seg: np.ndarray, w: np.ndarray, nseg: int, rng) -> np.ndarra
     return np.where(has, idx, -1)
 
 
+def _segment_best(seg: np.ndarray, out: np.ndarray, nseg: int) -> np.ndarray:
+    """Per segment (``seg`` sorted), the lane of :func:`_lower_key` order (the lower-level
+    choice): earliest end of the SVE's last install (rounded to 1 us), then the smallest
+    sum of the crew's free times, then the lowest lane; -1 for an empty segment."""
+    t = np.round(out[:, 0], 6)
+    fsum = np.where(np.isfinite(out[:, 1:]), out[:, 1:], 0.0).sum(axis=1)
+    o = np.lexsort((np.arange(len(t)), fsum, t, seg))
+    lo = np.searchsorted(seg[o], np.arange(nseg), "left")
+    hi = np.searchsorted(seg[o], np.arange(nseg), "right")
+    return np.where(hi > lo, o[np.minimum(lo, len(o) - 1)], -1)
+
+
+def _children(prob: _Problem, b: _Batch, rows, js, nodes) -> np.ndarray:
+    """Trie nodes of "lane ``rows[i]`` (at node ``nodes[i]``) assembles SVE ``js[i]``"
+    with the lower-level rule (:func:`_segment_best`: every option of the SVE evaluated
+    at once); unknown ones are computed, all misses in one :meth:`_Problem.evaluate`."""
+    rows = np.asarray(rows, np.int64)
+    js = np.asarray(js, np.int64)
+    kid = prob.trie.step(nodes, js)
+    miss = np.flatnonzero(kid < 0)
+    if len(miss):
+        mr, mj, mn = rows[miss], js[miss], nodes[miss]
+        # one computation per distinct (node, SVE) among the misses
+        key = mn * (prob.n + 1) + mj
+        _, first, inv = np.unique(key, return_index=True, return_inverse=True)
+        mr, mj, mn = mr[first], mj[first], mn[first]
+        sets = prob.option_sets(b.installed[mr], mj)
+        oi, out = prob.best_of_sets(b.P[mr], b.F[mr], b.T[mr], b.ldir[mr], b.lcrew[mr],
+                                    b.first[mr], sets)
+        kid[miss] = prob.trie.add(mn, mj, oi, out)[inv.reshape(-1)]
+    return kid
+
+
+def _lower_step(prob: _Problem, b: _Batch, rows, js, nodes) -> np.ndarray:
+    """Lanes ``rows`` (at trie nodes ``nodes``) assemble SVEs ``js`` by the lower-level
+    rule (:func:`_children`). Returns the lanes' new trie nodes."""
+    rows = np.asarray(rows, np.int64)
+    kid = _children(prob, b, rows, js, nodes)
+    before = b.npos[rows].copy()
+    b.apply(prob, rows, js, prob.trie.oi[kid], prob.trie.out[kid])
+    _note_free(prob, b, rows, kid, before)
+    return kid
+
+
+def _note_free(prob: _Problem, b: _Batch, rows, kid, before) -> None:
+    """Remember, per trie node, the SVEs its step completed for free (for :func:`_walk`)."""
+    free = prob.trie.free
+    for r, k, n0 in zip(rows.tolist(), kid.tolist(), before.tolist()):
+        if k not in free:
+            free[k] = tuple(b.order[r, n0 + 1:b.npos[r]].tolist())
+
+
+def _walk(prob: _Problem, order):
+    """(value, plan) of an SVE order whose every step is already in the prefix trie (and
+    that starts from scratch: nothing pre-assembled), else None."""
+    trie, free, n = prob.trie, prob.trie.free, prob.n
+    if prob.installed0[:prob.S].any():
+        return None
+    node, done, seq, ch = 0, set(), [], []
+    for j in order:
+        if j in done:
+            continue
+        k = trie.kids.get((node, j))
+        if k is None or k not in free:
+            return None
+        node = k
+        seq.append(j)
+        ch.append(int(trie.oi[k]))
+        done.add(j)
+        for x in free[k]:
+            seq.append(x)
+            ch.append(-1)
+            done.add(x)
+    if len(done) != n:
+        return None
+    return float(trie.out[node, 0]), (seq, ch)
+
+
+def _decode(prob: _Problem, orders) -> tuple[np.ndarray, list]:
+    """Assembly times of SVE orders (lists of SVE indices) with the lower-level rule of
+    :func:`_segment_best`, all orders as lanes of one batch. SVEs already assembled when
+    their turn comes (complete for free) are skipped; an order that names an SVE outside
+    the allowed set, or leaves SVEs unassembled, gets ``inf``. Returns the times and the
+    plans (None for infeasible ones). Whole orders are memoised per problem."""
+    memo = prob.order_memo
+    T = np.full(len(orders), np.inf)
+    plans: list = [None] * len(orders)
+    todo = []
+    for i, o in enumerate(orders):
+        hit = memo.get(tuple(o))
+        if hit is None:
+            hit = _walk(prob, o)
+        if hit is None:
+            todo.append(i)
+        else:
+            T[i], plans[i] = hit
+    if not todo:
+        return T, plans
+    m, n = len(todo), prob.n
+    steps = max(len(orders[i]) for i in todo)
+    J = np.full((m, max(steps, 1)), n, np.int64)
+    for r, i in enumerate(todo):
+        J[r, :len(orders[i])] = orders[i]
+    b = _Batch.start(prob, m)
+    ok = np.ones(m, bool)
+    node = np.zeros(m, np.int64)
+    lanes = np.arange(m)
+    for t in range(steps):
+        j = J[:, t]
+        go = ok & (j < n)
+        go &= ~b.assembled[lanes, j]                      # complete for free: skip
+        fr = b.frontier[:, :n] & ~b.assembled[:, :n]
+        bad = go & fr.any(axis=1) & ~fr[lanes, np.minimum(j, n - 1)]
+        ok &= ~bad
+        rows = np.flatnonzero(go & ~bad)
+        if len(rows):
+            node[rows] = _lower_step(prob, b, rows, j[rows], node[rows])
+    ok &= b.done()
+    for r, i in enumerate(todo):
+        res = (float(b.T[r]), _plan_of(b, r)) if ok[r] else (math.inf, None)
+        memo[tuple(orders[i])] = res
+        T[i], plans[i] = res
+    return T, plans
+
+
+def _neighbours(seq: list, block: int) -> set:
+    """Insertion (blocks of 1..``block`` consecutive SVEs moved elsewhere, kept in order),
+    swap and segment-reversal neighbours of an SVE order."""
+    n = len(seq)
+    cands = set()
+    for ln in range(1, min(block, n - 1) + 1):
+        for i in range(n - ln + 1):
+            blk, rest = seq[i:i + ln], seq[:i] + seq[i + ln:]
+            for p in range(len(rest) + 1):
+                if p != i:
+                    cands.add(tuple(rest[:p] + blk + rest[p:]))
+    for i in range(n):
+        for q in range(i + 1, n):
+            s2 = list(seq)
+            s2[i], s2[q] = s2[q], s2[i]
+            cands.add(tuple(s2))
+            if q > i + 1:
+                cands.add(tuple(seq[:i] + seq[i:q + 1][::-1] + seq[q + 1:]))
+    return cands
+
+
+def _local_search(prob: _Problem, plan, val: float, max_rounds: int = 50, block: int = 1):
+    """Best-improvement local search on the SVE order (extension, "past the paper"): the
+    neighbourhood is every insertion move (one SVE with tasks moved to another position)
+    and every swap of two SVEs; all neighbours are decoded at once by :func:`_decode`
+    (same objective, same lower-level rule); repeat while the best neighbour is strictly
+    better. Returns (plan, value, neighbours evaluated)."""
+    evals = 0
+    for _ in range(max_rounds):
+        seq = [j for j, c in zip(*plan) if c >= 0]
+        n = len(seq)
+        if n < 2:
+            break
+        cands = _neighbours(seq, block)
+        cands.discard(tuple(seq))
+        cands = sorted(cands)
+        T, plans = _decode(prob, [list(c) for c in cands])
+        evals += len(cands)
+        i = int(np.argmin(T))
+        if not T[i] < val - 1e-9:
+            break
+        plan, val = plans[i], float(T[i])
+    return plan, val, evals
+
+
+def _transitions(plan, n: int):
+    """(i, j) pheromone entries of a plan: consecutive SVEs with tasks, i = n before the
+    first (the virtual start row)."""
+    js = [j for j, c in zip(*plan) if c >= 0]
+    return np.array([n] + js[:-1], np.int64), np.array(js, np.int64)
+
+
+def _root_bound(prob: _Problem) -> float:
+    """Admissible lower bound on the assembly time from the start state: every remaining
+    strut installed back to back (serial strategy), no earlier than the first robot can
+    reach any uninstalled strut site, plus the unavoidable crew changes
+    (:meth:`_Problem.crew_gap_bound`)."""
+    b = _Batch.start(prob, 1)
+    todo = np.flatnonzero(~b.installed[0, :prob.S])
+    if len(todo) == 0:
+        return 0.0
+    R = prob.R
+    rr = np.repeat(np.arange(R), len(todo))
+    c = prob.cost(rr, b.P[0, rr], np.tile(todo, R), prob.sites)
+    first = float((b.F[0, rr] + c).min())
+    return (first + prob.tm.install_time_s * len(todo)
+            + prob.crew_gap_bound(b.installed[0], b.assembled[0], 0))
+
+
+def _reset_cache(prob: _Problem, best_plan, b: _Batch):
+    """Drop the option cache mid-run, keeping the best plan and the lanes' choices valid
+    (re-expressed through portable choices). Returns the best plan."""
+    pp = prob.portable(best_plan) if best_plan is not None else None
+    rows, cols = np.nonzero(b.choice >= 0)
+    pcs = [prob.portable_choice(int(c)) for c in b.choice[rows, cols]]
+    prob.reset_cache()
+    b.choice[rows, cols] = [prob.resolve_choice(c) for c in pcs]
+    return prob.resolve(pp) if pp is not None else None
+
+
 def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
     """ACO (uniform=False) or random restarts (uniform=True); the m ants walk in lockstep
-    so every step is one vectorized evaluation of all ants' options."""
+    so every step is one vectorized evaluation of all ants' candidate SVEs."""
     ao = prob.opts.aco
     n, R, m = prob.n, prob.R, ao.ants
     tm = prob.tm
+    inst = tm.install_time_s
     iters = max(1, min(ao.iterations, ao.max_sve_steps // max(1, m * n)))
     sigma = np.full((n + 1, n), ao.initial_pheromone)
-    tau = np.full((n, prob.n_low), ao.initial_pheromone)
-    best_plan, best_val, best_it, evals, best_marks = None, math.inf, 0, 0, None
+    t_lb = _root_bound(prob)
+
+    def quality(T):
+        """L_k of eq. 5 (see module doc): 1 + avoidable time in install durations."""
+        return 1.0 + np.maximum(T - t_lb, 0.0) / max(inst, 1e-9)
+
+    best_plan, best_val, best_it, evals = None, math.inf, 0, 0
     if ao.seed_with_greedy and not uniform:
         best_plan, best_val = _greedy(prob)
-        best_marks = _marks_of(prob, best_plan)
         evals += 1
-    s0 = _start_state(prob)
-    history = []
+    use_ls = not uniform and ao.local_search_ants > 0 and n <= ao.local_search_max_sves
+    history, ants_best = [], math.inf
+    ls_memo: dict = {}
     for it in range(1, iters + 1):
-        P = np.tile(s0.P, (m, 1))
-        F = np.tile(s0.F, (m, 1))
-        T = np.full(m, s0.T)
-        ldir = np.zeros(m, np.int64)
-        lcrew = np.zeros(m, np.int64)
-        first = np.full(m, s0.first)
-        installed = np.tile(s0.installed, (m, 1))
-        assembled = np.tile(s0.assembled, (m, 1))
-        frontier = np.tile(s0.frontier, (m, 1))
-        last = np.full(m, n)             # n = the virtual start row of sigma
-        lastk = np.zeros(m, np.int64)
-        orders = [[] for _ in range(m)]
-        choices = [[] for _ in range(m)]
-        marks = [([], [], []) for _ in range(m)]   # sigma rows, cols; tau (j, low)
+        b = _Batch.start(prob, m)
+        node = np.zeros(m, np.int64)
+        tr_k, tr_i, tr_j = [], [], []
         while True:
-            active = ~assembled.all(axis=1)
-            if not active.any():
+            act = np.flatnonzero(~b.done())
+            if len(act) == 0:
                 break
-            fr = frontier & active[:, None]
-            empty = active & ~fr.any(axis=1)
+            fr = b.frontier[act, :n] & ~b.assembled[act, :n]
+            empty = ~fr.any(axis=1)
             if empty.any():                          # first SVE free
-                fr[empty] = ~assembled[empty]
+                fr[empty] = ~b.assembled[act[empty], :n]
             ka, jj = np.nonzero(fr)
-            # ---- eq. 2: next SVE
             if uniform:
-                w = np.ones(len(ka))
+                pick = _segment_choice(ka, np.ones(len(ka)), len(act), rng)
+                chosen = jj[pick]
+                sets = prob.option_sets(b.installed[act], chosen)
+                cnt = np.array([s.hi - s.lo for s in sets])
+                oi = np.array([s.lo for s in sets]) + (rng.random(len(act)) * cnt).astype(
+                    np.int64)
+                out = prob.evaluate(b.P[act], b.F[act], b.T[act], b.ldir[act],
+                                    b.lcrew[act], b.first[act], oi)
+                b.apply(prob, act, chosen, oi, out)
+                continue
+            if ao.candidates > 0 and len(ka) > ao.candidates:   # candidate list
+                lastj = b.last[act][ka]
+                d = np.linalg.norm(prob.centroids[jj] - prob.centroids[np.minimum(lastj, n - 1)],
+                                   axis=1)
+                o = np.lexsort((jj, d, ka))
+                ka, jj, lastj = ka[o], jj[o], lastj[o]
+                rank = np.arange(len(ka)) - np.searchsorted(ka, ka, "left")
+                big = np.bincount(ka, minlength=len(act))[ka] > 2 * ao.candidates
+                keep = (rank < ao.candidates) | (lastj == n) | ~big   # first SVE: all
+                ka, jj = ka[keep], jj[keep]
+            kr = act[ka]
+            # ---- eq. 2: next SVE, numerator sigma^a omega^b S^c (eta^time_beta)
+            sg = sigma[b.last[kr], jj]
+            w = sg if ao.alpha == 1 else sg ** ao.alpha
+            dist = np.linalg.norm(prob.sites.xyz[b.P[kr, :R]]
+                                  - prob.centroids[jj][:, None, :], axis=2)
+            arr = np.sort(b.F[kr, :R] + tm.transfer_overhead_s
+                          + dist / tm.robot_speed_mps, axis=1)
+            kj = np.minimum(prob.need[jj], R)
+            qs = np.arange(R)[None, :]
+            ok = (arr <= b.T[kr][:, None] + qs * inst + 1e-9) | (qs >= kj[:, None])
+            omega = np.where(ok.all(axis=1), 1.0, 0.1)                  # eq. 3
+            lk = b.lk[kr]
+            S = np.where(lk == 0, 0.5,                                    # eq. 4
+                         np.where(kj < lk, 1.0, np.where(kj == lk, 0.5, 0.1)))
+            w = w * omega ** ao.beta * S ** ao.gamma
+            kid = None
+            if ao.time_beta > 0:        # time heuristic: idle time the SVE adds
+                kid = _children(prob, b, kr, jj, node[kr])
+                oi = prob.trie.oi[kid]
+                nins = prob.pool.nins[oi]
+                idle = prob.trie.out[kid, 0] - b.T[kr] - nins * inst
+                w = w * (1.0 + np.maximum(idle, 0.0) / max(inst, 1e-9)) ** -ao.time_beta
+            pick = _segment_choice(ka, w, len(act), rng)
+            chosen = jj[pick]
+            tr_k.append(act)
+            tr_i.append(b.last[act].copy())
+            tr_j.append(chosen)
+            # ---- lower level: direction, start strut, crew (time, see module doc)
+            if kid is None:
+                node[act] = _lower_step(prob, b, act, chosen, node[act])
             else:
-                sg = sigma[last[ka], jj]
-                w = sg if ao.alpha == 1 else sg ** ao.alpha
-                dist = np.linalg.norm(prob.sites.xyz[P[ka]] - prob.centroids[jj][:, None, :],
-                                      axis=2)
-                arr = np.sort(F[ka] + tm.transfer_overhead_s + dist / tm.robot_speed_mps,
-                              axis=1)
-                kj = np.minimum(prob.need[jj], R)
-                qs = np.arange(R)[None, :]
-                ok = (arr <= T[ka][:, None] + qs * tm.install_time_s + 1e-9) | (
-                    qs >= kj[:, None])
-                omega = np.where(ok.all(axis=1), 1.0, 0.1)          # eq. 3
-                lk = lastk[ka]
-                S = np.where(last[ka] == n, 0.5,                      # eq. 4
-                             np.where(kj < lk, 1.0, np.where(kj == lk, 0.5, 0.1)))
-                w = w * omega ** ao.beta * S ** ao.gamma
-            pick = _segment_choice(ka, w, m, rng)
-            act = np.flatnonzero(pick >= 0)
-            chosen = jj[pick[act]]
-            # ---- lower level: direction, start strut, crew
-            opts = [prob.options(int(j), installed[k]) for k, j in zip(act, chosen)]
-            counts = np.array([len(o[3]) for o in opts])
-            off = np.concatenate([[0], np.cumsum(counts)[:-1]])
-            cat = [np.concatenate([o[f] for o in opts]) for f in range(6)]
-            if uniform:
-                oi = (rng.random(len(act)) * counts).astype(np.int64)
-                lanes = off + oi
-                st, rb, val, dd, cc, lo = (x[lanes] for x in cat)
-                ak = act
-                out = prob.simulate(P[ak], F[ak], T[ak], ldir[ak], lcrew[ak], first[ak],
-                                    st, rb, val, dd, cc)
-                sel = np.arange(len(act))
-            else:
-                st, rb, val, dd, cc, lo = cat
-                owner = np.repeat(np.arange(len(act)), counts)
-                ak = act[owner]
-                out = prob.simulate(P[ak], F[ak], T[ak], ldir[ak], lcrew[ak], first[ak],
-                                    st, rb, val, dd, cc)
-                dt = np.maximum(out[2] - T[ak], 1e-9)
-                dtmin = np.minimum.reduceat(dt, off)
-                eta = (dtmin[owner] / dt) ** ao.time_beta
-                tw = tau[chosen[owner], lo]
-                wl = (tw if ao.alpha == 1 else tw ** ao.alpha) * eta
-                sel = _segment_choice(owner, wl, len(act), rng)
-                oi = sel - off
-            P[act], F[act], T[act] = out[0][sel], out[1][sel], out[2][sel]
-            ldir[act], lcrew[act] = out[3][sel], out[4][sel]
-            first[act] &= ~val[sel, 0]
-            for idx, k in enumerate(act):
-                j = int(chosen[idx])
-                li = sel[idx]
-                installed[k, st[li][val[li]]] = True
-                mk = marks[k]
-                mk[0].append(int(last[k]))
-                mk[1].append(j)
-                mk[2].append(int(lo[li]))
-                orders[k].append(j)
-                choices[k].append(int(oi[idx]))
-                assembled[k, j] = True
-                new = [j]
-                while new:
-                    nb = np.unique(np.concatenate([prob.nbrs[x] for x in new]))
-                    frontier[k, nb] = True
-                    done = prob.complete_sves(installed[k], assembled[k], nb)
-                    for x in done:
-                        assembled[k, x] = True
-                        orders[k].append(int(x))
-                        choices[k].append(-1)
-                    new = list(done)
-                frontier[k] &= ~assembled[k]
-                last[k] = j
-                lastk[k] = min(prob.need[j], R)
+                kc = kid[pick]
+                before = b.npos[act].copy()
+                b.apply(prob, act, chosen, prob.trie.oi[kc], prob.trie.out[kc])
+                _note_free(prob, b, act, kc, before)
+                node[act] = kc
+            if prob.pool.n > POOL_LIMIT:        # bound the memory of large trusses
+                best_plan = _reset_cache(prob, best_plan, b)
+                node = prob.trie.detached(m)
+                ls_memo.clear()
         evals += m
+        T = b.T
         ib = int(np.argmin(T))
         history.append(float(T[ib]))
+        ants_best = min(ants_best, float(T[ib]))
         if T[ib] < best_val - 1e-9:
-            best_val, best_plan, best_it = float(T[ib]), (orders[ib], choices[ib]), it
-            best_marks = marks[ib]
+            best_val, best_plan, best_it = float(T[ib]), _plan_of(b, ib), it
+        if use_ls:      # the best distinct ants (all ants in the first iteration)
+            want = m if it == 1 else ao.local_search_ants
+            seen: set = set()
+            for r in np.argsort(T, kind="stable").tolist():
+                key = tuple(b.order[r, :b.npos[r]].tolist())
+                if key in seen:
+                    continue
+                seen.add(key)
+                hit = ls_memo.get(key)
+                if hit is None:
+                    p2, v2, e2 = _local_search(prob, _plan_of(b, r), float(T[r]))
+                    evals += e2
+                    hit = ls_memo[key] = (p2, v2)
+                if hit[1] < best_val - 1e-9:
+                    best_plan, best_val, best_it = hit[0], hit[1], it
+                if len(seen) >= want:
+                    break
         if not uniform:   # eqs. 5-7 (+ elitist deposit, see module doc)
             sigma *= 1.0 - ao.evaporation_rho
-            tau *= 1.0 - ao.evaporation_rho
-            for k in range(m):
-                dep = ao.deposit_w / T[k]
-                rows, cols, lows = marks[k]
-                np.add.at(sigma, (np.array(rows), np.array(cols)), dep)
-                np.add.at(tau, (np.array(cols), np.array(lows)), dep)
-            if ao.elitist_weight > 0 and best_marks is not None:
-                dep = ao.elitist_weight * ao.deposit_w / best_val
-                rows, cols, lows = best_marks
-                np.add.at(sigma, (np.array(rows), np.array(cols)), dep)
-                np.add.at(tau, (np.array(cols), np.array(lows)), dep)
+            k = np.concatenate(tr_k)
+            np.add.at(sigma, (np.concatenate(tr_i), np.concatenate(tr_j)),
+                      ao.deposit_w / quality(T[k]))
+            if ao.elitist_weight > 0 and best_plan is not None:
+                i, j = _transitions(best_plan, n)
+                sigma[i, j] += ao.elitist_weight * ao.deposit_w / quality(best_val)
     info = dict(iterations=iters, best_iteration=best_it, evaluations=evals,
-                history=tuple(history))
+                history=tuple(history), ants_best=ants_best)
     return best_plan, best_val, info
-
-
-def _marks_of(prob: _Problem, plan):
-    """sigma / tau entries a plan uses (for the elitist deposit of a greedy seed)."""
-    order, choices = plan
-    s = _start_state(prob)
-    rows, cols, lows = [], [], []
-    last = prob.n
-    for j, o in zip(order, choices):
-        if o < 0:
-            continue
-        opt = prob.options(j, s.installed)
-        rows.append(last)
-        cols.append(j)
-        lows.append(int(opt[5][o]))
-        s.installed[opt[0][o][opt[2][o]]] = True
-        last = j
-    return rows, cols, lows
 
 
 # ---------------------------------------------------------------------------- exact
@@ -846,81 +1399,120 @@ def _pareto(P, F, T, ld, lc):
     return np.flatnonzero(keep)
 
 
-def _exact(prob: _Problem):
-    """Exact optimum and all optimal SVE orders (see module doc for the method).
-
-    Labels of one prefix share the installed / assembled sets (they depend on the SVE
-    order only) and are held as arrays, expanded and filtered vectorized.
-    """
-    if prob.n > prob.opts.exact_max_sves:
-        raise ValueError(f"exact solver: {prob.n} SVEs > exact_max_sves="
-                         f"{prob.opts.exact_max_sves}")
-    ub_plan, ub = _greedy(prob)
+def _label_search(prob: _Problem, ub: float, fixed=None, max_listed: int = 1):
+    """Depth-first search over SVE orders (only ``fixed``, an SVE order, if given) with
+    Pareto sets of labels per prefix, cut at the bound ``ub`` (module doc, exact solver).
+    Returns (best value, {order tuple: (value, choices)} of every order reaching it (at
+    most ``max_listed``), nodes visited); the dict is empty if nothing beats or ties ub."""
     inst = prob.tm.install_time_s
     eps = 1e-6
-    max_listed = prob.opts.exact_max_listed
-    best = {"val": ub, "found": {}}      # order tuple -> (value, choices)
+    best = {"val": ub, "found": {}}
     nodes = [0]
-    s0 = _start_state(prob)
 
-    def dfs(base: _State, P, F, T, ld, lc, hist):
+    def dfs(base: _Batch, P, F, T, ld, lc, hist, depth):
         nodes[0] += 1
-        if base.assembled.all():
+        if base.assembled[0].all():
             i = int(np.argmin(T))
             v = float(T[i])
             if v < best["val"] - eps:
                 best["val"] = v
                 best["found"] = {k: x for k, x in best["found"].items() if x[0] <= v + eps}
             if v <= best["val"] + eps and len(best["found"]) < max_listed:
+                order, choice = _plan_of(base, 0)
                 it = iter(hist[i].tolist())
-                ch = [next(it) if c >= 0 else -1 for c in base.choices]
-                best["found"][tuple(base.order)] = (v, ch)
+                ch = [next(it) if c >= 0 else -1 for c in choice]
+                best["found"][tuple(order)] = (v, ch)
             return
-        remaining = int((~base.installed[:prob.S]).sum())
-        for j in _allowed(prob, base):
-            j = int(j)
-            st, rb, val, d, c, _ = prob.options(j, base.installed)
-            n_opt, L = len(d), len(T)
-            li = np.repeat(np.arange(L), n_opt)
-            oi = np.tile(np.arange(n_opt), L)
-            out = prob.simulate(P[li], F[li], T[li], ld[li], lc[li],
-                                np.full(L * n_opt, base.first), st[oi], rb[oi], val[oi],
-                                d[oi], c[oi])
-            left = remaining - int(val[0].sum())
-            ok = np.flatnonzero(out[2] + inst * left <= best["val"] + eps)
+        remaining = int((~base.installed[0, :prob.S]).sum())
+        if fixed is None:
+            cands = base.allowed(0)
+        else:
+            while base.assembled[0, fixed[depth]]:
+                depth += 1
+            cands = [fixed[depth]]
+        kids = []
+        L = len(T)
+        for j in cands:
+            s = prob.options(int(j), base.installed[0])
+            idx, seg, x, tend = prob.evaluate_sets(P, F, T, ld, lc, np.full(L, base.first[0]),
+                                                   [s] * L)
+            child = base.copy()
+            child.apply(prob, [0], [int(j)], [s.lo], np.zeros((1, prob.K + 1)))
+            lb = tend + inst * (remaining - s.nr) + prob.crew_gap_bound(
+                child.installed[0], child.assembled[0], s.k)
+            ok = np.flatnonzero(lb <= best["val"] + eps)
             if ok.size == 0:
                 continue
-            keep = ok[_pareto(out[0][ok], out[1][ok], out[2][ok], out[3][ok], out[4][ok])]
-            child = base.copy()
-            child.installed[st[0][val[0]]] = True
-            child.first = base.first and not bool(val[0, 0])
-            _mark(prob, child, j, 0)
-            dfs(child, out[0][keep], out[1][keep], out[2][keep], out[3][keep], out[4][keep],
-                np.column_stack([hist[li[keep]], oi[keep]]))
+            out = prob.full(idx[ok], x[ok])
+            li, oi = seg[ok], idx[ok]
+            P2, F2 = P[li], F[li]
+            prob.commit(P2, F2, np.arange(len(ok)), oi, out)
+            T2 = out[:, 0]
+            ld2, lc2 = prob.pool.dir[oi], prob.pool.bits[oi]
+            keep = _pareto(P2, F2, T2, ld2, lc2)
+            kids.append((float(lb[ok].min()), int(j), child, P2[keep], F2[keep], T2[keep],
+                         ld2[keep], lc2[keep], np.column_stack([hist[li[keep]], oi[keep]]),
+                         lb[ok[keep]]))
+        kids.sort(key=lambda x: (x[0], x[1]))
+        for lb0, _, child, P2, F2, T2, ld2, lc2, h2, lb2 in kids:
+            if lb0 > best["val"] + eps:
+                continue
+            k = lb2 <= best["val"] + eps
+            dfs(child, P2[k], F2[k], T2[k], ld2[k], lc2[k], h2[k], depth + 1)
 
-    P0, F0 = s0.P[None, :], s0.F[None, :]
-    dfs(s0, P0, F0, np.array([s0.T]), np.zeros(1, np.int64), np.zeros(1, np.int64),
-        np.zeros((1, 0), np.int64))
+    s0 = _Batch.start(prob, 1)
+    dfs(s0, s0.P, s0.F, s0.T, s0.ldir, s0.lcrew, np.zeros((1, 0), np.int64), 0)
     v = best["val"]
-    found = {o: x for o, x in best["found"].items() if x[0] <= v + eps}
-    if not found:   # the greedy bound was already optimal and nothing beat it strictly
+    return v, {o: x for o, x in best["found"].items() if x[0] <= v + eps}, nodes[0]
+
+
+def _polish(prob: _Problem, plans, val: float, plan):
+    """Exact lower level for given SVE orders (extension): :func:`_label_search` along
+    each order of ``plans`` (list of plans), cut at the best value so far. Returns the
+    best (plan, value) and the nodes visited."""
+    nodes = 0
+    for p in plans:
+        order = [j for j, c in zip(*p) if c >= 0]
+        v, found, nn = _label_search(prob, val, fixed=order)
+        nodes += nn
+        if found and v < val - 1e-9:
+            o = next(iter(found))
+            plan, val = (list(o), found[o][1]), v
+    return plan, val, nodes
+
+
+def _exact(prob: _Problem):
+    """Exact optimum and all optimal SVE orders (see module doc for the method).
+
+    Labels of one prefix share the installed / assembled sets (they depend on the SVE
+    order only) and are held as arrays, expanded and filtered vectorized. The incumbent
+    (first bound) is greedy, improved by local search and the exact lower level.
+    """
+    if prob.n > prob.opts.exact_max_sves:
+        raise ValueError(f"exact solver: {prob.n} SVEs > exact_max_sves="
+                         f"{prob.opts.exact_max_sves}")
+    ub_plan, ub = _greedy(prob)
+    ub_plan, ub, _ = _local_search(prob, ub_plan, ub)
+    ub_plan, ub, _ = _polish(prob, [ub_plan], ub, ub_plan)
+    v, found, nodes = _label_search(prob, ub, max_listed=prob.opts.exact_max_listed)
+    if not found:   # cannot happen (the incumbent's order is re-found), but stay safe
         found = {tuple(ub_plan[0]): (ub, ub_plan[1])}
     orders = sorted(found)
     plan = (list(orders[0]), found[orders[0]][1])
-    info = dict(iterations=1, best_iteration=1, evaluations=nodes[0],
+    info = dict(iterations=1, best_iteration=1, evaluations=nodes,
                 optimal_orders=tuple(orders))
     return plan, float(found[orders[0]][0]), info
 
 
 # ---------------------------------------------------------------------------- replay
 def _build_result(prob: _Problem, plan, solver, seed, runtime, info) -> SequenceResult:
-    """Replay a plan with the scalar time model (independent of the vectorized one)."""
+    """Replay a plan with the scalar time model (independent of the max-plus one)."""
     order, choices = plan
-    truss, tm = prob.truss, prob.tm
-    s = _start_state(prob)
-    pos = list(s.P.tolist())
-    free = list(s.F.tolist())
-    T, ldir, lcrew, first = 0.0, 0, None, s.first
+    truss, tm, pool = prob.truss, prob.tm, prob.pool
+    P, F = prob.initial_robots()
+    pos, free = P.tolist(), F.tolist()
+    T, ldir, lcrew = 0.0, 0, None
+    first = not prob.installed0[:prob.S].any()
     tasks, directions = [], {}
     sites = prob.sites.xyz
     for j, o in zip(order, choices):
@@ -928,11 +1520,9 @@ def _build_result(prob: _Problem, plan, solver, seed, runtime, info) -> Sequence
         if o < 0:
             directions[sid] = 0
             continue
-        st, rb, val, d, c, _ = prob.options(j, s.installed)
-        struts = st[o][val[o]]
-        robots = rb[o][val[o]]
+        struts, robots = prob.tasks_of(o)
         crew = set(robots.tolist())
-        d = int(d[o])
+        d = int(pool.dir[o])
         directions[sid] = d
         gap = 0.0
         if not first:
@@ -949,7 +1539,6 @@ def _build_result(prob: _Problem, plan, solver, seed, runtime, info) -> Sequence
             free[r] = start + tm.install_time_s
             pos[r] = sidx
             earliest = free[r]
-            s.installed[sidx] = True
         T = earliest
         ldir, lcrew, first = d, crew, False
     return SequenceResult(
@@ -959,7 +1548,8 @@ def _build_result(prob: _Problem, plan, solver, seed, runtime, info) -> Sequence
         evaluations=int(info["evaluations"]), runtime_s=float(runtime),
         optimal_orders=tuple(tuple(truss.sve_ids[j] for j in o)
                              for o in info.get("optimal_orders", ())),
-        history=tuple(info.get("history", ())))
+        history=tuple(info.get("history", ())),
+        ants_best_s=float(info.get("ants_best", math.nan)))
 
 
 __all__ = ["CLOCKWISE", "COUNTER_CLOCKWISE", "SOLVERS", "TimeModel", "AcoOptions",
@@ -996,6 +1586,10 @@ def sequencer_options_from_config(cfg) -> SequencerOptions:
             time_beta=g("aco.time_beta", d_aco.time_beta, float),
             elitist_weight=g("aco.elitist_weight", d_aco.elitist_weight, float),
             seed_with_greedy=g("aco.seed_with_greedy", d_aco.seed_with_greedy, bool),
+            local_search_ants=g("aco.local_search_ants", d_aco.local_search_ants, int),
+            local_search_max_sves=g("aco.local_search_max_sves", d_aco.local_search_max_sves,
+                                    int),
+            candidates=g("aco.candidates", d_aco.candidates, int),
             max_sve_steps=g("aco.max_sve_steps", d_aco.max_sve_steps, int))
         tm = TimeModel(**{f: g(f"time.{f}", getattr(d_tm, f), float) for f in (
             "install_time_s", "crew_change_s", "direction_change_s", "robot_speed_mps",
