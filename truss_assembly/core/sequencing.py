@@ -379,7 +379,9 @@ class _Problem:
         self.installed0 = inst
         self.tuples = {}
         self.max_tuples = 1
-        for k in range(1, self.R + 1):
+        # crews of k robots, k <= the largest crew an SVE of this truss needs (k = min(
+        # crew, robots, remaining struts)): permutations of all R robots would be R! rows
+        for k in range(1, min(self.R, int(self.need.max(initial=1))) + 1):
             self.tuples[k] = np.array(list(permutations(range(self.R), k)), np.int64)
             self.max_tuples = max(self.max_tuples, len(self.tuples[k]))
         self.n_low = 2 * self.Q * self.max_tuples

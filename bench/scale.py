@@ -1,0 +1,243 @@
+"""Scale benchmark: ``truss-cell run`` with many robots on a generated octet truss.
+
+    python bench/scale.py [--robots N] [--cells NX NY NZ] [--quick] [--timeout S]
+    python bench/scale.py --generate          # (re)writes config/cell_scale.yaml and
+                                              # config/trusses/octet_<nx>x<ny>x<nz>_4m.yaml
+
+Each case writes a cell config (a copy of ``config/cell.yaml`` with the cell, truss and
+depots replaced, see :func:`write_cell`) into a temporary folder, runs the whole cell as
+separate ROS 2 processes (``python -m truss_assembly.cli run``, isolated domain, localhost
+discovery) and reads the run's ``summary.json``: struts installed (from the bag), wall time
+(s, start to the cell stopped), makespan (s of sim time), total delta-v, and per node the
+CPU time (s, user + system) each process reported when it ended; the whole run's CPU
+(``truss-cell run`` and every node it waited for) comes from ``getrusage(RUSAGE_CHILDREN)``.
+Prints Markdown tables for README.md (section "Scale").
+
+The truss: :func:`truss_assembly.core.lattice.octet_truss` with 4 m struts (2.83 m lattice
+spacing), install sites 1.5 m off each strut's axis (every site is >= 0.98 m from every
+other strut's axis for the 2 x 2 x 2 block, so no robot installs from inside another
+strut's keep-out: body 0.5 + margin 0.2 + strut radius 0.05 = 0.75 m), placed with its
+centre at the LVLH origin. Depots: ``robots`` points on a sphere (Fibonacci lattice)
+around the truss, ``depot_clearance_m`` beyond its circumscribed radius; one static
+keep-out sphere 6 m below the depot sphere. Frame: target
+LVLH (x radial out, y along-track, z orbit normal); SI units; times in s.
+
+``--quick``: 10 robots on the 2 x 2 x 2 block (240 struts), the default; without it also
+``--cells`` blocks given. Timings are noisy on a shared machine: the table names it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from truss_assembly.core.lattice import octet_truss  # noqa: E402
+from truss_assembly.core.truss import Truss  # noqa: E402
+
+STRUT_LENGTH_M = 4.0
+SITE_STANDOFF_M = 1.5
+STRUT_RADIUS_M = 0.05
+
+
+def scale_truss(nx: int, ny: int, nz: int, strut_length_m: float = STRUT_LENGTH_M,
+                site_standoff_m: float = SITE_STANDOFF_M,
+                strut_radius_m: float = STRUT_RADIUS_M) -> Truss:
+    """Octet block ``nx x ny x nz`` (cubic cells) with ``strut_length_m`` (m) struts, sites
+    ``site_standoff_m`` (m) off the axes, struts of radius ``strut_radius_m`` (m);
+    structure frame with the block's corner at the origin."""
+    t = octet_truss(nx, ny, nz, strut_length_m, name=f"octet_{nx}x{ny}x{nz}_"
+                    f"{strut_length_m:g}m", validate=False)
+    data = t.to_dict()
+    data.update(site_standoff_m=site_standoff_m, strut_radius_m=strut_radius_m)
+    return Truss.from_dict(data, source=data["name"])
+
+
+def fibonacci_sphere(n: int, radius_m: float) -> np.ndarray:
+    """(n, 3) points spread evenly on a sphere of ``radius_m`` (m) about the origin."""
+    k = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * k / n
+    phi = math.pi * (3.0 - math.sqrt(5.0)) * k
+    r = np.sqrt(1.0 - z * z)
+    return radius_m * np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+
+
+def truss_yaml(truss: Truss, header: str = "") -> str:
+    """The truss file text (the format :func:`truss_assembly.core.truss.load_truss` reads)."""
+    d = truss.to_dict()
+    lines = [header.rstrip("\n")] if header else []
+    lines += [f"name: {d['name']}", f"strut_radius_m: {d['strut_radius_m']}",
+              f"site_standoff_m: {d['site_standoff_m']}", "nodes:"]
+    lines += [f"  {k}: [{', '.join(f'{float(c):.12f}' for c in v)}]"
+              for k, v in d["nodes"].items()]
+    lines += ["struts:"] + [f"  {k}: [{v[0]}, {v[1]}]" for k, v in d["struts"].items()]
+    lines += ["sves:"] + [f"  {k}: {{type: {v['type']}, struts: [{', '.join(map(str, v['struts']))}]}}"
+                          for k, v in d["sves"].items()]
+    return "\n".join(lines) + "\n"
+
+
+def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
+               depot_clearance_m: float = 5.0, name: str | None = None,
+               config_name: str = "cell_scale.yaml",
+               base_config: Path = ROOT / "config" / "cell.yaml", aco_ants: int = 4,
+               aco_iterations: int = 5) -> Path:
+    """Write ``folder/trusses/<truss>.yaml`` and ``folder/<config_name>`` (``base_config``
+    with ``cell.*``, ``robots.depot_positions_m``, ``keep_outs.*``, the sequencer's
+    ``aco.ants``/``aco.iterations`` and the coordinator's ``startup_timeout_s`` (600 s)
+    replaced);
+    returns the config path. Depots: ``robots`` points on a sphere about the truss centre
+    (put at the LVLH origin), ``depot_clearance_m`` (m) beyond the farthest node."""
+    truss = scale_truss(*cells)
+    folder = Path(folder)
+    (folder / "trusses").mkdir(parents=True, exist_ok=True)
+    tfile = folder / "trusses" / f"{truss.name}.yaml"
+    tfile.write_text(truss_yaml(truss, header=(
+        f"# Generated by bench/scale.py: octet truss {cells[0]} x {cells[1]} x {cells[2]} "
+        f"cubic cells, {truss.n_struts} struts of {STRUT_LENGTH_M:g} m,\n# {truss.n_sves} SVEs "
+        f"(tetrahedra + square pyramids), sites {SITE_STANDOFF_M:g} m off the strut axes. "
+        "Positions: m, structure frame.")))
+    centre = truss.nodes.mean(axis=0)
+    reach = float(np.linalg.norm(truss.nodes - centre, axis=1).max())
+    depots = fibonacci_sphere(robots, reach + depot_clearance_m)
+    raw = yaml.safe_load(Path(base_config).read_text())
+    common = raw["/**"]["ros__parameters"]
+    common["cell"].update(name=name or f"scale_{robots}r_{truss.name}",
+                          truss_file=f"trusses/{tfile.name}", num_robots=int(robots),
+                          truss_origin_m=[float(-c) for c in centre])
+    common["robots"]["depot_positions_m"] = [round(float(v), 6) for v in depots.ravel()]
+    # the colony's cost grows with SVEs x crew permutations (10 robots: 720 crews of 3 per
+    # pyramid); a few ants and iterations keep the sequencer's share of the run small
+    raw["sequencer"]["ros__parameters"]["aco"].update(ants=aco_ants, iterations=aco_iterations)
+    # the coordinator waits for the sequence that long (s of wall time)
+    raw["coordinator"]["ros__parameters"]["coordination"]["startup_timeout_s"] = 600.0
+    # one static keep-out (a service module) below the depot sphere, clear of every depot
+    common["keep_outs"] = {"centers_m": [0.0, 0.0, -(reach + depot_clearance_m + 6.0)],
+                           "radii_m": [1.5]}
+    path = folder / config_name
+    path.write_text(
+        f"# Generated by bench/scale.py (write_cell): config/cell.yaml with {robots} robots on "
+        f"{truss.name}\n# ({truss.n_struts} struts), depots on a sphere of radius "
+        f"{reach + depot_clearance_m:.2f} m about the truss centre (LVLH origin),\n"
+        "# one static keep-out sphere below the depots. SI units, LVLH frame.\n"
+        + yaml.safe_dump(raw, sort_keys=False, default_flow_style=None, width=100))
+    return path
+
+
+def run_cell(config: Path, out: Path, seed: int = 1, timeout_s: float = 1800.0,
+             env: dict | None = None) -> dict:
+    """Run ``truss-cell run`` on ``config`` into ``out``; returns the summary plus
+    ``exit``, ``run_cpu_s`` (CPU s of the run process and all its waited-for nodes) and
+    ``stderr_tail``."""
+    env = dict(os.environ if env is None else env)
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
+    for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        env.setdefault(v, "1")
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.monotonic()
+    proc = subprocess.run(
+        [sys.executable, "-m", "truss_assembly.cli", "run", "--config", str(config),
+         "--out", str(out), "--seed", str(seed), "--timeout", str(timeout_s), "--quiet"],
+        env=env, capture_output=True, text=True, timeout=timeout_s + 120)
+    wall = time.monotonic() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    summary_path = Path(out) / "summary.json"
+    data = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    data.update(exit=proc.returncode, outer_wall_s=wall,
+                run_cpu_s=(after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime),
+                stderr_tail=proc.stderr[-2000:])
+    return data
+
+
+def _cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "?"
+
+
+def _node_group(label: str) -> str:
+    return "planner_* (each)" if label.startswith("planner_") else label
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--robots", type=int, default=10)
+    ap.add_argument("--cells", type=int, nargs=3, action="append", metavar=("NX", "NY", "NZ"),
+                    help="octet blocks to run (default 2 2 2); repeatable")
+    ap.add_argument("--quick", action="store_true", help="10 robots, 2 x 2 x 2 block only")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--timeout", type=float, default=1800.0, help="s of wall time per run")
+    ap.add_argument("--keep", type=Path, default=None, help="keep the runs in this folder")
+    ap.add_argument("--generate", action="store_true",
+                    help="write config/cell_scale.yaml and its truss file, run nothing")
+    args = ap.parse_args(argv)
+    blocks = [tuple(c) for c in (args.cells or [(2, 2, 2)])]
+    if args.generate:
+        path = write_cell(ROOT / "config", blocks[0], args.robots)
+        print(f"wrote {path}")
+        return 0
+    if args.quick:
+        blocks, args.robots = [(2, 2, 2)], 10
+    rows = []
+    base = args.keep or Path(tempfile.mkdtemp(prefix="scale_bench_"))
+    for cells in blocks:
+        folder = base / f"{args.robots}r_{cells[0]}x{cells[1]}x{cells[2]}"
+        config = write_cell(folder / "config", cells, args.robots)
+        truss = scale_truss(*cells)
+        print(f"running {args.robots} robots on {truss.name} ({truss.n_struts} struts, "
+              f"{truss.n_sves} SVEs) ...", file=sys.stderr, flush=True)
+        s = run_cell(config, folder / "run", args.seed, args.timeout)
+        if s["exit"] != 0:
+            print(s["stderr_tail"], file=sys.stderr)
+        rows.append((cells, truss, s))
+    print(f"Machine: {_cpu_name()}, {os.cpu_count()} cores (shared), Python "
+          f"{platform.python_version()}; seed {args.seed}.\n")
+    print("| robots | truss | struts | SVEs | exit | installed | wall s | makespan s (sim) "
+          "| total dV m/s | min sep m | run CPU s |")
+    print("| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    for _cells, truss, s in rows:
+        def f(k, fmt="{:.1f}"):
+            v = s.get(k)
+            return "-" if v is None else fmt.format(v)
+        print(f"| {args.robots} | {truss.name} | {truss.n_struts} | {truss.n_sves} | "
+              f"{s['exit']} | {s.get('struts_assembled', '-')} | {f('wall_time_s')} | "
+              f"{f('makespan_s')} | {f('total_delta_v_mps', '{:.2f}')} | "
+              f"{f('min_separation_m', '{:.2f}')} | {s['run_cpu_s']:.1f} |")
+    for _cells, truss, s in rows:
+        cpu = s.get("cpu_time_s") or {}
+        if not cpu:
+            continue
+        groups: dict[str, list[float]] = {}
+        for label, sec in cpu.items():
+            groups.setdefault(_node_group(label), []).append(sec)
+        wall = s.get("wall_time_s") or float("nan")
+        print(f"\nPer-node CPU, {args.robots} robots on {truss.name} (wall {wall:.1f} s):\n")
+        print("| process | CPU s | CPU % of wall |")
+        print("| --- | ---: | ---: |")
+        for g, vals in sorted(groups.items(), key=lambda kv: -max(kv[1])):
+            v = float(np.mean(vals))
+            label = g if len(vals) == 1 else f"{g} (mean of {len(vals)}, max {max(vals):.1f})"
+            print(f"| {label} | {v:.1f} | {100.0 * v / wall:.0f} |")
+        print(f"| all nodes | {sum(cpu.values()):.1f} | {100.0 * sum(cpu.values()) / wall:.0f} |")
+    return 0 if all(s["exit"] == 0 for *_, s in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
