@@ -85,8 +85,10 @@ def truss_yaml(truss: Truss, header: str = "") -> str:
     lines += [f"  {k}: [{', '.join(f'{float(c):.12f}' for c in v)}]"
               for k, v in d["nodes"].items()]
     lines += ["struts:"] + [f"  {k}: [{v[0]}, {v[1]}]" for k, v in d["struts"].items()]
-    lines += ["sves:"] + [f"  {k}: {{type: {v['type']}, struts: [{', '.join(map(str, v['struts']))}]}}"
-                          for k, v in d["sves"].items()]
+    lines += ["sves:"]
+    for k, v in d["sves"].items():
+        ids = ", ".join(map(str, v["struts"]))
+        lines.append(f"  {k}: {{type: {v['type']}, struts: [{ids}]}}")
     return "\n".join(lines) + "\n"
 
 
@@ -94,11 +96,11 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
                depot_clearance_m: float = 5.0, name: str | None = None,
                config_name: str = "cell_scale.yaml",
                base_config: Path = ROOT / "config" / "cell.yaml", aco_ants: int = 4,
-               aco_iterations: int = 5) -> Path:
+               aco_iterations: int = 5, sim_rate: float = 100.0) -> Path:
     """Write ``folder/trusses/<truss>.yaml`` and ``folder/<config_name>`` (``base_config``
     with ``cell.*``, ``robots.depot_positions_m``, ``keep_outs.*``, the sequencer's
-    ``aco.ants``/``aco.iterations`` and the coordinator's ``startup_timeout_s`` (600 s)
-    replaced);
+    ``aco.ants``/``aco.iterations``, ``sim.rate`` and the coordinator's ``startup_timeout_s``
+    (600 s), ``lead_time_s`` (400 s) and ``dispatch_margin_s`` (200 s) replaced);
     returns the config path. Depots: ``robots`` points on a sphere about the truss centre
     (put at the LVLH origin), ``depot_clearance_m`` (m) beyond the farthest node."""
     truss = scale_truss(*cells)
@@ -123,7 +125,13 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
     # pyramid); a few ants and iterations keep the sequencer's share of the run small
     raw["sequencer"]["ros__parameters"]["aco"].update(ants=aco_ants, iterations=aco_iterations)
     # the coordinator waits for the sequence that long (s of wall time)
-    raw["coordinator"]["ros__parameters"]["coordination"]["startup_timeout_s"] = 600.0
+    co = raw["coordinator"]["ros__parameters"]["coordination"]
+    co["startup_timeout_s"] = 600.0
+    # slower sim time, longer leads: 16 processes on a shared 2-core machine answer late;
+    # sim s per wall s, and s of sim time a departure / a command precedes its action
+    raw["simulator"]["ros__parameters"]["sim"]["rate"] = sim_rate
+    co["lead_time_s"] = 400.0
+    co["dispatch_margin_s"] = 200.0
     # one static keep-out (a service module) below the depot sphere, clear of every depot
     common["keep_outs"] = {"centers_m": [0.0, 0.0, -(reach + depot_clearance_m + 6.0)],
                            "radii_m": [1.5]}
@@ -213,7 +221,7 @@ def main(argv=None) -> int:
           "| total dV m/s | min sep m | run CPU s |")
     print("| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
     for _cells, truss, s in rows:
-        def f(k, fmt="{:.1f}"):
+        def f(k, fmt="{:.1f}", s=s):
             v = s.get(k)
             return "-" if v is None else fmt.format(v)
         print(f"| {args.robots} | {truss.name} | {truss.n_struts} | {truss.n_sves} | "

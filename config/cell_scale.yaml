@@ -34,7 +34,7 @@ sequencer:
       cost_in_flight: 3}
 simulator:
   ros__parameters:
-    sim: {rate: 400.0, tick_s: 10.0, start_time_s: 0.0, propagator: stm, paused: false, site_tolerance_m: 0.5}
+    sim: {rate: 100.0, tick_s: 10.0, start_time_s: 0.0, propagator: stm, paused: false, site_tolerance_m: 0.5}
 /**/planner:
   ros__parameters:
     use_sim_time: false
@@ -48,7 +48,7 @@ simulator:
 coordinator:
   ros__parameters:
     coordination: {min_separation_m: 2.0, keep_out_pad_m: 0.25, plan_time_budget_s: 0.5, plan_timeout_s: 10.0,
-      replan_seeds: 3, delay_step_s: 20.0, max_delays: 6, lead_time_s: 200.0, turnaround_s: 20.0, dispatch_margin_s: 60.0,
+      replan_seeds: 3, delay_step_s: 20.0, max_delays: 6, lead_time_s: 400.0, turnaround_s: 20.0, dispatch_margin_s: 200.0,
       keep_out_horizon_s: 2000.0, base_seed: 1, completion_grace_s: 120.0, startup_timeout_s: 600.0}
 zenoh_bridge:
   ros__parameters:

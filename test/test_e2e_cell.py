@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from run_checks import check_bag_assembly, check_published_equals_recorded, published_and_recorded
 
 pytest.importorskip("rclpy")
 pytest.importorskip("rosbags")
@@ -115,69 +116,8 @@ def test_run_exits_zero_and_writes_summary(paper_run):
 
 def test_bag_shows_a_correct_assembly(paper_run):
     """Independent of the summary: decode the bag and check every property again."""
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    from truss_assembly.core.config import load_cell_config
-    from truss_assembly.core.coordination import min_separation, path_clearance
-    from truss_assembly.core.runlog import RunLimits, read_run
-
     _ok(paper_run)
-    bag = paper_run.out / "bag"
-    assert (bag / "metadata.yaml").exists() and list(bag.glob("*.mcap"))
-    # self-describing: a reader with only the standard types decodes the project's types
-    with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as rd:
-        types = {c.topic: c.msgtype for c in rd.connections}
-    assert types["/assembly/sequence"] == "truss_assembly_interfaces/msg/MissionSequence"
-    assert types["/visualization/markers"] == "visualization_msgs/msg/MarkerArray"
-    for r in (1, 2, 3):
-        assert types[f"/robot_{r}/odom"] == "nav_msgs/msg/Odometry"
-
-    log = read_run(bag)
-    lim = RunLimits.from_config(load_cell_config(paper_run.config))
-    assert lim.min_separation_m == 2.0 and lim.robot_radius_m == 0.5 and lim.keep_outs
-    seq = [t["strut"] for t in log.tasks]
-    assert len(seq) == 24 and sorted(seq) == sorted(log.strut_sites) == list(range(1, 25))
-
-    # every strut installed exactly once, in the sequence's order
-    done = [i for i in log.installs if np.isfinite(i.end_s)]
-    assert [i.strut_id for i in done] == seq
-    assert len(log.installs) == 24
-    # never two installations overlapping
-    for a, b in zip(done, done[1:]):
-        assert b.start_s >= a.end_s - 1e-6, (a, b)
-    # each robot at its strut's site during its installation (odometry)
-    by_strut = {t["strut"]: t for t in log.tasks}
-    for ins in done:
-        task = by_strut[ins.strut_id]
-        assert ins.robot_id == task["robot"]
-        assert ins.end_s - ins.start_s == pytest.approx(task["duration_s"])
-        t, p = log.odom[ins.robot_id]
-        inside = (t >= ins.start_s) & (t <= ins.end_s)
-        assert inside.sum() >= 2
-        assert np.linalg.norm(p[inside] - task["site"], axis=1).max() < 0.05
-    # separation over all recorded states (piecewise-linear between odometry samples)
-    tracks = {r: log.track(r) for r in log.robots}
-    assert all(len(tr.times) > 10 for tr in tracks.values())
-    seps = []
-    for a in log.robots:
-        for b in log.robots:
-            if a < b:
-                d, _ = min_separation(tracks[a], tracks[b])
-                seps.append(d)
-                assert d >= lim.min_separation_m - 1e-9, (a, b, d)
-    # keep-out clearance of the robot body: static spheres all along, installed struts
-    # after their installation
-    for r in log.robots:
-        c = path_clearance(tracks[r], lim.keep_outs, []) - lim.robot_radius_m
-        assert c >= 0.0, (r, c)
-        for ins in done:
-            c = path_clearance(tracks[r], [], [log.capsule(ins.strut_id)], ins.end_s)
-            assert c - lim.robot_radius_m >= 0.0, (r, ins.strut_id, c)
-    # the summary agrees with the bag
-    s = json.loads((paper_run.out / "summary.json").read_text())
-    assert s["min_separation_m"] == pytest.approx(min(seps))
-    assert [e["strut"] for e in s["task_log"]] == seq
+    check_bag_assembly(paper_run.out, paper_run.config, [1, 2, 3], 24)
 
 
 def test_runlog_checks_pass_on_the_run_and_catch_broken_records(paper_run):
@@ -229,31 +169,11 @@ def test_runlog_checks_pass_on_the_run_and_catch_broken_records(paper_run):
 def test_every_published_message_is_in_the_bag(paper_run):
     """The nodes' own publish counters (printed when each process ended) against the bag's
     message counts, read here with rosbags."""
-    from rosbags.highlevel import AnyReader
-
     _ok(paper_run)
-    published: dict[str, int] = {}
-    per_node = {}
-    for log in sorted((paper_run.out / "logs").glob("*.log")):
-        lines = [ln for ln in log.read_text().splitlines()
-                 if ln.startswith("published message counts: ")]
-        if log.stem != "zenoh_bridge":           # a plain Node: no counters, publishes none
-            assert len(lines) == 1, f"{log.name}: no publish counts (did it end cleanly?)"
-        for ln in lines:
-            counts = json.loads(ln.split(": ", 1)[1])
-            per_node[log.stem] = counts
-            for topic, n in counts.items():
-                published[topic] = published.get(topic, 0) + n
-    with AnyReader([paper_run.out / "bag"]) as rd:
-        recorded = {c.topic: 0 for c in rd.connections}
-        for conn, _t, _raw in rd.messages():
-            recorded[conn.topic] += 1
-    assert set(recorded) == set(published), (set(recorded) ^ set(published))
-    for topic in sorted(published):
-        assert recorded[topic] == published[topic], (topic, published[topic], recorded[topic])
+    per_node = check_published_equals_recorded(paper_run.out)
+    published, _, _ = published_and_recorded(paper_run.out)
     assert published["/clock"] > 100 and published["/visualization/markers"] > 5
     assert per_node["simulator"]["/robot_1/odom"] == published["/robot_1/odom"]
-    assert published["/truss/model"] == published["/assembly/sequence"] == 1
 
 
 def test_report_of_the_real_run_has_nontrivial_figures(paper_run, tmp_path):

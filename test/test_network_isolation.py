@@ -173,3 +173,62 @@ def test_plan_trajectory_across_two_hosts(ros_env, tmp_path, mode):
         # the call went over the link: the planner's host sent and received on it
         assert after["tx_packets"] > before["tx_packets"]
         assert after["rx_packets"] > before["rx_packets"]
+
+
+@pytest.mark.slow
+def test_cell_run_across_two_hosts(ros_env, tmp_path):
+    """The whole paper-case run spread over two "hosts" (namespaces joined by one veth,
+    10.231.2.1/24 and 10.231.2.2/24, SUBNET discovery: the veth is each namespace's only
+    non-loopback link): the three planners on host A, started with the command lines
+    ``truss-cell run`` would use; ``truss-cell run --skip planner`` (recorder, simulator,
+    sequencer, coordinator, markers) on host B. The run completes and its bag passes the
+    same checks as the one-host end-to-end run."""
+    import shutil
+
+    import yaml
+    from run_checks import check_bag_assembly, check_published_equals_recorded
+
+    cfg_dir = tmp_path / "config"
+    shutil.copytree(HERE.parent / "config", cfg_dir)
+    config = cfg_dir / "cell.yaml"
+    raw = yaml.safe_load(config.read_text())     # slower sim time: two hosts, loaded CPU
+    raw["simulator"]["ros__parameters"]["sim"]["rate"] = 100.0
+    raw["coordinator"]["ros__parameters"]["coordination"]["dispatch_margin_s"] = 200.0
+    config.write_text(yaml.safe_dump(raw, sort_keys=False))
+    out = tmp_path / "run"
+    with namespace("a") as host_a, namespace("b") as host_b:
+        _no_ipv6(host_a)
+        _no_ipv6(host_b)
+        ia, ib = veth(host_a, host_b, "10.231.2.1/24", "10.231.2.2/24", name="lnk")
+        assert wait_link_up(host_a, ia) and wait_link_up(host_b, ib)
+        pa = _procs(ros_env, tmp_path, "host_a", ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
+        pb = _procs(ros_env, tmp_path, "host_b", ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
+        before = host_a.counters(ia)
+        try:
+            planners = [pa.start(host_a.command([
+                sys.executable, "-m", "truss_assembly.nodes.planner", "--ros-args",
+                "--params-file", str(config), "-p", f"config_file:={config}",
+                "-r", "__node:=planner", "-r", f"__ns:=/robot_{r}", "-p", f"robot_id:={r}"]),
+                name=f"planner_{r}") for r in (1, 2, 3)]
+            run = pb.start(host_b.command([
+                sys.executable, "-m", "truss_assembly.cli", "run", "--config", str(config),
+                "--out", str(out), "--seed", "1", "--timeout", "240", "--skip", "planner",
+                "--no-report", "--quiet"]), name="run")
+            try:
+                rc = run.popen.wait(timeout=300)
+            except Exception:
+                rc = None
+            after = host_a.counters(ia)
+            msg = run.output()[-3000:] + "".join(
+                f"\n--- planner_{i}:\n" + p.output()[-1500:] for i, p in enumerate(planners, 1))
+            assert rc == 0, msg
+            assert all(p.poll() is None for p in planners), msg   # served to the end
+        finally:
+            pb.close()
+            pa.close()
+    # no planner ran on host B; the plans crossed the link
+    assert not list((out / "logs").glob("planner_*.log"))
+    assert after["tx_packets"] - before["tx_packets"] > 100, (before, after)
+    assert after["rx_packets"] - before["rx_packets"] > 100, (before, after)
+    check_bag_assembly(out, config, [1, 2, 3], 24)
+    check_published_equals_recorded(out)

@@ -81,3 +81,30 @@ def test_console_script_is_installed():
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert proc.stdout.splitlines()[0] == f"config: {REPO / 'config' / 'cell.yaml'}"
     assert "interfaces truss_assembly_interfaces: importable" in proc.stdout
+
+
+def test_skip_names_nodes_started_elsewhere():
+    from truss_assembly.commands.run import Cell, skip_set
+    from truss_assembly.core.errors import UserError
+
+    assert skip_set("planner", 3, False) == {"planner"}
+    assert skip_set(" planner_2 ,markers", 3, False) == {"planner_2", "markers"}
+    assert skip_set("", 3, False) == frozenset()
+    with pytest.raises(UserError, match="unknown node"):
+        skip_set("planner_4", 3, False)
+    with pytest.raises(UserError, match="unknown node"):
+        skip_set("zenoh_bridge", 3, False)
+    with pytest.raises(UserError, match="recorder"):
+        skip_set("recorder", 3, False)
+    cell = Cell.__new__(Cell)
+    cell.skip, cell.procs = frozenset({"planner"}), []
+    assert cell.start("planner_1", "planner") is None and cell.procs == []
+
+
+def test_run_with_a_bad_skip_is_one_line_exit_2(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "truss_assembly.cli", "run", "--skip",
+                           "planer", "--out", str(tmp_path / "r")], capture_output=True,
+                          text=True, timeout=60, cwd=REPO)
+    assert proc.returncode == 2, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "--skip" in proc.stderr
+    assert not (tmp_path / "r").exists()

@@ -32,6 +32,13 @@ Prints ``config: <path>`` (the cell config it found) first, then:
    counts) and the checks' findings. Then writes the report (``OUT/report/``:
    :func:`truss_assembly.report.write_report`).
 
+``--skip planner`` (or ``planner_<i>``, any other process name but the recorder, comma-
+separated) starts those nodes nowhere: they run elsewhere, e.g. on another host of the same
+``ROS_DOMAIN_ID`` with discovery over the network (``ROS_AUTOMATIC_DISCOVERY_RANGE=SUBNET``
+or ``ROS_STATIC_PEERS``), started there with the same command lines (``python -m
+truss_assembly.nodes.<node> --ros-args --params-file CONFIG ...``); the run waits for them
+as for its own. Their publish counts are not in ``OUT/logs`` (planners publish nothing).
+
 ``--dry-run`` does the config checks a run does first (the same core functions the nodes
 use), prints the config path, the cell and the processes a run would start, and starts
 nothing (exit 0; 1 when the interfaces are not importable).
@@ -77,6 +84,10 @@ def add_parser(subparsers) -> None:
                    help="s of wall time for the whole mission (default 300)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--no-report", action="store_true", help="skip OUT/report/")
+    p.add_argument("--skip", default="", metavar="NODES",
+                   help="comma-separated nodes NOT to start here because they run elsewhere "
+                        "(e.g. on another host of the same ROS domain): 'planner' (every "
+                        "robot's), 'planner_<i>', or any other process name but recorder")
     p.add_argument("--dry-run", action="store_true",
                    help="check the config, print what a run would start, start nothing")
     p.set_defaults(func=handler)
@@ -88,6 +99,7 @@ class Cell:
     def __init__(self, out: Path, env: dict, config: Path):
         self.out, self.env, self.config = out, env, config
         self.procs: list[tuple[str, subprocess.Popen]] = []
+        self.skip: frozenset[str] = frozenset()     # labels / node names started elsewhere
         (out / "logs").mkdir(parents=True, exist_ok=True)
 
     def log_path(self, label: str) -> Path:
@@ -98,7 +110,10 @@ class Cell:
         """Start node module ``node`` as process ``label``. ``params`` (dotted name ->
         value) go into a second params file ``OUT/params/<label>.yaml`` under the node's
         own name: ROS lets a node's section of a params file win over ``-p`` overrides, so
-        only a later params file overrides what the cell config sets for that node."""
+        only a later params file overrides what the cell config sets for that node.
+        Returns None (starts nothing) when ``label`` or ``node`` is in :attr:`skip`."""
+        if label in self.skip or node in self.skip:
+            return None
         log = open(self.log_path(label), "wb")  # noqa: SIM115 - closed by stop
         cmd = [sys.executable, "-m", NODE_MODULE.format(node), "--ros-args",
                "--params-file", str(self.config)]
@@ -236,6 +251,20 @@ def process_labels(n: int, zenoh: bool) -> list[str]:
             + ["coordinator", "markers"] + (["zenoh_bridge"] if zenoh else []))
 
 
+def skip_set(spec: str, n: int, zenoh: bool) -> frozenset[str]:
+    """``--skip`` parsed: process labels (``planner_<i>``) and node names (``planner``) of
+    :func:`process_labels`; raises :class:`UserError` for unknown names and the recorder
+    (the bag is written where the run is)."""
+    names = frozenset(x.strip() for x in spec.split(",") if x.strip())
+    known = set(process_labels(n, zenoh)) | {"planner"}
+    for x in sorted(names):
+        if x not in known:
+            raise UserError("--skip", x, f"unknown node (one of {', '.join(sorted(known))})")
+        if x == "recorder":
+            raise UserError("--skip", x, "the recorder runs where the run is (the bag)")
+    return names
+
+
 def _dry_run(config: Path, info: dict) -> int:
     t = info["truss"]
     crew = ", ".join(f"{k} {v}" for k, v in sorted(info["crew"].items()))
@@ -265,6 +294,7 @@ def handler(args) -> int:
     n, name, limits, zenoh = info["num_robots"], info["name"], info["limits"], info["zenoh"]
     if args.timeout <= 0 or not math.isfinite(args.timeout):
         raise UserError("--timeout", "value", f"must be > 0 s, got {args.timeout}")
+    skip = skip_set(args.skip, n, zenoh)
     out = Path(args.out or Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}")
     if (out / "bag").exists():
         raise UserError(out, "bag", "exists already: choose another --out")
@@ -278,6 +308,7 @@ def handler(args) -> int:
     say(f"truss-cell run: {name}, {n} robots, domain {env['ROS_DOMAIN_ID']}, output {out}")
 
     cell = Cell(out, env, config)
+    cell.skip = skip
     result = None
     error = ""
     try:
