@@ -100,7 +100,8 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
     """Write ``folder/trusses/<truss>.yaml`` and ``folder/<config_name>`` (``base_config``
     with ``cell.*``, ``robots.depot_positions_m``, ``keep_outs.*``, the sequencer's
     ``aco.ants``/``aco.iterations``, ``sim.rate`` and the coordinator's ``startup_timeout_s``
-    (600 s), ``lead_time_s`` (400 s) and ``dispatch_margin_s`` (200 s) replaced);
+    (600 s), ``lead_time_s`` (400 s), ``dispatch_margin_s`` (200 s) and ``plan_time_budget_s``
+    (1.5 s) replaced);
     returns the config path. Depots: ``robots`` points on a sphere about the truss centre
     (put at the LVLH origin), ``depot_clearance_m`` (m) beyond the farthest node."""
     truss = scale_truss(*cells)
@@ -132,6 +133,8 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
     raw["simulator"]["ros__parameters"]["sim"]["rate"] = sim_rate
     co["lead_time_s"] = 400.0
     co["dispatch_margin_s"] = 200.0
+    co["plan_time_budget_s"] = 1.5      # s of planner wall time per request (9 moving
+                                        # keep-outs; 0.5 s ran out on a loaded machine)
     # one static keep-out (a service module) below the depot sphere, clear of every depot
     common["keep_outs"] = {"centers_m": [0.0, 0.0, -(reach + depot_clearance_m + 6.0)],
                            "radii_m": [1.5]}

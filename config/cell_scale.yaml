@@ -47,7 +47,7 @@ simulator:
       max_time_budget_s: 60.0}
 coordinator:
   ros__parameters:
-    coordination: {min_separation_m: 2.0, keep_out_pad_m: 0.25, plan_time_budget_s: 0.5, plan_timeout_s: 10.0,
+    coordination: {min_separation_m: 2.0, keep_out_pad_m: 0.25, plan_time_budget_s: 1.5, plan_timeout_s: 10.0,
       replan_seeds: 3, delay_step_s: 20.0, max_delays: 6, lead_time_s: 400.0, turnaround_s: 20.0, dispatch_margin_s: 200.0,
       keep_out_horizon_s: 2000.0, base_seed: 1, completion_grace_s: 120.0, startup_timeout_s: 600.0}
 zenoh_bridge:

@@ -113,3 +113,27 @@ def check_published_equals_recorded(out: Path) -> dict:
         assert recorded[topic] == published[topic], (topic, published[topic], recorded[topic])
     assert published["/truss/model"] == published["/assembly/sequence"] == 1
     return per_node
+
+
+STANDALONE = Path(__file__).with_name("bag_readers_standalone.py")
+
+
+def check_third_party_readers(out: Path, n_struts: int) -> dict:
+    """``bag_readers_standalone.py`` in a fresh interpreter with the project's packages,
+    rclpy and rosidl blocked: rosbags (EMPTY typestore) and the mcap reader both decode
+    every message; their per-topic counts equal the bag's (rosbags here, with the
+    project installed) and the decoded sequence / installed struts agree."""
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, str(STANDALONE), str(Path(out) / "bag")],
+                          capture_output=True, text=True, timeout=180, cwd="/")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    got = json.loads(proc.stdout)
+    _, recorded, _ = published_and_recorded(out)
+    assert got["rosbags"] == recorded and got["mcap"] == recorded
+    assert got["blocked_modules_loaded"] == []
+    assert got["rosbags_sequence"] == got["mcap_sequence"]
+    assert sorted(got["mcap_sequence"]) == list(range(1, n_struts + 1))
+    assert got["rosbags_installed"] == got["mcap_installed"] == got["mcap_sequence"]
+    return got

@@ -20,7 +20,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from run_checks import check_bag_assembly, check_published_equals_recorded, published_and_recorded
+from run_checks import (
+    check_bag_assembly,
+    check_published_equals_recorded,
+    check_third_party_readers,
+    published_and_recorded,
+)
 
 pytest.importorskip("rclpy")
 pytest.importorskip("rosbags")
@@ -174,6 +179,13 @@ def test_every_published_message_is_in_the_bag(paper_run):
     published, _, _ = published_and_recorded(paper_run.out)
     assert published["/clock"] > 100 and published["/visualization/markers"] > 5
     assert per_node["simulator"]["/robot_1/odom"] == published["/robot_1/odom"]
+
+
+def test_third_party_readers_decode_the_run_without_the_project(paper_run):
+    """rosbags (empty typestore) and mcap + mcap_ros2 decode every message of the REAL
+    run's bag in an interpreter where this project, rclpy and rosidl cannot be imported."""
+    _ok(paper_run)
+    check_third_party_readers(paper_run.out, 24)
 
 
 def test_report_of_the_real_run_has_nontrivial_figures(paper_run, tmp_path):

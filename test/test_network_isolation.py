@@ -186,7 +186,11 @@ def test_cell_run_across_two_hosts(ros_env, tmp_path):
     import shutil
 
     import yaml
-    from run_checks import check_bag_assembly, check_published_equals_recorded
+    from run_checks import (
+        check_bag_assembly,
+        check_published_equals_recorded,
+        check_third_party_readers,
+    )
 
     cfg_dir = tmp_path / "config"
     shutil.copytree(HERE.parent / "config", cfg_dir)
@@ -232,3 +236,4 @@ def test_cell_run_across_two_hosts(ros_env, tmp_path):
     assert after["rx_packets"] - before["rx_packets"] > 100, (before, after)
     check_bag_assembly(out, config, [1, 2, 3], 24)
     check_published_equals_recorded(out)
+    check_third_party_readers(out, 24)
