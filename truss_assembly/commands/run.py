@@ -19,8 +19,8 @@ Prints ``config: <path>`` (the cell config it found) first, then:
    ``ExecuteAssembly`` goal on ``/assembly/execute`` and shows the feedback (struts
    installed / total, current task, sim time).
 3. Pauses the simulator when the mission ends, then always (``finally``) stops every
-   process it started: SIGINT, then SIGTERM, then SIGKILL; the recorder last, so the bag
-   is closed with everything in it.
+   process it started: SIGINT, then SIGTERM, then SIGKILL; the recorder and the Zenoh
+   bridge last, so the bag is closed with everything in it.
 4. Reads the bag back (:mod:`truss_assembly.core.runlog`), checks the run from it against
    the config's limits (:class:`~truss_assembly.core.runlog.RunLimits`) and writes
    ``OUT/summary.json``: ``truss``, ``robots``, ``struts_total``, ``struts_assembled``,
@@ -121,8 +121,9 @@ class Cell:
         """Labels of processes that ended (with their status)."""
         return [f"{lbl} (exit {p.returncode})" for lbl, p in self.procs if p.poll() is not None]
 
-    def stop(self, labels_last: tuple[str, ...] = ("recorder",)) -> None:
-        """SIGINT -> SIGTERM -> SIGKILL, the ``labels_last`` group after the others."""
+    def stop(self, labels_last: tuple[str, ...] = ("recorder", "zenoh_bridge")) -> None:
+        """SIGINT -> SIGTERM -> SIGKILL, the ``labels_last`` group after the others (the
+        recorder and the bridge get what the others published until they ended)."""
         first = [(lbl, p) for lbl, p in self.procs if lbl not in labels_last]
         last = [(lbl, p) for lbl, p in self.procs if lbl in labels_last]
         for group, grace in ((first, 4.0), (last, 8.0)):

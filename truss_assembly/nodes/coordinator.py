@@ -651,6 +651,7 @@ class Coordinator(CellNode):
             f"trips {st['round_trip_s']:.2f} s of wall time")
         for why in rejected[:20]:
             self.get_logger().info(f"rejected plan: {why}")
+        self._publish_status()               # the final phase out before the result
         if ok:
             goal_handle.succeed()
         else:
