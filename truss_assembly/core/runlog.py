@@ -17,8 +17,10 @@ Installation intervals come from ``/robot_<i>/state``: the simulator publishes a
 the exact time of every event, so an installation runs from the first state in mode
 ASSEMBLING with ``current_strut = s`` to the next state of that robot in another mode.
 Positions between recorded odometry samples are linearly interpolated (the samples are
-one sim tick apart and at every impulse; the arcs' curvature over a tick is far below a
-millimetre at these speeds), and distances between such piecewise-linear tracks are exact
+one sim tick apart -- 10 s in config/cell.yaml -- and at every impulse and installation
+event; a coasting arc departs from its chord by at most a T^2/8 with the relative
+acceleration a <= 2 n v + 3 n^2 r, i.e. < 6 mm for v <= 0.2 m/s, r <= 15 m, T = 10 s on
+the cell's orbit), and distances between such piecewise-linear tracks are exact
 (:func:`truss_assembly.core.coordination.min_separation`).
 """
 
