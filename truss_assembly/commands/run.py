@@ -126,8 +126,10 @@ class Cell:
         recorder and the bridge get what the others published until they ended)."""
         first = [(lbl, p) for lbl, p in self.procs if lbl not in labels_last]
         last = [(lbl, p) for lbl, p in self.procs if lbl in labels_last]
-        for group, grace in ((first, 4.0), (last, 8.0)):
-            _stop_group([p for _, p in group], grace)
+        _stop_group([p for _, p in first], 4.0)
+        if last and any(p.poll() is None for _, p in last):
+            time.sleep(1.0)        # let the recorder and the bridge work off their queues
+        _stop_group([p for _, p in last], 8.0)
         for _, p in self.procs:
             p._log.close()  # type: ignore[attr-defined]
 
