@@ -26,7 +26,8 @@
 sequencer:
   ros__parameters:
     aco: {ants: 4, iterations: 5, alpha: 1.0, beta: 0.8, gamma: 0.1, deposit_w: 10.0, evaporation_rho: 0.1,
-      initial_pheromone: 1.0, seed: 1, time_beta: 4.0, elitist_weight: 0.0, seed_with_greedy: true, max_sve_steps: 300000}
+      initial_pheromone: 1.0, seed: 1, time_beta: 4.0, elitist_weight: 1.0, seed_with_greedy: true, local_search_ants: 1,
+      local_search_max_sves: 12, candidates: 4, max_sve_steps: 150000}
     exact: {max_sves: 10, max_listed: 1000}
     time: {install_time_s: 60.0, crew_change_s: 30.0, direction_change_s: 10.0, robot_speed_mps: 0.05,
       transfer_overhead_s: 10.0}
@@ -47,9 +48,9 @@ simulator:
       max_time_budget_s: 60.0}
 coordinator:
   ros__parameters:
-    coordination: {min_separation_m: 2.0, keep_out_pad_m: 0.25, plan_time_budget_s: 1.5, plan_timeout_s: 10.0,
-      replan_seeds: 3, delay_step_s: 20.0, max_delays: 6, lead_time_s: 400.0, turnaround_s: 20.0, dispatch_margin_s: 200.0,
-      keep_out_horizon_s: 2000.0, base_seed: 1, completion_grace_s: 120.0, startup_timeout_s: 600.0}
+    coordination: {min_separation_m: 2.0, keep_out_pad_m: 0.25, plan_time_budget_s: 1.5, plan_time_budget_max_s: 2.0,
+      plan_timeout_s: 10.0, replan_seeds: 3, delay_step_s: 20.0, max_delays: 6, lead_time_s: 400.0, turnaround_s: 20.0,
+      dispatch_margin_s: 200.0, keep_out_horizon_s: 450.0, base_seed: 1, completion_grace_s: 120.0, startup_timeout_s: 600.0}
 zenoh_bridge:
   ros__parameters:
     enabled: false
