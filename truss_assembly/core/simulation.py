@@ -305,6 +305,25 @@ class Simulation:
         self.events.extend(out)
         return out
 
+    # ------------------------------------------------------------------ persistence
+    def snapshot(self) -> dict:
+        """The dynamic state (time, robots, queued actions) as a picklable dict -- what a
+        restarted simulator needs to continue exactly where this one was (see
+        :meth:`restore`); the event log is not included."""
+        import copy
+
+        return {"t": self._t, "robots": copy.deepcopy(self._robots),
+                "queue": list(self._queue), "seq": self._seq}
+
+    def restore(self, snap: dict) -> None:
+        """Continue from a :meth:`snapshot` (same orbit and options as the one that took
+        it): time, every robot (state, mode, pending impulses, arrivals, installations)."""
+        self._t = _finite_scalar("t", snap["t"])
+        self._robots = dict(snap["robots"])
+        self._queue = list(snap["queue"])
+        heapq.heapify(self._queue)
+        self._seq = int(snap["seq"])
+
     # ------------------------------------------------------------------ stepping
     def step_to(self, t: float) -> list[Event]:
         """Advance all robots to time ``t`` (s since periapsis, >= :attr:`t`), applying

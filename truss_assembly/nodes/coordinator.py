@@ -29,11 +29,34 @@ in commit order, one in flight per robot, as soon as they are committed (the sim
 queues a transfer behind the robot's committed transfer or installation). A commit whose
 departure is already too close to "now" when planning ends (planning was slower than
 ``lead_time_s``) is rolled back and planned again with more lead.
+
+Crash recovery (README ``## Reliability``):
+
+* **Persisted mission state.** With ``coordination.state_file`` set (``truss-cell run``
+  sets ``OUT/coordinator_state.json``) the coordinator writes a JSON file atomically
+  (tmp + rename) when a mission starts, each time a task is committed and each time the
+  simulator reports an installation: sequence id, installed strut ids in order (the
+  simulator's), the committed tasks (index, strut, robot, install window) and each
+  robot's last position and mode.
+* **Resume.** A coordinator started while that file records an unfinished mission
+  reconciles before it plans: the simulator's latched ``/simulator/installed`` is the
+  physical truth (a strut it reports installed is never installed again); robots still
+  executing commands of the dead coordinator are stopped -- every robot not installing is
+  held at once, a robot installing finishes its strut first and is held then -- and the
+  mission continues with the sequence's remaining tasks from where the robots are, under
+  the sequence id of the file when the goal names none.
+* **Lost answers.** A plan request waits ``plan_timeout_s`` (wall) for the planner's
+  service to be there and as long again for the answer; a timed-out request is a failed
+  plan (the scheduler tries the next seed / delay). A simulator command not answered
+  within ``command_timeout_s`` (wall; e.g. the simulator restarting) is sent again --
+  the simulator answers a repeat of an accepted command ``accepted`` without effect.
 """
 
 from __future__ import annotations
 
+import json
 import math
+import os
 import threading
 import time
 from collections import deque
@@ -71,6 +94,7 @@ from truss_assembly.core.coordination import (
     sphere_keep_outs,
 )
 from truss_assembly.core.errors import UserError
+from truss_assembly.core.simulation import Mode
 from truss_assembly.nodes import conversions as cv
 from truss_assembly.nodes.base import (
     CellNode,
@@ -93,6 +117,8 @@ class _Command:
     ready_s: float                    # s sim time from which the simulator can accept it
     deadline_s: float                 # s sim time after which it is too late
     label: str = ""
+    sent_wall_s: float = math.inf     # monotonic s when sent (in flight)
+    future: object = None             # of the latest send
 
 
 @dataclass
@@ -175,6 +201,14 @@ class Coordinator(CellNode):
                                              "s sim time after the last planned install "
                                              "end before the mission fails",
                                              check=positive)
+        self.command_timeout_s = self.param(P + "command_timeout_s", 3.0,
+                                            "s wall time to wait for a simulator command's "
+                                            "answer before sending it again", check=positive)
+        state_file = self.param(P + "state_file", "", "mission state file (JSON), written "
+                                "as tasks complete; resumed from at start ('' = none)",
+                                read_only=True)
+        self.state_path = os.path.abspath(state_file) if state_file else None
+        self._installed_heard = False
         self.status_period_s = self.param(P + "status_period_s", 0.1,
                                           "s wall time between status messages",
                                           check=positive)
@@ -267,7 +301,86 @@ class Coordinator(CellNode):
 
     def _on_installed(self, msg: AssemblyStatus) -> None:
         with self.lock:
+            self._installed_heard = True
+            before = len(self.installed)
             self._mark_installed(list(msg.assembled_strut_ids))
+            if len(self.installed) != before and self.mission is not None:
+                self._save_state(self.mission)
+
+    # ------------------------------------------------------------------ persistence
+    def _save_state(self, m: _Mission | None, phase: str = "executing") -> None:
+        """Write the mission state file atomically (module docstring); no-op without
+        ``coordination.state_file``."""
+        if self.state_path is None:
+            return
+        with self.lock:
+            recs = m.scheduler.records if m is not None and m.scheduler else []
+            data = {
+                "phase": phase,
+                "sequence_id": m.sequence.sequence_id if m is not None else 0,
+                "sim_time_s": None if math.isnan(self.now()) else self.now(),
+                "installed_strut_ids": list(self.installed),
+                "committed": [{"task": r.task.index, "strut": r.task.strut_id,
+                               "robot": r.task.robot_id,
+                               "install_start_s": r.install_start_s,
+                               "install_end_s": r.install_end_s} for r in recs],
+                "robots": {str(r): {"position_m": st.state[:3].tolist(), "mode": st.mode}
+                           for r, st in self.states.items()},
+            }
+        tmp = self.state_path + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump(data, f, indent=1)
+        os.replace(tmp, self.state_path)
+
+    def _load_state(self) -> dict | None:
+        """The state file of an unfinished mission, else None."""
+        if self.state_path is None or not os.path.exists(self.state_path):
+            return None
+        try:
+            with open(self.state_path) as f:
+                data = json.load(f)
+        except (OSError, ValueError) as exc:
+            self.get_logger().error(f"ignoring unreadable state file {self.state_path}: {exc}")
+            return None
+        return data if data.get("phase") == "executing" else None
+
+    def _reconcile(self) -> str:
+        """After a coordinator crash: stop what the robots still do for the dead
+        coordinator. Holds every robot not installing at once, lets installing robots
+        finish their strut, then holds them; returns "" or why it could not."""
+        end = time.monotonic() + self.startup_timeout_s
+        held: set[int] = set()
+        while time.monotonic() < end:
+            states = self.states
+            assembling = {r for r, st in states.items() if st.mode == Mode.ASSEMBLING}
+            todo = [r for r in self.robot_ids if r not in held and r not in assembling]
+            for r in todo:
+                if not self._call_command(cv.hold_command(r)):
+                    return f"robot {r}: hold not accepted"
+                held.add(r)
+            if len(held) == len(self.robot_ids):
+                break
+            time.sleep(0.02)
+        else:
+            return f"robots {sorted(set(self.robot_ids) - held)} still installing"
+        # wait for states showing every robot held (published at the hold event)
+        while time.monotonic() < end:
+            if all(st.mode in (Mode.HOLDING, Mode.IDLE) for st in self.states.values()):
+                return ""
+            time.sleep(0.02)
+        return "robots not reported holding after the hold"
+
+    def _call_command(self, req) -> bool:
+        """Blocking simulator command from the worker thread (retried on lost answers)."""
+        for _ in range(5):
+            done = threading.Event()
+            fut = self.command_client.call_async(req)
+            fut.add_done_callback(lambda _f, done=done: done.set())
+            if done.wait(self.command_timeout_s):
+                resp = fut.result()
+                return resp is not None and resp.accepted
+            self.command_client.remove_pending_request(fut)
+        return False
 
     def _mark_installed(self, ids) -> None:
         for s in ids:
@@ -303,8 +416,10 @@ class Coordinator(CellNode):
         threading.Thread(target=worker, name="mission", daemon=True).start()
         return await future
 
-    def _wait_ready(self, seq_id: int) -> tuple[str, cv.SequenceData | None]:
-        """Wait (worker thread) for clock, truss, sequence, robot states and services."""
+    def _wait_ready(self, seq_id: int, resuming: bool = False
+                    ) -> tuple[str, cv.SequenceData | None]:
+        """Wait (worker thread) for clock, truss, sequence, robot states and services (and
+        the simulator's installed list when resuming)."""
         end = time.monotonic() + self.startup_timeout_s
         missing = ""
         while time.monotonic() < end:
@@ -317,6 +432,7 @@ class Coordinator(CellNode):
                         if not c.service_is_ready()]
             missing = ", ".join(filter(None, [
                 "clock" if math.isnan(self.sim_now_s) else "",
+                "/simulator/installed" if resuming and not self._installed_heard else "",
                 "truss" if self.truss is None else "",
                 f"sequence {seq_id or '(any)'}" if seq is None else "",
                 f"robot states {missing_robots}" if missing_robots else "",
@@ -330,20 +446,38 @@ class Coordinator(CellNode):
         return f"not ready after {self.startup_timeout_s} s: waiting for {missing}", None
 
     def _run_mission(self, goal_handle) -> ExecuteAssembly.Result:
-        why, seq = self._wait_ready(int(goal_handle.request.sequence_id))
+        saved = self._load_state()
+        seq_id = int(goal_handle.request.sequence_id)
+        if saved is not None and not seq_id:
+            seq_id = int(saved.get("sequence_id", 0))
+        why, seq = self._wait_ready(seq_id, resuming=saved is not None)
         if seq is None:
             return self._finish(goal_handle, False, why)
+        if saved is not None:
+            t0 = time.monotonic()
+            why = self._reconcile()
+            if why:
+                return self._finish(goal_handle, False, f"cannot resume: {why}")
+            with self.lock:
+                done = list(self.installed)
+            self.get_logger().warning(
+                f"resuming sequence {seq.sequence_id} from {self.state_path}: "
+                f"{len(done)} struts installed (simulator), "
+                f"{len(saved.get('committed', []))} tasks were committed; robots held in "
+                f"{time.monotonic() - t0:.2f} s")
         truss = self.truss
+        with self.lock:
+            skip = set(seq.assembled_strut_ids) | self._installed_set
         try:
-            tasks = [self._task(t, truss) for t in seq.tasks
-                     if t.strut_id not in set(seq.assembled_strut_ids)]
+            tasks = [self._task(t, truss) for t in seq.tasks if t.strut_id not in skip]
         except (KeyError, ValueError) as exc:
             return self._finish(goal_handle, False, f"sequence does not match truss: {exc}")
         with self.lock:
             states = self.states
             depots = {r: states[r].state[:3].copy() for r in self.robot_ids}
             start = self.now()
-            already = list(seq.assembled_strut_ids)
+            already = list(seq.assembled_strut_ids) + [s for s in self.installed
+                                                       if s not in seq.assembled_strut_ids]
         pre = [_capsule(truss, s) for s in already]
         try:
             scheduler = CellScheduler(self.options, depots, self._plan_via_service, start,
@@ -356,6 +490,7 @@ class Coordinator(CellNode):
         with self.lock:
             self.mission = m
             self.phase = "executing"
+        self._save_state(m)
         self.get_logger().info(f"executing sequence {seq.sequence_id}: {len(tasks)} tasks, "
                                f"robots {self.robot_ids}, from t = {start:.1f} s")
         for i, task in enumerate(tasks):
@@ -368,6 +503,7 @@ class Coordinator(CellNode):
             except SchedulingError as exc:
                 m.error = str(exc)
                 break
+            self._save_state(m)
             self._feedback(m)
         # Wait for the simulator to report every installation (truth), or fail.
         target = {t.strut_id for t in tasks}
@@ -435,12 +571,18 @@ class Coordinator(CellNode):
                        for k in req.keep_outs],
             struts=[cv.CapsuleData(c.a, c.b, c.radius_m) for c in req.struts],
             time_budget_s=req.time_budget_s, seed=int(req.seed) % (2 ** 32))
+        if not client.wait_for_service(timeout_sec=self.plan_timeout_s):
+            return TransferPlan(False, f"planner of robot {req.robot_id}: service not "
+                                       f"available within {self.plan_timeout_s} s")
         done = threading.Event()
         t0 = time.perf_counter()
         future = client.call_async(cv.plan_request(data))
         future.add_done_callback(lambda _f: done.set())
         if not done.wait(self.plan_timeout_s):
             client.remove_pending_request(future)
+            self.get_logger().warning(f"plan request to robot {req.robot_id}'s planner (task "
+                                      f"{req.task_index}): no answer within "
+                                      f"{self.plan_timeout_s} s")
             return TransferPlan(False, f"planner of robot {req.robot_id}: no answer within "
                                        f"{self.plan_timeout_s} s")
         resp = future.result()
@@ -496,8 +638,17 @@ class Coordinator(CellNode):
         if m is None or m.error:
             return
         now = self.now()
+        wall = time.monotonic()
         with self.lock:
             for r, q in m.queues.items():
+                cmd = m.in_flight[r]
+                if cmd is not None and wall - cmd.sent_wall_s > self.command_timeout_s:
+                    self.get_logger().warning(f"{cmd.label}: no answer from the simulator "
+                                              f"within {self.command_timeout_s} s; sending "
+                                              "it again")
+                    self.command_client.remove_pending_request(cmd.future)
+                    m.in_flight[r] = None
+                    q.appendleft(cmd)
                 if not q or m.in_flight[r] is not None:
                     continue
                 cmd = q[0]
@@ -509,14 +660,20 @@ class Coordinator(CellNode):
                                f"{cmd.deadline_s:.1f} s before the robot was free "
                                "(raise coordination.lead_time_s or lower the sim rate)")
                     return
+                if not self.command_client.service_is_ready():
+                    continue                      # simulator (re)starting: wait
                 q.popleft()
                 m.in_flight[r] = cmd
+                cmd.sent_wall_s = wall
                 fut = self.command_client.call_async(cmd.request)
+                cmd.future = fut
                 fut.add_done_callback(lambda f, cmd=cmd: self._on_command_done(m, cmd, f))
 
     def _on_command_done(self, m: _Mission, cmd: _Command, fut) -> None:
         resp = fut.result()
         with self.lock:
+            if m.in_flight[cmd.robot_id] is not cmd or cmd.future is not fut:
+                return                            # an answer to a send given up on
             m.in_flight[cmd.robot_id] = None
             if resp is not None and resp.accepted:
                 return
@@ -638,6 +795,8 @@ class Coordinator(CellNode):
     def _finish(self, goal_handle, ok: bool, message: str,
                 m: _Mission | None = None) -> ExecuteAssembly.Result:
         res = self._result(ok, message, m)
+        if m is not None:
+            self._save_state(m, phase="done" if ok else "failed")
         with self.lock:
             if m is not None:
                 self._last_total = len(m.tasks)

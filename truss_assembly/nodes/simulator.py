@@ -42,12 +42,28 @@ Parameters (dotted names as in ``config/cell.yaml``): ``cell.num_robots``,
 ``robots.depot_positions_m``, ``orbit.semi_major_axis_m``, ``orbit.eccentricity``,
 ``orbit.mu_m3ps2``, ``sim.rate`` (sim s per wall s; settable at run time), ``sim.tick_s``,
 ``sim.start_time_s``, ``sim.propagator`` ("stm" or "nonlinear"), ``sim.paused`` (settable),
-``sim.site_tolerance_m`` (settable; 0 disables the site check).
+``sim.site_tolerance_m`` (settable; 0 disables the site check), ``sim.state_file``.
+
+Persistence (crash recovery, README ``## Reliability``). With ``sim.state_file`` set (``truss-cell
+run`` sets ``OUT/simulator_state.pkl``) the node writes its whole state atomically (tmp +
+rename) after every tick and every accepted command: sim time, each robot's state, mode,
+pending impulses, arrivals and installations
+(:meth:`~truss_assembly.core.simulation.Simulation.snapshot`), the installed struts,
+metrics, ``sim.paused`` and the accepted commands. A simulator started while that file
+exists restores it and continues: ``/clock`` resumes from the last sim time it published
+(never backwards; sim time stands still while the process is down), robots coast on their
+committed transfers and installations complete as scheduled, ``/simulator/installed`` is
+re-published. A command already accepted (same robot, kind, task and start) is answered
+``accepted = true`` again without effect, so a client may re-send a command whose answer
+was lost in a crash.
 """
 
 from __future__ import annotations
 
 import math
+import os
+import pickle
+from pathlib import Path
 
 import numpy as np
 from nav_msgs.msg import Odometry
@@ -98,6 +114,11 @@ class SimulatorNode(CellNode):
         self.param("sim.paused", False, "true: sim time stands still")
         self.param("sim.site_tolerance_m", 0.5, "m, install site tolerance (0: off)",
                    non_negative)
+        state_file = self.param("sim.state_file", "", "state file written on every tick and "
+                                "command, restored at start when it exists ('' = none)",
+                                read_only=True)
+        self.state_path = Path(state_file) if state_file else None
+        self._accepted: set[tuple] = set()          # keys of accepted commands
 
         pos = np.asarray(depots, dtype=np.float64).reshape(-1, 3)
         if len(pos) < n:
@@ -141,12 +162,47 @@ class SimulatorNode(CellNode):
         self.timer = self.create_timer(self.tick_s / self.p("sim.rate"), self._on_tick,
                                        callback_group=group)
         self.add_post_set_parameters_callback(self._after_set)
+        self.restored = self._restore()
         if not self.p("sim.paused"):    # started paused: nothing until time runs, so a
             self._publish_states(self.sim.t)  # recorder started with it misses nothing
         self._publish_installed()
         self.get_logger().info(
             f"{n} robots, orbit a={a:.0f} m e={e}, {prop} propagator, tick {self.tick_s} s "
-            f"at {self.p('sim.rate')}x from t={t0} s")
+            f"at {self.p('sim.rate')}x from t={self.sim.t} s"
+            + (f" (restored from {self.state_path}, {len(self.installed)} struts installed)"
+               if self.restored else ""))
+
+    # ------------------------------------------------------------------ persistence
+    _SAVED = ("installed", "in_progress", "active", "_goal", "_dv", "_imp",
+              "min_separation_m", "min_clearance_m", "_last_pos", "truss", "_accepted")
+
+    def save_state(self) -> None:
+        """Write the state file atomically (tmp + rename); no-op without ``sim.state_file``."""
+        if self.state_path is None:
+            return
+        data = {"sim": self.sim.snapshot(), "paused": bool(self.p("sim.paused")),
+                **{k: getattr(self, k) for k in self._SAVED}}
+        tmp = self.state_path.with_name(self.state_path.name + ".tmp")
+        with open(tmp, "wb") as f:
+            pickle.dump(data, f, protocol=pickle.HIGHEST_PROTOCOL)
+        os.replace(tmp, self.state_path)
+
+    def _restore(self) -> bool:
+        if self.state_path is None or not self.state_path.exists():
+            return False
+        try:
+            data = pickle.loads(self.state_path.read_bytes())
+            self.sim.restore(data["sim"])
+        except (OSError, pickle.UnpicklingError, KeyError, EOFError, ValueError) as exc:
+            raise UserError(str(self.state_path), "sim.state_file",
+                            f"cannot restore: {exc}") from None
+        for k in self._SAVED:
+            setattr(self, k, data[k])
+        self._refresh_segments()
+        from rclpy.parameter import Parameter
+
+        self.set_parameters([Parameter("sim.paused", value=bool(data["paused"]))])
+        return True
 
     # ------------------------------------------------------------------ parameters
     def _after_set(self, params) -> None:
@@ -173,6 +229,7 @@ class SimulatorNode(CellNode):
             self._publish_event(ev)
         self.pub_clock.publish(cv.clock_msg(self.sim.t))
         self._publish_states(self.sim.t)
+        self.save_state()
         return events
 
     def _publish_event(self, ev) -> None:
@@ -263,9 +320,16 @@ class SimulatorNode(CellNode):
             self._installed_segments = self.truss.strut_endpoints(known)
 
     def _on_command(self, req: CommandRobot.Request, res: CommandRobot.Response):
+        key = _command_key(req)
+        if key is not None and key in self._accepted:
+            res.accepted, res.message = True, "duplicate of an accepted command: ignored"
+            return res
         try:
             res.message = self._command(req)
             res.accepted = True
+            if key is not None:
+                self._accepted.add(key)
+            self.save_state()
         except ValueError as exc:
             res.accepted, res.message = False, str(exc)
             self.get_logger().warning(f"command rejected: {exc}")
@@ -326,6 +390,18 @@ class SimulatorNode(CellNode):
             if miss > tol:
                 raise ValueError(f"robot {r} holds {miss:.2f} m from strut {strut}'s site "
                                  f"(tolerance {tol} m)")
+
+
+def _command_key(req: CommandRobot.Request) -> tuple | None:
+    """Identity of a transfer or install command (robot, kind, task, start time); None for
+    a hold (never deduplicated)."""
+    if req.command == CommandRobot.Request.COMMAND_TRANSFER:
+        return ("transfer", int(req.robot_id), int(req.task_index),
+                round(float(req.trajectory.t_start_s), 6))
+    if req.command == CommandRobot.Request.COMMAND_INSTALL:
+        return ("install", int(req.robot_id), int(req.strut_id), int(req.task_index),
+                round(float(req.start_time_s), 6))
+    return None
 
 
 def _segment_distance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> np.ndarray:
