@@ -32,6 +32,24 @@ Prints ``config: <path>`` (the cell config it found) first, then:
    counts) and the checks' findings. Then writes the report (``OUT/report/``:
    :func:`truss_assembly.report.write_report`).
 
+Supervision (README ``## Reliability``). While the mission runs, the run watches its
+processes: one that dies unexpectedly (other than the recorder) is started again with the
+same arguments (its log continues in the same file) and the event is recorded in
+``summary.json`` as ``recoveries: [{node, died_wall_s, recovered_wall_s, recovery_s}]``
+(s of wall time since the run started; recovered = serving again: a planner's service is
+there, the simulator publishes ``/clock`` again, a coordinator accepted the re-sent goal,
+other nodes when their process is up again). The simulator resumes from
+``OUT/simulator_state.pkl`` (``sim.state_file``), the coordinator from
+``OUT/coordinator_state.json`` (``coordination.state_file``) and the simulator's latched
+``/simulator/installed``; when the coordinator died the run sends the ``ExecuteAssembly``
+goal again. At most ``MAX_RESTARTS`` restarts per process. ``--kill LABEL@S`` (repeatable,
+for crash tests and ``bench/crash_recovery.py``) SIGKILLs process LABEL S s of wall time
+after the goal was sent; ``LABEL@S:busy`` waits after that for the process's next
+``plan request received`` log line (planners with ``debug.answer_delay_s`` > 0) and kills
+it 0.1 s later, while it is answering. With recoveries, a topic may have more messages in
+the bag than the nodes counted (a killed process never prints its counts): the check is
+then recorded >= published.
+
 ``--dry-run`` does the config checks a run does first (the same core functions the nodes
 use), prints the config path, the cell and the processes a run would start, and starts
 nothing (exit 0; 1 when the interfaces are not importable).
@@ -56,6 +74,8 @@ from truss_assembly.core.config import CellConfig, default_config_path, load_cel
 from truss_assembly.core.errors import UserError
 
 NODE_MODULE = "truss_assembly.nodes.{}"
+MAX_RESTARTS = 3                                        # per process and run
+BUSY_MARK = "plan request received"                     # planner log line (debug delay)
 PUBLISH_COUNTS_PREFIX = "published message counts: "   # = nodes.base.PUBLISH_COUNTS_PREFIX
 CPU_TIME_PREFIX = "cpu time s: "                        # = nodes.base.CPU_TIME_PREFIX
 
@@ -77,6 +97,9 @@ def add_parser(subparsers) -> None:
                    help="s of wall time for the whole mission (default 300)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--no-report", action="store_true", help="skip OUT/report/")
+    p.add_argument("--kill", action="append", default=[], metavar="LABEL@S[:busy]",
+                   help="crash test: SIGKILL process LABEL (e.g. planner_1, simulator, "
+                        "coordinator) S s of wall time after the goal is sent")
     p.add_argument("--dry-run", action="store_true",
                    help="check the config, print what a run would start, start nothing")
     p.set_defaults(func=handler)
@@ -88,6 +111,9 @@ class Cell:
     def __init__(self, out: Path, env: dict, config: Path):
         self.out, self.env, self.config = out, env, config
         self.procs: list[tuple[str, subprocess.Popen]] = []
+        self.specs: dict[str, tuple] = {}
+        self.restarts: dict[str, int] = {}
+        self.killed: set[int] = set()          # pids the run SIGKILLed on purpose
         (out / "logs").mkdir(parents=True, exist_ok=True)
 
     def log_path(self, label: str) -> Path:
@@ -99,7 +125,8 @@ class Cell:
         value) go into a second params file ``OUT/params/<label>.yaml`` under the node's
         own name: ROS lets a node's section of a params file win over ``-p`` overrides, so
         only a later params file overrides what the cell config sets for that node."""
-        log = open(self.log_path(label), "wb")  # noqa: SIM115 - closed by stop
+        self.specs[label] = (node, list(ros_args), dict(params or {}))
+        log = open(self.log_path(label), "ab" if label in self.restarts else "wb")  # noqa: SIM115
         cmd = [sys.executable, "-m", NODE_MODULE.format(node), "--ros-args",
                "--params-file", str(self.config)]
         if params:
@@ -114,8 +141,28 @@ class Cell:
         proc = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT,
                                 stdin=subprocess.DEVNULL, start_new_session=True)
         proc._log = log  # type: ignore[attr-defined]
-        self.procs.append((label, proc))
+        self.procs = [(lbl, p) for lbl, p in self.procs if lbl != label] + [(label, proc)]
         return proc
+
+    def proc(self, label: str) -> subprocess.Popen | None:
+        return next((p for lbl, p in self.procs if lbl == label), None)
+
+    def kill(self, label: str) -> None:
+        """SIGKILL process ``label`` (crash tests)."""
+        p = self.proc(label)
+        if p is not None and p.poll() is None:
+            self.killed.add(p.pid)
+            os.kill(p.pid, signal.SIGKILL)
+
+    def restart(self, label: str, params: dict | None = None) -> subprocess.Popen:
+        """Start ``label`` again with its arguments (``params`` updated)."""
+        old = self.proc(label)
+        if old is not None:
+            old._log.close()  # type: ignore[attr-defined]
+        self.restarts[label] = self.restarts.get(label, 0) + 1
+        node, ros_args, prm = self.specs[label]
+        prm.update(params or {})
+        return self.start(label, node, ros_args, prm)
 
     def dead(self) -> list[str]:
         """Labels of processes that ended (with their status)."""
@@ -277,24 +324,30 @@ def handler(args) -> int:
     say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, flush=True))
     say(f"truss-cell run: {name}, {n} robots, domain {env['ROS_DOMAIN_ID']}, output {out}")
 
+    kills = [_kill_spec(k) for k in args.kill]
     cell = Cell(out, env, config)
     result = None
     error = ""
+    recoveries: list[dict] = []
     try:
         cell.start("recorder", "recorder", params={"bag_path": str(out / "bag")})
-        cell.start("simulator", "simulator", params={"sim.paused": True})
+        cell.start("simulator", "simulator", params={
+            "sim.paused": True, "sim.state_file": str(out / "simulator_state.pkl")})
         seed = None if args.seed is None else {"aco.seed": args.seed}
         cell.start("sequencer", "sequencer", params=seed)
         for r in range(1, n + 1):
             cell.start(f"planner_{r}", "planner", ["-r", "__node:=planner",
                                                     "-r", f"__ns:=/robot_{r}",
                                                     "-p", f"robot_id:={r}"])
-        seed = None if args.seed is None else {"coordination.base_seed": args.seed}
-        cell.start("coordinator", "coordinator", params=seed)
+        prm = {"coordination.state_file": str(out / "coordinator_state.json")}
+        if args.seed is not None:
+            prm["coordination.base_seed"] = args.seed
+        cell.start("coordinator", "coordinator", params=prm)
         cell.start("markers", "markers")
         if zenoh:
             cell.start("zenoh_bridge", "zenoh_bridge")
-        result, error = _execute(cell, n, wall0 + args.timeout, say, args.quiet)
+        result, error = _execute(cell, n, wall0 + args.timeout, say, args.quiet,
+                                 wall0=wall0, kills=kills, recoveries=recoveries)
     except KeyboardInterrupt:
         error = "interrupted"
     finally:
@@ -302,7 +355,7 @@ def handler(args) -> int:
         cell.stop()
     wall = time.monotonic() - wall0
     status = _report(out, result, error, limits, wall, env, cell.publish_counts(),
-                     cpu_times(out / "logs"), say)
+                     cpu_times(out / "logs"), say, recoveries)
     if not args.no_report and (out / "bag" / "metadata.yaml").exists():
         try:
             from truss_assembly.report import write_report
@@ -314,7 +367,21 @@ def handler(args) -> int:
     return status
 
 
-def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool):
+def _kill_spec(text: str) -> tuple[str, float, bool]:
+    """``LABEL@S[:busy]`` -> (label, s, busy)."""
+    label, _, rest = text.partition("@")
+    when, _, mode = rest.partition(":")
+    try:
+        t = float(when)
+    except ValueError:
+        t = math.nan
+    if not label or not math.isfinite(t) or t < 0 or mode not in ("", "busy"):
+        raise UserError("--kill", text, "expected LABEL@SECONDS or LABEL@SECONDS:busy")
+    return label, t, mode == "busy"
+
+
+def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool, wall0: float = 0.0,
+             kills=(), recoveries: list | None = None):
     """Start time, send the goal and follow it (this process's own rclpy node)."""
     import rclpy
     from rcl_interfaces.msg import Parameter as ParameterMsg
@@ -332,14 +399,84 @@ def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool):
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     sim_params = node.create_client(SetParameters, "/simulator/set_parameters")
+    recoveries = [] if recoveries is None else recoveries
+    sup = {"supervise": False, "goal_sent_wall": None, "pending": {}, "kills": list(kills),
+           "busy": {}, "clock_n": 0, "coordinator_restarted": False}
+    from rosgraph_msgs.msg import Clock as ClockMsg
+
+    def on_clock(_msg):
+        sup["clock_n"] += 1
+    node.create_subscription(ClockMsg, cv.TOPIC_CLOCK, on_clock, cv.clock_qos())
+    planner_clients = {}
+
+    def recovered(label: str, since_clock: int) -> bool:
+        if label.startswith("planner_"):
+            if label not in planner_clients:
+                from truss_assembly_interfaces.srv import PlanTrajectory
+
+                r = int(label.split("_")[1])
+                planner_clients[label] = node.create_client(
+                    PlanTrajectory, cv.robot_topic(r, "plan_trajectory"))
+            return planner_clients[label].service_is_ready()
+        if label == "simulator":
+            return sup["clock_n"] > since_clock
+        if label == "coordinator":
+            return False                   # set when the re-sent goal is accepted
+        return True
+
+    def supervise() -> None:
+        now = time.monotonic()
+        t_goal = sup["goal_sent_wall"]
+        for spec in list(sup["kills"]):
+            label, at_s, busy = spec
+            if t_goal is None or now - t_goal < at_s:
+                continue
+            if busy:
+                text = cell.log_path(label).read_text(errors="replace")
+                marks = text.count(BUSY_MARK)
+                first = sup["busy"].setdefault(label, [marks, None])
+                if marks <= first[0]:
+                    continue
+                if first[1] is None:
+                    first[1] = now
+                if now - first[1] < 0.1:
+                    continue
+            sup["kills"].remove(spec)
+            say(f"crash test: SIGKILL {label}")
+            cell.kill(label)
+        for label, p in list(cell.procs):
+            if p.poll() is None or label in sup["pending"]:
+                continue
+            if not sup["supervise"] or label == "recorder" or \
+                    cell.restarts.get(label, 0) >= MAX_RESTARTS:
+                raise RuntimeError(f"{label} (exit {p.returncode}) ended "
+                                   f"(see {cell.out / 'logs'})")
+            died = now - wall0
+            say(f"{label} died (exit {p.returncode}) at {died:.2f} s: restarting it")
+            cell.restart(label)
+            sup["pending"][label] = {"node": label, "died_wall_s": died,
+                                     "clock": sup["clock_n"]}
+            if label == "coordinator":
+                sup["coordinator_restarted"] = True
+        for label, ev in list(sup["pending"].items()):
+            if ev.get("done") or recovered(label, ev["clock"]):
+                mark_recovered(label)
+
+    def mark_recovered(label: str) -> None:
+        ev = sup["pending"].pop(label, None)
+        if ev is None:
+            return
+        t = time.monotonic() - wall0
+        rec = {"node": label, "died_wall_s": round(ev["died_wall_s"], 3),
+               "recovered_wall_s": round(t, 3),
+               "recovery_s": round(t - ev["died_wall_s"], 3)}
+        recoveries.append(rec)
+        say(f"{label} recovered after {rec['recovery_s']:.2f} s")
 
     def spin_until(pred, what: str, limit: float | None = None) -> bool:
         end = deadline if limit is None else min(deadline, limit)
         while not pred():
-            dead = cell.dead()
-            if dead:
-                raise RuntimeError(f"{', '.join(dead)} ended while waiting for {what} "
-                                   f"(see {cell.out / 'logs'})")
+            supervise()
             if time.monotonic() > end:
                 raise TimeoutError(f"timed out waiting for {what}")
             ex.spin_once(timeout_sec=0.02)
@@ -384,19 +521,42 @@ def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool):
                     print("\r" + line if sys.stdout.isatty() else line,
                           end="" if sys.stdout.isatty() else "\n", flush=True)
 
+        def send_goal():
+            # A goal sent before a (re)started server is matched is lost: send again
+            # every 5 s until one is answered.
+            while True:
+                send = client.send_goal_async(ExecuteAssembly.Goal(sequence_id=0),
+                                              feedback_callback=on_feedback)
+                try:
+                    spin_until(send.done, "the goal to be accepted", time.monotonic() + 5.0)
+                    break
+                except TimeoutError:
+                    if time.monotonic() > deadline:
+                        raise
+            handle = send.result()
+            if not handle.accepted:
+                raise RuntimeError("the coordinator rejected the goal")
+            return handle.get_result_async()
+
         say("sending the ExecuteAssembly goal")
-        send = client.send_goal_async(ExecuteAssembly.Goal(sequence_id=0),
-                                      feedback_callback=on_feedback)
-        spin_until(send.done, "the goal to be accepted")
-        handle = send.result()
-        if not handle.accepted:
-            return None, "the coordinator rejected the goal"
-        res = handle.get_result_async()
+        res = send_goal()
+        sup["goal_sent_wall"] = time.monotonic()
+        sup["supervise"] = True
         try:
-            spin_until(res.done, "the mission to finish")
+            while True:
+                spin_until(lambda res=res: res.done() or sup["coordinator_restarted"],
+                           "the mission to finish")
+                if res.done():
+                    break
+                sup["coordinator_restarted"] = False     # the goal died with it: again
+                spin_until(client.server_is_ready, "the restarted coordinator")
+                say("sending the ExecuteAssembly goal again (coordinator restarted)")
+                res = send_goal()
+                mark_recovered("coordinator")
         finally:
             if not quiet and sys.stdout.isatty():
                 print()
+        sup["supervise"] = False
         result = res.result().result
         return result, "" if result.success else result.message
     except (RuntimeError, TimeoutError) as exc:
@@ -416,7 +576,7 @@ def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool):
 
 
 def _report(out: Path, result, error: str, limits, wall: float, env, published: dict,
-            cpu: dict, say) -> int:
+            cpu: dict, say, recoveries: list | None = None) -> int:
     from truss_assembly.core import runlog
 
     bag = out / "bag"
@@ -430,7 +590,7 @@ def _report(out: Path, result, error: str, limits, wall: float, env, published: 
                              robot_radius_m=limits.robot_radius_m)
     for topic, n_pub in published.items():
         n_rec = log.topics.get(topic, 0)
-        if n_rec != n_pub:
+        if n_rec != n_pub and not (recoveries and n_rec >= n_pub):
             check.problems.append(f"{topic}: {n_pub} messages published, {n_rec} recorded")
     action = None
     if result is not None:
@@ -440,7 +600,8 @@ def _report(out: Path, result, error: str, limits, wall: float, env, published: 
     data = runlog.summary(log, check, wall, domain_id=int(env["ROS_DOMAIN_ID"]),
                           action_result=action, error=error,
                           min_separation_limit_m=limits.min_separation_m,
-                          published=published, cpu_time_s=cpu)
+                          published=published, cpu_time_s=cpu,
+                          recoveries=list(recoveries or []))
     (out / "summary.json").write_text(json.dumps(data, indent=2) + "\n")
     ok = (not error and check.ok and data["struts_total"] > 0
           and data["struts_assembled"] == data["struts_total"])

@@ -128,6 +128,10 @@ class PlannerNode(CellNode):
             options = self._options({})
         except ValueError as exc:
             raise UserError(str(self.config_path), "planner", str(exc)) from None
+        self.debug_delay_s = self.param(
+            "debug.answer_delay_s", 0.0, "s wall time added before each answer (crash "
+            "tests: makes 'killed while answering' likely; 0 in normal use)",
+            check=non_negative)
         self._lock = threading.Lock()
         self.planner = Planner(options)
         self._ready = True
@@ -171,6 +175,10 @@ class PlannerNode(CellNode):
     def _on_plan(self, req: PlanTrajectory.Request, res: PlanTrajectory.Response):
         t_enter = time.perf_counter()
         self.requests += 1
+        if self.debug_delay_s > 0:
+            self.get_logger().info(f"plan request received (debug delay "
+                                   f"{self.debug_delay_s} s)")
+            time.sleep(self.debug_delay_s)
         try:
             problem, data = self._validate(req)
             if problem:
