@@ -48,7 +48,8 @@ Crash recovery (README ``## Reliability``):
 * **Lost answers.** A plan request waits ``plan_timeout_s`` (wall) for the planner's
   service to be there and as long again for the answer; a timed-out request is a failed
   plan (the scheduler tries the next seed / delay). A simulator command not answered
-  within ``command_timeout_s`` (wall; e.g. the simulator restarting) is sent again --
+  within ``command_timeout_s`` (wall), or sent before ``/clock`` came back after a gap of
+  more than ``clock_gap_s`` (wall: the simulator restarted), is sent again --
   the simulator answers a repeat of an accepted command ``accepted`` without effect.
 """
 
@@ -201,7 +202,13 @@ class Coordinator(CellNode):
                                              "s sim time after the last planned install "
                                              "end before the mission fails",
                                              check=positive)
-        self.command_timeout_s = self.param(P + "command_timeout_s", 3.0,
+        self.clock_gap_s = self.param(P + "clock_gap_s", 1.0,
+                                      "s wall time without /clock after which the simulator "
+                                      "counts as restarted (commands in flight are sent "
+                                      "again)", check=positive)
+        self._clock_wall_s = math.inf
+        self._clock_resumed_wall_s = -math.inf
+        self.command_timeout_s = self.param(P + "command_timeout_s", 1.0,
                                             "s wall time to wait for a simulator command's "
                                             "answer before sending it again", check=positive)
         state_file = self.param(P + "state_file", "", "mission state file (JSON), written "
@@ -286,6 +293,10 @@ class Coordinator(CellNode):
             self.latest_sequence_id = max(self.latest_sequence_id, seq.sequence_id)
 
     def _on_clock(self, msg: ClockMsg) -> None:
+        wall = time.monotonic()
+        if wall - self._clock_wall_s > self.clock_gap_s:
+            self._clock_resumed_wall_s = wall     # the simulator was away (restart?)
+        self._clock_wall_s = wall
         self.sim_now_s = cv.from_stamp(msg.clock)
 
     @property
@@ -642,7 +653,8 @@ class Coordinator(CellNode):
         with self.lock:
             for r, q in m.queues.items():
                 cmd = m.in_flight[r]
-                if cmd is not None and wall - cmd.sent_wall_s > self.command_timeout_s:
+                if cmd is not None and (wall - cmd.sent_wall_s > self.command_timeout_s or
+                                        cmd.sent_wall_s < self._clock_resumed_wall_s):
                     self.get_logger().warning(f"{cmd.label}: no answer from the simulator "
                                               f"within {self.command_timeout_s} s; sending "
                                               "it again")
