@@ -76,6 +76,7 @@ from truss_assembly.core.errors import UserError
 NODE_MODULE = "truss_assembly.nodes.{}"
 MAX_RESTARTS = 3                                        # per process and run
 BUSY_MARK = "plan request received"                     # planner log line (debug delay)
+SERVING_MARK = ": serving /robot_"                      # planner log line when it serves
 PUBLISH_COUNTS_PREFIX = "published message counts: "   # = nodes.base.PUBLISH_COUNTS_PREFIX
 CPU_TIME_PREFIX = "cpu time s: "                        # = nodes.base.CPU_TIME_PREFIX
 
@@ -367,6 +368,13 @@ def handler(args) -> int:
     return status
 
 
+def _log_count(path: Path, mark: str) -> int:
+    try:
+        return path.read_text(errors="replace").count(mark)
+    except OSError:
+        return 0
+
+
 def _kill_spec(text: str) -> tuple[str, float, bool]:
     """``LABEL@S[:busy]`` -> (label, s, busy)."""
     label, _, rest = text.partition("@")
@@ -407,19 +415,14 @@ def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool, wall0: float
     def on_clock(_msg):
         sup["clock_n"] += 1
     node.create_subscription(ClockMsg, cv.TOPIC_CLOCK, on_clock, cv.clock_qos())
-    planner_clients = {}
 
-    def recovered(label: str, since_clock: int) -> bool:
+    def recovered(label: str, ev: dict) -> bool:
         if label.startswith("planner_"):
-            if label not in planner_clients:
-                from truss_assembly_interfaces.srv import PlanTrajectory
-
-                r = int(label.split("_")[1])
-                planner_clients[label] = node.create_client(
-                    PlanTrajectory, cv.robot_topic(r, "plan_trajectory"))
-            return planner_clients[label].service_is_ready()
+            # the graph may still list the dead planner's service (no goodbye after a
+            # SIGKILL): serving again = the new process logged that it serves
+            return _log_count(cell.log_path(label), SERVING_MARK) > ev["serving"]
         if label == "simulator":
-            return sup["clock_n"] > since_clock
+            return sup["clock_n"] > ev["clock"]
         if label == "coordinator":
             return False                   # set when the re-sent goal is accepted
         return True
@@ -453,13 +456,14 @@ def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool, wall0: float
                                    f"(see {cell.out / 'logs'})")
             died = now - wall0
             say(f"{label} died (exit {p.returncode}) at {died:.2f} s: restarting it")
+            serving = _log_count(cell.log_path(label), SERVING_MARK)
             cell.restart(label)
             sup["pending"][label] = {"node": label, "died_wall_s": died,
-                                     "clock": sup["clock_n"]}
+                                     "clock": sup["clock_n"], "serving": serving}
             if label == "coordinator":
                 sup["coordinator_restarted"] = True
         for label, ev in list(sup["pending"].items()):
-            if ev.get("done") or recovered(label, ev["clock"]):
+            if recovered(label, ev):
                 mark_recovered(label)
 
     def mark_recovered(label: str) -> None:

@@ -338,10 +338,10 @@ class Coordinator(CellNode):
                 "robots": {str(r): {"position_m": st.state[:3].tolist(), "mode": st.mode}
                            for r, st in self.states.items()},
             }
-        tmp = self.state_path + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump(data, f, indent=1)
-        os.replace(tmp, self.state_path)
+            tmp = self.state_path + ".tmp"       # under the lock: one writer at a time
+            with open(tmp, "w") as f:
+                json.dump(data, f, indent=1)
+            os.replace(tmp, self.state_path)
 
     def _load_state(self) -> dict | None:
         """The state file of an unfinished mission, else None."""
