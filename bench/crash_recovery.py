@@ -30,13 +30,16 @@ SCENARIOS = ("planner_1", "simulator", "coordinator")
 
 def crash_config(dest: Path, rate: float = 200.0, answer_delay_s: float = 0.2) -> Path:
     """A copy of ``config/`` for crash runs: sim rate ``rate`` (sim s per wall s), plan
-    timeout 3 s, every planner delaying its answers by ``answer_delay_s`` (wall) so that a
+    timeout 3 s, lead time 400 s and dispatch margin 150 s (sim), every planner delaying its answers by ``answer_delay_s`` (wall) so that a
     kill 0.1 s after a request arrives hits a planner that is answering it."""
     shutil.copytree(ROOT / "config", dest / "config")
     path = dest / "config" / "cell.yaml"
     raw = yaml.safe_load(path.read_text())
     raw["simulator"]["ros__parameters"]["sim"]["rate"] = float(rate)
-    raw["coordinator"]["ros__parameters"]["coordination"]["plan_timeout_s"] = 3.0
+    co = raw["coordinator"]["ros__parameters"]["coordination"]
+    co["plan_timeout_s"] = 3.0
+    co["lead_time_s"] = 400.0           # s sim: 2 s wall at rate 200 (the shared machine
+    co["dispatch_margin_s"] = 150.0     # is loaded; commands must beat their departures)
     raw["/**/planner"]["ros__parameters"].setdefault("debug", {})["answer_delay_s"] = \
         float(answer_delay_s)
     path.write_text(yaml.safe_dump(raw, sort_keys=False))

@@ -51,7 +51,9 @@ pending impulses, arrivals and installations
 (:meth:`~truss_assembly.core.simulation.Simulation.snapshot`), the installed struts,
 metrics, ``sim.paused`` and the accepted commands. A simulator started while that file
 exists restores it and continues: ``/clock`` resumes from the last sim time it published
-(never backwards; sim time stands still while the process is down), robots coast on their
+(never backwards; sim time stands still while the process is down and for
+``sim.resume_delay_s`` of wall time after the restore, so that clients have rediscovered
+the restarted node before time runs on and no command misses its moment), robots coast on their
 committed transfers and installations complete as scheduled, ``/simulator/installed`` is
 re-published. A command already accepted (same robot, kind, task and start) is answered
 ``accepted = true`` again without effect, so a client may re-send a command whose answer
@@ -63,6 +65,7 @@ from __future__ import annotations
 import math
 import os
 import pickle
+import time
 from pathlib import Path
 
 import numpy as np
@@ -119,6 +122,11 @@ class SimulatorNode(CellNode):
                                 read_only=True)
         self.state_path = Path(state_file) if state_file else None
         self._accepted: set[tuple] = set()          # keys of accepted commands
+        self.resume_delay_s = self.param(
+            "sim.resume_delay_s", 2.0, "s wall time a restored simulator keeps time still "
+            "before it runs on (clients rediscover it meanwhile)", non_negative,
+            read_only=True)
+        self._resume_wall_s = -math.inf
 
         pos = np.asarray(depots, dtype=np.float64).reshape(-1, 3)
         if len(pos) < n:
@@ -202,6 +210,7 @@ class SimulatorNode(CellNode):
         from rclpy.parameter import Parameter
 
         self.set_parameters([Parameter("sim.paused", value=bool(data["paused"]))])
+        self._resume_wall_s = time.monotonic() + self.resume_delay_s
         return True
 
     # ------------------------------------------------------------------ parameters
@@ -214,7 +223,7 @@ class SimulatorNode(CellNode):
 
     # ------------------------------------------------------------------ stepping
     def _on_tick(self) -> None:
-        if self.p("sim.paused"):
+        if self.p("sim.paused") or time.monotonic() < self._resume_wall_s:
             return
         try:
             self.step(self.sim.t + self.tick_s)
