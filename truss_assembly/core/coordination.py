@@ -474,19 +474,25 @@ class CellScheduler:
     """The committed schedule plus the serial-strategy decisions (see module docstring).
 
     ``depots``: robot id -> hold position (m, LVLH) at ``t0_s``; ``static_keep_outs``:
-    fixed obstacles; ``struts_installed``: capsules of struts already in place.
+    fixed obstacles; ``struts_installed``: capsules of struts already in place;
+    ``homes``: robot id -> depot (m, LVLH) a robot may be sent back to and whose
+    neighbourhood stays free (default: ``depots``; differs when a mission resumes with the
+    robots held elsewhere, e.g. after a coordinator crash).
     :meth:`commit_task` plans, verifies and commits one task, in sequence order.
     """
 
     def __init__(self, options: CoordinationOptions, depots: dict[int, Sequence[float]],
                  plan_fn: PlanFunction, t0_s: float = 0.0,
                  static_keep_outs: Sequence[SphereKeepOut] = (),
-                 struts_installed: Sequence[CapsuleKeepOut] = ()):
+                 struts_installed: Sequence[CapsuleKeepOut] = (),
+                 homes: dict[int, Sequence[float]] | None = None):
         self.options = options
         self.plan_fn = plan_fn
         self.t0_s = float(t0_s)
-        self.depots = {int(r): np.asarray(p, float) for r, p in depots.items()}
-        self.tracks: dict[int, Track] = {r: Track.hold(p, t0_s) for r, p in self.depots.items()}
+        starts = {int(r): np.asarray(p, float) for r, p in depots.items()}
+        self.depots = dict(starts) if homes is None else \
+            {int(r): np.asarray(homes.get(r, starts[r]), float) for r in starts}
+        self.tracks: dict[int, Track] = {r: Track.hold(p, t0_s) for r, p in starts.items()}
         self.busy_until: dict[int, float] = {r: self.t0_s for r in self.depots}
         self.static_keep_outs = tuple(static_keep_outs)
         self.struts = list(struts_installed)
@@ -495,8 +501,8 @@ class CellScheduler:
         self.last_install_end_s = self.t0_s
         self._prepositioned: dict[int, CommittedTransfer] = {}  # robot -> move to next site
         self._seed = int(options.base_seed)
-        for r, p in self.depots.items():     # the start must satisfy the invariant
-            for q, pq in self.depots.items():
+        for r, p in starts.items():          # the start must satisfy the invariant
+            for q, pq in starts.items():
                 if q > r and np.linalg.norm(p - pq) < options.min_separation_m:
                     raise ValueError(f"depots of robots {r} and {q} are "
                                      f"{np.linalg.norm(p - pq):.3f} m apart, less than the "

@@ -329,6 +329,8 @@ class Coordinator(CellNode):
             data = {
                 "phase": phase,
                 "sequence_id": m.sequence.sequence_id if m is not None else 0,
+                "depots": ({str(r): np.asarray(p).tolist() for r, p in m.scheduler.depots.items()}
+                           if m is not None and m.scheduler else {}),
                 "sim_time_s": None if math.isnan(self.now()) else self.now(),
                 "installed_strut_ids": list(self.installed),
                 "committed": [{"task": r.task.index, "strut": r.task.strut_id,
@@ -486,13 +488,16 @@ class Coordinator(CellNode):
         with self.lock:
             states = self.states
             depots = {r: states[r].state[:3].copy() for r in self.robot_ids}
+        homes = None
+        if saved is not None and saved.get("depots"):     # resumed: the original depots
+            homes = {int(r): np.asarray(p, float) for r, p in saved["depots"].items()}
             start = self.now()
             already = list(seq.assembled_strut_ids) + [s for s in self.installed
                                                        if s not in seq.assembled_strut_ids]
         pre = [_capsule(truss, s) for s in already]
         try:
             scheduler = CellScheduler(self.options, depots, self._plan_via_service, start,
-                                      self.static_keep_outs, pre)
+                                      self.static_keep_outs, pre, homes=homes)
         except ValueError as exc:
             return self._finish(goal_handle, False, str(exc))
         m = _Mission(goal_handle, seq, truss, tasks, scheduler, t_start_s=start,
