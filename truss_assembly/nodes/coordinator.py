@@ -488,12 +488,12 @@ class Coordinator(CellNode):
         with self.lock:
             states = self.states
             depots = {r: states[r].state[:3].copy() for r in self.robot_ids}
-        homes = None
-        if saved is not None and saved.get("depots"):     # resumed: the original depots
-            homes = {int(r): np.asarray(p, float) for r, p in saved["depots"].items()}
             start = self.now()
             already = list(seq.assembled_strut_ids) + [s for s in self.installed
                                                        if s not in seq.assembled_strut_ids]
+        homes = None
+        if saved is not None and saved.get("depots"):     # resumed: the original depots
+            homes = {int(r): np.asarray(p, float) for r, p in saved["depots"].items()}
         pre = [_capsule(truss, s) for s in already]
         try:
             scheduler = CellScheduler(self.options, depots, self._plan_via_service, start,
