@@ -30,8 +30,9 @@ SCENARIOS = ("planner_1", "simulator", "coordinator")
 
 def crash_config(dest: Path, rate: float = 200.0, answer_delay_s: float = 0.2) -> Path:
     """A copy of ``config/`` for crash runs: sim rate ``rate`` (sim s per wall s), plan
-    timeout 3 s, lead time 400 s and dispatch margin 150 s (sim), every planner delaying its answers by ``answer_delay_s`` (wall) so that a
-    kill 0.1 s after a request arrives hits a planner that is answering it."""
+    timeout 3 s, lead time 400 s and dispatch margin 150 s (sim), every planner delaying
+    its answers by ``answer_delay_s`` (wall) so that a kill 0.1 s after a request arrives
+    hits a planner that is answering it."""
     shutil.copytree(ROOT / "config", dest / "config")
     path = dest / "config" / "cell.yaml"
     raw = yaml.safe_load(path.read_text())

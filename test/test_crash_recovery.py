@@ -7,9 +7,9 @@ their sites, separation and clearance (:func:`truss_assembly.core.runlog.check_r
 here again on the bag, independently of the run's own summary), ``/clock`` never going
 backwards, and ``summary.json`` reporting the recovery (node, death, recovery time).
 
-The runs use ``bench/crash_recovery.py``'s config (sim rate 200, plan timeout 3 s, more lead time, planners
-delaying each answer by 0.2 s so that a kill 0.1 s after a request arrives hits a planner
-while it answers)."""
+The runs use ``bench/crash_recovery.py``'s config (sim rate 200, plan timeout 3 s, more
+lead time, planners delaying each answer by 0.2 s so that a kill 0.1 s after a request
+arrives hits a planner while it answers)."""
 
 from __future__ import annotations
 

@@ -218,3 +218,32 @@ def test_install_ending_at_the_next_departure_is_recorded_first():
     kinds = [e.kind for e in sim.step_to(1800.0)]
     assert kinds == ["departed", "impulse", "impulse", "arrived", "install_started",
                      "install_done", "departed", "impulse", "impulse", "arrived"]
+
+
+def test_snapshot_restore_continues_exactly():
+    """A simulator restarted from a snapshot taken mid-transfer (pickled, as the node's
+    state file) ends where an uninterrupted one does: same states, modes, events."""
+    import pickle
+
+    t0, dt = 100.0, 900.0
+    a = Simulation(ORBIT, t0=0.0)
+    a.add_robot(1, np.r_[R0, 0, 0, 0])
+    a.add_robot(2, np.r_[R1 + 5.0, 0, 0, 0])
+    imps, _ = _plan(ORBIT, R0, R1, t0, dt)
+    a.command_transfer(1, imps, t0 + dt, goal_state=np.r_[R1, 0, 0, 0], task_index=0)
+    a.command_install(1, 7, t0 + dt + 10.0, 50.0, task_index=0)
+    a.step_to(400.0)
+    snap = pickle.loads(pickle.dumps(a.snapshot()))
+    b = Simulation(ORBIT, t0=0.0)
+    b.add_robot(1, np.r_[R0, 0, 0, 0])
+    b.add_robot(2, np.r_[R1 + 5.0, 0, 0, 0])
+    b.restore(snap)
+    assert b.t == 400.0 and b.status(1).mode == Mode.TRANSFERRING
+    ev_a = [(e.kind, e.t_s, e.strut_id) for e in a.step_to(2000.0)]
+    ev_b = [(e.kind, e.t_s, e.strut_id) for e in b.step_to(2000.0)]
+    assert ev_a == ev_b and ("install_done", t0 + dt + 60.0, 7) in ev_b
+    for r in (1, 2):
+        assert_allclose(b.state(r), a.state(r), atol=0)
+        assert b.status(r).mode == a.status(r).mode
+    with pytest.raises(ValueError):
+        b.step_to(1000.0)                     # never backwards after a restore
