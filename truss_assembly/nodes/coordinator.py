@@ -768,7 +768,9 @@ class Coordinator(CellNode):
             elif self.last_result is not None:
                 st.min_separation_m = self.last_result.min_separation_m
                 st.min_obstacle_clearance_m = self.last_result.min_obstacle_clearance_m
-        self.status_pub.publish(cv.status_msg(st))
+            # published under the lock: two overlapping timer callbacks (reentrant group,
+            # a loaded machine) must not publish out of time order
+            self.status_pub.publish(cv.status_msg(st))
 
     def _separation_so_far(self, m: _Mission, now: float) -> float:
         """m, smallest robot distance of the committed schedule up to ``now``: computed
