@@ -749,6 +749,7 @@ class Coordinator(CellNode):
         if math.isnan(now):
             return
         with self.lock:
+            now = self.now()                      # read under the lock: in time order
             key = (now, self.phase, len(self.installed), id(m))
             if key == self._last_status_key:
                 return
