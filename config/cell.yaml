@@ -86,6 +86,9 @@ simulator:                                    # the clock source: never uses sim
       paused: false                           # true: /clock stops (settable at run time)
       site_tolerance_m: 0.5                   # m, an install needs the robot this close to
                                               # its strut's site (0: not checked)
+      state_file: ""                          # restart state; truss-cell run sets
+                                              # OUT/simulator_state.pkl
+      resume_delay_s: 2.0                     # s wall time a restored simulator waits
 
 /**/planner:                                  # every robot's planner (namespace /robot_<i>)
   ros__parameters:
@@ -111,6 +114,8 @@ simulator:                                    # the clock source: never uses sim
                                               # override: the coordinator sends 0.5 s)
       workspace_margin_m: 20.0                # m, x_rand box around start/goal
       refine: true                            # LP/SCP refinement toward the lower bound
+    debug:
+      answer_delay_s: 0.0                     # s wall added per answer (crash tests only)
     request:                                  # sanity limits of a PlanTrajectory request
       max_keep_outs: 64
       max_keep_out_samples: 20000             # centres summed over all keep-outs
@@ -143,6 +148,11 @@ coordinator:
       base_seed: 1                            # seed of the first plan request
       completion_grace_s: 120.0               # s sim time after the last planned install
       startup_timeout_s: 20.0                 # s wall time to wait for the cell
+      command_timeout_s: 1.0                  # s wall time before a simulator command is
+                                              # sent again (README: Reliability)
+      clock_gap_s: 1.0                        # s wall without /clock = simulator restarted
+      state_file: ""                          # mission state (JSON); truss-cell run sets
+                                              # OUT/coordinator_state.json
 
 zenoh_bridge:                                 # node zenoh_bridge (README: Zenoh key expressions)
   ros__parameters:
