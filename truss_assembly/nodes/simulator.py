@@ -53,7 +53,9 @@ metrics, ``sim.paused`` and the accepted commands. A simulator started while tha
 exists restores it and continues: ``/clock`` resumes from the last sim time it published
 (never backwards; sim time stands still while the process is down and for
 ``sim.resume_delay_s`` of wall time after the restore, so that clients have rediscovered
-the restarted node before time runs on and no command misses its moment), robots coast on their
+the restarted node before time runs on and no command misses its moment, and until every
+publisher has as many subscribers as before -- the recorder too, so the bag misses
+nothing), robots coast on their
 committed transfers and installations complete as scheduled, ``/simulator/installed`` is
 re-published. A command already accepted (same robot, kind, task and start) is answered
 ``accepted = true`` again without effect, so a client may re-send a command whose answer
@@ -127,6 +129,7 @@ class SimulatorNode(CellNode):
             "before it runs on (clients rediscover it meanwhile)", non_negative,
             read_only=True)
         self._resume_wall_s = -math.inf
+        self._subs_before: dict[str, int] = {}      # after a restore: wait for these
 
         pos = np.asarray(depots, dtype=np.float64).reshape(-1, 3)
         if len(pos) < n:
@@ -189,6 +192,8 @@ class SimulatorNode(CellNode):
         if self.state_path is None:
             return
         data = {"sim": self.sim.snapshot(), "paused": bool(self.p("sim.paused")),
+                "subscribers": {k: p.get_subscription_count()
+                                for k, p in self._publishers().items()},
                 **{k: getattr(self, k) for k in self._SAVED}}
         tmp = self.state_path.with_name(self.state_path.name + ".tmp")
         with open(tmp, "wb") as f:
@@ -211,6 +216,7 @@ class SimulatorNode(CellNode):
 
         self.set_parameters([Parameter("sim.paused", value=bool(data["paused"]))])
         self._resume_wall_s = time.monotonic() + self.resume_delay_s
+        self._subs_before = dict(data.get("subscribers", {}))
         return True
 
     # ------------------------------------------------------------------ parameters
@@ -222,9 +228,28 @@ class SimulatorNode(CellNode):
                 self.get_logger().info(f"sim.paused = {prm.value} at t = {self.sim.t:.1f} s")
 
     # ------------------------------------------------------------------ stepping
+    def _publishers(self) -> dict:
+        return {"clock": self.pub_clock, "installed": self.pub_installed,
+                **{f"odom{r}": p for r, p in self.pub_odom.items()},
+                **{f"state{r}": p for r, p in self.pub_state.items()}}
+
+    def _subscribers_back(self) -> bool:
+        """After a restore: every publisher has as many subscribers as before the crash
+        (the recorder among them -- a message published earlier would be missing from the
+        bag), or ``10 * sim.resume_delay_s`` have passed."""
+        if time.monotonic() > self._resume_wall_s + 9 * self.resume_delay_s:
+            return True
+        return all(p.get_subscription_count() >= self._subs_before.get(k, 0)
+                   for k, p in self._publishers().items())
+
     def _on_tick(self) -> None:
         if self.p("sim.paused") or time.monotonic() < self._resume_wall_s:
             return
+        if self._subs_before:
+            if not self._subscribers_back():
+                return
+            self.get_logger().info(f"subscribers back: time runs on from t = {self.sim.t} s")
+            self._subs_before = {}
         try:
             self.step(self.sim.t + self.tick_s)
         except Exception:
