@@ -193,7 +193,7 @@ class SimulatorNode(CellNode):
             return
         data = {"sim": self.sim.snapshot(), "paused": bool(self.p("sim.paused")),
                 "subscribers": {k: p.get_subscription_count()
-                                for k, p in self._publishers().items()},
+                                for k, p in self._cell_publishers().items()},
                 **{k: getattr(self, k) for k in self._SAVED}}
         tmp = self.state_path.with_name(self.state_path.name + ".tmp")
         with open(tmp, "wb") as f:
@@ -228,7 +228,7 @@ class SimulatorNode(CellNode):
                 self.get_logger().info(f"sim.paused = {prm.value} at t = {self.sim.t:.1f} s")
 
     # ------------------------------------------------------------------ stepping
-    def _publishers(self) -> dict:
+    def _cell_publishers(self) -> dict:
         return {"clock": self.pub_clock, "installed": self.pub_installed,
                 **{f"odom{r}": p for r, p in self.pub_odom.items()},
                 **{f"state{r}": p for r, p in self.pub_state.items()}}
@@ -240,7 +240,7 @@ class SimulatorNode(CellNode):
         if time.monotonic() > self._resume_wall_s + 9 * self.resume_delay_s:
             return True
         return all(p.get_subscription_count() >= self._subs_before.get(k, 0)
-                   for k, p in self._publishers().items())
+                   for k, p in self._cell_publishers().items())
 
     def _on_tick(self) -> None:
         if self.p("sim.paused") or time.monotonic() < self._resume_wall_s:
