@@ -35,7 +35,8 @@ sequencer:
       cost_in_flight: 3}
 simulator:
   ros__parameters:
-    sim: {rate: 100.0, tick_s: 10.0, start_time_s: 0.0, propagator: stm, paused: false, site_tolerance_m: 0.5}
+    sim: {rate: 100.0, tick_s: 10.0, start_time_s: 0.0, propagator: stm, paused: false, site_tolerance_m: 0.5,
+      state_file: '', resume_delay_s: 2.0}
 /**/planner:
   ros__parameters:
     use_sim_time: false
@@ -43,6 +44,7 @@ simulator:
       n_neighbors: 12, n_solutions: 1, dt_s: 1.0, t_max_s: 400.0, t_edge_min_s: 10.0, max_impulses: 12,
       max_first_milestones: 200, max_iterations: 20000, time_budget_s: 2.0, workspace_margin_m: 20.0,
       refine: true}
+    debug: {answer_delay_s: 0.0}
     request: {max_keep_outs: 64, max_keep_out_samples: 20000, max_struts: 2000, max_position_m: 1000.0,
       max_speed_mps: 10.0, max_flight_time_s: 20000.0, max_start_time_s: 1000000000.0, max_delta_v_mps: 10.0,
       max_time_budget_s: 60.0}
@@ -50,7 +52,8 @@ coordinator:
   ros__parameters:
     coordination: {min_separation_m: 2.0, keep_out_pad_m: 0.25, plan_time_budget_s: 1.5, plan_time_budget_max_s: 2.0,
       plan_timeout_s: 10.0, replan_seeds: 3, delay_step_s: 20.0, max_delays: 6, lead_time_s: 400.0, turnaround_s: 20.0,
-      dispatch_margin_s: 200.0, keep_out_horizon_s: 450.0, base_seed: 1, completion_grace_s: 120.0, startup_timeout_s: 600.0}
+      dispatch_margin_s: 200.0, keep_out_horizon_s: 450.0, base_seed: 1, completion_grace_s: 120.0, startup_timeout_s: 600.0,
+      command_timeout_s: 1.0, clock_gap_s: 1.0, state_file: ''}
 zenoh_bridge:
   ros__parameters:
     enabled: false
