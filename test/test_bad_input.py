@@ -174,12 +174,6 @@ def _cell_config(tmp_path, mutate, truss=None) -> Path:
     return _write_yaml(tmp_path / "cell.yaml", cfg)
 
 
-RUN_GAP = ("truss-cell run does not validate the truss file before starting the nodes "
-           "(the sequencer node reports it; the command prints 'failed: no bag was "
-           "written ...' without naming the truss file and field)")
-
-
-@pytest.mark.xfail(strict=False, reason=RUN_GAP)
 @pytest.mark.parametrize("case", ["strut_unknown_node", "disconnected", "nan_radius"])
 def test_run_with_bad_truss_file(case, tmp_path):
     need("run")
@@ -221,18 +215,17 @@ RUN_CONFIG_CASES = {
     "num_robots_wrong_type": (_set("cell.num_robots", "three"), "cell.num_robots", ""),
     "num_robots_missing": (_drop("cell.num_robots"), "cell.num_robots", ""),
     "eccentricity_ge_1": (_set("orbit.eccentricity", 1.2), "orbit.eccentricity",
-                          "run does not check orbit.eccentricity (e >= 1) up-front"),
+                          ""),
     "semi_major_axis_nan": (_set("orbit.semi_major_axis_m", math.nan),
                             "orbit.semi_major_axis_m",
-                            "run does not check orbit.semi_major_axis_m up-front"),
+                            ""),
     "truss_file_missing": (_set("cell.truss_file", "trusses/no_such_truss.yaml"),
-                           "truss_file", "run does not check that cell.truss_file exists"),
+                           "truss_file", ""),
     "depots_too_few": (_set("robots.depot_positions_m", [0.0, 0.0, 0.0]),
-                       "robots.depot_positions_m",
-                       "run does not check robots.depot_positions_m (3 per robot)"),
+                       "robots.depot_positions_m", ""),
     "negative_delta_v_max": (_set("planner.delta_v_max_mps", -0.5, section="/**/planner"),
                              "planner.delta_v_max_mps",
-                             "run does not check planner.* options up-front"),
+                             ""),
 }
 
 

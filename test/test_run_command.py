@@ -58,7 +58,7 @@ CELL = "/**:\n  ros__parameters:\n"
     (CELL + "    cell: {name: x, truss_file: t.yaml, num_robots: 2}\n    crew: {pyramid: 2}\n"
      "    robots: {depot_positions_m: [0, 0, 0]}\n", "robots.depot_positions_m"),
     (CELL + "    cell: {name: x, truss_file: nowhere.yaml, num_robots: 1}\n"
-     "    crew: {pyramid: 1}\n    robots: {depot_positions_m: [0, 0, 0]}\n", "file"),
+     "    crew: {pyramid: 1}\n    robots: {depot_positions_m: [0, 0, 0]}\n", "cell.truss_file"),
     ("/**: [1, 2\n", "line 2"),
 ])
 def test_bad_config_is_one_line_and_status_2(tmp_path, capsys, text, field):
@@ -67,7 +67,9 @@ def test_bad_config_is_one_line_and_status_2(tmp_path, capsys, text, field):
     assert main(["run", "--config", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("truss-cell: error: ") and f": {field}:" in err, err
-    assert str(path if field != "file" else tmp_path / "nowhere.yaml") in err
+    assert str(path) in err
+    if "nowhere.yaml" in text:                        # and the missing file itself
+        assert str(tmp_path / "nowhere.yaml") in err
     assert "\n" not in err
     assert not (tmp_path / "out").exists()          # nothing started, nothing written
 

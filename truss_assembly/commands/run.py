@@ -77,8 +77,11 @@ import sys
 import time
 from pathlib import Path
 
+from truss_assembly.commands.plan import planner_params
 from truss_assembly.core.config import CellConfig, default_config_path, load_cell_config
+from truss_assembly.core.dynamics import MU_EARTH, Orbit
 from truss_assembly.core.errors import UserError
+from truss_assembly.core.planning import PlannerOptions
 
 NODE_MODULE = "truss_assembly.nodes.{}"
 MAX_RESTARTS = 3                                        # per process and run
@@ -288,12 +291,30 @@ def check_config(cfg: CellConfig) -> dict:
             raise UserError(cfg.path, f"crew.{typ}", f"{k} robots per {typ}, but "
                             f"cell.num_robots is {n}")
     fleet_from_config(cfg)
-    truss = load_truss(cfg.resolve(cfg.get("cell.truss_file", kind=str)))
+    _check_orbit(cfg)
+    PlannerOptions.from_mapping(planner_params(cfg), cfg.path, prefix="planner.")
+    truss_path = cfg.resolve(cfg.get("cell.truss_file", kind=str))
+    if not truss_path.is_file():
+        raise UserError(cfg.path, "cell.truss_file", f"{truss_path} not found")
+    truss = load_truss(truss_path)
     for typ in sorted(set(truss.sve_types) - set(crew)):
         raise UserError(cfg.path, f"crew.{typ}", f"missing: the truss has {typ} SVEs")
     return {"name": name, "num_robots": n, "truss": truss, "crew": crew,
             "limits": RunLimits.from_config(cfg),
             "zenoh": cfg.get("enabled", False, kind=bool, node="zenoh_bridge")}
+
+
+def _check_orbit(cfg: CellConfig) -> None:
+    """``orbit.*`` as the simulator and the planners build it (:class:`Orbit` validates);
+    the first bad field raises :class:`UserError`."""
+    defaults = {"a": 7.2e6, "e": 0.0, "mu": MU_EARTH}
+    keys = {"a": "orbit.semi_major_axis_m", "e": "orbit.eccentricity", "mu": "orbit.mu_m3ps2"}
+    for name, key in keys.items():
+        value = cfg.get(key, defaults[name], kind=float)      # finite, a number
+        try:
+            Orbit(**{**defaults, name: value})
+        except ValueError as exc:
+            raise UserError(cfg.path, key, str(exc)) from None
 
 
 def process_labels(n: int, zenoh: bool) -> list[str]:

@@ -63,6 +63,7 @@ the returned plan always passes :meth:`PlanGrid.verify`.
 from __future__ import annotations
 
 import math
+import re
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -204,7 +205,10 @@ class PlannerOptions:
         try:
             return cls(**d)
         except ValueError as exc:
-            raise UserError(source, prefix.rstrip(".") or "planner", str(exc)) from None
+            # name the field when the message does ("PlannerOptions.<field> ...")
+            m = re.match(r"PlannerOptions\.(\w+)", str(exc))
+            field = f"{prefix}{m.group(1)}" if m else (prefix.rstrip(".") or "planner")
+            raise UserError(source, field, str(exc)) from None
 
 
 @dataclass(frozen=True)
