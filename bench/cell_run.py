@@ -24,21 +24,15 @@ import tempfile
 import time
 from pathlib import Path
 
+from truss_assembly.machine import cpu_name
+
 ROOT = Path(__file__).resolve().parents[1]
 STATS = re.compile(r"plan requests: (\d+) \((\d+) failed, (\d+) rejected[^)]*\), planning "
                    r"([\d.]+) s, round trips ([\d.]+) s")
 
 
 def machine() -> str:
-    cpu = "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return (f"{cpu}, {os.cpu_count()} logical CPUs, Python {platform.python_version()}, "
+    return (f"{cpu_name()}, {os.cpu_count()} logical CPUs, Python {platform.python_version()}, "
             f"load average {os.getloadavg()[0]:.1f}")
 
 

@@ -31,6 +31,7 @@ from truss_assembly.core.dynamics import (  # noqa: E402
     apply_stm_grid,
     propagate_nonlinear,
 )
+from truss_assembly.machine import cpu_name  # noqa: E402
 
 
 def best(fn, repeats):
@@ -40,16 +41,6 @@ def best(fn, repeats):
         fn()
         times.append(time.perf_counter() - t0)
     return min(times)
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
 
 
 def throughput(quick: bool) -> list[str]:

@@ -35,15 +35,7 @@ sys.path.insert(0, str(HERE.parent / "test"))
 import fuzz_support as fz  # noqa: E402
 from ros_helpers import Processes, allocate_domain_id, isolated_ros_env  # noqa: E402
 
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
+from truss_assembly.machine import cpu_name  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -100,7 +92,7 @@ def main(argv=None) -> int:
             ctx.try_shutdown()
             procs.close()
     lat = np.array(lat) if lat else np.zeros(1)
-    print(f"Machine: {_cpu()}, {os.cpu_count()} logical CPUs (shared), Python "
+    print(f"Machine: {cpu_name()}, {os.cpu_count()} logical CPUs (shared), Python "
           f"{platform.python_version()}; planner.time_budget_s = {fz.CONFIGURED_BUDGET_S} s, "
           f"valid requests' budgets 0.02-0.08 s; seed {args.seed}.\n")
     print("| requests sent | answered | success | refused | ill-formed/inconsistent | "

@@ -33,16 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from truss_assembly.core.montecarlo import run_case  # noqa: E402
 from truss_assembly.core.verify import KINDS  # noqa: E402
-
-
-def _cpu() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
+from truss_assembly.machine import cpu_name  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -65,7 +56,7 @@ def main(argv=None) -> int:
     bad_runs = [r for r in results if r.violations]
     failed = [r for r in results if not r.success]
     robots = Counter(r.n_robots for r in results)
-    print(f"Machine: {_cpu()}, {os.cpu_count()} logical CPUs (shared), Python "
+    print(f"Machine: {cpu_name()}, {os.cpu_count()} logical CPUs (shared), Python "
           f"{platform.python_version()}, numpy {np.__version__}; {args.jobs} worker(s).\n")
     print("| runs | robots 2/3/4/5 | struts | transfers | burns | runs with violations | "
           "violations | missions failed | wall time |")

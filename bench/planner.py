@@ -44,6 +44,7 @@ from truss_assembly.core.config import load_cell_config  # noqa: E402
 from truss_assembly.core.dynamics import Orbit  # noqa: E402
 from truss_assembly.core.geometry import KeepOuts, MovingSphere  # noqa: E402
 from truss_assembly.core.planning import Planner, PlannerOptions  # noqa: E402
+from truss_assembly.machine import cpu_name  # noqa: E402
 
 PAPER_T6 = [(193.7, 0.7916, 0.32929), (228.8, 0.33124, 0.33124), (195.4, 0.39134, 0.72352)]
 PAPER_T7 = {0.05: (546, (221, 350, 323), 342), 0.1: (437, (238, 241, 272), 161),
@@ -53,15 +54,7 @@ SCENARIO = ROOT / "config" / "scenarios" / "paper_fig2.yaml"
 
 
 def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return (f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+    return (f"{cpu_name()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
             f"numpy {np.__version__}")
 
 

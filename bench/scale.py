@@ -48,6 +48,7 @@ sys.path.insert(0, str(ROOT))
 
 from truss_assembly.core.lattice import octet_truss  # noqa: E402
 from truss_assembly.core.truss import Truss  # noqa: E402
+from truss_assembly.machine import cpu_name  # noqa: E402
 
 STRUT_LENGTH_M = 4.0
 SITE_STANDOFF_M = 1.5
@@ -183,16 +184,6 @@ def run_cell(config: Path, out: Path, seed: int = 1, timeout_s: float = 1800.0,
     return data
 
 
-def _cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "?"
-
-
 def _node_group(label: str) -> str:
     return "planner_* (each)" if label.startswith("planner_") else label
 
@@ -231,7 +222,7 @@ def main(argv=None) -> int:
         if s["exit"] != 0:
             print(s["stderr_tail"], file=sys.stderr)
         rows.append((cells, truss, s))
-    print(f"Machine: {_cpu_name()}, {os.cpu_count()} cores (shared), Python "
+    print(f"Machine: {cpu_name()}, {os.cpu_count()} cores (shared), Python "
           f"{platform.python_version()}; seed {args.seed}.\n")
     print("| robots | truss | struts | SVEs | exit | installed | wall s | makespan s (sim) "
           "| total dV m/s | min sep m | run CPU s |")
