@@ -25,20 +25,21 @@ import numpy as np
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-SCENARIOS = ("planner_1", "simulator", "coordinator")
+SCENARIOS = ("planner_1", "simulator", "coordinator", "planner_2:lost")
 
 
 def crash_config(dest: Path, rate: float = 200.0, answer_delay_s: float = 0.2) -> Path:
     """A copy of ``config/`` for crash runs: sim rate ``rate`` (sim s per wall s), plan
-    timeout 3 s, lead time 400 s and dispatch margin 150 s (sim), every planner delaying
-    its answers by ``answer_delay_s`` (wall) so that a kill 0.1 s after a request arrives
-    hits a planner that is answering it."""
+    timeout 3 s, a robot lost after 6 s without its planner, lead time 400 s and dispatch
+    margin 150 s (sim), every planner delaying its answers by ``answer_delay_s`` (wall) so
+    that a kill 0.1 s after a request arrives hits a planner that is answering it."""
     shutil.copytree(ROOT / "config", dest / "config")
     path = dest / "config" / "cell.yaml"
     raw = yaml.safe_load(path.read_text())
     raw["simulator"]["ros__parameters"]["sim"]["rate"] = float(rate)
     co = raw["coordinator"]["ros__parameters"]["coordination"]
     co["plan_timeout_s"] = 3.0
+    co["robot_lost_after_s"] = 6.0      # s wall: a planner down this long = robot lost
     co["lead_time_s"] = 400.0           # s sim: 2 s wall at rate 200 (the shared machine
     co["dispatch_margin_s"] = 150.0     # is loaded; commands must beat their departures)
     raw["/**/planner"]["ros__parameters"].setdefault("debug", {})["answer_delay_s"] = \
@@ -49,7 +50,10 @@ def crash_config(dest: Path, rate: float = 200.0, answer_delay_s: float = 0.2) -
 
 def kill_spec(node: str, rng: np.random.Generator) -> str:
     """A seeded kill moment (s of wall time after the goal) for ``node``: planners while
-    answering (``:busy``), the others mid-mission."""
+    answering (``:busy``; ``planner_<i>:lost``: and never restarted), the others
+    mid-mission."""
+    if node.endswith(":lost"):
+        return f"{node.split(':')[0]}@{rng.uniform(0.5, 3.0):.2f}:busy+lost"
     if node.startswith("planner"):
         return f"{node}@{rng.uniform(0.5, 3.0):.2f}:busy"
     return f"{node}@{rng.uniform(2.0, 6.0):.2f}"
@@ -92,7 +96,7 @@ def main() -> int:
     rows = []
     for node in SCENARIOS:
         for seed in seeds:
-            out = base / f"{node}-{seed}"
+            out = base / f"{node.replace(':', '-')}-{seed}"
             proc, summary, spec = crash_run(config, out, node, seed)
             o = outcome(out) if (out / "bag" / "metadata.yaml").exists() else None
             rec = (summary or {}).get("recoveries", [])
@@ -103,6 +107,10 @@ def main() -> int:
     print("|---|---|---|---|---|---|---|---|---|")
     for node, spec, rc, rec, o, summary in rows:
         rt = ", ".join(f"{r['recovery_s']:.2f}" for r in rec) or "-"
+        if node.endswith(":lost") and summary:
+            reps = [q for q in summary.get("sequences", [])][1:]
+            rt = (f"not restarted; replanned: {len(reps)} new sequence(s)"
+                  + (f", {reps[0]['tasks']} tasks" if reps else ""))
         inst = f"{o['installed']}/{o['total']}" if o else "-"
         print(f"| {node} | {spec.split('@')[1]} | {rc} | {rt} | {inst} | "
               f"{len(o['doubles']) if o else '-'} | {len(o['lost']) if o else '-'} | "

@@ -473,3 +473,132 @@ def test_own_burn_into_a_holding_robot_is_never_committed():
     with pytest.raises(SchedulingError, match="plume impingement with robot"):
         s.commit_task(Task(0, 1, 1, np.array([20.0, 0, 0]), 10.0))
     assert s.transfers == []
+
+
+# ------------------------------------------------------------------------ lost robots
+def _losing(plan_fn, robot_id: int, after_calls: int):
+    """``plan_fn`` whose robot ``robot_id`` is lost after it answered ``after_calls``
+    requests (its planner gone: every later request raises RobotLost)."""
+    from truss_assembly.core.coordination import RobotLost
+
+    served = {"n": 0}
+
+    def plan(req: TransferRequest) -> TransferPlan:
+        if (req.planner_id or req.robot_id) == robot_id:      # its own planner asked
+            if served["n"] >= after_calls:
+                raise RobotLost(robot_id, "planner gone")
+            served["n"] += 1
+        return plan_fn(req)
+    return plan
+
+
+def test_lost_robot_is_retired_and_its_tasks_replanned_for_the_others():
+    """Robot 2 is lost at its second transfer: that task's partial commit is undone, the
+    robot is parked at its depot (planned by robot 1's planner), the rest is asked of
+    ``replan`` with the committed struts as assembled, and every strut is installed
+    exactly once, robot 2 doing nothing after its loss. Sites on a circle (straight
+    chords between them stay clear of the others), depots above its centre."""
+    opts = CoordinationOptions(min_separation_m=2.0)
+    depots = {1: [0.0, 0.0, 25.0], 2: [0.0, 6.0, 30.0], 3: [0.0, -6.0, 30.0]}
+    ang = np.linspace(0.0, 2.0 * np.pi, 9, endpoint=False)
+    sites = {s: [15.0 * np.cos(a), 15.0 * np.sin(a), 0.0] for s, a in zip(range(1, 10), ang)}
+    tasks = [Task(i, s, 1 + i % 3, np.array(sites[s]), 30.0) for i, s in enumerate(sites)]
+    asked = []
+
+    def replan(robots, assembled):
+        asked.append((list(robots), list(assembled)))
+        rest = [s for s in sites if s not in assembled]
+        return [Task(len(assembled) + k, s, robots[k % len(robots)], np.array(sites[s]),
+                     30.0) for k, s in enumerate(rest)]
+
+    plan = straight_plan(60.0)
+    ex = CellExecutor(opts, depots, _losing(plan, 2, after_calls=1))
+    res = ex.run(tasks, replan=replan)
+    assert res.success, res.message
+    order = [r.task.strut_id for r in res.records]
+    assert sorted(order) == list(sites)                              # once each
+    assert asked == [([1, 3], [1, 2, 3, 4])]        # robot 2 lost at task 4 (strut 5)
+    assert ex.replans == [(2, [1, 2, 3, 4])]
+    assert ex.scheduler.lost == {2} and ex.scheduler.active_robots == [1, 3]
+    by_robot2 = [r.task.strut_id for r in res.records if r.task.robot_id == 2]
+    assert by_robot2 == [2]                          # nothing after the loss
+    # parked at its depot by a transfer robot 1's planner planned
+    (park,) = ex.parked
+    assert park is not None and park.robot_id == 2 and park.task_index == -1
+    assert any(c.robot_id == 2 and c.planner_id == 1 for c in plan.calls)
+    assert_allclose(res.tracks[2].final_position, depots[2])
+    assert res.min_separation_m >= 2.0
+    indices = [r.task.index for r in res.records]
+    assert indices == sorted(set(indices))           # never repeated across the replan
+
+
+def test_lost_robot_without_replan_fails_the_mission_cleanly():
+    opts = CoordinationOptions(min_separation_m=2.0)
+    depots = {1: [-20.0, 0.0, 0.0], 2: [20.0, 0.0, 0.0]}
+    tasks = tasks_for({1: (1, [-5.0, 0.0, 0.0]), 2: (2, [5.0, 0.0, 0.0])})
+    ex = CellExecutor(opts, depots, _losing(straight_plan(60.0), 2, after_calls=0))
+    res = ex.run(tasks)
+    assert not res.success and "robot 2 lost" in res.message
+    assert [r.task.strut_id for r in res.records] == [1]
+    assert not any(t.robot_id == 2 for t in ex.scheduler.transfers)   # nothing half-done
+
+
+def test_a_site_next_to_a_lost_robot_fails_with_the_reason():
+    """A lost robot is never moved to make room: a task whose site it blocks fails."""
+    opts = CoordinationOptions(min_separation_m=2.0)
+    s = CellScheduler(opts, {1: [-20.0, 0.0, 0.0], 2: [5.0, 1.0, 0.0]}, straight_plan(60.0))
+    s.retire(2)
+    with pytest.raises(SchedulingError, match="lost robot 2"):
+        s.commit_task(Task(0, 1, 1, np.array([5.0, 0.0, 0.0]), 30.0))
+    with pytest.raises(SchedulingError, match="robot 2 is lost"):
+        s.commit_task(Task(0, 1, 2, np.array([-5.0, 0.0, 0.0]), 30.0))
+    with pytest.raises(KeyError):
+        s.retire(9)
+
+
+def test_lost_robot_replanned_by_the_core_sequencer_on_the_paper_case():
+    """The replan is the sequencer's (paper's allowed-set rule with the committed struts
+    as assembled) and the transfers the real planner's: the paper case (structure frame
+    as LVLH, installed struts as capsules), robot 3 lost after 2 transfers, the greedy
+    solver for the robots left -- every strut once, the replanned part by robots 1 and 2
+    only, separation and clearance held."""
+    from pathlib import Path
+
+    from truss_assembly.core.coordination import planner_plan_function
+    from truss_assembly.core.planning import Planner, PlannerOptions
+    from truss_assembly.core.sequencing import RobotFleet, Sequencer, SequencerOptions
+    from truss_assembly.core.truss import load_truss
+
+    root = Path(__file__).resolve().parents[1]
+    truss = load_truss(root / "config" / "trusses" / "paper_case.yaml")
+    ends = truss.strut_endpoints()
+    caps = {int(s): CapsuleKeepOut(ends[i, 0], ends[i, 1], truss.strut_radius_m,
+                                   f"strut_{s}")
+            for i, s in enumerate(truss.strut_ids)}
+    depots = {1: [-12.0, -4.0, 2.0], 2: [12.0, -4.0, 2.0], 3: [0.0, -12.0, 8.0]}
+    seqr = Sequencer(SequencerOptions())
+
+    def as_tasks(result, first):
+        return [Task(first + k, int(t.strut), int(t.robot), np.asarray(t.site, float),
+                     float(t.duration_s), sve_id=str(t.sve), strut=caps[int(t.strut)])
+                for k, t in enumerate(result.tasks)]
+
+    fleet = RobotFleet.at([depots[r] for r in (1, 2, 3)], ids=(1, 2, 3))
+    first = seqr.solve(truss, fleet, solver="greedy")
+
+    def replan(robots, assembled):
+        f = RobotFleet.at([depots[r] for r in robots], ids=robots)
+        return as_tasks(seqr.solve(truss, f, solver="greedy", assembled=assembled),
+                        len(assembled))
+
+    planner = Planner(PlannerOptions(time_budget_s=2.0, t_max_s=400.0, refine=False))
+    ex = CellExecutor(CoordinationOptions(min_separation_m=2.0, base_seed=3), depots,
+                      _losing(planner_plan_function(planner), 3, after_calls=2))
+    res = ex.run(as_tasks(first, 0), replan=replan)
+    assert res.success, res.message
+    order = [r.task.strut_id for r in res.records]
+    assert sorted(order) == sorted(int(s) for s in truss.strut_ids)
+    lost_at = ex.replans[0][1]
+    assert order[:len(lost_at)] == lost_at
+    assert all(r.task.robot_id != 3 for r in res.records[len(lost_at):])
+    assert res.min_separation_m >= 2.0 and res.min_obstacle_clearance_m >= 0.0

@@ -95,3 +95,45 @@ def test_cell_recovers_from_a_killed_process(crash_config, tmp_path, node, seed)
     state = json.loads((out / "coordinator_state.json").read_text())
     assert state["phase"] == "done" and sorted(state["installed_strut_ids"]) == \
         list(range(1, 25))
+
+
+def test_a_robot_whose_planner_stays_down_is_replanned_away(crash_config, tmp_path):
+    """planner_2 SIGKILLed while answering and never restarted: the coordinator retires
+    robot 2 after ``robot_lost_after_s``, parks it, and has the sequencer replan the rest
+    for robots 1 and 3. From the bag: two sequences, every strut installed exactly once,
+    the first sequence's committed prefix then the replanned order, robot 2 installing
+    nothing after the replan, separation and clearance held."""
+    import json
+
+    from truss_assembly.core.config import load_cell_config
+    from truss_assembly.core.runlog import RunLimits, check_run, read_run
+
+    out = tmp_path / "run"
+    proc, summary, spec = crash.crash_run(crash_config, out, "planner_2:lost", 21)
+    assert proc.returncode == 0, f"{spec}\n{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+    assert "crash test: SIGKILL planner_2 (for good)" in proc.stdout
+    assert [x["node"] for x in summary["lost"]] == ["planner_2"]
+    assert not [r for r in summary["recoveries"] if r["node"] == "planner_2"]  # no restart
+
+    log = read_run(out / "bag")
+    assert len(log.sequences) == 2, [q["sequence_id"] for q in log.sequences]
+    first, second = log.sequences
+    assert {t["robot"] for t in second["tasks"]} <= {1, 3}
+    lim = RunLimits.from_config(load_cell_config(crash_config))
+    check = check_run(log, lim.min_separation_m, lim.keep_outs,
+                      site_tolerance_m=lim.site_tolerance_m, robot_radius_m=lim.robot_radius_m)
+    assert check.ok, check.problems
+    done = [i.strut_id for i in log.installs if np.isfinite(i.end_s)]
+    assert sorted(done) == list(range(1, 25))                                # once each
+    prefix = second["assembled_strut_ids"]
+    assert done[:len(prefix)] == prefix
+    assert done[len(prefix):] == [t["strut"] for t in second["tasks"]]
+    after = [i for i in log.installs[len(prefix):]]
+    assert all(i.robot_id != 2 for i in after)
+    assert [t["strut"] for t in first["tasks"]][:len(prefix)] == prefix
+
+    state = json.loads((out / "coordinator_state.json").read_text())
+    assert state["phase"] == "done" and state["lost_robots"] == [2]
+    assert [r["robot"] for r in state["replans"]] == [2]
+    text = (out / "logs" / "coordinator.log").read_text()
+    assert "replanned without robot 2" in text

@@ -33,7 +33,9 @@ def _sequencer(ros, **params):
 
 def _check_sequence(seq: cv.SequenceData, truss: cv.TrussData, struts, robots):
     assert sorted(t.strut_id for t in seq.tasks) == sorted(struts)       # each strut once
-    assert [t.index for t in seq.tasks] == list(range(len(seq.tasks)))
+    # indices count the mission's execution order: after the assembled struts
+    first = len(seq.assembled_strut_ids)
+    assert [t.index for t in seq.tasks] == list(range(first, first + len(seq.tasks)))
     assert {t.robot_id for t in seq.tasks} <= set(robots)
     for t in seq.tasks:
         assert_allclose(t.site, truss.site_of(t.strut_id), atol=1e-9)      # LVLH sites

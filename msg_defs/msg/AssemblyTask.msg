@@ -2,7 +2,8 @@
 int8 DIRECTION_CLOCKWISE = 1           # paper's "+" assembly direction
 int8 DIRECTION_COUNTER_CLOCKWISE = -1  # paper's "-" assembly direction
 
-uint32 index                           # position in the sequence's execution order, from 0
+uint32 index                           # position in the mission's execution order, from 0
+                                       # (a sequence with assembled struts starts at their count)
 uint32 strut_id                        # strut to install
 string sve_id                          # SVE the strut belongs to in this sequence
 uint32 robot_id                        # robot that installs it, numbered from 1

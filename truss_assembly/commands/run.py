@@ -53,9 +53,12 @@ goal again. At most ``MAX_RESTARTS`` restarts per process. ``--kill LABEL@S`` (r
 for crash tests and ``bench/crash_recovery.py``) SIGKILLs process LABEL S s of wall time
 after the goal was sent; ``LABEL@S:busy`` waits after that for the process's next
 ``plan request received`` log line (planners with ``debug.answer_delay_s`` > 0) and kills
-it 0.1 s later, while it is answering. With recoveries, a topic may have more messages in
-the bag than the nodes counted (a killed process never prints its counts): the check is
-then recorded >= published.
+it 0.1 s later, while it is answering; ``LABEL@S:lost`` (or ``:busy+lost``) kills it for
+good -- it is not restarted (a robot whose planner is gone: the coordinator retires the
+robot after ``coordination.robot_lost_after_s`` and has the sequencer replan without it;
+``summary.json`` lists such processes in ``lost``). With recoveries or lost processes, a
+topic may have more messages in the bag than the nodes counted (a killed process never
+prints its counts): the check is then recorded >= published.
 
 ``--dry-run`` does the config checks a run does first (the same core functions the nodes
 use), prints the config path, the cell and the processes a run would start, and starts
@@ -112,9 +115,11 @@ def add_parser(subparsers) -> None:
                    help="comma-separated nodes NOT to start here because they run elsewhere "
                         "(e.g. on another host of the same ROS domain): 'planner' (every "
                         "robot's), 'planner_<i>', or any other process name but recorder")
-    p.add_argument("--kill", action="append", default=[], metavar="LABEL@S[:busy]",
+    p.add_argument("--kill", action="append", default=[],
+                   metavar="LABEL@S[:busy|:lost|:busy+lost]",
                    help="crash test: SIGKILL process LABEL (e.g. planner_1, simulator, "
-                        "coordinator) S s of wall time after the goal is sent")
+                        "coordinator) S s of wall time after the goal is sent; busy: while "
+                        "it answers a request; lost: never restart it")
     p.add_argument("--dry-run", action="store_true",
                    help="check the config, print what a run would start, start nothing")
     p.set_defaults(func=handler)
@@ -385,6 +390,7 @@ def handler(args) -> int:
     result = None
     error = ""
     recoveries: list[dict] = []
+    lost_nodes: list[dict] = []
     try:
         cell.start("recorder", "recorder", params={"bag_path": str(out / "bag")})
         cell.start("simulator", "simulator", params={
@@ -403,7 +409,8 @@ def handler(args) -> int:
         if zenoh:
             cell.start("zenoh_bridge", "zenoh_bridge")
         result, error = _execute(cell, n, wall0 + args.timeout, say, args.quiet,
-                                 wall0=wall0, kills=kills, recoveries=recoveries)
+                                 wall0=wall0, kills=kills, recoveries=recoveries,
+                                 lost_nodes=lost_nodes)
     except KeyboardInterrupt:
         error = "interrupted"
     finally:
@@ -411,7 +418,7 @@ def handler(args) -> int:
         cell.stop()
     wall = time.monotonic() - wall0
     status = _report(out, result, error, limits, wall, env, cell.publish_counts(),
-                     cpu_times(out / "logs"), say, recoveries)
+                     cpu_times(out / "logs"), say, recoveries, lost_nodes)
     if not args.no_report and (out / "bag" / "metadata.yaml").exists():
         try:
             from truss_assembly.report import write_report
@@ -430,21 +437,22 @@ def _log_count(path: Path, mark: str) -> int:
         return 0
 
 
-def _kill_spec(text: str) -> tuple[str, float, bool]:
-    """``LABEL@S[:busy]`` -> (label, s, busy)."""
+def _kill_spec(text: str) -> tuple[str, float, bool, bool]:
+    """``LABEL@S[:busy|:lost|:busy+lost]`` -> (label, s, busy, lost)."""
     label, _, rest = text.partition("@")
     when, _, mode = rest.partition(":")
     try:
         t = float(when)
     except ValueError:
         t = math.nan
-    if not label or not math.isfinite(t) or t < 0 or mode not in ("", "busy"):
-        raise UserError("--kill", text, "expected LABEL@SECONDS or LABEL@SECONDS:busy")
-    return label, t, mode == "busy"
+    modes = set(mode.split("+")) if mode else set()
+    if not label or not math.isfinite(t) or t < 0 or not modes <= {"busy", "lost"}:
+        raise UserError("--kill", text, "expected LABEL@SECONDS[:busy|:lost|:busy+lost]")
+    return label, t, "busy" in modes, "lost" in modes
 
 
 def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool, wall0: float = 0.0,
-             kills=(), recoveries: list | None = None):
+             kills=(), recoveries: list | None = None, lost_nodes: list | None = None):
     """Start time, send the goal and follow it (this process's own rclpy node)."""
     import rclpy
     from rcl_interfaces.msg import Parameter as ParameterMsg
@@ -463,8 +471,9 @@ def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool, wall0: float
     ex.add_node(node)
     sim_params = node.create_client(SetParameters, "/simulator/set_parameters")
     recoveries = [] if recoveries is None else recoveries
+    lost_nodes = [] if lost_nodes is None else lost_nodes
     sup = {"supervise": False, "goal_sent_wall": None, "pending": {}, "kills": list(kills),
-           "busy": {}, "clock_n": 0, "coordinator_restarted": False}
+           "busy": {}, "clock_n": 0, "coordinator_restarted": False, "lost": set()}
     from rosgraph_msgs.msg import Clock as ClockMsg
 
     def on_clock(_msg):
@@ -486,7 +495,7 @@ def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool, wall0: float
         now = time.monotonic()
         t_goal = sup["goal_sent_wall"]
         for spec in list(sup["kills"]):
-            label, at_s, busy = spec
+            label, at_s, busy, lost = spec
             if t_goal is None or now - t_goal < at_s:
                 continue
             if busy:
@@ -500,10 +509,13 @@ def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool, wall0: float
                 if now - first[1] < 0.1:
                     continue
             sup["kills"].remove(spec)
-            say(f"crash test: SIGKILL {label}")
+            say(f"crash test: SIGKILL {label}" + (" (for good)" if lost else ""))
+            if lost:
+                sup["lost"].add(label)
+                lost_nodes.append({"node": label, "died_wall_s": round(now - wall0, 3)})
             cell.kill(label)
         for label, p in list(cell.procs):
-            if p.poll() is None or label in sup["pending"]:
+            if p.poll() is None or label in sup["pending"] or label in sup["lost"]:
                 continue
             if not sup["supervise"] or label == "recorder" or \
                     cell.restarts.get(label, 0) >= MAX_RESTARTS:
@@ -635,7 +647,8 @@ def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool, wall0: float
 
 
 def _report(out: Path, result, error: str, limits, wall: float, env, published: dict,
-            cpu: dict, say, recoveries: list | None = None) -> int:
+            cpu: dict, say, recoveries: list | None = None,
+            lost_nodes: list | None = None) -> int:
     from truss_assembly.core import runlog
 
     bag = out / "bag"
@@ -649,7 +662,7 @@ def _report(out: Path, result, error: str, limits, wall: float, env, published: 
                              robot_radius_m=limits.robot_radius_m)
     for topic, n_pub in published.items():
         n_rec = log.topics.get(topic, 0)
-        if n_rec != n_pub and not (recoveries and n_rec >= n_pub):
+        if n_rec != n_pub and not ((recoveries or lost_nodes) and n_rec >= n_pub):
             check.problems.append(f"{topic}: {n_pub} messages published, {n_rec} recorded")
     action = None
     if result is not None:
@@ -660,7 +673,10 @@ def _report(out: Path, result, error: str, limits, wall: float, env, published: 
                           action_result=action, error=error,
                           min_separation_limit_m=limits.min_separation_m,
                           published=published, cpu_time_s=cpu,
-                          recoveries=list(recoveries or []))
+                          recoveries=list(recoveries or []), lost=list(lost_nodes or []),
+                          sequences=[{"sequence_id": q["sequence_id"],
+                                      "assembled": len(q["assembled_strut_ids"]),
+                                      "tasks": len(q["tasks"])} for q in log.sequences])
     (out / "summary.json").write_text(json.dumps(data, indent=2) + "\n")
     ok = (not error and check.ok and data["struts_total"] > 0
           and data["struts_assembled"] == data["struts_total"])

@@ -55,6 +55,20 @@ must stay ``robot_radius_m`` away from the other robot's centre).
 A plan that is not verified is never committed; when all options fail the task fails
 with a reason.
 
+**Lost robots.** A plan function raises :class:`RobotLost` when a robot can no longer
+plan at all (its planner has stayed unreachable, not merely failed one request). The
+scheduler is left as it was before the task (callers snapshot/restore around a commit);
+:meth:`CellScheduler.retire` then takes the robot out of service: what it has committed
+still happens (its commands are with the simulator); then it is *parked* -- sent back to
+its depot, away from the structure, on a transfer planned by another robot's planner
+(the robots share the dynamics) and verified like any other -- or, when no such plan is
+found, it holds where its track ends, an obstacle the others keep away from. It is never
+given a task or moved to make room again, and the remaining struts are sequenced again
+for the robots left (the sequencer's replan, paper's allowed-set rule with the installed
+and committed struts as the assembled part).
+:meth:`CellExecutor.run` does that in-process with a ``replan`` function; the ROS
+coordinator calls the sequencer's ``/assembly/replan``.
+
 :class:`CellExecutor` runs a whole mission in-process with a plan function (the core
 planner directly, no ROS); the ROS coordinator drives the same :class:`CellScheduler`.
 """
@@ -117,7 +131,20 @@ def segment_segment_distance(p0: np.ndarray, p1: np.ndarray,
     s = np.where(~e_ok & a_ok, np.clip(-c / a_safe, 0.0, 1.0), s)
     cp = p0 + s[..., None] * d1
     cq = q0 + t[..., None] * d2
-    return np.linalg.norm(cp - cq, axis=-1)
+    dist = np.linalg.norm(cp - cq, axis=-1)
+    # Nearly parallel segments: a e - b^2 cancels catastrophically and the closed form
+    # can miss the minimum (found by hypothesis: 1e-9 m for segments meeting at an end);
+    # for them the minimum is also at an endpoint, so take the endpoint distances too.
+    near = a_ok & e_ok & (denom <= 1e-9 * a * e)
+    if np.any(near):
+        ends = np.minimum.reduce([
+            segment_point_distance(q0[near], q1[near], p0[near]),
+            segment_point_distance(q0[near], q1[near], p1[near]),
+            segment_point_distance(p0[near], p1[near], q0[near]),
+            segment_point_distance(p0[near], p1[near], q1[near])])
+        dist = np.array(dist, copy=True)
+        dist[near] = np.minimum(dist[near], ends)
+    return dist
 
 
 # ------------------------------------------------------------------------------- tracks
@@ -294,7 +321,10 @@ class TransferRequest:
     States ``[x y z vx vy vz]`` (m, m/s, LVLH) at ``start_time_s`` (s sim time).
     ``keep_outs``: static obstacles and the other robots (moving spheres);
     ``struts``: struts installed or committed, as capsules. ``0`` for a limit = the
-    planner's configured value.
+    planner's configured value. ``planner_id``: the robot whose planner is asked (0 =
+    ``robot_id``'s own; another robot's when a lost robot is parked, see
+    :meth:`CellScheduler.retire` -- the robots share the dynamics, a planner plans for
+    any of them).
     """
 
     robot_id: int
@@ -308,6 +338,7 @@ class TransferRequest:
     max_flight_time_s: float = 0.0
     delta_v_max_mps: float = 0.0
     time_budget_s: float = 0.0
+    planner_id: int = 0
 
 
 @dataclass
@@ -473,6 +504,18 @@ class SchedulingError(RuntimeError):
                          f"could not be scheduled after {len(reasons)} attempts: {last}")
 
 
+class RobotLost(RuntimeError):
+    """Raised by a plan function: robot ``robot_id`` cannot plan any more (e.g. its
+    planner process has stayed unreachable longer than the coordinator's deadline).
+    Unlike a failed plan, trying other seeds or departures cannot help: the robot is
+    retired and its remaining tasks go to the others (module docstring)."""
+
+    def __init__(self, robot_id: int, why: str = ""):
+        self.robot_id = int(robot_id)
+        self.why = why
+        super().__init__(f"robot {robot_id} lost" + (f": {why}" if why else ""))
+
+
 class CellScheduler:
     """The committed schedule plus the serial-strategy decisions (see module docstring).
 
@@ -504,6 +547,8 @@ class CellScheduler:
         self.last_install_end_s = self.t0_s
         self._prepositioned: dict[int, CommittedTransfer] = {}  # robot -> move to next site
         self.rejected: list[str] = []       # why planner answers failed verification
+        self.lost: set[int] = set()          # retired robots (hold where their tracks end)
+        self._proxy: dict[int, int] = {}     # lost robot -> robot whose planner plans it
         self._seed = int(options.base_seed)
         for r, p in starts.items():          # the start must satisfy the invariant
             for q, pq in starts.items():
@@ -551,6 +596,47 @@ class CellScheduler:
     def _next_seed(self) -> int:
         self._seed += 1
         return self._seed - 1
+
+    def retire(self, robot_id: int, now_s: float = -math.inf, park: bool = True
+               ) -> CommittedTransfer | None:
+        """Take robot ``robot_id`` out of service (it can no longer plan): its committed
+        track stays, it gets no task and is never moved to make room again
+        (:meth:`commit_task` fails a task whose site it blocks). With ``park``, it is
+        sent to its depot once its committed work is done (departure no earlier than
+        ``now_s + lead_time_s``), on a transfer planned by the lowest-numbered active
+        robot's planner (``TransferRequest.planner_id``) and verified and committed like
+        any other; returns that transfer (to be sent to the simulator), or None when it
+        is already there, no robot is left to plan, or no verified plan was found -- it
+        then holds where its track ends, for good. ``KeyError`` for an unknown robot."""
+        r = int(robot_id)
+        if r not in self.tracks:
+            raise KeyError(f"unknown robot {robot_id}")
+        self.lost.add(r)
+        # robots moved ahead to "their next task's site" were moved for the old sequence;
+        # the replan that follows may give them other tasks
+        self._prepositioned.clear()
+        home = self.depots[r]
+        active = self.active_robots
+        if not park or not active or \
+                np.linalg.norm(self.tracks[r].final_position - home) <= \
+                self.options.arrival_tolerance_m:
+            return None
+        self._proxy[r] = active[0]
+        snap = self.snapshot()
+        try:
+            t_dep = max(self.busy_until[r], now_s + self.options.lead_time_s)
+            ct = self._transfer_with_fallbacks(r, home, t_dep, -1, [], [])
+        except RobotLost:                    # the proxy's planner is gone as well
+            self.restore(snap)
+            ct = None
+        finally:
+            self._proxy.pop(r, None)
+        return ct
+
+    @property
+    def active_robots(self) -> list[int]:
+        """Robot ids still in service, ascending."""
+        return sorted(r for r in self.tracks if r not in self.lost)
 
     # -- verification ------------------------------------------------------------------
     def verify(self, robot_id: int, plan: TransferPlan, start: np.ndarray, goal: np.ndarray,
@@ -677,7 +763,7 @@ class CellScheduler:
                 struts=tuple(self.struts), seed=self._next_seed(), task_index=task_index,
                 max_flight_time_s=self.options.max_flight_time_s,
                 delta_v_max_mps=self.options.delta_v_max_mps,
-                time_budget_s=budget)
+                time_budget_s=budget, planner_id=self._proxy.get(robot_id, 0))
             plan = self.plan_fn(req)
             if not plan.success:
                 reasons.append(f"t={t_dep:.1f}s seed={req.seed}: planner: {plan.reason}")
@@ -800,6 +886,8 @@ class CellScheduler:
         r = int(task.robot_id)
         if r not in self.tracks:
             raise SchedulingError(task, [f"unknown robot {r}"])
+        if r in self.lost:
+            raise SchedulingError(task, [f"robot {r} is lost (retired)"])
         site = np.asarray(task.site, float)
         reasons: list[str] = []
         decisions: list[str] = []
@@ -809,6 +897,10 @@ class CellScheduler:
         for q, tr in sorted(self.tracks.items()):
             if q == r or np.linalg.norm(tr.final_position - site) >= self.room_m:
                 continue
+            if q in self.lost:
+                raise SchedulingError(task, [f"site of strut {task.strut_id} is within "
+                                             f"{self.room_m:.2f} m of lost robot {q}, which "
+                                             f"holds there for good"])
             if np.linalg.norm(self.depots[q] - site) < opt.min_separation_m:
                 raise SchedulingError(task, [f"site of strut {task.strut_id} is within the "
                                              f"separation of robot {q}'s depot"])
@@ -921,6 +1013,12 @@ def task_log_entry(rec: TaskRecord) -> dict:
             "decisions": list(rec.decisions)}
 
 
+ReplanFunction = Callable[[list[int], list[int]], Sequence[Task]]
+"""``replan(robot_ids, assembled_strut_ids) -> tasks``: a new sequence of the struts not in
+``assembled_strut_ids`` (installed or committed, in order) for the robots ``robot_ids``
+(e.g. :meth:`truss_assembly.core.sequencing.Sequencer.solve` with ``assembled``)."""
+
+
 class CellExecutor:
     """Runs a whole mission in-process: every task of ``tasks`` (in order) through a
     :class:`CellScheduler` with ``plan_fn`` -- the same decisions the ROS coordinator makes,
@@ -932,21 +1030,47 @@ class CellExecutor:
                  struts_installed: Sequence[CapsuleKeepOut] = ()):
         self.scheduler = CellScheduler(options, depots, plan_fn, t0_s, static_keep_outs,
                                        struts_installed)
+        self.replans: list[tuple[int, list[int]]] = []   # (lost robot, assembled then)
+        self.parked: list[CommittedTransfer | None] = []  # each lost robot's way home
 
     def run(self, tasks: Sequence[Task],
-            on_task: Callable[[TaskRecord], None] | None = None) -> MissionResult:
+            on_task: Callable[[TaskRecord], None] | None = None,
+            replan: ReplanFunction | None = None,
+            assembled: Sequence[int] = ()) -> MissionResult:
+        """Commit ``tasks`` in order. When the plan function raises :class:`RobotLost`,
+        the task's partial commit is undone, the robot retired and -- with ``replan`` --
+        the rest of the mission sequenced again for the robots left, with the struts of
+        ``assembled`` (in place before the mission) and of every committed task as the
+        assembled part; without ``replan`` the mission fails there."""
         s = self.scheduler
         message = "all struts installed"
         ok = True
-        for i, task in enumerate(tasks):
+        todo = list(tasks)
+        total = len(todo)
+        i = 0
+        while i < len(todo):
+            task = todo[i]
+            snap = s.snapshot()
             try:
-                rec = s.commit_task(task, upcoming=tasks[i + 1:])
+                rec = s.commit_task(task, upcoming=todo[i + 1:])
             except SchedulingError as exc:
                 ok, message = False, str(exc)
                 break
+            except RobotLost as lost:
+                s.restore(snap)
+                parked = s.retire(lost.robot_id)
+                self.parked.append(parked)
+                done = list(assembled) + [r.task.strut_id for r in s.records]
+                self.replans.append((lost.robot_id, done))
+                if replan is None or not s.active_robots:
+                    ok, message = False, f"{lost} at task {task.index} (no replan)"
+                    break
+                todo = [*todo[:i], *replan(s.active_robots, done)]
+                continue
             if on_task:
                 on_task(rec)
-        return mission_result(s, len(tasks), ok, message)
+            i += 1
+        return mission_result(s, total, ok, message)
 
 
 def mission_result(s: CellScheduler, struts_total: int, ok: bool, message: str

@@ -7,7 +7,9 @@ in s of simulation time (message header stamps = s since the target's periapsis)
 (``/truss/model``, ``/assembly/sequence``, ``/robot_<i>/odom``, ``/robot_<i>/state``,
 ``/robot_<i>/trajectory``, ``/simulator/installed``) into numpy arrays;
 :func:`check_run` verifies the run from that record alone -- not from any node's claims:
-every strut installed once and in the sequence's order, installations never overlapping,
+every strut installed once and in the sequence's order (after a replan -- a robot lost --
+the first sequence's tasks the replan counts as assembled, then the new sequence's; every
+sequence in the bag is in ``RunLog.sequences``), installations never overlapping,
 each robot at its strut's site during its installation, inter-robot separation and
 keep-out clearance over all recorded states. :class:`RunLimits` holds the limits those
 checks use, read from the cell config (one source with the nodes). :func:`summary` builds
@@ -121,9 +123,10 @@ class RunLog:
     strut_nodes: dict[int, tuple[int, int]] = field(default_factory=dict)
     strut_sites: dict[int, np.ndarray] = field(default_factory=dict)
     strut_radius_m: float = 0.0
-    tasks: list[dict] = field(default_factory=list)     # sequence tasks in order
+    tasks: list[dict] = field(default_factory=list)     # the mission's tasks in order
     pre_assembled: list[int] = field(default_factory=list)  # struts in place before it
-    sequence_id: int = 0
+    sequence_id: int = 0                                # the last sequence's id
+    sequences: list[dict] = field(default_factory=list)  # every one: id, assembled, tasks
     odom: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     installs: list[Install] = field(default_factory=list)
     commits: list[Commit] = field(default_factory=list)
@@ -172,12 +175,22 @@ def read_run(bag: str | Path) -> RunLog:
                                                                    msg.strut_sites)}
                 log.strut_radius_m = float(msg.strut_radius_m)
             elif topic == "/assembly/sequence":
+                tasks = [{"index": int(t.index), "strut": int(t.strut_id),
+                          "sve": str(t.sve_id), "robot": int(t.robot_id),
+                          "site": _p(t.site), "duration_s": float(t.planned_duration_s)}
+                         for t in msg.tasks]
+                assembled = [int(s) for s in msg.assembled_strut_ids]
+                log.sequences.append({"sequence_id": int(msg.sequence_id),
+                                      "assembled_strut_ids": assembled, "tasks": tasks})
                 log.sequence_id = int(msg.sequence_id)
-                log.pre_assembled = [int(s) for s in msg.assembled_strut_ids]
-                log.tasks = [{"index": int(t.index), "strut": int(t.strut_id),
-                              "sve": str(t.sve_id), "robot": int(t.robot_id),
-                              "site": _p(t.site), "duration_s": float(t.planned_duration_s)}
-                             for t in msg.tasks]
+                if len(log.sequences) == 1:
+                    log.pre_assembled = assembled
+                    log.tasks = tasks
+                else:
+                    # a replan (a robot lost): the tasks done or committed before it --
+                    # its assembled struts -- then its own
+                    done = set(assembled)
+                    log.tasks = [t for t in log.tasks if t["strut"] in done] + tasks
             elif topic == "/simulator/installed":
                 ids = [int(s) for s in msg.assembled_strut_ids]
                 if len(ids) >= len(log.installed_order):

@@ -939,10 +939,15 @@ def sequence_data_from_core(result, sequence_id: int, truss_name: str, robot_ids
     Task sites move from the structure frame to LVLH by ``origin_m`` (m); task times stay
     in s from the sequence start (the core's time model: ``planned_start_s`` = install
     start, ``planned_transfer_s`` = transfer duration, ``planned_duration_s`` = install
-    time). ``seed`` None is sent as 0.
+    time). ``seed`` None is sent as 0. Task ``index`` = ``len(assembled_strut_ids)`` +
+    position in ``result.tasks``.
     """
     off = _vec(origin_m, 3, "cell.truss_origin_m")
-    tasks = [TaskData(index=i, strut_id=int(t.strut), sve_id=str(t.sve), robot_id=int(t.robot),
+    # indices count the mission's execution order: a replanned sequence's first task comes
+    # after its assembled struts (task indices then never repeat across a replan)
+    first = len(assembled_strut_ids)
+    tasks = [TaskData(index=first + i, strut_id=int(t.strut), sve_id=str(t.sve),
+                      robot_id=int(t.robot),
                       direction=int(t.direction), site=np.asarray(t.site, dtype=float) + off,
                       planned_start_s=float(t.start_s), planned_transfer_s=float(t.transfer_s),
                       planned_duration_s=float(t.duration_s))

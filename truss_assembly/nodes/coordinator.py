@@ -51,6 +51,17 @@ Crash recovery (README ``## Reliability``):
   within ``command_timeout_s`` (wall), or sent before ``/clock`` came back after a gap of
   more than ``clock_gap_s`` (wall: the simulator restarted), is sent again --
   the simulator answers a repeat of an accepted command ``accepted`` without effect.
+* **Lost robots.** A robot whose planner has not answered (service gone, or requests
+  timing out) for ``robot_lost_after_s`` of wall time is *lost*: the task being committed
+  is rolled back, the robot retired (it finishes what it has committed, then holds there
+  for good, an obstacle to the others -- :class:`~truss_assembly.core.coordination.
+  CellScheduler`), and the coordinator asks the sequencer (``/assembly/replan``) for a
+  new sequence of the remaining struts for the robots left, with the installed and
+  committed struts as the assembled part; the mission goes on with it (the new sequence
+  is published on ``/assembly/sequence`` as usual, so the bag holds both). The state
+  file records the lost robots; a coordinator resumed after a crash retires them again
+  and replans the same way. The mission fails only when no robot is left or the
+  sequencer cannot answer.
 """
 
 from __future__ import annotations
@@ -79,13 +90,14 @@ from truss_assembly_interfaces.msg import (
     Trajectory,
     Truss,
 )
-from truss_assembly_interfaces.srv import CommandRobot, PlanTrajectory
+from truss_assembly_interfaces.srv import CommandRobot, PlanTrajectory, ReplanSequence
 
 from truss_assembly.core.coordination import (
     CapsuleKeepOut,
     CellScheduler,
     CommittedTransfer,
     CoordinationOptions,
+    RobotLost,
     SchedulingError,
     Task,
     TaskRecord,
@@ -136,6 +148,10 @@ class _Mission:
     done: threading.Event = field(default_factory=threading.Event)
     sep_t_s: float = -math.inf        # status: separation computed up to this sim time
     sep_min_m: float = math.inf       # ... and its value
+    pre_assembled: list[int] = field(default_factory=list)   # in place before the mission
+    lost: list[int] = field(default_factory=list)            # robots retired, in order
+    replans: list[dict] = field(default_factory=list)        # {robot, sequence_id, ...}
+    task_data: dict[int, cv.TaskData] = field(default_factory=dict)  # index -> task
 
 
 class Coordinator(CellNode):
@@ -195,6 +211,14 @@ class Coordinator(CellNode):
         self.plan_timeout_s = self.param(P + "plan_timeout_s", 10.0,
                                          "s wall time to wait for a planner answer",
                                          check=positive)
+        self.robot_lost_after_s = self.param(
+            P + "robot_lost_after_s", 30.0, "s wall time a robot's planner may stay "
+            "unreachable before the robot counts as lost and its tasks are replanned for "
+            "the others (0 = never)", check=non_negative)
+        self.replan_timeout_s = self.param(P + "replan_timeout_s", 60.0,
+                                           "s wall time to wait for the sequencer's replan",
+                                           check=positive)
+        self._unreachable_since: dict[int, float] = {}   # robot -> monotonic s
         self.dispatch_margin_s = self.param(P + "dispatch_margin_s", 1.0,
                                             "s sim time a command must precede its action",
                                             check=non_negative)
@@ -270,6 +294,8 @@ class Coordinator(CellNode):
                                                       reliable)
         self.command_client = self.create_client(CommandRobot, cv.SERVICE_COMMAND,
                                                  callback_group=self.cbg)
+        self.replan_client = self.create_client(ReplanSequence, cv.SERVICE_REPLAN,
+                                                callback_group=self.cbg)
         self.status_pub = self.create_publisher(AssemblyStatus, cv.TOPIC_STATUS, reliable)
         self.action = ActionServer(self, ExecuteAssembly, cv.ACTION_EXECUTE,
                                    execute_callback=self._execute,
@@ -334,6 +360,9 @@ class Coordinator(CellNode):
             data = {
                 "phase": phase,
                 "sequence_id": m.sequence.sequence_id if m is not None else 0,
+                "pre_assembled_strut_ids": list(m.pre_assembled) if m is not None else [],
+                "lost_robots": list(m.lost) if m is not None else [],
+                "replans": list(m.replans) if m is not None else [],
                 "depots": ({str(r): np.asarray(p).tolist() for r, p in m.scheduler.depots.items()}
                            if m is not None and m.scheduler else {}),
                 "sim_time_s": None if math.isnan(self.now()) else self.now(),
@@ -434,10 +463,11 @@ class Coordinator(CellNode):
         threading.Thread(target=worker, name="mission", daemon=True).start()
         return await future
 
-    def _wait_ready(self, seq_id: int, resuming: bool = False
+    def _wait_ready(self, seq_id: int, resuming: bool = False, lost=()
                     ) -> tuple[str, cv.SequenceData | None]:
         """Wait (worker thread) for clock, truss, sequence, robot states and services (and
-        the simulator's installed list when resuming)."""
+        the simulator's installed list when resuming; not the planners of ``lost``
+        robots)."""
         end = time.monotonic() + self.startup_timeout_s
         missing = ""
         while time.monotonic() < end:
@@ -446,7 +476,8 @@ class Coordinator(CellNode):
                 seq = self.sequences.get(sid)
                 robots = set(self.robot_ids) | ({t.robot_id for t in seq.tasks} if seq else set())
                 missing_robots = sorted(robots - set(self.states))
-            services = [c.srv_name for c in [self.command_client, *self.plan_clients.values()]
+            planners = [c for r, c in self.plan_clients.items() if r not in lost]
+            services = [c.srv_name for c in [self.command_client, *planners]
                         if not c.service_is_ready()]
             missing = ", ".join(filter(None, [
                 "clock" if math.isnan(self.sim_now_s) else "",
@@ -468,7 +499,8 @@ class Coordinator(CellNode):
         seq_id = int(goal_handle.request.sequence_id)
         if saved is not None and not seq_id:
             seq_id = int(saved.get("sequence_id", 0))
-        why, seq = self._wait_ready(seq_id, resuming=saved is not None)
+        lost = [int(r) for r in (saved or {}).get("lost_robots", [])]
+        why, seq = self._wait_ready(seq_id, resuming=saved is not None, lost=lost)
         if seq is None:
             return self._finish(goal_handle, False, why)
         if saved is not None:
@@ -482,8 +514,11 @@ class Coordinator(CellNode):
                 f"resuming sequence {seq.sequence_id} from {self.state_path}: "
                 f"{len(done)} struts installed (simulator), "
                 f"{len(saved.get('committed', []))} tasks were committed; robots held in "
-                f"{time.monotonic() - t0:.2f} s")
+                f"{time.monotonic() - t0:.2f} s" + (f"; lost robots {lost}" if lost else ""))
         truss = self.truss
+        pre_assembled = ([int(s) for s in saved.get("pre_assembled_strut_ids", [])]
+                         if saved is not None and "pre_assembled_strut_ids" in saved
+                         else list(seq.assembled_strut_ids))
         with self.lock:
             skip = set(seq.assembled_strut_ids) | self._installed_set
         try:
@@ -507,27 +542,53 @@ class Coordinator(CellNode):
             return self._finish(goal_handle, False, str(exc))
         m = _Mission(goal_handle, seq, truss, tasks, scheduler, t_start_s=start,
                      queues={r: deque() for r in self.robot_ids},
-                     in_flight={r: None for r in self.robot_ids})
+                     in_flight={r: None for r in self.robot_ids},
+                     pre_assembled=pre_assembled,
+                     replans=list((saved or {}).get("replans", [])),
+                     task_data={t.index: t for t in seq.tasks})
         with self.lock:
             self.mission = m
             self.phase = "executing"
         self._save_state(m)
         self.get_logger().info(f"executing sequence {seq.sequence_id}: {len(tasks)} tasks, "
                                f"robots {self.robot_ids}, from t = {start:.1f} s")
-        for i, task in enumerate(tasks):
+        if lost:
+            # resumed after losing robots: retire them again; struts the dead coordinator
+            # had committed were stopped by the reconcile, so sequence what is not
+            # installed again for the robots left
+            for r in lost:
+                self._retire(m, r)
+            m.lost = list(lost)
+            why = self._replan(m, lost[-1], 0, "resumed with lost robots")
+            if why:
+                return self._finish(goal_handle, False, why, m)
+        i = 0
+        while i < len(m.tasks):
+            task = m.tasks[i]
             if goal_handle.is_cancel_requested:
                 return self._abort(m, goal_handle, "canceled")
             if m.error:
                 break
             try:
-                self._commit(m, task, tasks[i + 1:])
+                self._commit(m, task, m.tasks[i + 1:])
             except SchedulingError as exc:
                 m.error = str(exc)
                 break
+            except RobotLost as exc:
+                self.get_logger().error(f"task {task.index}: {exc}; retiring robot "
+                                        f"{exc.robot_id} and replanning without it")
+                self._retire(m, exc.robot_id)
+                m.lost.append(exc.robot_id)
+                why = self._replan(m, exc.robot_id, i, str(exc))
+                if why:
+                    m.error = why
+                    break
+                continue                   # m.tasks[i:] is the new sequence now
             self._save_state(m)
             self._feedback(m)
+            i += 1
         # Wait for the simulator to report every installation (truth), or fail.
-        target = {t.strut_id for t in tasks}
+        target = {t.strut_id for t in m.tasks}
         end_s = scheduler.last_install_end_s + self.completion_grace_s
         while not m.error:
             with self.lock:
@@ -544,7 +605,82 @@ class Coordinator(CellNode):
             self._hold_all(m)
             return self._finish(goal_handle, False, m.error, m)
         self._feedback(m, phase="done")           # the last one shows every strut in
-        return self._finish(goal_handle, True, f"{len(tasks)} struts installed", m)
+        return self._finish(goal_handle, True, f"{len(m.tasks)} struts installed", m)
+
+    def _retire(self, m: _Mission, robot_id: int) -> None:
+        """Retire a lost robot and park it at its depot (a transfer planned by another
+        robot's planner, :meth:`CellScheduler.retire`), planned again with more lead
+        when planning outlasted the lead time; without a plan it holds where it is."""
+        s = m.scheduler
+        extra = 0.0
+        for _attempt in range(5):
+            snap = s.snapshot()
+            ct = s.retire(robot_id, now_s=self.now() + extra)
+            if ct is None:
+                self.get_logger().warning(f"lost robot {robot_id} holds where it is")
+                return
+            if ct.t_start_s >= self.now() + self.dispatch_margin_s:
+                self._enqueue_transfer(m, ct, f"parking of lost robot {robot_id}")
+                self.get_logger().warning(
+                    f"lost robot {robot_id} parked at its depot: departure "
+                    f"{ct.t_start_s:.1f} s, arrival {ct.t_end_s:.1f} s (planned by robot "
+                    f"{s.active_robots[0]}'s planner)")
+                return
+            s.restore(snap)
+            extra = 2.0 * extra + self.options.lead_time_s
+        self.get_logger().warning(f"lost robot {robot_id} holds where it is (parking "
+                                  "kept outlasting the lead time)")
+
+    def _replan(self, m: _Mission, robot_id: int, i: int, why: str) -> str:
+        """After robot ``robot_id`` was retired at task position ``i``: a new sequence of
+        the struts neither installed nor committed for the robots left, from the
+        sequencer's ``/assembly/replan`` (asynchronous call awaited in the worker
+        thread); ``m.tasks[i:]`` becomes its tasks. Returns "" or why not."""
+        s = m.scheduler
+        active = s.active_robots
+        if not active:
+            return f"{why}: no robot left"
+        with self.lock:
+            done: list[int] = []
+            for sid in [*m.pre_assembled, *self.installed,
+                        *(r.task.strut_id for r in s.records)]:
+                if sid not in done:
+                    done.append(int(sid))
+        if not self.replan_client.wait_for_service(timeout_sec=self.replan_timeout_s):
+            return f"{why}: sequencer's {cv.SERVICE_REPLAN} not available"
+        req = ReplanSequence.Request(robot_ids=active, assembled_strut_ids=done)
+        t0 = time.monotonic()
+        ready = threading.Event()
+        future = self.replan_client.call_async(req)
+        future.add_done_callback(lambda _f: ready.set())
+        if not ready.wait(self.replan_timeout_s):
+            self.replan_client.remove_pending_request(future)
+            return f"{why}: no replan within {self.replan_timeout_s} s"
+        res = future.result()
+        if res is None or not res.success:
+            return f"{why}: replan refused: {res.message if res is not None else 'no answer'}"
+        seq = cv.sequence_from_msg(res.sequence)
+        with self.lock:
+            self.sequences[seq.sequence_id] = seq
+            self.latest_sequence_id = max(self.latest_sequence_id, seq.sequence_id)
+            skip = set(done) | self._installed_set
+        try:
+            new = [self._task(t, m.truss) for t in seq.tasks if t.strut_id not in skip]
+        except (KeyError, ValueError) as exc:
+            return f"{why}: replanned sequence does not match truss: {exc}"
+        m.tasks = [*m.tasks[:i], *new]
+        m.sequence = seq
+        m.task_data.update({t.index: t for t in seq.tasks})
+        m.replans.append({"robot": int(robot_id), "sequence_id": int(seq.sequence_id),
+                          "robots": list(active), "assembled": len(done),
+                          "tasks": len(new), "sim_time_s": self.now(),
+                          "replan_wall_s": round(time.monotonic() - t0, 3)})
+        self._save_state(m)
+        self.get_logger().warning(
+            f"replanned without robot {robot_id}: sequence {seq.sequence_id}, {len(new)} "
+            f"tasks for robots {active} ({len(done)} struts installed or committed; "
+            f"{res.message}; {time.monotonic() - t0:.2f} s)")
+        return ""
 
     def _task(self, t: cv.TaskData, truss: cv.TrussData) -> Task:
         site = np.asarray(t.site, float)
@@ -564,7 +700,11 @@ class Coordinator(CellNode):
         extra = 0.0
         for _attempt in range(5):
             snap = s.snapshot()
-            rec = s.commit_task(task, now_s=self.now() + extra, upcoming=upcoming)
+            try:
+                rec = s.commit_task(task, now_s=self.now() + extra, upcoming=upcoming)
+            except RobotLost:
+                s.restore(snap)           # nothing of this task stays committed
+                raise
             first = [ct for ct in rec.evacuations] + ([rec.transfer] if rec.transfer else [])
             now = self.now()
             stale = any(ct.t_start_s < now + self.dispatch_margin_s for ct in first)
@@ -578,14 +718,30 @@ class Coordinator(CellNode):
         raise SchedulingError(task, ["planning keeps outlasting the lead time"])
 
     # ------------------------------------------------------------------ planning
+    def _unreachable(self, robot_id: int, reason: str) -> TransferPlan:
+        """A failed request that got no answer at all; raises :class:`RobotLost` once the
+        robot's planner has been unreachable for ``robot_lost_after_s`` (wall)."""
+        now = time.monotonic()
+        since = self._unreachable_since.setdefault(robot_id, now)
+        if self.robot_lost_after_s > 0 and now - since >= self.robot_lost_after_s:
+            raise RobotLost(robot_id, f"planner unreachable for {now - since:.1f} s "
+                                      f"(last: {reason})")
+        return TransferPlan(False, reason)
+
     def _plan_via_service(self, req: TransferRequest) -> TransferPlan:
         """The scheduler's plan function: an async PlanTrajectory call, awaited here in
-        the worker thread (the executor completes it)."""
-        client = self.plan_clients.get(req.robot_id)
+        the worker thread (the executor completes it). Raises :class:`RobotLost` for a
+        robot whose planner stays unreachable (module docstring)."""
+        pid = int(req.planner_id or req.robot_id)    # another's planner: a lost robot
+        client = self.plan_clients.get(pid)
         if client is None:
-            return TransferPlan(False, f"no planner for robot {req.robot_id}")
+            return TransferPlan(False, f"no planner for robot {pid}")
+        since = self._unreachable_since.get(pid)
+        if since is not None and self.robot_lost_after_s > 0 and \
+                time.monotonic() - since >= self.robot_lost_after_s:
+            raise RobotLost(pid, f"planner unreachable for {time.monotonic() - since:.1f} s")
         data = cv.PlanRequestData(
-            robot_id=req.robot_id, start_state=req.start_state, goal_state=req.goal_state,
+            robot_id=pid, start_state=req.start_state, goal_state=req.goal_state,
             start_time_s=req.start_time_s, max_flight_time_s=req.max_flight_time_s,
             delta_v_max_mps=req.delta_v_max_mps,
             keep_outs=[cv.KeepOutData(k.label, k.radius_m, k.centers, k.times)
@@ -593,21 +749,23 @@ class Coordinator(CellNode):
             struts=[cv.CapsuleData(c.a, c.b, c.radius_m) for c in req.struts],
             time_budget_s=req.time_budget_s, seed=int(req.seed) % (2 ** 32))
         if not client.wait_for_service(timeout_sec=self.plan_timeout_s):
-            return TransferPlan(False, f"planner of robot {req.robot_id}: service not "
-                                       f"available within {self.plan_timeout_s} s")
+            return self._unreachable(pid, f"planner of robot {pid}: "
+                                     f"service not available within {self.plan_timeout_s} s")
         done = threading.Event()
         t0 = time.perf_counter()
         future = client.call_async(cv.plan_request(data))
         future.add_done_callback(lambda _f: done.set())
         if not done.wait(self.plan_timeout_s):
             client.remove_pending_request(future)
-            self.get_logger().warning(f"plan request to robot {req.robot_id}'s planner (task "
+            self.get_logger().warning(f"plan request to robot {pid}'s planner (task "
                                       f"{req.task_index}): no answer within "
                                       f"{self.plan_timeout_s} s")
-            return TransferPlan(False, f"planner of robot {req.robot_id}: no answer within "
-                                       f"{self.plan_timeout_s} s")
+            return self._unreachable(pid, f"planner of robot {pid}: no "
+                                     f"answer within {self.plan_timeout_s} s")
         resp = future.result()
         rtt = time.perf_counter() - t0
+        if resp is not None:
+            self._unreachable_since.pop(pid, None)     # it answers again
         with self.lock:
             st = self.plan_stats
             st["requests"] += 1
@@ -651,6 +809,15 @@ class Coordinator(CellNode):
                                    t.index),
                 ready_s=-math.inf, deadline_s=rec.install_start_s,
                 label=f"install of strut {t.strut_id} (task {t.index})"))
+        self._wake.trigger()
+
+    def _enqueue_transfer(self, m: _Mission, ct: CommittedTransfer, label: str) -> None:
+        with self.lock:
+            self._publish_plan(ct)
+            m.queues[ct.robot_id].append(_Command(
+                ct.robot_id, "transfer",
+                cv.transfer_command(ct.robot_id, ct.plan.raw, ct.task_index),
+                ready_s=-math.inf, deadline_s=ct.t_start_s, label=label))
         self._wake.trigger()
 
     def _dispatch(self) -> None:
@@ -848,7 +1015,7 @@ class Coordinator(CellNode):
 
 
 def _task_msg(m: _Mission, rec: TaskRecord) -> AssemblyTask:
-    src = next((t for t in m.sequence.tasks if t.index == rec.task.index), None)
+    src = m.task_data.get(rec.task.index)
     if src is not None:
         return cv.task_msg(src)
     return AssemblyTask(index=rec.task.index, strut_id=rec.task.strut_id,
