@@ -110,3 +110,50 @@ def test_run_with_a_bad_skip_is_one_line_exit_2(tmp_path):
     assert proc.returncode == 2, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and "--skip" in proc.stderr
     assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_ctrl_c_or_sigterm_stops_a_run_and_every_node(tmp_path, sig):
+    """Ctrl-C (SIGINT) or SIGTERM to ``truss-cell run`` mid-mission: the run ends
+    ("interrupted", exit 1) within seconds, every node process it started is gone, and
+    the bag and summary of what happened are written."""
+    import json
+    import os
+    import signal
+    import time
+
+    pytest.importorskip("rclpy")
+    pytest.importorskip("truss_assembly_interfaces")
+    out = tmp_path / "run"
+    env = dict(os.environ)
+    env.pop("ROS_DOMAIN_ID", None)                  # the run picks an isolated one
+    proc = subprocess.Popen([sys.executable, "-m", "truss_assembly.cli", "run", "--out",
+                             str(out), "--no-report", "--timeout", "200"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    seen = []
+    try:
+        for line in proc.stdout:                    # until the mission is under way
+            seen.append(line)
+            if "[  2/24]" in line:
+                break
+        assert proc.poll() is None, "".join(seen)
+        kids = [int(k) for k in subprocess.run(["pgrep", "-P", str(proc.pid)],
+                                               capture_output=True, text=True).stdout.split()]
+        assert len(kids) >= 7                       # sequencer, 3 planners, ... recorder
+        t0 = time.monotonic()
+        proc.send_signal(getattr(signal, sig))
+        rest, _ = proc.communicate(timeout=60)
+        took = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 1, rest
+    assert "interrupted" in rest and took < 30.0
+    for k in kids:                                  # none left running (zombies reaped)
+        stat = Path(f"/proc/{k}/stat")
+        assert not stat.exists() or stat.read_text().split()[2] == "Z", f"child {k} alive"
+    summary = json.loads((out / "summary.json").read_text())
+    assert 0 < summary["struts_assembled"] < 24 and summary["error"] == "interrupted"

@@ -20,7 +20,11 @@ Prints ``config: <path>`` (the cell config it found) first, then:
    installed / total, current task, sim time).
 3. Pauses the simulator when the mission ends, then always (``finally``) stops every
    process it started: SIGINT, then SIGTERM, then SIGKILL; the recorder and the Zenoh
-   bridge last, so the bag is closed with everything in it.
+   bridge last, so the bag is closed with everything in it. Ctrl-C (SIGINT) or SIGTERM
+   to ``truss-cell run`` ends the mission there ("interrupted", exit 1): the cell is
+   stopped the same way (the nodes run in their own sessions, so a terminal's Ctrl-C
+   reaches only the run, which stops them in order) and the bag, summary and report
+   are written for what happened up to then.
 4. Reads the bag back (:mod:`truss_assembly.core.runlog`), checks the run from it against
    the config's limits (:class:`~truss_assembly.core.runlog.RunLimits`) and writes
    ``OUT/summary.json``: ``truss``, ``robots``, ``struts_total``, ``struts_assembled``,
@@ -385,6 +389,7 @@ def handler(args) -> int:
     say(f"truss-cell run: {name}, {n} robots, domain {env['ROS_DOMAIN_ID']}, output {out}")
 
     kills = [_kill_spec(k) for k in args.kill]
+    previous_term = signal.signal(signal.SIGTERM, _interrupt)   # SIGTERM = Ctrl-C here
     cell = Cell(out, env, config)
     cell.skip = skip
     result = None
@@ -413,9 +418,18 @@ def handler(args) -> int:
                                  lost_nodes=lost_nodes)
     except KeyboardInterrupt:
         error = "interrupted"
+        say("interrupted")
     finally:
+        # the children run in their own sessions (a Ctrl-C reaches only this process):
+        # stopping them must not be cut short by a second signal (bounded: ~grace + 4 s)
+        previous_int = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
         say("stopping the cell ...")
-        cell.stop()
+        try:
+            cell.stop()
+        finally:
+            signal.signal(signal.SIGINT, previous_int)
+            signal.signal(signal.SIGTERM, previous_term)
     wall = time.monotonic() - wall0
     status = _report(out, result, error, limits, wall, env, cell.publish_counts(),
                      cpu_times(out / "logs"), say, recoveries, lost_nodes)
@@ -435,6 +449,10 @@ def _log_count(path: Path, mark: str) -> int:
         return path.read_text(errors="replace").count(mark)
     except OSError:
         return 0
+
+
+def _interrupt(_signum, _frame):
+    raise KeyboardInterrupt
 
 
 def _kill_spec(text: str) -> tuple[str, float, bool, bool]:
@@ -460,12 +478,15 @@ def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool, wall0: float
     from rcl_interfaces.srv import SetParameters
     from rclpy.action import ActionClient
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
     from truss_assembly_interfaces.action import ExecuteAssembly
 
     from truss_assembly.nodes import conversions as cv
 
     ctx = rclpy.Context()
-    rclpy.init(context=ctx)
+    # rclpy's own SIGINT handler would only shut this context down (the mission went on
+    # and Ctrl-C seemed ignored): keep Python's KeyboardInterrupt, handled by handler()
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("truss_cell_run", context=ctx)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
