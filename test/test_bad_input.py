@@ -249,6 +249,33 @@ def test_run_with_config_not_yaml(tmp_path):
                           p, "line")
 
 
+def test_scenario_not_yaml_names_the_line(tmp_path):
+    need("plan")
+    p = tmp_path / "scenario.yaml"
+    p.write_text("orbit: {a_m: 7.0e6\nrobots: [\n")
+    assert_one_line_error(run_cli(["plan", p], tmp_path), p, "line")
+
+
+def test_one_yaml_loader_reads_floats_as_ros_does(tmp_path):
+    """``load_yaml`` (cell configs, truss files, scenarios): ``1e9`` and ``1.0e9`` are
+    floats, as ROS 2's parameter parser reads them (PyYAML alone: strings); a folder or
+    a missing file is a UserError naming the file."""
+    from truss_assembly.core.config import load_cell_config, load_yaml
+    from truss_assembly.core.errors import UserError
+
+    p = tmp_path / "cell.yaml"
+    p.write_text("/**:\n  ros__parameters:\n    a: 1e9\n    b: 1.0e9\n    c: -.5\n"
+                 "    d: 10\n    e: '1e9'\n    f: .inf\n")
+    cfg = load_cell_config(p)
+    assert cfg.shared == {"a": 1e9, "b": 1e9, "c": -0.5, "d": 10, "e": "1e9",
+                          "f": float("inf")}
+    assert isinstance(cfg.shared["d"], int)
+    for bad in (tmp_path, tmp_path / "missing.yaml"):
+        with pytest.raises(UserError) as err:
+            load_yaml(bad)
+        assert str(bad) in str(err.value)
+
+
 # --------------------------------------------------------------------------- scenarios
 def _scenario(mutate):
     d = yaml.safe_load(SCENARIO.read_text())

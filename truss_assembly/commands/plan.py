@@ -30,9 +30,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from truss_assembly.core.config import check_type, default_config_path, load_cell_config
+from truss_assembly.core.config import (
+    check_type,
+    default_config_path,
+    load_cell_config,
+    load_yaml,
+)
 from truss_assembly.core.dynamics import MU_EARTH, Orbit
 from truss_assembly.core.errors import UserError
 from truss_assembly.core.geometry import KeepOuts, MovingSphere
@@ -70,12 +74,7 @@ def _vector(source, field, value, n) -> np.ndarray:
 def load_scenario(path, config_path=None) -> Scenario:
     """Read a scenario file; errors are :class:`UserError` naming the file and field."""
     path = Path(path)
-    try:
-        raw = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise UserError(path, "file", "not found") from None
-    except yaml.YAMLError as exc:
-        raise UserError(path, "file", f"not valid YAML ({exc})") from None
+    raw = load_yaml(path)
     if not isinstance(raw, dict):
         raise UserError(path, "file", "expected a mapping")
     cfg = load_cell_config(config_path or default_config_path())

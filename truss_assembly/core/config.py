@@ -20,6 +20,7 @@ dotted field in any error.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -102,17 +103,45 @@ def _kind_name(kinds: tuple) -> str:
     return " or ".join(k.__name__ for k in kinds)
 
 
-def load_cell_config(path: str | Path) -> CellConfig:
-    """Read a ``ros__parameters`` YAML file; errors name the file and the problem."""
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader reading floats as YAML 1.2 and ROS 2's parameter parser do:
+    PyYAML (YAML 1.1) reads ``1e9`` and ``1.0e9`` as *strings* (its float pattern needs a
+    dot and a signed exponent), while ``ros2 run --params-file`` reads them as doubles --
+    the same file must mean the same to both."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                    |[-+]?\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                    |[-+]?\.(?:inf|Inf|INF)
+                    |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
+
+
+def load_yaml(path: str | Path) -> Any:
+    """The content of a YAML file (floats as ROS 2 reads them, :class:`_Loader`); a
+    missing file or bad YAML is a :class:`UserError` naming the file and the line."""
     path = Path(path)
     try:
-        raw = yaml.safe_load(path.read_text())
+        text = path.read_text()
     except FileNotFoundError:
         raise UserError(path, "file", "not found") from None
+    except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+        raise UserError(path, "file", f"cannot be read ({exc.__class__.__name__})") from None
+    try:
+        return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark else "yaml"
         raise UserError(path, where, f"not valid YAML ({getattr(exc, 'problem', exc)})") from None
+
+
+def load_cell_config(path: str | Path) -> CellConfig:
+    """Read a ``ros__parameters`` YAML file; errors name the file and the problem."""
+    path = Path(path)
+    raw = load_yaml(path)
     if not isinstance(raw, dict):
         raise UserError(path, "file", "expected a mapping of node names to ros__parameters")
     cfg = CellConfig(path=path)

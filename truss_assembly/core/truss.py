@@ -38,7 +38,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from truss_assembly.core.errors import UserError
 
@@ -451,16 +450,10 @@ class Truss:
 # ---------------------------------------------------------------------- helpers
 def load_truss(path: str | Path, validate: bool = True) -> Truss:
     """Read and validate a truss YAML file (errors: :class:`UserError` naming the file)."""
+    from truss_assembly.core.config import load_yaml
+
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise UserError(path, "file", "not found") from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f"line {mark.line + 1}" if mark else "yaml"
-        raise UserError(path, where, f"not valid YAML ({getattr(exc, 'problem', exc)})") from None
-    return Truss.from_dict(data, source=str(path), validate=validate)
+    return Truss.from_dict(load_yaml(path), source=str(path), validate=validate)
 
 
 def sve_shape_problem(typ: str, ends: np.ndarray, nodes: np.ndarray, tol: float) -> str:
