@@ -140,6 +140,10 @@ coordinator:
       plan_time_budget_s: 0.5                 # s of planner wall time per request
       plan_time_budget_max_s: 2.0             # s, doubled up to this after a budget ran out
       plan_timeout_s: 10.0                    # s of wall time to wait for an answer
+      robot_lost_after_s: 30.0                # s wall a planner may stay unreachable before
+                                              # its robot is lost: parked, struts replanned
+                                              # for the others (0 = never; README)
+      replan_timeout_s: 60.0                  # s wall to wait for /assembly/replan
       replan_seeds: 3                         # planner attempts per departure time
       delay_step_s: 20.0                      # s, departure delay step after failures
       max_delays: 6                           # delays tried
