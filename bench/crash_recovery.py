@@ -109,8 +109,9 @@ def main() -> int:
         rt = ", ".join(f"{r['recovery_s']:.2f}" for r in rec) or "-"
         if node.endswith(":lost") and summary:
             reps = [q for q in summary.get("sequences", [])][1:]
-            rt = (f"not restarted; replanned: {len(reps)} new sequence(s)"
-                  + (f", {reps[0]['tasks']} tasks" if reps else ""))
+            rt = (f"not restarted; {len(reps)} replan(s)"
+                  + (f": {reps[0]['assembled']} struts kept, {reps[0]['tasks']} "
+                     "replanned for the others" if reps else ""))
         inst = f"{o['installed']}/{o['total']}" if o else "-"
         print(f"| {node} | {spec.split('@')[1]} | {rc} | {rt} | {inst} | "
               f"{len(o['doubles']) if o else '-'} | {len(o['lost']) if o else '-'} | "
