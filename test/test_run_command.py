@@ -112,6 +112,19 @@ def test_run_with_a_bad_skip_is_one_line_exit_2(tmp_path):
     assert not (tmp_path / "r").exists()
 
 
+def _children(pid: int) -> list[int]:
+    """Pids whose parent is ``pid`` (from /proc: field 4 of /proc/<pid>/stat)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
 @pytest.mark.ros
 @pytest.mark.slow
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
@@ -121,6 +134,7 @@ def test_ctrl_c_or_sigterm_stops_a_run_and_every_node(tmp_path, sig):
     the bag and summary of what happened are written."""
     import json
     import os
+    import re
     import signal
     import time
 
@@ -134,14 +148,14 @@ def test_ctrl_c_or_sigterm_stops_a_run_and_every_node(tmp_path, sig):
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     seen = []
     try:
-        for line in proc.stdout:                    # until the mission is under way
+        for line in proc.stdout:                    # until a strut is in
             seen.append(line)
-            if "[  2/24]" in line:
+            m = re.match(r"\[\s*(\d+)/24\]", line)
+            if m and int(m.group(1)) >= 1:
                 break
         assert proc.poll() is None, "".join(seen)
-        kids = [int(k) for k in subprocess.run(["pgrep", "-P", str(proc.pid)],
-                                               capture_output=True, text=True).stdout.split()]
-        assert len(kids) >= 7                       # sequencer, 3 planners, ... recorder
+        kids = _children(proc.pid)
+        assert len(kids) >= 7, (kids, "".join(seen))   # sequencer, 3 planners, ... recorder
         t0 = time.monotonic()
         proc.send_signal(getattr(signal, sig))
         rest, _ = proc.communicate(timeout=60)

@@ -158,7 +158,9 @@ def test_transfer_costs_from_the_planners(ros, tmp_path):
             Parameter("robot_id", value=r)]))
     node = _sequencer(ros, **{"cell.truss_file": str(truss_file), "cell.num_robots": 2,
                               "cell.truss_origin_m": [0.0, 0.0, 0.0],
-                              "sequencer.transfer_costs": "planner"})
+                              "sequencer.transfer_costs": "planner",
+                              # correctness, not speed: no budget a loaded machine misses
+                              "sequencer.cost_time_budget_s": 5.0})
     # the initial sequence runs in a thread whose cost queries need the executor spinning
     assert ros.spin_until(lambda: node.sequence is not None, 60.0), node.last_cost_report
     assert node.last_cost_report.startswith("planner costs: 42 of 42 moves planned")
