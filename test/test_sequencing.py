@@ -214,13 +214,28 @@ def paper_cell():
     return _cell(PAPER_075)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "open (issue 3): with the cell's 1.5 m site standoff every seed ends at 1770.96 s, "
-    "0.9 % above the exact optimum 1754.68 s (at 0.75 m: 20/20 seeds reach it)"))
-def test_aco_reaches_exact_optimum_at_the_cells_site_standoff():
-    opts, fleet, ex = _cell(PAPER)
-    r = Sequencer(opts).solve(PAPER, fleet, solver="aco", seed=0)
-    assert r.assembly_time_s == pytest.approx(ex.assembly_time_s, abs=1e-6)
+@pytest.fixture(scope="module")
+def paper_cell_15():
+    """The paper case as the cell builds it (install sites 1.5 m off the struts)."""
+    return _cell(PAPER)
+
+
+def test_aco_reaches_exact_optimum_at_the_cells_site_standoff(paper_cell_15):
+    """At 1.5 m the optimal orders need a non-greedy lower-level choice (an SVE whose
+    options tie on their end time but leave the crew at different sites): the greedy
+    per-SVE rule (beam 1) misses the optimum on every optimal order, the beam finds it."""
+    opts, fleet, ex = paper_cell_15
+    check_sequence(PAPER, ex, opts, fleet)
+    for seed in (0, 1, 2):
+        r = Sequencer(opts).solve(PAPER, fleet, solver="aco", seed=seed)
+        check_sequence(PAPER, r, opts, fleet)
+        assert r.assembly_time_s == pytest.approx(ex.assembly_time_s, abs=1e-6)
+        assert tuple(r.sve_order) in ex.optimal_orders
+    sq, prob = _problem(PAPER, fleet, replace(opts, aco=replace(opts.aco,
+                                                                lower_level_labels=1)))
+    ids = list(PAPER.sve_ids)
+    T, _ = sq._decode(prob, [[ids.index(x) for x in o] for o in ex.optimal_orders])
+    assert T.min() > ex.assembly_time_s + 1.0
 
 
 def test_aco_reaches_exact_optimum_on_paper_case(paper_cell):

@@ -127,6 +127,9 @@ SOLVERS = ("aco", "exact", "greedy", "random")
 #: options kept in the cache before the colony drops it between iterations (memory bound:
 #: ~150 bytes each; large trusses build a new option set per SVE and remaining-strut set)
 POOL_LIMIT = 400_000
+#: lower-level beam: full results are computed for this many x beam earliest-ending
+#: options per child before the beam is chosen among them
+BEAM_SCAN = 4
 
 
 # ---------------------------------------------------------------------------- options
@@ -171,6 +174,8 @@ class AcoOptions:
     local_search_max_sves: no local search on trusses with more SVEs.
     candidates: candidate-list size for large allowed sets (0 = always all).
     max_sve_steps: cap on ants * iterations * n_sves (iterations reduced above it).
+    lower_level_labels: lower-level beam width B (labels kept per SVE-order prefix; 1 =
+        the greedy per-SVE rule); lower_level_max_sves: beam only up to this many SVEs.
     """
 
     ants: int = 15
@@ -188,6 +193,8 @@ class AcoOptions:
     local_search_max_sves: int = 12
     candidates: int = 4
     max_sve_steps: int = 150_000
+    lower_level_labels: int = 4
+    lower_level_max_sves: int = 12
 
     def __post_init__(self):
         if self.ants < 1 or self.iterations < 1:
@@ -197,7 +204,8 @@ class AcoOptions:
         if self.initial_pheromone <= 0 or self.deposit_w < 0:
             raise ValueError("AcoOptions: initial_pheromone > 0 and deposit_w >= 0 required")
         for k in ("time_beta", "elitist_weight", "local_search_ants", "local_search_max_sves",
-                  "candidates", "max_sve_steps"):
+                  "candidates", "max_sve_steps", "lower_level_labels",
+                  "lower_level_max_sves"):
             v = getattr(self, k)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"AcoOptions.{k} must be finite and >= 0, got {v!r}")
@@ -449,39 +457,89 @@ class _OptionSet:
 
 class _Trie:
     """Memo of decoded SVE-order prefixes: the lower-level rule is deterministic, so the
-    step "prefix node, next SVE j" always yields the same option and times. Node 0 is the
-    empty prefix; ``step(nodes, js)`` returns the child node ids (-1 = not known yet),
-    ``add`` stores a computed step (its option pool index and ``evaluate`` row)."""
+    step "prefix node, next SVE j" always yields the same labels. Node 0 is the empty
+    prefix; ``step(nodes, js)`` returns the child node ids (-1 = not known yet).
 
-    def __init__(self, width: int):
+    Each node holds a *label set* (the lower level's beam, :meth:`_Problem.expand`):
+    labels ``llo[v] .. lhi[v] - 1`` of the label store, best first. A label is one partial
+    plan of the prefix: robot sites ``LP`` / free times ``LF`` (R+1 columns, dummy robot
+    last; s), end of the last install ``LT`` (s), last direction ``Ld``, crew bits ``Lc``
+    and size ``Lk``, and its parent label ``Lpar`` with the option ``Lopt`` (pool index)
+    that made it from there (-1 at a root), so a label's choices are its parent chain.
+    """
+
+    def __init__(self, r1: int):
         self.kids: dict[tuple[int, int], int] = {}
         self.free: dict[int, tuple] = {}     # node -> SVEs its step completed for free
-        self.oi = np.zeros(1024, np.int64)
-        self.out = np.zeros((1024, width))
-        self.n = 1
+        self.llo = np.zeros(1024, np.int64)
+        self.lhi = np.zeros(1024, np.int64)
+        self.n = 0
+        self.nl = 0
+        self.LP = np.zeros((1024, r1), np.int64)
+        self.LF = np.zeros((1024, r1))
+        self.LT = np.zeros(1024)
+        self.Ld = np.zeros(1024, np.int64)
+        self.Lc = np.zeros(1024, np.int64)
+        self.Lk = np.zeros(1024, np.int64)
+        self.Lpar = np.zeros(1024, np.int64)
+        self.Lopt = np.zeros(1024, np.int64)
+
+    _LAB = ("LP", "LF", "LT", "Ld", "Lc", "Lk", "Lpar", "Lopt")
 
     def step(self, nodes, js) -> np.ndarray:
         g = self.kids.get
         return np.array([g((a, b), -1) for a, b in zip(nodes.tolist(), js.tolist())],
                         np.int64)
 
-    def detached(self, k: int) -> np.ndarray:
-        """k fresh nodes for prefixes not in the trie (after a cache reset)."""
-        return self.add(np.full(k, -1), np.arange(-k, 0), np.zeros(k, np.int64),
-                        np.zeros((k, self.out.shape[1])))
+    def best(self, nodes) -> np.ndarray:
+        """Label id of each node's best label."""
+        return self.llo[nodes]
 
-    def add(self, nodes, js, ois, outs) -> np.ndarray:
-        k = len(ois)
-        if self.n + k > len(self.oi):
+    def new_nodes(self, counts, P, F, T, ld, lc, lk, par, opt) -> np.ndarray:
+        """Nodes with ``counts[i]`` labels each (label arrays concatenated in node order,
+        best first within a node); returns the node ids."""
+        k, L = len(counts), len(T)
+        if self.n + k > len(self.llo):
             cap = 2 * (self.n + k)
-            self.oi = np.resize(self.oi, cap)
-            self.out = np.resize(self.out, (cap, self.out.shape[1]))
+            self.llo = np.resize(self.llo, cap)
+            self.lhi = np.resize(self.lhi, cap)
+        if self.nl + L > len(self.LT):
+            cap = 2 * (self.nl + L)
+            for f in self._LAB:
+                a = getattr(self, f)
+                setattr(self, f, np.resize(a, (cap,) + a.shape[1:]))
+        sl = slice(self.nl, self.nl + L)
+        for f, v in zip(self._LAB, (P, F, T, ld, lc, lk, par, opt)):
+            getattr(self, f)[sl] = v
         ids = np.arange(self.n, self.n + k)
-        self.oi[ids], self.out[ids] = ois, outs
+        ends = self.nl + np.cumsum(counts)
+        self.llo[ids], self.lhi[ids] = ends - counts, ends
+        self.n += k
+        self.nl += L
+        return ids
+
+    def roots(self, b) -> np.ndarray:
+        """One fresh node per lane of batch ``b``, holding the lane's state as its single
+        label (the empty prefix, or a prefix no longer in the trie after a cache reset)."""
+        m = len(b.T)
+        return self.new_nodes(np.ones(m, np.int64), b.P, b.F, b.T, b.ldir, b.lcrew, b.lk,
+                              np.full(m, -1), np.full(m, -1))
+
+    def add_children(self, nodes, js, counts, *labels) -> np.ndarray:
+        ids = self.new_nodes(counts, *labels)
         for a, b, c in zip(nodes.tolist(), js.tolist(), ids.tolist()):
             self.kids[(a, b)] = c
-        self.n += k
         return ids
+
+    def chain(self, node: int) -> list:
+        """Pool options along the parent chain of ``node``'s best label, first SVE first
+        (stops at a root label: after a cache reset only the tail is known)."""
+        out = []
+        lab = int(self.llo[node])
+        while self.Lpar[lab] >= 0:
+            out.append(int(self.Lopt[lab]))
+            lab = int(self.Lpar[lab])
+        return out[::-1]
 
 
 class _Problem:
@@ -533,8 +591,18 @@ class _Problem:
         self._opt_cache: dict = {}
         self.sets: list[_OptionSet] = []
         self._templates: dict = {}
-        self.trie = _Trie(self.K + 1)
+        ao = opts.aco
+        #: lower-level beam width: labels kept per prefix (module doc)
+        self.beam = int(ao.lower_level_labels) if self.n <= ao.lower_level_max_sves else 1
+        self.beam = max(1, self.beam)
+        self._hash_w = np.random.default_rng(0x5EC).integers(
+            1, 2**62, self.R + 3, dtype=np.int64) | 1     # fixed: not the caller's rng
+        self._new_trie()
         self.order_memo: dict = {}
+
+    def _new_trie(self) -> None:
+        self.trie = _Trie(self.R + 1)
+        self.trie.roots(_Batch.start(self, 1))       # node 0: the empty prefix
 
     # -- options of SVE j given which of its struts are installed
     def option_sets(self, installed_rows: np.ndarray, js) -> list[_OptionSet]:
@@ -654,7 +722,7 @@ class _Problem:
         self.pool = _Pool()
         self._opt_cache = {}
         self.sets = []
-        self.trie = _Trie(self.K + 1)
+        self._new_trie()
         self.order_memo = {}
 
     def portable(self, plan):
@@ -751,6 +819,66 @@ class _Problem:
         out = self.full(idx[near], x[near])
         sel = _segment_best(seg[near], out, G)
         return idx[near[sel]], out[sel]
+
+    def expand(self, nodes, js, first, sets) -> np.ndarray:
+        """Child label sets of trie ``nodes[g]`` assembling the SVE of option set
+        ``sets[g]`` (SVE ``js[g]``; ``first[g]``: nothing installed yet), added to the
+        trie as new nodes (ids returned). Every label of the node is combined
+        with every option (all in one :meth:`evaluate_sets`); the children are ranked by
+        the lower-level order of :func:`_segment_best` (earliest end of the SVE's last
+        install, then smallest sum of the crew's free times, then lowest lane), one label
+        per distinct (robot sites, direction, crew set) is kept -- the best -- and the
+        first ``beam`` of them form the child's label set (beam 1: the greedy rule)."""
+        tr, R = self.trie, self.R
+        G = len(nodes)
+        lo, cnt = tr.llo[nodes], tr.lhi[nodes] - tr.llo[nodes]
+        grp = np.repeat(np.arange(G), cnt)
+        lab = lo[grp] + (np.arange(len(grp)) - (np.cumsum(cnt) - cnt)[grp])
+        P, F, T = tr.LP[lab], tr.LF[lab], tr.LT[lab]
+        ld, lc, fst = tr.Ld[lab], tr.Lc[lab], np.asarray(first)[grp]
+        ssets = [sets[g] for g in grp.tolist()]
+        if self.beam == 1:
+            oi, out = self.best_of_sets(P, F, T, ld, lc, fst, ssets)
+            rows = np.arange(G)
+            src, counts = rows, np.ones(G, np.int64)
+        else:
+            idx, seg, x, tend = self.evaluate_sets(P, F, T, ld, lc, fst, ssets)
+            g = grp[seg]
+            # full results only for the BEAM_SCAN * beam earliest-ending lanes per child
+            t = np.round(tend, 6)
+            o = np.lexsort((t, g))
+            near = o[np.arange(len(o)) - np.searchsorted(g[o], g[o], "left")
+                     < BEAM_SCAN * self.beam]
+            idx, seg, x, g, t = idx[near], seg[near], x[near], g[near], t[near]
+            out = self.full(idx, x)
+            P2, F2 = P[seg], F[seg]
+            self.commit(P2, F2, np.arange(len(idx)), idx, out)
+            fsum = np.where(np.isfinite(out[:, 1:]), out[:, 1:], 0.0).sum(axis=1)
+            o = np.lexsort((np.arange(len(t)), fsum, t, g))
+            # one label per (child, robot sites, direction, crew set): a 64-bit hash (a
+            # collision only drops a label from the beam, never a wrong time)
+            with np.errstate(over="ignore"):
+                key = ((P2[:, :R] * self._hash_w[:R]).sum(axis=1)
+                       + self.pool.dir[idx] * self._hash_w[R]
+                       + self.pool.bits[idx] * self._hash_w[R + 1]
+                       + g * self._hash_w[R + 2])
+            _, firsts = np.unique(key[o], return_index=True)
+            o = o[np.sort(firsts)]                       # best per key, still ranked
+            go = g[o]
+            rank = np.arange(len(o)) - np.searchsorted(go, go, "left")
+            sel = o[rank < self.beam]
+            counts = np.bincount(g[sel], minlength=G)
+            oi, src = idx[sel], seg[sel]
+            out = out[sel]
+            P, F = P2[sel], F2[sel]
+            rows = None
+        if rows is not None:
+            P, F = P[src].copy(), F[src].copy()
+            self.commit(P, F, rows, oi, out)
+        lk = self.pool.cmask[oi].sum(axis=1)
+        return tr.add_children(nodes, js, counts, P, F, out[:, 0],
+                               self.pool.dir[oi].astype(np.int64), self.pool.bits[oi], lk,
+                               lab[src], oi)
 
     # -- vectorized time model over lanes (one option per lane)
     def evaluate(self, P, F, T, last_dir, last_crew, first, oi):
@@ -958,6 +1086,19 @@ class _Batch:
         self.installed[rows[:, None], prob.sve_strut_pad[js]] = True
         self._mark(prob, rows, js, ois)
 
+    def apply_label(self, prob: _Problem, rows, js, labs) -> None:
+        """Lanes ``rows`` assemble SVEs ``js`` and take trie labels ``labs`` as their
+        state (robots, times, last direction / crew); free SVEs follow at once."""
+        tr = prob.trie
+        rows = np.asarray(rows, np.int64)
+        js = np.asarray(js, np.int64)
+        self.P[rows], self.F[rows], self.T[rows] = tr.LP[labs], tr.LF[labs], tr.LT[labs]
+        self.ldir[rows], self.lcrew[rows], self.lk[rows] = tr.Ld[labs], tr.Lc[labs], tr.Lk[labs]
+        self.first[rows] = False
+        self.last[rows] = js
+        self.installed[rows[:, None], prob.sve_strut_pad[js]] = True
+        self._mark(prob, rows, js, tr.Lopt[labs])
+
     def _mark(self, prob, rows, js, ois):
         n = prob.n
         self.assembled[rows, js] = True
@@ -1018,6 +1159,21 @@ def _plan_of(b: _Batch, row: int):
     return b.order[row, :k].tolist(), b.choice[row, :k].tolist()
 
 
+def _plan_at(prob: _Problem, b: _Batch, row: int, node: int):
+    """Plan of lane ``row`` that walked the trie to ``node``: its order, and the choices
+    of the node's best label (with a beam, the best label's parents need not be the
+    labels the lane passed through; beam 1: they are, and the lane's own choices are
+    kept, which stay valid across a cache reset)."""
+    order, choice = _plan_of(b, row)
+    if prob.beam == 1:
+        return order, choice
+    chain = prob.trie.chain(node)
+    if len(chain) != sum(c >= 0 for c in choice):
+        raise AssertionError("internal: label chain does not match the lane's order")
+    it = iter(chain)
+    return order, [next(it) if c >= 0 else -1 for c in choice]
+
+
 # ---------------------------------------------------------------------------- colony
 def _segment_choice(seg: np.ndarray, w: np.ndarray, nseg: int, rng) -> np.ndarray:
     """Roulette choice within each segment: ``seg`` (sorted) labels entries of weights
@@ -1061,9 +1217,7 @@ def _children(prob: _Problem, b: _Batch, rows, js, nodes) -> np.ndarray:
         _, first, inv = np.unique(key, return_index=True, return_inverse=True)
         mr, mj, mn = mr[first], mj[first], mn[first]
         sets = prob.option_sets(b.installed[mr], mj)
-        oi, out = prob.best_of_sets(b.P[mr], b.F[mr], b.T[mr], b.ldir[mr], b.lcrew[mr],
-                                    b.first[mr], sets)
-        kid[miss] = prob.trie.add(mn, mj, oi, out)[inv.reshape(-1)]
+        kid[miss] = prob.expand(mn, mj, b.first[mr], sets)[inv.reshape(-1)]
     return kid
 
 
@@ -1072,10 +1226,15 @@ def _lower_step(prob: _Problem, b: _Batch, rows, js, nodes) -> np.ndarray:
     rule (:func:`_children`). Returns the lanes' new trie nodes."""
     rows = np.asarray(rows, np.int64)
     kid = _children(prob, b, rows, js, nodes)
-    before = b.npos[rows].copy()
-    b.apply(prob, rows, js, prob.trie.oi[kid], prob.trie.out[kid])
-    _note_free(prob, b, rows, kid, before)
+    _step_to(prob, b, rows, js, kid)
     return kid
+
+
+def _step_to(prob: _Problem, b: _Batch, rows, js, kid) -> None:
+    """Lanes ``rows`` assemble SVEs ``js``, taking the best label of trie node ``kid``."""
+    before = b.npos[rows].copy()
+    b.apply_label(prob, rows, js, prob.trie.best(kid))
+    _note_free(prob, b, rows, kid, before)
 
 
 def _note_free(prob: _Problem, b: _Batch, rows, kid, before) -> None:
@@ -1101,7 +1260,7 @@ def _walk(prob: _Problem, order):
             return None
         node = k
         seq.append(j)
-        ch.append(int(trie.oi[k]))
+        ch.append(0)
         done.add(j)
         for x in free[k]:
             seq.append(x)
@@ -1109,7 +1268,9 @@ def _walk(prob: _Problem, order):
             done.add(x)
     if len(done) != n:
         return None
-    return float(trie.out[node, 0]), (seq, ch)
+    it = iter(trie.chain(node))
+    ch = [next(it) if c >= 0 else -1 for c in ch]
+    return float(trie.LT[trie.best(node)]), (seq, ch)
 
 
 def _decode(prob: _Problem, orders) -> tuple[np.ndarray, list]:
@@ -1153,7 +1314,7 @@ def _decode(prob: _Problem, orders) -> tuple[np.ndarray, list]:
             node[rows] = _lower_step(prob, b, rows, j[rows], node[rows])
     ok &= b.done()
     for r, i in enumerate(todo):
-        res = (float(b.T[r]), _plan_of(b, r)) if ok[r] else (math.inf, None)
+        res = (float(b.T[r]), _plan_at(prob, b, r, node[r])) if ok[r] else (math.inf, None)
         memo[tuple(orders[i])] = res
         T[i], plans[i] = res
     return T, plans
@@ -1314,9 +1475,9 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
             kid = None
             if ao.time_beta > 0:        # time heuristic: idle time the SVE adds
                 kid = _children(prob, b, kr, jj, node[kr])
-                oi = prob.trie.oi[kid]
-                nins = prob.pool.nins[oi]
-                idle = prob.trie.out[kid, 0] - b.T[kr] - nins * inst
+                bl = prob.trie.best(kid)
+                nins = prob.pool.nins[prob.trie.Lopt[bl]]
+                idle = prob.trie.LT[bl] - b.T[kr] - nins * inst
                 w = w * (1.0 + np.maximum(idle, 0.0) / max(inst, 1e-9)) ** -ao.time_beta
             pick = _segment_choice(ka, w, len(act), rng)
             chosen = jj[pick]
@@ -1328,13 +1489,11 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
                 node[act] = _lower_step(prob, b, act, chosen, node[act])
             else:
                 kc = kid[pick]
-                before = b.npos[act].copy()
-                b.apply(prob, act, chosen, prob.trie.oi[kc], prob.trie.out[kc])
-                _note_free(prob, b, act, kc, before)
+                _step_to(prob, b, act, chosen, kc)
                 node[act] = kc
-            if prob.pool.n > POOL_LIMIT:        # bound the memory of large trusses
+            if prob.pool.n > POOL_LIMIT and prob.beam == 1:   # memory of large trusses
                 best_plan = _reset_cache(prob, best_plan, b)
-                node = prob.trie.detached(m)
+                node = prob.trie.roots(b)
                 ls_memo.clear()
         evals += m
         T = b.T
@@ -1342,7 +1501,8 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
         history.append(float(T[ib]))
         ants_best = min(ants_best, float(T[ib]))
         if T[ib] < best_val - 1e-9:
-            best_val, best_plan, best_it = float(T[ib]), _plan_of(b, ib), it
+            best_val, best_it = float(T[ib]), it       # random lanes: their own choices
+            best_plan = _plan_of(b, ib) if uniform else _plan_at(prob, b, ib, node[ib])
         if use_ls:      # the best distinct ants (all ants in the first iteration)
             want = m if it == 1 else ao.local_search_ants
             seen: set = set()
@@ -1353,7 +1513,8 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
                 seen.add(key)
                 hit = ls_memo.get(key)
                 if hit is None:
-                    p2, v2, e2 = _local_search(prob, _plan_of(b, r), float(T[r]))
+                    p2, v2, e2 = _local_search(prob, _plan_at(prob, b, r, node[r]),
+                                               float(T[r]))
                     evals += e2
                     hit = ls_memo[key] = (p2, v2)
                 if hit[1] < best_val - 1e-9:
@@ -1590,7 +1751,10 @@ def sequencer_options_from_config(cfg) -> SequencerOptions:
             local_search_max_sves=g("aco.local_search_max_sves", d_aco.local_search_max_sves,
                                     int),
             candidates=g("aco.candidates", d_aco.candidates, int),
-            max_sve_steps=g("aco.max_sve_steps", d_aco.max_sve_steps, int))
+            max_sve_steps=g("aco.max_sve_steps", d_aco.max_sve_steps, int),
+            lower_level_labels=g("aco.lower_level_labels", d_aco.lower_level_labels, int),
+            lower_level_max_sves=g("aco.lower_level_max_sves", d_aco.lower_level_max_sves,
+                                   int))
         tm = TimeModel(**{f: g(f"time.{f}", getattr(d_tm, f), float) for f in (
             "install_time_s", "crew_change_s", "direction_change_s", "robot_speed_mps",
             "transfer_overhead_s")})
