@@ -385,3 +385,25 @@ def test_cache_reset_keeps_the_answer(monkeypatch):
 def test_aco_options_reject_negative(field):
     with pytest.raises(ValueError, match=field):
         AcoOptions(**{field: -1})
+
+
+def test_snapshot_decode_equals_batch_decode():
+    """Snapshot mode (an order is a walk of trie nodes) and the batch walk of the same
+    beam give the same values and plans; infeasible orders get inf in both."""
+    from itertools import permutations
+    opts, fleet = SequencerOptions(), FLEET
+    orders = [list(p) for p in permutations(range(PAPER.n_sves))][::37] + [[0, 0, 1, 2]]
+    sq, a = _problem(PAPER, fleet, opts)
+    _, b = _problem(PAPER, fleet, opts)
+    assert a.snap and a.beam == opts.aco.lower_level_labels > 1
+    b.snap = False
+    b._new_trie()
+    Ta, Pa = sq._decode(a, orders)
+    Tb, Pb = sq._decode(b, orders)
+    assert np.isfinite(Ta).any() and np.isinf(Ta).any()
+    np.testing.assert_allclose(Ta, Tb, rtol=0, atol=1e-9)
+    for pa, pb in zip(Pa, Pb):
+        if pa is not None:
+            assert pa[0] == pb[0]
+            assert [a.portable_choice(c) for c in pa[1]] == [b.portable_choice(c)
+                                                              for c in pb[1]]

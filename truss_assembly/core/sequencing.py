@@ -468,8 +468,21 @@ class _Trie:
     that made it from there (-1 at a root), so a label's choices are its parent chain.
     """
 
-    def __init__(self, r1: int):
+    def __init__(self, r1: int, snap_shape=None):
         self.kids: dict[tuple[int, int], int] = {}
+        self.snap_shape = snap_shape        # (S, n): keep per-node snapshots
+        self.has_snap = np.zeros(1024, bool)
+        if snap_shape is not None:
+            S, n = snap_shape
+            self.S_inst = np.zeros((1024, S + 1), bool)
+            self.S_asm = np.zeros((1024, n + 1), bool)
+            self.S_fr = np.zeros((1024, n + 1), bool)
+            self.S_order = np.zeros((1024, n), np.int64)
+            self.S_choice = np.zeros((1024, n), np.int64)
+            self.S_npos = np.zeros(1024, np.int64)
+            self.S_last = np.zeros(1024, np.int64)
+            self.S_first = np.zeros(1024, bool)
+            self.S_done = np.zeros(1024, bool)
         self.free: dict[int, tuple] = {}     # node -> SVEs its step completed for free
         self.llo = np.zeros(1024, np.int64)
         self.lhi = np.zeros(1024, np.int64)
@@ -485,6 +498,18 @@ class _Trie:
         self.Lopt = np.zeros(1024, np.int64)
 
     _LAB = ("LP", "LF", "LT", "Ld", "Lc", "Lk", "Lpar", "Lopt")
+    _SNAP = ("S_inst", "S_asm", "S_fr", "S_order", "S_choice", "S_npos", "S_last", "S_first",
+             "S_done")
+
+    def save_snap(self, nodes, b) -> None:
+        """Snapshot of the prefix part of batch ``b``'s lanes (lane i is at ``nodes[i]``):
+        installed / assembled / frontier sets, order, choices, last SVE, first flag."""
+        self.S_inst[nodes], self.S_asm[nodes], self.S_fr[nodes] = (
+            b.installed, b.assembled, b.frontier)
+        self.S_order[nodes], self.S_choice[nodes] = b.order, b.choice
+        self.S_npos[nodes], self.S_last[nodes], self.S_first[nodes] = b.npos, b.last, b.first
+        self.S_done[nodes] = b.assembled[:, :-1].all(axis=1)
+        self.has_snap[nodes] = True
 
     def step(self, nodes, js) -> np.ndarray:
         g = self.kids.get
@@ -503,6 +528,12 @@ class _Trie:
             cap = 2 * (self.n + k)
             self.llo = np.resize(self.llo, cap)
             self.lhi = np.resize(self.lhi, cap)
+            self.has_snap = np.concatenate([self.has_snap,
+                                            np.zeros(cap - len(self.has_snap), bool)])
+            if self.snap_shape is not None:
+                for f in self._SNAP:
+                    a = getattr(self, f)
+                    setattr(self, f, np.resize(a, (cap,) + a.shape[1:]))
         if self.nl + L > len(self.LT):
             cap = 2 * (self.nl + L)
             for f in self._LAB:
@@ -595,14 +626,20 @@ class _Problem:
         #: lower-level beam width: labels kept per prefix (module doc)
         self.beam = int(ao.lower_level_labels) if self.n <= ao.lower_level_max_sves else 1
         self.beam = max(1, self.beam)
+        #: snapshot mode (small instances with a beam): trie nodes keep their prefix
+        #: state, so an ant or a decoded order is just a trie node (:func:`_colony`)
+        self.snap = self.beam > 1
         self._hash_w = np.random.default_rng(0x5EC).integers(
             1, 2**62, self.R + 3, dtype=np.int64) | 1     # fixed: not the caller's rng
         self._new_trie()
         self.order_memo: dict = {}
 
     def _new_trie(self) -> None:
-        self.trie = _Trie(self.R + 1)
-        self.trie.roots(_Batch.start(self, 1))       # node 0: the empty prefix
+        self.trie = _Trie(self.R + 1, (self.S, self.n) if self.snap else None)
+        b = _Batch.start(self, 1)
+        self.trie.roots(b)       # node 0: the empty prefix
+        if self.snap:
+            self.trie.save_snap(np.zeros(1, np.int64), b)
 
     # -- options of SVE j given which of its struts are installed
     def option_sets(self, installed_rows: np.ndarray, js) -> list[_OptionSet]:
@@ -1052,6 +1089,27 @@ class _Batch:
         b.npos = np.zeros(m, np.int64)
         return b
 
+    @classmethod
+    def from_snap(cls, prob: _Problem, nodes) -> _Batch:
+        """Lanes at trie ``nodes`` (snapshot mode): prefix state from the snapshots,
+        robots and times from each node's best label."""
+        tr = prob.trie
+        b = cls.__new__(cls)
+        lab = tr.best(nodes)
+        b.P, b.F, b.T = tr.LP[lab], tr.LF[lab], tr.LT[lab]
+        b.ldir, b.lcrew, b.lk = tr.Ld[lab], tr.Lc[lab], tr.Lk[lab]
+        b.installed, b.assembled, b.frontier = tr.S_inst[nodes], tr.S_asm[nodes], tr.S_fr[nodes]
+        b.order, b.choice = tr.S_order[nodes], tr.S_choice[nodes]
+        b.npos, b.last, b.first = tr.S_npos[nodes], tr.S_last[nodes], tr.S_first[nodes]
+        return b
+
+    def take(self, rows) -> _Batch:
+        """A new batch of lanes ``rows`` (copies)."""
+        b = _Batch.__new__(_Batch)
+        for f in self.__slots__:
+            setattr(b, f, getattr(self, f)[rows])
+        return b
+
     def copy(self) -> _Batch:
         b = _Batch.__new__(_Batch)
         for f in self.__slots__:
@@ -1273,12 +1331,15 @@ def _walk(prob: _Problem, order):
     return float(trie.LT[trie.best(node)]), (seq, ch)
 
 
-def _decode(prob: _Problem, orders) -> tuple[np.ndarray, list]:
-    """Assembly times of SVE orders (lists of SVE indices) with the lower-level rule of
-    :func:`_segment_best`, all orders as lanes of one batch. SVEs already assembled when
-    their turn comes (complete for free) are skipped; an order that names an SVE outside
-    the allowed set, or leaves SVEs unassembled, gets ``inf``. Returns the times and the
-    plans (None for infeasible ones). Whole orders are memoised per problem."""
+def _decode(prob: _Problem, orders, cut: float = math.inf) -> tuple[np.ndarray, list]:
+    """Assembly times of SVE orders (lists of SVE indices) with the lower level (the
+    beam of :meth:`_Problem.expand`), all orders as lanes of one batch. SVEs already
+    assembled when their turn comes (complete for free) are skipped; an order that names
+    an SVE outside the allowed set, or leaves SVEs unassembled, gets ``inf``. ``cut``:
+    a lane whose lower bound (its best label's end of the last install + every remaining
+    strut back to back) exceeds it stops and gets ``inf`` too (not memoised: it is only
+    known to be worse than ``cut``). Returns the times and the plans (None for
+    infeasible or cut ones). Whole orders are memoised per problem."""
     memo = prob.order_memo
     T = np.full(len(orders), np.inf)
     plans: list = [None] * len(orders)
@@ -1298,11 +1359,25 @@ def _decode(prob: _Problem, orders) -> tuple[np.ndarray, list]:
     J = np.full((m, max(steps, 1)), n, np.int64)
     for r, i in enumerate(todo):
         J[r, :len(orders[i])] = orders[i]
+    if prob.snap:
+        res = _decode_snap(prob, J, cut)
+        for r, i in enumerate(todo):
+            if res[r] is not None:
+                memo[tuple(orders[i])] = res[r]
+                T[i], plans[i] = res[r]
+        return T, plans
     b = _Batch.start(prob, m)
     ok = np.ones(m, bool)
     node = np.zeros(m, np.int64)
     lanes = np.arange(m)
+    inst_s = prob.tm.install_time_s
+    was_cut = np.zeros(m, bool)
     for t in range(steps):
+        if cut < math.inf and t:
+            rem = (~b.installed[:, :prob.S]).sum(axis=1)
+            c = ok & (b.T + inst_s * rem > cut + 1e-9)
+            was_cut |= c
+            ok &= ~c
         j = J[:, t]
         go = ok & (j < n)
         go &= ~b.assembled[lanes, j]                      # complete for free: skip
@@ -1315,9 +1390,44 @@ def _decode(prob: _Problem, orders) -> tuple[np.ndarray, list]:
     ok &= b.done()
     for r, i in enumerate(todo):
         res = (float(b.T[r]), _plan_at(prob, b, r, node[r])) if ok[r] else (math.inf, None)
-        memo[tuple(orders[i])] = res
+        if not was_cut[r]:
+            memo[tuple(orders[i])] = res
         T[i], plans[i] = res
     return T, plans
+
+
+def _decode_snap(prob: _Problem, J, cut: float) -> list:
+    """:func:`_decode` in snapshot mode: lanes are trie nodes walked along the orders
+    ``J`` (padded with n); returns per lane (value, plan), (inf, None) if infeasible,
+    None if cut (module doc of :func:`_decode`)."""
+    tr, n, S = prob.trie, prob.n, prob.S
+    m = len(J)
+    lanes = np.arange(m)
+    node = np.zeros(m, np.int64)
+    ok = np.ones(m, bool)
+    was_cut = np.zeros(m, bool)
+    inst_s = prob.tm.install_time_s
+    for t in range(J.shape[1]):
+        if cut < math.inf and t:
+            rem = (~tr.S_inst[node, :S]).sum(axis=1)
+            c = ok & (tr.LT[tr.best(node)] + inst_s * rem > cut + 1e-9)
+            was_cut |= c
+            ok &= ~c
+        j = J[:, t]
+        jc = np.minimum(j, n - 1)
+        asm = tr.S_asm[node]
+        go = ok & (j < n) & ~asm[lanes, jc]             # complete for free: skip
+        fr = tr.S_fr[node, :n] & ~asm[:, :n]
+        bad = go & fr.any(axis=1) & ~fr[lanes, jc]
+        ok &= ~bad
+        rows = np.flatnonzero(go & ~bad)
+        if len(rows):
+            node[rows] = _snap_children(prob, node[rows], j[rows])
+    ok &= tr.S_done[node]
+    T = tr.LT[tr.best(node)]
+    return [None if was_cut[r] else
+            ((float(T[r]), _snap_plan(prob, int(node[r]))) if ok[r] else (math.inf, None))
+            for r in range(m)]
 
 
 def _neighbours(seq: list, block: int) -> set:
@@ -1356,7 +1466,7 @@ def _local_search(prob: _Problem, plan, val: float, max_rounds: int = 50, block:
         cands = _neighbours(seq, block)
         cands.discard(tuple(seq))
         cands = sorted(cands)
-        T, plans = _decode(prob, [list(c) for c in cands])
+        T, plans = _decode(prob, [list(c) for c in cands], cut=val)
         evals += len(cands)
         i = int(np.argmin(T))
         if not T[i] < val - 1e-9:
@@ -1400,16 +1510,131 @@ def _reset_cache(prob: _Problem, best_plan, b: _Batch):
     return prob.resolve(pp) if pp is not None else None
 
 
+def _heuristics(prob: _Problem, b: _Batch, act, node, need_kid: bool):
+    """The state-dependent part of eq. 2 for lanes ``act`` of ``b`` (at trie nodes
+    ``node[act]``): candidate pairs (``ka`` index into act, SVE ``jj``) of the allowed
+    set (restricted by the candidate list), the heuristic factor ``h = omega^b S^c
+    eta^time_beta`` of each (the pheromone factor is the caller's) and the child trie
+    nodes ``kid`` (computed when ``need_kid`` or the time heuristic needs them, else
+    None)."""
+    ao, tm, n, R = prob.opts.aco, prob.tm, prob.n, prob.R
+    inst = tm.install_time_s
+    fr = b.frontier[act, :n] & ~b.assembled[act, :n]
+    empty = ~fr.any(axis=1)
+    if empty.any():                          # first SVE free
+        fr[empty] = ~b.assembled[act[empty], :n]
+    ka, jj = np.nonzero(fr)
+    if ao.candidates > 0 and len(ka) > ao.candidates:   # candidate list
+        lastj = b.last[act][ka]
+        d = np.linalg.norm(prob.centroids[jj] - prob.centroids[np.minimum(lastj, n - 1)],
+                           axis=1)
+        o = np.lexsort((jj, d, ka))
+        ka, jj, lastj = ka[o], jj[o], lastj[o]
+        rank = np.arange(len(ka)) - np.searchsorted(ka, ka, "left")
+        big = np.bincount(ka, minlength=len(act))[ka] > 2 * ao.candidates
+        keep = (rank < ao.candidates) | (lastj == n) | ~big   # first SVE: all
+        ka, jj = ka[keep], jj[keep]
+    kr = act[ka]
+    dist = np.linalg.norm(prob.sites.xyz[b.P[kr, :R]] - prob.centroids[jj][:, None, :],
+                          axis=2)
+    arr = np.sort(b.F[kr, :R] + tm.transfer_overhead_s + dist / tm.robot_speed_mps, axis=1)
+    kj = np.minimum(prob.need[jj], R)
+    qs = np.arange(R)[None, :]
+    ok = (arr <= b.T[kr][:, None] + qs * inst + 1e-9) | (qs >= kj[:, None])
+    omega = np.where(ok.all(axis=1), 1.0, 0.1)                  # eq. 3
+    lk = b.lk[kr]
+    S = np.where(lk == 0, 0.5,                                    # eq. 4
+                 np.where(kj < lk, 1.0, np.where(kj == lk, 0.5, 0.1)))
+    h = omega ** ao.beta * S ** ao.gamma
+    kid = None
+    if ao.time_beta > 0 or need_kid:
+        kid = _children(prob, b, kr, jj, node[kr])
+    if ao.time_beta > 0:        # time heuristic: idle time the SVE adds
+        bl = prob.trie.best(kid)
+        nins = prob.pool.nins[prob.trie.Lopt[bl]]
+        idle = prob.trie.LT[bl] - b.T[kr] - nins * inst
+        h = h * (1.0 + np.maximum(idle, 0.0) / max(inst, 1e-9)) ** -ao.time_beta
+    return ka, jj, h, kid
+
+
+class _NodeInfo:
+    """Per trie node (snapshot mode): what an ant there needs for eq. 2 -- candidate SVEs,
+    heuristic factors ``h`` (no pheromone), child nodes -- computed once per node from
+    the node's snapshot (all missing nodes of a step in one :func:`_heuristics`)."""
+
+    def __init__(self):
+        self.d: dict[int, tuple] = {}
+
+    def ensure(self, prob: _Problem, nodes) -> None:
+        tr, d = prob.trie, self.d
+        miss = np.unique(np.fromiter((v for v in nodes.tolist() if v not in d), np.int64))
+        if len(miss) == 0:
+            return
+        b = _Batch.from_snap(prob, miss)
+        ka, jj, h, kid = _heuristics(prob, b, np.arange(len(miss)), miss, need_kid=True)
+        new = ~tr.has_snap[kid]
+        if new.any():                   # snapshots of the new children
+            kn, first = np.unique(kid[new], return_index=True)
+            src = ka[new][first]
+            b2 = b.take(src)
+            _step_to(prob, b2, np.arange(len(src)), jj[new][first], kn)
+            tr.save_snap(kn, b2)
+        cut = np.searchsorted(ka, np.arange(1, len(miss)))
+        for v, a, w, k in zip(miss.tolist(), np.split(jj, cut), np.split(h, cut),
+                              np.split(kid, cut)):
+            d[v] = (a, w, k)
+
+
+def _snap_children(prob: _Problem, nodes, js) -> np.ndarray:
+    """Child trie nodes of (``nodes[i]``, SVE ``js[i]``) in snapshot mode, computing the
+    missing ones (and their snapshots) from the parents' snapshots."""
+    tr = prob.trie
+    kid = tr.step(nodes, js)
+    miss = np.flatnonzero(kid < 0)
+    if len(miss):
+        key = nodes[miss] * (prob.n + 1) + js[miss]
+        _, first, inv = np.unique(key, return_index=True, return_inverse=True)
+        mn, mj = nodes[miss][first], js[miss][first]
+        b = _Batch.from_snap(prob, mn)
+        rows = np.arange(len(mn))
+        k = _children(prob, b, rows, mj, mn)
+        _step_to(prob, b, rows, mj, k)
+        tr.save_snap(k, b)
+        kid[miss] = k[inv.reshape(-1)]
+    return kid
+
+
+def _snap_plan(prob: _Problem, node: int):
+    """Plan (SVE order, choices) of trie node ``node`` from its snapshot and label chain."""
+    tr = prob.trie
+    k = int(tr.S_npos[node])
+    order = tr.S_order[node, :k].tolist()
+    free = tr.S_choice[node, :k] < 0
+    it = iter(tr.chain(node))
+    return order, [-1 if f else next(it) for f in free.tolist()]
+
+
+def _lane_plan(prob: _Problem, b, node, r: int, uniform: bool):
+    """Plan of ant ``r``: from its trie node (snapshot mode, ``b`` is None), else from
+    its batch lane (random lanes: their own choices)."""
+    if b is None:
+        return _snap_plan(prob, int(node[r]))
+    return _plan_of(b, r) if uniform else _plan_at(prob, b, r, node[r])
+
+
 def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
     """ACO (uniform=False) or random restarts (uniform=True); the m ants walk in lockstep
-    so every step is one vectorized evaluation of all ants' candidate SVEs."""
+    so every step is one vectorized evaluation of all ants' candidate SVEs. With trie
+    snapshots (small instances, :attr:`_Problem.snap`) an ant is just its trie node and
+    eq. 2's state-dependent factors are computed once per node."""
     ao = prob.opts.aco
-    n, R, m = prob.n, prob.R, ao.ants
-    tm = prob.tm
-    inst = tm.install_time_s
+    n, m = prob.n, ao.ants
+    inst = prob.tm.install_time_s
     iters = max(1, min(ao.iterations, ao.max_sve_steps // max(1, m * n)))
     sigma = np.full((n + 1, n), ao.initial_pheromone)
     t_lb = _root_bound(prob)
+    snap = prob.snap and not uniform
+    infos = _NodeInfo() if snap else None
 
     def quality(T):
         """L_k of eq. 5 (see module doc): 1 + avoidable time in install durations."""
@@ -1423,19 +1648,42 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
     history, ants_best = [], math.inf
     ls_memo: dict = {}
     for it in range(1, iters + 1):
-        b = _Batch.start(prob, m)
         node = np.zeros(m, np.int64)
         tr_k, tr_i, tr_j = [], [], []
+        b = None if snap else _Batch.start(prob, m)
         while True:
+            if snap:                    # ants = trie nodes; per-node cached factors
+                tr = prob.trie
+                act = np.flatnonzero(~tr.S_done[node])
+                if len(act) == 0:
+                    break
+                nodes = node[act]
+                infos.ensure(prob, nodes)
+                nl = nodes.tolist()
+                parts = [infos.d[v] for v in nl]
+                cnt = np.fromiter((len(p[0]) for p in parts), np.int64, len(nl))
+                ka = np.repeat(np.arange(len(act)), cnt)
+                jj = np.concatenate([p[0] for p in parts])
+                h = np.concatenate([p[1] for p in parts])
+                kid = np.concatenate([p[2] for p in parts])
+                last = tr.S_last[nodes]
+                sg = sigma[last[ka], jj]
+                w = (sg if ao.alpha == 1 else sg ** ao.alpha) * h      # eq. 2
+                pick = _segment_choice(ka, w, len(act), rng)
+                tr_k.append(act)
+                tr_i.append(last)
+                tr_j.append(jj[pick])
+                node[act] = kid[pick]
+                continue
             act = np.flatnonzero(~b.done())
             if len(act) == 0:
                 break
-            fr = b.frontier[act, :n] & ~b.assembled[act, :n]
-            empty = ~fr.any(axis=1)
-            if empty.any():                          # first SVE free
-                fr[empty] = ~b.assembled[act[empty], :n]
-            ka, jj = np.nonzero(fr)
             if uniform:
+                fr = b.frontier[act, :n] & ~b.assembled[act, :n]
+                empty = ~fr.any(axis=1)
+                if empty.any():                          # first SVE free
+                    fr[empty] = ~b.assembled[act[empty], :n]
+                ka, jj = np.nonzero(fr)
                 pick = _segment_choice(ka, np.ones(len(ka)), len(act), rng)
                 chosen = jj[pick]
                 sets = prob.option_sets(b.installed[act], chosen)
@@ -1446,39 +1694,10 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
                                     b.lcrew[act], b.first[act], oi)
                 b.apply(prob, act, chosen, oi, out)
                 continue
-            if ao.candidates > 0 and len(ka) > ao.candidates:   # candidate list
-                lastj = b.last[act][ka]
-                d = np.linalg.norm(prob.centroids[jj] - prob.centroids[np.minimum(lastj, n - 1)],
-                                   axis=1)
-                o = np.lexsort((jj, d, ka))
-                ka, jj, lastj = ka[o], jj[o], lastj[o]
-                rank = np.arange(len(ka)) - np.searchsorted(ka, ka, "left")
-                big = np.bincount(ka, minlength=len(act))[ka] > 2 * ao.candidates
-                keep = (rank < ao.candidates) | (lastj == n) | ~big   # first SVE: all
-                ka, jj = ka[keep], jj[keep]
-            kr = act[ka]
             # ---- eq. 2: next SVE, numerator sigma^a omega^b S^c (eta^time_beta)
-            sg = sigma[b.last[kr], jj]
-            w = sg if ao.alpha == 1 else sg ** ao.alpha
-            dist = np.linalg.norm(prob.sites.xyz[b.P[kr, :R]]
-                                  - prob.centroids[jj][:, None, :], axis=2)
-            arr = np.sort(b.F[kr, :R] + tm.transfer_overhead_s
-                          + dist / tm.robot_speed_mps, axis=1)
-            kj = np.minimum(prob.need[jj], R)
-            qs = np.arange(R)[None, :]
-            ok = (arr <= b.T[kr][:, None] + qs * inst + 1e-9) | (qs >= kj[:, None])
-            omega = np.where(ok.all(axis=1), 1.0, 0.1)                  # eq. 3
-            lk = b.lk[kr]
-            S = np.where(lk == 0, 0.5,                                    # eq. 4
-                         np.where(kj < lk, 1.0, np.where(kj == lk, 0.5, 0.1)))
-            w = w * omega ** ao.beta * S ** ao.gamma
-            kid = None
-            if ao.time_beta > 0:        # time heuristic: idle time the SVE adds
-                kid = _children(prob, b, kr, jj, node[kr])
-                bl = prob.trie.best(kid)
-                nins = prob.pool.nins[prob.trie.Lopt[bl]]
-                idle = prob.trie.LT[bl] - b.T[kr] - nins * inst
-                w = w * (1.0 + np.maximum(idle, 0.0) / max(inst, 1e-9)) ** -ao.time_beta
+            ka, jj, h, kid = _heuristics(prob, b, act, node, need_kid=False)
+            sg = sigma[b.last[act[ka]], jj]
+            w = (sg if ao.alpha == 1 else sg ** ao.alpha) * h
             pick = _segment_choice(ka, w, len(act), rng)
             chosen = jj[pick]
             tr_k.append(act)
@@ -1496,30 +1715,29 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
                 node = prob.trie.roots(b)
                 ls_memo.clear()
         evals += m
-        T = b.T
+        T = prob.trie.LT[prob.trie.best(node)] if snap else b.T.copy()
         ib = int(np.argmin(T))
         history.append(float(T[ib]))
         ants_best = min(ants_best, float(T[ib]))
         if T[ib] < best_val - 1e-9:
-            best_val, best_it = float(T[ib]), it       # random lanes: their own choices
-            best_plan = _plan_of(b, ib) if uniform else _plan_at(prob, b, ib, node[ib])
-        if use_ls:      # the best distinct ants (all ants in the first iteration)
-            want = m if it == 1 else ao.local_search_ants
+            best_val, best_it = float(T[ib]), it
+            best_plan = _lane_plan(prob, b, node, ib, uniform)
+        if use_ls:      # the best distinct ants
             seen: set = set()
             for r in np.argsort(T, kind="stable").tolist():
-                key = tuple(b.order[r, :b.npos[r]].tolist())
+                key = tuple(_lane_plan(prob, b, node, r, uniform)[0])
                 if key in seen:
                     continue
                 seen.add(key)
                 hit = ls_memo.get(key)
                 if hit is None:
-                    p2, v2, e2 = _local_search(prob, _plan_at(prob, b, r, node[r]),
+                    p2, v2, e2 = _local_search(prob, _lane_plan(prob, b, node, r, uniform),
                                                float(T[r]))
                     evals += e2
                     hit = ls_memo[key] = (p2, v2)
                 if hit[1] < best_val - 1e-9:
                     best_plan, best_val, best_it = hit[0], hit[1], it
-                if len(seen) >= want:
+                if len(seen) >= ao.local_search_ants:
                     break
         if not uniform:   # eqs. 5-7 (+ elitist deposit, see module doc)
             sigma *= 1.0 - ao.evaporation_rho
