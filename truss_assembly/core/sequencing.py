@@ -801,9 +801,10 @@ class _Problem:
         return inst[self.sve_strut_pad].all(axis=1)
 
     # -- vectorized time model: every option of G (state, option set) segments
-    def evaluate_sets(self, P, F, T, last_dir, last_crew, first, sets):
+    def evaluate_sets(self, P, F, T, last_dir, last_crew, first, sets, sidx=None):
         """Segment g = state row g (``P``, ``F`` (G, R+1), ``T``, last direction / crew
-        bits, ``first``) with option set ``sets[g]``; its lanes are all that set's options.
+        bits, ``first``) with option set ``sets[g]`` (or ``sets[sidx[g]]`` when ``sidx``
+        is given: segments sharing option sets); its lanes are all that set's options.
         Arrivals ``F_r + cost(r, P_r, s)`` are computed once per (segment, robot, remaining
         strut) -- the only state-dependent transfers -- and gathered per option.
 
@@ -811,17 +812,21 @@ class _Problem:
         max-plus inputs and ``tend`` (L,) the end of each option's last install; the full
         result of lanes ``sub`` is :meth:`full` ``(idx[sub], x[sub])``."""
         pool, tm, R, Q = self.pool, self.tm, self.R, self.Q
-        G = len(sets)
-        cnt = np.fromiter((s.hi - s.lo for s in sets), np.int64, G)
-        lo = np.fromiter((s.lo for s in sets), np.int64, G)
+        U = len(sets)
+        cnt = np.fromiter((s.hi - s.lo for s in sets), np.int64, U)
+        lo = np.fromiter((s.lo for s in sets), np.int64, U)
+        nr = np.fromiter((s.nr for s in sets), np.int64, U)
+        inst = np.zeros((U, Q), np.int64)
+        for g, s in enumerate(sets):
+            inst[g, :s.nr] = s.inst
+        if sidx is not None:
+            sidx = np.asarray(sidx, np.int64)
+            cnt, lo, nr, inst = cnt[sidx], lo[sidx], nr[sidx], inst[sidx]
+        G = len(cnt)
         seg = np.repeat(np.arange(G), cnt)
         start = np.cumsum(cnt) - cnt
         idx = lo[seg] + (np.arange(len(seg)) - start[seg])
         # arrivals (G, R, Q) at each segment's remaining struts
-        nr = np.fromiter((s.nr for s in sets), np.int64, G)
-        inst = np.zeros((G, Q), np.int64)
-        for g, s in enumerate(sets):
-            inst[g, :s.nr] = s.inst
         valid = np.arange(Q)[None, :] < nr[:, None]
         gg, qq = np.nonzero(valid)
         rr = np.repeat(np.arange(R)[None, :], len(gg), axis=0).ravel()
@@ -843,12 +848,13 @@ class _Problem:
         T, column 1 + i the new free time of crew slot i (see :meth:`options`)."""
         return (self.pool.M[idx] + x[:, None, :]).max(axis=2)
 
-    def best_of_sets(self, P, F, T, last_dir, last_crew, first, sets):
+    def best_of_sets(self, P, F, T, last_dir, last_crew, first, sets, sidx=None):
         """Per segment, the lower-level choice (:func:`_segment_best` order: earliest end,
         then smallest sum of crew free times, then lowest option): (pool index, full
         result row) for every segment; full results are computed for near-ties only."""
-        idx, seg, x, tend = self.evaluate_sets(P, F, T, last_dir, last_crew, first, sets)
-        G = len(sets)
+        idx, seg, x, tend = self.evaluate_sets(P, F, T, last_dir, last_crew, first, sets,
+                                               sidx)
+        G = len(sets) if sidx is None else len(sidx)
         t = np.round(tend, 6)
         tmin = np.full(G, np.inf)
         np.minimum.at(tmin, seg, t)
@@ -873,13 +879,12 @@ class _Problem:
         lab = lo[grp] + (np.arange(len(grp)) - (np.cumsum(cnt) - cnt)[grp])
         P, F, T = tr.LP[lab], tr.LF[lab], tr.LT[lab]
         ld, lc, fst = tr.Ld[lab], tr.Lc[lab], np.asarray(first)[grp]
-        ssets = [sets[g] for g in grp.tolist()]
         if self.beam == 1:
-            oi, out = self.best_of_sets(P, F, T, ld, lc, fst, ssets)
+            oi, out = self.best_of_sets(P, F, T, ld, lc, fst, sets, grp)
             rows = np.arange(G)
             src, counts = rows, np.ones(G, np.int64)
         else:
-            idx, seg, x, tend = self.evaluate_sets(P, F, T, ld, lc, fst, ssets)
+            idx, seg, x, tend = self.evaluate_sets(P, F, T, ld, lc, fst, sets, grp)
             g = grp[seg]
             # full results only for the BEAM_SCAN * beam earliest-ending lanes per child
             t = np.round(tend, 6)
@@ -1814,7 +1819,7 @@ def _label_search(prob: _Problem, ub: float, fixed=None, max_listed: int = 1):
         for j in cands:
             s = prob.options(int(j), base.installed[0])
             idx, seg, x, tend = prob.evaluate_sets(P, F, T, ld, lc, np.full(L, base.first[0]),
-                                                   [s] * L)
+                                                   [s], np.zeros(L, np.int64))
             child = base.copy()
             child.apply(prob, [0], [int(j)], [s.lo], np.zeros((1, prob.K + 1)))
             lb = tend + inst * (remaining - s.nr) + prob.crew_gap_bound(
