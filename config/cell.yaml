@@ -53,11 +53,17 @@ sequencer:
       time_beta: 4.0                          # exponent of the time heuristic in eq. 2 (0 = paper)
       elitist_weight: 1.0                     # best-so-far deposit, x W/L_best (0 = paper)
       seed_with_greedy: true                  # greedy solution = initial best-so-far
-      local_search_ants: 1                    # ants improved by local search per iteration (0 = off)
+      local_search_ants: 1                    # best ants of each iteration improved by local
+                                              # search (0 = off)
       local_search_max_sves: 12               # local search only up to this many SVEs
-      candidates: 4                           # candidate list: nearest allowed SVEs when more
-                                              # than twice as many are allowed (0 = all)
+      candidates: 3                           # candidate list: nearest allowed SVEs when more
+                                              # than twice as many are allowed (0 = all; the
+                                              # paper case's 7 SVEs are never restricted)
       max_sve_steps: 150000                   # cap on ants*iterations*SVEs (large trusses)
+      lower_level_labels: 2                   # lower-level beam: partial plans kept per SVE-
+                                              # order prefix (1 = greedy per-SVE direction,
+                                              # start strut and crew)
+      lower_level_max_sves: 12                # beam only up to this many SVEs (else 1)
     exact:
       max_sves: 10                            # exact solver refuses larger trusses
       max_listed: 1000                        # optimal SVE orders listed at most

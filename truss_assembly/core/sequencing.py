@@ -124,9 +124,10 @@ from truss_assembly.core.truss import Truss
 CLOCKWISE = 1          #: paper's "+" assembly direction
 COUNTER_CLOCKWISE = -1  #: paper's "-" assembly direction
 SOLVERS = ("aco", "exact", "greedy", "random")
-#: options kept in the cache before the colony drops it between iterations (memory bound:
-#: ~150 bytes each; large trusses build a new option set per SVE and remaining-strut set)
-POOL_LIMIT = 400_000
+#: options kept in the cache before the colony drops it (memory bound: ~190 bytes each,
+#: ~0.4 GB; a 1,000-SVE octet beam builds ~1.1 M options: one set per SVE and set of
+#: remaining struts, ~22 sets per SVE)
+POOL_LIMIT = 2_000_000
 #: lower-level beam: full results are computed for this many x beam earliest-ending
 #: options per child before the beam is chosen among them
 BEAM_SCAN = 4
@@ -191,9 +192,9 @@ class AcoOptions:
     seed_with_greedy: bool = True
     local_search_ants: int = 1
     local_search_max_sves: int = 12
-    candidates: int = 4
+    candidates: int = 3
     max_sve_steps: int = 150_000
-    lower_level_labels: int = 4
+    lower_level_labels: int = 2
     lower_level_max_sves: int = 12
 
     def __post_init__(self):
