@@ -1,9 +1,10 @@
 """Benchmark of the mission sequencer; prints Markdown tables for the README.
 
 1. Paper case (config/trusses/paper_case.yaml, robots and time model from
-   config/cell.yaml): the exact optimum, then how many of 20 ACO seeds reach it -- the
-   ACO alone (``local_search_ants = 0``) and ACO + local search (the config default) --
-   and the time per run.
+   config/cell.yaml), at the cell's install-site standoff (1.5 m, the file) and at 0.75 m:
+   the exact optimum, then how many of 20 ACO seeds reach it -- the ACO alone
+   (``local_search_ants = 0``), ACO + local search (the config default) and the same with
+   the greedy lower level (``lower_level_labels = 1``) -- and the time per run.
 2. Generated octet beams of 10, 100 and 1,000 SVEs: ACO time and assembly time against
    greedy and random restarts (random gets the ACO's ants x iterations evaluations). "ants"
    is the best sequence the ants built themselves (not the greedy seed).
@@ -36,7 +37,15 @@ from truss_assembly.core.sequencing import (  # noqa: E402
     fleet_from_config,
     sequencer_options_from_config,
 )
-from truss_assembly.core.truss import load_truss  # noqa: E402
+from truss_assembly.core.truss import Truss, load_truss  # noqa: E402
+from truss_assembly.machine import cpu_name  # noqa: E402
+
+
+def at_standoff(path: Path, standoff_m: float) -> Truss:
+    import yaml
+    d = yaml.safe_load(path.read_text())
+    d["site_standoff_m"] = standoff_m
+    return Truss.from_dict(d, f"{path.stem}@{standoff_m}m")
 
 
 def timed(seq, *args, **kw):
@@ -55,37 +64,46 @@ def main() -> None:
     fleet = fleet_from_config(cfg)
     seq = Sequencer(opts)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores "
+    print(f"machine: {cpu_name()}, {os.cpu_count()} cores "
           f"(shared, load average {load:.1f} at start), python {platform.python_version()}, "
           f"numpy {np.__version__}\n")
 
-    paper = load_truss(ROOT / "config" / "trusses" / "paper_case.yaml")
-    ex, t_ex = timed(seq, paper, fleet, solver="exact")
-    g = seq.solve(paper, fleet, solver="greedy")
+    path = ROOT / "config" / "trusses" / "paper_case.yaml"
+    cell_standoff = load_truss(path).site_standoff_m
     seeds = range(5 if a.quick else 20)
-    print(f"### Paper case (7 SVEs, 24 struts, 3 robots; {len(seeds)} seeds)\n")
-    print(f"exact optimum {ex.assembly_time_s:.1f} s, {len(ex.optimal_orders)} optimal SVE "
-          f"orders ({', '.join(''.join(o) for o in ex.optimal_orders)}), exact solver "
-          f"{t_ex:.1f} s CPU; greedy {g.assembly_time_s:.1f} s.\n")
-    print("| solver | seeds at the optimum | mean / worst (s) | evaluations per run "
-          "| CPU per run (s) | wall per run (s) |")
-    print("|---|---|---|---|---|---|")
-    for name, o, solver in (("ACO alone (paper eqs. 2-7 + documented extensions)", alone,
-                             "aco"),
-                            ("ACO + local search", opts, "aco"),
-                            ("random restarts (m x N_max evaluations)", opts, "random")):
-        s = Sequencer(o)
-        runs = [timed(s, paper, fleet, solver=solver, seed=k) for k in seeds]
-        vals = np.array([r.assembly_time_s for r, _ in runs])
-        hits = int(np.sum(np.abs(vals - ex.assembly_time_s) < 1e-6))
-        cpu = np.array([c for _, c in runs])
-        wall = np.array([r.runtime_s for r, _ in runs])
-        ev = np.mean([r.evaluations for r, _ in runs])
-        print(f"| {name} | {hits}/{len(runs)} | {vals.mean():.1f} / {vals.max():.1f} | "
-              f"{ev:.0f} | {cpu.mean():.3f} (max {cpu.max():.3f}) | {wall.mean():.3f} |",
-              flush=True)
+    beam1 = replace(opts, aco=replace(opts.aco, lower_level_labels=1))
+    for standoff in (cell_standoff, 0.75):
+        paper = at_standoff(path, standoff)
+        ex, t_ex = timed(seq, paper, fleet, solver="exact")
+        g = seq.solve(paper, fleet, solver="greedy")
+        print(f"### Paper case, install sites {standoff:g} m off the struts"
+              f"{' (the cell)' if standoff == cell_standoff else ''} "
+              f"(7 SVEs, 24 struts, 3 robots; {len(seeds)} seeds)\n")
+        print(f"exact optimum {ex.assembly_time_s:.2f} s, {len(ex.optimal_orders)} optimal "
+              f"SVE orders ({', '.join(''.join(o) for o in ex.optimal_orders)}), exact "
+              f"solver {t_ex:.1f} s CPU; greedy {g.assembly_time_s:.2f} s.\n")
+        print("| solver | seeds at the optimum | mean / worst (s) | evaluations per run "
+              "| CPU per run (s) | wall per run (s) |")
+        print("|---|---|---|---|---|---|")
+        for name, o, solver in (
+                ("ACO alone (paper eqs. 2-7 + documented extensions)", alone, "aco"),
+                (f"ACO + local search (default, beam {opts.aco.lower_level_labels})", opts,
+                 "aco"),
+                ("ACO + local search, greedy lower level (beam 1)", beam1, "aco"),
+                ("random restarts (m x N_max evaluations)", opts, "random")):
+            s = Sequencer(o)
+            runs = [timed(s, paper, fleet, solver=solver, seed=k) for k in seeds]
+            vals = np.array([r.assembly_time_s for r, _ in runs])
+            hits = int(np.sum(np.abs(vals - ex.assembly_time_s) < 1e-6))
+            cpu = np.array([c for _, c in runs])
+            wall = np.array([r.runtime_s for r, _ in runs])
+            ev = np.mean([r.evaluations for r, _ in runs])
+            print(f"| {name} | {hits}/{len(runs)} | {vals.mean():.2f} / {vals.max():.2f} | "
+                  f"{ev:.0f} | {cpu.mean():.3f} (max {cpu.max():.3f}) | {wall.mean():.3f} |",
+                  flush=True)
+        print()
 
-    print("\n### Generated octet beams (1 x 1 x L cells)\n")
+    print("### Generated octet beams (1 x 1 x L cells)\n")
     print("| SVEs | struts | ACO iterations x ants | ACO CPU (s) | ACO (s) | ants' own best (s) "
           "| greedy (s) | greedy CPU (s) | random, same evaluations (s) | random CPU (s) |")
     print("|---|---|---|---|---|---|---|---|---|---|")
@@ -103,6 +121,8 @@ def main() -> None:
               f"{t_aco:.2f} | {aco.assembly_time_s:.1f} | {aco.ants_best_s:.1f} | "
               f"{gr.assembly_time_s:.1f} | {t_gr:.2f} | {rnd.assembly_time_s:.1f} | "
               f"{t_rnd:.2f} |", flush=True)
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"\nload average {load:.1f} at the end")
 
 
 if __name__ == "__main__":

@@ -66,13 +66,25 @@ i is the last SVE with tasks.
 * eta ("assembly direction and time as heuristic information", section 3): with j's
   lower-level choice below, ``eta = 1 / (1 + idle / install_time_s)`` where idle = time
   j adds beyond its own installs (waits for robots, crew / direction-change gaps: the
-  direction enters here). ``time_beta = 0`` gives the paper's eq. 2 exactly.
-* Lower level (direction, start strut, crew), a deterministic rule: every option of j is
-  evaluated and the one whose last install ends earliest is used (ties: smallest sum of
-  the crew's free times, then direction / start / crew order). An ant's plan is thus a
-  function of its SVE order; a trie of order prefixes memoises the steps.
-  This rule is greedy per SVE: an instance can need a non-greedy lower-level choice to
-  reach the exact optimum (the exact solver does not have that restriction).
+  direction enters here); with the beam below, T and idle are those of the prefix's
+  best label before and after j (omega reads the best label's robots too).
+  ``time_beta = 0`` gives the paper's eq. 2 exactly.
+* Lower level (direction, start strut, crew), a deterministic beam over the SVE order:
+  each order prefix holds up to B = ``lower_level_labels`` partial plans (labels: robot
+  sites and free times, end of the last install, last direction and crew). The next SVE
+  j is applied to every label with every option of j; the results are ranked by the end
+  of j's last install (ties: smallest sum of the crew's free times, then label / option
+  order), only the best of each distinct (robot sites, direction, crew set) is kept, and
+  the first B form the new prefix's labels; the order's value is its best final label.
+  B = 1 is the greedy per-SVE rule (earliest end). Why a beam: options that tie (or
+  nearly) on j's end time can leave the crew at different sites, and the next SVEs
+  decide which was right -- on the paper case at the cell's 1.5 m site standoff every
+  optimal order needs such a non-greedy start strut, and with B = 1 no seed reaches
+  the optimum (B = 2: all). An ant's plan is thus a function of its SVE order; a trie
+  of order prefixes memoises the steps (and, on instances of at most
+  ``lower_level_max_sves`` SVEs, each prefix's state: an ant is then just a trie node,
+  and eq. 2's factors omega, S, eta are computed once per node). The beam is a
+  heuristic too (the exact solver keeps every Pareto-optimal label).
 * Deposit (eqs. 5-7): after all m ants, ``sigma <- (1 - rho) sigma`` and each ant adds
   ``W / L_k`` on every transition (i, j) it used, with ``L_k = 1 + (T_k - T_lb) /
   install_time_s``: the assembly quality measured as the time above an admissible lower
@@ -90,8 +102,9 @@ i is the last SVE with tasks.
   by centroid distance are considered; the first SVE is chosen from all),
   ``local_search_ants`` ("past the paper": best-improvement local search on the SVE
   order -- insertion, swap and segment-reversal moves, every neighbour decoded with the
-  same lower-level rule and objective -- from the ``local_search_ants`` best distinct ants
-  of every iteration and from every ant of the first; only for at most
+  same lower level and objective, a neighbour abandoned as soon as its prefix plus the
+  remaining installs back to back exceeds the current value -- from the
+  ``local_search_ants`` best distinct ants of every iteration; only for at most
   ``local_search_max_sves`` SVEs; 0 = ACO alone) and ``max_sve_steps`` (iterations are
   capped at ``max(1, max_sve_steps // (ants * n_sves))``: 10 at 1,000 SVEs; the paper
   case always runs the full N_max).
@@ -171,7 +184,8 @@ class AcoOptions:
     time_beta: exponent of the time heuristic eta in eq. 2 (0 = the paper's eq. 2).
     elitist_weight: extra deposit of the best-so-far (multiples of W / L_best); 0 = paper.
     seed_with_greedy: start best-so-far from the greedy solution.
-    local_search_ants: ants per iteration improved by local search (0 = ACO alone).
+    local_search_ants: best distinct ants per iteration improved by local search (0 = ACO
+        alone).
     local_search_max_sves: no local search on trusses with more SVEs.
     candidates: candidate-list size for large allowed sets (0 = always all).
     max_sve_steps: cap on ants * iterations * n_sves (iterations reduced above it).
