@@ -407,3 +407,23 @@ def test_snapshot_decode_equals_batch_decode():
             assert pa[0] == pb[0]
             assert [a.portable_choice(c) for c in pa[1]] == [b.portable_choice(c)
                                                               for c in pb[1]]
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 60))
+def test_pareto_filter_matches_definition(seed, n):
+    """The vectorized Pareto filter of the exact solver = the pairwise definition: drop a
+    label when another with the same (sites, direction, crew) has all times <= its own
+    (of exact duplicates the lowest index stays)."""
+    from truss_assembly.core.sequencing import _pareto
+    rng = np.random.default_rng(seed)
+    P = rng.integers(0, 2, (n, 3))
+    F = rng.integers(0, 3, (n, 3)).astype(float)
+    T = rng.integers(0, 3, n).astype(float)
+    ld, lc = rng.integers(-1, 2, n), rng.integers(0, 2, n)
+    vec = np.column_stack([T, F])
+    want = [a for a in range(n) if not any(
+        b != a and (P[b] == P[a]).all() and ld[b] == ld[a] and lc[b] == lc[a]
+        and (vec[b] <= vec[a]).all() and ((vec[b] < vec[a]).any() or b < a)
+        for b in range(n))]
+    assert _pareto(P, F, T, ld, lc).tolist() == want

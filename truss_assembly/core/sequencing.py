@@ -1774,27 +1774,38 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
 
 # ---------------------------------------------------------------------------- exact
 def _pareto(P, F, T, ld, lc):
-    """Indices of the labels not dominated by another with the same discrete key."""
+    """Indices of the labels not dominated by another with the same discrete key (robot
+    sites, last direction, last crew): b dominates a when all of b's times (T and the
+    free times F) are <= a's; of exactly equal ones the lowest index is kept. All groups
+    at once: the pairs within each group (sizes s: sum s^2 pairs, in blocks)."""
     L = len(T)
     if L <= 1:
         return np.arange(L)
     key = np.column_stack([P, ld, lc])
-    _, inv = np.unique(key, axis=0, return_inverse=True)
-    inv = inv.reshape(-1)
-    vec = np.column_stack([T, F])
+    order = np.lexsort(key.T[::-1])                  # stable: ascending index in a group
+    ks = key[order]
+    newg = np.ones(L, bool)
+    newg[1:] = (ks[1:] != ks[:-1]).any(axis=1)
+    gid = np.cumsum(newg) - 1
+    start = np.flatnonzero(newg)
+    size = np.diff(np.append(start, L))
+    vec = np.column_stack([T, F])[order]
+    sz = size[gid]                                   # group size of each sorted label
+    dominated = np.zeros(L, bool)
+    cand = np.flatnonzero(sz > 1)
+    block = max(1, 200_000 // max(1, int(sz.max())))
+    for c0 in range(0, len(cand), block):
+        a = cand[c0:c0 + block]
+        n_b = sz[a]
+        aa = np.repeat(a, n_b)
+        bb = start[gid[aa]] + (np.arange(len(aa)) - np.repeat(np.cumsum(n_b) - n_b, n_b))
+        va, vb = vec[aa], vec[bb]
+        le = (vb <= va + 1e-9).all(axis=1)
+        eq = (np.abs(vb - va) <= 1e-9).all(axis=1)
+        dom = le & ~(eq & (bb >= aa))
+        dominated[a] = np.bincount(aa[dom] - a[0], minlength=a[-1] - a[0] + 1)[a - a[0]] > 0
     keep = np.ones(L, bool)
-    order = np.argsort(inv, kind="stable")
-    bounds = np.flatnonzero(np.diff(inv[order])) + 1
-    for g in np.split(order, bounds):
-        if len(g) == 1:
-            continue
-        v = vec[g]
-        # dominated[a, b]: b dominates a (b <= a everywhere); break exact ties by index
-        le = (v[None, :, :] <= v[:, None, :] + 1e-9).all(axis=2)
-        eq = (np.abs(v[None, :, :] - v[:, None, :]) <= 1e-9).all(axis=2)
-        idx = np.arange(len(g))
-        dom = le & ~(eq & (idx[None, :] >= idx[:, None]))
-        keep[g[dom.any(axis=1)]] = False
+    keep[order[dominated]] = False
     return np.flatnonzero(keep)
 
 
