@@ -328,13 +328,38 @@ class DistanceTransferCost:
 class PairwiseTransferCost:
     """Adapter from a scalar function ``fn(robot_id, from_site, to_site, sites) -> s``
     (robot ids as in the fleet, site indices as in :class:`SiteTable`) with a cache, so
-    an expensive planner is queried once per (robot, from, to)."""
+    an expensive planner is queried once per (robot, from, to). ``cache`` maps (robot
+    fleet index, from, to) -> s; with at most ``DENSE_SITES`` sites the lookups are also
+    mirrored in a dense array (vectorized hits, only misses call ``fn``)."""
+
+    DENSE_SITES = 512
 
     def __init__(self, fn):
         self.fn = fn
         self.cache: dict[tuple[int, int, int], float] = {}
+        self._dense = None
 
     def __call__(self, robots, from_sites, to_sites, sites):
+        robots = np.asarray(robots, np.int64)
+        from_sites = np.asarray(from_sites, np.int64)
+        to_sites = np.asarray(to_sites, np.int64)
+        n = len(sites.xyz)
+        if n <= self.DENSE_SITES:
+            d = self._dense
+            if d is None or d.shape != (len(sites.robot_ids), n, n):
+                d = self._dense = np.full((len(sites.robot_ids), n, n), np.nan)
+                for (r, a, b), v in self.cache.items():
+                    d[r, a, b] = v
+            out = d[robots, from_sites, to_sites]
+            miss = np.flatnonzero(np.isnan(out))
+            if len(miss):
+                out[miss] = self._lookup(robots[miss], from_sites[miss], to_sites[miss],
+                                         sites)
+                d[robots[miss], from_sites[miss], to_sites[miss]] = out[miss]
+            return out
+        return self._lookup(robots, from_sites, to_sites, sites)
+
+    def _lookup(self, robots, from_sites, to_sites, sites):
         out = np.empty(len(robots))
         for i, key in enumerate(zip(robots.tolist(), from_sites.tolist(), to_sites.tolist())):
             v = self.cache.get(key)
