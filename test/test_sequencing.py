@@ -214,13 +214,28 @@ def paper_cell():
     return _cell(PAPER_075)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "open (issue 3): with the cell's 1.5 m site standoff every seed ends at 1770.96 s, "
-    "0.9 % above the exact optimum 1754.68 s (at 0.75 m: 20/20 seeds reach it)"))
-def test_aco_reaches_exact_optimum_at_the_cells_site_standoff():
-    opts, fleet, ex = _cell(PAPER)
-    r = Sequencer(opts).solve(PAPER, fleet, solver="aco", seed=0)
-    assert r.assembly_time_s == pytest.approx(ex.assembly_time_s, abs=1e-6)
+@pytest.fixture(scope="module")
+def paper_cell_15():
+    """The paper case as the cell builds it (install sites 1.5 m off the struts)."""
+    return _cell(PAPER)
+
+
+def test_aco_reaches_exact_optimum_at_the_cells_site_standoff(paper_cell_15):
+    """At 1.5 m the optimal orders need a non-greedy lower-level choice (an SVE whose
+    options tie on their end time but leave the crew at different sites): the greedy
+    per-SVE rule (beam 1) misses the optimum on every optimal order, the beam finds it."""
+    opts, fleet, ex = paper_cell_15
+    check_sequence(PAPER, ex, opts, fleet)
+    for seed in (0, 1, 2):
+        r = Sequencer(opts).solve(PAPER, fleet, solver="aco", seed=seed)
+        check_sequence(PAPER, r, opts, fleet)
+        assert r.assembly_time_s == pytest.approx(ex.assembly_time_s, abs=1e-6)
+        assert tuple(r.sve_order) in ex.optimal_orders
+    sq, prob = _problem(PAPER, fleet, replace(opts, aco=replace(opts.aco,
+                                                                lower_level_labels=1)))
+    ids = list(PAPER.sve_ids)
+    T, _ = sq._decode(prob, [[ids.index(x) for x in o] for o in ex.optimal_orders])
+    assert T.min() > ex.assembly_time_s + 1.0
 
 
 def test_aco_reaches_exact_optimum_on_paper_case(paper_cell):
@@ -370,3 +385,45 @@ def test_cache_reset_keeps_the_answer(monkeypatch):
 def test_aco_options_reject_negative(field):
     with pytest.raises(ValueError, match=field):
         AcoOptions(**{field: -1})
+
+
+def test_snapshot_decode_equals_batch_decode():
+    """Snapshot mode (an order is a walk of trie nodes) and the batch walk of the same
+    beam give the same values and plans; infeasible orders get inf in both."""
+    from itertools import permutations
+    opts, fleet = SequencerOptions(), FLEET
+    orders = [list(p) for p in permutations(range(PAPER.n_sves))][::37] + [[0, 0, 1, 2]]
+    sq, a = _problem(PAPER, fleet, opts)
+    _, b = _problem(PAPER, fleet, opts)
+    assert a.snap and a.beam == opts.aco.lower_level_labels > 1
+    b.snap = False
+    b._new_trie()
+    Ta, Pa = sq._decode(a, orders)
+    Tb, Pb = sq._decode(b, orders)
+    assert np.isfinite(Ta).any() and np.isinf(Ta).any()
+    np.testing.assert_allclose(Ta, Tb, rtol=0, atol=1e-9)
+    for pa, pb in zip(Pa, Pb):
+        if pa is not None:
+            assert pa[0] == pb[0]
+            assert [a.portable_choice(c) for c in pa[1]] == [b.portable_choice(c)
+                                                              for c in pb[1]]
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 60))
+def test_pareto_filter_matches_definition(seed, n):
+    """The vectorized Pareto filter of the exact solver = the pairwise definition: drop a
+    label when another with the same (sites, direction, crew) has all times <= its own
+    (of exact duplicates the lowest index stays)."""
+    from truss_assembly.core.sequencing import _pareto
+    rng = np.random.default_rng(seed)
+    P = rng.integers(0, 2, (n, 3))
+    F = rng.integers(0, 3, (n, 3)).astype(float)
+    T = rng.integers(0, 3, n).astype(float)
+    ld, lc = rng.integers(-1, 2, n), rng.integers(0, 2, n)
+    vec = np.column_stack([T, F])
+    want = [a for a in range(n) if not any(
+        b != a and (P[b] == P[a]).all() and ld[b] == ld[a] and lc[b] == lc[a]
+        and (vec[b] <= vec[a]).all() and ((vec[b] < vec[a]).any() or b < a)
+        for b in range(n))]
+    assert _pareto(P, F, T, ld, lc).tolist() == want

@@ -66,13 +66,25 @@ i is the last SVE with tasks.
 * eta ("assembly direction and time as heuristic information", section 3): with j's
   lower-level choice below, ``eta = 1 / (1 + idle / install_time_s)`` where idle = time
   j adds beyond its own installs (waits for robots, crew / direction-change gaps: the
-  direction enters here). ``time_beta = 0`` gives the paper's eq. 2 exactly.
-* Lower level (direction, start strut, crew), a deterministic rule: every option of j is
-  evaluated and the one whose last install ends earliest is used (ties: smallest sum of
-  the crew's free times, then direction / start / crew order). An ant's plan is thus a
-  function of its SVE order; a trie of order prefixes memoises the steps.
-  This rule is greedy per SVE: an instance can need a non-greedy lower-level choice to
-  reach the exact optimum (the exact solver does not have that restriction).
+  direction enters here); with the beam below, T and idle are those of the prefix's
+  best label before and after j (omega reads the best label's robots too).
+  ``time_beta = 0`` gives the paper's eq. 2 exactly.
+* Lower level (direction, start strut, crew), a deterministic beam over the SVE order:
+  each order prefix holds up to B = ``lower_level_labels`` partial plans (labels: robot
+  sites and free times, end of the last install, last direction and crew). The next SVE
+  j is applied to every label with every option of j; the results are ranked by the end
+  of j's last install (ties: smallest sum of the crew's free times, then label / option
+  order), only the best of each distinct (robot sites, direction, crew set) is kept, and
+  the first B form the new prefix's labels; the order's value is its best final label.
+  B = 1 is the greedy per-SVE rule (earliest end). Why a beam: options that tie (or
+  nearly) on j's end time can leave the crew at different sites, and the next SVEs
+  decide which was right -- on the paper case at the cell's 1.5 m site standoff every
+  optimal order needs such a non-greedy start strut, and with B = 1 no seed reaches
+  the optimum (B = 2: all). An ant's plan is thus a function of its SVE order; a trie
+  of order prefixes memoises the steps (and, on instances of at most
+  ``lower_level_max_sves`` SVEs, each prefix's state: an ant is then just a trie node,
+  and eq. 2's factors omega, S, eta are computed once per node). The beam is a
+  heuristic too (the exact solver keeps every Pareto-optimal label).
 * Deposit (eqs. 5-7): after all m ants, ``sigma <- (1 - rho) sigma`` and each ant adds
   ``W / L_k`` on every transition (i, j) it used, with ``L_k = 1 + (T_k - T_lb) /
   install_time_s``: the assembly quality measured as the time above an admissible lower
@@ -90,8 +102,9 @@ i is the last SVE with tasks.
   by centroid distance are considered; the first SVE is chosen from all),
   ``local_search_ants`` ("past the paper": best-improvement local search on the SVE
   order -- insertion, swap and segment-reversal moves, every neighbour decoded with the
-  same lower-level rule and objective -- from the ``local_search_ants`` best distinct ants
-  of every iteration and from every ant of the first; only for at most
+  same lower level and objective, a neighbour abandoned as soon as its prefix plus the
+  remaining installs back to back exceeds the current value -- from the
+  ``local_search_ants`` best distinct ants of every iteration; only for at most
   ``local_search_max_sves`` SVEs; 0 = ACO alone) and ``max_sve_steps`` (iterations are
   capped at ``max(1, max_sve_steps // (ants * n_sves))``: 10 at 1,000 SVEs; the paper
   case always runs the full N_max).
@@ -124,9 +137,13 @@ from truss_assembly.core.truss import Truss
 CLOCKWISE = 1          #: paper's "+" assembly direction
 COUNTER_CLOCKWISE = -1  #: paper's "-" assembly direction
 SOLVERS = ("aco", "exact", "greedy", "random")
-#: options kept in the cache before the colony drops it between iterations (memory bound:
-#: ~150 bytes each; large trusses build a new option set per SVE and remaining-strut set)
-POOL_LIMIT = 400_000
+#: options kept in the cache before the colony drops it (memory bound: ~190 bytes each,
+#: ~0.4 GB; a 1,000-SVE octet beam builds ~1.1 M options: one set per SVE and set of
+#: remaining struts, ~22 sets per SVE)
+POOL_LIMIT = 2_000_000
+#: lower-level beam: full results are computed for this many x beam earliest-ending
+#: options per child before the beam is chosen among them
+BEAM_SCAN = 4
 
 
 # ---------------------------------------------------------------------------- options
@@ -167,10 +184,13 @@ class AcoOptions:
     time_beta: exponent of the time heuristic eta in eq. 2 (0 = the paper's eq. 2).
     elitist_weight: extra deposit of the best-so-far (multiples of W / L_best); 0 = paper.
     seed_with_greedy: start best-so-far from the greedy solution.
-    local_search_ants: ants per iteration improved by local search (0 = ACO alone).
+    local_search_ants: best distinct ants per iteration improved by local search (0 = ACO
+        alone).
     local_search_max_sves: no local search on trusses with more SVEs.
     candidates: candidate-list size for large allowed sets (0 = always all).
     max_sve_steps: cap on ants * iterations * n_sves (iterations reduced above it).
+    lower_level_labels: lower-level beam width B (labels kept per SVE-order prefix; 1 =
+        the greedy per-SVE rule); lower_level_max_sves: beam only up to this many SVEs.
     """
 
     ants: int = 15
@@ -186,8 +206,10 @@ class AcoOptions:
     seed_with_greedy: bool = True
     local_search_ants: int = 1
     local_search_max_sves: int = 12
-    candidates: int = 4
+    candidates: int = 3
     max_sve_steps: int = 150_000
+    lower_level_labels: int = 2
+    lower_level_max_sves: int = 12
 
     def __post_init__(self):
         if self.ants < 1 or self.iterations < 1:
@@ -197,7 +219,8 @@ class AcoOptions:
         if self.initial_pheromone <= 0 or self.deposit_w < 0:
             raise ValueError("AcoOptions: initial_pheromone > 0 and deposit_w >= 0 required")
         for k in ("time_beta", "elitist_weight", "local_search_ants", "local_search_max_sves",
-                  "candidates", "max_sve_steps"):
+                  "candidates", "max_sve_steps", "lower_level_labels",
+                  "lower_level_max_sves"):
             v = getattr(self, k)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"AcoOptions.{k} must be finite and >= 0, got {v!r}")
@@ -305,13 +328,38 @@ class DistanceTransferCost:
 class PairwiseTransferCost:
     """Adapter from a scalar function ``fn(robot_id, from_site, to_site, sites) -> s``
     (robot ids as in the fleet, site indices as in :class:`SiteTable`) with a cache, so
-    an expensive planner is queried once per (robot, from, to)."""
+    an expensive planner is queried once per (robot, from, to). ``cache`` maps (robot
+    fleet index, from, to) -> s; with at most ``DENSE_SITES`` sites the lookups are also
+    mirrored in a dense array (vectorized hits, only misses call ``fn``)."""
+
+    DENSE_SITES = 512
 
     def __init__(self, fn):
         self.fn = fn
         self.cache: dict[tuple[int, int, int], float] = {}
+        self._dense = None
 
     def __call__(self, robots, from_sites, to_sites, sites):
+        robots = np.asarray(robots, np.int64)
+        from_sites = np.asarray(from_sites, np.int64)
+        to_sites = np.asarray(to_sites, np.int64)
+        n = len(sites.xyz)
+        if n <= self.DENSE_SITES:
+            d = self._dense
+            if d is None or d.shape != (len(sites.robot_ids), n, n):
+                d = self._dense = np.full((len(sites.robot_ids), n, n), np.nan)
+                for (r, a, b), v in self.cache.items():
+                    d[r, a, b] = v
+            out = d[robots, from_sites, to_sites]
+            miss = np.flatnonzero(np.isnan(out))
+            if len(miss):
+                out[miss] = self._lookup(robots[miss], from_sites[miss], to_sites[miss],
+                                         sites)
+                d[robots[miss], from_sites[miss], to_sites[miss]] = out[miss]
+            return out
+        return self._lookup(robots, from_sites, to_sites, sites)
+
+    def _lookup(self, robots, from_sites, to_sites, sites):
         out = np.empty(len(robots))
         for i, key in enumerate(zip(robots.tolist(), from_sites.tolist(), to_sites.tolist())):
             v = self.cache.get(key)
@@ -449,39 +497,120 @@ class _OptionSet:
 
 class _Trie:
     """Memo of decoded SVE-order prefixes: the lower-level rule is deterministic, so the
-    step "prefix node, next SVE j" always yields the same option and times. Node 0 is the
-    empty prefix; ``step(nodes, js)`` returns the child node ids (-1 = not known yet),
-    ``add`` stores a computed step (its option pool index and ``evaluate`` row)."""
+    step "prefix node, next SVE j" always yields the same labels. Node 0 is the empty
+    prefix; ``step(nodes, js)`` returns the child node ids (-1 = not known yet).
 
-    def __init__(self, width: int):
+    Each node holds a *label set* (the lower level's beam, :meth:`_Problem.expand`):
+    labels ``llo[v] .. lhi[v] - 1`` of the label store, best first. A label is one partial
+    plan of the prefix: robot sites ``LP`` / free times ``LF`` (R+1 columns, dummy robot
+    last; s), end of the last install ``LT`` (s), last direction ``Ld``, crew bits ``Lc``
+    and size ``Lk``, and its parent label ``Lpar`` with the option ``Lopt`` (pool index)
+    that made it from there (-1 at a root), so a label's choices are its parent chain.
+    """
+
+    def __init__(self, r1: int, snap_shape=None):
         self.kids: dict[tuple[int, int], int] = {}
+        self.snap_shape = snap_shape        # (S, n): keep per-node snapshots
+        self.has_snap = np.zeros(1024, bool)
+        if snap_shape is not None:
+            S, n = snap_shape
+            self.S_inst = np.zeros((1024, S + 1), bool)
+            self.S_asm = np.zeros((1024, n + 1), bool)
+            self.S_fr = np.zeros((1024, n + 1), bool)
+            self.S_order = np.zeros((1024, n), np.int64)
+            self.S_choice = np.zeros((1024, n), np.int64)
+            self.S_npos = np.zeros(1024, np.int64)
+            self.S_last = np.zeros(1024, np.int64)
+            self.S_first = np.zeros(1024, bool)
+            self.S_done = np.zeros(1024, bool)
         self.free: dict[int, tuple] = {}     # node -> SVEs its step completed for free
-        self.oi = np.zeros(1024, np.int64)
-        self.out = np.zeros((1024, width))
-        self.n = 1
+        self.llo = np.zeros(1024, np.int64)
+        self.lhi = np.zeros(1024, np.int64)
+        self.n = 0
+        self.nl = 0
+        self.LP = np.zeros((1024, r1), np.int64)
+        self.LF = np.zeros((1024, r1))
+        self.LT = np.zeros(1024)
+        self.Ld = np.zeros(1024, np.int64)
+        self.Lc = np.zeros(1024, np.int64)
+        self.Lk = np.zeros(1024, np.int64)
+        self.Lpar = np.zeros(1024, np.int64)
+        self.Lopt = np.zeros(1024, np.int64)
+
+    _LAB = ("LP", "LF", "LT", "Ld", "Lc", "Lk", "Lpar", "Lopt")
+    _SNAP = ("S_inst", "S_asm", "S_fr", "S_order", "S_choice", "S_npos", "S_last", "S_first",
+             "S_done")
+
+    def save_snap(self, nodes, b) -> None:
+        """Snapshot of the prefix part of batch ``b``'s lanes (lane i is at ``nodes[i]``):
+        installed / assembled / frontier sets, order, choices, last SVE, first flag."""
+        self.S_inst[nodes], self.S_asm[nodes], self.S_fr[nodes] = (
+            b.installed, b.assembled, b.frontier)
+        self.S_order[nodes], self.S_choice[nodes] = b.order, b.choice
+        self.S_npos[nodes], self.S_last[nodes], self.S_first[nodes] = b.npos, b.last, b.first
+        self.S_done[nodes] = b.assembled[:, :-1].all(axis=1)
+        self.has_snap[nodes] = True
 
     def step(self, nodes, js) -> np.ndarray:
         g = self.kids.get
         return np.array([g((a, b), -1) for a, b in zip(nodes.tolist(), js.tolist())],
                         np.int64)
 
-    def detached(self, k: int) -> np.ndarray:
-        """k fresh nodes for prefixes not in the trie (after a cache reset)."""
-        return self.add(np.full(k, -1), np.arange(-k, 0), np.zeros(k, np.int64),
-                        np.zeros((k, self.out.shape[1])))
+    def best(self, nodes) -> np.ndarray:
+        """Label id of each node's best label."""
+        return self.llo[nodes]
 
-    def add(self, nodes, js, ois, outs) -> np.ndarray:
-        k = len(ois)
-        if self.n + k > len(self.oi):
+    def new_nodes(self, counts, P, F, T, ld, lc, lk, par, opt) -> np.ndarray:
+        """Nodes with ``counts[i]`` labels each (label arrays concatenated in node order,
+        best first within a node); returns the node ids."""
+        k, L = len(counts), len(T)
+        if self.n + k > len(self.llo):
             cap = 2 * (self.n + k)
-            self.oi = np.resize(self.oi, cap)
-            self.out = np.resize(self.out, (cap, self.out.shape[1]))
+            self.llo = np.resize(self.llo, cap)
+            self.lhi = np.resize(self.lhi, cap)
+            self.has_snap = np.concatenate([self.has_snap,
+                                            np.zeros(cap - len(self.has_snap), bool)])
+            if self.snap_shape is not None:
+                for f in self._SNAP:
+                    a = getattr(self, f)
+                    setattr(self, f, np.resize(a, (cap,) + a.shape[1:]))
+        if self.nl + L > len(self.LT):
+            cap = 2 * (self.nl + L)
+            for f in self._LAB:
+                a = getattr(self, f)
+                setattr(self, f, np.resize(a, (cap,) + a.shape[1:]))
+        sl = slice(self.nl, self.nl + L)
+        for f, v in zip(self._LAB, (P, F, T, ld, lc, lk, par, opt)):
+            getattr(self, f)[sl] = v
         ids = np.arange(self.n, self.n + k)
-        self.oi[ids], self.out[ids] = ois, outs
+        ends = self.nl + np.cumsum(counts)
+        self.llo[ids], self.lhi[ids] = ends - counts, ends
+        self.n += k
+        self.nl += L
+        return ids
+
+    def roots(self, b) -> np.ndarray:
+        """One fresh node per lane of batch ``b``, holding the lane's state as its single
+        label (the empty prefix, or a prefix no longer in the trie after a cache reset)."""
+        m = len(b.T)
+        return self.new_nodes(np.ones(m, np.int64), b.P, b.F, b.T, b.ldir, b.lcrew, b.lk,
+                              np.full(m, -1), np.full(m, -1))
+
+    def add_children(self, nodes, js, counts, *labels) -> np.ndarray:
+        ids = self.new_nodes(counts, *labels)
         for a, b, c in zip(nodes.tolist(), js.tolist(), ids.tolist()):
             self.kids[(a, b)] = c
-        self.n += k
         return ids
+
+    def chain(self, node: int) -> list:
+        """Pool options along the parent chain of ``node``'s best label, first SVE first
+        (stops at a root label: after a cache reset only the tail is known)."""
+        out = []
+        lab = int(self.llo[node])
+        while self.Lpar[lab] >= 0:
+            out.append(int(self.Lopt[lab]))
+            lab = int(self.Lpar[lab])
+        return out[::-1]
 
 
 class _Problem:
@@ -533,8 +662,24 @@ class _Problem:
         self._opt_cache: dict = {}
         self.sets: list[_OptionSet] = []
         self._templates: dict = {}
-        self.trie = _Trie(self.K + 1)
+        ao = opts.aco
+        #: lower-level beam width: labels kept per prefix (module doc)
+        self.beam = int(ao.lower_level_labels) if self.n <= ao.lower_level_max_sves else 1
+        self.beam = max(1, self.beam)
+        #: snapshot mode (small instances with a beam): trie nodes keep their prefix
+        #: state, so an ant or a decoded order is just a trie node (:func:`_colony`)
+        self.snap = self.beam > 1
+        self._hash_w = np.random.default_rng(0x5EC).integers(
+            1, 2**62, self.R + 3, dtype=np.int64) | 1     # fixed: not the caller's rng
+        self._new_trie()
         self.order_memo: dict = {}
+
+    def _new_trie(self) -> None:
+        self.trie = _Trie(self.R + 1, (self.S, self.n) if self.snap else None)
+        b = _Batch.start(self, 1)
+        self.trie.roots(b)       # node 0: the empty prefix
+        if self.snap:
+            self.trie.save_snap(np.zeros(1, np.int64), b)
 
     # -- options of SVE j given which of its struts are installed
     def option_sets(self, installed_rows: np.ndarray, js) -> list[_OptionSet]:
@@ -654,7 +799,7 @@ class _Problem:
         self.pool = _Pool()
         self._opt_cache = {}
         self.sets = []
-        self.trie = _Trie(self.K + 1)
+        self._new_trie()
         self.order_memo = {}
 
     def portable(self, plan):
@@ -696,9 +841,10 @@ class _Problem:
         return inst[self.sve_strut_pad].all(axis=1)
 
     # -- vectorized time model: every option of G (state, option set) segments
-    def evaluate_sets(self, P, F, T, last_dir, last_crew, first, sets):
+    def evaluate_sets(self, P, F, T, last_dir, last_crew, first, sets, sidx=None):
         """Segment g = state row g (``P``, ``F`` (G, R+1), ``T``, last direction / crew
-        bits, ``first``) with option set ``sets[g]``; its lanes are all that set's options.
+        bits, ``first``) with option set ``sets[g]`` (or ``sets[sidx[g]]`` when ``sidx``
+        is given: segments sharing option sets); its lanes are all that set's options.
         Arrivals ``F_r + cost(r, P_r, s)`` are computed once per (segment, robot, remaining
         strut) -- the only state-dependent transfers -- and gathered per option.
 
@@ -706,17 +852,21 @@ class _Problem:
         max-plus inputs and ``tend`` (L,) the end of each option's last install; the full
         result of lanes ``sub`` is :meth:`full` ``(idx[sub], x[sub])``."""
         pool, tm, R, Q = self.pool, self.tm, self.R, self.Q
-        G = len(sets)
-        cnt = np.fromiter((s.hi - s.lo for s in sets), np.int64, G)
-        lo = np.fromiter((s.lo for s in sets), np.int64, G)
+        U = len(sets)
+        cnt = np.fromiter((s.hi - s.lo for s in sets), np.int64, U)
+        lo = np.fromiter((s.lo for s in sets), np.int64, U)
+        nr = np.fromiter((s.nr for s in sets), np.int64, U)
+        inst = np.zeros((U, Q), np.int64)
+        for g, s in enumerate(sets):
+            inst[g, :s.nr] = s.inst
+        if sidx is not None:
+            sidx = np.asarray(sidx, np.int64)
+            cnt, lo, nr, inst = cnt[sidx], lo[sidx], nr[sidx], inst[sidx]
+        G = len(cnt)
         seg = np.repeat(np.arange(G), cnt)
         start = np.cumsum(cnt) - cnt
         idx = lo[seg] + (np.arange(len(seg)) - start[seg])
         # arrivals (G, R, Q) at each segment's remaining struts
-        nr = np.fromiter((s.nr for s in sets), np.int64, G)
-        inst = np.zeros((G, Q), np.int64)
-        for g, s in enumerate(sets):
-            inst[g, :s.nr] = s.inst
         valid = np.arange(Q)[None, :] < nr[:, None]
         gg, qq = np.nonzero(valid)
         rr = np.repeat(np.arange(R)[None, :], len(gg), axis=0).ravel()
@@ -738,12 +888,13 @@ class _Problem:
         T, column 1 + i the new free time of crew slot i (see :meth:`options`)."""
         return (self.pool.M[idx] + x[:, None, :]).max(axis=2)
 
-    def best_of_sets(self, P, F, T, last_dir, last_crew, first, sets):
+    def best_of_sets(self, P, F, T, last_dir, last_crew, first, sets, sidx=None):
         """Per segment, the lower-level choice (:func:`_segment_best` order: earliest end,
         then smallest sum of crew free times, then lowest option): (pool index, full
         result row) for every segment; full results are computed for near-ties only."""
-        idx, seg, x, tend = self.evaluate_sets(P, F, T, last_dir, last_crew, first, sets)
-        G = len(sets)
+        idx, seg, x, tend = self.evaluate_sets(P, F, T, last_dir, last_crew, first, sets,
+                                               sidx)
+        G = len(sets) if sidx is None else len(sidx)
         t = np.round(tend, 6)
         tmin = np.full(G, np.inf)
         np.minimum.at(tmin, seg, t)
@@ -751,6 +902,65 @@ class _Problem:
         out = self.full(idx[near], x[near])
         sel = _segment_best(seg[near], out, G)
         return idx[near[sel]], out[sel]
+
+    def expand(self, nodes, js, first, sets) -> np.ndarray:
+        """Child label sets of trie ``nodes[g]`` assembling the SVE of option set
+        ``sets[g]`` (SVE ``js[g]``; ``first[g]``: nothing installed yet), added to the
+        trie as new nodes (ids returned). Every label of the node is combined
+        with every option (all in one :meth:`evaluate_sets`); the children are ranked by
+        the lower-level order of :func:`_segment_best` (earliest end of the SVE's last
+        install, then smallest sum of the crew's free times, then lowest lane), one label
+        per distinct (robot sites, direction, crew set) is kept -- the best -- and the
+        first ``beam`` of them form the child's label set (beam 1: the greedy rule)."""
+        tr, R = self.trie, self.R
+        G = len(nodes)
+        lo, cnt = tr.llo[nodes], tr.lhi[nodes] - tr.llo[nodes]
+        grp = np.repeat(np.arange(G), cnt)
+        lab = lo[grp] + (np.arange(len(grp)) - (np.cumsum(cnt) - cnt)[grp])
+        P, F, T = tr.LP[lab], tr.LF[lab], tr.LT[lab]
+        ld, lc, fst = tr.Ld[lab], tr.Lc[lab], np.asarray(first)[grp]
+        if self.beam == 1:
+            oi, out = self.best_of_sets(P, F, T, ld, lc, fst, sets, grp)
+            rows = np.arange(G)
+            src, counts = rows, np.ones(G, np.int64)
+        else:
+            idx, seg, x, tend = self.evaluate_sets(P, F, T, ld, lc, fst, sets, grp)
+            g = grp[seg]
+            # full results only for the BEAM_SCAN * beam earliest-ending lanes per child
+            t = np.round(tend, 6)
+            o = np.lexsort((t, g))
+            near = o[np.arange(len(o)) - np.searchsorted(g[o], g[o], "left")
+                     < BEAM_SCAN * self.beam]
+            idx, seg, x, g, t = idx[near], seg[near], x[near], g[near], t[near]
+            out = self.full(idx, x)
+            P2, F2 = P[seg], F[seg]
+            self.commit(P2, F2, np.arange(len(idx)), idx, out)
+            fsum = np.where(np.isfinite(out[:, 1:]), out[:, 1:], 0.0).sum(axis=1)
+            o = np.lexsort((np.arange(len(t)), fsum, t, g))
+            # one label per (child, robot sites, direction, crew set): a 64-bit hash (a
+            # collision only drops a label from the beam, never a wrong time)
+            with np.errstate(over="ignore"):
+                key = ((P2[:, :R] * self._hash_w[:R]).sum(axis=1)
+                       + self.pool.dir[idx] * self._hash_w[R]
+                       + self.pool.bits[idx] * self._hash_w[R + 1]
+                       + g * self._hash_w[R + 2])
+            _, firsts = np.unique(key[o], return_index=True)
+            o = o[np.sort(firsts)]                       # best per key, still ranked
+            go = g[o]
+            rank = np.arange(len(o)) - np.searchsorted(go, go, "left")
+            sel = o[rank < self.beam]
+            counts = np.bincount(g[sel], minlength=G)
+            oi, src = idx[sel], seg[sel]
+            out = out[sel]
+            P, F = P2[sel], F2[sel]
+            rows = None
+        if rows is not None:
+            P, F = P[src].copy(), F[src].copy()
+            self.commit(P, F, rows, oi, out)
+        lk = self.pool.cmask[oi].sum(axis=1)
+        return tr.add_children(nodes, js, counts, P, F, out[:, 0],
+                               self.pool.dir[oi].astype(np.int64), self.pool.bits[oi], lk,
+                               lab[src], oi)
 
     # -- vectorized time model over lanes (one option per lane)
     def evaluate(self, P, F, T, last_dir, last_crew, first, oi):
@@ -924,6 +1134,27 @@ class _Batch:
         b.npos = np.zeros(m, np.int64)
         return b
 
+    @classmethod
+    def from_snap(cls, prob: _Problem, nodes) -> _Batch:
+        """Lanes at trie ``nodes`` (snapshot mode): prefix state from the snapshots,
+        robots and times from each node's best label."""
+        tr = prob.trie
+        b = cls.__new__(cls)
+        lab = tr.best(nodes)
+        b.P, b.F, b.T = tr.LP[lab], tr.LF[lab], tr.LT[lab]
+        b.ldir, b.lcrew, b.lk = tr.Ld[lab], tr.Lc[lab], tr.Lk[lab]
+        b.installed, b.assembled, b.frontier = tr.S_inst[nodes], tr.S_asm[nodes], tr.S_fr[nodes]
+        b.order, b.choice = tr.S_order[nodes], tr.S_choice[nodes]
+        b.npos, b.last, b.first = tr.S_npos[nodes], tr.S_last[nodes], tr.S_first[nodes]
+        return b
+
+    def take(self, rows) -> _Batch:
+        """A new batch of lanes ``rows`` (copies)."""
+        b = _Batch.__new__(_Batch)
+        for f in self.__slots__:
+            setattr(b, f, getattr(self, f)[rows])
+        return b
+
     def copy(self) -> _Batch:
         b = _Batch.__new__(_Batch)
         for f in self.__slots__:
@@ -957,6 +1188,19 @@ class _Batch:
         self.last[rows] = js
         self.installed[rows[:, None], prob.sve_strut_pad[js]] = True
         self._mark(prob, rows, js, ois)
+
+    def apply_label(self, prob: _Problem, rows, js, labs) -> None:
+        """Lanes ``rows`` assemble SVEs ``js`` and take trie labels ``labs`` as their
+        state (robots, times, last direction / crew); free SVEs follow at once."""
+        tr = prob.trie
+        rows = np.asarray(rows, np.int64)
+        js = np.asarray(js, np.int64)
+        self.P[rows], self.F[rows], self.T[rows] = tr.LP[labs], tr.LF[labs], tr.LT[labs]
+        self.ldir[rows], self.lcrew[rows], self.lk[rows] = tr.Ld[labs], tr.Lc[labs], tr.Lk[labs]
+        self.first[rows] = False
+        self.last[rows] = js
+        self.installed[rows[:, None], prob.sve_strut_pad[js]] = True
+        self._mark(prob, rows, js, tr.Lopt[labs])
 
     def _mark(self, prob, rows, js, ois):
         n = prob.n
@@ -1018,6 +1262,21 @@ def _plan_of(b: _Batch, row: int):
     return b.order[row, :k].tolist(), b.choice[row, :k].tolist()
 
 
+def _plan_at(prob: _Problem, b: _Batch, row: int, node: int):
+    """Plan of lane ``row`` that walked the trie to ``node``: its order, and the choices
+    of the node's best label (with a beam, the best label's parents need not be the
+    labels the lane passed through; beam 1: they are, and the lane's own choices are
+    kept, which stay valid across a cache reset)."""
+    order, choice = _plan_of(b, row)
+    if prob.beam == 1:
+        return order, choice
+    chain = prob.trie.chain(node)
+    if len(chain) != sum(c >= 0 for c in choice):
+        raise AssertionError("internal: label chain does not match the lane's order")
+    it = iter(chain)
+    return order, [next(it) if c >= 0 else -1 for c in choice]
+
+
 # ---------------------------------------------------------------------------- colony
 def _segment_choice(seg: np.ndarray, w: np.ndarray, nseg: int, rng) -> np.ndarray:
     """Roulette choice within each segment: ``seg`` (sorted) labels entries of weights
@@ -1061,9 +1320,7 @@ def _children(prob: _Problem, b: _Batch, rows, js, nodes) -> np.ndarray:
         _, first, inv = np.unique(key, return_index=True, return_inverse=True)
         mr, mj, mn = mr[first], mj[first], mn[first]
         sets = prob.option_sets(b.installed[mr], mj)
-        oi, out = prob.best_of_sets(b.P[mr], b.F[mr], b.T[mr], b.ldir[mr], b.lcrew[mr],
-                                    b.first[mr], sets)
-        kid[miss] = prob.trie.add(mn, mj, oi, out)[inv.reshape(-1)]
+        kid[miss] = prob.expand(mn, mj, b.first[mr], sets)[inv.reshape(-1)]
     return kid
 
 
@@ -1072,10 +1329,15 @@ def _lower_step(prob: _Problem, b: _Batch, rows, js, nodes) -> np.ndarray:
     rule (:func:`_children`). Returns the lanes' new trie nodes."""
     rows = np.asarray(rows, np.int64)
     kid = _children(prob, b, rows, js, nodes)
-    before = b.npos[rows].copy()
-    b.apply(prob, rows, js, prob.trie.oi[kid], prob.trie.out[kid])
-    _note_free(prob, b, rows, kid, before)
+    _step_to(prob, b, rows, js, kid)
     return kid
+
+
+def _step_to(prob: _Problem, b: _Batch, rows, js, kid) -> None:
+    """Lanes ``rows`` assemble SVEs ``js``, taking the best label of trie node ``kid``."""
+    before = b.npos[rows].copy()
+    b.apply_label(prob, rows, js, prob.trie.best(kid))
+    _note_free(prob, b, rows, kid, before)
 
 
 def _note_free(prob: _Problem, b: _Batch, rows, kid, before) -> None:
@@ -1101,7 +1363,7 @@ def _walk(prob: _Problem, order):
             return None
         node = k
         seq.append(j)
-        ch.append(int(trie.oi[k]))
+        ch.append(0)
         done.add(j)
         for x in free[k]:
             seq.append(x)
@@ -1109,15 +1371,20 @@ def _walk(prob: _Problem, order):
             done.add(x)
     if len(done) != n:
         return None
-    return float(trie.out[node, 0]), (seq, ch)
+    it = iter(trie.chain(node))
+    ch = [next(it) if c >= 0 else -1 for c in ch]
+    return float(trie.LT[trie.best(node)]), (seq, ch)
 
 
-def _decode(prob: _Problem, orders) -> tuple[np.ndarray, list]:
-    """Assembly times of SVE orders (lists of SVE indices) with the lower-level rule of
-    :func:`_segment_best`, all orders as lanes of one batch. SVEs already assembled when
-    their turn comes (complete for free) are skipped; an order that names an SVE outside
-    the allowed set, or leaves SVEs unassembled, gets ``inf``. Returns the times and the
-    plans (None for infeasible ones). Whole orders are memoised per problem."""
+def _decode(prob: _Problem, orders, cut: float = math.inf) -> tuple[np.ndarray, list]:
+    """Assembly times of SVE orders (lists of SVE indices) with the lower level (the
+    beam of :meth:`_Problem.expand`), all orders as lanes of one batch. SVEs already
+    assembled when their turn comes (complete for free) are skipped; an order that names
+    an SVE outside the allowed set, or leaves SVEs unassembled, gets ``inf``. ``cut``:
+    a lane whose lower bound (its best label's end of the last install + every remaining
+    strut back to back) exceeds it stops and gets ``inf`` too (not memoised: it is only
+    known to be worse than ``cut``). Returns the times and the plans (None for
+    infeasible or cut ones). Whole orders are memoised per problem."""
     memo = prob.order_memo
     T = np.full(len(orders), np.inf)
     plans: list = [None] * len(orders)
@@ -1137,11 +1404,25 @@ def _decode(prob: _Problem, orders) -> tuple[np.ndarray, list]:
     J = np.full((m, max(steps, 1)), n, np.int64)
     for r, i in enumerate(todo):
         J[r, :len(orders[i])] = orders[i]
+    if prob.snap:
+        res = _decode_snap(prob, J, cut)
+        for r, i in enumerate(todo):
+            if res[r] is not None:
+                memo[tuple(orders[i])] = res[r]
+                T[i], plans[i] = res[r]
+        return T, plans
     b = _Batch.start(prob, m)
     ok = np.ones(m, bool)
     node = np.zeros(m, np.int64)
     lanes = np.arange(m)
+    inst_s = prob.tm.install_time_s
+    was_cut = np.zeros(m, bool)
     for t in range(steps):
+        if cut < math.inf and t:
+            rem = (~b.installed[:, :prob.S]).sum(axis=1)
+            c = ok & (b.T + inst_s * rem > cut + 1e-9)
+            was_cut |= c
+            ok &= ~c
         j = J[:, t]
         go = ok & (j < n)
         go &= ~b.assembled[lanes, j]                      # complete for free: skip
@@ -1153,10 +1434,45 @@ def _decode(prob: _Problem, orders) -> tuple[np.ndarray, list]:
             node[rows] = _lower_step(prob, b, rows, j[rows], node[rows])
     ok &= b.done()
     for r, i in enumerate(todo):
-        res = (float(b.T[r]), _plan_of(b, r)) if ok[r] else (math.inf, None)
-        memo[tuple(orders[i])] = res
+        res = (float(b.T[r]), _plan_at(prob, b, r, node[r])) if ok[r] else (math.inf, None)
+        if not was_cut[r]:
+            memo[tuple(orders[i])] = res
         T[i], plans[i] = res
     return T, plans
+
+
+def _decode_snap(prob: _Problem, J, cut: float) -> list:
+    """:func:`_decode` in snapshot mode: lanes are trie nodes walked along the orders
+    ``J`` (padded with n); returns per lane (value, plan), (inf, None) if infeasible,
+    None if cut (module doc of :func:`_decode`)."""
+    tr, n, S = prob.trie, prob.n, prob.S
+    m = len(J)
+    lanes = np.arange(m)
+    node = np.zeros(m, np.int64)
+    ok = np.ones(m, bool)
+    was_cut = np.zeros(m, bool)
+    inst_s = prob.tm.install_time_s
+    for t in range(J.shape[1]):
+        if cut < math.inf and t:
+            rem = (~tr.S_inst[node, :S]).sum(axis=1)
+            c = ok & (tr.LT[tr.best(node)] + inst_s * rem > cut + 1e-9)
+            was_cut |= c
+            ok &= ~c
+        j = J[:, t]
+        jc = np.minimum(j, n - 1)
+        asm = tr.S_asm[node]
+        go = ok & (j < n) & ~asm[lanes, jc]             # complete for free: skip
+        fr = tr.S_fr[node, :n] & ~asm[:, :n]
+        bad = go & fr.any(axis=1) & ~fr[lanes, jc]
+        ok &= ~bad
+        rows = np.flatnonzero(go & ~bad)
+        if len(rows):
+            node[rows] = _snap_children(prob, node[rows], j[rows])
+    ok &= tr.S_done[node]
+    T = tr.LT[tr.best(node)]
+    return [None if was_cut[r] else
+            ((float(T[r]), _snap_plan(prob, int(node[r]))) if ok[r] else (math.inf, None))
+            for r in range(m)]
 
 
 def _neighbours(seq: list, block: int) -> set:
@@ -1195,7 +1511,7 @@ def _local_search(prob: _Problem, plan, val: float, max_rounds: int = 50, block:
         cands = _neighbours(seq, block)
         cands.discard(tuple(seq))
         cands = sorted(cands)
-        T, plans = _decode(prob, [list(c) for c in cands])
+        T, plans = _decode(prob, [list(c) for c in cands], cut=val)
         evals += len(cands)
         i = int(np.argmin(T))
         if not T[i] < val - 1e-9:
@@ -1239,16 +1555,131 @@ def _reset_cache(prob: _Problem, best_plan, b: _Batch):
     return prob.resolve(pp) if pp is not None else None
 
 
+def _heuristics(prob: _Problem, b: _Batch, act, node, need_kid: bool):
+    """The state-dependent part of eq. 2 for lanes ``act`` of ``b`` (at trie nodes
+    ``node[act]``): candidate pairs (``ka`` index into act, SVE ``jj``) of the allowed
+    set (restricted by the candidate list), the heuristic factor ``h = omega^b S^c
+    eta^time_beta`` of each (the pheromone factor is the caller's) and the child trie
+    nodes ``kid`` (computed when ``need_kid`` or the time heuristic needs them, else
+    None)."""
+    ao, tm, n, R = prob.opts.aco, prob.tm, prob.n, prob.R
+    inst = tm.install_time_s
+    fr = b.frontier[act, :n] & ~b.assembled[act, :n]
+    empty = ~fr.any(axis=1)
+    if empty.any():                          # first SVE free
+        fr[empty] = ~b.assembled[act[empty], :n]
+    ka, jj = np.nonzero(fr)
+    if ao.candidates > 0 and len(ka) > ao.candidates:   # candidate list
+        lastj = b.last[act][ka]
+        d = np.linalg.norm(prob.centroids[jj] - prob.centroids[np.minimum(lastj, n - 1)],
+                           axis=1)
+        o = np.lexsort((jj, d, ka))
+        ka, jj, lastj = ka[o], jj[o], lastj[o]
+        rank = np.arange(len(ka)) - np.searchsorted(ka, ka, "left")
+        big = np.bincount(ka, minlength=len(act))[ka] > 2 * ao.candidates
+        keep = (rank < ao.candidates) | (lastj == n) | ~big   # first SVE: all
+        ka, jj = ka[keep], jj[keep]
+    kr = act[ka]
+    dist = np.linalg.norm(prob.sites.xyz[b.P[kr, :R]] - prob.centroids[jj][:, None, :],
+                          axis=2)
+    arr = np.sort(b.F[kr, :R] + tm.transfer_overhead_s + dist / tm.robot_speed_mps, axis=1)
+    kj = np.minimum(prob.need[jj], R)
+    qs = np.arange(R)[None, :]
+    ok = (arr <= b.T[kr][:, None] + qs * inst + 1e-9) | (qs >= kj[:, None])
+    omega = np.where(ok.all(axis=1), 1.0, 0.1)                  # eq. 3
+    lk = b.lk[kr]
+    S = np.where(lk == 0, 0.5,                                    # eq. 4
+                 np.where(kj < lk, 1.0, np.where(kj == lk, 0.5, 0.1)))
+    h = omega ** ao.beta * S ** ao.gamma
+    kid = None
+    if ao.time_beta > 0 or need_kid:
+        kid = _children(prob, b, kr, jj, node[kr])
+    if ao.time_beta > 0:        # time heuristic: idle time the SVE adds
+        bl = prob.trie.best(kid)
+        nins = prob.pool.nins[prob.trie.Lopt[bl]]
+        idle = prob.trie.LT[bl] - b.T[kr] - nins * inst
+        h = h * (1.0 + np.maximum(idle, 0.0) / max(inst, 1e-9)) ** -ao.time_beta
+    return ka, jj, h, kid
+
+
+class _NodeInfo:
+    """Per trie node (snapshot mode): what an ant there needs for eq. 2 -- candidate SVEs,
+    heuristic factors ``h`` (no pheromone), child nodes -- computed once per node from
+    the node's snapshot (all missing nodes of a step in one :func:`_heuristics`)."""
+
+    def __init__(self):
+        self.d: dict[int, tuple] = {}
+
+    def ensure(self, prob: _Problem, nodes) -> None:
+        tr, d = prob.trie, self.d
+        miss = np.unique(np.fromiter((v for v in nodes.tolist() if v not in d), np.int64))
+        if len(miss) == 0:
+            return
+        b = _Batch.from_snap(prob, miss)
+        ka, jj, h, kid = _heuristics(prob, b, np.arange(len(miss)), miss, need_kid=True)
+        new = ~tr.has_snap[kid]
+        if new.any():                   # snapshots of the new children
+            kn, first = np.unique(kid[new], return_index=True)
+            src = ka[new][first]
+            b2 = b.take(src)
+            _step_to(prob, b2, np.arange(len(src)), jj[new][first], kn)
+            tr.save_snap(kn, b2)
+        cut = np.searchsorted(ka, np.arange(1, len(miss)))
+        for v, a, w, k in zip(miss.tolist(), np.split(jj, cut), np.split(h, cut),
+                              np.split(kid, cut)):
+            d[v] = (a, w, k)
+
+
+def _snap_children(prob: _Problem, nodes, js) -> np.ndarray:
+    """Child trie nodes of (``nodes[i]``, SVE ``js[i]``) in snapshot mode, computing the
+    missing ones (and their snapshots) from the parents' snapshots."""
+    tr = prob.trie
+    kid = tr.step(nodes, js)
+    miss = np.flatnonzero(kid < 0)
+    if len(miss):
+        key = nodes[miss] * (prob.n + 1) + js[miss]
+        _, first, inv = np.unique(key, return_index=True, return_inverse=True)
+        mn, mj = nodes[miss][first], js[miss][first]
+        b = _Batch.from_snap(prob, mn)
+        rows = np.arange(len(mn))
+        k = _children(prob, b, rows, mj, mn)
+        _step_to(prob, b, rows, mj, k)
+        tr.save_snap(k, b)
+        kid[miss] = k[inv.reshape(-1)]
+    return kid
+
+
+def _snap_plan(prob: _Problem, node: int):
+    """Plan (SVE order, choices) of trie node ``node`` from its snapshot and label chain."""
+    tr = prob.trie
+    k = int(tr.S_npos[node])
+    order = tr.S_order[node, :k].tolist()
+    free = tr.S_choice[node, :k] < 0
+    it = iter(tr.chain(node))
+    return order, [-1 if f else next(it) for f in free.tolist()]
+
+
+def _lane_plan(prob: _Problem, b, node, r: int, uniform: bool):
+    """Plan of ant ``r``: from its trie node (snapshot mode, ``b`` is None), else from
+    its batch lane (random lanes: their own choices)."""
+    if b is None:
+        return _snap_plan(prob, int(node[r]))
+    return _plan_of(b, r) if uniform else _plan_at(prob, b, r, node[r])
+
+
 def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
     """ACO (uniform=False) or random restarts (uniform=True); the m ants walk in lockstep
-    so every step is one vectorized evaluation of all ants' candidate SVEs."""
+    so every step is one vectorized evaluation of all ants' candidate SVEs. With trie
+    snapshots (small instances, :attr:`_Problem.snap`) an ant is just its trie node and
+    eq. 2's state-dependent factors are computed once per node."""
     ao = prob.opts.aco
-    n, R, m = prob.n, prob.R, ao.ants
-    tm = prob.tm
-    inst = tm.install_time_s
+    n, m = prob.n, ao.ants
+    inst = prob.tm.install_time_s
     iters = max(1, min(ao.iterations, ao.max_sve_steps // max(1, m * n)))
     sigma = np.full((n + 1, n), ao.initial_pheromone)
     t_lb = _root_bound(prob)
+    snap = prob.snap and not uniform
+    infos = _NodeInfo() if snap else None
 
     def quality(T):
         """L_k of eq. 5 (see module doc): 1 + avoidable time in install durations."""
@@ -1262,19 +1693,42 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
     history, ants_best = [], math.inf
     ls_memo: dict = {}
     for it in range(1, iters + 1):
-        b = _Batch.start(prob, m)
         node = np.zeros(m, np.int64)
         tr_k, tr_i, tr_j = [], [], []
+        b = None if snap else _Batch.start(prob, m)
         while True:
+            if snap:                    # ants = trie nodes; per-node cached factors
+                tr = prob.trie
+                act = np.flatnonzero(~tr.S_done[node])
+                if len(act) == 0:
+                    break
+                nodes = node[act]
+                infos.ensure(prob, nodes)
+                nl = nodes.tolist()
+                parts = [infos.d[v] for v in nl]
+                cnt = np.fromiter((len(p[0]) for p in parts), np.int64, len(nl))
+                ka = np.repeat(np.arange(len(act)), cnt)
+                jj = np.concatenate([p[0] for p in parts])
+                h = np.concatenate([p[1] for p in parts])
+                kid = np.concatenate([p[2] for p in parts])
+                last = tr.S_last[nodes]
+                sg = sigma[last[ka], jj]
+                w = (sg if ao.alpha == 1 else sg ** ao.alpha) * h      # eq. 2
+                pick = _segment_choice(ka, w, len(act), rng)
+                tr_k.append(act)
+                tr_i.append(last)
+                tr_j.append(jj[pick])
+                node[act] = kid[pick]
+                continue
             act = np.flatnonzero(~b.done())
             if len(act) == 0:
                 break
-            fr = b.frontier[act, :n] & ~b.assembled[act, :n]
-            empty = ~fr.any(axis=1)
-            if empty.any():                          # first SVE free
-                fr[empty] = ~b.assembled[act[empty], :n]
-            ka, jj = np.nonzero(fr)
             if uniform:
+                fr = b.frontier[act, :n] & ~b.assembled[act, :n]
+                empty = ~fr.any(axis=1)
+                if empty.any():                          # first SVE free
+                    fr[empty] = ~b.assembled[act[empty], :n]
+                ka, jj = np.nonzero(fr)
                 pick = _segment_choice(ka, np.ones(len(ka)), len(act), rng)
                 chosen = jj[pick]
                 sets = prob.option_sets(b.installed[act], chosen)
@@ -1285,39 +1739,10 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
                                     b.lcrew[act], b.first[act], oi)
                 b.apply(prob, act, chosen, oi, out)
                 continue
-            if ao.candidates > 0 and len(ka) > ao.candidates:   # candidate list
-                lastj = b.last[act][ka]
-                d = np.linalg.norm(prob.centroids[jj] - prob.centroids[np.minimum(lastj, n - 1)],
-                                   axis=1)
-                o = np.lexsort((jj, d, ka))
-                ka, jj, lastj = ka[o], jj[o], lastj[o]
-                rank = np.arange(len(ka)) - np.searchsorted(ka, ka, "left")
-                big = np.bincount(ka, minlength=len(act))[ka] > 2 * ao.candidates
-                keep = (rank < ao.candidates) | (lastj == n) | ~big   # first SVE: all
-                ka, jj = ka[keep], jj[keep]
-            kr = act[ka]
             # ---- eq. 2: next SVE, numerator sigma^a omega^b S^c (eta^time_beta)
-            sg = sigma[b.last[kr], jj]
-            w = sg if ao.alpha == 1 else sg ** ao.alpha
-            dist = np.linalg.norm(prob.sites.xyz[b.P[kr, :R]]
-                                  - prob.centroids[jj][:, None, :], axis=2)
-            arr = np.sort(b.F[kr, :R] + tm.transfer_overhead_s
-                          + dist / tm.robot_speed_mps, axis=1)
-            kj = np.minimum(prob.need[jj], R)
-            qs = np.arange(R)[None, :]
-            ok = (arr <= b.T[kr][:, None] + qs * inst + 1e-9) | (qs >= kj[:, None])
-            omega = np.where(ok.all(axis=1), 1.0, 0.1)                  # eq. 3
-            lk = b.lk[kr]
-            S = np.where(lk == 0, 0.5,                                    # eq. 4
-                         np.where(kj < lk, 1.0, np.where(kj == lk, 0.5, 0.1)))
-            w = w * omega ** ao.beta * S ** ao.gamma
-            kid = None
-            if ao.time_beta > 0:        # time heuristic: idle time the SVE adds
-                kid = _children(prob, b, kr, jj, node[kr])
-                oi = prob.trie.oi[kid]
-                nins = prob.pool.nins[oi]
-                idle = prob.trie.out[kid, 0] - b.T[kr] - nins * inst
-                w = w * (1.0 + np.maximum(idle, 0.0) / max(inst, 1e-9)) ** -ao.time_beta
+            ka, jj, h, kid = _heuristics(prob, b, act, node, need_kid=False)
+            sg = sigma[b.last[act[ka]], jj]
+            w = (sg if ao.alpha == 1 else sg ** ao.alpha) * h
             pick = _segment_choice(ka, w, len(act), rng)
             chosen = jj[pick]
             tr_k.append(act)
@@ -1328,37 +1753,36 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
                 node[act] = _lower_step(prob, b, act, chosen, node[act])
             else:
                 kc = kid[pick]
-                before = b.npos[act].copy()
-                b.apply(prob, act, chosen, prob.trie.oi[kc], prob.trie.out[kc])
-                _note_free(prob, b, act, kc, before)
+                _step_to(prob, b, act, chosen, kc)
                 node[act] = kc
-            if prob.pool.n > POOL_LIMIT:        # bound the memory of large trusses
+            if prob.pool.n > POOL_LIMIT and prob.beam == 1:   # memory of large trusses
                 best_plan = _reset_cache(prob, best_plan, b)
-                node = prob.trie.detached(m)
+                node = prob.trie.roots(b)
                 ls_memo.clear()
         evals += m
-        T = b.T
+        T = prob.trie.LT[prob.trie.best(node)] if snap else b.T.copy()
         ib = int(np.argmin(T))
         history.append(float(T[ib]))
         ants_best = min(ants_best, float(T[ib]))
         if T[ib] < best_val - 1e-9:
-            best_val, best_plan, best_it = float(T[ib]), _plan_of(b, ib), it
-        if use_ls:      # the best distinct ants (all ants in the first iteration)
-            want = m if it == 1 else ao.local_search_ants
+            best_val, best_it = float(T[ib]), it
+            best_plan = _lane_plan(prob, b, node, ib, uniform)
+        if use_ls:      # the best distinct ants
             seen: set = set()
             for r in np.argsort(T, kind="stable").tolist():
-                key = tuple(b.order[r, :b.npos[r]].tolist())
+                key = tuple(_lane_plan(prob, b, node, r, uniform)[0])
                 if key in seen:
                     continue
                 seen.add(key)
                 hit = ls_memo.get(key)
                 if hit is None:
-                    p2, v2, e2 = _local_search(prob, _plan_of(b, r), float(T[r]))
+                    p2, v2, e2 = _local_search(prob, _lane_plan(prob, b, node, r, uniform),
+                                               float(T[r]))
                     evals += e2
                     hit = ls_memo[key] = (p2, v2)
                 if hit[1] < best_val - 1e-9:
                     best_plan, best_val, best_it = hit[0], hit[1], it
-                if len(seen) >= want:
+                if len(seen) >= ao.local_search_ants:
                     break
         if not uniform:   # eqs. 5-7 (+ elitist deposit, see module doc)
             sigma *= 1.0 - ao.evaporation_rho
@@ -1375,27 +1799,38 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
 
 # ---------------------------------------------------------------------------- exact
 def _pareto(P, F, T, ld, lc):
-    """Indices of the labels not dominated by another with the same discrete key."""
+    """Indices of the labels not dominated by another with the same discrete key (robot
+    sites, last direction, last crew): b dominates a when all of b's times (T and the
+    free times F) are <= a's; of exactly equal ones the lowest index is kept. All groups
+    at once: the pairs within each group (sizes s: sum s^2 pairs, in blocks)."""
     L = len(T)
     if L <= 1:
         return np.arange(L)
     key = np.column_stack([P, ld, lc])
-    _, inv = np.unique(key, axis=0, return_inverse=True)
-    inv = inv.reshape(-1)
-    vec = np.column_stack([T, F])
+    order = np.lexsort(key.T[::-1])                  # stable: ascending index in a group
+    ks = key[order]
+    newg = np.ones(L, bool)
+    newg[1:] = (ks[1:] != ks[:-1]).any(axis=1)
+    gid = np.cumsum(newg) - 1
+    start = np.flatnonzero(newg)
+    size = np.diff(np.append(start, L))
+    vec = np.column_stack([T, F])[order]
+    sz = size[gid]                                   # group size of each sorted label
+    dominated = np.zeros(L, bool)
+    cand = np.flatnonzero(sz > 1)
+    block = max(1, 200_000 // max(1, int(sz.max())))
+    for c0 in range(0, len(cand), block):
+        a = cand[c0:c0 + block]
+        n_b = sz[a]
+        aa = np.repeat(a, n_b)
+        bb = start[gid[aa]] + (np.arange(len(aa)) - np.repeat(np.cumsum(n_b) - n_b, n_b))
+        va, vb = vec[aa], vec[bb]
+        le = (vb <= va + 1e-9).all(axis=1)
+        eq = (np.abs(vb - va) <= 1e-9).all(axis=1)
+        dom = le & ~(eq & (bb >= aa))
+        dominated[a] = np.bincount(aa[dom] - a[0], minlength=a[-1] - a[0] + 1)[a - a[0]] > 0
     keep = np.ones(L, bool)
-    order = np.argsort(inv, kind="stable")
-    bounds = np.flatnonzero(np.diff(inv[order])) + 1
-    for g in np.split(order, bounds):
-        if len(g) == 1:
-            continue
-        v = vec[g]
-        # dominated[a, b]: b dominates a (b <= a everywhere); break exact ties by index
-        le = (v[None, :, :] <= v[:, None, :] + 1e-9).all(axis=2)
-        eq = (np.abs(v[None, :, :] - v[:, None, :]) <= 1e-9).all(axis=2)
-        idx = np.arange(len(g))
-        dom = le & ~(eq & (idx[None, :] >= idx[:, None]))
-        keep[g[dom.any(axis=1)]] = False
+    keep[order[dominated]] = False
     return np.flatnonzero(keep)
 
 
@@ -1435,7 +1870,7 @@ def _label_search(prob: _Problem, ub: float, fixed=None, max_listed: int = 1):
         for j in cands:
             s = prob.options(int(j), base.installed[0])
             idx, seg, x, tend = prob.evaluate_sets(P, F, T, ld, lc, np.full(L, base.first[0]),
-                                                   [s] * L)
+                                                   [s], np.zeros(L, np.int64))
             child = base.copy()
             child.apply(prob, [0], [int(j)], [s.lo], np.zeros((1, prob.K + 1)))
             lb = tend + inst * (remaining - s.nr) + prob.crew_gap_bound(
@@ -1590,7 +2025,10 @@ def sequencer_options_from_config(cfg) -> SequencerOptions:
             local_search_max_sves=g("aco.local_search_max_sves", d_aco.local_search_max_sves,
                                     int),
             candidates=g("aco.candidates", d_aco.candidates, int),
-            max_sve_steps=g("aco.max_sve_steps", d_aco.max_sve_steps, int))
+            max_sve_steps=g("aco.max_sve_steps", d_aco.max_sve_steps, int),
+            lower_level_labels=g("aco.lower_level_labels", d_aco.lower_level_labels, int),
+            lower_level_max_sves=g("aco.lower_level_max_sves", d_aco.lower_level_max_sves,
+                                   int))
         tm = TimeModel(**{f: g(f"time.{f}", getattr(d_tm, f), float) for f in (
             "install_time_s", "crew_change_s", "direction_change_s", "robot_speed_mps",
             "transfer_overhead_s")})
