@@ -611,12 +611,11 @@ class PlanGrid:
 
 
 def _inv3(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inverses (...,3,3) and determinants (...) of 3x3 matrices by cofactors, as
-    elementwise array operations (much faster than LAPACK per tiny matrix). Singular
+    """Inverses (3,3,...) and determinants (...) of 3x3 matrices stored component-major
+    (``a[i, j]`` is the array of all (i, j) entries), by cofactors as elementwise array
+    operations on contiguous arrays (much faster than LAPACK per tiny matrix). Singular
     matrices give inf/nan entries; the caller masks them."""
-    a00, a01, a02 = a[..., 0, 0], a[..., 0, 1], a[..., 0, 2]
-    a10, a11, a12 = a[..., 1, 0], a[..., 1, 1], a[..., 1, 2]
-    a20, a21, a22 = a[..., 2, 0], a[..., 2, 1], a[..., 2, 2]
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
     c00 = a11 * a22 - a12 * a21
     c01 = a12 * a20 - a10 * a22
     c02 = a10 * a21 - a11 * a20
@@ -624,15 +623,15 @@ def _inv3(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     with np.errstate(divide="ignore", invalid="ignore"):
         inv_det = 1.0 / det
     out = np.empty(a.shape)
-    out[..., 0, 0] = c00 * inv_det
-    out[..., 1, 0] = c01 * inv_det
-    out[..., 2, 0] = c02 * inv_det
-    out[..., 0, 1] = (a02 * a21 - a01 * a22) * inv_det
-    out[..., 1, 1] = (a00 * a22 - a02 * a20) * inv_det
-    out[..., 2, 1] = (a01 * a20 - a00 * a21) * inv_det
-    out[..., 0, 2] = (a01 * a12 - a02 * a11) * inv_det
-    out[..., 1, 2] = (a02 * a10 - a00 * a12) * inv_det
-    out[..., 2, 2] = (a00 * a11 - a01 * a10) * inv_det
+    np.multiply(c00, inv_det, out=out[0, 0])
+    np.multiply(c01, inv_det, out=out[1, 0])
+    np.multiply(c02, inv_det, out=out[2, 0])
+    np.multiply(a02 * a21 - a01 * a22, inv_det, out=out[0, 1])
+    np.multiply(a00 * a22 - a02 * a20, inv_det, out=out[1, 1])
+    np.multiply(a01 * a20 - a00 * a21, inv_det, out=out[2, 1])
+    np.multiply(a01 * a12 - a02 * a11, inv_det, out=out[0, 2])
+    np.multiply(a02 * a10 - a00 * a12, inv_det, out=out[1, 2])
+    np.multiply(a00 * a11 - a01 * a10, inv_det, out=out[2, 2])
     return out, det
 
 
@@ -872,16 +871,19 @@ class _Search:
             Gs = (g.G[j0 + s_[0]:j0 + s_[0] + k] if s_[-1] - s_[0] == k - 1
                   else g.G[j0 + s_])
             pb[r, :k] = (Gs.reshape(-1, 6) @ g.GinvB[j0]).reshape(k, 6, 3)
-        p12 = pb[:, :, :3, :]
-        K, det = _inv3(p12)
-        scale = (np.sqrt(np.einsum("nqij,nqij->nq", p12, p12)) / np.sqrt(3.0)) ** 3
+        P = pb.transpose(2, 3, 0, 1)                            # (6,3,R,Q) view
+        p12 = np.ascontiguousarray(P[:3])                       # component-major
+        K, det = _inv3(p12)                                     # (3,3,R,Q)
+        scale = (np.sqrt(np.einsum("ijrq,ijrq->rq", p12, p12)) / np.sqrt(3.0)) ** 3
         sing = ~(np.abs(det) > 1e-10 * scale) | (np.arange(Q)[None, :] >= n[:, None])
-        K[sing] = 0.0
+        K[:, :, sing] = 0.0
         sl = slice(self.n_rows, need)
-        soa = (0, 2, 3, 1)                                      # (R,Q,3,3) -> (R,3,3,Q)
+        soa = (2, 0, 1, 3)                                      # (3,3,R,Q) -> (R,3,3,Q)
         self.row_K[sl] = K.transpose(soa)
-        self.row_P22[sl] = pb[:, :, 3:, :].transpose(soa)
-        self.row_Kg[sl] = (K @ self.goal[:3]).transpose(0, 2, 1)
+        self.row_P22[sl] = P[3:].transpose(soa)
+        gl = self.goal[:3]
+        self.row_Kg[sl] = (K[:, 0] * gl[0] + K[:, 1] * gl[1]
+                           + K[:, 2] * gl[2]).transpose(1, 0, 2)   # K r_goal (R,3,Q)
         self.row_steps[sl] = st
         self.row_sing[sl] = sing
         self.row_n[sl] = n
