@@ -91,6 +91,7 @@ def _huge():
     (dict(time_budget_s=1e9), "time_budget_s"),
     (dict(delta_v_max_mps=math.inf), "delta_v_max_mps"),
     (dict(keep_outs=_huge()), "65 keep-outs"),
+    (dict(max_flight_time_s=5.0), "max_flight_time_s = 5 s is below planner.t_edge_min_s"),
 ])
 def test_malformed_requests_refused_and_node_keeps_serving(ros, client, kw, match):
     node, cli = client

@@ -209,9 +209,27 @@ robots:
     assert "dt_s" in capsys.readouterr().err
 
 
-def test_bad_overrides_are_an_answer_not_an_exception():
-    res = PLANNER.plan([0.0, -20, 0, 0, 0, 0], [0.0, 20, 0, 0, 0, 0], 0.0, t_max_s=-5.0)
+@pytest.mark.parametrize("kw, field", [
+    (dict(t_max_s=-5.0), "t_max_s"),
+    (dict(t_max_s=5.0), "t_max_s"),              # 0 < T_max < t_edge_min_s (10 s)
+    (dict(t_max_s=float("nan")), "t_max_s"),
+    (dict(delta_v_max_mps=-1.0), "delta_v_max_mps"),
+    (dict(time_budget_s=float("inf")), "time_budget_s"),
+])
+def test_bad_overrides_are_an_answer_not_an_exception(kw, field):
+    res = PLANNER.plan([0.0, -20, 0, 0, 0, 0], [0.0, 20, 0, 0, 0, 0], 0.0, **kw)
     assert not res.success and res.reason == "invalid_request"
+    assert res.detail.startswith(field) and len(res.impulse_times) == 0
+    assert res.to_dict()["detail"] == res.detail
+
+
+def test_overrides_at_the_limits_are_planned():
+    # T_max equal to the shortest arc is a valid (if tight) request: an answer, no error
+    res = PLANNER.plan([0.0, -2, 0, 0, 0, 0], [0.0, 2, 0, 0, 0, 0], 0.0,
+                       t_max_s=OPT.t_edge_min_s)
+    assert res.reason in ("", "unreachable", "milestones_exhausted") and res.detail == ""
+    bad_state = PLANNER.plan([0.0, -2, 0, 0, 0], [0.0, 2, 0, 0, 0, 0], 0.0)
+    assert bad_state.reason == "invalid_request" and "6 entries" in bad_state.detail
 
 
 @pytest.mark.parametrize("dt, stride", [(1.0, 16), (0.5, 7), (2.0, 8), (1.0, 1)])

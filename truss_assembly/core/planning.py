@@ -245,7 +245,8 @@ class PlanResult:
 
     success/reason: a feasible plan was found, else why not (:data:`REASONS`); on failure
     the best partial information (tree size, feasible_count, ...) is still filled and the
-    impulse list is empty.
+    impulse list is empty. detail: for ``invalid_request``, which argument is wrong and
+    why (names the field, e.g. ``t_max_s``); "" otherwise.
     impulse_times (N,) s and impulse_dvs (N,3) m/s: all burns in time order, including
     the departure burn at t0 (may be ~0) and the final velocity-matching burn at
     ``t0 + flight_time_s``; ``impulses`` gives them as ``[(t, dv)]``.
@@ -265,6 +266,7 @@ class PlanResult:
     t0: float
     start: np.ndarray
     goal: np.ndarray
+    detail: str = ""
     impulse_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     impulse_dvs: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     flight_time_s: float = float("nan")
@@ -302,6 +304,7 @@ class PlanResult:
         return {
             "success": bool(self.success),
             "reason": self.reason,
+            "detail": self.detail,
             "t0": f(self.t0),
             "start": [float(v) for v in self.start],
             "goal": [float(v) for v in self.goal],
@@ -325,6 +328,24 @@ class PlanResult:
             "plume_free": bool(self.plume_free),
             "min_clearance_m": f(self.min_clearance_m),
         }
+
+
+def _override_problem(o: PlannerOptions, changes: dict) -> str:
+    """Why the per-request overrides ``changes`` (t_max_s, delta_v_max_mps, time_budget_s)
+    of :meth:`Planner.plan` cannot be applied to options ``o`` ("" if they can), naming
+    the argument: each must be a finite number > 0, and t_max_s must leave room for the
+    shortest arc (>= ``o.t_edge_min_s``)."""
+    for name, v in changes.items():
+        if not (math.isfinite(v) and v > 0):
+            return f"{name} must be a finite number > 0 (or 0/None: configured value), got {v!r}"
+    if "t_max_s" in changes and changes["t_max_s"] < o.t_edge_min_s:
+        return (f"t_max_s = {changes['t_max_s']:g} s is below t_edge_min_s = "
+                f"{o.t_edge_min_s:g} s, the shortest arc the planner flies")
+    try:
+        o.replace(**changes)
+    except ValueError as exc:
+        return str(exc)
+    return ""
 
 
 class PlanGrid:
@@ -1171,13 +1192,14 @@ class Planner:
         if time_budget_s:
             changes["time_budget_s"] = float(time_budget_s)
         if changes:
-            try:
-                o = o.replace(**changes)
-            except ValueError:
-                return PlanResult(success=False, reason="invalid_request", t0=float(t0),
+            problem = _override_problem(o, changes)
+            if problem:
+                return PlanResult(success=False, reason="invalid_request", detail=problem,
+                                  t0=float(t0) if np.isfinite(t0) else float("nan"),
                                   start=np.asarray(start_state, float).reshape(-1),
                                   goal=np.asarray(goal_state, float).reshape(-1),
                                   planning_time_s=time.perf_counter() - t_start)
+            o = o.replace(**changes)
         budget = o.time_budget_s
         max_it = int(max_iterations) if max_iterations else o.max_iterations
         rng = rng if rng is not None else np.random.default_rng(0)
@@ -1191,9 +1213,14 @@ class Planner:
             return PlanResult(success=False, reason=reason,
                               planning_time_s=time.perf_counter() - t_start, **base, **extra)
 
-        if (start.shape != (6,) or goal.shape != (6,) or not np.all(np.isfinite(start))
-                or not np.all(np.isfinite(goal)) or not np.isfinite(t0)):
-            return fail("invalid_request")
+        if start.shape != (6,) or goal.shape != (6,):
+            return fail("invalid_request", detail=f"start_state and goal_state must have 6 "
+                        f"entries, got {start.size} and {goal.size}")
+        for name, v in (("start_state", start), ("goal_state", goal)):
+            if not np.all(np.isfinite(v)):
+                return fail("invalid_request", detail=f"{name} must be finite")
+        if not np.isfinite(t0):
+            return fail("invalid_request", detail=f"t0 must be finite, got {t0!r}")
         if not keepouts.empty:
             r_req = o.required_clearance_m
             if keepouts.clearance(start[:3], t0) < r_req:

@@ -207,7 +207,7 @@ class PlannerNode(CellNode):
                 delta_v_max_mps=data.delta_v_max_mps or None)
         res.success = bool(result.success)
         res.reason = "" if result.success else \
-            f"{result.reason}: {REASONS.get(result.reason, result.reason)}"
+            f"{result.reason}: {result.detail or REASONS.get(result.reason, result.reason)}"
         res.trajectory = cv.trajectory_msg(cv.trajectory_data_from_plan(result, self.robot_id))
         lb = float(result.lower_bound_delta_v)
         res.lower_bound_delta_v_mps = lb if math.isfinite(lb) else 0.0
@@ -251,6 +251,11 @@ class PlannerNode(CellNode):
             hi = lim[limit] if isinstance(limit, str) else limit
             if not math.isfinite(v) or v < 0 or v > hi:
                 return f"{name} must be finite, >= 0 and <= {hi}, got {v!r}", None
+        t_edge_min = float(self.p(_P + "t_edge_min_s"))
+        if 0 < float(req.max_flight_time_s) < t_edge_min:
+            return (f"max_flight_time_s = {float(req.max_flight_time_s):g} s is below "
+                    f"{_P}t_edge_min_s = {t_edge_min:g} s (the shortest arc; 0 = the "
+                    f"configured {_P}t_max_s)"), None
         if len(req.keep_outs) > lim["request.max_keep_outs"]:
             return (f"{len(req.keep_outs)} keep-outs, more than request.max_keep_outs = "
                     f"{lim['request.max_keep_outs']}"), None
