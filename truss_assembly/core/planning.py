@@ -881,8 +881,9 @@ class _Search:
                 setattr(self, name, np.concatenate(
                     [arr, np.zeros((extra,) + arr.shape[1:], arr.dtype)]))
         st = np.full((R, Q), self.p_min)
-        pb = np.zeros((R, Q, 6, 3))
-        pb[:, :, :3, :] = np.eye(3)                             # harmless filler (masked)
+        pb = np.empty((R, Q, 6, 3))
+        if np.any(n < Q):
+            pb[n < Q] = np.eye(6, 3)                            # harmless filler (masked)
         for r, s_ in enumerate(steps):
             k = len(s_)
             if k == 0:
@@ -897,7 +898,7 @@ class _Search:
         K, det = _inv3(p12)                                     # (3,3,R,Q)
         scale = (np.sqrt(np.einsum("ijrq,ijrq->rq", p12, p12)) / np.sqrt(3.0)) ** 3
         sing = ~(np.abs(det) > 1e-10 * scale) | (np.arange(Q)[None, :] >= n[:, None])
-        K[:, :, sing] = 0.0
+        np.copyto(K, 0.0, where=sing)
         sl = slice(self.n_rows, need)
         soa = (2, 0, 1, 3)                                      # (3,3,R,Q) -> (R,3,3,Q)
         self.row_K[sl] = K.transpose(soa)
