@@ -126,22 +126,8 @@ def solve_lp(c, A_ub=None, b_ub=None, A_eq=None, b_eq=None, time_limit: float = 
     col, row = np.nonzero(At)                                  # CSC, column by column
     start = np.zeros(n + 1, np.int32)
     np.cumsum(np.bincount(col, minlength=n), out=start[1:])
-    lp = _highs.HighsLp()
-    lp.num_col_ = n
-    lp.num_row_ = len(A)
-    lp.a_matrix_.num_col_ = n
-    lp.a_matrix_.num_row_ = len(A)
-    lp.a_matrix_.format_ = _highs.MatrixFormat.kColwise
-    lp.a_matrix_.start_ = start
-    lp.a_matrix_.index_ = row.astype(np.int32)
-    lp.a_matrix_.value_ = At[col, row]
-    lp.col_cost_ = c
-    lp.col_lower_ = np.zeros(n)
-    lp.col_upper_ = np.full(n, inf)
     rl = np.concatenate(lo) if lo else np.zeros(0)
     ru = np.concatenate(hi) if hi else np.zeros(0)
-    lp.row_lower_ = np.where(np.isfinite(rl), rl, -inf)
-    lp.row_upper_ = np.where(np.isfinite(ru), ru, inf)
     h = _highs._Highs()
     h.setOptionValue("output_flag", False)
     h.setOptionValue("presolve", "off")
@@ -150,7 +136,17 @@ def solve_lp(c, A_ub=None, b_ub=None, A_eq=None, b_eq=None, time_limit: float = 
         h.setOptionValue("solver", "simplex")
     if math.isfinite(time_limit):
         h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
-    h.passModel(lp)
+    # the array form of passModel: numpy buffers straight into HiGHS (assigning a HighsLp's
+    # vector fields converts element by element, ~3 ms for the 20 k non-zeros of a
+    # refinement LP); integrality all continuous (0)
+    status = h.passModel(
+        n, len(A), len(row), int(_highs.MatrixFormat.kColwise),
+        int(_highs.ObjSense.kMinimize), 0.0, np.ascontiguousarray(c), np.zeros(n),
+        np.full(n, inf), np.where(np.isfinite(rl), rl, -inf),
+        np.where(np.isfinite(ru), ru, inf), start, row.astype(np.int32),
+        np.ascontiguousarray(At[col, row]), np.zeros(n, np.int32))
+    if status == _highs.HighsStatus.kError:                  # (kWarning: e.g. tiny entries)
+        return LPSolution(False)
     h.run()
     if h.getModelStatus() != _highs.HighsModelStatus.kOptimal:
         return LPSolution(False)
