@@ -1,13 +1,13 @@
 """Benchmark of the impulsive motion planner (paper §4) -- prints Markdown tables.
 
-    python bench/planner.py [--quick] [--seed N] [--transfers N]
+    python bench/planner.py [--quick] [--seed N] [--transfers N] [--repeat N]
 
 1. Table 6 re-run: ``config/scenarios/paper_fig2.yaml`` (three robots around a static
    sphere, 200 first + 200 second milestones each): flight time, Delta V, J per robot,
    next to the paper's numbers.
 2. Table 7 re-run: the same scenario for dt in {0.05, 0.1, 0.5, 1, 2} s: feasible counts
    per robot and the solution time of all three robots, next to the paper's, with the
-   speed-up ratio (paper time / ours).
+   speed-up ratio (paper time / ours); median of ``--repeat`` identical runs.
 3. Cell transfers: seeded transfers of three robots between strut sites of a growing
    10-node/24-strut truss (installed struts as capsules, a 3 m target body as a sphere,
    the other robots' committed plans as moving keep-outs), with the planner settings of
@@ -78,24 +78,30 @@ def table6(seed: int) -> None:
     print()
 
 
-def table7(seed: int, dts) -> None:
+def table7(seed: int, dts, repeat: int = 3) -> None:
     sc = load_scenario(SCENARIO)
     print("### Table 7 re-run: different simulation steps\n")
     print("Each row plans all three robots (200 first + 200 second milestones each, "
           "every milestone tested for a goal connection, then refinement). "
           "'feasible' = milestones with a feasible goal connection (the paper's "
           "'feasible results'). Ratio = paper solution time / ours (wall clock; "
-          "CPU = this process's CPU time, one BLAS thread).\n")
+          "CPU = this process's CPU time, one BLAS thread). Times are the median of "
+          f"{repeat} identical runs (same seed, same plans) against a shared machine's "
+          "noise.\n")
     print("| dt (s) | paper t (s) | paper feasible | paper time (s) | feasible | "
           "time, 3 robots (s) | CPU (s) | per robot (s) | ratio | ratio (CPU) |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for dt in dts:
         o = sc.options.replace(dt_s=dt, time_budget_s=600.0)
-        t = time.perf_counter()
-        c0 = time.process_time()
-        res = plan_scenario(sc, seed=seed, options=o)
-        el = time.perf_counter() - t
-        cp = time.process_time() - c0
+        walls, cpus = [], []
+        for _ in range(max(1, repeat)):
+            t = time.perf_counter()
+            c0 = time.process_time()
+            res = plan_scenario(sc, seed=seed, options=o)
+            walls.append(time.perf_counter() - t)
+            cpus.append(time.process_time() - c0)
+        el = float(np.median(walls))
+        cp = float(np.median(cpus))
         pt, pf, ps = PAPER_T7[dt]
         feas = ", ".join(str(r.feasible_count) for r in res)
         print(f"| {dt} | {pt} | {', '.join(map(str, pf))} | {ps} | {feas} | {el:.2f} | "
@@ -245,13 +251,16 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer rows and transfers")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--transfers", type=int, default=None)
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="runs per Table 7 row (median reported; plans are identical)")
     args = ap.parse_args(argv)
     print(f"Machine: {machine()}\n")
     # warm-up (imports, caches) so the first row is not charged for them
     Planner(PlannerOptions()).plan([0, -10, 0, 0, 0, 0], [0, 10, 0, 0, 0, 0], 0.0)
     lb_convergence()
     table6(args.seed)
-    table7(args.seed, [0.5, 1.0, 2.0] if args.quick else [0.05, 0.1, 0.5, 1.0, 2.0])
+    table7(args.seed, [0.5, 1.0, 2.0] if args.quick else [0.05, 0.1, 0.5, 1.0, 2.0],
+           repeat=1 if args.quick else args.repeat)
     cell_transfers(args.transfers or (20 if args.quick else 60), args.seed)
     return 0
 
