@@ -445,7 +445,8 @@ class KeepOutGrid:
         a, u, jj = apex[live, None, :], -dv[live, None, :], j[live]
         best = np.full(len(jj), np.inf)
         if len(self.body_target_radii):                 # obstacle spheres, other robots
-            d = plume_distance(a, u, half_angle, length, self.body_targets[jj])
+            d = plume_distance(a, u, half_angle, length,
+                               np.take(self.body_targets, jj, axis=0))
             best = np.minimum(best, (d - self.body_target_radii).min(axis=-1))
         if self._plume_groups:
             # per strut group: the exact sector distance to its bounding sphere is a lower
@@ -494,7 +495,7 @@ class KeepOutGrid:
             jj = np.clip(np.broadcast_to(np.asarray(j), shape).reshape(-1), 0, self.n_steps)
             if len(self.moving_radii) <= 8:
                 for m, r in enumerate(self.moving_radii):
-                    d = comp - self._moving_soa[m][:, jj]                 # (3, n)
+                    d = comp - np.take(self._moving_soa[m], jj, axis=1)  # (3, n)
                     np.minimum(out, np.sqrt(np.einsum("in,in->n", d, d)) - r, out=out)
             else:
                 diff = flat[:, None, :] - self.moving_centers[jj]

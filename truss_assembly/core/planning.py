@@ -465,7 +465,7 @@ class PlanGrid:
         per = max(1, 400_000 // (len(ks) + 1))                    # arcs per gather block
         dt = self.dt
         half = stride * dt / 2.0
-        y_all = np.einsum("aij,aj->ai", self.Ginv[m0], x_post)
+        y_all = np.einsum("aij,aj->ai", np.take(self.Ginv, m0, axis=0), x_post)
         thr_up = np.empty(A)
         thr_lo = np.empty(A)
         v_rel = np.empty(A)
@@ -477,7 +477,7 @@ class PlanGrid:
             mm, stp = m0[sl], steps[sl]
             off = np.concatenate([np.minimum(ks[None, :], stp[:, None]), stp[:, None]], axis=1)
             idx = mm[:, None] + off
-            st = np.einsum("akij,aj->aki", self.G[idx], y_all[sl])   # (a, K+1, 6)
+            st = np.einsum("akij,aj->aki", np.take(self.G, idx, axis=0), y_all[sl])   # (a, K+1, 6)
             speed = np.sqrt(np.einsum("aki,aki->ak", st[..., 3:], st[..., 3:])).max(axis=1)
             rmax = np.sqrt(np.einsum("aki,aki->ak", st[..., :3], st[..., :3])).max(axis=1)
             a_max = relative_accel_bound(*self._acc, rmax + speed * half * 2, speed + 1.0)
@@ -512,7 +512,8 @@ class PlanGrid:
             pa = np.broadcast_to(arc[:, None], pts.shape)[valid]
             pk = pts[valid]
             j = m0[pa] + pk
-            pos = np.einsum("nij,nj->ni", self.G[j, :3, :], y_all[pa])
+            pos = np.einsum("nij,nj->ni", np.take(self.G[:, :3, :], j, axis=0),
+                            np.take(y_all, pa, axis=0))
             cutoff = float(np.max(thr_up[pa] + v_rel[pa] * half)) + 1.0
             d = self.grid.clearance(pos, j, cutoff=cutoff)
             reject[pa[d < thr_lo[pa]]] = True
@@ -855,7 +856,8 @@ class _Search:
             wu[r, :n_i] = (Gs.reshape(-1, 6) @ a[r]).reshape(n_i, 6)
             wu[r, n_i:] = 0.0
         wu = wu.transpose(0, 2, 1)                              # (n,6,Q)
-        self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq", self.row_K[rows], wu[:, :3])
+        self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq", np.take(self.row_K, rows, axis=0),
+                                                  wu[:, :3])
                                - t.vel[nodes][:, :, None])
         self.pool_u[nodes] = wu[:, 3:]
         # first-milestone cost without the burn: cost-to-come + k * flight time, for
@@ -992,9 +994,11 @@ class _Search:
         if len(nodes) == 0:
             return out
         rows = self.pool_row[nodes]
-        dv_dep = self.row_Kg[rows] + self.pool_cv[nodes]                    # (N,3,Q) eq. 9
+        dv_dep = (np.take(self.row_Kg, rows, axis=0)                      # (N,3,Q) eq. 9
+                  + np.take(self.pool_cv, nodes, axis=0))
         v_dep = dv_dep + t.vel[nodes][:, :, None]
-        v_arr = self.pool_u[nodes] + np.einsum("nijq,njq->niq", self.row_P22[rows],
+        v_arr = np.take(self.pool_u, nodes, axis=0) + np.einsum(
+            "nijq,njq->niq", np.take(self.row_P22, rows, axis=0),
                                                v_dep)                       # eq. 10
         dv_fin = self.goal[3:, None] - v_arr
         steps = self.pool_steps[nodes]
@@ -1054,11 +1058,12 @@ class _Search:
         Q = self.pool_q                                                 # t_p: the pools
         rows = self.pool_row[nb]
         # Explicit_Equation: dV^- = v_depart - v_parent = K x_rand + c - v_parent (eq. 9)
-        dv = np.einsum("xkijq,xj->xkiq", self.row_K[rows], xr) + self.pool_cv[nb]
-        steps = self.pool_steps[nb]                                         # (X,k,Q)
+        dv = (np.einsum("xkijq,xj->xkiq", np.take(self.row_K, rows, axis=0), xr)
+              + np.take(self.pool_cv, nb, axis=0))
+        steps = np.take(self.pool_steps, nb, axis=0)                        # (X,k,Q)
         # J = cost-to-come + |dV^-|_1 + k t (eq. 15) where eq. 12 holds and the flight
         # leaves room for the goal connection after the new milestone (pool_base)
-        J = self.pool_base[nb] + np.abs(dv).sum(2)
+        J = np.take(self.pool_base, nb, axis=0) + np.abs(dv).sum(2)
         J[np.einsum("xkiq,xkiq->xkq", dv, dv) > o.delta_v_max_mps ** 2] = np.inf
         J = J.reshape(X, k * Q)
         par = np.broadcast_to(nb[:, :, None], (X, k, Q)).reshape(X, k * Q)
