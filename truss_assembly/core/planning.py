@@ -762,6 +762,7 @@ class _Search:
         rcap = min(cap, grid.n_steps + 1) if self.p_edge_max - self.p_min + 1 <= Q else cap
         self.n_rows = 0
         self.row_K = np.zeros((rcap, 3, 3, Q))
+        self.row_KT = np.zeros((rcap, 3, Q, 3))         # K as (i, flight time, j): matmul form
         self.row_P22 = np.zeros((rcap, 3, 3, Q))
         self.row_Kg = np.zeros((rcap, 3, Q))
         self.row_steps = np.zeros((rcap, Q), int)
@@ -878,7 +879,8 @@ class _Search:
         need = self.n_rows + R
         if need > len(self.row_K):                              # (rarely) grow
             extra = max(need, 2 * len(self.row_K)) - len(self.row_K)
-            for name in ("row_K", "row_P22", "row_Kg", "row_steps", "row_sing", "row_n"):
+            for name in ("row_K", "row_KT", "row_P22", "row_Kg", "row_steps", "row_sing",
+                         "row_n"):
                 arr = getattr(self, name)
                 setattr(self, name, np.concatenate(
                     [arr, np.zeros((extra,) + arr.shape[1:], arr.dtype)]))
@@ -904,6 +906,7 @@ class _Search:
         sl = slice(self.n_rows, need)
         soa = (2, 0, 1, 3)                                      # (3,3,R,Q) -> (R,3,3,Q)
         self.row_K[sl] = K.transpose(soa)
+        self.row_KT[sl] = K.transpose(2, 0, 3, 1)               # (R,3,Q,3)
         self.row_P22[sl] = P[3:].transpose(soa)
         gl = self.goal[:3]
         self.row_Kg[sl] = (K[:, 0] * gl[0] + K[:, 1] * gl[1]
@@ -1058,8 +1061,12 @@ class _Search:
         Q = self.pool_q                                                 # t_p: the pools
         rows = self.pool_row[nb]
         # Explicit_Equation: dV^- = v_depart - v_parent = K x_rand + c - v_parent (eq. 9)
-        dv = (np.einsum("xkijq,xj->xkiq", np.take(self.row_K, rows, axis=0), xr)
-              + np.take(self.pool_cv, nb, axis=0))
+        # K x_rand for all (x_rand, neighbour, flight time) as one batched matrix-vector
+        # product per x_rand over the (k, i, q) rows of K^T (BLAS; fewer instructions than
+        # the einsum reduction over j)
+        Kx = np.matmul(np.take(self.row_KT, rows, axis=0).reshape(X, k * 3 * Q, 3),
+                       xr[:, :, None]).reshape(X, k, 3, Q)
+        dv = Kx + np.take(self.pool_cv, nb, axis=0)
         steps = np.take(self.pool_steps, nb, axis=0)                        # (X,k,Q)
         # J = cost-to-come + |dV^-|_1 + k t (eq. 15) where eq. 12 holds and the flight
         # leaves room for the goal connection after the new milestone (pool_base)
