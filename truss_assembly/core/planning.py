@@ -245,7 +245,8 @@ class PlanResult:
 
     success/reason: a feasible plan was found, else why not (:data:`REASONS`); on failure
     the best partial information (tree size, feasible_count, ...) is still filled and the
-    impulse list is empty.
+    impulse list is empty. detail: for ``invalid_request``, which argument is wrong and
+    why (names the field, e.g. ``t_max_s``); "" otherwise.
     impulse_times (N,) s and impulse_dvs (N,3) m/s: all burns in time order, including
     the departure burn at t0 (may be ~0) and the final velocity-matching burn at
     ``t0 + flight_time_s``; ``impulses`` gives them as ``[(t, dv)]``.
@@ -265,6 +266,7 @@ class PlanResult:
     t0: float
     start: np.ndarray
     goal: np.ndarray
+    detail: str = ""
     impulse_times: np.ndarray = field(default_factory=lambda: np.zeros(0))
     impulse_dvs: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     flight_time_s: float = float("nan")
@@ -302,6 +304,7 @@ class PlanResult:
         return {
             "success": bool(self.success),
             "reason": self.reason,
+            "detail": self.detail,
             "t0": f(self.t0),
             "start": [float(v) for v in self.start],
             "goal": [float(v) for v in self.goal],
@@ -325,6 +328,24 @@ class PlanResult:
             "plume_free": bool(self.plume_free),
             "min_clearance_m": f(self.min_clearance_m),
         }
+
+
+def _override_problem(o: PlannerOptions, changes: dict) -> str:
+    """Why the per-request overrides ``changes`` (t_max_s, delta_v_max_mps, time_budget_s)
+    of :meth:`Planner.plan` cannot be applied to options ``o`` ("" if they can), naming
+    the argument: each must be a finite number > 0, and t_max_s must leave room for the
+    shortest arc (>= ``o.t_edge_min_s``)."""
+    for name, v in changes.items():
+        if not (math.isfinite(v) and v > 0):
+            return f"{name} must be a finite number > 0 (or 0/None: configured value), got {v!r}"
+    if "t_max_s" in changes and changes["t_max_s"] < o.t_edge_min_s:
+        return (f"t_max_s = {changes['t_max_s']:g} s is below t_edge_min_s = "
+                f"{o.t_edge_min_s:g} s, the shortest arc the planner flies")
+    try:
+        o.replace(**changes)
+    except ValueError as exc:
+        return str(exc)
+    return ""
 
 
 class PlanGrid:
@@ -444,7 +465,7 @@ class PlanGrid:
         per = max(1, 400_000 // (len(ks) + 1))                    # arcs per gather block
         dt = self.dt
         half = stride * dt / 2.0
-        y_all = np.einsum("aij,aj->ai", self.Ginv[m0], x_post)
+        y_all = np.einsum("aij,aj->ai", np.take(self.Ginv, m0, axis=0), x_post)
         thr_up = np.empty(A)
         thr_lo = np.empty(A)
         v_rel = np.empty(A)
@@ -456,7 +477,7 @@ class PlanGrid:
             mm, stp = m0[sl], steps[sl]
             off = np.concatenate([np.minimum(ks[None, :], stp[:, None]), stp[:, None]], axis=1)
             idx = mm[:, None] + off
-            st = np.einsum("akij,aj->aki", self.G[idx], y_all[sl])   # (a, K+1, 6)
+            st = np.einsum("akij,aj->aki", np.take(self.G, idx, axis=0), y_all[sl])   # (a, K+1, 6)
             speed = np.sqrt(np.einsum("aki,aki->ak", st[..., 3:], st[..., 3:])).max(axis=1)
             rmax = np.sqrt(np.einsum("aki,aki->ak", st[..., :3], st[..., :3])).max(axis=1)
             a_max = relative_accel_bound(*self._acc, rmax + speed * half * 2, speed + 1.0)
@@ -491,7 +512,8 @@ class PlanGrid:
             pa = np.broadcast_to(arc[:, None], pts.shape)[valid]
             pk = pts[valid]
             j = m0[pa] + pk
-            pos = np.einsum("nij,nj->ni", self.G[j, :3, :], y_all[pa])
+            pos = np.einsum("nij,nj->ni", np.take(self.G[:, :3, :], j, axis=0),
+                            np.take(y_all, pa, axis=0))
             cutoff = float(np.max(thr_up[pa] + v_rel[pa] * half)) + 1.0
             d = self.grid.clearance(pos, j, cutoff=cutoff)
             reject[pa[d < thr_lo[pa]]] = True
@@ -611,12 +633,11 @@ class PlanGrid:
 
 
 def _inv3(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Inverses (...,3,3) and determinants (...) of 3x3 matrices by cofactors, as
-    elementwise array operations (much faster than LAPACK per tiny matrix). Singular
+    """Inverses (3,3,...) and determinants (...) of 3x3 matrices stored component-major
+    (``a[i, j]`` is the array of all (i, j) entries), by cofactors as elementwise array
+    operations on contiguous arrays (much faster than LAPACK per tiny matrix). Singular
     matrices give inf/nan entries; the caller masks them."""
-    a00, a01, a02 = a[..., 0, 0], a[..., 0, 1], a[..., 0, 2]
-    a10, a11, a12 = a[..., 1, 0], a[..., 1, 1], a[..., 1, 2]
-    a20, a21, a22 = a[..., 2, 0], a[..., 2, 1], a[..., 2, 2]
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
     c00 = a11 * a22 - a12 * a21
     c01 = a12 * a20 - a10 * a22
     c02 = a10 * a21 - a11 * a20
@@ -624,15 +645,15 @@ def _inv3(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     with np.errstate(divide="ignore", invalid="ignore"):
         inv_det = 1.0 / det
     out = np.empty(a.shape)
-    out[..., 0, 0] = c00 * inv_det
-    out[..., 1, 0] = c01 * inv_det
-    out[..., 2, 0] = c02 * inv_det
-    out[..., 0, 1] = (a02 * a21 - a01 * a22) * inv_det
-    out[..., 1, 1] = (a00 * a22 - a02 * a20) * inv_det
-    out[..., 2, 1] = (a01 * a20 - a00 * a21) * inv_det
-    out[..., 0, 2] = (a01 * a12 - a02 * a11) * inv_det
-    out[..., 1, 2] = (a02 * a10 - a00 * a12) * inv_det
-    out[..., 2, 2] = (a00 * a11 - a01 * a10) * inv_det
+    np.multiply(c00, inv_det, out=out[0, 0])
+    np.multiply(c01, inv_det, out=out[1, 0])
+    np.multiply(c02, inv_det, out=out[2, 0])
+    np.multiply(a02 * a21 - a01 * a22, inv_det, out=out[0, 1])
+    np.multiply(a00 * a22 - a02 * a20, inv_det, out=out[1, 1])
+    np.multiply(a01 * a20 - a00 * a21, inv_det, out=out[2, 1])
+    np.multiply(a01 * a12 - a02 * a11, inv_det, out=out[0, 2])
+    np.multiply(a02 * a10 - a00 * a12, inv_det, out=out[1, 2])
+    np.multiply(a00 * a11 - a01 * a10, inv_det, out=out[2, 2])
     return out, det
 
 
@@ -741,6 +762,7 @@ class _Search:
         rcap = min(cap, grid.n_steps + 1) if self.p_edge_max - self.p_min + 1 <= Q else cap
         self.n_rows = 0
         self.row_K = np.zeros((rcap, 3, 3, Q))
+        self.row_KT = np.zeros((rcap, 3, Q, 3))         # K as (i, flight time, j): matmul form
         self.row_P22 = np.zeros((rcap, 3, 3, Q))
         self.row_Kg = np.zeros((rcap, 3, Q))
         self.row_steps = np.zeros((rcap, Q), int)
@@ -835,7 +857,8 @@ class _Search:
             wu[r, :n_i] = (Gs.reshape(-1, 6) @ a[r]).reshape(n_i, 6)
             wu[r, n_i:] = 0.0
         wu = wu.transpose(0, 2, 1)                              # (n,6,Q)
-        self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq", self.row_K[rows], wu[:, :3])
+        self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq", np.take(self.row_K, rows, axis=0),
+                                                  wu[:, :3])
                                - t.vel[nodes][:, :, None])
         self.pool_u[nodes] = wu[:, 3:]
         # first-milestone cost without the burn: cost-to-come + k * flight time, for
@@ -856,13 +879,15 @@ class _Search:
         need = self.n_rows + R
         if need > len(self.row_K):                              # (rarely) grow
             extra = max(need, 2 * len(self.row_K)) - len(self.row_K)
-            for name in ("row_K", "row_P22", "row_Kg", "row_steps", "row_sing", "row_n"):
+            for name in ("row_K", "row_KT", "row_P22", "row_Kg", "row_steps", "row_sing",
+                         "row_n"):
                 arr = getattr(self, name)
                 setattr(self, name, np.concatenate(
                     [arr, np.zeros((extra,) + arr.shape[1:], arr.dtype)]))
         st = np.full((R, Q), self.p_min)
-        pb = np.zeros((R, Q, 6, 3))
-        pb[:, :, :3, :] = np.eye(3)                             # harmless filler (masked)
+        pb = np.empty((R, Q, 6, 3))
+        if np.any(n < Q):
+            pb[n < Q] = np.eye(6, 3)                            # harmless filler (masked)
         for r, s_ in enumerate(steps):
             k = len(s_)
             if k == 0:
@@ -872,16 +897,20 @@ class _Search:
             Gs = (g.G[j0 + s_[0]:j0 + s_[0] + k] if s_[-1] - s_[0] == k - 1
                   else g.G[j0 + s_])
             pb[r, :k] = (Gs.reshape(-1, 6) @ g.GinvB[j0]).reshape(k, 6, 3)
-        p12 = pb[:, :, :3, :]
-        K, det = _inv3(p12)
-        scale = (np.sqrt(np.einsum("nqij,nqij->nq", p12, p12)) / np.sqrt(3.0)) ** 3
+        P = pb.transpose(2, 3, 0, 1)                            # (6,3,R,Q) view
+        p12 = np.ascontiguousarray(P[:3])                       # component-major
+        K, det = _inv3(p12)                                     # (3,3,R,Q)
+        scale = (np.sqrt(np.einsum("ijrq,ijrq->rq", p12, p12)) / np.sqrt(3.0)) ** 3
         sing = ~(np.abs(det) > 1e-10 * scale) | (np.arange(Q)[None, :] >= n[:, None])
-        K[sing] = 0.0
+        np.copyto(K, 0.0, where=sing)
         sl = slice(self.n_rows, need)
-        soa = (0, 2, 3, 1)                                      # (R,Q,3,3) -> (R,3,3,Q)
+        soa = (2, 0, 1, 3)                                      # (3,3,R,Q) -> (R,3,3,Q)
         self.row_K[sl] = K.transpose(soa)
-        self.row_P22[sl] = pb[:, :, 3:, :].transpose(soa)
-        self.row_Kg[sl] = (K @ self.goal[:3]).transpose(0, 2, 1)
+        self.row_KT[sl] = K.transpose(2, 0, 3, 1)               # (R,3,Q,3)
+        self.row_P22[sl] = P[3:].transpose(soa)
+        gl = self.goal[:3]
+        self.row_Kg[sl] = (K[:, 0] * gl[0] + K[:, 1] * gl[1]
+                           + K[:, 2] * gl[2]).transpose(1, 0, 2)   # K r_goal (R,3,Q)
         self.row_steps[sl] = st
         self.row_sing[sl] = sing
         self.row_n[sl] = n
@@ -968,9 +997,11 @@ class _Search:
         if len(nodes) == 0:
             return out
         rows = self.pool_row[nodes]
-        dv_dep = self.row_Kg[rows] + self.pool_cv[nodes]                    # (N,3,Q) eq. 9
+        dv_dep = (np.take(self.row_Kg, rows, axis=0)                      # (N,3,Q) eq. 9
+                  + np.take(self.pool_cv, nodes, axis=0))
         v_dep = dv_dep + t.vel[nodes][:, :, None]
-        v_arr = self.pool_u[nodes] + np.einsum("nijq,njq->niq", self.row_P22[rows],
+        v_arr = np.take(self.pool_u, nodes, axis=0) + np.einsum(
+            "nijq,njq->niq", np.take(self.row_P22, rows, axis=0),
                                                v_dep)                       # eq. 10
         dv_fin = self.goal[3:, None] - v_arr
         steps = self.pool_steps[nodes]
@@ -1030,11 +1061,16 @@ class _Search:
         Q = self.pool_q                                                 # t_p: the pools
         rows = self.pool_row[nb]
         # Explicit_Equation: dV^- = v_depart - v_parent = K x_rand + c - v_parent (eq. 9)
-        dv = np.einsum("xkijq,xj->xkiq", self.row_K[rows], xr) + self.pool_cv[nb]
-        steps = self.pool_steps[nb]                                         # (X,k,Q)
+        # K x_rand for all (x_rand, neighbour, flight time) as one batched matrix-vector
+        # product per x_rand over the (k, i, q) rows of K^T (BLAS; fewer instructions than
+        # the einsum reduction over j)
+        Kx = np.matmul(np.take(self.row_KT, rows, axis=0).reshape(X, k * 3 * Q, 3),
+                       xr[:, :, None]).reshape(X, k, 3, Q)
+        dv = Kx + np.take(self.pool_cv, nb, axis=0)
+        steps = np.take(self.pool_steps, nb, axis=0)                        # (X,k,Q)
         # J = cost-to-come + |dV^-|_1 + k t (eq. 15) where eq. 12 holds and the flight
         # leaves room for the goal connection after the new milestone (pool_base)
-        J = self.pool_base[nb] + np.abs(dv).sum(2)
+        J = np.take(self.pool_base, nb, axis=0) + np.abs(dv).sum(2)
         J[np.einsum("xkiq,xkiq->xkq", dv, dv) > o.delta_v_max_mps ** 2] = np.inf
         J = J.reshape(X, k * Q)
         par = np.broadcast_to(nb[:, :, None], (X, k, Q)).reshape(X, k * Q)
@@ -1169,13 +1205,14 @@ class Planner:
         if time_budget_s:
             changes["time_budget_s"] = float(time_budget_s)
         if changes:
-            try:
-                o = o.replace(**changes)
-            except ValueError:
-                return PlanResult(success=False, reason="invalid_request", t0=float(t0),
+            problem = _override_problem(o, changes)
+            if problem:
+                return PlanResult(success=False, reason="invalid_request", detail=problem,
+                                  t0=float(t0) if np.isfinite(t0) else float("nan"),
                                   start=np.asarray(start_state, float).reshape(-1),
                                   goal=np.asarray(goal_state, float).reshape(-1),
                                   planning_time_s=time.perf_counter() - t_start)
+            o = o.replace(**changes)
         budget = o.time_budget_s
         max_it = int(max_iterations) if max_iterations else o.max_iterations
         rng = rng if rng is not None else np.random.default_rng(0)
@@ -1189,9 +1226,14 @@ class Planner:
             return PlanResult(success=False, reason=reason,
                               planning_time_s=time.perf_counter() - t_start, **base, **extra)
 
-        if (start.shape != (6,) or goal.shape != (6,) or not np.all(np.isfinite(start))
-                or not np.all(np.isfinite(goal)) or not np.isfinite(t0)):
-            return fail("invalid_request")
+        if start.shape != (6,) or goal.shape != (6,):
+            return fail("invalid_request", detail=f"start_state and goal_state must have 6 "
+                        f"entries, got {start.size} and {goal.size}")
+        for name, v in (("start_state", start), ("goal_state", goal)):
+            if not np.all(np.isfinite(v)):
+                return fail("invalid_request", detail=f"{name} must be finite")
+        if not np.isfinite(t0):
+            return fail("invalid_request", detail=f"t0 must be finite, got {t0!r}")
         if not keepouts.empty:
             r_req = o.required_clearance_m
             if keepouts.clearance(start[:3], t0) < r_req:
