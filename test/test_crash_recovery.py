@@ -137,3 +137,8 @@ def test_a_robot_whose_planner_stays_down_is_replanned_away(crash_config, tmp_pa
     assert [r["robot"] for r in state["replans"]] == [2]
     text = (out / "logs" / "coordinator.log").read_text()
     assert "replanned without robot 2" in text
+    from truss_assembly.report import load_run, table5     # Table 5 of both sequences
+
+    t5 = table5(load_run(out / "bag"))
+    assert f"replanned for robots 1, 3 after {len(prefix)} struts" in t5
+    assert t5.count("| Level | SVE |") == 2

@@ -95,6 +95,7 @@ class RunRecord:
     strut_radius_m: float = 0.0
     sequence: object | None = None  # last MissionSequence (decoded)
     sequences: int = 0
+    sequence_msgs: list = field(default_factory=list)  # every one, in order (replans)
     status: object | None = None  # last AssemblyStatus
     tracks: dict = field(default_factory=dict)  # robot id -> RobotTrack
     committed: list = field(default_factory=list)  # [Committed] in commit order
@@ -169,6 +170,7 @@ def load_run(path: str | Path, separation_limit_m: float | None = None) -> RunRe
             elif topic == "/assembly/sequence":
                 rec.sequence = msg
                 rec.sequences += 1
+                rec.sequence_msgs.append(msg)
             elif topic == "/assembly/status":
                 rec.status = msg
                 stamps.append(_stamp_s(msg.header))
@@ -465,10 +467,24 @@ def plot_delta_v(rec: RunRecord, path: Path) -> Figure:
 
 def table5(rec: RunRecord) -> str:
     """Paper Table 5 form: per SVE (in assembly order), its struts as (strut, robot) in
-    execution order."""
-    seq = rec.sequence
-    if seq is None:
+    execution order -- one table per sequence when the mission was replanned (a robot
+    lost), each after a line saying for which robots and after how many struts."""
+    seqs = rec.sequence_msgs or ([rec.sequence] if rec.sequence is not None else [])
+    if not seqs:
         return "_No mission sequence in the bag._\n"
+    if len(seqs) == 1:
+        return _table5(seqs[0])
+    parts = []
+    for k, seq in enumerate(seqs):
+        robots = ", ".join(str(int(r)) for r in seq.robot_ids)
+        head = (f"Sequence {seq.sequence_id} ({seq.solver}, robots {robots})" if k == 0 else
+                f"Sequence {seq.sequence_id}, replanned for robots {robots} after "
+                f"{len(seq.assembled_strut_ids)} struts installed or committed")
+        parts.append(f"{head}:\n\n{_table5(seq)}")
+    return "\n".join(parts)
+
+
+def _table5(seq) -> str:
     by_sve: dict[str, list] = {}
     for task in sorted(seq.tasks, key=lambda t: t.index):
         by_sve.setdefault(task.sve_id, []).append(f"({task.strut_id},{task.robot_id})")
