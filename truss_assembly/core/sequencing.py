@@ -119,11 +119,14 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from truss_assembly.core.access import AccessOptions, access_sites
 from truss_assembly.core.truss import Truss
 
 CLOCKWISE = 1          #: paper's "+" assembly direction
 COUNTER_CLOCKWISE = -1  #: paper's "-" assembly direction
 SOLVERS = ("aco", "exact", "greedy", "random")
+#: install-site policies of :meth:`Sequencer.solve` (``sites=``)
+SITE_POLICIES = ("static", "access")
 #: options kept in the cache before the colony drops it between iterations (memory bound:
 #: ~150 bytes each; large trusses build a new option set per SVE and remaining-strut set)
 POOL_LIMIT = 400_000
@@ -847,17 +850,26 @@ class Sequencer:
 
     def solve(self, truss: Truss, fleet: RobotFleet, solver: str = "aco",
               rng: np.random.Generator | None = None, cost: TransferCost | None = None,
-              assembled=(), seed: int | None = None) -> SequenceResult:
+              assembled=(), seed: int | None = None, sites: str = "static",
+              access: AccessOptions | None = None) -> SequenceResult:
         """Plan a mission sequence.
 
         truss: the structure; fleet: robots (ids, start sites in m, free times in s);
         solver: ``aco``, ``exact``, ``greedy`` or ``random``; rng: the randomness (ACO,
         random) -- default ``np.random.default_rng(seed)``; cost: transfer costs (default
         :class:`DistanceTransferCost` from the time model); assembled: strut ids already
-        installed (not re-planned; SVEs complete with them count as assembled).
+        installed (not re-planned; SVEs complete with them count as assembled);
+        sites: ``static`` (every strut at :meth:`Truss.strut_sites`, the paper case) or
+        ``access`` (the search runs on the static sites, then the plan's struts get the
+        access-aware sites of its installation order, :func:`_with_access_sites`, and the
+        result -- tasks' sites and times -- is that plan replayed with them); access: the
+        options of the access-aware choice.
         """
         if solver not in SOLVERS:
             raise ValueError(f"unknown solver {solver!r} (one of {', '.join(SOLVERS)})")
+        if sites not in SITE_POLICIES:
+            raise ValueError(f"unknown site policy {sites!r} (one of "
+                             f"{', '.join(SITE_POLICIES)})")
         tm = self.options.time
         cost = cost or DistanceTransferCost(tm.robot_speed_mps, tm.transfer_overhead_s)
         prob = _Problem(truss, fleet, self.options, cost, assembled)
@@ -871,6 +883,8 @@ class Sequencer:
             plan, val, info = _exact(prob)
         else:
             plan, val, info = _colony(prob, rng, uniform=(solver == "random"))
+        if sites == "access":
+            prob, plan, val = _with_access_sites(prob, plan, access or AccessOptions())
         runtime = time.perf_counter() - t0
         res = _build_result(prob, plan, solver, seed, runtime, info)
         if abs(res.assembly_time_s - val) > 1e-6 * max(1.0, val):
@@ -1504,6 +1518,42 @@ def _exact(prob: _Problem):
     return plan, float(found[orders[0]][0]), info
 
 
+# ---------------------------------------------------------------------------- access
+def _plan_value(prob: _Problem, plan) -> float:
+    """Assembly time (s) of a plan with its lower-level choices kept as they are (the
+    vectorized time model, one lane)."""
+    b = _Batch.start(prob, 1)
+    for j, o in zip(*plan):
+        if o < 0 or b.assembled[0, j]:
+            continue
+        oi = np.array([o], np.int64)
+        out = prob.evaluate(b.P, b.F, b.T, b.ldir, b.lcrew, b.first, oi)
+        b.apply(prob, [0], [j], oi, out)
+    return float(b.T[0])
+
+
+def _with_access_sites(prob: _Problem, plan, options: AccessOptions):
+    """The plan (same SVE order, directions, start struts and crews, so the same strut
+    order) on a problem whose struts sit at the access-aware sites of that order
+    (:func:`truss_assembly.core.access.access_sites`; already-installed struts keep
+    theirs). Returns (problem, plan, assembly time s). The search's transfer estimates
+    used the static sites; this replay is what the tasks carry, so the sequence's times,
+    the coordinator's goals and the simulator's site check use the same points."""
+    order, robots = [], []
+    for o in plan[1]:
+        if o >= 0:
+            struts, crew = prob.tasks_of(o)
+            order.extend(struts.tolist())
+            robots.extend(crew.tolist())
+    done = np.flatnonzero(prob.installed0[:prob.S])
+    acc = access_sites(prob.truss, order, options, installed=done, robots=robots)
+    truss = prob.truss.with_sites(acc.sites)
+    assembled = [int(prob.truss.strut_ids[i]) for i in done]
+    new = _Problem(truss, prob.fleet, prob.opts, prob.cost, assembled)
+    plan2 = new.resolve(prob.portable(plan))
+    return new, plan2, _plan_value(new, plan2)
+
+
 # ---------------------------------------------------------------------------- replay
 def _build_result(prob: _Problem, plan, solver, seed, runtime, info) -> SequenceResult:
     """Replay a plan with the scalar time model (independent of the max-plus one)."""
@@ -1552,7 +1602,8 @@ def _build_result(prob: _Problem, plan, solver, seed, runtime, info) -> Sequence
         ants_best_s=float(info.get("ants_best", math.nan)))
 
 
-__all__ = ["CLOCKWISE", "COUNTER_CLOCKWISE", "SOLVERS", "TimeModel", "AcoOptions",
+__all__ = ["CLOCKWISE", "COUNTER_CLOCKWISE", "SOLVERS", "SITE_POLICIES", "AccessOptions",
+           "TimeModel", "AcoOptions",
            "SequencerOptions", "RobotFleet", "SiteTable", "TransferCost",
            "DistanceTransferCost", "PairwiseTransferCost", "Task", "SequenceResult",
            "Sequencer", "replace"]

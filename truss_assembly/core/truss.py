@@ -32,7 +32,7 @@ Derived views: :meth:`Truss.connectivity_matrix` (the strut-level matrix epsilon
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from itertools import combinations
 from pathlib import Path
 from typing import Any
@@ -368,6 +368,19 @@ class Truss:
         sites = _ro(mid + self.site_standoff_m * out)
         self._cache["sites"] = sites
         return sites
+
+    def with_sites(self, sites) -> Truss:
+        """A copy of this truss whose :meth:`strut_sites` are ``sites`` ((S, 3), m,
+        structure frame; rows in ``strut_ids`` order) -- e.g. the access-aware sites of one
+        installation order (:func:`truss_assembly.core.access.access_sites`). Everything
+        else is the same truss."""
+        arr = np.array(sites, dtype=float).reshape(-1, 3)
+        if arr.shape != (self.n_struts, 3) or not np.isfinite(arr).all():
+            raise ValueError(f"with_sites: expected {self.n_struts} finite (x, y, z) sites, "
+                             f"got shape {arr.shape}")
+        t = replace(self, _cache={})
+        t._cache["sites"] = _ro(arr)
+        return t
 
     # ------------------------------------------------------------------ graphs
     def connectivity_matrix(self) -> np.ndarray:

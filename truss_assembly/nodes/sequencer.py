@@ -30,7 +30,11 @@ crew/direction change gaps, transfer speed estimate), ``sequencer.solver``,
 ``sequencer.transfer_costs`` ("distance": the time model's distance estimate; "planner":
 every move's flight time planned by the robots' planners -- see :meth:`_planner_costs`),
 ``sequencer.cost_time_budget_s``, ``sequencer.cost_timeout_s``,
-``sequencer.cost_in_flight``. The ACO,
+``sequencer.cost_in_flight``, ``sequencer.sites`` (``static``: every strut at
+``Truss.strut_sites()``; ``access``: the access-aware sites of the sequence's installation
+order, :mod:`truss_assembly.core.access`, with ``access.<AccessOptions field>`` -- the
+truss model is then republished with those sites before each sequence, so the simulator
+checks installs against the sites the tasks name). The ACO,
 time and crew parameters can be changed at run time (used by the next replan; a change
 the core options refuse is refused with their message).
 """
@@ -50,7 +54,9 @@ from truss_assembly_interfaces.srv import PlanTrajectory, ReplanSequence
 
 from truss_assembly.core.errors import UserError
 from truss_assembly.core.sequencing import (
+    SITE_POLICIES,
     SOLVERS,
+    AccessOptions,
     AcoOptions,
     DistanceTransferCost,
     PairwiseTransferCost,
@@ -112,6 +118,19 @@ class SequencerNode(CellNode):
                    positive)
         self.param("sequencer.cost_in_flight", 3, "cost queries in flight per planner",
                    at_least(1))
+        self.param("sequencer.sites", "static",
+                   "install sites: static (Truss.strut_sites) or access (access-aware "
+                   "sites of the sequence's installation order, core/access.py)",
+                   one_of(*SITE_POLICIES), read_only=True)
+        acc = AccessOptions()
+        self._access_names = [f.name for f in dataclasses.fields(AccessOptions)]
+        for name in self._access_names:
+            self.param(f"access.{name}", getattr(acc, name), f"AccessOptions.{name} (SI)")
+        if (self.p("sequencer.sites") == "access"
+                and self.p("sequencer.transfer_costs") == "planner"):
+            raise UserError(str(self.config_path), "sequencer.sites",
+                            "access sites need sequencer.transfer_costs: distance (planner "
+                            "costs are planned between the static sites)")
         try:
             self._options({})
         except ValueError as exc:
@@ -222,10 +241,13 @@ class SequencerNode(CellNode):
             cost = None
             if self.p("sequencer.transfer_costs") == "planner":
                 cost = self._planner_costs(ids, start, options, seed)
+            policy = self.p("sequencer.sites")
             result = Sequencer(options).solve(
                 self.truss, RobotFleet.at(start - self.origin, ids=ids), solver=solver,
                 rng=np.random.default_rng(seed), cost=cost, assembled=list(assembled),
-                seed=seed)
+                seed=seed, sites=policy, access=self._access_options())
+            if policy == "access":
+                self._publish_sites(result)
             self.sequence_id += 1
             seq = cv.sequence_data_from_core(result, self.sequence_id, self.truss.name, ids,
                                              assembled, self.origin, self._now())
@@ -233,6 +255,20 @@ class SequencerNode(CellNode):
             self.sequence = seq
             self.pub_sequence.publish(cv.sequence_msg(seq))
         return seq
+
+    def _access_options(self) -> AccessOptions:
+        return AccessOptions(**{n: self.p(f"access.{n}") for n in self._access_names})
+
+    def _publish_sites(self, result) -> None:
+        """Access sites: the struts of ``result`` get its tasks' sites (m, structure frame
+        -> LVLH) in the truss model, republished (latched) before the sequence, so the
+        simulator's site check and the markers use the points the tasks name."""
+        sites = np.array(self.truss_data.strut_sites, dtype=np.float64)
+        for t in result.tasks:
+            sites[self.truss_data.strut_row(t.strut)] = np.asarray(t.site) + self.origin
+        self.truss_data = dataclasses.replace(self.truss_data, strut_sites=sites,
+                                              stamp_s=self._now())
+        self.pub_truss.publish(cv.truss_msg(self.truss_data))
 
     def _planner_costs(self, ids: list[int], start_lvlh: np.ndarray,
                        options: SequencerOptions, seed: int) -> PairwiseTransferCost:

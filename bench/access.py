@@ -1,0 +1,183 @@
+"""Access diagnostic: can a robot reach each strut's install site when it is installed?
+
+    python bench/access.py [--config config/cell_scale.yaml] [--execute] [--quick]
+
+Sequences the cell's truss with the cell's sequencer options (the core ``Sequencer``, as
+the sequencer node does), then, for the static sites (:meth:`Truss.strut_sites`) and for
+the access-aware sites (:func:`truss_assembly.core.access.access_sites`) along the same
+strut order, prints per strut the clearance of its site from the struts installed
+before it (m, from the nearest strut axis) and whether a straight corridor of half-width
+``corridor_m`` leads from it to open space. With ``--execute`` the mission also runs
+in-process (:class:`~truss_assembly.core.coordination.CellExecutor` with the core
+planner, the coordinator's decisions without ROS) and prints how far it gets.
+Frame: structure frame (= LVLH axes), m; times s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pickle
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from truss_assembly.core.access import AccessOptions, access_report, access_sites  # noqa: E402
+from truss_assembly.core.config import load_cell_config  # noqa: E402
+from truss_assembly.core.sequencing import (  # noqa: E402
+    Sequencer,
+    fleet_from_config,
+    sequencer_options_from_config,
+)
+from truss_assembly.core.truss import load_truss  # noqa: E402
+
+
+def row(label: str, rep, opts: AccessOptions) -> str:
+    o = rep.order
+    return (f"| {label} | {len(o)} | {len(rep.inaccessible(opts))} | "
+            f"{len(rep.inaccessible(opts, departure=True))} | "
+            f"{np.min(rep.clearance_m[o][1:]):.2f} | {np.min(rep.hold_clearance_m[o]):.2f} | "
+            f"{np.min(rep.corridor_width_m[o]):.2f} | {np.min(rep.departure_width_m[o]):.2f} |")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--config", type=Path, default=ROOT / "config" / "cell_scale.yaml")
+    ap.add_argument("--solver", default="aco")
+    ap.add_argument("--sites", default="access", choices=("static", "access"),
+                    help="sites the in-process run (--execute) uses")
+    ap.add_argument("--execute", action="store_true")
+    ap.add_argument("--sequence-cache", type=Path, default=None,
+                    help="pickle of the sequence: read if it exists, else written")
+    ap.add_argument("--clearance", type=float, default=AccessOptions.clearance_m,
+                    help="m, site clearance needed from installed strut axes")
+    ap.add_argument("--corridor", type=float, default=AccessOptions.corridor_m,
+                    help="m, corridor half-width needed")
+    ap.add_argument("--limit", type=int, default=0, help="execute only the first N tasks")
+    args = ap.parse_args(argv)
+    cfg = load_cell_config(args.config)
+    truss = load_truss(cfg.resolve(cfg.get("cell.truss_file", kind=str)))
+    fleet = fleet_from_config(cfg)
+    opts = sequencer_options_from_config(cfg)
+    t0 = time.perf_counter()
+    if args.sequence_cache and args.sequence_cache.exists():
+        res = pickle.loads(args.sequence_cache.read_bytes())
+    else:
+        res = Sequencer(opts).solve(truss, fleet, solver=args.solver, seed=1)
+        if args.sequence_cache:
+            args.sequence_cache.write_bytes(pickle.dumps(res))
+    t_seq = time.perf_counter() - t0
+    order = [truss.strut_index(t.strut) for t in res.tasks]
+    aopts = AccessOptions(clearance_m=args.clearance, corridor_m=args.corridor)
+    robots = [t.robot for t in res.tasks]
+    t0 = time.perf_counter()
+    static = access_report(truss, order, truss.strut_sites(), aopts, robots=robots)
+    t_rep = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    acc = access_sites(truss, order, aopts, robots=robots)
+    t_acc = time.perf_counter() - t0
+    print(f"{truss.name}: {truss.n_struts} struts, {truss.n_sves} SVEs, {len(fleet)} robots; "
+          f"sequence ({args.solver}) {t_seq:.1f} s, report {t_rep:.1f} s, access sites "
+          f"{t_acc:.1f} s; needed: clearance {aopts.clearance_m} m from strut axes, "
+          f"corridor half-width {aopts.corridor_m} m\n")
+    print("| sites | struts | inaccessible on arrival | incl. hold + departure | "
+          "min clearance m | min hold clearance m | min corridor m | min departure "
+          "corridor m |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    print(row("static (Truss.strut_sites)", static, aopts))
+    print(row("access-aware (access_sites)", acc, aopts))
+    for label, rep in (("static", static), ("access", acc)):
+        bad = rep.inaccessible(aopts, departure=True)
+        if len(bad):
+            print(f"\n{label}, inaccessible (position in order: strut id, robot, clearance, "
+                  "corridor in / out m): " + ", ".join(
+                      f"{i}: {int(truss.strut_ids[rep.order[i]])} r{robots[i]} "
+                      f"{rep.clearance_m[rep.order[i]]:.2f} "
+                      f"{rep.corridor_width_m[rep.order[i]]:.2f}/"
+                      f"{rep.departure_width_m[rep.order[i]]:.2f}" for i in bad[:12]))
+    if args.execute:
+        run_inprocess(cfg, truss, res, acc.sites if args.sites == "access"
+                      else np.asarray(truss.strut_sites()), args.limit)
+    return 0
+
+
+def run_inprocess(cfg, truss, res, sites, limit: int) -> None:
+    """The mission through :class:`CellExecutor` with the core planner (no ROS), the
+    cell's planner and coordination options; prints how many struts got installed."""
+    import dataclasses
+
+    from truss_assembly.core.coordination import (
+        CapsuleKeepOut,
+        CellExecutor,
+        CoordinationOptions,
+        SphereKeepOut,
+        Task,
+        planner_plan_function,
+    )
+    from truss_assembly.core.planning import Planner, PlannerOptions
+
+    shared = {"orbit_a_m": "orbit.semi_major_axis_m", "orbit_e": "orbit.eccentricity",
+              "orbit_mu": "orbit.mu_m3ps2", "robot_radius_m": "robots.radius_m",
+              "safety_margin_m": "robots.safety_margin_m",
+              "plume_half_angle_rad": "robots.plume_half_angle_rad",
+              "plume_length_m": "robots.plume_length_m"}
+    kw = {f: cfg.get(k) for f, k in shared.items()}
+    names = {f.name for f in dataclasses.fields(PlannerOptions)}
+    for k, v in {**cfg.params_for("planner"), **cfg.nodes.get("**/planner", {})}.items():
+        if k.startswith("planner.") and k[8:] in names:
+            kw[k[8:]] = v
+    popts = PlannerOptions(**kw)
+    co = cfg.params_for("coordinator")
+
+    def c(name, default):
+        return co.get("coordination." + name, default)
+
+    copts = CoordinationOptions(
+        min_separation_m=c("min_separation_m", 2.0), robot_radius_m=popts.robot_radius_m,
+        safety_margin_m=popts.safety_margin_m, keep_out_pad_m=c("keep_out_pad_m", 0.25),
+        replan_seeds=c("replan_seeds", 3), delay_step_s=c("delay_step_s", 20.0),
+        max_delays=c("max_delays", 6), keep_out_horizon_s=c("keep_out_horizon_s", 2000.0),
+        lead_time_s=c("lead_time_s", 60.0), turnaround_s=c("turnaround_s", 1.0),
+        base_seed=c("base_seed", 1), plume_half_angle_rad=popts.plume_half_angle_rad,
+        plume_length_m=popts.plume_length_m, time_budget_s=c("plan_time_budget_s", 0.0),
+        time_budget_max_s=c("plan_time_budget_max_s", 0.0))
+    origin = np.asarray(cfg.get("cell.truss_origin_m", [0.0, 0.0, 0.0]), float)
+    n = cfg.get("cell.num_robots", kind=int)
+    dep = np.asarray(cfg.get("robots.depot_positions_m"), float).reshape(-1, 3)[:n]
+    depots = {r + 1: dep[r] for r in range(n)}
+    ko = cfg.get("keep_outs.centers_m", [])
+    kr = cfg.get("keep_outs.radii_m", [])
+    static = [SphereKeepOut(f"keep_out_{i}", float(r), np.asarray(ko[3 * i:3 * i + 3],
+                                                                  float)[None])
+              for i, r in enumerate(kr)]
+    ends = truss.strut_endpoints() + origin
+    tasks = []
+    for i, t in enumerate(res.tasks):
+        k = truss.strut_index(t.strut)
+        tasks.append(Task(i, int(t.strut), int(t.robot), sites[k] + origin, t.duration_s,
+                          sve_id=t.sve, strut=CapsuleKeepOut(ends[k, 0], ends[k, 1],
+                                                             truss.strut_radius_m,
+                                                             f"strut_{t.strut}")))
+    if limit:
+        tasks = tasks[:limit]
+    t0 = time.perf_counter()
+    ex = CellExecutor(copts, depots, planner_plan_function(Planner(popts)),
+                      static_keep_outs=static)
+
+    def progress(rec):
+        k = len(ex.scheduler.records)
+        if k % 10 == 0:
+            print(f"  {k} tasks committed, {time.perf_counter() - t0:.0f} s", flush=True)
+
+    m = ex.run(tasks, on_task=progress)
+    print(f"\nin-process: {m.struts_assembled}/{len(tasks)} installed ({m.message}); "
+          f"makespan {m.makespan_s:.0f} s, dV {m.total_delta_v_mps:.2f} m/s, min sep "
+          f"{m.min_separation_m:.2f} m; {time.perf_counter() - t0:.0f} s wall")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
