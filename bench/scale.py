@@ -97,13 +97,14 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
                depot_clearance_m: float = 5.0, name: str | None = None,
                config_name: str = "cell_scale.yaml",
                base_config: Path = ROOT / "config" / "cell.yaml", aco_ants: int = 4,
-               aco_iterations: int = 5, sim_rate: float = 100.0,
-               strut_length_m: float = STRUT_LENGTH_M) -> Path:
+               aco_iterations: int = 5, sim_rate: float = 200.0,
+               strut_length_m: float = STRUT_LENGTH_M, sites: str = "access") -> Path:
     """Write ``folder/trusses/<truss>.yaml`` and ``folder/<config_name>`` (``base_config``
     with ``cell.*``, ``robots.depot_positions_m``, ``keep_outs.*``, the sequencer's
-    ``aco.ants``/``aco.iterations``, ``sim.rate`` and the coordinator's ``startup_timeout_s``
-    (600 s), ``lead_time_s`` (400 s), ``dispatch_margin_s`` (200 s) and ``plan_time_budget_s``
-    (1.5 s) replaced);
+    ``aco.ants``/``aco.iterations``, ``sequencer.sites`` (``sites``: access-aware by
+    default), ``sim.rate`` (sim s per wall s) and the coordinator's ``startup_timeout_s``
+    (600 s), ``lead_time_s`` (4 s of wall time: 4 x rate s), ``dispatch_margin_s`` (2 x rate
+    s) and ``plan_time_budget_s`` (1.5 s) replaced);
     returns the config path. Depots: ``robots`` points on a sphere about the truss centre
     (put at the LVLH origin), ``depot_clearance_m`` (m) beyond the farthest node."""
     truss = scale_truss(*cells, strut_length_m=strut_length_m)
@@ -127,14 +128,21 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
     # the colony's cost grows with SVEs x crew permutations (10 robots: 720 crews of 3 per
     # pyramid); a few ants and iterations keep the sequencer's share of the run small
     raw["sequencer"]["ros__parameters"]["aco"].update(ants=aco_ants, iterations=aco_iterations)
+    # install sites chosen along the sequence for access (core/access.py): the static
+    # sites of inner struts end up behind struts installed before them in a 3-D block
+    raw["sequencer"]["ros__parameters"]["sequencer"]["sites"] = sites
     # the coordinator waits for the sequence that long (s of wall time)
     co = raw["coordinator"]["ros__parameters"]["coordination"]
     co["startup_timeout_s"] = 600.0
     # slower sim time, longer leads: 16 processes on a shared 2-core machine answer late;
     # sim s per wall s, and s of sim time a departure / a command precedes its action
     raw["simulator"]["ros__parameters"]["sim"]["rate"] = sim_rate
-    co["lead_time_s"] = 400.0
-    co["dispatch_margin_s"] = 200.0
+    # 10 ticks per wall second: every tick publishes /clock and 10 robot states (recorded,
+    # and read by the coordinator and markers) and writes the state file
+    raw["simulator"]["ros__parameters"]["sim"]["tick_s"] = sim_rate / 10.0
+    # the same wall-time margins at any rate: 4 s of lead, 2 s of dispatch margin
+    co["lead_time_s"] = 4.0 * sim_rate
+    co["dispatch_margin_s"] = 2.0 * sim_rate
     co["plan_time_budget_s"] = 1.5      # s of planner wall time per request (9 moving
                                         # keep-outs; 0.5 s ran out on a loaded machine)
     # one static keep-out (a service module) below the depot sphere, clear of every depot

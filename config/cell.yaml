@@ -78,6 +78,19 @@ sequencer:
       cost_time_budget_s: 0.2                 # s of planner wall time per cost query
       cost_timeout_s: 120.0                   # s of wall time for all cost queries
       cost_in_flight: 3                       # cost queries in flight per planner
+      sites: static                           # install sites: static (Truss.strut_sites,
+                                              # the paper case) or access (chosen along the
+                                              # sequence's order: clear, with a corridor
+                                              # out; core/access.py; needs distance costs)
+    access:                                   # AccessOptions (sites: access only)
+      clearance_m: 1.0                        # m from every installed strut axis (body 0.5 +
+                                              # margin 0.2 + strut 0.05 + pad 0.25)
+      corridor_m: 1.3                         # m, wanted half-width of a straight corridor
+                                              # from the site to open space
+      n_angles: 24                            # standoff directions tried per strut
+      n_corridor_dirs: 96                     # corridor directions tried
+      candidates: 6                           # best directions whose corridors are measured
+      outward_weight: 0.6                     # m per unit cosine away from the part
 
 simulator:                                    # the clock source: never uses sim time
   ros__parameters:

@@ -53,9 +53,10 @@ class AccessOptions:
 
     clearance_m: a site must be this far from the axis of every installed strut (the
         robot body radius + safety margin + strut radius: 0.5 + 0.2 + 0.05 = 0.75 m in the
-        cell; plus a little margin for the planner's sampling).
-    corridor_m: half-width of the straight corridor from the site to open space (axis
-        distance to installed struts and the strut itself).
+        cell, + the coordinator's keep_out_pad_m 0.25).
+    corridor_m: wanted half-width of the straight corridor from the site to open space
+        (axis distance to installed struts and the strut itself; 0.75 m + 0.55 m of room
+        for the planner's drifting arcs; widths are compared capped at this value).
     n_angles: standoff directions tried around each strut's axis (evenly spaced).
     n_corridor_dirs: corridor directions tried (a Fibonacci sphere; those pointing back
         into the standoff half-space are skipped).
@@ -64,8 +65,8 @@ class AccessOptions:
     outward_weight: weight of the outward cosine in the score (m per unit cosine).
     """
 
-    clearance_m: float = 0.9
-    corridor_m: float = 0.85
+    clearance_m: float = 1.0
+    corridor_m: float = 1.3
     n_angles: int = 24
     n_corridor_dirs: int = 96
     candidates: int = 6
@@ -304,6 +305,8 @@ def _judge(truss: Truss, order: np.ndarray, horizon: np.ndarray, o: AccessOption
                    float(score[c]))
             if best_key is None or key > best_key:
                 best, best_key = (c, wi, wo, di), key
+            if wo >= cap and wi >= cap:
+                break       # ranked by (clear, score): no later direction beats this one
         c, wi, wo, di = best
         sites[k] = cand[c]
         clear[k], hold[k], w_in[k], w_out[k] = cl_in[c], cl_hold[c], wi, wo

@@ -263,14 +263,22 @@ def sphere_keep_outs(centres: Sequence[float], radii: Sequence[float]
 
 
 def path_clearance(track: Track, spheres: Sequence[SphereKeepOut],
-                   capsules: Sequence[CapsuleKeepOut], t_from: float = -math.inf) -> float:
+                   capsules: Sequence[CapsuleKeepOut], t_from: float = -math.inf,
+                   capsules_from_s: Sequence[float] | None = None) -> float:
     """Smallest distance (m) from a track's positions (times >= ``t_from``) to the surface
-    of the static keep-outs (spheres, capsules); negative inside; ``inf`` when none."""
+    of the static keep-outs (spheres, capsules); negative inside; ``inf`` when none.
+    ``capsules_from_s`` (s sim time, parallel to ``capsules``): capsule i exists from then
+    on (a strut from its installation start) -- only the track from then on, including
+    the open-ended hold at its end, is checked against it; None: always there."""
     times = track.times[track.times > t_from] if math.isfinite(t_from) else track.times
     if math.isfinite(t_from):
         times = np.concatenate([[t_from], times])
     pts = track.at(times)
     p0, p1 = (pts[:-1], pts[1:]) if len(pts) > 1 else (pts, pts)
+    seg_end = times[1:] if len(pts) > 1 else times[-1:]
+    if capsules_from_s is not None:     # the hold after the last breakpoint lasts forever
+        p0, p1 = np.vstack([p0, pts[-1:]]), np.vstack([p1, pts[-1:]])
+        seg_end = np.concatenate([seg_end, [math.inf]])
     best = math.inf
     for s in spheres:
         if s.moving:
@@ -282,6 +290,9 @@ def path_clearance(track: Track, spheres: Sequence[SphereKeepOut],
         b = np.array([c.b for c in capsules], float)
         rad = np.array([c.radius_m for c in capsules], float)
         dist = segment_segment_distance(p0[:, None], p1[:, None], a[None], b[None])
+        if capsules_from_s is not None:
+            later = seg_end[:, None] <= np.asarray(capsules_from_s, float)[None]
+            dist = np.where(later, np.inf, dist)
         best = min(best, float((dist - rad[None]).min()))
     return best
 
@@ -499,6 +510,9 @@ class CellScheduler:
         self.busy_until: dict[int, float] = {r: self.t0_s for r in self.depots}
         self.static_keep_outs = tuple(static_keep_outs)
         self.struts = list(struts_installed)
+        # s sim time from which each strut is in place (its installation start; -inf for
+        # struts installed before): transfers ending before it do not meet it
+        self.strut_from_s: list[float] = [-math.inf] * len(self.struts)
         self.records: list[TaskRecord] = []
         self.transfers: list[CommittedTransfer] = []
         self.last_install_end_s = self.t0_s
@@ -513,6 +527,13 @@ class CellScheduler:
                                      f"separation {options.min_separation_m} m")
 
     # -- keep-outs ---------------------------------------------------------------------
+    def struts_by(self, t_s: float) -> tuple[CapsuleKeepOut, ...]:
+        """The committed struts whose installation starts before ``t_s`` (s sim time):
+        what a transfer departing at ``t`` can meet when ``t_s = t + keep_out_horizon_s``
+        covers its flight (a strut installed later is not there yet; the verification
+        checks every strut from its installation start, the hold included)."""
+        return tuple(c for c, t in zip(self.struts, self.strut_from_s) if t < t_s)
+
     @property
     def robot_keep_out_radius_m(self) -> float:
         """m, radius of the sphere another robot is sent as: ``min_separation_m -
@@ -589,8 +610,8 @@ class CellScheduler:
         hold = bool(conflicts) and all(
             min_separation(track, self.tracks[r], t_dep, track.t_end)[0]
             >= opt.min_separation_m for r in conflicts)
-        clear = path_clearance(track, self.static_keep_outs, self.struts, t_dep) \
-            - opt.robot_radius_m
+        clear = path_clearance(track, self.static_keep_outs, self.struts, t_dep,
+                               self.strut_from_s) - opt.robot_radius_m
         if conflicts:
             return (False, f"separation {sep:.3f} m < {opt.min_separation_m} m from robot(s) "
                     f"{conflicts}{' after the arrival' if hold else ''}", sep, clear,
@@ -674,7 +695,8 @@ class CellScheduler:
                 robot_id=robot_id, start_state=start, goal_state=goal, start_time_s=t_dep,
                 keep_outs=tuple(self.static_keep_outs) + tuple(
                     self.robot_keep_outs(robot_id, t_dep)),
-                struts=tuple(self.struts), seed=self._next_seed(), task_index=task_index,
+                struts=self.struts_by(t_dep + self.options.keep_out_horizon_s),
+                seed=self._next_seed(), task_index=task_index,
                 max_flight_time_s=self.options.max_flight_time_s,
                 delta_v_max_mps=self.options.delta_v_max_mps,
                 time_budget_s=budget)
@@ -842,6 +864,7 @@ class CellScheduler:
         self.busy_until[r] = end + opt.turnaround_s
         if task.strut is not None:
             self.struts.append(task.strut)
+            self.strut_from_s.append(start)
         dv = ct.plan.delta_v_mps if ct else (
             pre.plan.delta_v_mps if pre is not None and pre.task_index == task.index else 0.0)
         rec = TaskRecord(task, t_dep, arrive, start, end, float(dv), ct, evacuations,
@@ -855,12 +878,13 @@ class CellScheduler:
         because planning took longer than the lead time)."""
         return (dict(self.tracks), dict(self.busy_until), list(self.struts),
                 len(self.records), len(self.transfers), self.last_install_end_s,
-                dict(self._prepositioned))
+                dict(self._prepositioned), list(self.strut_from_s))
 
     def restore(self, snap: tuple) -> None:
         """Undo every commit made since ``snap`` was taken (seeds keep counting up)."""
-        tracks, busy, struts, n_rec, n_tr, last, pre = snap
+        tracks, busy, struts, n_rec, n_tr, last, pre, from_s = snap
         self.tracks, self.busy_until, self.struts = dict(tracks), dict(busy), list(struts)
+        self.strut_from_s = list(from_s)
         self._prepositioned = dict(pre)
         del self.records[n_rec:]
         del self.transfers[n_tr:]
