@@ -16,6 +16,7 @@ Frame: structure frame (= LVLH axes), m; times s.
 from __future__ import annotations
 
 import argparse
+import os
 import pickle
 import sys
 import time
@@ -144,7 +145,8 @@ def run_inprocess(cfg, truss, res, sites, limit: int) -> None:
         lead_time_s=c("lead_time_s", 60.0), turnaround_s=c("turnaround_s", 1.0),
         base_seed=c("base_seed", 1), plume_half_angle_rad=popts.plume_half_angle_rad,
         plume_length_m=popts.plume_length_m, time_budget_s=c("plan_time_budget_s", 0.0),
-        time_budget_max_s=c("plan_time_budget_max_s", 0.0))
+        time_budget_max_s=c("plan_time_budget_max_s", 0.0),
+        park_after_installs=c("park_after_installs", 0), park_lead_s=c("park_lead_s", 0.0))
     origin = np.asarray(cfg.get("cell.truss_origin_m", [0.0, 0.0, 0.0]), float)
     n = cfg.get("cell.num_robots", kind=int)
     dep = np.asarray(cfg.get("robots.depot_positions_m"), float).reshape(-1, 3)[:n]
@@ -174,9 +176,34 @@ def run_inprocess(cfg, truss, res, sites, limit: int) -> None:
             print(f"  {k} tasks committed, {time.perf_counter() - t0:.0f} s", flush=True)
 
     m = ex.run(tasks, on_task=progress)
+    if not m.success and os.environ.get("ACCESS_DEBUG"):
+        _debug(ex, tasks, copts)
     print(f"\nin-process: {m.struts_assembled}/{len(tasks)} installed ({m.message}); "
           f"makespan {m.makespan_s:.0f} s, dV {m.total_delta_v_mps:.2f} m/s, min sep "
           f"{m.min_separation_m:.2f} m; {time.perf_counter() - t0:.0f} s wall")
+
+
+def _debug(ex, tasks, copts) -> None:
+    """Retry the failed task with larger budgets / without robot keep-outs (diagnosis)."""
+    import dataclasses
+
+    s = ex.scheduler
+    task = tasks[len(s.records)]
+    for label, kw, drop_robots in (("budget 6 s", dict(time_budget_s=6.0,
+                                                        time_budget_max_s=12.0), False),
+                                   ("no robot keep-outs", {}, True)):
+        s.options = dataclasses.replace(copts, **kw)
+        orig = s.robot_keep_outs
+        if drop_robots:
+            s.robot_keep_outs = lambda r, t: []
+        snap = s.snapshot()
+        try:
+            s.commit_task(task, upcoming=tasks[task.index + 1:])
+            print(f"debug {label}: task {task.index} commits")
+        except Exception as exc:  # noqa: BLE001
+            print(f"debug {label}: {str(exc)[:300]}")
+        s.restore(snap)
+        s.robot_keep_outs = orig
 
 
 if __name__ == "__main__":

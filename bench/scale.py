@@ -143,6 +143,11 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
     # the same wall-time margins at any rate: 4 s of lead, 2 s of dispatch margin
     co["lead_time_s"] = 4.0 * sim_rate
     co["dispatch_margin_s"] = 2.0 * sim_rate
+    # idle robots wait at their depots, not inside the growing block (where later struts
+    # close them in): home when the next installation is a round of the crew away or
+    # more, out again at most a transfer's T_max (400 s) before it can start
+    co["park_after_installs"] = int(robots)
+    co["park_lead_s"] = 400.0
     co["plan_time_budget_s"] = 1.5      # s of planner wall time per request (9 moving
                                         # keep-outs; 0.5 s ran out on a loaded machine)
     # one static keep-out (a service module) below the depot sphere, clear of every depot

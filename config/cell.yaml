@@ -163,7 +163,14 @@ coordinator:
       dispatch_margin_s: 60.0                 # s sim time a command precedes its action
                                               # (0.15 s wall at rate 400)
       keep_out_horizon_s: 450.0               # s of other robots' tracks sent as keep-outs
-                                              # (a transfer lasts <= planner t_max_s 400 s)
+                                              # (a transfer lasts <= planner t_max_s 400 s);
+                                              # also: struts installed later than departure
+                                              # + this are not sent (not there yet)
+      park_after_installs: 0                  # back to the depot when the next installation
+                                              # is >= this many tasks away (0 = hold at the
+                                              # site: the paper case)
+      park_lead_s: 0.0                        # s, leave the depot no earlier than this before
+                                              # the installation can start (0 = when free)
       base_seed: 1                            # seed of the first plan request
       completion_grace_s: 120.0               # s sim time after the last planned install
       startup_timeout_s: 20.0                 # s wall time to wait for the cell

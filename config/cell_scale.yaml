@@ -36,7 +36,7 @@ sequencer:
     access: {clearance_m: 1.0, corridor_m: 1.3, n_angles: 24, n_corridor_dirs: 96, candidates: 6, outward_weight: 0.6}
 simulator:
   ros__parameters:
-    sim: {rate: 200.0, tick_s: 10.0, start_time_s: 0.0, propagator: stm, paused: false, site_tolerance_m: 0.5,
+    sim: {rate: 200.0, tick_s: 20.0, start_time_s: 0.0, propagator: stm, paused: false, site_tolerance_m: 0.5,
       state_file: '', resume_delay_s: 2.0}
 /**/planner:
   ros__parameters:
@@ -53,8 +53,9 @@ coordinator:
   ros__parameters:
     coordination: {min_separation_m: 2.0, keep_out_pad_m: 0.25, plan_time_budget_s: 1.5, plan_time_budget_max_s: 2.0,
       plan_timeout_s: 10.0, replan_seeds: 3, delay_step_s: 20.0, max_delays: 6, lead_time_s: 800.0, turnaround_s: 20.0,
-      dispatch_margin_s: 400.0, keep_out_horizon_s: 450.0, base_seed: 1, completion_grace_s: 120.0, startup_timeout_s: 600.0,
-      command_timeout_s: 1.0, clock_gap_s: 1.0, state_file: ''}
+      dispatch_margin_s: 400.0, keep_out_horizon_s: 450.0, park_after_installs: 10, park_lead_s: 400.0,
+      base_seed: 1, completion_grace_s: 120.0, startup_timeout_s: 600.0, command_timeout_s: 1.0, clock_gap_s: 1.0,
+      state_file: ''}
 zenoh_bridge:
   ros__parameters:
     enabled: false

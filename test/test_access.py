@@ -153,3 +153,81 @@ def test_a_strut_is_an_obstacle_from_its_installation_on():
     hold = Track.hold(np.array([0.3, 0.0, 0.0]), 0.0)
     # a robot holding next to where a strut will be installed meets it (the hold is open)
     assert path_clearance(hold, (), [strut], capsules_from_s=[1e6]) == pytest.approx(0.25)
+
+
+def _straight(flight_s: float = 100.0):
+    """Kinematic plan function: straight line start -> goal in ``flight_s`` s (records the
+    requests)."""
+    from truss_assembly.core.coordination import TransferPlan
+    calls = []
+
+    def plan(req):
+        calls.append(req)
+        s = np.linspace(0.0, 1.0, 101)
+        p = req.start_state[:3] + s[:, None] * (req.goal_state[:3] - req.start_state[:3])
+        v = np.tile((req.goal_state[:3] - req.start_state[:3]) / flight_s, (101, 1))
+        return TransferPlan(True, "", req.start_time_s + s * flight_s, np.hstack([p, v]),
+                            np.array([req.start_time_s, req.start_time_s + flight_s]),
+                            np.array([v[0], -v[0]]), float(2 * np.abs(v[0]).sum()))
+
+    plan.calls = calls
+    return plan
+
+
+def _tasks(spec, install_s=50.0, strut_at=None):
+    from truss_assembly.core.coordination import Task
+    out = []
+    for i, (sid, robot, site) in enumerate(spec):
+        cap = None if strut_at is None else strut_at(sid)
+        out.append(Task(i, sid, robot, np.array(site, float), install_s, strut=cap))
+    return out
+
+
+def test_idle_robots_park_at_their_depots_and_leave_just_in_time():
+    from truss_assembly.core.coordination import CellExecutor, CoordinationOptions
+    depots = {1: [0.0, -20.0, 0.0], 2: [0.0, 20.0, 0.0], 3: [20.0, 0.0, 0.0]}
+    spec = [(1, 1, [0, -4, 0]), (2, 2, [0, 4, 0]), (3, 3, [4, 0, 0]), (4, 2, [0, 6, 3]),
+            (5, 3, [6, 0, 3]), (6, 2, [0, 8, 6]), (7, 1, [-4, 0, 0])]
+    base = CoordinationOptions(min_separation_m=2.0, turnaround_s=5.0, plume_length_m=0.0)
+    held = CellExecutor(base, depots, _straight()).run(_tasks(spec))
+    assert held.success and all(r.retreat is None for r in held.records)
+    opts = CoordinationOptions(min_separation_m=2.0, turnaround_s=5.0, plume_length_m=0.0,
+                               park_after_installs=3,
+                               park_lead_s=120.0)
+    res = CellExecutor(opts, depots, _straight()).run(_tasks(spec))
+    assert res.success and res.struts_assembled == 7
+    recs = res.records
+    # robot 1: task 0, next task 6 (6 tasks later): home right after the installation
+    assert recs[0].retreat is not None
+    assert recs[0].retreat.t_start_s == pytest.approx(recs[0].install_end_s + 5.0)
+    np.testing.assert_allclose(res.tracks[1].at(recs[0].retreat.t_end_s), depots[1])
+    # and out again no earlier than park_lead_s before its installation can start
+    assert recs[6].transfer_start_s >= recs[5].install_end_s - 120.0 - 1e-9
+    assert recs[6].transfer_start_s > held.records[6].transfer_start_s
+    # robot 2 installs every other task (1, 3, 5): it holds; after its last one it goes home
+    assert recs[1].retreat is None and recs[3].retreat is None
+    assert recs[5].retreat is not None and recs[6].retreat is not None
+    assert res.min_separation_m >= 2.0
+
+
+def test_struts_installed_after_the_flight_are_not_sent_to_the_planner():
+    from truss_assembly.core.coordination import CellExecutor, CoordinationOptions
+    depots = {1: [0.0, -20.0, 0.0], 2: [0.0, 20.0, 0.0]}
+
+    def strut_at(sid):
+        c = np.array([10.0 * sid, 30.0, 0.0])
+        return CapsuleKeepOut(c, c + [0.0, 0.0, 2.0], 0.05, f"strut_{sid}")
+
+    spec = [(1, 1, [10, 28, 0]), (2, 1, [20, 28, 0]), (3, 1, [30, 28, 0]),
+            (4, 2, [0, 10, 0])]
+    plan = _straight()
+    opts = CoordinationOptions(min_separation_m=2.0, keep_out_horizon_s=150.0,
+                               plume_length_m=0.0)
+    res = CellExecutor(opts, depots, plan).run(_tasks(spec, strut_at=strut_at))
+    assert res.success
+    # robot 2 leaves its depot at t0: only struts installed before t0 + 150 s can be met
+    req = [q for q in plan.calls if q.robot_id == 2][0]
+    starts = {r.task.strut_id: r.install_start_s for r in res.records}
+    sent = {c.label for c in req.struts}
+    assert sent == {f"strut_{s}" for s in (1, 2, 3) if starts[s] < req.start_time_s + 150.0}
+    assert len(sent) < 3

@@ -382,6 +382,14 @@ class CoordinationOptions:
         the budget, up to this (s; at most ``time_budget_s`` = no growth).
     time_budget_s / max_flight_time_s / delta_v_max_mps: passed to the planner (0 =
         planner's configured value).
+    park_after_installs: a robot whose next installation comes this many installations
+        or more after the one it just made (or that has none left) flies back to its depot
+        right after it, instead of holding inside the growing structure where later struts
+        close it in and where it is in the others' way (0 = never: it holds, the paper's
+        behaviour). A depot trip that finds no verified plan is skipped (it holds).
+    park_lead_s: a robot leaving its depot departs no earlier than this long (s) before
+        its installation can start at the earliest (the end of the installation before
+        it), so it waits at home rather than at its site (0 = as soon as it is free).
     """
 
     min_separation_m: float = 2.0
@@ -404,13 +412,16 @@ class CoordinationOptions:
     max_flight_time_s: float = 0.0
     delta_v_max_mps: float = 0.0
     standby_distances_m: tuple[float, ...] = (0.5, 1.5, 3.0)
+    park_after_installs: int = 0
+    park_lead_s: float = 0.0
 
     def __post_init__(self):
         for name in ("min_separation_m", "robot_radius_m", "safety_margin_m",
                      "keep_out_pad_m", "clearance_tolerance_m",
                      "arrival_tolerance_m", "delay_step_s", "keep_out_horizon_s",
                      "lead_time_s", "turnaround_s", "time_budget_s", "time_budget_max_s",
-                     "max_flight_time_s", "delta_v_max_mps", "plume_length_m"):
+                     "max_flight_time_s", "delta_v_max_mps", "plume_length_m",
+                     "park_lead_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"CoordinationOptions.{name} must be finite and >= 0, "
@@ -471,6 +482,7 @@ class TaskRecord:
     evacuations: list[CommittedTransfer] = field(default_factory=list)
     attempts: int = 0
     decisions: list[str] = field(default_factory=list)
+    retreat: CommittedTransfer | None = None   # back to the depot after the installation
 
 
 class SchedulingError(RuntimeError):
@@ -827,6 +839,9 @@ class CellScheduler:
         decisions: list[str] = []
         evacuations: list[CommittedTransfer] = []
         earliest = max(self.busy_until[r], now_s + opt.lead_time_s)
+        if opt.park_lead_s > 0 and np.linalg.norm(
+                self.tracks[r].final_position - self.depots[r]) <= opt.arrival_tolerance_m:
+            earliest = max(earliest, self.last_install_end_s - opt.park_lead_s)
         # Make room: move holding robots that sit within the separation of the goal site.
         for q, tr in sorted(self.tracks.items()):
             if q == r or np.linalg.norm(tr.final_position - site) >= self.room_m:
@@ -867,10 +882,35 @@ class CellScheduler:
             self.strut_from_s.append(start)
         dv = ct.plan.delta_v_mps if ct else (
             pre.plan.delta_v_mps if pre is not None and pre.task_index == task.index else 0.0)
+        retreat = self._park(r, site, end, task.index, upcoming, decisions)
         rec = TaskRecord(task, t_dep, arrive, start, end, float(dv), ct, evacuations,
-                         attempts=len(reasons) + 1, decisions=decisions)
+                         attempts=len(reasons) + 1, decisions=decisions, retreat=retreat)
         self.records.append(rec)
         return rec
+
+    def _park(self, r: int, site: np.ndarray, end: float, index: int,
+              upcoming: Sequence[Task], decisions: list[str]) -> CommittedTransfer | None:
+        """Robot ``r`` just installed at ``site`` (ending at ``end`` s): back to its depot
+        when its next installation is ``park_after_installs`` or more tasks away
+        (:class:`CoordinationOptions`); None when it stays."""
+        opt = self.options
+        if opt.park_after_installs <= 0:
+            return None
+        ahead = next((j for j, t in enumerate(upcoming) if int(t.robot_id) == r), None)
+        if ahead is not None and ahead + 1 < opt.park_after_installs:
+            return None
+        home = self.depots[r]
+        if np.linalg.norm(home - site) <= opt.arrival_tolerance_m:
+            return None
+        why: list[str] = []
+        ct = self._transfer_with_fallbacks(r, home, self.busy_until[r], -1, why, decisions)
+        if ct is None:
+            decisions.append(f"robot {r} holds at the site of task {index}: no plan to its "
+                             f"depot ({why[-1] if why else 'no attempt'})")
+            return None
+        decisions.append(f"robot {r} back to its depot after task {index} "
+                         f"({ct.t_start_s:.1f} s)")
+        return ct
 
     # -- rollback ------------------------------------------------------------------------
     def snapshot(self) -> tuple:

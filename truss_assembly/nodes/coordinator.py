@@ -191,7 +191,15 @@ class Coordinator(CellNode):
                                          "out of time", check=non_negative),
             max_flight_time_s=self.param(P + "max_flight_time_s", 0.0,
                                          "s, T_max per transfer (0 = planner's value)",
-                                         check=non_negative))
+                                         check=non_negative),
+            park_after_installs=self.param(P + "park_after_installs", 0,
+                                           "back to the depot when the next installation "
+                                           "is this many tasks away (0 = never)",
+                                           check=at_least(0)),
+            park_lead_s=self.param(P + "park_lead_s", 0.0,
+                                   "s, leave the depot no earlier than this before the "
+                                   "installation can start (0 = when free)",
+                                   check=non_negative))
         self.plan_timeout_s = self.param(P + "plan_timeout_s", 10.0,
                                          "s wall time to wait for a planner answer",
                                          check=positive)
@@ -651,6 +659,15 @@ class Coordinator(CellNode):
                                    t.index),
                 ready_s=-math.inf, deadline_s=rec.install_start_s,
                 label=f"install of strut {t.strut_id} (task {t.index})"))
+            if rec.retreat is not None:                # back to the depot afterwards
+                ct = rec.retreat
+                self._publish_plan(ct)
+                m.queues[ct.robot_id].append(_Command(
+                    ct.robot_id, "transfer",
+                    cv.transfer_command(ct.robot_id, ct.plan.raw, ct.task_index),
+                    ready_s=-math.inf, deadline_s=ct.t_start_s,
+                    label=f"transfer of robot {ct.robot_id} to its depot after task "
+                          f"{t.index}"))
         self._wake.trigger()
 
     def _dispatch(self) -> None:
