@@ -146,7 +146,8 @@ def run_inprocess(cfg, truss, res, sites, limit: int) -> None:
         base_seed=c("base_seed", 1), plume_half_angle_rad=popts.plume_half_angle_rad,
         plume_length_m=popts.plume_length_m, time_budget_s=c("plan_time_budget_s", 0.0),
         time_budget_max_s=c("plan_time_budget_max_s", 0.0),
-        park_after_installs=c("park_after_installs", 0), park_lead_s=c("park_lead_s", 0.0))
+        park_after_installs=c("park_after_installs", 0), park_lead_s=c("park_lead_s", 0.0),
+        clear_way_m=c("clear_way_m", 0.0))
     origin = np.asarray(cfg.get("cell.truss_origin_m", [0.0, 0.0, 0.0]), float)
     n = cfg.get("cell.num_robots", kind=int)
     dep = np.asarray(cfg.get("robots.depot_positions_m"), float).reshape(-1, 3)[:n]

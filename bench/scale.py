@@ -104,7 +104,8 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
     ``aco.ants``/``aco.iterations``, ``sequencer.sites`` (``sites``: access-aware by
     default), ``sim.rate`` (sim s per wall s) and the coordinator's ``startup_timeout_s``
     (600 s), ``lead_time_s`` (4 s of wall time: 4 x rate s), ``dispatch_margin_s`` (2 x rate
-    s) and ``plan_time_budget_s`` (1.5 s) replaced);
+    s), ``plan_time_budget_s`` (1.5 s, doubled up to 6 s), ``park_after_installs``
+    (robots) and ``park_lead_s`` (400 s) replaced);
     returns the config path. Depots: ``robots`` points on a sphere about the truss centre
     (put at the LVLH origin), ``depot_clearance_m`` (m) beyond the farthest node."""
     truss = scale_truss(*cells, strut_length_m=strut_length_m)
@@ -148,8 +149,11 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
     # more, out again at most a transfer's T_max (400 s) before it can start
     co["park_after_installs"] = int(robots)
     co["park_lead_s"] = 400.0
+    co["clear_way_m"] = 4.0             # robots holding in a failed transfer's way go home
     co["plan_time_budget_s"] = 1.5      # s of planner wall time per request (9 moving
                                         # keep-outs; 0.5 s ran out on a loaded machine)
+    co["plan_time_budget_max_s"] = 6.0  # doubled up to this after a budget ran out (the
+                                        # tight approaches deep in the block need it)
     # one static keep-out (a service module) below the depot sphere, clear of every depot
     common["keep_outs"] = {"centers_m": [0.0, 0.0, -(reach + depot_clearance_m + 6.0)],
                            "radii_m": [1.5]}

@@ -171,6 +171,9 @@ coordinator:
                                               # site: the paper case)
       park_lead_s: 0.0                        # s, leave the depot no earlier than this before
                                               # the installation can start (0 = when free)
+      clear_way_m: 0.0                        # m, after a failed transfer the robots holding
+                                              # this close to its way go home, then it is
+                                              # planned again (0 = off: the task fails)
       base_seed: 1                            # seed of the first plan request
       completion_grace_s: 120.0               # s sim time after the last planned install
       startup_timeout_s: 20.0                 # s wall time to wait for the cell

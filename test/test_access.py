@@ -231,3 +231,22 @@ def test_struts_installed_after_the_flight_are_not_sent_to_the_planner():
     sent = {c.label for c in req.struts}
     assert sent == {f"strut_{s}" for s in (1, 2, 3) if starts[s] < req.start_time_s + 150.0}
     assert len(sent) < 3
+
+
+def test_a_robot_holding_in_the_way_is_sent_home_when_nothing_else_works():
+    from truss_assembly.core.coordination import CellExecutor, CoordinationOptions
+    depots = {1: [0.0, -20.0, 0.0], 2: [20.0, 0.0, 0.0]}
+    # robot 2 installs at the origin and holds there, on robot 1's straight way from
+    # y = -10 to y = 10
+    spec = [(1, 2, [0.0, 0.0, 0.0]), (2, 1, [0.0, -10.0, 0.0]), (3, 1, [0.0, 10.0, 0.0])]
+    base = dict(min_separation_m=2.0, plume_length_m=0.0, max_delays=1)
+    failed = CellExecutor(CoordinationOptions(**base), depots, _straight()).run(_tasks(spec))
+    assert not failed.success and failed.struts_assembled == 2
+    res = CellExecutor(CoordinationOptions(**base, clear_way_m=1.0), depots,
+                       _straight()).run(_tasks(spec))
+    assert res.success and res.struts_assembled == 3
+    rec = res.records[2]
+    assert [ev.robot_id for ev in rec.evacuations] == [2]
+    assert any("clear the way" in d for d in rec.decisions)
+    np.testing.assert_allclose(res.tracks[2].final_position, depots[2])
+    assert res.min_separation_m >= 2.0

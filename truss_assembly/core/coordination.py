@@ -390,6 +390,10 @@ class CoordinationOptions:
     park_lead_s: a robot leaving its depot departs no earlier than this long (s) before
         its installation can start at the earliest (the end of the installation before
         it), so it waits at home rather than at its site (0 = as soon as it is free).
+    clear_way_m: when every option for a transfer failed, the holding robots within this
+        distance (m) of the straight line from its start to its goal are sent to their
+        depots (verified transfers, like any other) and the transfer is planned once
+        more (0 = off: the task fails).
     """
 
     min_separation_m: float = 2.0
@@ -414,6 +418,7 @@ class CoordinationOptions:
     standby_distances_m: tuple[float, ...] = (0.5, 1.5, 3.0)
     park_after_installs: int = 0
     park_lead_s: float = 0.0
+    clear_way_m: float = 0.0
 
     def __post_init__(self):
         for name in ("min_separation_m", "robot_radius_m", "safety_margin_m",
@@ -421,7 +426,7 @@ class CoordinationOptions:
                      "arrival_tolerance_m", "delay_step_s", "keep_out_horizon_s",
                      "lead_time_s", "turnaround_s", "time_budget_s", "time_budget_max_s",
                      "max_flight_time_s", "delta_v_max_mps", "plume_length_m",
-                     "park_lead_s"):
+                     "park_lead_s", "clear_way_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"CoordinationOptions.{name} must be finite and >= 0, "
@@ -870,6 +875,12 @@ class CellScheduler:
         else:
             ct = self._transfer_with_fallbacks(r, site, earliest, task.index, reasons,
                                                decisions)
+            if ct is None and opt.clear_way_m > 0:
+                moved = self._clear_the_way(r, site, now_s, reasons, decisions)
+                evacuations.extend(moved)
+                if moved:
+                    ct = self._transfer_with_fallbacks(r, site, earliest, task.index,
+                                                       reasons, decisions)
             if ct is None:
                 raise SchedulingError(task, reasons)
             t_dep, arrive = ct.t_start_s, ct.t_end_s
@@ -887,6 +898,28 @@ class CellScheduler:
                          attempts=len(reasons) + 1, decisions=decisions, retreat=retreat)
         self.records.append(rec)
         return rec
+
+    def _clear_the_way(self, r: int, site: np.ndarray, now_s: float, reasons: list[str],
+                       decisions: list[str]) -> list[CommittedTransfer]:
+        """Send the robots holding within ``clear_way_m`` of robot ``r``'s way (the line
+        from its final position to ``site``) to their depots; the transfers made."""
+        opt = self.options
+        start = self.tracks[r].final_position
+        moved = []
+        for q, tr in sorted(self.tracks.items()):
+            home = self.depots[q]
+            if q == r or np.linalg.norm(tr.final_position - home) <= opt.arrival_tolerance_m:
+                continue
+            if float(segment_point_distance(start, site, tr.final_position)) > opt.clear_way_m:
+                continue
+            t_q = max(self.busy_until[q], now_s + opt.lead_time_s)
+            ev = self._transfer_with_fallbacks(q, home, t_q, -1, reasons, decisions)
+            if ev is not None:
+                self._prepositioned.pop(q, None)
+                decisions.append(f"sent robot {q} to its depot to clear the way "
+                                 f"({ev.t_start_s:.1f} s)")
+                moved.append(ev)
+        return moved
 
     def _park(self, r: int, site: np.ndarray, end: float, index: int,
               upcoming: Sequence[Task], decisions: list[str]) -> CommittedTransfer | None:

@@ -199,6 +199,10 @@ class Coordinator(CellNode):
             park_lead_s=self.param(P + "park_lead_s", 0.0,
                                    "s, leave the depot no earlier than this before the "
                                    "installation can start (0 = when free)",
+                                   check=non_negative),
+            clear_way_m=self.param(P + "clear_way_m", 0.0,
+                                   "m, after a failed transfer, robots holding this close "
+                                   "to its way go home and it is planned again (0 = off)",
                                    check=non_negative))
         self.plan_timeout_s = self.param(P + "plan_timeout_s", 10.0,
                                          "s wall time to wait for a planner answer",
