@@ -193,11 +193,13 @@ class SequencerNode(CellNode):
         if not self._ready:
             return None
         changes = {p.name: p.value for p in params
-                   if p.name.split(".")[0] in ("aco", "time", "crew")}
+                   if p.name.split(".")[0] in ("aco", "time", "crew", "access")}
         if not changes:
             return None
         try:
             self._options(changes)
+            AccessOptions(**{n: changes.get(f"access.{n}", self.p(f"access.{n}"))
+                             for n in self._access_names})
         except (ValueError, TypeError) as exc:
             return str(exc)
         return None
