@@ -91,6 +91,8 @@ sequencer:
       n_corridor_dirs: 96                     # corridor directions tried
       candidates: 6                           # best directions whose corridors are measured
       outward_weight: 0.6                     # m per unit cosine away from the part
+      separation_m: 2.5                       # m from the other robots' latest sites (min
+                                              # separation + 2 pads: no evacuation needed)
 
 simulator:                                    # the clock source: never uses sim time
   ros__parameters:

@@ -33,7 +33,8 @@ sequencer:
       transfer_overhead_s: 10.0}
     sequencer: {solver: aco, transfer_costs: distance, cost_time_budget_s: 0.2, cost_timeout_s: 120.0,
       cost_in_flight: 3, sites: access}
-    access: {clearance_m: 1.0, corridor_m: 1.3, n_angles: 24, n_corridor_dirs: 96, candidates: 6, outward_weight: 0.6}
+    access: {clearance_m: 1.0, corridor_m: 1.3, n_angles: 24, n_corridor_dirs: 96, candidates: 6, outward_weight: 0.6,
+      separation_m: 2.5}
 simulator:
   ros__parameters:
     sim: {rate: 200.0, tick_s: 20.0, start_time_s: 0.0, propagator: stm, paused: false, site_tolerance_m: 0.5,

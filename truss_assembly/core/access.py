@@ -63,6 +63,9 @@ class AccessOptions:
     candidates: corridors are only searched for the best ``candidates`` directions by
         clearance and score (cost bound; the rest are used only if none of them has one).
     outward_weight: weight of the outward cosine in the score (m per unit cosine).
+    separation_m: a site should be this far from the latest site of every other robot
+        (where it may still hold: the coordinator's ``min_separation_m`` + 2 x
+        ``keep_out_pad_m``; closer means that robot has to be moved away first).
     """
 
     clearance_m: float = 1.0
@@ -71,9 +74,10 @@ class AccessOptions:
     n_corridor_dirs: int = 96
     candidates: int = 6
     outward_weight: float = 0.6
+    separation_m: float = 2.5
 
     def __post_init__(self):
-        for name in ("clearance_m", "corridor_m", "outward_weight"):
+        for name in ("clearance_m", "corridor_m", "outward_weight", "separation_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"AccessOptions.{name} must be a finite number >= 0, got {v!r}")
@@ -99,6 +103,8 @@ class AccessSites:
     departure_width_m: (S,) the same when its robot leaves (struts installed until its
         next installation; the last installation of a robot: until the end).
     corridor_dir: (S, 3) direction of the way in.
+    robot_gap_m: (S,) distance from the site to the latest site of every other robot
+        (inf when there is none; without robots: nan).
     order: strut indices in installation order.
     """
 
@@ -108,6 +114,7 @@ class AccessSites:
     corridor_width_m: np.ndarray
     departure_width_m: np.ndarray
     corridor_dir: np.ndarray
+    robot_gap_m: np.ndarray
     order: np.ndarray
 
     @property
@@ -229,7 +236,7 @@ def access_sites(truss: Truss, order: Sequence[int], options: AccessOptions | No
     ``corridor_m``), score. Without ``robots`` the hold is one installation long."""
     o = options or AccessOptions()
     order = np.asarray(list(order), np.int64)
-    return _judge(truss, order, _horizons(order, robots), o, installed, None)
+    return _judge(truss, order, _horizons(order, robots), o, installed, None, robots)
 
 
 def access_report(truss: Truss, order: Sequence[int], sites: np.ndarray,
@@ -242,11 +249,11 @@ def access_report(truss: Truss, order: Sequence[int], sites: np.ndarray,
     o = options or AccessOptions()
     order = np.asarray(list(order), np.int64)
     return _judge(truss, order, _horizons(order, robots), o, installed,
-                  np.asarray(sites, float))
+                  np.asarray(sites, float), robots)
 
 
 def _judge(truss: Truss, order: np.ndarray, horizon: np.ndarray, o: AccessOptions,
-           installed, given: np.ndarray | None) -> AccessSites:
+           installed, given: np.ndarray | None, robots=None) -> AccessSites:
     S = truss.n_struts
     ends = truss.strut_endpoints()
     mids = truss.strut_midpoints()
@@ -254,6 +261,8 @@ def _judge(truss: Truss, order: np.ndarray, horizon: np.ndarray, o: AccessOption
     sites = np.array(truss.strut_sites() if given is None else given, dtype=float)
     nan = np.full(S, np.nan)
     clear, hold, w_in, w_out = nan.copy(), nan.copy(), nan.copy(), nan.copy()
+    gap = nan.copy()
+    latest: dict = {}                  # robot -> strut index of its latest site
     cdir = np.full((S, 3), np.nan)
     dirs = fibonacci_directions(o.n_corridor_dirs)
     ang = 2.0 * math.pi * np.arange(o.n_angles) / o.n_angles
@@ -289,6 +298,13 @@ def _judge(truss: Truss, order: np.ndarray, horizon: np.ndarray, o: AccessOption
         score = np.minimum(cl_hold, 2.0 * o.clearance_m) + o.outward_weight * outward
         ok_hold = cl_hold >= o.clearance_m
         ok_in = cl_in >= o.clearance_m
+        if robots is not None:
+            others = [sites[j] for q, j in latest.items() if q != robots[i]]
+            g = np.linalg.norm(cand[:, None] - np.array(others)[None], axis=2).min(axis=1) \
+                if others else inf
+        else:
+            g = np.full(len(cand), np.nan)
+        ok_sep = ~(g < o.separation_m)
         rank = np.lexsort((np.arange(len(u)), -score, ~ok_in, ~ok_hold))[:o.candidates]
         # the strut itself is an obstacle for the corridors too
         own_a, own_b = ends[k, 0][None], ends[k, 1][None]
@@ -301,17 +317,19 @@ def _judge(truss: Truss, order: np.ndarray, horizon: np.ndarray, o: AccessOption
                                         np.vstack([b1, own_b]), c1, r1, dirs)
             else:
                 wo = wi
-            key = (bool(ok_hold[c]), bool(ok_in[c]), min(wo, cap), min(wi, cap),
-                   float(score[c]))
+            key = (bool(ok_hold[c]), bool(ok_in[c]), wi >= cap, bool(ok_sep[c]),
+                   min(wo, cap), min(wi, cap), float(score[c]))
             if best_key is None or key > best_key:
                 best, best_key = (c, wi, wo, di), key
-            if wo >= cap and wi >= cap:
+            if wo >= cap and wi >= cap and ok_sep[c]:
                 break       # ranked by (clear, score): no later direction beats this one
         c, wi, wo, di = best
         sites[k] = cand[c]
-        clear[k], hold[k], w_in[k], w_out[k] = cl_in[c], cl_hold[c], wi, wo
+        clear[k], hold[k], w_in[k], w_out[k], gap[k] = cl_in[c], cl_hold[c], wi, wo, g[c]
         cdir[k] = di
-    return AccessSites(sites, clear, hold, w_in, w_out, cdir, order)
+        if robots is not None:
+            latest[robots[i]] = k
+    return AccessSites(sites, clear, hold, w_in, w_out, cdir, gap, order)
 
 
 __all__ = ["AccessOptions", "AccessSites", "access_sites", "access_report",
