@@ -52,8 +52,23 @@ must stay ``robot_radius_m`` away from the other robot's centre).
    transfer it has to make anyway), else to a standby point near it (straight away from
    the goal site or from the structure, ``standby_distances_m`` beyond the separation
    from the goal site), and only as the last resort to its depot.
+5. with ``clear_way_m`` > 0, when all of the above failed: the robots holding within that
+   distance of the transfer's way (start-goal line) go to their depots, and the transfer
+   is planned once more.
 A plan that is not verified is never committed; when all options fail the task fails
 with a reason.
+
+**Struts are keep-outs from their installation start** (not from their commit): a
+transfer departing at t is planned against the struts whose installation starts before
+``t + keep_out_horizon_s`` (a flight is shorter), and verified against every committed
+strut over the part of its track from that strut's installation start on, the open-ended
+hold at the goal included.
+
+**Parking** (``park_after_installs`` > 0; off in the paper case): a robot whose next
+installation is that many tasks away or more flies back to its depot right after
+installing (:attr:`TaskRecord.retreat`, sent after the installation), and leaves its depot
+at most ``park_lead_s`` before its next installation can start -- idle robots wait
+outside the structure instead of inside it, where later struts close them in.
 
 :class:`CellExecutor` runs a whole mission in-process with a plan function (the core
 planner directly, no ROS); the ROS coordinator drives the same :class:`CellScheduler`.
