@@ -54,7 +54,8 @@ must stay ``robot_radius_m`` away from the other robot's centre).
    from the goal site), and only as the last resort to its depot.
 5. with ``clear_way_m`` > 0, when all of the above failed: the robots holding within that
    distance of the transfer's way (start-goal line) go to their depots, and the transfer
-   is planned once more.
+   is planned once more; failing that, the robot goes via its own depot (out of the
+   structure, then in).
 A plan that is not verified is never committed; when all options fail the task fails
 with a reason.
 
@@ -408,7 +409,8 @@ class CoordinationOptions:
     clear_way_m: when every option for a transfer failed, the holding robots within this
         distance (m) of the straight line from its start to its goal are sent to their
         depots (verified transfers, like any other) and the transfer is planned once
-        more (0 = off: the task fails).
+        more; failing that, the robot itself flies out to its depot and from there to
+        the goal (0 = off: the task fails).
     """
 
     min_separation_m: float = 2.0
@@ -896,6 +898,18 @@ class CellScheduler:
                 if moved:
                     ct = self._transfer_with_fallbacks(r, site, earliest, task.index,
                                                        reasons, decisions)
+                home = self.depots[r]
+                if ct is None and np.linalg.norm(
+                        self.tracks[r].final_position - home) > opt.arrival_tolerance_m:
+                    # the way through the structure is shut: out to the depot, then in
+                    leg = self._transfer_with_fallbacks(r, home, earliest, -1, reasons,
+                                                        decisions)
+                    if leg is not None:
+                        evacuations.append(leg)
+                        decisions.append(f"robot {r} goes via its depot "
+                                         f"({leg.t_start_s:.1f} s)")
+                        ct = self._transfer_with_fallbacks(r, site, self.busy_until[r],
+                                                           task.index, reasons, decisions)
             if ct is None:
                 raise SchedulingError(task, reasons)
             t_dep, arrive = ct.t_start_s, ct.t_end_s
