@@ -105,13 +105,16 @@ def published_and_recorded(out: Path) -> tuple[dict[str, int], dict[str, int], d
     return published, recorded, per_node
 
 
-def check_published_equals_recorded(out: Path) -> dict:
-    """Per topic, messages published == messages recorded; returns the per-node counts."""
+def check_published_equals_recorded(out: Path, truss_messages: int = 1) -> dict:
+    """Per topic, messages published == messages recorded; returns the per-node counts.
+    ``truss_messages``: /truss/model messages expected (2 with ``sequencer.sites:
+    access``: the model again with the sequence's access sites)."""
     published, recorded, per_node = published_and_recorded(out)
     assert set(recorded) == set(published), (set(recorded) ^ set(published))
     for topic in sorted(published):
         assert recorded[topic] == published[topic], (topic, published[topic], recorded[topic])
-    assert published["/truss/model"] == published["/assembly/sequence"] == 1
+    assert published["/assembly/sequence"] == 1
+    assert published["/truss/model"] == truss_messages
     return per_node
 
 

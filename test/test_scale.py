@@ -1,7 +1,8 @@
 """Scale (issue 8), the small version for ``make test``: ``truss-cell run`` with 10 robots
 (16 processes) on a generated octet truss (1 x 1 x 1 cubic cell, 36 struts of 4 m, 10
 SVEs), written by ``bench/scale.py``'s :func:`write_cell` (the bench runs the 240-strut
-block). Checked from the bag like the paper-case run; the summary has every node's CPU."""
+block) with access-aware sites, parking and the other scale settings of the bench.
+Checked from the bag like the paper-case run; the summary has every node's CPU."""
 
 from __future__ import annotations
 
@@ -53,5 +54,5 @@ def test_ten_robots_complete_a_generated_truss(ros_env, tmp_path):
     assert all(v > 0 for v in s["cpu_time_s"].values())
     assert s["run_cpu_s"] >= sum(s["cpu_time_s"].values()) * 0.9
     check_bag_assembly(out, config, list(range(1, 11)), 36)
-    check_published_equals_recorded(out)
+    check_published_equals_recorded(out, truss_messages=2)   # + the access sites
     assert json.loads((out / "summary.json").read_text())["wall_time_s"] > 0
