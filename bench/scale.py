@@ -97,13 +97,15 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
                depot_clearance_m: float = 5.0, name: str | None = None,
                config_name: str = "cell_scale.yaml",
                base_config: Path = ROOT / "config" / "cell.yaml", aco_ants: int = 4,
-               aco_iterations: int = 5, sim_rate: float = 100.0,
-               strut_length_m: float = STRUT_LENGTH_M) -> Path:
+               aco_iterations: int = 5, sim_rate: float = 200.0,
+               strut_length_m: float = STRUT_LENGTH_M, sites: str = "access") -> Path:
     """Write ``folder/trusses/<truss>.yaml`` and ``folder/<config_name>`` (``base_config``
     with ``cell.*``, ``robots.depot_positions_m``, ``keep_outs.*``, the sequencer's
-    ``aco.ants``/``aco.iterations``, ``sim.rate`` and the coordinator's ``startup_timeout_s``
-    (600 s), ``lead_time_s`` (400 s), ``dispatch_margin_s`` (200 s) and ``plan_time_budget_s``
-    (1.5 s) replaced);
+    ``aco.ants``/``aco.iterations``, ``sequencer.sites`` (``sites``: access-aware by
+    default), ``sim.rate`` (sim s per wall s) and the coordinator's ``startup_timeout_s``
+    (600 s), ``lead_time_s`` (4 s of wall time: 4 x rate s), ``dispatch_margin_s`` (2 x rate
+    s), ``plan_time_budget_s`` (1.5 s, doubled up to 6 s), ``park_after_installs``
+    (robots) and ``park_lead_s`` (400 s) replaced);
     returns the config path. Depots: ``robots`` points on a sphere about the truss centre
     (put at the LVLH origin), ``depot_clearance_m`` (m) beyond the farthest node."""
     truss = scale_truss(*cells, strut_length_m=strut_length_m)
@@ -127,16 +129,31 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
     # the colony's cost grows with SVEs x crew permutations (10 robots: 720 crews of 3 per
     # pyramid); a few ants and iterations keep the sequencer's share of the run small
     raw["sequencer"]["ros__parameters"]["aco"].update(ants=aco_ants, iterations=aco_iterations)
+    # install sites chosen along the sequence for access (core/access.py): the static
+    # sites of inner struts end up behind struts installed before them in a 3-D block
+    raw["sequencer"]["ros__parameters"]["sequencer"]["sites"] = sites
     # the coordinator waits for the sequence that long (s of wall time)
     co = raw["coordinator"]["ros__parameters"]["coordination"]
     co["startup_timeout_s"] = 600.0
     # slower sim time, longer leads: 16 processes on a shared 2-core machine answer late;
     # sim s per wall s, and s of sim time a departure / a command precedes its action
     raw["simulator"]["ros__parameters"]["sim"]["rate"] = sim_rate
-    co["lead_time_s"] = 400.0
-    co["dispatch_margin_s"] = 200.0
+    # 10 ticks per wall second: every tick publishes /clock and 10 robot states (recorded,
+    # and read by the coordinator and markers) and writes the state file
+    raw["simulator"]["ros__parameters"]["sim"]["tick_s"] = sim_rate / 10.0
+    # the same wall-time margins at any rate: 4 s of lead, 2 s of dispatch margin
+    co["lead_time_s"] = 4.0 * sim_rate
+    co["dispatch_margin_s"] = 2.0 * sim_rate
+    # idle robots wait at their depots, not inside the growing block (where later struts
+    # close them in): home when the next installation is a round of the crew away or
+    # more, out again at most a transfer's T_max (400 s) before it can start
+    co["park_after_installs"] = int(robots)
+    co["park_lead_s"] = 400.0
+    co["clear_way_m"] = 4.0             # robots holding in a failed transfer's way go home
     co["plan_time_budget_s"] = 1.5      # s of planner wall time per request (9 moving
                                         # keep-outs; 0.5 s ran out on a loaded machine)
+    co["plan_time_budget_max_s"] = 6.0  # doubled up to this after a budget ran out (the
+                                        # tight approaches deep in the block need it)
     # one static keep-out (a service module) below the depot sphere, clear of every depot
     common["keep_outs"] = {"centers_m": [0.0, 0.0, -(reach + depot_clearance_m + 6.0)],
                            "radii_m": [1.5]}

@@ -84,6 +84,21 @@ sequencer:
       cost_time_budget_s: 0.2                 # s of planner wall time per cost query
       cost_timeout_s: 120.0                   # s of wall time for all cost queries
       cost_in_flight: 3                       # cost queries in flight per planner
+      sites: static                           # install sites: static (Truss.strut_sites,
+                                              # the paper case) or access (chosen along the
+                                              # sequence's order: clear, with a corridor
+                                              # out; core/access.py; needs distance costs)
+    access:                                   # AccessOptions (sites: access only)
+      clearance_m: 1.0                        # m from every installed strut axis (body 0.5 +
+                                              # margin 0.2 + strut 0.05 + pad 0.25)
+      corridor_m: 1.3                         # m, wanted half-width of a straight corridor
+                                              # from the site to open space
+      n_angles: 24                            # standoff directions tried per strut
+      n_corridor_dirs: 96                     # corridor directions tried
+      candidates: 6                           # best directions whose corridors are measured
+      outward_weight: 0.6                     # m per unit cosine away from the part
+      separation_m: 2.5                       # m from the other robots' latest sites (min
+                                              # separation + 2 pads: no evacuation needed)
 
 simulator:                                    # the clock source: never uses sim time
   ros__parameters:
@@ -160,7 +175,17 @@ coordinator:
       dispatch_margin_s: 60.0                 # s sim time a command precedes its action
                                               # (0.15 s wall at rate 400)
       keep_out_horizon_s: 450.0               # s of other robots' tracks sent as keep-outs
-                                              # (a transfer lasts <= planner t_max_s 400 s)
+                                              # (a transfer lasts <= planner t_max_s 400 s);
+                                              # also: struts installed later than departure
+                                              # + this are not sent (not there yet)
+      park_after_installs: 0                  # back to the depot when the next installation
+                                              # is >= this many tasks away (0 = hold at the
+                                              # site: the paper case)
+      park_lead_s: 0.0                        # s, leave the depot no earlier than this before
+                                              # the installation can start (0 = when free)
+      clear_way_m: 0.0                        # m, after a failed transfer the robots holding
+                                              # this close to its way go home, then it is
+                                              # planned again (0 = off: the task fails)
       base_seed: 1                            # seed of the first plan request
       completion_grace_s: 120.0               # s sim time after the last planned install
       startup_timeout_s: 20.0                 # s wall time to wait for the cell

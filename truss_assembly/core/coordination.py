@@ -52,6 +52,10 @@ must stay ``robot_radius_m`` away from the other robot's centre).
    transfer it has to make anyway), else to a standby point near it (straight away from
    the goal site or from the structure, ``standby_distances_m`` beyond the separation
    from the goal site), and only as the last resort to its depot.
+5. with ``clear_way_m`` > 0, when all of the above failed: the robots holding within that
+   distance of the transfer's way (start-goal line) go to their depots, and the transfer
+   is planned once more; failing that, the robot goes via its own depot (out of the
+   structure, then in).
 A plan that is not verified is never committed; when all options fail the task fails
 with a reason.
 
@@ -68,6 +72,18 @@ for the robots left (the sequencer's replan, paper's allowed-set rule with the i
 and committed struts as the assembled part).
 :meth:`CellExecutor.run` does that in-process with a ``replan`` function; the ROS
 coordinator calls the sequencer's ``/assembly/replan``.
+
+**Struts are keep-outs from their installation start** (not from their commit): a
+transfer departing at t is planned against the struts whose installation starts before
+``t + keep_out_horizon_s`` (a flight is shorter), and verified against every committed
+strut over the part of its track from that strut's installation start on, the open-ended
+hold at the goal included.
+
+**Parking** (``park_after_installs`` > 0; off in the paper case): a robot whose next
+installation is that many tasks away or more flies back to its depot right after
+installing (:attr:`TaskRecord.retreat`, sent after the installation), and leaves its depot
+at most ``park_lead_s`` before its next installation can start -- idle robots wait
+outside the structure instead of inside it, where later struts close them in.
 
 :class:`CellExecutor` runs a whole mission in-process with a plan function (the core
 planner directly, no ROS); the ROS coordinator drives the same :class:`CellScheduler`.
@@ -290,14 +306,22 @@ def sphere_keep_outs(centres: Sequence[float], radii: Sequence[float]
 
 
 def path_clearance(track: Track, spheres: Sequence[SphereKeepOut],
-                   capsules: Sequence[CapsuleKeepOut], t_from: float = -math.inf) -> float:
+                   capsules: Sequence[CapsuleKeepOut], t_from: float = -math.inf,
+                   capsules_from_s: Sequence[float] | None = None) -> float:
     """Smallest distance (m) from a track's positions (times >= ``t_from``) to the surface
-    of the static keep-outs (spheres, capsules); negative inside; ``inf`` when none."""
+    of the static keep-outs (spheres, capsules); negative inside; ``inf`` when none.
+    ``capsules_from_s`` (s sim time, parallel to ``capsules``): capsule i exists from then
+    on (a strut from its installation start) -- only the track from then on, including
+    the open-ended hold at its end, is checked against it; None: always there."""
     times = track.times[track.times > t_from] if math.isfinite(t_from) else track.times
     if math.isfinite(t_from):
         times = np.concatenate([[t_from], times])
     pts = track.at(times)
     p0, p1 = (pts[:-1], pts[1:]) if len(pts) > 1 else (pts, pts)
+    seg_end = times[1:] if len(pts) > 1 else times[-1:]
+    if capsules_from_s is not None:     # the hold after the last breakpoint lasts forever
+        p0, p1 = np.vstack([p0, pts[-1:]]), np.vstack([p1, pts[-1:]])
+        seg_end = np.concatenate([seg_end, [math.inf]])
     best = math.inf
     for s in spheres:
         if s.moving:
@@ -309,6 +333,9 @@ def path_clearance(track: Track, spheres: Sequence[SphereKeepOut],
         b = np.array([c.b for c in capsules], float)
         rad = np.array([c.radius_m for c in capsules], float)
         dist = segment_segment_distance(p0[:, None], p1[:, None], a[None], b[None])
+        if capsules_from_s is not None:
+            later = seg_end[:, None] <= np.asarray(capsules_from_s, float)[None]
+            dist = np.where(later, np.inf, dist)
         best = min(best, float((dist - rad[None]).min()))
     return best
 
@@ -402,6 +429,19 @@ class CoordinationOptions:
         the budget, up to this (s; at most ``time_budget_s`` = no growth).
     time_budget_s / max_flight_time_s / delta_v_max_mps: passed to the planner (0 =
         planner's configured value).
+    park_after_installs: a robot whose next installation comes this many installations
+        or more after the one it just made (or that has none left) flies back to its depot
+        right after it, instead of holding inside the growing structure where later struts
+        close it in and where it is in the others' way (0 = never: it holds, the paper's
+        behaviour). A depot trip that finds no verified plan is skipped (it holds).
+    park_lead_s: a robot leaving its depot departs no earlier than this long (s) before
+        its installation can start at the earliest (the end of the installation before
+        it), so it waits at home rather than at its site (0 = as soon as it is free).
+    clear_way_m: when every option for a transfer failed, the holding robots within this
+        distance (m) of the straight line from its start to its goal are sent to their
+        depots (verified transfers, like any other) and the transfer is planned once
+        more; failing that, the robot itself flies out to its depot and from there to
+        the goal (0 = off: the task fails).
     """
 
     min_separation_m: float = 2.0
@@ -424,13 +464,17 @@ class CoordinationOptions:
     max_flight_time_s: float = 0.0
     delta_v_max_mps: float = 0.0
     standby_distances_m: tuple[float, ...] = (0.5, 1.5, 3.0)
+    park_after_installs: int = 0
+    park_lead_s: float = 0.0
+    clear_way_m: float = 0.0
 
     def __post_init__(self):
         for name in ("min_separation_m", "robot_radius_m", "safety_margin_m",
                      "keep_out_pad_m", "clearance_tolerance_m",
                      "arrival_tolerance_m", "delay_step_s", "keep_out_horizon_s",
                      "lead_time_s", "turnaround_s", "time_budget_s", "time_budget_max_s",
-                     "max_flight_time_s", "delta_v_max_mps", "plume_length_m"):
+                     "max_flight_time_s", "delta_v_max_mps", "plume_length_m",
+                     "park_lead_s", "clear_way_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"CoordinationOptions.{name} must be finite and >= 0, "
@@ -491,6 +535,7 @@ class TaskRecord:
     evacuations: list[CommittedTransfer] = field(default_factory=list)
     attempts: int = 0
     decisions: list[str] = field(default_factory=list)
+    retreat: CommittedTransfer | None = None   # back to the depot after the installation
 
 
 class SchedulingError(RuntimeError):
@@ -542,6 +587,9 @@ class CellScheduler:
         self.busy_until: dict[int, float] = {r: self.t0_s for r in self.depots}
         self.static_keep_outs = tuple(static_keep_outs)
         self.struts = list(struts_installed)
+        # s sim time from which each strut is in place (its installation start; -inf for
+        # struts installed before): transfers ending before it do not meet it
+        self.strut_from_s: list[float] = [-math.inf] * len(self.struts)
         self.records: list[TaskRecord] = []
         self.transfers: list[CommittedTransfer] = []
         self.last_install_end_s = self.t0_s
@@ -558,6 +606,13 @@ class CellScheduler:
                                      f"separation {options.min_separation_m} m")
 
     # -- keep-outs ---------------------------------------------------------------------
+    def struts_by(self, t_s: float) -> tuple[CapsuleKeepOut, ...]:
+        """The committed struts whose installation starts before ``t_s`` (s sim time):
+        what a transfer departing at ``t`` can meet when ``t_s = t + keep_out_horizon_s``
+        covers its flight (a strut installed later is not there yet; the verification
+        checks every strut from its installation start, the hold included)."""
+        return tuple(c for c, t in zip(self.struts, self.strut_from_s) if t < t_s)
+
     @property
     def robot_keep_out_radius_m(self) -> float:
         """m, radius of the sphere another robot is sent as: ``min_separation_m -
@@ -675,8 +730,8 @@ class CellScheduler:
         hold = bool(conflicts) and all(
             min_separation(track, self.tracks[r], t_dep, track.t_end)[0]
             >= opt.min_separation_m for r in conflicts)
-        clear = path_clearance(track, self.static_keep_outs, self.struts, t_dep) \
-            - opt.robot_radius_m
+        clear = path_clearance(track, self.static_keep_outs, self.struts, t_dep,
+                               self.strut_from_s) - opt.robot_radius_m
         if conflicts:
             return (False, f"separation {sep:.3f} m < {opt.min_separation_m} m from robot(s) "
                     f"{conflicts}{' after the arrival' if hold else ''}", sep, clear,
@@ -760,7 +815,8 @@ class CellScheduler:
                 robot_id=robot_id, start_state=start, goal_state=goal, start_time_s=t_dep,
                 keep_outs=tuple(self.static_keep_outs) + tuple(
                     self.robot_keep_outs(robot_id, t_dep)),
-                struts=tuple(self.struts), seed=self._next_seed(), task_index=task_index,
+                struts=self.struts_by(t_dep + self.options.keep_out_horizon_s),
+                seed=self._next_seed(), task_index=task_index,
                 max_flight_time_s=self.options.max_flight_time_s,
                 delta_v_max_mps=self.options.delta_v_max_mps,
                 time_budget_s=budget, planner_id=self._proxy.get(robot_id, 0))
@@ -893,6 +949,9 @@ class CellScheduler:
         decisions: list[str] = []
         evacuations: list[CommittedTransfer] = []
         earliest = max(self.busy_until[r], now_s + opt.lead_time_s)
+        if opt.park_lead_s > 0 and np.linalg.norm(
+                self.tracks[r].final_position - self.depots[r]) <= opt.arrival_tolerance_m:
+            earliest = max(earliest, self.last_install_end_s - opt.park_lead_s)
         # Make room: move holding robots that sit within the separation of the goal site.
         for q, tr in sorted(self.tracks.items()):
             if q == r or np.linalg.norm(tr.final_position - site) >= self.room_m:
@@ -925,6 +984,24 @@ class CellScheduler:
         else:
             ct = self._transfer_with_fallbacks(r, site, earliest, task.index, reasons,
                                                decisions)
+            if ct is None and opt.clear_way_m > 0:
+                moved = self._clear_the_way(r, site, now_s, reasons, decisions)
+                evacuations.extend(moved)
+                if moved:
+                    ct = self._transfer_with_fallbacks(r, site, earliest, task.index,
+                                                       reasons, decisions)
+                home = self.depots[r]
+                if ct is None and np.linalg.norm(
+                        self.tracks[r].final_position - home) > opt.arrival_tolerance_m:
+                    # the way through the structure is shut: out to the depot, then in
+                    leg = self._transfer_with_fallbacks(r, home, earliest, -1, reasons,
+                                                        decisions)
+                    if leg is not None:
+                        evacuations.append(leg)
+                        decisions.append(f"robot {r} goes via its depot "
+                                         f"({leg.t_start_s:.1f} s)")
+                        ct = self._transfer_with_fallbacks(r, site, self.busy_until[r],
+                                                           task.index, reasons, decisions)
             if ct is None:
                 raise SchedulingError(task, reasons)
             t_dep, arrive = ct.t_start_s, ct.t_end_s
@@ -934,12 +1011,60 @@ class CellScheduler:
         self.busy_until[r] = end + opt.turnaround_s
         if task.strut is not None:
             self.struts.append(task.strut)
+            self.strut_from_s.append(start)
         dv = ct.plan.delta_v_mps if ct else (
             pre.plan.delta_v_mps if pre is not None and pre.task_index == task.index else 0.0)
+        retreat = self._park(r, site, end, task.index, upcoming, decisions)
         rec = TaskRecord(task, t_dep, arrive, start, end, float(dv), ct, evacuations,
-                         attempts=len(reasons) + 1, decisions=decisions)
+                         attempts=len(reasons) + 1, decisions=decisions, retreat=retreat)
         self.records.append(rec)
         return rec
+
+    def _clear_the_way(self, r: int, site: np.ndarray, now_s: float, reasons: list[str],
+                       decisions: list[str]) -> list[CommittedTransfer]:
+        """Send the robots holding within ``clear_way_m`` of robot ``r``'s way (the line
+        from its final position to ``site``) to their depots; the transfers made."""
+        opt = self.options
+        start = self.tracks[r].final_position
+        moved = []
+        for q, tr in sorted(self.tracks.items()):
+            home = self.depots[q]
+            if q == r or np.linalg.norm(tr.final_position - home) <= opt.arrival_tolerance_m:
+                continue
+            if float(segment_point_distance(start, site, tr.final_position)) > opt.clear_way_m:
+                continue
+            t_q = max(self.busy_until[q], now_s + opt.lead_time_s)
+            ev = self._transfer_with_fallbacks(q, home, t_q, -1, reasons, decisions)
+            if ev is not None:
+                self._prepositioned.pop(q, None)
+                decisions.append(f"sent robot {q} to its depot to clear the way "
+                                 f"({ev.t_start_s:.1f} s)")
+                moved.append(ev)
+        return moved
+
+    def _park(self, r: int, site: np.ndarray, end: float, index: int,
+              upcoming: Sequence[Task], decisions: list[str]) -> CommittedTransfer | None:
+        """Robot ``r`` just installed at ``site`` (ending at ``end`` s): back to its depot
+        when its next installation is ``park_after_installs`` or more tasks away
+        (:class:`CoordinationOptions`); None when it stays."""
+        opt = self.options
+        if opt.park_after_installs <= 0:
+            return None
+        ahead = next((j for j, t in enumerate(upcoming) if int(t.robot_id) == r), None)
+        if ahead is not None and ahead + 1 < opt.park_after_installs:
+            return None
+        home = self.depots[r]
+        if np.linalg.norm(home - site) <= opt.arrival_tolerance_m:
+            return None
+        why: list[str] = []
+        ct = self._transfer_with_fallbacks(r, home, self.busy_until[r], -1, why, decisions)
+        if ct is None:
+            decisions.append(f"robot {r} holds at the site of task {index}: no plan to its "
+                             f"depot ({why[-1] if why else 'no attempt'})")
+            return None
+        decisions.append(f"robot {r} back to its depot after task {index} "
+                         f"({ct.t_start_s:.1f} s)")
+        return ct
 
     # -- rollback ------------------------------------------------------------------------
     def snapshot(self) -> tuple:
@@ -947,12 +1072,13 @@ class CellScheduler:
         because planning took longer than the lead time)."""
         return (dict(self.tracks), dict(self.busy_until), list(self.struts),
                 len(self.records), len(self.transfers), self.last_install_end_s,
-                dict(self._prepositioned))
+                dict(self._prepositioned), list(self.strut_from_s))
 
     def restore(self, snap: tuple) -> None:
         """Undo every commit made since ``snap`` was taken (seeds keep counting up)."""
-        tracks, busy, struts, n_rec, n_tr, last, pre = snap
+        tracks, busy, struts, n_rec, n_tr, last, pre, from_s = snap
         self.tracks, self.busy_until, self.struts = dict(tracks), dict(busy), list(struts)
+        self.strut_from_s = list(from_s)
         self._prepositioned = dict(pre)
         del self.records[n_rec:]
         del self.transfers[n_tr:]
