@@ -847,15 +847,11 @@ class CellScheduler:
 
     def _transfer_with_fallbacks(self, robot_id: int, goal_pos: np.ndarray, t_ready: float,
                                  task_index: int, reasons: list[str],
-                                 decisions: list[str], max_delays: int | None = None
-                                 ) -> CommittedTransfer | None:
-        """Seeds, delays (``max_delays``, default the option's), waiting for the site and
-        for conflicting robots, in that order (module docstring); None when all fail."""
+                                 decisions: list[str]) -> CommittedTransfer | None:
         opt = self.options
         conflicts: set[int] = set()
         tried: list[float] = []
-        n_delays = opt.max_delays if max_delays is None else int(max_delays)
-        for k in range(n_delays + 1):
+        for k in range(opt.max_delays + 1):
             t_dep = t_ready + k * opt.delay_step_s
             tried.append(t_dep)
             ct, conf, hold = self._try_transfer(robot_id, goal_pos, t_dep, task_index,
@@ -986,19 +982,14 @@ class CellScheduler:
             if pre is not None and pre.task_index == task.index:   # moved here earlier
                 t_dep, arrive = pre.t_start_s, pre.t_end_s
         else:
-            # with clear-the-way on, a first departure whose seeds all fail goes to the
-            # detours at once: delays help against robots in the way, not against a way
-            # shut by struts, and the whole delay chain can outlast the coordinator's
-            # lead time (the commit is then rolled back and the detour never reached)
-            detours = opt.clear_way_m > 0
             ct = self._transfer_with_fallbacks(r, site, earliest, task.index, reasons,
-                                               decisions, max_delays=0 if detours else None)
-            if ct is None and detours:
+                                               decisions)
+            if ct is None and opt.clear_way_m > 0:
                 moved = self._clear_the_way(r, site, now_s, reasons, decisions)
                 evacuations.extend(moved)
                 if moved:
                     ct = self._transfer_with_fallbacks(r, site, earliest, task.index,
-                                                       reasons, decisions, max_delays=0)
+                                                       reasons, decisions)
                 home = self.depots[r]
                 if ct is None and np.linalg.norm(
                         self.tracks[r].final_position - home) > opt.arrival_tolerance_m:
@@ -1011,10 +1002,6 @@ class CellScheduler:
                                          f"({leg.t_start_s:.1f} s)")
                         ct = self._transfer_with_fallbacks(r, site, self.busy_until[r],
                                                            task.index, reasons, decisions)
-                if ct is None:                     # no detour worked: the delays after all
-                    ct = self._transfer_with_fallbacks(r, site,
-                                                       max(earliest, self.busy_until[r]),
-                                                       task.index, reasons, decisions)
             if ct is None:
                 raise SchedulingError(task, reasons)
             t_dep, arrive = ct.t_start_s, ct.t_end_s
