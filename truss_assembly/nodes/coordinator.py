@@ -706,12 +706,15 @@ class Coordinator(CellNode):
 
     def _commit(self, m: _Mission, task: Task, upcoming: list[Task]) -> TaskRecord:
         """Commit one task; roll back and retry when planning outlasted the lead time,
-        each retry with twice the extra lead of the one before (1, 2, 4, 8 x
-        ``lead_time_s`` on top of it)."""
+        each retry with twice the extra lead of the one before (1, 3, 7, 15 x
+        ``lead_time_s`` on top of it) -- and at least 1.5 x the sim time the failed
+        attempt took plus ``dispatch_margin_s``, so that a hard task (a long fallback
+        chain: seeds, delays, detours) gets the lead its planning needs at once."""
         s = m.scheduler
         extra = 0.0
         for _attempt in range(5):
             snap = s.snapshot()
+            t_before = self.now()
             try:
                 rec = s.commit_task(task, now_s=self.now() + extra, upcoming=upcoming)
             except RobotLost:
@@ -724,7 +727,9 @@ class Coordinator(CellNode):
                 self._enqueue(m, rec)
                 return rec
             s.restore(snap)
-            extra = 2.0 * extra + self.options.lead_time_s
+            took = now - t_before if math.isfinite(now - t_before) else 0.0
+            extra = max(2.0 * extra + self.options.lead_time_s,
+                        1.5 * took + self.dispatch_margin_s)
             self.get_logger().warning(f"task {task.index}: planning outlasted the lead time; "
                                       f"planning again with {extra:.0f} s more lead")
         raise SchedulingError(task, ["planning keeps outlasting the lead time"])
