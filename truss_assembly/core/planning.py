@@ -65,6 +65,7 @@ from __future__ import annotations
 import math
 import re
 import time
+from collections import OrderedDict
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -360,7 +361,7 @@ class PlanGrid:
     """
 
     def __init__(self, orbit: Orbit, options: PlannerOptions, t0: float, keepouts: KeepOuts,
-                 n_steps: int):
+                 n_steps: int, tables: tuple | None = None):
         self.orbit = orbit
         self.options = options
         self.t0 = float(t0)
@@ -368,13 +369,26 @@ class PlanGrid:
         self.n_steps = int(n_steps)
         times = self.t0 + self.dt * np.arange(self.n_steps + 1)
         self.times = times
-        self.G = orbit.stm(self.t0, times)                    # (J+1, 6, 6)
-        self.Ginv = orbit.stm(times, self.t0)                 # Phi(t0, t_j)
-        self.GinvB = np.ascontiguousarray(self.Ginv[:, :, 3:])
+        if tables is None:
+            tables = self.stm_tables(orbit, self.t0, self.dt, self.n_steps)
+        # (J+1, 6, 6) each: G = Phi(t_j, t0), Ginv = Phi(t0, t_j); GinvB = Ginv[:, :, 3:]
+        self.G, self.Ginv, self.GinvB = tables
         self.keepouts = keepouts
         self.grid = KeepOutGrid(keepouts, self.t0, self.dt, self.n_steps)
         self.r_req = options.required_clearance_m
         self._acc = (orbit.a, orbit.e, orbit.mu)
+
+    @staticmethod
+    def stm_tables(orbit: Orbit, t0: float, dt: float, n_steps: int) -> tuple:
+        """(G, Ginv, GinvB) of the grid ``t_j = t0 + j dt``, j = 0..n_steps (read-only:
+        :class:`Planner` shares them between requests with the same t0, dt, n_steps)."""
+        times = float(t0) + float(dt) * np.arange(int(n_steps) + 1)
+        G = orbit.stm(float(t0), times)
+        Ginv = orbit.stm(times, float(t0))
+        GinvB = np.ascontiguousarray(Ginv[:, :, 3:])
+        for a in (G, Ginv, GinvB):
+            a.flags.writeable = False
+        return G, Ginv, GinvB
 
     # -------------------------------------------------------------- arcs (tree edges)
     def explicit_equation(self, m, steps, r0, v0, r1, rcond: float = 1e-10):
@@ -706,6 +720,34 @@ class _Tree:
         return out[::-1]
 
 
+class _Rows:
+    """Explicit-equation rows (see :meth:`_Search._add_rows`): per row, for Q flight
+    times, K = Phi12^-1 (R,3,3,Q) and as (R,3,Q,3) (``KT``, the matmul form), Phi22
+    (R,3,3,Q), flight steps and singular flags (R,Q), count (R,); ``of_m`` maps a
+    departure grid index to its shared row (-1: none yet). They depend only on the orbit,
+    the grid (t0, dt, n_steps) and the flight-time range, not on the request's start,
+    goal or keep-outs, so when every row is a shared one (each milestone's pool is every
+    admissible flight time) :class:`Planner` keeps the table between requests."""
+
+    def __init__(self, rcap: int, Q: int, n_grid: int):
+        self.n_rows = 0
+        self.K = np.zeros((rcap, 3, 3, Q))
+        self.KT = np.zeros((rcap, 3, Q, 3))
+        self.P22 = np.zeros((rcap, 3, 3, Q))
+        self.steps = np.zeros((rcap, Q), int)
+        self.sing = np.ones((rcap, Q), bool)
+        self.n = np.zeros(rcap, int)
+        self.of_m = np.full(n_grid, -1)
+
+    def grow(self, need: int) -> None:
+        if need > len(self.K):
+            extra = max(need, 2 * len(self.K)) - len(self.K)
+            for name in ("K", "KT", "P22", "steps", "sing", "n"):
+                arr = getattr(self, name)
+                setattr(self, name, np.concatenate(
+                    [arr, np.zeros((extra,) + arr.shape[1:], arr.dtype)]))
+
+
 @dataclass
 class _Solution:
     node: int
@@ -719,7 +761,7 @@ class _Search:
     """One planning request: the tree search of Tables 1-4 on a :class:`PlanGrid`."""
 
     def __init__(self, grid: PlanGrid, options: PlannerOptions, start, goal, rng,
-                 deadline: float, max_iterations: int, workspace):
+                 deadline: float, max_iterations: int, workspace, rows: _Rows | None = None):
         self.g = grid
         self.o = options
         self.start = start
@@ -757,18 +799,16 @@ class _Search:
         self.pool_sing = np.ones((cap, Q), bool)
         self.pool_row = np.full(cap, -1)
         # explicit-equation rows (one per departure grid index m when the pool is every
-        # flight time, else one per milestone), (R,3,3,Q): K = Phi12^-1, Phi22; (R,3,Q):
-        # K r_goal
-        rcap = min(cap, grid.n_steps + 1) if self.p_edge_max - self.p_min + 1 <= Q else cap
-        self.n_rows = 0
-        self.row_K = np.zeros((rcap, 3, 3, Q))
-        self.row_KT = np.zeros((rcap, 3, Q, 3))         # K as (i, flight time, j): matmul form
-        self.row_P22 = np.zeros((rcap, 3, 3, Q))
-        self.row_Kg = np.zeros((rcap, 3, Q))
-        self.row_steps = np.zeros((rcap, Q), int)
-        self.row_sing = np.ones((rcap, Q), bool)
-        self.row_n = np.zeros(rcap, int)
-        self.row_of_m = np.full(grid.n_steps + 1, -1)
+        # flight time, else one per milestone): K = Phi12^-1, Phi22 (:class:`_Rows`,
+        # shared between requests when ``rows`` is given) and, per request, K r_goal
+        # (R,3,Q) with a flag per row whether it is computed yet
+        self.shared_rows = self.p_edge_max - self.p_min + 1 <= Q
+        rcap = min(cap, grid.n_steps + 1) if self.shared_rows else cap
+        if rows is None or not self.shared_rows:
+            rows = _Rows(rcap, Q, grid.n_steps + 1)
+        self.rows = rows
+        self.row_Kg = np.zeros((len(rows.K), 3, Q))
+        self.row_has_Kg = np.zeros(len(rows.K), bool)
         self.stride = max(1, int(round(_SCREEN_STRIDE_S / grid.dt)))
 
     # ----------------------------------------------------------------- helpers
@@ -822,16 +862,16 @@ class _Search:
             hi = min(self.p_edge_max, g.n_steps - m)
             count = hi - self.p_min + 1
             if count <= Q:                                      # every flight time
-                row = int(self.row_of_m[m])
+                row = int(self.rows.of_m[m])
                 if row < 0:
-                    row = self.n_rows + len(new_m)
-                    self.row_of_m[m] = row
+                    row = self.rows.n_rows + len(new_m)
+                    self.rows.of_m[m] = row
                     new_m.append(m)
                     new_steps.append(np.arange(self.p_min, hi + 1) if count > 0
                                      else np.zeros(0, int))
                     new_n.append(max(count, 0))
             else:
-                row = self.n_rows + len(new_m)
+                row = self.rows.n_rows + len(new_m)
                 new_m.append(m)
                 new_steps.append(np.sort(self.p_min + self.rng.choice(count, Q, replace=False)))
                 new_n.append(Q)
@@ -839,9 +879,9 @@ class _Search:
         if new_m:
             self._add_rows(np.array(new_m, int), new_steps, np.array(new_n, int))
         self.pool_row[nodes] = rows
-        self.pool_steps[nodes] = self.row_steps[rows]
-        self.pool_sing[nodes] = self.row_sing[rows]
-        self.pool_n[nodes] = self.row_n[rows]
+        self.pool_steps[nodes] = self.rows.steps[rows]
+        self.pool_sing[nodes] = self.rows.sing[rows]
+        self.pool_n[nodes] = self.rows.n[rows]
         # w = Phi11 r_i and u = Phi21 r_i for all flight times: G[m+p] (Ginv[m][:, :3] r_i)
         a = np.einsum("nij,nj->ni", g.Ginv[t.j[nodes], :, :3], t.pos[nodes])   # (n,6)
         wu = np.empty((len(nodes), Q, 6))
@@ -857,7 +897,7 @@ class _Search:
             wu[r, :n_i] = (Gs.reshape(-1, 6) @ a[r]).reshape(n_i, 6)
             wu[r, n_i:] = 0.0
         wu = wu.transpose(0, 2, 1)                              # (n,6,Q)
-        self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq", np.take(self.row_K, rows, axis=0),
+        self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq", np.take(self.rows.K, rows, axis=0),
                                                   wu[:, :3])
                                - t.vel[nodes][:, :, None])
         self.pool_u[nodes] = wu[:, 3:]
@@ -876,14 +916,9 @@ class _Search:
         with |det| < 1e-10 (|Phi12|_F/sqrt 3)^3 is marked singular (K = 0)."""
         g, Q = self.g, self.pool_q
         R = len(m)
-        need = self.n_rows + R
-        if need > len(self.row_K):                              # (rarely) grow
-            extra = max(need, 2 * len(self.row_K)) - len(self.row_K)
-            for name in ("row_K", "row_KT", "row_P22", "row_Kg", "row_steps", "row_sing",
-                         "row_n"):
-                arr = getattr(self, name)
-                setattr(self, name, np.concatenate(
-                    [arr, np.zeros((extra,) + arr.shape[1:], arr.dtype)]))
+        rt = self.rows
+        need = rt.n_rows + R
+        rt.grow(need)
         st = np.full((R, Q), self.p_min)
         pb = np.empty((R, Q, 6, 3))
         if np.any(n < Q):
@@ -903,18 +938,30 @@ class _Search:
         scale = (np.sqrt(np.einsum("ijrq,ijrq->rq", p12, p12)) / np.sqrt(3.0)) ** 3
         sing = ~(np.abs(det) > 1e-10 * scale) | (np.arange(Q)[None, :] >= n[:, None])
         np.copyto(K, 0.0, where=sing)
-        sl = slice(self.n_rows, need)
+        sl = slice(rt.n_rows, need)
         soa = (2, 0, 1, 3)                                      # (3,3,R,Q) -> (R,3,3,Q)
-        self.row_K[sl] = K.transpose(soa)
-        self.row_KT[sl] = K.transpose(2, 0, 3, 1)               # (R,3,Q,3)
-        self.row_P22[sl] = P[3:].transpose(soa)
+        rt.K[sl] = K.transpose(soa)
+        rt.KT[sl] = K.transpose(2, 0, 3, 1)                     # (R,3,Q,3)
+        rt.P22[sl] = P[3:].transpose(soa)
+        rt.steps[sl] = st
+        rt.sing[sl] = sing
+        rt.n[sl] = n
+        rt.n_rows = need
+
+    def _goal_rows(self, rows: np.ndarray) -> None:
+        """K r_goal (3,Q) of explicit-equation rows ``rows`` not computed yet for this
+        request's goal."""
+        if len(self.row_Kg) < len(self.rows.K):
+            extra = len(self.rows.K) - len(self.row_Kg)
+            self.row_Kg = np.concatenate([self.row_Kg, np.zeros((extra,) + self.row_Kg.shape[1:])])
+            self.row_has_Kg = np.concatenate([self.row_has_Kg, np.zeros(extra, bool)])
+        r = np.unique(rows[~self.row_has_Kg[rows]])
+        if len(r) == 0:
+            return
+        K = self.rows.K[r]                                      # (n,3,3,Q)
         gl = self.goal[:3]
-        self.row_Kg[sl] = (K[:, 0] * gl[0] + K[:, 1] * gl[1]
-                           + K[:, 2] * gl[2]).transpose(1, 0, 2)   # K r_goal (R,3,Q)
-        self.row_steps[sl] = st
-        self.row_sing[sl] = sing
-        self.row_n[sl] = n
-        self.n_rows = need
+        self.row_Kg[r] = K[:, :, 0] * gl[0] + K[:, :, 1] * gl[1] + K[:, :, 2] * gl[2]
+        self.row_has_Kg[r] = True
 
     def _pick_batch(self, J, par, steps, dv, end_pos, final_dv=None) -> np.ndarray:
         """Per group (one x_rand, or one milestone's goal connection) the column of its
@@ -997,11 +1044,12 @@ class _Search:
         if len(nodes) == 0:
             return out
         rows = self.pool_row[nodes]
+        self._goal_rows(rows)
         dv_dep = (np.take(self.row_Kg, rows, axis=0)                      # (N,3,Q) eq. 9
                   + np.take(self.pool_cv, nodes, axis=0))
         v_dep = dv_dep + t.vel[nodes][:, :, None]
         v_arr = np.take(self.pool_u, nodes, axis=0) + np.einsum(
-            "nijq,njq->niq", np.take(self.row_P22, rows, axis=0),
+            "nijq,njq->niq", np.take(self.rows.P22, rows, axis=0),
                                                v_dep)                       # eq. 10
         dv_fin = self.goal[3:, None] - v_arr
         steps = self.pool_steps[nodes]
@@ -1064,7 +1112,7 @@ class _Search:
         # K x_rand for all (x_rand, neighbour, flight time) as one batched matrix-vector
         # product per x_rand over the (k, i, q) rows of K^T (BLAS; fewer instructions than
         # the einsum reduction over j)
-        Kx = np.matmul(np.take(self.row_KT, rows, axis=0).reshape(X, k * 3 * Q, 3),
+        Kx = np.matmul(np.take(self.rows.KT, rows, axis=0).reshape(X, k * 3 * Q, 3),
                        xr[:, :, None]).reshape(X, k, 3, Q)
         dv = Kx + np.take(self.pool_cv, nb, axis=0)
         steps = np.take(self.pool_steps, nb, axis=0)                        # (X,k,Q)
@@ -1081,7 +1129,7 @@ class _Search:
             kk, q = divmod(c, Q)
             pn = int(nb[gi, kk])                                        # x_pn
             st = int(steps[gi, kk, q])
-            v_arr = (self.pool_u[pn, :, q] + self.row_P22[self.pool_row[pn], :, :, q]
+            v_arr = (self.pool_u[pn, :, q] + self.rows.P22[self.pool_row[pn], :, :, q]
                      @ (dv[gi, kk, :, q] + t.vel[pn]))                  # dV^+ eq. 10
             new.append(t.add(xr[gi], v_arr, int(t.j[pn] + st), float(J[gi, c]), pn,
                              dv[gi, kk, :, q], int(t.depth[pn] + 1), 1, st))
@@ -1176,10 +1224,31 @@ class Planner:
     options.orbit_e, options.orbit_mu)``.
     """
 
+    #: requests' grids whose STM tables and explicit-equation rows are kept (LRU)
+    CACHE_ENTRIES = 4
+
     def __init__(self, options: PlannerOptions | None = None, orbit: Orbit | None = None):
         self.options = options or PlannerOptions()
         o = self.options
         self.orbit = orbit or Orbit(o.orbit_a_m, o.orbit_e, o.orbit_mu)
+        # Orbit-only quantities shared by requests on the same grid (same t0, dt, number
+        # of steps and flight-time range): the STM tables G, Ginv of PlanGrid and the
+        # explicit-equation rows K = Phi12^-1, Phi22 of _Search (when every milestone's
+        # pool is every admissible flight time, i.e. they do not depend on random draws).
+        # A planner process serves many requests (e.g. the robots of one cell planned at
+        # the same t0); the cache holds at most CACHE_ENTRIES grids (least recently used
+        # dropped; ~15 MB per grid at dt = 1 s, T_max = 250 s). Same answers as without it
+        # (the rows are computed elementwise, independent of which request adds them).
+        self._cache: OrderedDict = OrderedDict()
+
+    def _cached(self, key) -> dict:
+        entry = self._cache.pop(key, None)
+        if entry is None:
+            entry = {}
+            while len(self._cache) >= self.CACHE_ENTRIES:
+                self._cache.popitem(last=False)
+        self._cache[key] = entry
+        return entry
 
     def plan(self, start_state, goal_state, t0: float = 0.0, keepouts: KeepOuts | None = None,
              rng: np.random.Generator | None = None, time_budget_s: float | None = None,
@@ -1239,7 +1308,11 @@ class Planner:
             if keepouts.clearance(start[:3], t0) < r_req:
                 return fail("start_in_keepout")
         n_steps = int(math.floor(o.t_max_s / o.dt_s + 1e-9))
-        grid = PlanGrid(self.orbit, o, t0, keepouts, n_steps)
+        entry = self._cached((float(t0), float(o.dt_s), n_steps, o.t_edge_min_s,
+                              o.t_edge_max_s, o.n_flight_times))
+        if "tables" not in entry:
+            entry["tables"] = PlanGrid.stm_tables(self.orbit, t0, o.dt_s, n_steps)
+        grid = PlanGrid(self.orbit, o, t0, keepouts, n_steps, tables=entry["tables"])
         if not keepouts.empty:
             # the goal must be free over the whole window in which the robot may arrive
             jj = np.arange(min(n_steps, int(math.ceil(o.t_edge_min_s / o.dt_s))), n_steps + 1)
@@ -1254,7 +1327,10 @@ class Planner:
             widen = o.workspace_margin_m + 0.5 * np.linalg.norm(goal[:3] - start[:3])
             workspace = (lo - widen, hi + widen)
         workspace = (np.asarray(workspace[0], float), np.asarray(workspace[1], float))
-        search = _Search(grid, o, start, goal, rng, t_start + budget, max_it, workspace)
+        search = _Search(grid, o, start, goal, rng, t_start + budget, max_it, workspace,
+                         rows=entry.get("rows"))
+        if search.shared_rows:
+            entry["rows"] = search.rows
         search.build_tree()
         stats = dict(feasible_count=search.feasible_count, n_first=search.n_first,
                      n_second=search.n_second, iterations=search.iterations)
