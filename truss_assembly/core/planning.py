@@ -1003,20 +1003,28 @@ class _Search:
             cn, cq = np.divmod(ci, Q)
             pn = par[gi, ci]
             jp = t.j[pn]
-            if final_dv is None:
-                ok = g.plume_ok(t.pos[pn], dv[gi, cn, :, cq], jp)
-            else:
-                n_c = len(gi)
-                both = g.plume_ok(np.concatenate([t.pos[pn], end_pos[gi]]),
-                                  np.concatenate([dv[gi, cn, :, cq], final_dv[gi, cn, :, cq]]),
-                                  np.concatenate([jp, jp + steps[gi, ci]]))
-                ok = both[:n_c] & both[n_c:]
-            k = np.nonzero(ok)[0]
-            if len(k):
-                x_post = np.concatenate([t.pos[pn[k]],
-                                         t.vel[pn[k]] + dv[gi[k], cn[k], :, cq[k]]], axis=1)
-                ok[k] = g.arcs_clear_screened(jp[k], x_post, steps[gi[k], ci[k]],
-                                              self.stride)
+            # Checks in J order within the window, in tiers: first each group's least-J
+            # candidate, then its next 2, 4, 8, ... candidates, each tier only for groups
+            # without a feasible candidate yet -- candidates behind a group's first
+            # feasible one cannot change the answer, so they are skipped. Per candidate
+            # the likelier rejection runs first: the plume (eq. 14) of a first
+            # milestone's departure burn, the arc (eq. 13) of a goal connection (most
+            # goal arcs cross a keep-out; their plumes are almost always clear).
+            ok = np.zeros(len(gi), bool)
+            head = np.ones(len(gi), bool)
+            head[1:] = gi[1:] != gi[:-1]
+            start = np.flatnonzero(head)
+            rank = np.arange(len(gi)) - np.repeat(start, np.diff(np.append(start, len(gi))))
+            done = np.zeros(G, bool)
+            r_lo, r_hi = 0, 1
+            while True:
+                sel = np.flatnonzero((rank >= r_lo) & (rank < r_hi) & ~done[gi])
+                r_lo, r_hi = r_hi, 2 * r_hi + 1                 # tiers 1, 2, 4, 8, ...
+                if len(sel) == 0:
+                    break
+                res = self._check(sel, gi, ci, cn, cq, pn, jp, steps, dv, end_pos, final_dv)
+                ok[sel] = res
+                done[gi[sel[res]]] = True
             # first feasible per group in J order (gi is by group, then by J)
             hit = np.nonzero(ok)[0]
             if len(hit):
@@ -1026,6 +1034,35 @@ class _Search:
                 open_[hg[first]] = False
             lo, hi = hi, hi + 8 * (hi - lo)               # windows of 8, 64, 576, ...
         return best
+
+    def _check(self, sel, gi, ci, cn, cq, pn, jp, steps, dv, end_pos, final_dv) -> np.ndarray:
+        """Eqs. 13-14 for the candidates ``sel`` of a :meth:`_pick_batch` window: (n,)
+        bool. First milestones: plume of the departure burn, then the arc of the
+        plume-free ones; goal connections: the arc, then both burns' plumes (departure
+        and the final burn at the arrival) of the clear ones."""
+        g, t = self.g, self.tree
+        gs, cs, ns, qs, ps, js = gi[sel], ci[sel], cn[sel], cq[sel], pn[sel], jp[sel]
+        dvs = dv[gs, ns, :, qs]
+
+        def arcs(k):
+            x_post = np.concatenate([t.pos[ps[k]], t.vel[ps[k]] + dvs[k]], axis=1)
+            return g.arcs_clear_screened(js[k], x_post, steps[gs[k], cs[k]], self.stride)
+
+        if final_dv is None:
+            ok = g.plume_ok(t.pos[ps], dvs, js)
+            k = np.flatnonzero(ok)
+            if len(k):
+                ok[k] = arcs(k)
+            return ok
+        ok = arcs(np.arange(len(sel)))
+        k = np.flatnonzero(ok)
+        if len(k):
+            n_c = len(k)
+            both = g.plume_ok(np.concatenate([t.pos[ps[k]], end_pos[gs[k]]]),
+                              np.concatenate([dvs[k], final_dv[gs[k], ns[k], :, qs[k]]]),
+                              np.concatenate([js[k], js[k] + steps[gs[k], cs[k]]]))
+            ok[k] = both[:n_c] & both[n_c:]
+        return ok
 
     # ------------------------------------------------------------ goal connection
     def connect_goals(self, nodes) -> dict:
