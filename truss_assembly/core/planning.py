@@ -373,6 +373,7 @@ class PlanGrid:
             tables = self.stm_tables(orbit, self.t0, self.dt, self.n_steps)
         # (J+1, 6, 6) each: G = Phi(t_j, t0), Ginv = Phi(t0, t_j); GinvB = Ginv[:, :, 3:]
         self.G, self.Ginv, self.GinvB = tables
+        self.G3 = np.ascontiguousarray(self.G[:, :3, :])       # position rows (J+1, 3, 6)
         self.keepouts = keepouts
         self.grid = KeepOutGrid(keepouts, self.t0, self.dt, self.n_steps)
         self.r_req = options.required_clearance_m
@@ -450,7 +451,7 @@ class PlanGrid:
         return slack >= 0.0, slack
 
     def arcs_clear_screened(self, m0, x_post: np.ndarray, steps: np.ndarray,
-                            stride: int) -> np.ndarray:
+                            stride: int, _pre: bool = True) -> np.ndarray:
         """Same answer as :meth:`arcs_clear` on the full samples (every grid step), for
         arcs leaving grid indices ``m0`` (A,) (or one int) with post-burn states
         ``x_post`` (A,6) for ``steps`` (A,) grid steps, computed coarse-first and refined
@@ -473,6 +474,21 @@ class PlanGrid:
         if self.keepouts.empty or A == 0:
             return np.ones(A, bool)
         stride = max(1, int(stride))
+        if _pre and A >= 8 and int(steps.max()) >= 4 * stride:
+            # cheapest rejection first: positions at 1/4, 1/2, 3/4 of each arc; one
+            # inside r_req (<= the fine threshold, whatever the pad) rejects the arc
+            # outright, the rest get the full screen below
+            off = (steps[:, None] * np.array([1, 2, 3])) // 4
+            idx = m0[:, None] + off
+            y0 = np.einsum("aij,aj->ai", np.take(self.Ginv, m0, axis=0), x_post)
+            pos = np.einsum("akij,aj->aki", np.take(self.G3, idx, axis=0), y0)
+            D = self.grid.clearance(pos, idx, cutoff=self.r_req + 1.0)
+            live = np.flatnonzero((D >= self.r_req).all(axis=1))
+            out = np.zeros(A, bool)
+            if len(live):
+                out[live] = self.arcs_clear_screened(m0[live], x_post[live], steps[live],
+                                                     stride, _pre=False)
+            return out
         ok = np.zeros(A, bool)
         L = int(steps.max())
         ks = np.arange(0, L + 1, stride)
@@ -526,7 +542,7 @@ class PlanGrid:
             pa = np.broadcast_to(arc[:, None], pts.shape)[valid]
             pk = pts[valid]
             j = m0[pa] + pk
-            pos = np.einsum("nij,nj->ni", np.take(self.G[:, :3, :], j, axis=0),
+            pos = np.einsum("nij,nj->ni", np.take(self.G3, j, axis=0),
                             np.take(y_all, pa, axis=0))
             cutoff = float(np.max(thr_up[pa] + v_rel[pa] * half)) + 1.0
             d = self.grid.clearance(pos, j, cutoff=cutoff)
