@@ -259,5 +259,3 @@ def test_adaptive_arc_screen_equals_the_full_check(dt, stride):
     fast = grid.arcs_clear_screened(m0, x_post, steps, stride)
     assert 0.1 < full.mean() < 0.9           # a real mix of passing and failing arcs
     assert np.array_equal(full, fast)
-    # without the quarter-point pre-rejection too
-    assert np.array_equal(full, grid.arcs_clear_screened(m0, x_post, steps, stride, _pre=False))

@@ -373,7 +373,6 @@ class PlanGrid:
             tables = self.stm_tables(orbit, self.t0, self.dt, self.n_steps)
         # (J+1, 6, 6) each: G = Phi(t_j, t0), Ginv = Phi(t0, t_j); GinvB = Ginv[:, :, 3:]
         self.G, self.Ginv, self.GinvB = tables
-        self.G3 = np.ascontiguousarray(self.G[:, :3, :])       # position rows (J+1, 3, 6)
         self.keepouts = keepouts
         self.grid = KeepOutGrid(keepouts, self.t0, self.dt, self.n_steps)
         self.r_req = options.required_clearance_m
@@ -451,7 +450,7 @@ class PlanGrid:
         return slack >= 0.0, slack
 
     def arcs_clear_screened(self, m0, x_post: np.ndarray, steps: np.ndarray,
-                            stride: int, _pre: bool = True) -> np.ndarray:
+                            stride: int) -> np.ndarray:
         """Same answer as :meth:`arcs_clear` on the full samples (every grid step), for
         arcs leaving grid indices ``m0`` (A,) (or one int) with post-burn states
         ``x_post`` (A,6) for ``steps`` (A,) grid steps, computed coarse-first and refined
@@ -474,21 +473,6 @@ class PlanGrid:
         if self.keepouts.empty or A == 0:
             return np.ones(A, bool)
         stride = max(1, int(stride))
-        if _pre and A >= 8 and int(steps.max()) >= 4 * stride:
-            # cheapest rejection first: positions at 1/4, 1/2, 3/4 of each arc; one
-            # inside r_req (<= the fine threshold, whatever the pad) rejects the arc
-            # outright, the rest get the full screen below
-            off = (steps[:, None] * np.array([1, 2, 3])) // 4
-            idx = m0[:, None] + off
-            y0 = np.einsum("aij,aj->ai", np.take(self.Ginv, m0, axis=0), x_post)
-            pos = np.einsum("akij,aj->aki", np.take(self.G3, idx, axis=0), y0)
-            D = self.grid.clearance(pos, idx, cutoff=self.r_req + 1.0)
-            live = np.flatnonzero((D >= self.r_req).all(axis=1))
-            out = np.zeros(A, bool)
-            if len(live):
-                out[live] = self.arcs_clear_screened(m0[live], x_post[live], steps[live],
-                                                     stride, _pre=False)
-            return out
         ok = np.zeros(A, bool)
         L = int(steps.max())
         ks = np.arange(0, L + 1, stride)
@@ -542,7 +526,7 @@ class PlanGrid:
             pa = np.broadcast_to(arc[:, None], pts.shape)[valid]
             pk = pts[valid]
             j = m0[pa] + pk
-            pos = np.einsum("nij,nj->ni", np.take(self.G3, j, axis=0),
+            pos = np.einsum("nij,nj->ni", np.take(self.G[:, :3, :], j, axis=0),
                             np.take(y_all, pa, axis=0))
             cutoff = float(np.max(thr_up[pa] + v_rel[pa] * half)) + 1.0
             d = self.grid.clearance(pos, j, cutoff=cutoff)
@@ -1019,28 +1003,20 @@ class _Search:
             cn, cq = np.divmod(ci, Q)
             pn = par[gi, ci]
             jp = t.j[pn]
-            # Checks in J order within the window, in tiers: first each group's least-J
-            # candidate, then its next 2, 4, 8, ... candidates, each tier only for groups
-            # without a feasible candidate yet -- candidates behind a group's first
-            # feasible one cannot change the answer, so they are skipped. Per candidate
-            # the likelier rejection runs first: the plume (eq. 14) of a first
-            # milestone's departure burn, the arc (eq. 13) of a goal connection (most
-            # goal arcs cross a keep-out; their plumes are almost always clear).
-            ok = np.zeros(len(gi), bool)
-            head = np.ones(len(gi), bool)
-            head[1:] = gi[1:] != gi[:-1]
-            start = np.flatnonzero(head)
-            rank = np.arange(len(gi)) - np.repeat(start, np.diff(np.append(start, len(gi))))
-            done = np.zeros(G, bool)
-            r_lo, r_hi = 0, 1
-            while True:
-                sel = np.flatnonzero((rank >= r_lo) & (rank < r_hi) & ~done[gi])
-                r_lo, r_hi = r_hi, 2 * r_hi + 1                 # tiers 1, 2, 4, 8, ...
-                if len(sel) == 0:
-                    break
-                res = self._check(sel, gi, ci, cn, cq, pn, jp, steps, dv, end_pos, final_dv)
-                ok[sel] = res
-                done[gi[sel[res]]] = True
+            if final_dv is None:
+                ok = g.plume_ok(t.pos[pn], dv[gi, cn, :, cq], jp)
+            else:
+                n_c = len(gi)
+                both = g.plume_ok(np.concatenate([t.pos[pn], end_pos[gi]]),
+                                  np.concatenate([dv[gi, cn, :, cq], final_dv[gi, cn, :, cq]]),
+                                  np.concatenate([jp, jp + steps[gi, ci]]))
+                ok = both[:n_c] & both[n_c:]
+            k = np.nonzero(ok)[0]
+            if len(k):
+                x_post = np.concatenate([t.pos[pn[k]],
+                                         t.vel[pn[k]] + dv[gi[k], cn[k], :, cq[k]]], axis=1)
+                ok[k] = g.arcs_clear_screened(jp[k], x_post, steps[gi[k], ci[k]],
+                                              self.stride)
             # first feasible per group in J order (gi is by group, then by J)
             hit = np.nonzero(ok)[0]
             if len(hit):
@@ -1050,35 +1026,6 @@ class _Search:
                 open_[hg[first]] = False
             lo, hi = hi, hi + 8 * (hi - lo)               # windows of 8, 64, 576, ...
         return best
-
-    def _check(self, sel, gi, ci, cn, cq, pn, jp, steps, dv, end_pos, final_dv) -> np.ndarray:
-        """Eqs. 13-14 for the candidates ``sel`` of a :meth:`_pick_batch` window: (n,)
-        bool. First milestones: plume of the departure burn, then the arc of the
-        plume-free ones; goal connections: the arc, then both burns' plumes (departure
-        and the final burn at the arrival) of the clear ones."""
-        g, t = self.g, self.tree
-        gs, cs, ns, qs, ps, js = gi[sel], ci[sel], cn[sel], cq[sel], pn[sel], jp[sel]
-        dvs = dv[gs, ns, :, qs]
-
-        def arcs(k):
-            x_post = np.concatenate([t.pos[ps[k]], t.vel[ps[k]] + dvs[k]], axis=1)
-            return g.arcs_clear_screened(js[k], x_post, steps[gs[k], cs[k]], self.stride)
-
-        if final_dv is None:
-            ok = g.plume_ok(t.pos[ps], dvs, js)
-            k = np.flatnonzero(ok)
-            if len(k):
-                ok[k] = arcs(k)
-            return ok
-        ok = arcs(np.arange(len(sel)))
-        k = np.flatnonzero(ok)
-        if len(k):
-            n_c = len(k)
-            both = g.plume_ok(np.concatenate([t.pos[ps[k]], end_pos[gs[k]]]),
-                              np.concatenate([dvs[k], final_dv[gs[k], ns[k], :, qs[k]]]),
-                              np.concatenate([js[k], js[k] + steps[gs[k], cs[k]]]))
-            ok[k] = both[:n_c] & both[n_c:]
-        return ok
 
     # ------------------------------------------------------------ goal connection
     def connect_goals(self, nodes) -> dict:
