@@ -80,6 +80,9 @@ __all__ = ["PlannerOptions", "PlanResult", "Planner", "PlanGrid", "Verification"
 
 # first-level sample spacing (s) of the adaptive arc screen (PlanGrid.arcs_clear_screened)
 _SCREEN_STRIDE_S = 16.0
+# unproven screen intervals of at most this many grid steps get every inner sample in one
+# level (fewer numpy calls per screen; the same answer)
+_FULL_SPLIT = 16
 
 REASONS = {
     "": "a plan was found",
@@ -514,6 +517,7 @@ class PlanGrid:
             pend.append((s0 + ai, off.ravel()[fo], off.ravel()[fo + 1], D.ravel()[fo],
                          D.ravel()[fo + 1]))
         arc, ka, kb, Da, Db = (np.concatenate(x) for x in zip(*pend))
+        inner = np.arange(1, _FULL_SPLIT)
         frac = np.array([1, 2, 3])
         while len(arc):
             keep = ~reject[arc]
@@ -521,7 +525,16 @@ class PlanGrid:
             if len(arc) == 0:
                 break
             ln = kb - ka
-            pts = ka[:, None] + np.where(ln[:, None] >= 4, (ln[:, None] * frac) // 4, frac)
+            # intervals of <= _FULL_SPLIT steps: every inner sample at once (no further
+            # level for them); longer ones: split in four (padding columns = kb: unused)
+            full = ln <= _FULL_SPLIT
+            if full.all():
+                pts = ka[:, None] + inner
+            else:
+                quarter = np.concatenate([(ln[:, None] * frac) // 4,
+                                          np.broadcast_to(ln[:, None], (len(ln), len(inner) - 3))],
+                                         axis=1)
+                pts = ka[:, None] + np.where(full[:, None], inner, quarter)
             valid = pts < kb[:, None]
             pa = np.broadcast_to(arc[:, None], pts.shape)[valid]
             pk = pts[valid]
