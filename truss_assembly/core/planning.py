@@ -83,6 +83,9 @@ _SCREEN_STRIDE_S = 16.0
 # unproven screen intervals of at most this many grid steps get every inner sample in one
 # level (fewer numpy calls per screen; the same answer)
 _FULL_SPLIT = 16
+# first-milestone windows of at least this many x_rand screen each one's least-J arc
+# before the rest of its window (_Search._pick_batch)
+_SPLIT_GROUPS = 16
 
 REASONS = {
     "": "a plan was found",
@@ -1025,11 +1028,28 @@ class _Search:
                                   np.concatenate([jp, jp + steps[gi, ci]]))
                 ok = both[:n_c] & both[n_c:]
             k = np.nonzero(ok)[0]
-            if len(k):
-                x_post = np.concatenate([t.pos[pn[k]],
-                                         t.vel[pn[k]] + dv[gi[k], cn[k], :, cq[k]]], axis=1)
-                ok[k] = g.arcs_clear_screened(jp[k], x_post, steps[gi[k], ci[k]],
-                                              self.stride)
+            passes = [k]
+            if final_dv is None and len(rows) >= _SPLIT_GROUPS and len(k):
+                # many x_rand: screen each one's least-J plume-free arc first and the rest
+                # of the window only for those whose first arc failed (one more call,
+                # most arcs of the window skipped; later candidates of a group whose
+                # first arc passes cannot change its answer)
+                head = np.ones(len(k), bool)
+                head[1:] = gi[k][1:] != gi[k][:-1]
+                passes = [k[head], k[~head]]
+            ok[k] = False
+            for n_pass, kk in enumerate(passes):
+                if n_pass:
+                    kk = kk[best[gi[kk]] < 0]
+                if len(kk) == 0:
+                    continue
+                x_post = np.concatenate([t.pos[pn[kk]],
+                                         t.vel[pn[kk]] + dv[gi[kk], cn[kk], :, cq[kk]]], axis=1)
+                res = g.arcs_clear_screened(jp[kk], x_post, steps[gi[kk], ci[kk]],
+                                            self.stride)
+                ok[kk] = res
+                if n_pass == 0 and len(passes) > 1:
+                    best[gi[kk[res]]] = ci[kk[res]]          # each group's first feasible
             # first feasible per group in J order (gi is by group, then by J)
             hit = np.nonzero(ok)[0]
             if len(hit):
