@@ -85,7 +85,7 @@ _SCREEN_STRIDE_S = 16.0
 _FULL_SPLIT = 16
 # first-milestone windows of at least this many x_rand screen each one's least-J arc
 # before the rest of its window (_Search._pick_batch)
-_SPLIT_GROUPS = 16
+_SPLIT_GROUPS = 4
 
 REASONS = {
     "": "a plan was found",
