@@ -259,3 +259,25 @@ def test_adaptive_arc_screen_equals_the_full_check(dt, stride):
     fast = grid.arcs_clear_screened(m0, x_post, steps, stride)
     assert 0.1 < full.mean() < 0.9           # a real mix of passing and failing arcs
     assert np.array_equal(full, fast)
+
+
+def test_grid_cache_shared_between_requests_gives_the_same_plans():
+    """The Planner's cache of STM tables / explicit-equation rows (same t0, dt, grid) is
+    shared by later requests, changes no answer, and stays bounded."""
+    o = OPT.replace(dt_s=2.0, t_max_s=250.0, n_second=1, max_first_milestones=40,
+                    n_solutions=1000)
+    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 5.0)])
+    reqs = [([-3.0, -15, 0, 0, 0, 0], [3.0, 15, 0, 0, 0, 0]),
+            ([0.0, -16, 3, 0, 0, 0], [0.0, 16, -3, 0, 0, 0])]
+    warm = Planner(o)
+    for seed, (s, g) in enumerate(reqs):
+        a = warm.plan(s, g, 600.0, keepouts=ko, rng=np.random.default_rng(seed))
+        b = Planner(o).plan(s, g, 600.0, keepouts=ko, rng=np.random.default_rng(seed))
+        assert a.success and b.success
+        assert a.feasible_count == b.feasible_count
+        assert_allclose(a.impulse_dvs, b.impulse_dvs, rtol=0, atol=0)
+        assert_allclose(a.impulse_times, b.impulse_times, rtol=0, atol=0)
+    assert len(warm._cache) == 1 and "rows" in next(iter(warm._cache.values()))
+    for k in range(Planner.CACHE_ENTRIES + 2):                # other t0: bounded LRU
+        warm.plan([0.0, -10, 0, 0, 0, 0], [0.0, 10, 0, 0, 0, 0], 700.0 + k)
+    assert len(warm._cache) == Planner.CACHE_ENTRIES
