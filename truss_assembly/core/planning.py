@@ -990,8 +990,10 @@ class _Search:
         ``final_dv`` (G, k, 3, Q) whose plume is checked at the arrival. Each group's
         candidates are checked lazily in J order in windows of ``check_chunk``, then
         eight times as many, ... -- all groups' windows
-        in one vectorised batch (the window's ranks by a partial sort): the answer equals
-        checking every candidate and taking the least-J feasible one per group."""
+        in one vectorised batch (the window's ranks by a partial sort); with at least
+        ``_SPLIT_GROUPS`` first-milestone groups, each group's least-J plume-free arc is
+        screened before the rest of its window (skipped when it passes). The answer
+        equals checking every candidate and taking the least-J feasible one per group."""
         g, t = self.g, self.tree
         G, C = J.shape
         Q = dv.shape[-1]
