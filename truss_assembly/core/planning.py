@@ -134,7 +134,7 @@ class PlannerOptions:
     max_iterations: int = 20000           # x_rand samples before giving up
     time_budget_s: float = 2.0            # wall time per plan (s)
     workspace_margin_m: float = 20.0      # x_rand box = start/goal box +- this (m)
-    check_chunk: int = 16                 # candidate arcs per x_rand checked per round
+    check_chunk: int = 8                  # candidate arcs per x_rand checked per round
     milestone_batch: int = 32             # x_rand samples evaluated together at most
     refine: bool = True                   # LP/SCP refinement toward the lower bound
     refine_impulses: int = 32             # impulse-time grid of the refinement LP
@@ -1059,7 +1059,7 @@ class _Search:
                 first = np.unique(hg, return_index=True)[1]
                 best[hg[first]] = ci[hit[first]]
                 open_[hg[first]] = False
-            lo, hi = hi, hi + 8 * (hi - lo)               # windows of 16, 128, 1024, ... candidates
+            lo, hi = hi, hi + 8 * (hi - lo)               # windows of 8, 64, 576, ...
         return best
 
     # ------------------------------------------------------------ goal connection
