@@ -1059,7 +1059,7 @@ class _Search:
                 first = np.unique(hg, return_index=True)[1]
                 best[hg[first]] = ci[hit[first]]
                 open_[hg[first]] = False
-            lo, hi = hi, hi + 8 * (hi - lo)               # windows of 8, 64, 576, ...
+            lo, hi = hi, hi + 8 * (hi - lo)               # windows of 8, 64, 512, ... candidates
         return best
 
     # ------------------------------------------------------------ goal connection
