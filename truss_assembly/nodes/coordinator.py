@@ -120,6 +120,10 @@ from truss_assembly.nodes.base import (
 )
 
 
+class _KeepsOutlasting(RuntimeError):
+    """Planning kept outlasting the lead time (:meth:`Coordinator._ahead_of_time`)."""
+
+
 @dataclass
 class _Command:
     """A simulator command waiting for its moment (sim time ``ready_s``)."""
@@ -621,27 +625,24 @@ class Coordinator(CellNode):
 
     def _retire(self, m: _Mission, robot_id: int) -> None:
         """Retire a lost robot and park it at its depot (a transfer planned by another
-        robot's planner, :meth:`CellScheduler.retire`), planned again with more lead
-        when planning outlasted the lead time; without a plan it holds where it is."""
+        robot's planner, :meth:`CellScheduler.retire`), planned ahead of time like a
+        task (:meth:`_ahead_of_time`); without a plan it holds where it is."""
         s = m.scheduler
-        extra = 0.0
-        for _attempt in range(5):
-            snap = s.snapshot()
-            ct = s.retire(robot_id, now_s=self.now() + extra)
-            if ct is None:
-                self.get_logger().warning(f"lost robot {robot_id} holds where it is")
-                return
-            if ct.t_start_s >= self.now() + self.dispatch_margin_s:
-                self._enqueue_transfer(m, ct, f"parking of lost robot {robot_id}")
-                self.get_logger().warning(
-                    f"lost robot {robot_id} parked at its depot: departure "
-                    f"{ct.t_start_s:.1f} s, arrival {ct.t_end_s:.1f} s (planned by robot "
-                    f"{s.active_robots[0]}'s planner)")
-                return
-            s.restore(snap)
-            extra = 2.0 * extra + self.options.lead_time_s
-        self.get_logger().warning(f"lost robot {robot_id} holds where it is (parking "
-                                  "kept outlasting the lead time)")
+
+        def attempt(now_s):
+            ct = s.retire(robot_id, now_s=now_s)
+            return ct, [ct] if ct is not None else []
+        try:
+            ct = self._ahead_of_time(s, attempt, f"parking of lost robot {robot_id}")
+        except _KeepsOutlasting:
+            ct = None
+        if ct is None:
+            self.get_logger().warning(f"lost robot {robot_id} holds where it is")
+            return
+        self._enqueue_transfer(m, ct, f"parking of lost robot {robot_id}")
+        self.get_logger().warning(
+            f"lost robot {robot_id} parked at its depot: departure {ct.t_start_s:.1f} s, "
+            f"arrival {ct.t_end_s:.1f} s (planned by robot {s.active_robots[0]}'s planner)")
 
     def _replan(self, m: _Mission, robot_id: int, i: int, why: str) -> str:
         """After robot ``robot_id`` was retired at task position ``i``: a new sequence of
@@ -704,45 +705,62 @@ class Coordinator(CellNode):
         return Task(int(t.index), int(t.strut_id), int(t.robot_id), site, duration,
                     sve_id=str(t.sve_id), strut=_capsule(truss, t.strut_id))
 
-    def _commit(self, m: _Mission, task: Task, upcoming: list[Task]) -> TaskRecord:
-        """Commit one task; roll back and retry when planning outlasted the lead time,
-        each retry with twice the extra lead of the one before (1, 3, 7, 15 x
-        ``lead_time_s`` on top of it) -- and at least 1.5 x the sim time the failed
-        attempt took plus ``dispatch_margin_s``, so that a hard task (a long fallback
-        chain: seeds, delays, detours) gets the lead its planning needs at once."""
-        s = m.scheduler
+    def _ahead_of_time(self, s: CellScheduler, attempt, what: str):
+        """Run ``attempt(now_s) -> (result, first transfers)`` on the schedule and keep it
+        only when none of those transfers departs before now + ``dispatch_margin_s``
+        once planning is over; otherwise roll it back and plan again with more lead:
+        twice the extra lead of the one before (1, 3, 7, 15 x ``lead_time_s``) and at
+        least 1.5 x the sim time the failed attempt took plus ``dispatch_margin_s``, so
+        that a hard task (a long fallback chain: seeds, delays, detours) gets the lead
+        its planning needs at once. A :class:`RobotLost` rolls the attempt back and goes
+        on up. Returns the result, or raises :class:`_KeepsOutlasting` after 5 tries."""
         extra = 0.0
         for _attempt in range(5):
             snap = s.snapshot()
             t_before = self.now()
             try:
-                rec = s.commit_task(task, now_s=self.now() + extra, upcoming=upcoming)
+                result, first = attempt(self.now() + extra)
             except RobotLost:
-                s.restore(snap)           # nothing of this task stays committed
+                s.restore(snap)           # nothing of this attempt stays committed
                 raise
-            first = [ct for ct in rec.evacuations] + ([rec.transfer] if rec.transfer else [])
             now = self.now()
-            stale = any(ct.t_start_s < now + self.dispatch_margin_s for ct in first)
-            if not stale:
-                self._enqueue(m, rec)
-                return rec
+            if not any(ct.t_start_s < now + self.dispatch_margin_s for ct in first):
+                return result
             s.restore(snap)
             took = now - t_before if math.isfinite(now - t_before) else 0.0
             extra = max(2.0 * extra + self.options.lead_time_s,
                         1.5 * took + self.dispatch_margin_s)
-            self.get_logger().warning(f"task {task.index}: planning outlasted the lead time; "
+            self.get_logger().warning(f"{what}: planning outlasted the lead time; "
                                       f"planning again with {extra:.0f} s more lead")
-        raise SchedulingError(task, ["planning keeps outlasting the lead time"])
+        raise _KeepsOutlasting(what)
+
+    def _commit(self, m: _Mission, task: Task, upcoming: list[Task]) -> TaskRecord:
+        """Commit one task (:meth:`_ahead_of_time`) and queue its commands."""
+        def attempt(now_s):
+            rec = m.scheduler.commit_task(task, now_s=now_s, upcoming=upcoming)
+            return rec, [*rec.evacuations, *([rec.transfer] if rec.transfer else [])]
+        try:
+            rec = self._ahead_of_time(m.scheduler, attempt, f"task {task.index}")
+        except _KeepsOutlasting:
+            raise SchedulingError(task, ["planning keeps outlasting the lead time"]) from None
+        self._enqueue(m, rec)
+        return rec
 
     # ------------------------------------------------------------------ planning
+    def _raise_if_lost(self, robot_id: int, last: str = "") -> None:
+        """:class:`RobotLost` once robot ``robot_id``'s planner has been unreachable for
+        ``robot_lost_after_s`` (wall)."""
+        since = self._unreachable_since.get(robot_id)
+        down = time.monotonic() - since if since is not None else 0.0
+        if since is not None and self.robot_lost_after_s > 0 and \
+                down >= self.robot_lost_after_s:
+            raise RobotLost(robot_id, f"planner unreachable for {down:.1f} s"
+                                      + (f" (last: {last})" if last else ""))
+
     def _unreachable(self, robot_id: int, reason: str) -> TransferPlan:
-        """A failed request that got no answer at all; raises :class:`RobotLost` once the
-        robot's planner has been unreachable for ``robot_lost_after_s`` (wall)."""
-        now = time.monotonic()
-        since = self._unreachable_since.setdefault(robot_id, now)
-        if self.robot_lost_after_s > 0 and now - since >= self.robot_lost_after_s:
-            raise RobotLost(robot_id, f"planner unreachable for {now - since:.1f} s "
-                                      f"(last: {reason})")
+        """A failed request that got no answer at all (see :meth:`_raise_if_lost`)."""
+        self._unreachable_since.setdefault(robot_id, time.monotonic())
+        self._raise_if_lost(robot_id, reason)
         return TransferPlan(False, reason)
 
     def _plan_via_service(self, req: TransferRequest) -> TransferPlan:
@@ -753,10 +771,7 @@ class Coordinator(CellNode):
         client = self.plan_clients.get(pid)
         if client is None:
             return TransferPlan(False, f"no planner for robot {pid}")
-        since = self._unreachable_since.get(pid)
-        if since is not None and self.robot_lost_after_s > 0 and \
-                time.monotonic() - since >= self.robot_lost_after_s:
-            raise RobotLost(pid, f"planner unreachable for {time.monotonic() - since:.1f} s")
+        self._raise_if_lost(pid)
         data = cv.PlanRequestData(
             robot_id=pid, start_state=req.start_state, goal_state=req.goal_state,
             start_time_s=req.start_time_s, max_flight_time_s=req.max_flight_time_s,
