@@ -119,14 +119,9 @@ def run_inprocess(cfg, truss, res, sites, limit: int) -> None:
         Task,
         planner_plan_function,
     )
-    from truss_assembly.core.planning import Planner, PlannerOptions
+    from truss_assembly.core.planning import CELL_PARAMETERS, Planner, PlannerOptions
 
-    shared = {"orbit_a_m": "orbit.semi_major_axis_m", "orbit_e": "orbit.eccentricity",
-              "orbit_mu": "orbit.mu_m3ps2", "robot_radius_m": "robots.radius_m",
-              "safety_margin_m": "robots.safety_margin_m",
-              "plume_half_angle_rad": "robots.plume_half_angle_rad",
-              "plume_length_m": "robots.plume_length_m"}
-    kw = {f: cfg.get(k) for f, k in shared.items()}
+    kw = {f: cfg.get(k) for f, k in CELL_PARAMETERS.items()}
     names = {f.name for f in dataclasses.fields(PlannerOptions)}
     for k, v in {**cfg.params_for("planner"), **cfg.nodes.get("**/planner", {})}.items():
         if k.startswith("planner.") and k[8:] in names:

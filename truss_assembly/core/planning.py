@@ -102,6 +102,15 @@ REASONS = {
 }
 
 
+#: PlannerOptions fields that come from the cell-wide (``/**``) section of the cell
+#: config, field -> parameter name (one source with the coordinator and the simulator)
+CELL_PARAMETERS = {"orbit_a_m": "orbit.semi_major_axis_m", "orbit_e": "orbit.eccentricity",
+                   "orbit_mu": "orbit.mu_m3ps2", "robot_radius_m": "robots.radius_m",
+                   "safety_margin_m": "robots.safety_margin_m",
+                   "plume_half_angle_rad": "robots.plume_half_angle_rad",
+                   "plume_length_m": "robots.plume_length_m"}
+
+
 @dataclass(frozen=True)
 class PlannerOptions:
     """Options of :class:`Planner` (SI units; frame LVLH).

@@ -53,7 +53,7 @@ from truss_assembly_interfaces.srv import PlanTrajectory
 
 from truss_assembly.core.dynamics import MU_EARTH
 from truss_assembly.core.errors import UserError
-from truss_assembly.core.planning import REASONS, Planner, PlannerOptions
+from truss_assembly.core.planning import CELL_PARAMETERS, REASONS, Planner, PlannerOptions
 from truss_assembly.nodes import conversions as cv
 from truss_assembly.nodes.base import (
     CellNode,
@@ -64,12 +64,7 @@ from truss_assembly.nodes.base import (
     run_node,
 )
 
-# PlannerOptions fields set from the cell-wide (/**) section: field -> parameter
-_SHARED_FIELDS = {"orbit_a_m": "orbit.semi_major_axis_m", "orbit_e": "orbit.eccentricity",
-                  "orbit_mu": "orbit.mu_m3ps2", "robot_radius_m": "robots.radius_m",
-                  "safety_margin_m": "robots.safety_margin_m",
-                  "plume_half_angle_rad": "robots.plume_half_angle_rad",
-                  "plume_length_m": "robots.plume_length_m"}
+_SHARED_FIELDS = CELL_PARAMETERS   # PlannerOptions fields set from /**
 _P = "planner."
 
 # request sanity limits: name -> (default, description)
