@@ -58,6 +58,8 @@ def main(argv=None) -> int:
                     help="m, site clearance needed from installed strut axes")
     ap.add_argument("--corridor", type=float, default=AccessOptions.corridor_m,
                     help="m, corridor half-width needed")
+    ap.add_argument("--no-plume", action="store_true",
+                    help="judge corridors by the robot body only (not the exhaust cone)")
     ap.add_argument("--limit", type=int, default=0, help="execute only the first N tasks")
     args = ap.parse_args(argv)
     cfg = load_cell_config(args.config)
@@ -73,7 +75,10 @@ def main(argv=None) -> int:
             args.sequence_cache.write_bytes(pickle.dumps(res))
     t_seq = time.perf_counter() - t0
     order = [truss.strut_index(t.strut) for t in res.tasks]
-    aopts = AccessOptions(clearance_m=args.clearance, corridor_m=args.corridor)
+    aopts = AccessOptions(
+        clearance_m=args.clearance, corridor_m=args.corridor,
+        plume_length_m=0.0 if args.no_plume else cfg.get("robots.plume_length_m", 0.0),
+        plume_half_angle_rad=cfg.get("robots.plume_half_angle_rad", 0.2618))
     robots = [t.robot for t in res.tasks]
     t0 = time.perf_counter()
     static = access_report(truss, order, truss.strut_sites(), aopts, robots=robots)

@@ -250,3 +250,66 @@ def test_a_robot_holding_in_the_way_is_sent_home_when_nothing_else_works():
     assert any("clear the way" in d for d in rec.decisions)
     np.testing.assert_allclose(res.tracks[2].final_position, depots[2])
     assert res.min_separation_m >= 2.0
+
+
+def _cone_hits(apex, axis, half_angle, slant, a, b, radius, step=0.02):
+    """Independent eq. 14 test: does the exhaust cone (apex, unit axis, half-angle rad,
+    slant length m) come within ``radius`` of any segment a-b? Dense sampling."""
+    f = np.arange(0.0, 1.0 + 1e-9, step / np.linalg.norm(b - a, axis=1).min())
+    pts = (a[:, None] + f[None, :, None] * (b - a)[:, None]).reshape(-1, 3)
+    v = pts - apex
+    s = v @ axis
+    q = np.sqrt(np.maximum((v * v).sum(1) - s * s, 0.0))
+    c, si = math.cos(half_angle), math.sin(half_angle)
+    inside = (s >= 0) & (s <= slant * c) & (q <= s * math.tan(half_angle))
+    mantle = (s >= 0) & (s <= slant * c) & (q * c - s * si < radius)
+    return bool(np.any(inside | mantle))
+
+
+def test_plume_free_directions_agree_with_an_independent_cone_test():
+    """_plume_free (ΔV along d, exhaust along -d) against dense sampling, random struts
+    around a site: it never calls a direction free that the dense test finds hit (it
+    may be stricter by its padding)."""
+    from truss_assembly.core.access import _plume_free, _strut_points, fibonacci_directions
+
+    rng = np.random.default_rng(3)
+    site = np.zeros(3)
+    a = rng.uniform(-6, 6, (12, 3))
+    b = a + rng.normal(0, 1, (12, 3)) * 2.0
+    ends = np.stack([a, b], axis=1)
+    pts, gap = _strut_points(ends)
+    dirs = fibonacci_directions(64)
+    free = _plume_free(site, dirs, pts.reshape(-1, 3), 0.2618, 8.0, 0.05 + gap)
+    hits = np.array([_cone_hits(site, -d, 0.2618, 8.0, a, b, 0.05) for d in dirs])
+    assert not np.any(free & hits)
+    assert free.any() and (~free).any()          # both kinds occur: the test can fail
+    # a strut right behind the robot blocks the burn that pushes it away from it
+    behind = np.array([[[-3.0, -1.0, 0.0], [-3.0, 1.0, 0.0]]])
+    bp, bg = _strut_points(behind)
+    ok = _plume_free(site, np.array([[1.0, 0, 0], [-1.0, 0, 0], [0, 1.0, 0]]),
+                     bp.reshape(-1, 3), 0.2618, 8.0, 0.05 + bg)
+    assert ok.tolist() == [False, True, True]
+
+
+def test_plume_aware_sites_leave_a_plume_free_way_in_and_out(big):
+    """With the robots' cone (8 m, 15 deg) the access sites' corridors are plume-free
+    (checked by the independent cone test against the struts installed before, and
+    the site's own strut excluded on the way in), and fewer sites of the block lack a
+    plume-free way in or out than with body-only corridors judged the same way."""
+    truss, order, robots, _, body_only = big
+    opts = AccessOptions(plume_length_m=8.0, plume_half_angle_rad=0.2618)
+    acc = access_sites(truss, order, opts, robots=robots)
+    ends = truss.strut_endpoints()
+    checked = 0
+    for i, k in enumerate(order[:120]):
+        if not acc.corridor_width_m[k] >= 0.75 or i == 0:
+            continue
+        before = np.asarray(order[:i])
+        d = acc.corridor_dir[k]
+        assert not _cone_hits(acc.sites[k], -d, 0.2618, 8.0, ends[before, 0],
+                              ends[before, 1], truss.strut_radius_m), (i, k)
+        checked += 1
+    assert checked > 60
+    judged = access_report(truss, order, body_only.sites, opts, robots=robots)
+    assert len(acc.inaccessible(opts, departure=True)) < \
+        len(judged.inaccessible(opts, departure=True))

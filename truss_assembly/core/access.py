@@ -66,6 +66,16 @@ class AccessOptions:
     separation_m: a site should be this far from the latest site of every other robot
         (where it may still hold: the coordinator's ``min_separation_m`` + 2 x
         ``keep_out_pad_m``; closer means that robot has to be moved away first).
+    plume_length_m, plume_half_angle_rad: the robots' exhaust cone (eq. 14; the cell's
+        ``robots.plume_length_m`` / ``robots.plume_half_angle_rad``). With
+        ``plume_length_m`` > 0 a corridor direction d counts only if it is also
+        *plume-free*: a robot leaving the site along d burns with ΔV along d, and one
+        arriving along -d brakes with ΔV along d, so the cone with its apex at the site
+        and its axis along -d must miss every installed strut (axes sampled every
+        0.5 m, padded by the strut radius + half a sample step). Without it a robot
+        that installed a strut in a pocket can be trapped there: every way out points
+        its plume at the struts behind it (seen on the 2 x 2 x 2 octet block). 0: the
+        body corridor only.
     """
 
     clearance_m: float = 1.0
@@ -75,9 +85,16 @@ class AccessOptions:
     candidates: int = 6
     outward_weight: float = 0.6
     separation_m: float = 2.5
+    plume_length_m: float = 0.0
+    plume_half_angle_rad: float = 0.2618
 
     def __post_init__(self):
-        for name in ("clearance_m", "corridor_m", "outward_weight", "separation_m"):
+        if not (isinstance(self.plume_half_angle_rad, (int, float))
+                and 0.0 < self.plume_half_angle_rad < math.pi / 2):
+            raise ValueError("AccessOptions.plume_half_angle_rad must be in (0, pi/2), got "
+                             f"{self.plume_half_angle_rad!r}")
+        for name in ("clearance_m", "corridor_m", "outward_weight", "separation_m",
+                     "plume_length_m"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"AccessOptions.{name} must be a finite number >= 0, got {v!r}")
@@ -99,7 +116,8 @@ class AccessSites:
     hold_clearance_m: (S,) the same against every strut installed until its robot's next
         installation (= ``clearance_m`` without robots).
     corridor_width_m: (S,) half-width of the widest straight corridor from the site to
-        open space past the struts installed before it (and the strut itself): the way in.
+        open space past the struts installed before it (and the strut itself): the way in
+        (plume-free directions only when ``AccessOptions.plume_length_m`` > 0).
     departure_width_m: (S,) the same when its robot leaves (struts installed until its
         next installation; the last installation of a robot: until the end).
     corridor_dir: (S, 3) direction of the way in.
@@ -178,12 +196,15 @@ def _corridor(site: np.ndarray, out_dir: np.ndarray, a: np.ndarray, b: np.ndarra
 
 
 def _corridor_width(site: np.ndarray, out_dir: np.ndarray, a: np.ndarray, b: np.ndarray,
-                    centre: np.ndarray, radius: float, dirs: np.ndarray
-                    ) -> tuple[float, np.ndarray]:
+                    centre: np.ndarray, radius: float, dirs: np.ndarray,
+                    plume: tuple | None = None) -> tuple[float, np.ndarray]:
     """The widest straight corridor from ``site`` to outside the sphere (``centre``,
     ``radius`` + 1.5 m) among directions ``dirs``: (half-width m = smallest distance from
     the ray to segments a-b, its direction); ties go to the direction closest to
-    ``out_dir``."""
+    ``out_dir``. ``plume`` = (points (P, 3) m, half-angle rad, slant length m, pad m):
+    only directions whose exhaust cone (apex ``site``, axis -d) keeps ``pad`` from every
+    point count (:func:`_plume_free`); (0, the widest body corridor's direction) when
+    none is free."""
     rel = site - centre
     proj = dirs @ rel
     disc = proj ** 2 - (rel @ rel) + (radius + 1.5) ** 2
@@ -193,8 +214,46 @@ def _corridor_width(site: np.ndarray, out_dir: np.ndarray, a: np.ndarray, b: np.
         return math.inf, dirs[int(np.argmax(dirs @ out_dir))]
     starts = np.broadcast_to(site, ends.shape)
     w = _segments_segments(starts, ends, a, b).min(axis=1)
-    best = np.lexsort((-(dirs @ out_dir), -np.round(w, 3)))[0]
-    return float(w[best]), dirs[best]
+    ranked = np.lexsort((-(dirs @ out_dir), -np.round(w, 3)))
+    if plume is None or not len(plume[0]):
+        return float(w[ranked[0]]), dirs[ranked[0]]
+    pts, half_angle, slant, pad = plume
+    # widest first: the first plume-free direction in rank order is the answer, so the
+    # cone test runs on a few directions at a time, not all of them
+    for lo in range(0, len(ranked), 8):
+        chunk = ranked[lo:lo + 8]
+        free = _plume_free(site, dirs[chunk], pts, half_angle, slant, pad)
+        if free.any():
+            j = chunk[int(np.argmax(free))]
+            return float(w[j]), dirs[j]
+    return 0.0, dirs[ranked[0]]
+
+
+def _plume_free(site: np.ndarray, dirs: np.ndarray, pts: np.ndarray, half_angle: float,
+                slant: float, pad: float) -> np.ndarray:
+    """(D,) bool: the exhaust cone of a burn with ΔV along each of ``dirs`` (apex ``site``,
+    axis -d, ``half_angle`` rad, slant length ``slant`` m) keeps ``pad`` (m) from every
+    point ``pts`` (P, 3). A point at axial distance s and radial distance q from the
+    axis is ``q cos a - s sin a`` from the cone's mantle; the cone is padded by ``pad``
+    on the mantle and at both ends."""
+    v = pts - site
+    along = -(v @ dirs.T)                                    # (P, D) along the exhaust
+    radial = np.sqrt(np.maximum(np.einsum("ij,ij->i", v, v)[:, None] - along ** 2, 0.0))
+    ca, sa = math.cos(half_angle), math.sin(half_angle)
+    hit = ((along > -pad) & (along < slant * ca + pad)
+           & (radial * ca - along * sa < pad))
+    return ~hit.any(axis=0)
+
+
+def _strut_points(ends: np.ndarray, spacing: float = 0.5) -> tuple[np.ndarray, float]:
+    """(S, M, 3) points along every strut axis (ends included, at most ``spacing`` m
+    apart) and the pad (m) that makes a test against them conservative: half the
+    largest gap."""
+    lengths = np.linalg.norm(ends[:, 1] - ends[:, 0], axis=1)
+    m = max(2, int(math.ceil(float(lengths.max(initial=0.0)) / spacing)) + 1)
+    f = np.linspace(0.0, 1.0, m)
+    pts = ends[:, 0][:, None] + f[None, :, None] * (ends[:, 1] - ends[:, 0])[:, None]
+    return pts, 0.5 * float(lengths.max(initial=0.0)) / (m - 1)
 
 
 def _horizons(order: np.ndarray, robots) -> np.ndarray:
@@ -269,6 +328,19 @@ def _judge(truss: Truss, order: np.ndarray, horizon: np.ndarray, o: AccessOption
     pre = np.zeros(S, bool)
     pre[np.asarray(list(installed), np.int64)] = True
     cap = o.corridor_m
+    if o.plume_length_m > 0:
+        spts, gap_pad = _strut_points(ends)
+        pad = float(truss.strut_radius_m) + gap_pad
+
+    def plume(mask: np.ndarray, own: int | None = None):
+        """The cone test's arguments for the struts in ``mask`` (+ strut ``own``)."""
+        if o.plume_length_m <= 0:
+            return None
+        if own is not None:
+            mask = mask.copy()
+            mask[own] = True
+        return (spts[mask].reshape(-1, 3), o.plume_half_angle_rad, o.plume_length_m, pad)
+
     for i, k in enumerate(order.tolist()):
         if given is None:
             axis = ends[k, 1] - ends[k, 0]
@@ -309,12 +381,14 @@ def _judge(truss: Truss, order: np.ndarray, horizon: np.ndarray, o: AccessOption
         # the strut itself is an obstacle for the corridors too
         own_a, own_b = ends[k, 0][None], ends[k, 1][None]
         best, best_key = None, None
+        # plumes: on arrival the strut is not there yet; on leaving it is
+        p_in, p_out = plume(before), plume(until, own=k)
         for c in rank.tolist():
             wi, di = _corridor_width(cand[c], u[c], np.vstack([a0, own_a]),
-                                     np.vstack([b0, own_b]), c0, r0, dirs)
-            if horizon[i] > i + 1:
+                                     np.vstack([b0, own_b]), c0, r0, dirs, p_in)
+            if horizon[i] > i + 1 or p_out is not None:
                 wo, _ = _corridor_width(cand[c], u[c], np.vstack([a1, own_a]),
-                                        np.vstack([b1, own_b]), c1, r1, dirs)
+                                        np.vstack([b1, own_b]), c1, r1, dirs, p_out)
             else:
                 wo = wi
             key = (bool(ok_hold[c]), bool(ok_in[c]), wi >= cap, bool(ok_sep[c]),

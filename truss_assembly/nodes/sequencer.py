@@ -32,7 +32,8 @@ every move's flight time planned by the robots' planners -- see :meth:`_planner_
 ``sequencer.cost_time_budget_s``, ``sequencer.cost_timeout_s``,
 ``sequencer.cost_in_flight``, ``sequencer.sites`` (``static``: every strut at
 ``Truss.strut_sites()``; ``access``: the access-aware sites of the sequence's installation
-order, :mod:`truss_assembly.core.access`, with ``access.<AccessOptions field>`` -- the
+order, :mod:`truss_assembly.core.access`, with ``access.<AccessOptions field>`` and the
+robots' exhaust cone ``robots.plume_length_m`` / ``robots.plume_half_angle_rad`` -- the
 truss model is then republished with those sites before each sequence, so the simulator
 checks installs against the sites the tasks name). The ACO,
 time and crew parameters can be changed at run time (used by the next replan; a change
@@ -71,12 +72,17 @@ from truss_assembly.nodes.base import (
     CellNode,
     LatestMessage,
     at_least,
+    in_range,
+    non_negative,
     one_of,
     positive,
     run_node,
     vector,
 )
 
+#: AccessOptions fields set from the robots' shared parameters (/**), not ``access.*``
+_ACCESS_SHARED = {"plume_length_m": "robots.plume_length_m",
+                  "plume_half_angle_rad": "robots.plume_half_angle_rad"}
 _CREW_DEFAULTS = {"tetrahedron": 2, "pyramid": 3, "octahedron": 4}
 
 
@@ -123,9 +129,17 @@ class SequencerNode(CellNode):
                    "sites of the sequence's installation order, core/access.py)",
                    one_of(*SITE_POLICIES), read_only=True)
         acc = AccessOptions()
-        self._access_names = [f.name for f in dataclasses.fields(AccessOptions)]
+        # the exhaust cone is the robots' (one source, /**): not an access.* parameter
+        self._access_names = [f.name for f in dataclasses.fields(AccessOptions)
+                              if f.name not in _ACCESS_SHARED]
         for name in self._access_names:
             self.param(f"access.{name}", getattr(acc, name), f"AccessOptions.{name} (SI)")
+        self.param(_ACCESS_SHARED["plume_length_m"], 8.0, "m, eq. 14 exhaust cone slant "
+                   "length (access sites: plume-free ways in and out)", non_negative,
+                   read_only=True)
+        self.param(_ACCESS_SHARED["plume_half_angle_rad"], acc.plume_half_angle_rad,
+                   "rad, eq. 14 exhaust cone half-angle", in_range(1e-6, math.pi / 2),
+                   read_only=True)
         if (self.p("sequencer.sites") == "access"
                 and self.p("sequencer.transfer_costs") == "planner"):
             raise UserError(str(self.config_path), "sequencer.sites",
@@ -199,7 +213,8 @@ class SequencerNode(CellNode):
         try:
             self._options(changes)
             AccessOptions(**{n: changes.get(f"access.{n}", self.p(f"access.{n}"))
-                             for n in self._access_names})
+                             for n in self._access_names},
+                          **{n: self.p(pn) for n, pn in _ACCESS_SHARED.items()})
         except (ValueError, TypeError) as exc:
             return str(exc)
         return None
@@ -259,7 +274,8 @@ class SequencerNode(CellNode):
         return seq
 
     def _access_options(self) -> AccessOptions:
-        return AccessOptions(**{n: self.p(f"access.{n}") for n in self._access_names})
+        return AccessOptions(**{n: self.p(f"access.{n}") for n in self._access_names},
+                             **{n: self.p(pn) for n, pn in _ACCESS_SHARED.items()})
 
     def _publish_sites(self, result) -> None:
         """Access sites: the struts of ``result`` get its tasks' sites (m, structure frame
