@@ -105,7 +105,7 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
     default), ``sim.rate`` (sim s per wall s) and the coordinator's ``startup_timeout_s``
     (600 s), ``lead_time_s`` (4 s of wall time: 4 x rate s), ``dispatch_margin_s`` (2 x rate
     s), ``plan_time_budget_s`` (1.5 s, doubled up to 6 s), ``park_after_installs``
-    (robots) and ``park_lead_s`` (400 s) replaced);
+    (1: home after every installation) and ``park_lead_s`` (400 s) replaced);
     returns the config path. Depots: ``robots`` points on a sphere about the truss centre
     (put at the LVLH origin), ``depot_clearance_m`` (m) beyond the farthest node."""
     truss = scale_truss(*cells, strut_length_m=strut_length_m)
@@ -144,10 +144,12 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
     # the same wall-time margins at any rate: 4 s of lead, 2 s of dispatch margin
     co["lead_time_s"] = 4.0 * sim_rate
     co["dispatch_margin_s"] = 2.0 * sim_rate
-    # idle robots wait at their depots, not inside the growing block (where later struts
-    # close them in): home when the next installation is a round of the crew away or
-    # more, out again at most a transfer's T_max (400 s) before it can start
-    co["park_after_installs"] = int(robots)
+    # every robot leaves the block right after its installation and waits at its depot:
+    # a robot holding inside the growing block gets closed in by the struts installed
+    # around it -- every way out then points its exhaust (eq. 14) at struts behind it
+    # (the 2 x 2 x 2 block stopped at 136/240 so when robots held until a round of the
+    # crew later); out again at most a transfer's T_max (400 s) before it can start
+    co["park_after_installs"] = 1
     co["park_lead_s"] = 400.0
     co["clear_way_m"] = 4.0             # robots holding in a failed transfer's way go home
     co["plan_time_budget_s"] = 1.5      # s of planner wall time per request (9 moving

@@ -55,7 +55,7 @@ coordinator:
     coordination: {min_separation_m: 2.0, keep_out_pad_m: 0.25, plan_time_budget_s: 1.5, plan_time_budget_max_s: 6.0,
       plan_timeout_s: 10.0, robot_lost_after_s: 30.0, replan_timeout_s: 60.0, replan_seeds: 3, delay_step_s: 20.0,
       max_delays: 6, lead_time_s: 800.0, turnaround_s: 20.0, dispatch_margin_s: 400.0, keep_out_horizon_s: 450.0,
-      park_after_installs: 10, park_lead_s: 400.0, clear_way_m: 4.0, base_seed: 1, completion_grace_s: 120.0,
+      park_after_installs: 1, park_lead_s: 400.0, clear_way_m: 4.0, base_seed: 1, completion_grace_s: 120.0,
       startup_timeout_s: 600.0, command_timeout_s: 1.0, clock_gap_s: 1.0, state_file: ''}
 zenoh_bridge:
   ros__parameters:
