@@ -53,6 +53,14 @@ from truss_assembly.machine import cpu_name  # noqa: E402
 STRUT_LENGTH_M = 4.0
 SITE_STANDOFF_M = 1.5
 STRUT_RADIUS_M = 0.05
+#: m, slant length of the robots' exhaust keep-out cone (eq. 14) in the scale cell. The
+#: paper cell's 8 m cone spans ~3 lattice cells (2.83 m) of a dense 3-D block: a robot
+#: installing at a site 1.5 m off the block's face or inside it then often has no way out
+#: whose exhaust misses every installed strut (the access analysis finds no plume-free
+#: corridor wider than 0.62 m for strut 28, 189th of the 2 x 2 x 2 block; the in-process
+#: run stops there). A 4 m cone (about 1.4 cells) still keeps every burn's exhaust off
+#: the struts, robots and keep-outs; ``--plume-length 8`` re-runs with the paper cell's.
+PLUME_LENGTH_M = 4.0
 
 
 def scale_truss(nx: int, ny: int, nz: int, strut_length_m: float = STRUT_LENGTH_M,
@@ -98,7 +106,8 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
                config_name: str = "cell_scale.yaml",
                base_config: Path = ROOT / "config" / "cell.yaml", aco_ants: int = 4,
                aco_iterations: int = 5, sim_rate: float = 200.0,
-               strut_length_m: float = STRUT_LENGTH_M, sites: str = "access") -> Path:
+               strut_length_m: float = STRUT_LENGTH_M, sites: str = "access",
+               plume_length_m: float | None = None) -> Path:
     """Write ``folder/trusses/<truss>.yaml`` and ``folder/<config_name>`` (``base_config``
     with ``cell.*``, ``robots.depot_positions_m``, ``keep_outs.*``, the sequencer's
     ``aco.ants``/``aco.iterations``, ``sequencer.sites`` (``sites``: access-aware by
@@ -109,6 +118,7 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
     returns the config path. Depots: ``robots`` points on a sphere about the truss centre
     (put at the LVLH origin), ``depot_clearance_m`` (m) beyond the farthest node."""
     truss = scale_truss(*cells, strut_length_m=strut_length_m)
+    plume_length_m = PLUME_LENGTH_M if plume_length_m is None else plume_length_m
     folder = Path(folder)
     (folder / "trusses").mkdir(parents=True, exist_ok=True)
     tfile = folder / "trusses" / f"{truss.name}.yaml"
@@ -126,6 +136,9 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
                           truss_file=f"trusses/{tfile.name}", num_robots=int(robots),
                           truss_origin_m=[float(-c) for c in centre])
     common["robots"]["depot_positions_m"] = [round(float(v), 6) for v in depots.ravel()]
+    # exhaust keep-out cone (eq. 14) of PLUME_LENGTH_M, not the paper cell's 8 m: see
+    # PLUME_LENGTH_M for why a dense block needs the shorter cone
+    common["robots"]["plume_length_m"] = float(plume_length_m)
     # the colony's cost grows with SVEs x crew permutations (10 robots: 720 crews of 3 per
     # pyramid); a few ants and iterations keep the sequencer's share of the run small
     raw["sequencer"]["ros__parameters"]["aco"].update(ants=aco_ants, iterations=aco_iterations)
@@ -216,6 +229,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--strut-length", type=float, default=STRUT_LENGTH_M,
                     help=f"m (default {STRUT_LENGTH_M:g}); sites stay {SITE_STANDOFF_M:g} m off")
+    ap.add_argument("--plume-length", type=float, default=PLUME_LENGTH_M,
+                    help="m, robots.plume_length_m of the scale cell (module doc)")
     ap.add_argument("--timeout", type=float, default=1800.0, help="s of wall time per run")
     ap.add_argument("--keep", type=Path, default=None, help="keep the runs in this folder")
     ap.add_argument("--generate", action="store_true",
@@ -233,7 +248,8 @@ def main(argv=None) -> int:
     for cells in blocks:
         folder = base / f"{args.robots}r_{cells[0]}x{cells[1]}x{cells[2]}"
         config = write_cell(folder / "config", cells, args.robots,
-                            strut_length_m=args.strut_length)
+                            strut_length_m=args.strut_length,
+                            plume_length_m=args.plume_length)
         truss = scale_truss(*cells, strut_length_m=args.strut_length)
         print(f"running {args.robots} robots on {truss.name} ({truss.n_struts} struts, "
               f"{truss.n_sves} SVEs) ...", file=sys.stderr, flush=True)

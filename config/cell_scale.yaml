@@ -18,7 +18,7 @@
       radius_m: 0.5
       safety_margin_m: 0.2
       plume_half_angle_rad: 0.2618
-      plume_length_m: 8.0
+      plume_length_m: 4.0
     keep_outs:
       centers_m: [0.0, 0.0, -20.79795897113271]
       radii_m: [1.5]
