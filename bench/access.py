@@ -119,9 +119,9 @@ def run_inprocess(cfg, truss, res, sites, limit: int) -> None:
     from truss_assembly.core.coordination import (
         CapsuleKeepOut,
         CellExecutor,
-        CoordinationOptions,
         SphereKeepOut,
         Task,
+        coordination_options_from_config,
         planner_plan_function,
     )
     from truss_assembly.core.planning import CELL_PARAMETERS, Planner, PlannerOptions
@@ -132,22 +132,8 @@ def run_inprocess(cfg, truss, res, sites, limit: int) -> None:
         if k.startswith("planner.") and k[8:] in names:
             kw[k[8:]] = v
     popts = PlannerOptions(**kw)
-    co = cfg.params_for("coordinator")
-
-    def c(name, default):
-        return co.get("coordination." + name, default)
-
-    copts = CoordinationOptions(
-        min_separation_m=c("min_separation_m", 2.0), robot_radius_m=popts.robot_radius_m,
-        safety_margin_m=popts.safety_margin_m, keep_out_pad_m=c("keep_out_pad_m", 0.25),
-        replan_seeds=c("replan_seeds", 3), delay_step_s=c("delay_step_s", 20.0),
-        max_delays=c("max_delays", 6), keep_out_horizon_s=c("keep_out_horizon_s", 2000.0),
-        lead_time_s=c("lead_time_s", 60.0), turnaround_s=c("turnaround_s", 1.0),
-        base_seed=c("base_seed", 1), plume_half_angle_rad=popts.plume_half_angle_rad,
-        plume_length_m=popts.plume_length_m, time_budget_s=c("plan_time_budget_s", 0.0),
-        time_budget_max_s=c("plan_time_budget_max_s", 0.0),
-        park_after_installs=c("park_after_installs", 0), park_lead_s=c("park_lead_s", 0.0),
-        clear_way_m=c("clear_way_m", 0.0))
+    # the coordinator node's options (its parameters, one table in core)
+    copts = coordination_options_from_config(cfg)
     origin = np.asarray(cfg.get("cell.truss_origin_m", [0.0, 0.0, 0.0]), float)
     n = cfg.get("cell.num_robots", kind=int)
     dep = np.asarray(cfg.get("robots.depot_positions_m"), float).reshape(-1, 3)[:n]

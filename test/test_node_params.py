@@ -75,3 +75,23 @@ def test_wrong_type_in_file_names_file_and_field(ros, tmp_path):
 def test_missing_config_file(ros, tmp_path):
     with pytest.raises(UserError, match="not found"):
         _planner(ros, str(tmp_path / "nope.yaml"))
+
+
+@pytest.mark.parametrize("name", ["cell.yaml", "cell_scale.yaml"])
+def test_coordinator_options_match_the_in_process_reading(ros, name):
+    """The coordinator node and coordination_options_from_config (in-process runs, bench)
+    read the same CoordinationOptions from a cell config."""
+    from pathlib import Path
+
+    from truss_assembly.core.config import load_cell_config
+    from truss_assembly.core.coordination import coordination_options_from_config
+    from truss_assembly.nodes.coordinator import Coordinator
+
+    path = Path(__file__).resolve().parents[1] / "config" / name
+    node = ros.add(Coordinator(context=ros.context, parameter_overrides=[
+        Parameter("config_file", value=str(path))]))
+    core = coordination_options_from_config(load_cell_config(path))
+    assert node.options == core
+    if name == "cell_scale.yaml":      # values from the file, not defaults
+        assert (core.park_after_installs, core.clear_way_m, core.plume_length_m) == \
+            (1, 4.0, 4.0)

@@ -494,6 +494,63 @@ class CoordinationOptions:
         object.__setattr__(self, "standby_distances_m", d)
 
 
+#: CoordinationOptions field -> (cell-config parameter, default in a cell, description).
+#: The coordinator node declares exactly these (``coordination.*`` in its section, the
+#: robots' body and exhaust cone from ``/**``: one source with the planners); in-process
+#: runs read a config the same way (:func:`coordination_options_from_config`). The cell
+#: defaults differ from the dataclass's (which suit tests) where a ROS cell needs time
+#: for planning and commands (lead time, turnaround, keep-out horizon).
+COORDINATION_PARAMETERS: dict[str, tuple[str, object, str]] = {
+    "min_separation_m": ("coordination.min_separation_m", 2.0,
+                         "m, smallest allowed robot-centre distance"),
+    "robot_radius_m": ("robots.radius_m", 0.5, "m, robot body radius"),
+    "safety_margin_m": ("robots.safety_margin_m", 0.2, "m, the planners' extra keep-out margin"),
+    "keep_out_pad_m": ("coordination.keep_out_pad_m", 0.25,
+                       "m, added to the separation in robot keep-outs"),
+    "replan_seeds": ("coordination.replan_seeds", 3, "planner attempts per departure"),
+    "delay_step_s": ("coordination.delay_step_s", 20.0, "s, departure delay step"),
+    "max_delays": ("coordination.max_delays", 6, "departure delays tried"),
+    "keep_out_horizon_s": ("coordination.keep_out_horizon_s", 2000.0,
+                           "s, other robots' tracks sent to the planner"),
+    "lead_time_s": ("coordination.lead_time_s", 60.0, "s sim time between now and a departure"),
+    "turnaround_s": ("coordination.turnaround_s", 1.0,
+                     "s between an installation end and the next departure"),
+    "base_seed": ("coordination.base_seed", 1, "seed of the first plan request"),
+    # robot-robot plumes across commits (eq. 14): the planners' cone (one source)
+    "plume_half_angle_rad": ("robots.plume_half_angle_rad", 0.2618,
+                             "rad, exhaust cone half-angle"),
+    "plume_length_m": ("robots.plume_length_m", 8.0, "m, exhaust cone length (0 = no plume check)"),
+    "time_budget_s": ("coordination.plan_time_budget_s", 0.0,
+                      "s wall time per plan (0 = planner's value)"),
+    "time_budget_max_s": ("coordination.plan_time_budget_max_s", 0.0,
+                          "s, budget doubled up to this after a plan ran out of time"),
+    "max_flight_time_s": ("coordination.max_flight_time_s", 0.0,
+                          "s, T_max per transfer (0 = planner's value)"),
+    "park_after_installs": ("coordination.park_after_installs", 0,
+                            "back to the depot when the next installation is this many "
+                            "tasks away (0 = never)"),
+    "park_lead_s": ("coordination.park_lead_s", 0.0,
+                    "s, leave the depot no earlier than this before the installation can "
+                    "start (0 = when free)"),
+    "clear_way_m": ("coordination.clear_way_m", 0.0,
+                    "m, after a failed transfer, robots holding this close to its way go "
+                    "home and it is planned again (0 = off)"),
+}
+
+
+def coordination_options_from_config(cfg, node: str = "coordinator",
+                                     **overrides) -> CoordinationOptions:
+    """:class:`CoordinationOptions` of a cell config (:class:`truss_assembly.core.config.
+    CellConfig`) as the coordinator node ``node`` reads them (its section over ``/**``,
+    :data:`COORDINATION_PARAMETERS` defaults); ``overrides`` (field=value) win. Raises
+    ValueError for values the options refuse."""
+    params = cfg.params_for(node)
+    kw = {f: params.get(name, default)
+          for f, (name, default, _text) in COORDINATION_PARAMETERS.items()}
+    kw.update(overrides)
+    return CoordinationOptions(**kw)
+
+
 @dataclass(frozen=True)
 class Task:
     """One strut installation of the sequence: ``index`` = position in execution order,

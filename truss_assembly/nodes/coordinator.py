@@ -93,6 +93,7 @@ from truss_assembly_interfaces.msg import (
 from truss_assembly_interfaces.srv import CommandRobot, PlanTrajectory, ReplanSequence
 
 from truss_assembly.core.coordination import (
+    COORDINATION_PARAMETERS,
     CapsuleKeepOut,
     CellScheduler,
     CommittedTransfer,
@@ -118,6 +119,19 @@ from truss_assembly.nodes.base import (
     positive,
     run_node,
 )
+
+#: the node's check of each CoordinationOptions parameter (core COORDINATION_PARAMETERS)
+_OPTION_CHECKS = {
+    "min_separation_m": non_negative, "robot_radius_m": non_negative,
+    "safety_margin_m": non_negative, "keep_out_pad_m": non_negative,
+    "replan_seeds": at_least(1), "delay_step_s": positive, "max_delays": at_least(0),
+    "keep_out_horizon_s": positive, "lead_time_s": non_negative,
+    "turnaround_s": non_negative, "base_seed": at_least(0),
+    "plume_half_angle_rad": in_range(1e-6, math.pi / 2), "plume_length_m": non_negative,
+    "time_budget_s": non_negative, "time_budget_max_s": non_negative,
+    "max_flight_time_s": non_negative, "park_after_installs": at_least(0),
+    "park_lead_s": non_negative, "clear_way_m": non_negative,
+}
 
 
 class _KeepsOutlasting(RuntimeError):
@@ -166,64 +180,12 @@ class Coordinator(CellNode):
         self.num_robots = self.param("cell.num_robots", 3, "robots in the cell",
                                      check=at_least(1), read_only=True)
         P = "coordination."
-        self.options = CoordinationOptions(
-            min_separation_m=self.param(P + "min_separation_m", 2.0,
-                                        "m, smallest allowed robot-centre distance",
-                                        check=non_negative),
-            robot_radius_m=self.param("robots.radius_m", 0.5, "m, robot body radius",
-                                      check=non_negative, read_only=True),
-            safety_margin_m=self.param("robots.safety_margin_m", 0.2,
-                                       "m, the planners' extra keep-out margin",
-                                       check=non_negative, read_only=True),
-            keep_out_pad_m=self.param(P + "keep_out_pad_m", 0.25,
-                                      "m, added to the separation in robot keep-outs",
-                                      check=non_negative),
-            replan_seeds=self.param(P + "replan_seeds", 3, "planner attempts per departure",
-                                    check=at_least(1)),
-            delay_step_s=self.param(P + "delay_step_s", 20.0, "s, departure delay step",
-                                    check=positive),
-            max_delays=self.param(P + "max_delays", 6, "departure delays tried",
-                                  check=at_least(0)),
-            keep_out_horizon_s=self.param(P + "keep_out_horizon_s", 2000.0,
-                                          "s, other robots' tracks sent to the planner",
-                                          check=positive),
-            lead_time_s=self.param(P + "lead_time_s", 60.0,
-                                   "s sim time between now and a departure",
-                                   check=non_negative),
-            turnaround_s=self.param(P + "turnaround_s", 1.0,
-                                    "s between an installation end and the next departure",
-                                    check=non_negative),
-            base_seed=self.param(P + "base_seed", 1, "seed of the first plan request",
-                                 check=at_least(0)),
-            # robot-robot plumes across commits (eq. 14): the planners' cone (one source)
-            plume_half_angle_rad=self.param("robots.plume_half_angle_rad", 0.2618,
-                                            "rad, exhaust cone half-angle",
-                                            check=in_range(1e-6, math.pi / 2),
-                                            read_only=True),
-            plume_length_m=self.param("robots.plume_length_m", 8.0,
-                                      "m, exhaust cone length (0 = no plume check)",
-                                      check=non_negative, read_only=True),
-            time_budget_s=self.param(P + "plan_time_budget_s", 0.0,
-                                     "s wall time per plan (0 = planner's value)",
-                                     check=non_negative),
-            time_budget_max_s=self.param(P + "plan_time_budget_max_s", 0.0,
-                                         "s, budget doubled up to this after a plan ran "
-                                         "out of time", check=non_negative),
-            max_flight_time_s=self.param(P + "max_flight_time_s", 0.0,
-                                         "s, T_max per transfer (0 = planner's value)",
-                                         check=non_negative),
-            park_after_installs=self.param(P + "park_after_installs", 0,
-                                           "back to the depot when the next installation "
-                                           "is this many tasks away (0 = never)",
-                                           check=at_least(0)),
-            park_lead_s=self.param(P + "park_lead_s", 0.0,
-                                   "s, leave the depot no earlier than this before the "
-                                   "installation can start (0 = when free)",
-                                   check=non_negative),
-            clear_way_m=self.param(P + "clear_way_m", 0.0,
-                                   "m, after a failed transfer, robots holding this close "
-                                   "to its way go home and it is planned again (0 = off)",
-                                   check=non_negative))
+        # every CoordinationOptions field from its parameter (core COORDINATION_PARAMETERS:
+        # name, cell default, description); the robots' body and cone are /** (read-only)
+        self.options = CoordinationOptions(**{
+            f: self.param(name, default, text, check=_OPTION_CHECKS[f],
+                          read_only=name.startswith("robots."))
+            for f, (name, default, text) in COORDINATION_PARAMETERS.items()})
         self.plan_timeout_s = self.param(P + "plan_timeout_s", 10.0,
                                          "s wall time to wait for a planner answer",
                                          check=positive)
