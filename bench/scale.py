@@ -56,10 +56,11 @@ STRUT_RADIUS_M = 0.05
 #: m, slant length of the robots' exhaust keep-out cone (eq. 14) in the scale cell. The
 #: paper cell's 8 m cone spans ~3 lattice cells (2.83 m) of a dense 3-D block: a robot
 #: installing at a site 1.5 m off the block's face or inside it then often has no way out
-#: whose exhaust misses every installed strut (the access analysis finds no plume-free
-#: corridor wider than 0.62 m for strut 28, 189th of the 2 x 2 x 2 block; the in-process
-#: run stops there). A 4 m cone (about 1.4 cells) still keeps every burn's exhaust off
-#: the struts, robots and keep-outs; ``--plume-length 8`` re-runs with the paper cell's.
+#: whose exhaust misses every installed strut (the access analysis finds no straight
+#: plume-free corridor wider than 0.62 m for strut 28, 189th of the 2 x 2 x 2 block: the
+#: in-process run stopped there, a ROS run got past it after many seeds and delays). A
+#: 4 m cone (about 1.4 cells) still keeps every burn's exhaust off the struts, robots and
+#: keep-outs; ``--plume-length 8`` re-runs with the paper cell's.
 PLUME_LENGTH_M = 4.0
 
 
