@@ -114,7 +114,6 @@ def main(argv=None) -> int:
 def run_inprocess(cfg, truss, res, sites, limit: int) -> None:
     """The mission through :class:`CellExecutor` with the core planner (no ROS), the
     cell's planner and coordination options; prints how many struts got installed."""
-    import dataclasses
 
     from truss_assembly.core.coordination import (
         CapsuleKeepOut,
@@ -124,14 +123,9 @@ def run_inprocess(cfg, truss, res, sites, limit: int) -> None:
         coordination_options_from_config,
         planner_plan_function,
     )
-    from truss_assembly.core.planning import CELL_PARAMETERS, Planner, PlannerOptions
+    from truss_assembly.core.planning import Planner, PlannerOptions
 
-    kw = {f: cfg.get(k) for f, k in CELL_PARAMETERS.items()}
-    names = {f.name for f in dataclasses.fields(PlannerOptions)}
-    for k, v in {**cfg.params_for("planner"), **cfg.nodes.get("**/planner", {})}.items():
-        if k.startswith("planner.") and k[8:] in names:
-            kw[k[8:]] = v
-    popts = PlannerOptions(**kw)
+    popts = PlannerOptions.from_cell_config(cfg)
     # the coordinator node's options (its parameters, one table in core)
     copts = coordination_options_from_config(cfg)
     origin = np.asarray(cfg.get("cell.truss_origin_m", [0.0, 0.0, 0.0]), float)

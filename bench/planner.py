@@ -38,7 +38,6 @@ sys.path.insert(0, str(ROOT))
 from truss_assembly.commands.plan import (  # noqa: E402
     load_scenario,
     plan_scenario,
-    planner_params,
 )
 from truss_assembly.core.config import load_cell_config  # noqa: E402
 from truss_assembly.core.dynamics import Orbit  # noqa: E402
@@ -134,7 +133,7 @@ def cell_truss():
 
 def cell_transfers(n: int, seed: int) -> None:
     cfg = load_cell_config(ROOT / "config" / "cell.yaml")
-    o = PlannerOptions.from_mapping(planner_params(cfg), cfg.path, prefix="planner.")
+    o = PlannerOptions.from_cell_config(cfg)
     orbit = Orbit(7.1e6, 0.05)
     planner = Planner(o, orbit)
     nodes, struts = cell_truss()

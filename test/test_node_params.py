@@ -95,3 +95,39 @@ def test_coordinator_options_match_the_in_process_reading(ros, name):
     if name == "cell_scale.yaml":      # values from the file, not defaults
         assert (core.park_after_installs, core.clear_way_m, core.plume_length_m) == \
             (1, 4.0, 4.0)
+
+
+@pytest.mark.parametrize("name", ["cell.yaml", "cell_scale.yaml"])
+def test_planner_options_match_the_in_process_reading(ros, name):
+    """The planner node and PlannerOptions.from_cell_config (truss-cell plan/run checks,
+    bench scripts) read the same PlannerOptions from a cell config, the cell-wide orbit
+    and robot values included."""
+    from pathlib import Path
+
+    from truss_assembly.core.config import load_cell_config
+    from truss_assembly.core.planning import PlannerOptions
+
+    path = str(Path(__file__).resolve().parents[1] / "config" / name)
+    node = _planner(ros, path)
+    core = PlannerOptions.from_cell_config(load_cell_config(path))
+    assert node._options({}) == core
+    cfg = load_cell_config(path)
+    assert (core.orbit_a_m, core.orbit_e, core.plume_length_m) == (
+        cfg.get("orbit.semi_major_axis_m"), cfg.get("orbit.eccentricity"),
+        cfg.get("robots.plume_length_m"))
+
+
+def test_planner_options_from_cell_config_name_the_field(tmp_path):
+    """A bad cell-wide value or a planner.* copy of one names the file and the field."""
+    from truss_assembly.core.config import load_cell_config
+    from truss_assembly.core.planning import PlannerOptions
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(CONFIG.replace("NEIGHBORS", "7").replace(
+        "robots: {", "robots: {radius_m: -1.0, "))
+    with pytest.raises(UserError, match="robots.radius_m"):
+        PlannerOptions.from_cell_config(load_cell_config(bad))
+    dup = tmp_path / "dup.yaml"
+    dup.write_text(CONFIG.replace("NEIGHBORS", "7, plume_length_m: 3.0"))
+    with pytest.raises(UserError, match=r"planner\.plume_length_m.*/\*\* section"):
+        PlannerOptions.from_cell_config(load_cell_config(dup))

@@ -56,15 +56,6 @@ class Scenario:
     robots: list               # [(name, start (6,), goal (6,))]
 
 
-def planner_params(cfg) -> dict:
-    """The planner node's parameters of a cell config (section ``/**/planner`` or
-    ``planner``)."""
-    for name in ("**/planner", "planner"):
-        if name in cfg.nodes:
-            return cfg.params_for(name)
-    return cfg.params_for("planner")
-
-
 def _vector(source, field, value, n) -> np.ndarray:
     if not isinstance(value, (list, tuple)) or len(value) != n:
         raise UserError(source, field, f"expected a list of {n} numbers, got {value!r}")
@@ -78,7 +69,7 @@ def load_scenario(path, config_path=None) -> Scenario:
     if not isinstance(raw, dict):
         raise UserError(path, "file", "expected a mapping")
     cfg = load_cell_config(config_path or default_config_path())
-    base = PlannerOptions.from_mapping(planner_params(cfg), cfg.path, prefix="planner.")
+    base = PlannerOptions.from_cell_config(cfg)
     orbit_raw = raw.get("orbit")
     if not isinstance(orbit_raw, dict):
         raise UserError(path, "orbit", "expected a mapping with a_m, e (and mu)")

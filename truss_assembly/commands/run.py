@@ -84,7 +84,6 @@ import sys
 import time
 from pathlib import Path
 
-from truss_assembly.commands.plan import planner_params
 from truss_assembly.core.config import CellConfig, default_config_path, load_cell_config
 from truss_assembly.core.dynamics import MU_EARTH, Orbit
 from truss_assembly.core.errors import UserError
@@ -301,7 +300,7 @@ def check_config(cfg: CellConfig) -> dict:
                             f"cell.num_robots is {n}")
     fleet_from_config(cfg)
     _check_orbit(cfg)
-    PlannerOptions.from_mapping(planner_params(cfg), cfg.path, prefix="planner.")
+    PlannerOptions.from_cell_config(cfg)
     truss_path = cfg.resolve(cfg.get("cell.truss_file", kind=str))
     if not truss_path.is_file():
         raise UserError(cfg.path, "cell.truss_file", f"{truss_path} not found")
