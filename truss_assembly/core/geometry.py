@@ -47,6 +47,7 @@ its piecewise-linear centre path) adds ``v_obs_max * dt/2``. That is the pad use
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
@@ -260,10 +261,17 @@ def plume_distance(apex, axis, half_angle: float, length: float, points) -> np.n
     q = np.asarray(points, dtype=float) - apex
     q, u = np.broadcast_arrays(q, u)
     d2 = np.einsum("...i,...i->...", q, q)
-    d = np.sqrt(d2)
     along = np.einsum("...i,...i->...", q, u)
+    return _sector_distance(d2, along, half_angle, length)
+
+
+def _sector_distance(d2, along, half_angle: float, length: float) -> np.ndarray:
+    """Distance (m) to the plume sector of :func:`plume_distance` from the squared
+    distance ``d2`` (m^2) of each point to the apex and its component ``along`` (m) the
+    unit exhaust axis (same shapes)."""
+    d = np.sqrt(d2)
     perp = np.sqrt(np.maximum(d2 - along * along, 0.0))
-    ca, sa = np.cos(half_angle), np.sin(half_angle)
+    ca, sa = math.cos(half_angle), math.sin(half_angle)
     # with phi = theta - alpha (theta: angle of q to the axis), no trigonometry per point:
     s = along * ca + perp * sa                     # d cos(phi): along the boundary ray
     off = perp * ca - along * sa                   # d sin(phi): off the boundary ray
@@ -435,20 +443,32 @@ class KeepOutGrid:
         """
         apex = np.asarray(apex, float).reshape(-1, 3)
         dv = np.asarray(dv, float).reshape(-1, 3)
-        j = np.clip(np.broadcast_to(np.asarray(j), (len(apex),)), 0, self.n_steps)
+        j = np.asarray(j)
+        if j.shape != (len(apex),):
+            j = np.broadcast_to(j, (len(apex),))
         out = np.full(len(apex), np.inf)
         if length <= 0:
             return out
-        live = np.linalg.norm(dv, axis=-1) > 1e-12
-        if not np.any(live):
+        n2 = np.einsum("ai,ai->a", dv, dv)
+        live = n2 > 1e-24                                # |dv| > 1e-12 m/s
+        all_live = bool(live.all())
+        if not all_live and not live.any():
             return out
-        a, u, jj = apex[live, None, :], -dv[live, None, :], j[live]
+        if all_live:
+            jj, a3, dv3, n2 = j, apex, dv, n2
+        else:
+            jj, a3, dv3, n2 = j[live], apex[live], dv[live], n2[live]
         best = np.full(len(jj), np.inf)
         if len(self.body_target_radii):                 # obstacle spheres, other robots
-            d = plume_distance(a, u, half_angle, length,
-                               np.take(self.body_targets, jj, axis=0))
-            best = np.minimum(best, (d - self.body_target_radii).min(axis=-1))
+            # plume_distance's arithmetic on (B, T) arrays without broadcasting copies;
+            # grid indices outside 0..n_steps are clipped (np.take mode)
+            u = dv3 / -np.sqrt(n2)[:, None]                                   # unit axis
+            q = np.take(self.body_targets, jj, axis=0, mode="clip") - a3[:, None, :]
+            d = _sector_distance(np.einsum("bti,bti->bt", q, q),
+                                 np.einsum("bti,bi->bt", q, u), half_angle, length)
+            best = (d - self.body_target_radii).min(axis=-1)
         if self._plume_groups:
+            a, u = a3[:, None, :], -dv3[:, None, :]
             # per strut group: the exact sector distance to its bounding sphere is a lower
             # bound of every point's gap; only groups closer than `cutoff` are sampled
             gc = np.array([c for _, _, c, _ in self._plume_groups])             # (G,3)
@@ -460,6 +480,8 @@ class KeepOutGrid:
                 if np.any(near):
                     d = plume_distance(a[near], u[near], half_angle, length, pts[None])
                     best[near] = np.minimum(best[near], (d - prad).min(axis=-1))
+        if all_live:
+            return best
         out[live] = best
         return out
 
@@ -492,13 +514,17 @@ class KeepOutGrid:
         if len(ko.capsule_radii):
             out = np.minimum(out, self._capsule_clearance(flat, cutoff))
         if len(self.moving_radii):
-            jj = np.clip(np.broadcast_to(np.asarray(j), shape).reshape(-1), 0, self.n_steps)
+            # grid indices outside 0..n_steps are clipped (np.take mode="clip")
+            jj = np.asarray(j)
+            if jj.shape != shape:
+                jj = np.broadcast_to(jj, shape)
+            jj = jj.reshape(-1)
             if len(self.moving_radii) <= 8:
                 for m, r in enumerate(self.moving_radii):
-                    d = comp - np.take(self._moving_soa[m], jj, axis=1)  # (3, n)
+                    d = comp - np.take(self._moving_soa[m], jj, axis=1, mode="clip")  # (3, n)
                     np.minimum(out, np.sqrt(np.einsum("in,in->n", d, d)) - r, out=out)
             else:
-                diff = flat[:, None, :] - self.moving_centers[jj]
+                diff = flat[:, None, :] - np.take(self.moving_centers, jj, axis=0, mode="clip")
                 d = np.sqrt(np.einsum("nci,nci->nc", diff, diff)) - self.moving_radii
                 out = np.minimum(out, d.min(axis=-1))
         return out.reshape(shape)

@@ -909,19 +909,35 @@ class _Search:
         self.pool_n[nodes] = self.rows.n[rows]
         # w = Phi11 r_i and u = Phi21 r_i for all flight times: G[m+p] (Ginv[m][:, :3] r_i)
         a = np.einsum("nij,nj->ni", g.Ginv[t.j[nodes], :, :3], t.pos[nodes])   # (n,6)
-        wu = np.empty((len(nodes), Q, 6))
-        for r, i in enumerate(nodes):
-            n_i = int(self.pool_n[i])
-            if n_i == 0:
-                wu[r] = 0.0
-                continue
-            st = self.pool_steps[i, :n_i]
-            j0 = int(t.j[i])
-            Gs = (g.G[j0 + st[0]:j0 + st[0] + n_i] if st[-1] - st[0] == n_i - 1
-                  else g.G[j0 + st])
-            wu[r, :n_i] = (Gs.reshape(-1, 6) @ a[r]).reshape(n_i, 6)
-            wu[r, n_i:] = 0.0
-        wu = wu.transpose(0, 2, 1)                              # (n,6,Q)
+        n_grid = g.n_steps + 1
+        if n_grid <= 3 * Q:
+            # few grid times: G[j] a_r for every grid time j >= the earliest arrival and
+            # every node r as one matrix product, then each node's flight times picked
+            j_lo = int(t.j[nodes].min()) + self.p_min
+            if j_lo >= n_grid:
+                wu = np.zeros((len(nodes), 6, Q))
+            else:
+                M = (g.G[j_lo:].reshape(-1, 6) @ a.T).reshape(n_grid - j_lo, 6, len(nodes))
+                arr = t.j[nodes][:, None] + self.pool_steps[nodes] - j_lo          # (n,Q)
+                valid = np.arange(Q)[None, :] < self.pool_n[nodes][:, None]
+                arr = np.where(valid, arr, 0)
+                wu = M[arr, :, np.arange(len(nodes))[:, None]]                     # (n,Q,6)
+                wu[~valid] = 0.0
+                wu = wu.transpose(0, 2, 1)                      # (n,6,Q)
+        else:
+            wu = np.empty((len(nodes), Q, 6))
+            for r, i in enumerate(nodes):
+                n_i = int(self.pool_n[i])
+                if n_i == 0:
+                    wu[r] = 0.0
+                    continue
+                st = self.pool_steps[i, :n_i]
+                j0 = int(t.j[i])
+                Gs = (g.G[j0 + st[0]:j0 + st[0] + n_i] if st[-1] - st[0] == n_i - 1
+                      else g.G[j0 + st])
+                wu[r, :n_i] = (Gs.reshape(-1, 6) @ a[r]).reshape(n_i, 6)
+                wu[r, n_i:] = 0.0
+            wu = wu.transpose(0, 2, 1)                          # (n,6,Q)
         self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq", np.take(self.rows.K, rows, axis=0),
                                                   wu[:, :3])
                                - t.vel[nodes][:, :, None])
