@@ -86,6 +86,9 @@ _FULL_SPLIT = 16
 # first-milestone windows of at least this many x_rand screen each one's least-J arc
 # before the rest of its window (_Search._pick_batch)
 _SPLIT_GROUPS = 4
+# inner sample offsets of a fully split screen interval, quarter points of a longer one
+_INNER = np.arange(1, _FULL_SPLIT)
+_FRAC = np.array([1, 2, 3])
 
 REASONS = {
     "": "a plan was found",
@@ -392,6 +395,11 @@ class PlanGrid:
         self.grid = KeepOutGrid(keepouts, self.t0, self.dt, self.n_steps)
         self.r_req = options.required_clearance_m
         self._acc = (orbit.a, orbit.e, orbit.mu)
+        # relative_accel_bound(r, v) = _acc_v v + _acc_r r (its coefficients, m/s^2 per
+        # m/s and per m) and the position rows of G, contiguous, for the arc screen
+        self._acc_r = float(relative_accel_bound(*self._acc, 1.0, 0.0))
+        self._acc_v = float(relative_accel_bound(*self._acc, 0.0, 1.0))
+        self._G3 = np.ascontiguousarray(self.G[:, :3, :])
 
     @staticmethod
     def stm_tables(orbit: Orbit, t0: float, dt: float, n_steps: int) -> tuple:
@@ -482,81 +490,66 @@ class PlanGrid:
         fine sample) below ``r_req + pad(coarse max speed)`` (<= the fine threshold)
         rejects its arc; an arc with a sample between the two thresholds gets the full
         fine test. Accepted arcs therefore pass the fine test and rejected ones fail it."""
-        steps = np.asarray(steps, int)
+        steps = np.asarray(steps)
         A = len(steps)
-        m0 = np.broadcast_to(np.asarray(m0, int), (A,))
         if self.keepouts.empty or A == 0:
             return np.ones(A, bool)
+        m0 = np.asarray(m0)
+        if m0.shape != (A,):
+            m0 = np.broadcast_to(m0, (A,))
         stride = max(1, int(stride))
-        ok = np.zeros(A, bool)
         L = int(steps.max())
-        ks = np.arange(0, L + 1, stride)
-        per = max(1, 400_000 // (len(ks) + 1))                    # arcs per gather block
-        dt = self.dt
-        half = stride * dt / 2.0
+        # level-0 offsets 0, stride, 2 stride, ... <= L and a last column beyond every
+        # arc's end (clipped to it below: the end sample)
+        ks = np.append(np.arange(0, L + 1, stride), L + 1)
+        per = max(1, 400_000 // len(ks))                          # arcs per gather block
         y_all = np.einsum("aij,aj->ai", np.take(self.Ginv, m0, axis=0), x_post)
-        thr_up = np.empty(A)
-        thr_lo = np.empty(A)
-        v_rel = np.empty(A)
-        reject = np.zeros(A, bool)
-        ambiguous = np.zeros(A, bool)
-        pend = []
-        for s0 in range(0, A, per):
-            sl = slice(s0, min(A, s0 + per))
-            mm, stp = m0[sl], steps[sl]
-            off = np.concatenate([np.minimum(ks[None, :], stp[:, None]), stp[:, None]], axis=1)
-            idx = mm[:, None] + off
-            st = np.einsum("akij,aj->aki", np.take(self.G, idx, axis=0), y_all[sl])   # (a, K+1, 6)
-            speed = np.sqrt(np.einsum("aki,aki->ak", st[..., 3:], st[..., 3:])).max(axis=1)
-            rmax = np.sqrt(np.einsum("aki,aki->ak", st[..., :3], st[..., :3])).max(axis=1)
-            a_max = relative_accel_bound(*self._acc, rmax + speed * half * 2, speed + 1.0)
-            v_up = speed + a_max * half
-            tu = self.r_req + (v_up + a_max * dt / 2.0) * dt / 2.0       # >= fine threshold
-            tl = self.r_req + speed * dt / 2.0                           # <= fine threshold
-            vr = v_up + self.grid.max_moving_speed
-            thr_up[sl], thr_lo[sl], v_rel[sl] = tu, tl, vr
-            cutoff = float(np.max(tu + vr * half)) + 1.0
-            D = self.grid.clearance(st[..., :3], idx, cutoff=cutoff)   # (a, K+1)
-            reject[sl] = (D < tl[:, None]).any(axis=1)
-            ambiguous[sl] = (D < tu[:, None]).any(axis=1)
-            # intervals between consecutive evaluated samples still to prove
-            ka, kb = off[:, :-1], off[:, 1:]
-            bound = 0.5 * (D[:, :-1] + D[:, 1:] - vr[:, None] * (kb - ka) * dt)
-            todo = (kb - ka >= 2) & (bound < tu[:, None]) & ~reject[sl][:, None]
-            fi = np.flatnonzero(todo)
-            ai, ci = np.divmod(fi, todo.shape[1])
-            fo = fi + ai                                        # flat index in (a, K+1)
-            pend.append((s0 + ai, off.ravel()[fo], off.ravel()[fo + 1], D.ravel()[fo],
-                         D.ravel()[fo + 1]))
-        arc, ka, kb, Da, Db = (np.concatenate(x) for x in zip(*pend))
-        inner = np.arange(1, _FULL_SPLIT)
-        frac = np.array([1, 2, 3])
+        if A <= per:
+            reject, ambiguous, thr_up, thr_lo, v_rel, pend = self._screen_level0(
+                m0, steps, y_all, ks, stride)
+        else:
+            parts = [self._screen_level0(m0[s0:s0 + per], steps[s0:s0 + per],
+                                         y_all[s0:s0 + per], ks, stride)
+                     for s0 in range(0, A, per)]
+            reject, ambiguous, thr_up, thr_lo, v_rel = (
+                np.concatenate([q[n] for q in parts]) for n in range(5))
+            pend = [np.concatenate([q[5][n] + (s0 if n == 0 else 0)
+                                    for s0, q in zip(range(0, A, per), parts)])
+                    for n in range(5)]
+        arc, ka, kb, Da, Db = pend
+        half = stride * self.dt / 2.0
+        dt = self.dt
+        G3 = self._G3
         while len(arc):
             keep = ~reject[arc]
-            arc, ka, kb, Da, Db = arc[keep], ka[keep], kb[keep], Da[keep], Db[keep]
-            if len(arc) == 0:
-                break
+            if not keep.all():
+                arc, ka, kb, Da, Db = arc[keep], ka[keep], kb[keep], Da[keep], Db[keep]
+                if len(arc) == 0:
+                    break
             ln = kb - ka
             # intervals of <= _FULL_SPLIT steps: every inner sample at once (no further
             # level for them); longer ones: split in four (padding columns = kb: unused)
             full = ln <= _FULL_SPLIT
             if full.all():
-                pts = ka[:, None] + inner
+                pts = ka[:, None] + _INNER
             else:
-                quarter = np.concatenate([(ln[:, None] * frac) // 4,
-                                          np.broadcast_to(ln[:, None], (len(ln), len(inner) - 3))],
+                quarter = np.concatenate([(ln[:, None] * _FRAC) // 4,
+                                          np.broadcast_to(ln[:, None],
+                                                          (len(ln), len(_INNER) - 3))],
                                          axis=1)
-                pts = ka[:, None] + np.where(full[:, None], inner, quarter)
+                pts = ka[:, None] + np.where(full[:, None], _INNER, quarter)
             valid = pts < kb[:, None]
             pa = np.broadcast_to(arc[:, None], pts.shape)[valid]
             pk = pts[valid]
-            j = m0[pa] + pk
-            pos = np.einsum("nij,nj->ni", np.take(self.G[:, :3, :], j, axis=0),
-                            np.take(y_all, pa, axis=0))
-            cutoff = float(np.max(thr_up[pa] + v_rel[pa] * half)) + 1.0
-            d = self.grid.clearance(pos, j, cutoff=cutoff)
-            reject[pa[d < thr_lo[pa]]] = True
-            ambiguous[pa[d < thr_up[pa]]] = True
+            j = np.take(m0, pa) + pk
+            pos = np.matmul(np.take(G3, j, axis=0), np.take(y_all, pa, axis=0)[:, :, None])
+            tu_p = np.take(thr_up, pa)
+            cutoff = float(np.max(tu_p + np.take(v_rel, pa) * half)) + 1.0
+            d = self.grid.clearance(pos[:, :, 0], j, cutoff=cutoff)
+            reject[pa[d < np.take(thr_lo, pa)]] = True
+            ambiguous[pa[d < tu_p]] = True
+            if full.all():                      # every inner sample evaluated: done
+                break
             Dp = np.broadcast_to(Db[:, None], pts.shape).copy()
             Dp[valid] = d
             P = np.where(valid, pts, kb[:, None])
@@ -568,11 +561,51 @@ class PlanGrid:
             ii, ci = np.nonzero(todo)
             arc, ka, kb = arc[ii], lk[ii, ci], rk[ii, ci]
             Da, Db = BD[ii, ci], BD[ii, ci + 1]
-        ok = ~reject & ~ambiguous
-        fall = np.nonzero(ambiguous & ~reject)[0]
+        ok = ~(reject | ambiguous)
+        fall = np.flatnonzero(ambiguous & ~reject)
         if len(fall):
+            m0 = np.ascontiguousarray(m0)
             ok[fall] = self._arcs_clear_fine(m0, x_post, steps, fall)[fall]
         return ok
+
+    def _screen_level0(self, mm, stp, y, ks, stride):
+        """Level 0 of :meth:`arcs_clear_screened` for arcs leaving grid indices ``mm``
+        (a,) for ``stp`` (a,) steps with epoch states ``y`` (a,6) (= Ginv[m] x_post):
+        samples at offsets ``ks`` clipped to each arc's end. Returns reject, ambiguous,
+        the upper/lower thresholds and the relative speed bound (a,) each, and the
+        intervals still to prove (arc, ka, kb, D_a, D_b)."""
+        dt = self.dt
+        half = stride * dt / 2.0
+        a = len(stp)
+        off = np.minimum(ks, stp[:, None])                       # (a, K+1)
+        idx = off + mm[:, None]
+        K1 = off.shape[1]
+        # states (a, K+1, 6): one small matrix product per arc (BLAS)
+        st = np.matmul(np.take(self.G, idx, axis=0).reshape(a, K1 * 6, 6),
+                       y[:, :, None]).reshape(a, K1, 6)
+        speed = np.sqrt(np.einsum("aki,aki->ak", st[..., 3:], st[..., 3:]).max(axis=1))
+        rmax = np.sqrt(np.einsum("aki,aki->ak", st[..., :3], st[..., :3]).max(axis=1))
+        # relative_accel_bound(rmax + speed * stride dt, speed + 1) with its
+        # coefficients precomputed
+        a_max = self._acc_v * (speed + 1.0) + self._acc_r * (rmax + speed * (2.0 * half))
+        v_up = speed + a_max * half
+        tu = self.r_req + (v_up + a_max * (dt / 2.0)) * (dt / 2.0)   # >= fine threshold
+        tl = self.r_req + speed * (dt / 2.0)                         # <= fine threshold
+        vr = v_up + self.grid.max_moving_speed
+        cutoff = float(np.max(tu + vr * half)) + 1.0
+        D = self.grid.clearance(st[..., :3], idx, cutoff=cutoff)     # (a, K+1)
+        reject = (D < tl[:, None]).any(axis=1)
+        ambiguous = (D < tu[:, None]).any(axis=1)
+        # intervals between consecutive evaluated samples still to prove
+        ka, kb = off[:, :-1], off[:, 1:]
+        bound = 0.5 * (D[:, :-1] + D[:, 1:] - vr[:, None] * (kb - ka) * dt)
+        todo = (kb - ka >= 2) & (bound < tu[:, None]) & ~reject[:, None]
+        fi = np.flatnonzero(todo)
+        ai = fi // (K1 - 1)
+        fo = fi + ai                                            # flat index in (a, K+1)
+        offr, Dr = off.ravel(), D.ravel()
+        return (reject, ambiguous, tu, tl, vr,
+                (ai, offr[fo], offr[fo + 1], Dr[fo], Dr[fo + 1]))
 
     def _gather(self, m0, x_post, steps, ks):
         """States (a,K,6) of arcs at offsets ks clipped to their ends, plus the end
