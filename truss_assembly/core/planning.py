@@ -400,6 +400,8 @@ class PlanGrid:
         self._acc_r = float(relative_accel_bound(*self._acc, 1.0, 0.0))
         self._acc_v = float(relative_accel_bound(*self._acc, 0.0, 1.0))
         self._G3 = np.ascontiguousarray(self.G[:, :3, :])
+        # G component-major (6, J+1, 6): G_imajor[i, j] = row i of G[j]
+        self.G_imajor = np.ascontiguousarray(self.G.transpose(1, 0, 2))
 
     @staticmethod
     def stm_tables(orbit: Orbit, t0: float, dt: float, n_steps: int) -> tuple:
@@ -898,7 +900,7 @@ class _Search:
         admissible flight time (no random draw) its row is shared by all milestones at
         the same m and computed once per request."""
         g, t = self.g, self.tree
-        nodes = np.unique(np.asarray(nodes, int))
+        nodes = np.asarray(nodes)
         top = int(nodes.max()) + 1 if len(nodes) else 0
         Q = self.pool_q
         if top > len(self.pool_n):                              # (rarely) grow
@@ -913,50 +915,66 @@ class _Search:
         nodes = nodes[self.pool_n[nodes] < 0]
         if len(nodes) == 0:
             return
-        new_m, new_steps, new_n = [], [], []                    # rows to compute
-        rows = np.zeros(len(nodes), int)
-        for r, i in enumerate(nodes):                           # RandomTime draws
-            m = int(t.j[i])
-            hi = min(self.p_edge_max, g.n_steps - m)
-            count = hi - self.p_min + 1
-            if count <= Q:                                      # every flight time
-                row = int(self.rows.of_m[m])
-                if row < 0:
+        nodes = np.unique(nodes)                                # sorted: RandomTime order
+        jn = t.j[nodes]
+        if self.shared_rows:
+            # every milestone's pool is every admissible flight time: rows by grid index
+            rows = self.rows.of_m[jn]
+            miss = rows < 0
+            if miss.any():
+                new_m = np.unique(jn[miss])
+                self.rows.of_m[new_m] = self.rows.n_rows + np.arange(len(new_m))
+                his = np.minimum(self.p_edge_max, g.n_steps - new_m)
+                self._add_rows(new_m, [np.arange(self.p_min, h + 1) for h in his.tolist()],
+                               np.maximum(his - self.p_min + 1, 0))
+                rows = self.rows.of_m[jn]
+        else:
+            new_m, new_steps, new_n = [], [], []                # rows to compute
+            rows = np.zeros(len(nodes), int)
+            for r, i in enumerate(nodes):                       # RandomTime draws
+                m = int(t.j[i])
+                hi = min(self.p_edge_max, g.n_steps - m)
+                count = hi - self.p_min + 1
+                if count <= Q:                                  # every flight time
+                    row = int(self.rows.of_m[m])
+                    if row < 0:
+                        row = self.rows.n_rows + len(new_m)
+                        self.rows.of_m[m] = row
+                        new_m.append(m)
+                        new_steps.append(np.arange(self.p_min, hi + 1) if count > 0
+                                         else np.zeros(0, int))
+                        new_n.append(max(count, 0))
+                else:
                     row = self.rows.n_rows + len(new_m)
-                    self.rows.of_m[m] = row
                     new_m.append(m)
-                    new_steps.append(np.arange(self.p_min, hi + 1) if count > 0
-                                     else np.zeros(0, int))
-                    new_n.append(max(count, 0))
-            else:
-                row = self.rows.n_rows + len(new_m)
-                new_m.append(m)
-                new_steps.append(np.sort(self.p_min + self.rng.choice(count, Q, replace=False)))
-                new_n.append(Q)
-            rows[r] = row
-        if new_m:
-            self._add_rows(np.array(new_m, int), new_steps, np.array(new_n, int))
+                    new_steps.append(np.sort(self.p_min
+                                             + self.rng.choice(count, Q, replace=False)))
+                    new_n.append(Q)
+                rows[r] = row
+            if new_m:
+                self._add_rows(np.array(new_m, int), new_steps, np.array(new_n, int))
         self.pool_row[nodes] = rows
-        self.pool_steps[nodes] = self.rows.steps[rows]
-        self.pool_sing[nodes] = self.rows.sing[rows]
-        self.pool_n[nodes] = self.rows.n[rows]
+        st = np.take(self.rows.steps, rows, axis=0)             # (n,Q)
+        pn = np.take(self.rows.n, rows)
+        self.pool_steps[nodes] = st
+        self.pool_sing[nodes] = np.take(self.rows.sing, rows, axis=0)
+        self.pool_n[nodes] = pn
         # w = Phi11 r_i and u = Phi21 r_i for all flight times: G[m+p] (Ginv[m][:, :3] r_i)
-        a = np.einsum("nij,nj->ni", g.Ginv[t.j[nodes], :, :3], t.pos[nodes])   # (n,6)
+        a = np.einsum("nij,nj->ni", g.Ginv[jn, :, :3], t.pos[nodes])   # (n,6)
         n_grid = g.n_steps + 1
         if n_grid <= 3 * Q:
-            # few grid times: G[j] a_r for every grid time j >= the earliest arrival and
-            # every node r as one matrix product, then each node's flight times picked
-            j_lo = int(t.j[nodes].min()) + self.p_min
-            if j_lo >= n_grid:
-                wu = np.zeros((len(nodes), 6, Q))
-            else:
-                M = (g.G[j_lo:].reshape(-1, 6) @ a.T).reshape(n_grid - j_lo, 6, len(nodes))
-                arr = t.j[nodes][:, None] + self.pool_steps[nodes] - j_lo          # (n,Q)
-                valid = np.arange(Q)[None, :] < self.pool_n[nodes][:, None]
+            # few grid times: G[j] a_r for every grid time j and node r as one matrix
+            # product (component-major: M[r, i, j]), then each node's flight times taken
+            M = a @ g.G_imajor.reshape(6 * n_grid, 6).T                    # (n, 6 n_grid)
+            valid = np.arange(Q) < pn[:, None]                             # (n,Q)
+            arr = jn[:, None] + st
+            if not valid.all():
                 arr = np.where(valid, arr, 0)
-                wu = M[arr, :, np.arange(len(nodes))[:, None]]                     # (n,Q,6)
-                wu[~valid] = 0.0
-                wu = wu.transpose(0, 2, 1)                      # (n,6,Q)
+            flat = ((np.arange(len(nodes)) * (6 * n_grid))[:, None, None]
+                    + (np.arange(6) * n_grid)[:, None] + arr[:, None, :])  # (n,6,Q)
+            wu = np.take(M, flat)                                           # (n,6,Q)
+            if not valid.all():
+                np.copyto(wu, 0.0, where=~valid[:, None, :])
         else:
             wu = np.empty((len(nodes), Q, 6))
             for r, i in enumerate(nodes):
@@ -964,23 +982,23 @@ class _Search:
                 if n_i == 0:
                     wu[r] = 0.0
                     continue
-                st = self.pool_steps[i, :n_i]
+                st_i = self.pool_steps[i, :n_i]
                 j0 = int(t.j[i])
-                Gs = (g.G[j0 + st[0]:j0 + st[0] + n_i] if st[-1] - st[0] == n_i - 1
-                      else g.G[j0 + st])
+                Gs = (g.G[j0 + st_i[0]:j0 + st_i[0] + n_i] if st_i[-1] - st_i[0] == n_i - 1
+                      else g.G[j0 + st_i])
                 wu[r, :n_i] = (Gs.reshape(-1, 6) @ a[r]).reshape(n_i, 6)
                 wu[r, n_i:] = 0.0
             wu = wu.transpose(0, 2, 1)                          # (n,6,Q)
         self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq", np.take(self.rows.K, rows, axis=0),
-                                                  wu[:, :3])
+                                          wu[:, :3])
                                - t.vel[nodes][:, :, None])
         self.pool_u[nodes] = wu[:, 3:]
         # first-milestone cost without the burn: cost-to-come + k * flight time, for
         # flight times that leave room for a goal connection (Table 3, eq. 15)
-        base = t.cost[nodes][:, None] + (self.o.k_weight * g.dt) * self.pool_steps[nodes]
-        keep = ~self.pool_sing[nodes]
+        base = t.cost[nodes][:, None] + (self.o.k_weight * g.dt) * st
+        keep = jn[:, None] + st <= g.n_steps - self.p_min
+        keep &= ~self.pool_sing[nodes]
         keep &= (t.depth[nodes] + 3 <= self.o.max_impulses)[:, None]
-        keep &= t.j[nodes][:, None] + self.pool_steps[nodes] <= g.n_steps - self.p_min
         self.pool_base[nodes] = np.where(keep, base, np.inf)
 
     def _add_rows(self, m: np.ndarray, steps: list, n: np.ndarray) -> None:
