@@ -1055,13 +1055,14 @@ class _Search:
         self.row_Kg[r] = K[:, :, 0] * gl[0] + K[:, :, 1] * gl[1] + K[:, :, 2] * gl[2]
         self.row_has_Kg[r] = True
 
-    def _pick_batch(self, J, par, steps, dv, end_pos, final_dv=None) -> np.ndarray:
+    def _pick_batch(self, J, par, dv, end_pos, final_dv=None) -> np.ndarray:
         """Per group (one x_rand, or one milestone's goal connection) the column of its
         least-J candidate whose arc and burns satisfy eqs. 13-14, or -1.
 
         Candidates as dense (G, C) arrays: cost J (inf = excluded, e.g. eq. 12 failed),
-        parent milestone ``par``, flight ``steps``; departure burn ``dv`` at the parent
-        as (G, k, 3, Q) with C = k Q (column c = neighbour c // Q, flight time c % Q);
+        parent milestones ``par`` (G, k) (flight steps: the parents' pools); departure
+        burn ``dv`` at the parent as (G, k, 3, Q) with C = k Q (column c = neighbour
+        c // Q, flight time c % Q);
         arrival points ``end_pos`` (G,3) and, for goal connections, the final burn
         ``final_dv`` (G, k, 3, Q) whose plume is checked at the arrival. Each group's
         candidates are checked lazily in J order in windows of ``check_chunk``, then
@@ -1095,15 +1096,16 @@ class _Search:
             gi = np.broadcast_to(rows[:, None], cols.shape)[live]
             ci = cols[live]
             cn, cq = np.divmod(ci, Q)
-            pn = par[gi, ci]
+            pn = par[gi, cn]
             jp = t.j[pn]
+            stp = self.pool_steps[pn, cq]
             if final_dv is None:
                 ok = g.plume_ok(t.pos[pn], dv[gi, cn, :, cq], jp)
             else:
                 n_c = len(gi)
                 both = g.plume_ok(np.concatenate([t.pos[pn], end_pos[gi]]),
                                   np.concatenate([dv[gi, cn, :, cq], final_dv[gi, cn, :, cq]]),
-                                  np.concatenate([jp, jp + steps[gi, ci]]))
+                                  np.concatenate([jp, jp + stp]))
                 ok = both[:n_c] & both[n_c:]
             k = np.nonzero(ok)[0]
             passes = [k]
@@ -1123,7 +1125,7 @@ class _Search:
                     continue
                 x_post = np.concatenate([t.pos[pn[kk]],
                                          t.vel[pn[kk]] + dv[gi[kk], cn[kk], :, cq[kk]]], axis=1)
-                res = g.arcs_clear_screened(jp[kk], x_post, steps[gi[kk], ci[kk]],
+                res = g.arcs_clear_screened(jp[kk], x_post, stp[kk],
                                             self.stride)
                 ok[kk] = res
                 if n_pass == 0 and len(passes) > 1:
@@ -1171,9 +1173,9 @@ class _Search:
         J = (t.cost[nodes][:, None] + np.abs(dv_dep).sum(1) + np.abs(dv_fin).sum(1)
              + (o.k_weight * g.dt) * steps)
         J = np.where(good, J, np.inf)
-        par = np.broadcast_to(nodes[:, None], J.shape)
         end = np.broadcast_to(self.goal[:3], (len(nodes), 3))
-        best = self._pick_batch(J, par, steps, dv_dep[:, None], end, final_dv=dv_fin[:, None])
+        best = self._pick_batch(J, nodes[:, None], dv_dep[:, None], end,
+                                final_dv=dv_fin[:, None])
         for gi in np.nonzero(best >= 0)[0]:
             c = best[gi]
             out[int(nodes[gi])] = _Solution(int(nodes[gi]), int(steps[gi, c]),
@@ -1225,21 +1227,23 @@ class _Search:
         # the einsum reduction over j)
         Kx = np.matmul(np.take(self.rows.KT, rows, axis=0).reshape(X, k * 3 * Q, 3),
                        xr[:, :, None]).reshape(X, k, 3, Q)
-        dv = Kx + np.take(self.pool_cv, nb, axis=0)
-        steps = np.take(self.pool_steps, nb, axis=0)                        # (X,k,Q)
+        dv = np.add(Kx, np.take(self.pool_cv, nb, axis=0), out=Kx)
         # J = cost-to-come + |dV^-|_1 + k t (eq. 15) where eq. 12 holds and the flight
         # leaves room for the goal connection after the new milestone (pool_base)
-        J = np.take(self.pool_base, nb, axis=0) + np.abs(dv).sum(2)
-        J[np.einsum("xkiq,xkiq->xkq", dv, dv) > o.delta_v_max_mps ** 2] = np.inf
+        ad = np.abs(dv)
+        l1 = np.add(ad[:, :, 0], ad[:, :, 1])
+        l1 += ad[:, :, 2]
+        J = np.take(self.pool_base, nb, axis=0)
+        J += l1
+        np.copyto(J, np.inf, where=np.einsum("xkiq,xkiq->xkq", dv, dv) > o.delta_v_max_mps ** 2)
         J = J.reshape(X, k * Q)
-        par = np.broadcast_to(nb[:, :, None], (X, k, Q)).reshape(X, k * Q)
-        best = self._pick_batch(J, par, steps.reshape(X, k * Q), dv, xr)
+        best = self._pick_batch(J, nb, dv, xr)
         new = []
         for gi in np.nonzero(best >= 0)[0]:                     # V_pn empty: dropped
             c = int(best[gi])
             kk, q = divmod(c, Q)
             pn = int(nb[gi, kk])                                        # x_pn
-            st = int(steps[gi, kk, q])
+            st = int(self.pool_steps[pn, q])
             v_arr = (self.pool_u[pn, :, q] + self.rows.P22[self.pool_row[pn], :, :, q]
                      @ (dv[gi, kk, :, q] + t.vel[pn]))                  # dV^+ eq. 10
             new.append(t.add(xr[gi], v_arr, int(t.j[pn] + st), float(J[gi, c]), pn,
