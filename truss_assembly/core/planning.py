@@ -33,7 +33,7 @@ Algorithm and the paper's names (Tables 1-4):
   ``x_sms``); the root ``x_init`` is tried first.
 * ``First_Milestone`` (Table 3) = :meth:`_Search.first_milestone`: sample ``x_rand`` in
   X_free (a position; the velocity on arrival follows from the arc), take the neighbour
-  set ``N_n`` (``n_neighbors`` nearest milestones by position, scipy cKDTree; the paper's
+  set ``N_n`` (``n_neighbors`` nearest milestones by position, exact distances; the paper's
   "N_n = V in general" is ``n_neighbors >= |V|``), sample ``N_s`` flight times ``t_p`` per
   neighbour, get ``Delta V^-``/``Delta V^+`` from the explicit equation (eqs. 9-10,
   :meth:`Orbit.two_impulse`), keep the constraint-satisfying parents ``V_pn`` and take
@@ -69,7 +69,6 @@ from collections import OrderedDict
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from truss_assembly.core.dynamics import MU_EARTH, Orbit
 from truss_assembly.core.geometry import KeepOutGrid, KeepOuts, relative_accel_bound
@@ -749,7 +748,6 @@ class _Tree:
         self.depth = np.zeros(cap, int)
         self.kind = np.zeros(cap, int)
         self.steps = np.zeros(cap, int)
-        self._kd = None
 
     def add(self, pos, vel, j, cost, parent, dv, depth, kind, steps) -> int:
         if self.n == len(self.j):
@@ -761,16 +759,42 @@ class _Tree:
         self.parent[i], self.dv[i], self.depth[i] = parent, dv, depth
         self.kind[i], self.steps[i] = kind, steps
         self.n += 1
-        self._kd = None
         return i
 
+    def add_many(self, pos, vel, j, cost, parent, dv, depth, kind, steps) -> list[int]:
+        """Append n milestones at once (arrays of n rows, as in :meth:`add`); returns
+        their indices."""
+        n = len(j)
+        while self.n + n > len(self.j):
+            for name in ("pos", "vel", "j", "cost", "parent", "dv", "depth", "kind", "steps"):
+                arr = getattr(self, name)
+                setattr(self, name, np.concatenate([arr, np.zeros_like(arr)]))
+        sl = slice(self.n, self.n + n)
+        self.pos[sl], self.vel[sl], self.j[sl], self.cost[sl] = pos, vel, j, cost
+        self.parent[sl], self.dv[sl], self.depth[sl] = parent, dv, depth
+        self.kind[sl], self.steps[sl] = kind, steps
+        self.n += n
+        return list(range(sl.start, sl.stop))
+
     def neighbours(self, point, k: int) -> np.ndarray:
-        """Indices of the k nearest milestones to ``point`` (m), nearest first."""
-        if self._kd is None:
-            self._kd = cKDTree(self.pos[:self.n])
+        """Indices of the k nearest milestones to ``point`` (m) -- (3,) or (X,3) --
+        nearest first: (k,) or (X, k). Exact squared distances to every milestone (the
+        tree has at most a few hundred; faster than building a k-d tree every round)."""
+        pts = np.asarray(point, float)
+        one = pts.ndim == 1
+        pts = pts.reshape(-1, 3)
+        P = self.pos[:self.n]
         k = min(k, self.n)
-        _, ids = self._kd.query(point, k=k)
-        return np.atleast_1d(ids)
+        diff = pts[:, None, :] - P[None, :, :]
+        d2 = np.einsum("xni,xni->xn", diff, diff)
+        if k < self.n:
+            cand = np.argpartition(d2, k - 1, axis=1)[:, :k]
+        else:
+            cand = np.broadcast_to(np.arange(self.n), d2.shape)
+        # nearest first; equal distances by index
+        order = np.lexsort((cand, np.take_along_axis(d2, cand, axis=1)), axis=1)
+        ids = np.take_along_axis(cand, order, axis=1)
+        return ids[0] if one else ids
 
     def path(self, i: int) -> list[int]:
         out = []
@@ -1207,7 +1231,7 @@ class _Search:
     def first_milestones(self, n: int) -> list[int]:
         """First_Milestone() (Table 3) for ``n`` samples x_rand at once, each against the
         tree as it stands (so none is another's parent). Per x_rand: neighbours N_n
-        (n_n nearest, cKDTree), N_s flight times per neighbour (RandomTime), the explicit
+        (n_n nearest), N_s flight times per neighbour (RandomTime), the explicit
         equation (eqs. 9-10), eq. 12, then the least-J feasible parent x_pn (V_pn) and
         ``t_fms = t_pn + t_j``. An x_rand without feasible parent is dropped (the paper's
         "sample a new x_rand"). Every x_rand counts as one iteration."""
@@ -1238,18 +1262,19 @@ class _Search:
         np.copyto(J, np.inf, where=np.einsum("xkiq,xkiq->xkq", dv, dv) > o.delta_v_max_mps ** 2)
         J = J.reshape(X, k * Q)
         best = self._pick_batch(J, nb, dv, xr)
-        new = []
-        for gi in np.nonzero(best >= 0)[0]:                     # V_pn empty: dropped
-            c = int(best[gi])
-            kk, q = divmod(c, Q)
-            pn = int(nb[gi, kk])                                        # x_pn
-            st = int(self.pool_steps[pn, q])
-            v_arr = (self.pool_u[pn, :, q] + self.rows.P22[self.pool_row[pn], :, :, q]
-                     @ (dv[gi, kk, :, q] + t.vel[pn]))                  # dV^+ eq. 10
-            new.append(t.add(xr[gi], v_arr, int(t.j[pn] + st), float(J[gi, c]), pn,
-                             dv[gi, kk, :, q], int(t.depth[pn] + 1), 1, st))
-            self.n_first += 1
-        return new
+        sel = np.flatnonzero(best >= 0)                         # V_pn empty: dropped
+        if len(sel) == 0:
+            return []
+        c = best[sel]
+        kk, q = np.divmod(c, Q)
+        pn = nb[sel, kk]                                                # x_pn
+        st = self.pool_steps[pn, q]
+        dvs = dv[sel, kk, :, q]                                         # (n,3)
+        v_arr = self.pool_u[pn, :, q] + np.einsum(                      # dV^+ eq. 10
+            "nij,nj->ni", self.rows.P22[self.pool_row[pn], :, :, q], dvs + t.vel[pn])
+        self.n_first += len(sel)
+        return t.add_many(xr[sel], v_arr, t.j[pn] + st, J[sel, c], pn, dvs,
+                          t.depth[pn] + 1, 1, st)
 
     def second_milestone(self, f: int) -> list[int]:
         """Second_Milestone(x_fms, dV_fms, t_fms) (Table 4): n_s splits of the verified
@@ -1273,12 +1298,9 @@ class _Search:
         m = jp + t_rand
         x = np.einsum("nij,nj->ni", g.G[m], np.einsum("nij,nj->ni", g.Ginv[jp], x_post))
         cost = t.cost[pn] + np.abs(t.dv[fs]).sum(1) + o.k_weight * t_rand * g.dt
-        out = []
-        for r in range(len(fs)):
-            out.append(t.add(x[r, :3], x[r, 3:], int(m[r]), float(cost[r]), int(pn[r]),
-                             t.dv[fs[r]], int(t.depth[pn[r]] + 1), 2, int(t_rand[r])))
-            self.n_second += 1
-        return out
+        self.n_second += len(fs)
+        return t.add_many(x[:, :3], x[:, 3:], m, cost, pn, t.dv[fs], t.depth[pn] + 1, 2,
+                          t_rand)
 
     def build_tree(self) -> None:
         """Build_Tree (Table 2), repeated until I solutions (Table 1) or a budget ends.
