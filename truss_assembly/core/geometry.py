@@ -429,6 +429,18 @@ class KeepOutGrid:
         self.sphere_target_radii = self.static_target_radii[:n_sph]
         self.strut_targets = self.static_targets[n_sph:]
         self.strut_target_radii = self.static_target_radii[n_sph:]
+        # few spheres and moving keep-outs (the usual case): all of them as one table of
+        # centres per grid time, component-major (T*3, J+1) (T = spheres + moving), and
+        # their radii (T,) -- clearance() then needs one gather and five array ops
+        n_mov = len(self.moving_radii)
+        self._few = 0 < n_sph + n_mov and n_sph <= 4 and n_mov <= 8
+        if self._few:
+            static = np.broadcast_to(keepouts.sphere_centers.reshape(n_sph, 3, 1),
+                                     (n_sph, 3, self.n_steps + 1))
+            self._pt_soa = np.ascontiguousarray(
+                np.concatenate([static, self._moving_soa]).reshape(3 * (n_sph + n_mov), -1))
+            self._pt_static = keepouts.sphere_centers.reshape(n_sph, 3, 1).copy()
+            self._pt_r = np.concatenate([keepouts.sphere_radii, self.moving_radii])[:, None]
 
     def plume_clearance(self, apex, dv, j, half_angle: float, length: float,
                         cutoff: float = np.inf) -> np.ndarray:
@@ -498,6 +510,21 @@ class KeepOutGrid:
         flat = p.reshape(-1, 3)
         n = len(flat)
         ko = self.keepouts
+        if self._few:
+            comp = np.ascontiguousarray(flat.T)                       # (3, n)
+            if len(self.moving_radii):
+                # grid indices outside 0..n_steps are clipped (np.take mode="clip")
+                jj = np.asarray(j)
+                if jj.shape != shape:
+                    jj = np.broadcast_to(jj, shape)
+                c = np.take(self._pt_soa, jj.reshape(-1), axis=1, mode="clip")
+                d = comp - c.reshape(-1, 3, n)                        # (T, 3, n)
+            else:
+                d = comp - self._pt_static
+            out = (np.sqrt(np.einsum("tin,tin->tn", d, d)) - self._pt_r).min(axis=0)
+            if len(ko.capsule_radii):
+                out = np.minimum(out, self._capsule_clearance(flat, cutoff))
+            return out.reshape(shape)
         out = np.full(n, np.inf)
         comp = None
         if len(ko.sphere_radii) or len(self.moving_radii):
