@@ -417,6 +417,9 @@ class KeepOutGrid:
             c = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
             r = float(np.max(np.linalg.norm(pts - c, axis=1) + prad))
             self._plume_groups.append((pts, prad, c, r))
+        # their bounding spheres as arrays (G,3), (G,)
+        self._plume_group_c = np.array([c for _, _, c, _ in self._plume_groups]).reshape(-1, 3)
+        self._plume_group_r = np.array([r for _, _, _, r in self._plume_groups])
         n_sph = len(keepouts.sphere_radii)
         # bodies a plume must miss that are single spheres -- obstacles and other
         # robots (bare radius) -- as one table per grid time: (J+1, S+M, 3), (S+M,)
@@ -458,19 +461,18 @@ class KeepOutGrid:
         j = np.asarray(j)
         if j.shape != (len(apex),):
             j = np.broadcast_to(j, (len(apex),))
-        out = np.full(len(apex), np.inf)
         if length <= 0:
-            return out
+            return np.full(len(apex), np.inf)
         n2 = np.einsum("ai,ai->a", dv, dv)
         live = n2 > 1e-24                                # |dv| > 1e-12 m/s
         all_live = bool(live.all())
         if not all_live and not live.any():
-            return out
+            return np.full(len(apex), np.inf)
         if all_live:
-            jj, a3, dv3, n2 = j, apex, dv, n2
+            jj, a3, dv3 = j, apex, dv
         else:
             jj, a3, dv3, n2 = j[live], apex[live], dv[live], n2[live]
-        best = np.full(len(jj), np.inf)
+        best = np.inf
         if len(self.body_target_radii):                 # obstacle spheres, other robots
             # plume_distance's arithmetic on (B, T) arrays without broadcasting copies;
             # grid indices outside 0..n_steps are clipped (np.take mode)
@@ -483,17 +485,19 @@ class KeepOutGrid:
             a, u = a3[:, None, :], -dv3[:, None, :]
             # per strut group: the exact sector distance to its bounding sphere is a lower
             # bound of every point's gap; only groups closer than `cutoff` are sampled
-            gc = np.array([c for _, _, c, _ in self._plume_groups])             # (G,3)
-            gr = np.array([r for _, _, _, r in self._plume_groups])
-            lb = plume_distance(a, u, half_angle, length, gc[None]) - gr          # (B,G)
+            lb = (plume_distance(a, u, half_angle, length, self._plume_group_c[None])
+                  - self._plume_group_r)                                          # (B,G)
             for k, (pts, prad, _, _) in enumerate(self._plume_groups):
                 near = lb[:, k] < cutoff
                 best = np.minimum(best, np.where(near, np.inf, lb[:, k]))
                 if np.any(near):
                     d = plume_distance(a[near], u[near], half_angle, length, pts[None])
                     best[near] = np.minimum(best[near], (d - prad).min(axis=-1))
+        if np.ndim(best) == 0:                           # no bodies, no struts
+            best = np.full(len(jj), best)
         if all_live:
             return best
+        out = np.full(len(apex), np.inf)
         out[live] = best
         return out
 

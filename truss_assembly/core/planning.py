@@ -1107,7 +1107,7 @@ class _Search:
             rows = np.nonzero(open_)[0]
             if len(rows) == 0 or self._out_of_time():
                 return best
-            Jr = J[rows]
+            Jr = J if len(rows) == G else J[rows]
             if hi < C:
                 part = np.argpartition(Jr, hi - 1, axis=1)[:, :hi]
                 o = np.argsort(np.take_along_axis(Jr, part, axis=1), axis=1, kind="stable")
