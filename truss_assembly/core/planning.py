@@ -399,8 +399,9 @@ class PlanGrid:
         self._acc_r = float(relative_accel_bound(*self._acc, 1.0, 0.0))
         self._acc_v = float(relative_accel_bound(*self._acc, 0.0, 1.0))
         self._G3 = np.ascontiguousarray(self.G[:, :3, :])
-        # G component-major (6, J+1, 6): G_imajor[i, j] = row i of G[j]
-        self.G_imajor = np.ascontiguousarray(self.G.transpose(1, 0, 2))
+        # G as one (6, 6 (J+1)) matrix, G_cm[k, i (J+1) + j] = G[j][i, k]: a @ G_cm gives
+        # every row i of G[j] a for all grid times j, component-major
+        self.G_cm = np.ascontiguousarray(self.G.transpose(2, 1, 0).reshape(6, -1))
 
     @staticmethod
     def stm_tables(orbit: Orbit, t0: float, dt: float, n_steps: int) -> tuple:
@@ -989,7 +990,7 @@ class _Search:
         if n_grid <= 3 * Q:
             # few grid times: G[j] a_r for every grid time j and node r as one matrix
             # product (component-major: M[r, i, j]), then each node's flight times taken
-            M = a @ g.G_imajor.reshape(6 * n_grid, 6).T                    # (n, 6 n_grid)
+            M = a @ g.G_cm                                                 # (n, 6 n_grid)
             valid = np.arange(Q) < pn[:, None]                             # (n,Q)
             arr = jn[:, None] + st
             if not valid.all():
