@@ -731,23 +731,6 @@ def _inv3(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return out, det
 
 
-def _width_groups(width: np.ndarray) -> tuple[np.ndarray, list]:
-    """Order and split rows whose entries beyond ``width`` (per row) are unused: returns
-    ``perm`` (rows sorted by width) and at most two groups ``(start, stop, W)`` of the
-    sorted rows, W = the group's largest width, with the least total ``rows x W`` (a
-    second group only when it saves 10 %)."""
-    X = len(width)
-    perm = np.argsort(width, kind="stable")
-    qs = width[perm]
-    groups = [(0, X, int(qs[-1]))]
-    if X > 1:
-        work = np.arange(1, X) * qs[:-1] + np.arange(X - 1, 0, -1) * qs[-1]
-        i = int(np.argmin(work)) + 1
-        if work[i - 1] < 0.9 * X * qs[-1]:
-            groups = [(0, i, int(qs[i - 1])), (i, X, int(qs[-1]))]
-    return perm, groups
-
-
 class _Tree:
     """Milestones V (paper Table 1): root x_init, first (x_fms) and second (x_sms)
     milestones. Per node: position (m), arrival velocity before any burn (m/s), grid
@@ -1011,30 +994,16 @@ class _Search:
         if n_grid <= 3 * Q:
             # few grid times: G[j] a_r for every grid time j and node r as one matrix
             # product (component-major: M[r, i, j]), then each node's flight times taken
-            # (flight times beyond a pool's count are never read: only the first W of
-            # each width group are computed, the rest keeps its initial zeros)
             M = a @ g.G_cm                                                 # (n, 6 n_grid)
-            arr = jn[:, None] + st                                         # (n,Q)
-            perm, groups = _width_groups(pn)
-            for s0, s1, W in groups:
-                if W == 0:
-                    continue
-                ix = perm[s0:s1]
-                valid = np.arange(W) < pn[ix, None]                        # (ng,W)
-                ar = arr[ix, :W]
-                if not valid.all():
-                    ar = np.where(valid, ar, 0)
-                flat = ((ix * (6 * n_grid))[:, None, None]
-                        + (np.arange(6) * n_grid)[:, None] + ar[:, None, :])  # (ng,6,W)
-                wu = np.take(M, flat)                                       # (ng,6,W)
-                if not valid.all():
-                    np.copyto(wu, 0.0, where=~valid[:, None, :])
-                nd = nodes[ix]
-                K = self.rows.K if W == Q else self.rows.K[:, :, :, :W]
-                self.pool_cv[nd, :, :W] = (-np.einsum("nijq,njq->niq",
-                                                      np.take(K, rows[ix], axis=0), wu[:, :3])
-                                           - t.vel[nd][:, :, None])
-                self.pool_u[nd, :, :W] = wu[:, 3:]
+            valid = np.arange(Q) < pn[:, None]                             # (n,Q)
+            arr = jn[:, None] + st
+            if not valid.all():
+                arr = np.where(valid, arr, 0)
+            flat = ((np.arange(len(nodes)) * (6 * n_grid))[:, None, None]
+                    + (np.arange(6) * n_grid)[:, None] + arr[:, None, :])  # (n,6,Q)
+            wu = np.take(M, flat)                                           # (n,6,Q)
+            if not valid.all():
+                np.copyto(wu, 0.0, where=~valid[:, None, :])
         else:
             wu = np.empty((len(nodes), Q, 6))
             for r, i in enumerate(nodes):
@@ -1049,10 +1018,10 @@ class _Search:
                 wu[r, :n_i] = (Gs.reshape(-1, 6) @ a[r]).reshape(n_i, 6)
                 wu[r, n_i:] = 0.0
             wu = wu.transpose(0, 2, 1)                          # (n,6,Q)
-            self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq",
-                                              np.take(self.rows.K, rows, axis=0), wu[:, :3])
-                                   - t.vel[nodes][:, :, None])
-            self.pool_u[nodes] = wu[:, 3:]
+        self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq", np.take(self.rows.K, rows, axis=0),
+                                          wu[:, :3])
+                               - t.vel[nodes][:, :, None])
+        self.pool_u[nodes] = wu[:, 3:]
         # first-milestone cost without the burn: cost-to-come + k * flight time, for
         # flight times that leave room for a goal connection (Table 3, eq. 15)
         base = t.cost[nodes][:, None] + (self.o.k_weight * g.dt) * st
@@ -1219,40 +1188,21 @@ class _Search:
             return out
         rows = self.pool_row[nodes]
         self._goal_rows(rows)
-        # flight times beyond a pool's count do not fit in T_max: computed only up to
-        # each width group's W (the rest J = inf, never read)
-        perm, groups = _width_groups(self.pool_n[nodes])
-        N, Q = len(nodes), self.pool_q
-        if groups[0][2] == Q:
-            dv_dep = dv_fin = J = None
-        else:
-            dv_dep, dv_fin = np.empty((N, 3, Q)), np.empty((N, 3, Q))
-            J = np.full((N, Q), np.inf)
-        lim = o.delta_v_max_mps ** 2
-        for s0, s1, W in groups:
-            ix = perm[s0:s1] if len(groups) > 1 or W < Q else slice(None)
-            nd, rw = nodes[ix], rows[ix]
-            full = W == Q
-            Kg = self.row_Kg if full else self.row_Kg[:, :, :W]
-            cv = self.pool_cv if full else self.pool_cv[:, :, :W]
-            pu = self.pool_u if full else self.pool_u[:, :, :W]
-            P22 = self.rows.P22 if full else self.rows.P22[:, :, :, :W]
-            dd = np.take(Kg, rw, axis=0) + np.take(cv, nd, axis=0)        # (n,3,W) eq. 9
-            v_dep = dd + t.vel[nd][:, :, None]
-            v_arr = np.take(pu, nd, axis=0) + np.einsum(
-                "nijq,njq->niq", np.take(P22, rw, axis=0), v_dep)         # eq. 10
-            df = self.goal[3:, None] - v_arr
-            good = ~self.pool_sing[nd, :W]
-            good &= np.einsum("niq,niq->nq", dd, dd) <= lim
-            good &= np.einsum("niq,niq->nq", df, df) <= lim
-            Jg = (t.cost[nd][:, None] + np.abs(dd).sum(1) + np.abs(df).sum(1)
-                  + (o.k_weight * g.dt) * self.pool_steps[nd, :W])
-            Jg = np.where(good, Jg, np.inf)
-            if J is None:
-                dv_dep, dv_fin, J = dd, df, Jg
-            else:
-                dv_dep[ix, :, :W], dv_fin[ix, :, :W], J[ix, :W] = dd, df, Jg
+        dv_dep = (np.take(self.row_Kg, rows, axis=0)                      # (N,3,Q) eq. 9
+                  + np.take(self.pool_cv, nodes, axis=0))
+        v_dep = dv_dep + t.vel[nodes][:, :, None]
+        v_arr = np.take(self.pool_u, nodes, axis=0) + np.einsum(
+            "nijq,njq->niq", np.take(self.rows.P22, rows, axis=0),
+                                               v_dep)                       # eq. 10
+        dv_fin = self.goal[3:, None] - v_arr
         steps = self.pool_steps[nodes]
+        lim = o.delta_v_max_mps ** 2
+        good = ~self.pool_sing[nodes]
+        good &= np.einsum("niq,niq->nq", dv_dep, dv_dep) <= lim
+        good &= np.einsum("niq,niq->nq", dv_fin, dv_fin) <= lim
+        J = (t.cost[nodes][:, None] + np.abs(dv_dep).sum(1) + np.abs(dv_fin).sum(1)
+             + (o.k_weight * g.dt) * steps)
+        J = np.where(good, J, np.inf)
         end = np.broadcast_to(self.goal[:3], (len(nodes), 3))
         best = self._pick_batch(J, nodes[:, None], dv_dep[:, None], end,
                                 final_dv=dv_fin[:, None])
@@ -1305,7 +1255,15 @@ class _Search:
         # their neighbours' largest pool_last and split in (at most) two groups of
         # widths W1 <= W2, the least total work; the rest of each row is J = inf (its
         # dV never read). Same candidates, same answer as the full width.
-        perm, groups = _width_groups(self.pool_last[nb].max(axis=1))
+        last = self.pool_last[nb].max(axis=1)                            # (X,)
+        perm = np.argsort(last, kind="stable")
+        qs = last[perm]
+        work = np.arange(1, X) * qs[:-1] + np.arange(X - 1, 0, -1) * qs[-1]
+        groups = [(0, X, int(qs[-1]))]
+        if X > 1:
+            i = int(np.argmin(work)) + 1
+            if work[i - 1] < 0.9 * X * qs[-1]:                  # worth a second group
+                groups = [(0, i, int(qs[i - 1])), (i, X, int(qs[-1]))]
         xr_p, nb_p = xr[perm], nb[perm]
         rows_p = self.pool_row[nb_p]
         if groups[0][2] == Q:
