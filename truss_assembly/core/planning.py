@@ -883,9 +883,6 @@ class _Search:
         self.pool_u = np.zeros((cap, 3, Q))
         self.pool_sing = np.ones((cap, Q), bool)
         self.pool_row = np.full(cap, -1)
-        # per milestone: flight times beyond this pool index are all excluded for a first
-        # milestone (pool_base inf: no room left for the goal connection)
-        self.pool_last = np.zeros(cap, int)
         # explicit-equation rows (one per departure grid index m when the pool is every
         # flight time, else one per milestone): K = Phi12^-1, Phi22 (:class:`_Rows`,
         # shared between requests when ``rows`` is given) and, per request, K r_goal
@@ -940,7 +937,6 @@ class _Search:
             self.pool_u = np.concatenate([self.pool_u, np.zeros((extra, 3, Q))])
             self.pool_sing = np.concatenate([self.pool_sing, np.ones((extra, Q), bool)])
             self.pool_row = np.concatenate([self.pool_row, np.full(extra, -1)])
-            self.pool_last = np.concatenate([self.pool_last, np.zeros(extra, int)])
         nodes = nodes[self.pool_n[nodes] < 0]
         if len(nodes) == 0:
             return
@@ -1029,7 +1025,6 @@ class _Search:
         keep &= ~self.pool_sing[nodes]
         keep &= (t.depth[nodes] + 3 <= self.o.max_impulses)[:, None]
         self.pool_base[nodes] = np.where(keep, base, np.inf)
-        self.pool_last[nodes] = np.where(keep.any(axis=1), Q - np.argmax(keep[:, ::-1], axis=1), 0)
 
     def _add_rows(self, m: np.ndarray, steps: list, n: np.ndarray) -> None:
         """Explicit-equation rows for departure grid indices m (R,) and flight steps
@@ -1250,75 +1245,36 @@ class _Search:
         X, k = nb.shape
         self._ensure_pools(nb.reshape(-1))
         Q = self.pool_q                                                 # t_p: the pools
-        # Flight times at or beyond a parent's pool_last are excluded (J = inf), so the
-        # candidates are computed only up to a width W <= Q per x_rand: x_rand sorted by
-        # their neighbours' largest pool_last and split in (at most) two groups of
-        # widths W1 <= W2, the least total work; the rest of each row is J = inf (its
-        # dV never read). Same candidates, same answer as the full width.
-        last = self.pool_last[nb].max(axis=1)                            # (X,)
-        perm = np.argsort(last, kind="stable")
-        qs = last[perm]
-        work = np.arange(1, X) * qs[:-1] + np.arange(X - 1, 0, -1) * qs[-1]
-        groups = [(0, X, int(qs[-1]))]
-        if X > 1:
-            i = int(np.argmin(work)) + 1
-            if work[i - 1] < 0.9 * X * qs[-1]:                  # worth a second group
-                groups = [(0, i, int(qs[i - 1])), (i, X, int(qs[-1]))]
-        xr_p, nb_p = xr[perm], nb[perm]
-        rows_p = self.pool_row[nb_p]
-        if groups[0][2] == Q:
-            dv = J = None                                       # full width: computed below
-        else:
-            dv = np.empty((X, k, 3, Q))
-            J = np.empty((X, k, Q))
-        lim = o.delta_v_max_mps ** 2
-        for s0, s1, W in groups:
-            if W == 0:
-                J[s0:s1] = np.inf
-                continue
-            ng = s1 - s0
-            KT, cv, base = ((self.rows.KT, self.pool_cv, self.pool_base) if W == Q else
-                            (self.rows.KT[:, :, :W], self.pool_cv[:, :, :W],
-                             self.pool_base[:, :W]))
-            # Explicit_Equation: dV^- = v_depart - v_parent = K x_rand + c - v_parent
-            # (eq. 9); K x_rand for all (x_rand, neighbour, flight time) as one batched
-            # matrix-vector product per x_rand over the (k, i, q) rows of K^T (BLAS)
-            Kx = np.matmul(np.take(KT, rows_p[s0:s1], axis=0).reshape(ng, k * 3 * W, 3),
-                           xr_p[s0:s1, :, None]).reshape(ng, k, 3, W)
-            dvg = np.add(Kx, np.take(cv, nb_p[s0:s1], axis=0), out=Kx)
-            # J = cost-to-come + |dV^-|_1 + k t (eq. 15) where eq. 12 holds and the flight
-            # leaves room for the goal connection after the new milestone (pool_base)
-            ad = np.abs(dvg)
-            l1 = np.add(ad[:, :, 0], ad[:, :, 1])
-            l1 += ad[:, :, 2]
-            Jg = np.take(base, nb_p[s0:s1], axis=0)
-            Jg += l1
-            np.copyto(Jg, np.inf, where=np.einsum("xkiq,xkiq->xkq", dvg, dvg) > lim)
-            if J is None:
-                dv, J = dvg, Jg
-            else:
-                dv[s0:s1, :, :, :W] = dvg
-                J[s0:s1, :, :W] = Jg
-                J[s0:s1, :, W:] = np.inf
+        rows = self.pool_row[nb]
+        # Explicit_Equation: dV^- = v_depart - v_parent = K x_rand + c - v_parent (eq. 9)
+        # K x_rand for all (x_rand, neighbour, flight time) as one batched matrix-vector
+        # product per x_rand over the (k, i, q) rows of K^T (BLAS; fewer instructions than
+        # the einsum reduction over j)
+        Kx = np.matmul(np.take(self.rows.KT, rows, axis=0).reshape(X, k * 3 * Q, 3),
+                       xr[:, :, None]).reshape(X, k, 3, Q)
+        dv = np.add(Kx, np.take(self.pool_cv, nb, axis=0), out=Kx)
+        # J = cost-to-come + |dV^-|_1 + k t (eq. 15) where eq. 12 holds and the flight
+        # leaves room for the goal connection after the new milestone (pool_base)
+        ad = np.abs(dv)
+        l1 = np.add(ad[:, :, 0], ad[:, :, 1])
+        l1 += ad[:, :, 2]
+        J = np.take(self.pool_base, nb, axis=0)
+        J += l1
+        np.copyto(J, np.inf, where=np.einsum("xkiq,xkiq->xkq", dv, dv) > o.delta_v_max_mps ** 2)
         J = J.reshape(X, k * Q)
-        best_p = self._pick_batch(J, nb_p, dv, xr_p)
-        best = np.empty_like(best_p)
-        best[perm] = best_p
+        best = self._pick_batch(J, nb, dv, xr)
         sel = np.flatnonzero(best >= 0)                         # V_pn empty: dropped
         if len(sel) == 0:
             return []
-        inv = np.empty_like(perm)
-        inv[perm] = np.arange(X)
-        ps = inv[sel]                                           # their rows in perm order
         c = best[sel]
         kk, q = np.divmod(c, Q)
         pn = nb[sel, kk]                                                # x_pn
         st = self.pool_steps[pn, q]
-        dvs = dv[ps, kk, :, q]                                          # (n,3)
+        dvs = dv[sel, kk, :, q]                                         # (n,3)
         v_arr = self.pool_u[pn, :, q] + np.einsum(                      # dV^+ eq. 10
             "nij,nj->ni", self.rows.P22[self.pool_row[pn], :, :, q], dvs + t.vel[pn])
         self.n_first += len(sel)
-        return t.add_many(xr[sel], v_arr, t.j[pn] + st, J[ps, c], pn, dvs,
+        return t.add_many(xr[sel], v_arr, t.j[pn] + st, J[sel, c], pn, dvs,
                           t.depth[pn] + 1, 1, st)
 
     def second_milestone(self, f: int) -> list[int]:
