@@ -515,20 +515,7 @@ class KeepOutGrid:
         n = len(flat)
         ko = self.keepouts
         if self._few:
-            comp = np.ascontiguousarray(flat.T)                       # (3, n)
-            if len(self.moving_radii):
-                # grid indices outside 0..n_steps are clipped (np.take mode="clip")
-                jj = np.asarray(j)
-                if jj.shape != shape:
-                    jj = np.broadcast_to(jj, shape)
-                c = np.take(self._pt_soa, jj.reshape(-1), axis=1, mode="clip")
-                d = comp - c.reshape(-1, 3, n)                        # (T, 3, n)
-            else:
-                d = comp - self._pt_static
-            out = (np.sqrt(np.einsum("tin,tin->tn", d, d)) - self._pt_r).min(axis=0)
-            if len(ko.capsule_radii):
-                out = np.minimum(out, self._capsule_clearance(flat, cutoff))
-            return out.reshape(shape)
+            return self.clearance_soa(np.ascontiguousarray(flat.T), j, shape, cutoff)
         out = np.full(n, np.inf)
         comp = None
         if len(ko.sphere_radii) or len(self.moving_radii):
@@ -559,6 +546,29 @@ class KeepOutGrid:
                 d = np.sqrt(np.einsum("nci,nci->nc", diff, diff)) - self.moving_radii
                 out = np.minimum(out, d.min(axis=-1))
         return out.reshape(shape)
+
+
+def _clearance_soa_impl(grid, comp, j, shape, cutoff=np.inf):
+    """:meth:`KeepOutGrid.clearance` for few spheres and moving keep-outs (``_few``),
+    from component-major points ``comp`` (3, n) at grid indices ``j`` (``shape`` or
+    broadcastable to it, n = prod(shape)); returns the clearance (m) of shape ``shape``."""
+    n = comp.shape[1]
+    if len(grid.moving_radii):
+        # grid indices outside 0..n_steps are clipped (np.take mode="clip")
+        jj = np.asarray(j)
+        if jj.shape != shape:
+            jj = np.broadcast_to(jj, shape)
+        c = np.take(grid._pt_soa, jj.reshape(-1), axis=1, mode="clip")
+        d = comp - c.reshape(-1, 3, n)                                # (T, 3, n)
+    else:
+        d = comp - grid._pt_static
+    out = (np.sqrt(np.einsum("tin,tin->tn", d, d)) - grid._pt_r).min(axis=0)
+    if len(grid.keepouts.capsule_radii):
+        out = np.minimum(out, grid._capsule_clearance(comp.T, cutoff))
+    return out.reshape(shape)
+
+
+KeepOutGrid.clearance_soa = _clearance_soa_impl
 
 
 def _capsule_clearance_impl(grid, p, cutoff=np.inf):

@@ -585,8 +585,8 @@ class PlanGrid:
         # states (a, K+1, 6): one small matrix product per arc (BLAS)
         st = np.matmul(np.take(self.G, idx, axis=0).reshape(a, K1 * 6, 6),
                        y[:, :, None]).reshape(a, K1, 6)
-        speed = np.sqrt(np.einsum("aki,aki->ak", st[..., 3:], st[..., 3:]).max(axis=1))
-        rmax = np.sqrt(np.einsum("aki,aki->ak", st[..., :3], st[..., :3]).max(axis=1))
+        sq = st.reshape(a, K1, 2, 3)
+        rmax, speed = np.sqrt(np.einsum("akci,akci->akc", sq, sq).max(axis=1)).T
         # relative_accel_bound(rmax + speed * stride dt, speed + 1) with its
         # coefficients precomputed
         a_max = self._acc_v * (speed + 1.0) + self._acc_r * (rmax + speed * (2.0 * half))
@@ -595,7 +595,12 @@ class PlanGrid:
         tl = self.r_req + speed * (dt / 2.0)                         # <= fine threshold
         vr = v_up + self.grid.max_moving_speed
         cutoff = float(np.max(tu + vr * half)) + 1.0
-        D = self.grid.clearance(st[..., :3], idx, cutoff=cutoff)     # (a, K+1)
+        kg = self.grid
+        if kg._few:                                             # component-major input
+            comp = np.ascontiguousarray(st[..., :3].transpose(2, 0, 1)).reshape(3, -1)
+            D = kg.clearance_soa(comp, idx, (a, K1), cutoff)     # (a, K+1)
+        else:
+            D = kg.clearance(st[..., :3], idx, cutoff=cutoff)
         reject = (D < tl[:, None]).any(axis=1)
         ambiguous = (D < tu[:, None]).any(axis=1)
         # intervals between consecutive evaluated samples still to prove
