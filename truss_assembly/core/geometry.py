@@ -47,6 +47,7 @@ its piecewise-linear centre path) adds ``v_obs_max * dt/2``. That is the pad use
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
@@ -260,10 +261,17 @@ def plume_distance(apex, axis, half_angle: float, length: float, points) -> np.n
     q = np.asarray(points, dtype=float) - apex
     q, u = np.broadcast_arrays(q, u)
     d2 = np.einsum("...i,...i->...", q, q)
-    d = np.sqrt(d2)
     along = np.einsum("...i,...i->...", q, u)
+    return _sector_distance(d2, along, half_angle, length)
+
+
+def _sector_distance(d2, along, half_angle: float, length: float) -> np.ndarray:
+    """Distance (m) to the plume sector of :func:`plume_distance` from the squared
+    distance ``d2`` (m^2) of each point to the apex and its component ``along`` (m) the
+    unit exhaust axis (same shapes)."""
+    d = np.sqrt(d2)
     perp = np.sqrt(np.maximum(d2 - along * along, 0.0))
-    ca, sa = np.cos(half_angle), np.sin(half_angle)
+    ca, sa = math.cos(half_angle), math.sin(half_angle)
     # with phi = theta - alpha (theta: angle of q to the axis), no trigonometry per point:
     s = along * ca + perp * sa                     # d cos(phi): along the boundary ray
     off = perp * ca - along * sa                   # d sin(phi): off the boundary ray
@@ -409,6 +417,9 @@ class KeepOutGrid:
             c = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
             r = float(np.max(np.linalg.norm(pts - c, axis=1) + prad))
             self._plume_groups.append((pts, prad, c, r))
+        # their bounding spheres as arrays (G,3), (G,)
+        self._plume_group_c = np.array([c for _, _, c, _ in self._plume_groups]).reshape(-1, 3)
+        self._plume_group_r = np.array([r for _, _, _, r in self._plume_groups])
         n_sph = len(keepouts.sphere_radii)
         # bodies a plume must miss that are single spheres -- obstacles and other
         # robots (bare radius) -- as one table per grid time: (J+1, S+M, 3), (S+M,)
@@ -421,6 +432,18 @@ class KeepOutGrid:
         self.sphere_target_radii = self.static_target_radii[:n_sph]
         self.strut_targets = self.static_targets[n_sph:]
         self.strut_target_radii = self.static_target_radii[n_sph:]
+        # few spheres and moving keep-outs (the usual case): all of them as one table of
+        # centres per grid time, component-major (T*3, J+1) (T = spheres + moving), and
+        # their radii (T,) -- clearance() then needs one gather and five array ops
+        n_mov = len(self.moving_radii)
+        self._few = 0 < n_sph + n_mov and n_sph <= 4 and n_mov <= 8
+        if self._few:
+            static = np.broadcast_to(keepouts.sphere_centers.reshape(n_sph, 3, 1),
+                                     (n_sph, 3, self.n_steps + 1))
+            self._pt_soa = np.ascontiguousarray(
+                np.concatenate([static, self._moving_soa]).reshape(3 * (n_sph + n_mov), -1))
+            self._pt_static = keepouts.sphere_centers.reshape(n_sph, 3, 1).copy()
+            self._pt_r = np.concatenate([keepouts.sphere_radii, self.moving_radii])[:, None]
 
     def plume_clearance(self, apex, dv, j, half_angle: float, length: float,
                         cutoff: float = np.inf) -> np.ndarray:
@@ -435,31 +458,46 @@ class KeepOutGrid:
         """
         apex = np.asarray(apex, float).reshape(-1, 3)
         dv = np.asarray(dv, float).reshape(-1, 3)
-        j = np.clip(np.broadcast_to(np.asarray(j), (len(apex),)), 0, self.n_steps)
-        out = np.full(len(apex), np.inf)
+        j = np.asarray(j)
+        if j.shape != (len(apex),):
+            j = np.broadcast_to(j, (len(apex),))
         if length <= 0:
-            return out
-        live = np.linalg.norm(dv, axis=-1) > 1e-12
-        if not np.any(live):
-            return out
-        a, u, jj = apex[live, None, :], -dv[live, None, :], j[live]
-        best = np.full(len(jj), np.inf)
+            return np.full(len(apex), np.inf)
+        n2 = np.einsum("ai,ai->a", dv, dv)
+        live = n2 > 1e-24                                # |dv| > 1e-12 m/s
+        all_live = bool(live.all())
+        if not all_live and not live.any():
+            return np.full(len(apex), np.inf)
+        if all_live:
+            jj, a3, dv3 = j, apex, dv
+        else:
+            jj, a3, dv3, n2 = j[live], apex[live], dv[live], n2[live]
+        best = np.inf
         if len(self.body_target_radii):                 # obstacle spheres, other robots
-            d = plume_distance(a, u, half_angle, length,
-                               np.take(self.body_targets, jj, axis=0))
-            best = np.minimum(best, (d - self.body_target_radii).min(axis=-1))
+            # plume_distance's arithmetic on (B, T) arrays without broadcasting copies;
+            # grid indices outside 0..n_steps are clipped (np.take mode)
+            u = dv3 / -np.sqrt(n2)[:, None]                                   # unit axis
+            q = np.take(self.body_targets, jj, axis=0, mode="clip") - a3[:, None, :]
+            d = _sector_distance(np.einsum("bti,bti->bt", q, q),
+                                 np.einsum("bti,bi->bt", q, u), half_angle, length)
+            best = (d - self.body_target_radii).min(axis=-1)
         if self._plume_groups:
+            a, u = a3[:, None, :], -dv3[:, None, :]
             # per strut group: the exact sector distance to its bounding sphere is a lower
             # bound of every point's gap; only groups closer than `cutoff` are sampled
-            gc = np.array([c for _, _, c, _ in self._plume_groups])             # (G,3)
-            gr = np.array([r for _, _, _, r in self._plume_groups])
-            lb = plume_distance(a, u, half_angle, length, gc[None]) - gr          # (B,G)
+            lb = (plume_distance(a, u, half_angle, length, self._plume_group_c[None])
+                  - self._plume_group_r)                                          # (B,G)
             for k, (pts, prad, _, _) in enumerate(self._plume_groups):
                 near = lb[:, k] < cutoff
                 best = np.minimum(best, np.where(near, np.inf, lb[:, k]))
                 if np.any(near):
                     d = plume_distance(a[near], u[near], half_angle, length, pts[None])
                     best[near] = np.minimum(best[near], (d - prad).min(axis=-1))
+        if np.ndim(best) == 0:                           # no bodies, no struts
+            best = np.full(len(jj), best)
+        if all_live:
+            return best
+        out = np.full(len(apex), np.inf)
         out[live] = best
         return out
 
@@ -476,6 +514,8 @@ class KeepOutGrid:
         flat = p.reshape(-1, 3)
         n = len(flat)
         ko = self.keepouts
+        if self._few:
+            return self.clearance_soa(np.ascontiguousarray(flat.T), j, shape, cutoff)
         out = np.full(n, np.inf)
         comp = None
         if len(ko.sphere_radii) or len(self.moving_radii):
@@ -492,16 +532,43 @@ class KeepOutGrid:
         if len(ko.capsule_radii):
             out = np.minimum(out, self._capsule_clearance(flat, cutoff))
         if len(self.moving_radii):
-            jj = np.clip(np.broadcast_to(np.asarray(j), shape).reshape(-1), 0, self.n_steps)
+            # grid indices outside 0..n_steps are clipped (np.take mode="clip")
+            jj = np.asarray(j)
+            if jj.shape != shape:
+                jj = np.broadcast_to(jj, shape)
+            jj = jj.reshape(-1)
             if len(self.moving_radii) <= 8:
                 for m, r in enumerate(self.moving_radii):
-                    d = comp - np.take(self._moving_soa[m], jj, axis=1)  # (3, n)
+                    d = comp - np.take(self._moving_soa[m], jj, axis=1, mode="clip")  # (3, n)
                     np.minimum(out, np.sqrt(np.einsum("in,in->n", d, d)) - r, out=out)
             else:
-                diff = flat[:, None, :] - self.moving_centers[jj]
+                diff = flat[:, None, :] - np.take(self.moving_centers, jj, axis=0, mode="clip")
                 d = np.sqrt(np.einsum("nci,nci->nc", diff, diff)) - self.moving_radii
                 out = np.minimum(out, d.min(axis=-1))
         return out.reshape(shape)
+
+
+def _clearance_soa_impl(grid, comp, j, shape, cutoff=np.inf):
+    """:meth:`KeepOutGrid.clearance` for few spheres and moving keep-outs (``_few``),
+    from component-major points ``comp`` (3, n) at grid indices ``j`` (``shape`` or
+    broadcastable to it, n = prod(shape)); returns the clearance (m) of shape ``shape``."""
+    n = comp.shape[1]
+    if len(grid.moving_radii):
+        # grid indices outside 0..n_steps are clipped (np.take mode="clip")
+        jj = np.asarray(j)
+        if jj.shape != shape:
+            jj = np.broadcast_to(jj, shape)
+        c = np.take(grid._pt_soa, jj.reshape(-1), axis=1, mode="clip")
+        d = comp - c.reshape(-1, 3, n)                                # (T, 3, n)
+    else:
+        d = comp - grid._pt_static
+    out = (np.sqrt(np.einsum("tin,tin->tn", d, d)) - grid._pt_r).min(axis=0)
+    if len(grid.keepouts.capsule_radii):
+        out = np.minimum(out, grid._capsule_clearance(comp.T, cutoff))
+    return out.reshape(shape)
+
+
+KeepOutGrid.clearance_soa = _clearance_soa_impl
 
 
 def _capsule_clearance_impl(grid, p, cutoff=np.inf):

@@ -33,7 +33,7 @@ Algorithm and the paper's names (Tables 1-4):
   ``x_sms``); the root ``x_init`` is tried first.
 * ``First_Milestone`` (Table 3) = :meth:`_Search.first_milestone`: sample ``x_rand`` in
   X_free (a position; the velocity on arrival follows from the arc), take the neighbour
-  set ``N_n`` (``n_neighbors`` nearest milestones by position, scipy cKDTree; the paper's
+  set ``N_n`` (``n_neighbors`` nearest milestones by position, exact distances; the paper's
   "N_n = V in general" is ``n_neighbors >= |V|``), sample ``N_s`` flight times ``t_p`` per
   neighbour, get ``Delta V^-``/``Delta V^+`` from the explicit equation (eqs. 9-10,
   :meth:`Orbit.two_impulse`), keep the constraint-satisfying parents ``V_pn`` and take
@@ -69,7 +69,6 @@ from collections import OrderedDict
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from truss_assembly.core.dynamics import MU_EARTH, Orbit
 from truss_assembly.core.geometry import KeepOutGrid, KeepOuts, relative_accel_bound
@@ -86,6 +85,9 @@ _FULL_SPLIT = 16
 # first-milestone windows of at least this many x_rand screen each one's least-J arc
 # before the rest of its window (_Search._pick_batch)
 _SPLIT_GROUPS = 4
+# inner sample offsets of a fully split screen interval, quarter points of a longer one
+_INNER = np.arange(1, _FULL_SPLIT)
+_FRAC = np.array([1, 2, 3])
 
 REASONS = {
     "": "a plan was found",
@@ -420,6 +422,14 @@ class PlanGrid:
         self.grid = KeepOutGrid(keepouts, self.t0, self.dt, self.n_steps)
         self.r_req = options.required_clearance_m
         self._acc = (orbit.a, orbit.e, orbit.mu)
+        # relative_accel_bound(r, v) = _acc_v v + _acc_r r (its coefficients, m/s^2 per
+        # m/s and per m) and the position rows of G, contiguous, for the arc screen
+        self._acc_r = float(relative_accel_bound(*self._acc, 1.0, 0.0))
+        self._acc_v = float(relative_accel_bound(*self._acc, 0.0, 1.0))
+        self._G3 = np.ascontiguousarray(self.G[:, :3, :])
+        # G as one (6, 6 (J+1)) matrix, G_cm[k, i (J+1) + j] = G[j][i, k]: a @ G_cm gives
+        # every row i of G[j] a for all grid times j, component-major
+        self.G_cm = np.ascontiguousarray(self.G.transpose(2, 1, 0).reshape(6, -1))
 
     @staticmethod
     def stm_tables(orbit: Orbit, t0: float, dt: float, n_steps: int) -> tuple:
@@ -510,81 +520,66 @@ class PlanGrid:
         fine sample) below ``r_req + pad(coarse max speed)`` (<= the fine threshold)
         rejects its arc; an arc with a sample between the two thresholds gets the full
         fine test. Accepted arcs therefore pass the fine test and rejected ones fail it."""
-        steps = np.asarray(steps, int)
+        steps = np.asarray(steps)
         A = len(steps)
-        m0 = np.broadcast_to(np.asarray(m0, int), (A,))
         if self.keepouts.empty or A == 0:
             return np.ones(A, bool)
+        m0 = np.asarray(m0)
+        if m0.shape != (A,):
+            m0 = np.broadcast_to(m0, (A,))
         stride = max(1, int(stride))
-        ok = np.zeros(A, bool)
         L = int(steps.max())
-        ks = np.arange(0, L + 1, stride)
-        per = max(1, 400_000 // (len(ks) + 1))                    # arcs per gather block
-        dt = self.dt
-        half = stride * dt / 2.0
+        # level-0 offsets 0, stride, 2 stride, ... <= L and a last column beyond every
+        # arc's end (clipped to it below: the end sample)
+        ks = np.append(np.arange(0, L + 1, stride), L + 1)
+        per = max(1, 400_000 // len(ks))                          # arcs per gather block
         y_all = np.einsum("aij,aj->ai", np.take(self.Ginv, m0, axis=0), x_post)
-        thr_up = np.empty(A)
-        thr_lo = np.empty(A)
-        v_rel = np.empty(A)
-        reject = np.zeros(A, bool)
-        ambiguous = np.zeros(A, bool)
-        pend = []
-        for s0 in range(0, A, per):
-            sl = slice(s0, min(A, s0 + per))
-            mm, stp = m0[sl], steps[sl]
-            off = np.concatenate([np.minimum(ks[None, :], stp[:, None]), stp[:, None]], axis=1)
-            idx = mm[:, None] + off
-            st = np.einsum("akij,aj->aki", np.take(self.G, idx, axis=0), y_all[sl])   # (a, K+1, 6)
-            speed = np.sqrt(np.einsum("aki,aki->ak", st[..., 3:], st[..., 3:])).max(axis=1)
-            rmax = np.sqrt(np.einsum("aki,aki->ak", st[..., :3], st[..., :3])).max(axis=1)
-            a_max = relative_accel_bound(*self._acc, rmax + speed * half * 2, speed + 1.0)
-            v_up = speed + a_max * half
-            tu = self.r_req + (v_up + a_max * dt / 2.0) * dt / 2.0       # >= fine threshold
-            tl = self.r_req + speed * dt / 2.0                           # <= fine threshold
-            vr = v_up + self.grid.max_moving_speed
-            thr_up[sl], thr_lo[sl], v_rel[sl] = tu, tl, vr
-            cutoff = float(np.max(tu + vr * half)) + 1.0
-            D = self.grid.clearance(st[..., :3], idx, cutoff=cutoff)   # (a, K+1)
-            reject[sl] = (D < tl[:, None]).any(axis=1)
-            ambiguous[sl] = (D < tu[:, None]).any(axis=1)
-            # intervals between consecutive evaluated samples still to prove
-            ka, kb = off[:, :-1], off[:, 1:]
-            bound = 0.5 * (D[:, :-1] + D[:, 1:] - vr[:, None] * (kb - ka) * dt)
-            todo = (kb - ka >= 2) & (bound < tu[:, None]) & ~reject[sl][:, None]
-            fi = np.flatnonzero(todo)
-            ai, ci = np.divmod(fi, todo.shape[1])
-            fo = fi + ai                                        # flat index in (a, K+1)
-            pend.append((s0 + ai, off.ravel()[fo], off.ravel()[fo + 1], D.ravel()[fo],
-                         D.ravel()[fo + 1]))
-        arc, ka, kb, Da, Db = (np.concatenate(x) for x in zip(*pend))
-        inner = np.arange(1, _FULL_SPLIT)
-        frac = np.array([1, 2, 3])
+        if A <= per:
+            reject, ambiguous, thr_up, thr_lo, v_rel, pend = self._screen_level0(
+                m0, steps, y_all, ks, stride)
+        else:
+            parts = [self._screen_level0(m0[s0:s0 + per], steps[s0:s0 + per],
+                                         y_all[s0:s0 + per], ks, stride)
+                     for s0 in range(0, A, per)]
+            reject, ambiguous, thr_up, thr_lo, v_rel = (
+                np.concatenate([q[n] for q in parts]) for n in range(5))
+            pend = [np.concatenate([q[5][n] + (s0 if n == 0 else 0)
+                                    for s0, q in zip(range(0, A, per), parts)])
+                    for n in range(5)]
+        arc, ka, kb, Da, Db = pend
+        half = stride * self.dt / 2.0
+        dt = self.dt
+        G3 = self._G3
         while len(arc):
             keep = ~reject[arc]
-            arc, ka, kb, Da, Db = arc[keep], ka[keep], kb[keep], Da[keep], Db[keep]
-            if len(arc) == 0:
-                break
+            if not keep.all():
+                arc, ka, kb, Da, Db = arc[keep], ka[keep], kb[keep], Da[keep], Db[keep]
+                if len(arc) == 0:
+                    break
             ln = kb - ka
             # intervals of <= _FULL_SPLIT steps: every inner sample at once (no further
             # level for them); longer ones: split in four (padding columns = kb: unused)
             full = ln <= _FULL_SPLIT
             if full.all():
-                pts = ka[:, None] + inner
+                pts = ka[:, None] + _INNER
             else:
-                quarter = np.concatenate([(ln[:, None] * frac) // 4,
-                                          np.broadcast_to(ln[:, None], (len(ln), len(inner) - 3))],
+                quarter = np.concatenate([(ln[:, None] * _FRAC) // 4,
+                                          np.broadcast_to(ln[:, None],
+                                                          (len(ln), len(_INNER) - 3))],
                                          axis=1)
-                pts = ka[:, None] + np.where(full[:, None], inner, quarter)
+                pts = ka[:, None] + np.where(full[:, None], _INNER, quarter)
             valid = pts < kb[:, None]
             pa = np.broadcast_to(arc[:, None], pts.shape)[valid]
             pk = pts[valid]
-            j = m0[pa] + pk
-            pos = np.einsum("nij,nj->ni", np.take(self.G[:, :3, :], j, axis=0),
-                            np.take(y_all, pa, axis=0))
-            cutoff = float(np.max(thr_up[pa] + v_rel[pa] * half)) + 1.0
-            d = self.grid.clearance(pos, j, cutoff=cutoff)
-            reject[pa[d < thr_lo[pa]]] = True
-            ambiguous[pa[d < thr_up[pa]]] = True
+            j = np.take(m0, pa) + pk
+            pos = np.matmul(np.take(G3, j, axis=0), np.take(y_all, pa, axis=0)[:, :, None])
+            tu_p = np.take(thr_up, pa)
+            cutoff = float(np.max(tu_p + np.take(v_rel, pa) * half)) + 1.0
+            d = self.grid.clearance(pos[:, :, 0], j, cutoff=cutoff)
+            reject[pa[d < np.take(thr_lo, pa)]] = True
+            ambiguous[pa[d < tu_p]] = True
+            if full.all():                      # every inner sample evaluated: done
+                break
             Dp = np.broadcast_to(Db[:, None], pts.shape).copy()
             Dp[valid] = d
             P = np.where(valid, pts, kb[:, None])
@@ -596,11 +591,56 @@ class PlanGrid:
             ii, ci = np.nonzero(todo)
             arc, ka, kb = arc[ii], lk[ii, ci], rk[ii, ci]
             Da, Db = BD[ii, ci], BD[ii, ci + 1]
-        ok = ~reject & ~ambiguous
-        fall = np.nonzero(ambiguous & ~reject)[0]
+        ok = ~(reject | ambiguous)
+        fall = np.flatnonzero(ambiguous & ~reject)
         if len(fall):
+            m0 = np.ascontiguousarray(m0)
             ok[fall] = self._arcs_clear_fine(m0, x_post, steps, fall)[fall]
         return ok
+
+    def _screen_level0(self, mm, stp, y, ks, stride):
+        """Level 0 of :meth:`arcs_clear_screened` for arcs leaving grid indices ``mm``
+        (a,) for ``stp`` (a,) steps with epoch states ``y`` (a,6) (= Ginv[m] x_post):
+        samples at offsets ``ks`` clipped to each arc's end. Returns reject, ambiguous,
+        the upper/lower thresholds and the relative speed bound (a,) each, and the
+        intervals still to prove (arc, ka, kb, D_a, D_b)."""
+        dt = self.dt
+        half = stride * dt / 2.0
+        a = len(stp)
+        off = np.minimum(ks, stp[:, None])                       # (a, K+1)
+        idx = off + mm[:, None]
+        K1 = off.shape[1]
+        # states (a, K+1, 6): one small matrix product per arc (BLAS)
+        st = np.matmul(np.take(self.G, idx, axis=0).reshape(a, K1 * 6, 6),
+                       y[:, :, None]).reshape(a, K1, 6)
+        sq = st.reshape(a, K1, 2, 3)
+        rmax, speed = np.sqrt(np.einsum("akci,akci->akc", sq, sq).max(axis=1)).T
+        # relative_accel_bound(rmax + speed * stride dt, speed + 1) with its
+        # coefficients precomputed
+        a_max = self._acc_v * (speed + 1.0) + self._acc_r * (rmax + speed * (2.0 * half))
+        v_up = speed + a_max * half
+        tu = self.r_req + (v_up + a_max * (dt / 2.0)) * (dt / 2.0)   # >= fine threshold
+        tl = self.r_req + speed * (dt / 2.0)                         # <= fine threshold
+        vr = v_up + self.grid.max_moving_speed
+        cutoff = float(np.max(tu + vr * half)) + 1.0
+        kg = self.grid
+        if kg._few:                                             # component-major input
+            comp = np.ascontiguousarray(st[..., :3].transpose(2, 0, 1)).reshape(3, -1)
+            D = kg.clearance_soa(comp, idx, (a, K1), cutoff)     # (a, K+1)
+        else:
+            D = kg.clearance(st[..., :3], idx, cutoff=cutoff)
+        reject = (D < tl[:, None]).any(axis=1)
+        ambiguous = (D < tu[:, None]).any(axis=1)
+        # intervals between consecutive evaluated samples still to prove
+        ka, kb = off[:, :-1], off[:, 1:]
+        bound = 0.5 * (D[:, :-1] + D[:, 1:] - vr[:, None] * (kb - ka) * dt)
+        todo = (kb - ka >= 2) & (bound < tu[:, None]) & ~reject[:, None]
+        fi = np.flatnonzero(todo)
+        ai = fi // (K1 - 1)
+        fo = fi + ai                                            # flat index in (a, K+1)
+        offr, Dr = off.ravel(), D.ravel()
+        return (reject, ambiguous, tu, tl, vr,
+                (ai, offr[fo], offr[fo + 1], Dr[fo], Dr[fo + 1]))
 
     def _gather(self, m0, x_post, steps, ks):
         """States (a,K,6) of arcs at offsets ks clipped to their ends, plus the end
@@ -742,7 +782,6 @@ class _Tree:
         self.depth = np.zeros(cap, int)
         self.kind = np.zeros(cap, int)
         self.steps = np.zeros(cap, int)
-        self._kd = None
 
     def add(self, pos, vel, j, cost, parent, dv, depth, kind, steps) -> int:
         if self.n == len(self.j):
@@ -754,16 +793,42 @@ class _Tree:
         self.parent[i], self.dv[i], self.depth[i] = parent, dv, depth
         self.kind[i], self.steps[i] = kind, steps
         self.n += 1
-        self._kd = None
         return i
 
+    def add_many(self, pos, vel, j, cost, parent, dv, depth, kind, steps) -> list[int]:
+        """Append n milestones at once (arrays of n rows, as in :meth:`add`); returns
+        their indices."""
+        n = len(j)
+        while self.n + n > len(self.j):
+            for name in ("pos", "vel", "j", "cost", "parent", "dv", "depth", "kind", "steps"):
+                arr = getattr(self, name)
+                setattr(self, name, np.concatenate([arr, np.zeros_like(arr)]))
+        sl = slice(self.n, self.n + n)
+        self.pos[sl], self.vel[sl], self.j[sl], self.cost[sl] = pos, vel, j, cost
+        self.parent[sl], self.dv[sl], self.depth[sl] = parent, dv, depth
+        self.kind[sl], self.steps[sl] = kind, steps
+        self.n += n
+        return list(range(sl.start, sl.stop))
+
     def neighbours(self, point, k: int) -> np.ndarray:
-        """Indices of the k nearest milestones to ``point`` (m), nearest first."""
-        if self._kd is None:
-            self._kd = cKDTree(self.pos[:self.n])
+        """Indices of the k nearest milestones to ``point`` (m) -- (3,) or (X,3) --
+        nearest first: (k,) or (X, k). Exact squared distances to every milestone (the
+        tree has at most a few hundred; faster than building a k-d tree every round)."""
+        pts = np.asarray(point, float)
+        one = pts.ndim == 1
+        pts = pts.reshape(-1, 3)
+        P = self.pos[:self.n]
         k = min(k, self.n)
-        _, ids = self._kd.query(point, k=k)
-        return np.atleast_1d(ids)
+        diff = pts[:, None, :] - P[None, :, :]
+        d2 = np.einsum("xni,xni->xn", diff, diff)
+        if k < self.n:
+            cand = np.argpartition(d2, k - 1, axis=1)[:, :k]
+        else:
+            cand = np.broadcast_to(np.arange(self.n), d2.shape)
+        # nearest first; equal distances by index
+        order = np.lexsort((cand, np.take_along_axis(d2, cand, axis=1)), axis=1)
+        ids = np.take_along_axis(cand, order, axis=1)
+        return ids[0] if one else ids
 
     def path(self, i: int) -> list[int]:
         out = []
@@ -893,7 +958,7 @@ class _Search:
         admissible flight time (no random draw) its row is shared by all milestones at
         the same m and computed once per request."""
         g, t = self.g, self.tree
-        nodes = np.unique(np.asarray(nodes, int))
+        nodes = np.asarray(nodes)
         top = int(nodes.max()) + 1 if len(nodes) else 0
         Q = self.pool_q
         if top > len(self.pool_n):                              # (rarely) grow
@@ -908,58 +973,90 @@ class _Search:
         nodes = nodes[self.pool_n[nodes] < 0]
         if len(nodes) == 0:
             return
-        new_m, new_steps, new_n = [], [], []                    # rows to compute
-        rows = np.zeros(len(nodes), int)
-        for r, i in enumerate(nodes):                           # RandomTime draws
-            m = int(t.j[i])
-            hi = min(self.p_edge_max, g.n_steps - m)
-            count = hi - self.p_min + 1
-            if count <= Q:                                      # every flight time
-                row = int(self.rows.of_m[m])
-                if row < 0:
+        nodes = np.unique(nodes)                                # sorted: RandomTime order
+        jn = t.j[nodes]
+        if self.shared_rows:
+            # every milestone's pool is every admissible flight time: rows by grid index
+            rows = self.rows.of_m[jn]
+            miss = rows < 0
+            if miss.any():
+                new_m = np.unique(jn[miss])
+                self.rows.of_m[new_m] = self.rows.n_rows + np.arange(len(new_m))
+                his = np.minimum(self.p_edge_max, g.n_steps - new_m)
+                self._add_rows(new_m, [np.arange(self.p_min, h + 1) for h in his.tolist()],
+                               np.maximum(his - self.p_min + 1, 0))
+                rows = self.rows.of_m[jn]
+        else:
+            new_m, new_steps, new_n = [], [], []                # rows to compute
+            rows = np.zeros(len(nodes), int)
+            for r, i in enumerate(nodes):                       # RandomTime draws
+                m = int(t.j[i])
+                hi = min(self.p_edge_max, g.n_steps - m)
+                count = hi - self.p_min + 1
+                if count <= Q:                                  # every flight time
+                    row = int(self.rows.of_m[m])
+                    if row < 0:
+                        row = self.rows.n_rows + len(new_m)
+                        self.rows.of_m[m] = row
+                        new_m.append(m)
+                        new_steps.append(np.arange(self.p_min, hi + 1) if count > 0
+                                         else np.zeros(0, int))
+                        new_n.append(max(count, 0))
+                else:
                     row = self.rows.n_rows + len(new_m)
-                    self.rows.of_m[m] = row
                     new_m.append(m)
-                    new_steps.append(np.arange(self.p_min, hi + 1) if count > 0
-                                     else np.zeros(0, int))
-                    new_n.append(max(count, 0))
-            else:
-                row = self.rows.n_rows + len(new_m)
-                new_m.append(m)
-                new_steps.append(np.sort(self.p_min + self.rng.choice(count, Q, replace=False)))
-                new_n.append(Q)
-            rows[r] = row
-        if new_m:
-            self._add_rows(np.array(new_m, int), new_steps, np.array(new_n, int))
+                    new_steps.append(np.sort(self.p_min
+                                             + self.rng.choice(count, Q, replace=False)))
+                    new_n.append(Q)
+                rows[r] = row
+            if new_m:
+                self._add_rows(np.array(new_m, int), new_steps, np.array(new_n, int))
         self.pool_row[nodes] = rows
-        self.pool_steps[nodes] = self.rows.steps[rows]
-        self.pool_sing[nodes] = self.rows.sing[rows]
-        self.pool_n[nodes] = self.rows.n[rows]
+        st = np.take(self.rows.steps, rows, axis=0)             # (n,Q)
+        pn = np.take(self.rows.n, rows)
+        self.pool_steps[nodes] = st
+        self.pool_sing[nodes] = np.take(self.rows.sing, rows, axis=0)
+        self.pool_n[nodes] = pn
         # w = Phi11 r_i and u = Phi21 r_i for all flight times: G[m+p] (Ginv[m][:, :3] r_i)
-        a = np.einsum("nij,nj->ni", g.Ginv[t.j[nodes], :, :3], t.pos[nodes])   # (n,6)
-        wu = np.empty((len(nodes), Q, 6))
-        for r, i in enumerate(nodes):
-            n_i = int(self.pool_n[i])
-            if n_i == 0:
-                wu[r] = 0.0
-                continue
-            st = self.pool_steps[i, :n_i]
-            j0 = int(t.j[i])
-            Gs = (g.G[j0 + st[0]:j0 + st[0] + n_i] if st[-1] - st[0] == n_i - 1
-                  else g.G[j0 + st])
-            wu[r, :n_i] = (Gs.reshape(-1, 6) @ a[r]).reshape(n_i, 6)
-            wu[r, n_i:] = 0.0
-        wu = wu.transpose(0, 2, 1)                              # (n,6,Q)
+        a = np.einsum("nij,nj->ni", g.Ginv[jn, :, :3], t.pos[nodes])   # (n,6)
+        n_grid = g.n_steps + 1
+        if n_grid <= 3 * Q:
+            # few grid times: G[j] a_r for every grid time j and node r as one matrix
+            # product (component-major: M[r, i, j]), then each node's flight times taken
+            M = a @ g.G_cm                                                 # (n, 6 n_grid)
+            valid = np.arange(Q) < pn[:, None]                             # (n,Q)
+            arr = jn[:, None] + st
+            if not valid.all():
+                arr = np.where(valid, arr, 0)
+            flat = ((np.arange(len(nodes)) * (6 * n_grid))[:, None, None]
+                    + (np.arange(6) * n_grid)[:, None] + arr[:, None, :])  # (n,6,Q)
+            wu = np.take(M, flat)                                           # (n,6,Q)
+            if not valid.all():
+                np.copyto(wu, 0.0, where=~valid[:, None, :])
+        else:
+            wu = np.empty((len(nodes), Q, 6))
+            for r, i in enumerate(nodes):
+                n_i = int(self.pool_n[i])
+                if n_i == 0:
+                    wu[r] = 0.0
+                    continue
+                st_i = self.pool_steps[i, :n_i]
+                j0 = int(t.j[i])
+                Gs = (g.G[j0 + st_i[0]:j0 + st_i[0] + n_i] if st_i[-1] - st_i[0] == n_i - 1
+                      else g.G[j0 + st_i])
+                wu[r, :n_i] = (Gs.reshape(-1, 6) @ a[r]).reshape(n_i, 6)
+                wu[r, n_i:] = 0.0
+            wu = wu.transpose(0, 2, 1)                          # (n,6,Q)
         self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq", np.take(self.rows.K, rows, axis=0),
-                                                  wu[:, :3])
+                                          wu[:, :3])
                                - t.vel[nodes][:, :, None])
         self.pool_u[nodes] = wu[:, 3:]
         # first-milestone cost without the burn: cost-to-come + k * flight time, for
         # flight times that leave room for a goal connection (Table 3, eq. 15)
-        base = t.cost[nodes][:, None] + (self.o.k_weight * g.dt) * self.pool_steps[nodes]
-        keep = ~self.pool_sing[nodes]
+        base = t.cost[nodes][:, None] + (self.o.k_weight * g.dt) * st
+        keep = jn[:, None] + st <= g.n_steps - self.p_min
+        keep &= ~self.pool_sing[nodes]
         keep &= (t.depth[nodes] + 3 <= self.o.max_impulses)[:, None]
-        keep &= t.j[nodes][:, None] + self.pool_steps[nodes] <= g.n_steps - self.p_min
         self.pool_base[nodes] = np.where(keep, base, np.inf)
 
     def _add_rows(self, m: np.ndarray, steps: list, n: np.ndarray) -> None:
@@ -1016,13 +1113,14 @@ class _Search:
         self.row_Kg[r] = K[:, :, 0] * gl[0] + K[:, :, 1] * gl[1] + K[:, :, 2] * gl[2]
         self.row_has_Kg[r] = True
 
-    def _pick_batch(self, J, par, steps, dv, end_pos, final_dv=None) -> np.ndarray:
+    def _pick_batch(self, J, par, dv, end_pos, final_dv=None) -> np.ndarray:
         """Per group (one x_rand, or one milestone's goal connection) the column of its
         least-J candidate whose arc and burns satisfy eqs. 13-14, or -1.
 
         Candidates as dense (G, C) arrays: cost J (inf = excluded, e.g. eq. 12 failed),
-        parent milestone ``par``, flight ``steps``; departure burn ``dv`` at the parent
-        as (G, k, 3, Q) with C = k Q (column c = neighbour c // Q, flight time c % Q);
+        parent milestones ``par`` (G, k) (flight steps: the parents' pools); departure
+        burn ``dv`` at the parent as (G, k, 3, Q) with C = k Q (column c = neighbour
+        c // Q, flight time c % Q);
         arrival points ``end_pos`` (G,3) and, for goal connections, the final burn
         ``final_dv`` (G, k, 3, Q) whose plume is checked at the arrival. Each group's
         candidates are checked lazily in J order in windows of ``check_chunk``, then
@@ -1043,7 +1141,7 @@ class _Search:
             rows = np.nonzero(open_)[0]
             if len(rows) == 0 or self._out_of_time():
                 return best
-            Jr = J[rows]
+            Jr = J if len(rows) == G else J[rows]
             if hi < C:
                 part = np.argpartition(Jr, hi - 1, axis=1)[:, :hi]
                 o = np.argsort(np.take_along_axis(Jr, part, axis=1), axis=1, kind="stable")
@@ -1056,15 +1154,16 @@ class _Search:
             gi = np.broadcast_to(rows[:, None], cols.shape)[live]
             ci = cols[live]
             cn, cq = np.divmod(ci, Q)
-            pn = par[gi, ci]
+            pn = par[gi, cn]
             jp = t.j[pn]
+            stp = self.pool_steps[pn, cq]
             if final_dv is None:
                 ok = g.plume_ok(t.pos[pn], dv[gi, cn, :, cq], jp)
             else:
                 n_c = len(gi)
                 both = g.plume_ok(np.concatenate([t.pos[pn], end_pos[gi]]),
                                   np.concatenate([dv[gi, cn, :, cq], final_dv[gi, cn, :, cq]]),
-                                  np.concatenate([jp, jp + steps[gi, ci]]))
+                                  np.concatenate([jp, jp + stp]))
                 ok = both[:n_c] & both[n_c:]
             k = np.nonzero(ok)[0]
             passes = [k]
@@ -1084,7 +1183,7 @@ class _Search:
                     continue
                 x_post = np.concatenate([t.pos[pn[kk]],
                                          t.vel[pn[kk]] + dv[gi[kk], cn[kk], :, cq[kk]]], axis=1)
-                res = g.arcs_clear_screened(jp[kk], x_post, steps[gi[kk], ci[kk]],
+                res = g.arcs_clear_screened(jp[kk], x_post, stp[kk],
                                             self.stride)
                 ok[kk] = res
                 if n_pass == 0 and len(passes) > 1:
@@ -1132,9 +1231,9 @@ class _Search:
         J = (t.cost[nodes][:, None] + np.abs(dv_dep).sum(1) + np.abs(dv_fin).sum(1)
              + (o.k_weight * g.dt) * steps)
         J = np.where(good, J, np.inf)
-        par = np.broadcast_to(nodes[:, None], J.shape)
         end = np.broadcast_to(self.goal[:3], (len(nodes), 3))
-        best = self._pick_batch(J, par, steps, dv_dep[:, None], end, final_dv=dv_fin[:, None])
+        best = self._pick_batch(J, nodes[:, None], dv_dep[:, None], end,
+                                final_dv=dv_fin[:, None])
         for gi in np.nonzero(best >= 0)[0]:
             c = best[gi]
             out[int(nodes[gi])] = _Solution(int(nodes[gi]), int(steps[gi, c]),
@@ -1166,7 +1265,7 @@ class _Search:
     def first_milestones(self, n: int) -> list[int]:
         """First_Milestone() (Table 3) for ``n`` samples x_rand at once, each against the
         tree as it stands (so none is another's parent). Per x_rand: neighbours N_n
-        (n_n nearest, cKDTree), N_s flight times per neighbour (RandomTime), the explicit
+        (n_n nearest), N_s flight times per neighbour (RandomTime), the explicit
         equation (eqs. 9-10), eq. 12, then the least-J feasible parent x_pn (V_pn) and
         ``t_fms = t_pn + t_j``. An x_rand without feasible parent is dropped (the paper's
         "sample a new x_rand"). Every x_rand counts as one iteration."""
@@ -1186,27 +1285,30 @@ class _Search:
         # the einsum reduction over j)
         Kx = np.matmul(np.take(self.rows.KT, rows, axis=0).reshape(X, k * 3 * Q, 3),
                        xr[:, :, None]).reshape(X, k, 3, Q)
-        dv = Kx + np.take(self.pool_cv, nb, axis=0)
-        steps = np.take(self.pool_steps, nb, axis=0)                        # (X,k,Q)
+        dv = np.add(Kx, np.take(self.pool_cv, nb, axis=0), out=Kx)
         # J = cost-to-come + |dV^-|_1 + k t (eq. 15) where eq. 12 holds and the flight
         # leaves room for the goal connection after the new milestone (pool_base)
-        J = np.take(self.pool_base, nb, axis=0) + np.abs(dv).sum(2)
-        J[np.einsum("xkiq,xkiq->xkq", dv, dv) > o.delta_v_max_mps ** 2] = np.inf
+        ad = np.abs(dv)
+        l1 = np.add(ad[:, :, 0], ad[:, :, 1])
+        l1 += ad[:, :, 2]
+        J = np.take(self.pool_base, nb, axis=0)
+        J += l1
+        np.copyto(J, np.inf, where=np.einsum("xkiq,xkiq->xkq", dv, dv) > o.delta_v_max_mps ** 2)
         J = J.reshape(X, k * Q)
-        par = np.broadcast_to(nb[:, :, None], (X, k, Q)).reshape(X, k * Q)
-        best = self._pick_batch(J, par, steps.reshape(X, k * Q), dv, xr)
-        new = []
-        for gi in np.nonzero(best >= 0)[0]:                     # V_pn empty: dropped
-            c = int(best[gi])
-            kk, q = divmod(c, Q)
-            pn = int(nb[gi, kk])                                        # x_pn
-            st = int(steps[gi, kk, q])
-            v_arr = (self.pool_u[pn, :, q] + self.rows.P22[self.pool_row[pn], :, :, q]
-                     @ (dv[gi, kk, :, q] + t.vel[pn]))                  # dV^+ eq. 10
-            new.append(t.add(xr[gi], v_arr, int(t.j[pn] + st), float(J[gi, c]), pn,
-                             dv[gi, kk, :, q], int(t.depth[pn] + 1), 1, st))
-            self.n_first += 1
-        return new
+        best = self._pick_batch(J, nb, dv, xr)
+        sel = np.flatnonzero(best >= 0)                         # V_pn empty: dropped
+        if len(sel) == 0:
+            return []
+        c = best[sel]
+        kk, q = np.divmod(c, Q)
+        pn = nb[sel, kk]                                                # x_pn
+        st = self.pool_steps[pn, q]
+        dvs = dv[sel, kk, :, q]                                         # (n,3)
+        v_arr = self.pool_u[pn, :, q] + np.einsum(                      # dV^+ eq. 10
+            "nij,nj->ni", self.rows.P22[self.pool_row[pn], :, :, q], dvs + t.vel[pn])
+        self.n_first += len(sel)
+        return t.add_many(xr[sel], v_arr, t.j[pn] + st, J[sel, c], pn, dvs,
+                          t.depth[pn] + 1, 1, st)
 
     def second_milestone(self, f: int) -> list[int]:
         """Second_Milestone(x_fms, dV_fms, t_fms) (Table 4): n_s splits of the verified
@@ -1230,12 +1332,9 @@ class _Search:
         m = jp + t_rand
         x = np.einsum("nij,nj->ni", g.G[m], np.einsum("nij,nj->ni", g.Ginv[jp], x_post))
         cost = t.cost[pn] + np.abs(t.dv[fs]).sum(1) + o.k_weight * t_rand * g.dt
-        out = []
-        for r in range(len(fs)):
-            out.append(t.add(x[r, :3], x[r, 3:], int(m[r]), float(cost[r]), int(pn[r]),
-                             t.dv[fs[r]], int(t.depth[pn[r]] + 1), 2, int(t_rand[r])))
-            self.n_second += 1
-        return out
+        self.n_second += len(fs)
+        return t.add_many(x[:, :3], x[:, 3:], m, cost, pn, t.dv[fs], t.depth[pn] + 1, 2,
+                          t_rand)
 
     def build_tree(self) -> None:
         """Build_Tree (Table 2), repeated until I solutions (Table 1) or a budget ends.
