@@ -155,8 +155,11 @@ def test_coordinator_executes_sequence_with_feedback_and_status(cell, tmp_path):
     cfg = tmp_path / "cell.yaml"
     cfg.write_text("/**:\n  ros__parameters:\n    use_sim_time: true\n"
                    "    cell: {num_robots: 2}\n"
+                   # at 400x: 0.5 s wall of lead, 0.15 s for a command to reach the
+                   # simulator (the cell's values; a loaded machine missed 20 s / 1 s)
                    "coordinator:\n  ros__parameters:\n    coordination:\n"
-                   "      min_separation_m: 3.0\n      lead_time_s: 20.0\n")
+                   "      min_separation_m: 3.0\n      lead_time_s: 200.0\n"
+                   "      dispatch_margin_s: 60.0\n")
     ctx = h.context
     sim = h.add(KinematicSim(context=ctx))
     planners = [h.add(StraightPlanner(r, context=ctx)) for r in DEPOTS]
@@ -280,7 +283,8 @@ def test_coordinator_drives_the_real_simulator(cell, tmp_path):
         # test checks the dispatch, not how fast a loaded machine plans
         "simulator:\n  ros__parameters:\n    sim: {rate: 100.0, tick_s: 1.0}\n"
         "coordinator:\n  ros__parameters:\n    coordination:\n"
-        "      min_separation_m: 2.0\n      lead_time_s: 100.0\n")
+        "      min_separation_m: 2.0\n      lead_time_s: 100.0\n"
+        "      dispatch_margin_s: 30.0\n")
     ctx = h.context
     over = [Parameter("config_file", value=str(cfg))]
     sim = h.add(SimulatorNode(context=ctx, parameter_overrides=over))
