@@ -29,6 +29,7 @@ sys.path.insert(0, str(ROOT))
 
 from truss_assembly.core.access import AccessOptions, access_report, access_sites  # noqa: E402
 from truss_assembly.core.config import load_cell_config  # noqa: E402
+from truss_assembly.core.planning import PlannerOptions  # noqa: E402
 from truss_assembly.core.sequencing import (  # noqa: E402
     Sequencer,
     fleet_from_config,
@@ -75,10 +76,13 @@ def main(argv=None) -> int:
             args.sequence_cache.write_bytes(pickle.dumps(res))
     t_seq = time.perf_counter() - t0
     order = [truss.strut_index(t.strut) for t in res.tasks]
+    # the robots' cone with the nodes' defaults (PlannerOptions'), as the sequencer reads it
     aopts = AccessOptions(
         clearance_m=args.clearance, corridor_m=args.corridor,
-        plume_length_m=0.0 if args.no_plume else cfg.get("robots.plume_length_m", 0.0),
-        plume_half_angle_rad=cfg.get("robots.plume_half_angle_rad", 0.2618))
+        plume_length_m=0.0 if args.no_plume else cfg.get(
+            "robots.plume_length_m", PlannerOptions.plume_length_m),
+        plume_half_angle_rad=cfg.get("robots.plume_half_angle_rad",
+                                     PlannerOptions.plume_half_angle_rad))
     robots = [t.robot for t in res.tasks]
     t0 = time.perf_counter()
     static = access_report(truss, order, truss.strut_sites(), aopts, robots=robots)
@@ -123,7 +127,7 @@ def run_inprocess(cfg, truss, res, sites, limit: int) -> None:
         coordination_options_from_config,
         planner_plan_function,
     )
-    from truss_assembly.core.planning import Planner, PlannerOptions
+    from truss_assembly.core.planning import Planner
 
     popts = PlannerOptions.from_cell_config(cfg)
     # the coordinator node's options (its parameters, one table in core)

@@ -228,33 +228,40 @@ class PlannerOptions:
             field = f"{prefix}{m.group(1)}" if m else (prefix.rstrip(".") or "planner")
             raise UserError(source, field, str(exc)) from None
 
-
     @classmethod
-    def from_cell_config(cls, cfg, shared: bool = True) -> PlannerOptions:
+    def from_cell_config(cls, cfg) -> PlannerOptions:
         """The options a planner node of cell config ``cfg`` (:class:`CellConfig`) runs
-        with: its ``planner.*`` parameters (section ``/**/planner`` or ``planner``) and,
-        with ``shared``, the cell-wide fields of :data:`CELL_PARAMETERS` from ``/**``
-        (orbit, robot radius, safety margin, plume cone). Errors are
-        :class:`UserError` naming the file and field, as the node reports them."""
+        with: its ``planner.*`` parameters (section ``/**/planner`` or ``planner``) over
+        the cell-wide fields of :data:`CELL_PARAMETERS` from ``/**`` (orbit, robot
+        radius, safety margin, plume cone). Errors are :class:`UserError` naming the
+        file and field, as the node reports them."""
         from truss_assembly.core.errors import UserError
 
         section = next((n for n in ("**/planner", "planner") if n in cfg.nodes), "planner")
         params = cfg.params_for(section)
-        for field_name, name in CELL_PARAMETERS.items():
-            if "planner." + field_name in params:
-                raise UserError(cfg.path, "planner." + field_name,
-                                f"set {name} in the /** section instead (shared with the "
-                                "other nodes)")
+        check_no_shared_planner_params(params, cfg.path)
         base = cls()
-        if shared:
-            try:
-                base = base.replace(**{f: cfg.get(name, getattr(base, f), kind=float)
-                                       for f, name in CELL_PARAMETERS.items()})
-            except ValueError as exc:
-                m = re.match(r"PlannerOptions\.(\w+)", str(exc))
-                raise UserError(cfg.path, CELL_PARAMETERS.get(m.group(1) if m else "", "/**"),
-                                str(exc)) from None
+        try:
+            base = base.replace(**{f: cfg.get(name, getattr(base, f), kind=float)
+                                   for f, name in CELL_PARAMETERS.items()})
+        except ValueError as exc:
+            m = re.match(r"PlannerOptions\.(\w+)", str(exc))
+            raise UserError(cfg.path, CELL_PARAMETERS.get(m.group(1) if m else "", "/**"),
+                            str(exc)) from None
         return cls.from_mapping(params, cfg.path, base=base, prefix="planner.")
+
+
+def check_no_shared_planner_params(params, source) -> None:
+    """Raise :class:`UserError` (``source``, field) when the planner parameters ``params``
+    (names or a mapping) set a cell-wide field as ``planner.<field>``: those come only
+    from ``/**`` (:data:`CELL_PARAMETERS`, one source with the other nodes)."""
+    from truss_assembly.core.errors import UserError
+
+    for field_name, name in CELL_PARAMETERS.items():
+        if "planner." + field_name in params:
+            raise UserError(source, "planner." + field_name,
+                            f"set {name} in the /** section instead (shared with the "
+                            "other nodes)")
 
 
 @dataclass(frozen=True)

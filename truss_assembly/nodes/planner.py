@@ -53,7 +53,13 @@ from truss_assembly_interfaces.srv import PlanTrajectory
 
 from truss_assembly.core.dynamics import MU_EARTH
 from truss_assembly.core.errors import UserError
-from truss_assembly.core.planning import CELL_PARAMETERS, REASONS, Planner, PlannerOptions
+from truss_assembly.core.planning import (
+    CELL_PARAMETERS,
+    REASONS,
+    Planner,
+    PlannerOptions,
+    check_no_shared_planner_params,
+)
 from truss_assembly.nodes import conversions as cv
 from truss_assembly.nodes.base import (
     CellNode,
@@ -112,11 +118,7 @@ class PlannerNode(CellNode):
                    read_only=True)
         self.param(_SHARED_FIELDS["plume_length_m"], defaults.plume_length_m,
                    "m, eq. 14 plume cone slant length", non_negative, read_only=True)
-        for field_name, shared in _SHARED_FIELDS.items():   # one source: /** only
-            if _P + field_name in self._file_params:
-                raise UserError(str(self.config_path), _P + field_name,
-                                f"set {shared} in the /** section instead (shared with the "
-                                "other nodes)")
+        check_no_shared_planner_params(self._file_params, str(self.config_path))
         self._option_names = [f.name for f in dataclasses.fields(PlannerOptions)
                               if f.name not in _SHARED_FIELDS]
         for name in self._option_names:

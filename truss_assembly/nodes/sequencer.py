@@ -212,9 +212,7 @@ class SequencerNode(CellNode):
             return None
         try:
             self._options(changes)
-            AccessOptions(**{n: changes.get(f"access.{n}", self.p(f"access.{n}"))
-                             for n in self._access_names},
-                          **{n: self.p(pn) for n, pn in _ACCESS_SHARED.items()})
+            self._access_options(changes)
         except (ValueError, TypeError) as exc:
             return str(exc)
         return None
@@ -273,8 +271,12 @@ class SequencerNode(CellNode):
             self.pub_sequence.publish(cv.sequence_msg(seq))
         return seq
 
-    def _access_options(self) -> AccessOptions:
-        return AccessOptions(**{n: self.p(f"access.{n}") for n in self._access_names},
+    def _access_options(self, changes: dict | None = None) -> AccessOptions:
+        """AccessOptions from the ``access.*`` parameters (``changes`` overlaid: a
+        parameter update being validated) and the robots' shared exhaust cone."""
+        changes = changes or {}
+        return AccessOptions(**{n: changes.get(f"access.{n}", self.p(f"access.{n}"))
+                                for n in self._access_names},
                              **{n: self.p(pn) for n, pn in _ACCESS_SHARED.items()})
 
     def _publish_sites(self, result) -> None:
