@@ -128,6 +128,11 @@ def test_parameter_validation(ros, tmp_path):
     assert not r.successful and "install_time_s" in r.reason
     assert not node.set_parameters([Parameter("cell.truss_file", value="x.yaml")])[0].successful
     assert node.set_parameters([Parameter("aco.ants", value=4)])[0].successful
+    # access.* updates are checked by AccessOptions (the one the sequencer builds)
+    r = node.set_parameters([Parameter("access.corridor_m", value=-1.0)])[0]
+    assert not r.successful and "corridor_m" in r.reason
+    assert node.set_parameters([Parameter("access.corridor_m", value=1.2)])[0].successful
+    assert node._access_options().corridor_m == 1.2
     with pytest.raises(UserError, match="sequencer.solver"):
         _sequencer(ros, **{"sequencer.solver": "simplex"})
     missing = str(tmp_path / "none.yaml")
