@@ -281,3 +281,25 @@ def test_grid_cache_shared_between_requests_gives_the_same_plans():
     for k in range(Planner.CACHE_ENTRIES + 2):                # other t0: bounded LRU
         warm.plan([0.0, -10, 0, 0, 0, 0], [0.0, 10, 0, 0, 0, 0], 700.0 + k)
     assert len(warm._cache) == Planner.CACHE_ENTRIES
+
+
+@pytest.mark.parametrize("dt", [2.0, 0.5])
+def test_deferred_goal_tests_give_the_plans_of_testing_every_batch(monkeypatch, dt):
+    """Build_Tree may defer the goal tests of new milestones (while even all of them
+    succeeding could not complete I solutions); the tree, the feasible count and the plan
+    equal testing after every batch -- also where RandomTime draws pools (dt = 0.5 s:
+    more admissible flight times than N_s)."""
+    import truss_assembly.core.planning as planning
+    o = OPT.replace(dt_s=dt, t_max_s=250.0, max_first_milestones=60, n_solutions=10_000,
+                    time_budget_s=60.0)
+    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 6.0)])
+    args = ([-4.0, -18, 0, 0, 0, 0], [4.0, 18, 0, 0, 0, 0], 600.0)
+    deferred = Planner(o).plan(*args, keepouts=ko, rng=np.random.default_rng(4))
+    monkeypatch.setattr(planning, "_GOAL_BATCH", 1)
+    every = Planner(o).plan(*args, keepouts=ko, rng=np.random.default_rng(4))
+    assert deferred.success and every.success
+    assert deferred.feasible_count == every.feasible_count > 1
+    assert (deferred.n_first, deferred.n_second) == (every.n_first, every.n_second)
+    assert_allclose(deferred.unrefined_delta_v, every.unrefined_delta_v, rtol=0, atol=0)
+    assert_allclose(deferred.impulse_dvs, every.impulse_dvs, rtol=0, atol=0)
+    assert_allclose(deferred.impulse_times, every.impulse_times, rtol=0, atol=0)

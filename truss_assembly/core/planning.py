@@ -87,6 +87,9 @@ _FULL_SPLIT = 16
 _SPLIT_GROUPS = 4
 # inner sample offsets of a fully split screen interval, quarter points of a longer one
 _INNER = np.arange(1, _FULL_SPLIT)
+# new milestones whose goal tests may wait to be done together (_Search.build_tree);
+# bounded so that a time budget ending mid-search leaves few of them untested
+_GOAL_BATCH = 128
 _FRAC = np.array([1, 2, 3])
 
 REASONS = {
@@ -1352,26 +1355,41 @@ class _Search:
         o = self.o
         self._try_goals([0])
         batch = 1
-        while len(self.solutions) < o.n_solutions:
-            if self.n_first >= o.max_first_milestones:
-                self.stop_reason = self.stop_reason or "milestones_exhausted"
-                return
-            if self._out_of_time():
-                self.stop_reason = "budget_exhausted"
-                return
-            if self.iterations >= self.max_iterations:
-                self.stop_reason = "iterations_exhausted"
-                return
-            n = min(batch, o.max_first_milestones - self.n_first,
-                    self.max_iterations - self.iterations)
-            firsts = self.first_milestones(n)
-            new = firsts + self.second_milestones(firsts)
-            if new:
-                self._try_goals(new)
-            if self._out_of_time() and len(self.solutions) < o.n_solutions:
-                self.stop_reason = "budget_exhausted"
-                return
-            batch = min(2 * batch, o.milestone_batch)
+        # Goal tests of new milestones are deferred (up to _GOAL_BATCH of them) while
+        # even all of them succeeding could not complete I solutions: the loop would go
+        # on either way, so the tree, the solutions and the stop are the same as testing
+        # after every batch, in fewer, larger batches (fewer numpy calls). Pools are
+        # still computed when a milestone is added, so RandomTime draws keep their order.
+        pending: list[int] = []
+        try:
+            while len(self.solutions) < o.n_solutions:
+                if self.n_first >= o.max_first_milestones:
+                    self.stop_reason = self.stop_reason or "milestones_exhausted"
+                    return
+                if self._out_of_time():
+                    self.stop_reason = "budget_exhausted"
+                    return
+                if self.iterations >= self.max_iterations:
+                    self.stop_reason = "iterations_exhausted"
+                    return
+                n = min(batch, o.max_first_milestones - self.n_first,
+                        self.max_iterations - self.iterations)
+                firsts = self.first_milestones(n)
+                new = firsts + self.second_milestones(firsts)
+                if new:
+                    self._ensure_pools(np.asarray(new))
+                    pending += new
+                if (len(self.solutions) + len(pending) >= o.n_solutions
+                        or len(pending) >= _GOAL_BATCH):
+                    self._try_goals(pending)
+                    pending = []
+                if self._out_of_time() and len(self.solutions) < o.n_solutions:
+                    self.stop_reason = "budget_exhausted"
+                    return
+                batch = min(2 * batch, o.milestone_batch)
+        finally:
+            if pending:                 # (past the deadline _pick_batch stops at once)
+                self._try_goals(pending)
 
     def solution_plan(self, sol: _Solution) -> tuple[np.ndarray, np.ndarray, int]:
         """(impulse grid indices, impulses (n,3), end index) of a solution: the burns at
