@@ -303,3 +303,43 @@ def test_deferred_goal_tests_give_the_plans_of_testing_every_batch(monkeypatch, 
     assert_allclose(deferred.unrefined_delta_v, every.unrefined_delta_v, rtol=0, atol=0)
     assert_allclose(deferred.impulse_dvs, every.impulse_dvs, rtol=0, atol=0)
     assert_allclose(deferred.impulse_times, every.impulse_times, rtol=0, atol=0)
+
+
+def _verify_by_segments(grid, x0, idx, dvs, j_end):
+    """Reference for PlanGrid.verify's keep-out part: each coasting segment propagated on
+    its own (arc_states) and padded by its own arc_pad."""
+    post = grid.plan_states(x0, idx, dvs, j_end)
+    bounds = sorted(set([0] + [int(m) for m in idx if m <= j_end] + [j_end]))
+    margin, bad = np.inf, []
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        seg = grid.arc_states(a, post[a][None, :], np.array([b - a]))[0]
+        slack = (grid.grid.clearance(seg[:, :3], a + np.arange(len(seg))) - grid.r_req
+                 - grid.arc_pad(seg[None])[0])
+        margin = min(margin, float(slack.min()))
+        bad.extend((a + np.nonzero(slack < 0)[0]).tolist())
+    return margin, np.unique(np.array(bad, int))
+
+
+def test_plan_verification_equals_checking_each_segment_on_its_own():
+    """verify() checks all coasting segments in one pass; random multi-burn plans past a
+    sphere, a strut and a moving robot give the same margins and the same bad samples as
+    propagating and padding every segment separately."""
+    other = MovingSphere([600.0, 800.0], [(-10.0, 0.0, 0.0), (10.0, 0.0, 0.0)], 0.5)
+    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 5.0)],
+                        capsules=[((-3.0, 8.0, -4.0), (-3.0, 8.0, 4.0), 0.05)], moving=[other])
+    grid = PlanGrid(PLANNER.orbit, OPT, 600.0, ko, 200)
+    rng = np.random.default_rng(7)
+    n_bad = 0
+    for _ in range(40):
+        j_end = int(rng.integers(20, 200))
+        idx = np.unique(np.concatenate([[0], rng.integers(0, j_end + 1, rng.integers(1, 6)),
+                                        [j_end]]))
+        dvs = rng.normal(0.0, 0.08, (len(idx), 3))
+        x0 = np.concatenate([rng.uniform(-9, 9, 3), rng.normal(0.0, 0.1, 3)])
+        ver = grid.verify(x0, np.zeros(6), idx, dvs, j_end)
+        margin, bad = _verify_by_segments(grid, x0, idx, dvs, j_end)
+        assert_allclose(ver.min_margin_m, margin, rtol=0, atol=1e-9)
+        assert np.array_equal(ver.bad_samples, bad)
+        assert ver.collision_free == (len(bad) == 0)
+        n_bad += len(bad) > 0
+    assert 5 < n_bad < 35                         # both outcomes exercised

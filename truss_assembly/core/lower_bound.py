@@ -314,9 +314,9 @@ def _solve_lp(grid, x0, goal, imp, j_end, lin_states, samples, pad_extra, act,
     A_eq = np.hstack([E, -E])
     # |u_i|_1 <= delta_v_max
     L1 = np.zeros((n, 6 * n))
-    for i in range(n):
-        L1[i, 3 * i:3 * i + 3] = 1.0
-        L1[i, 3 * n + 3 * i:3 * n + 3 * i + 3] = 1.0
+    burn, col = np.repeat(np.arange(n), 3), np.arange(3 * n)
+    L1[burn, col] = 1.0                                       # u+ of burn i
+    L1[burn, 3 * n + col] = 1.0                               # u- of burn i
     A_ub = [L1]
     b_ub = [np.full(n, o.delta_v_max_mps)]
     rows = _lp_rows(grid, x0, lin_states, samples, j_end, pad_extra, act) \
@@ -324,7 +324,7 @@ def _solve_lp(grid, x0, goal, imp, j_end, lin_states, samples, pad_extra, act,
     if rows is not None:
         nrm, q, rad, s = rows
         Hn = np.einsum("ri,rij->rj", nrm, grid.G[s][:, :3, :])   # (R,6)
-        coef = np.einsum("rj,njk->rnk", Hn, B)                   # (R,n,3)
+        coef = (Hn @ E).reshape(len(s), n, 3)                    # Hn B_i for every burn i
         coef *= (imp[None, :] <= s[:, None])[..., None]
         coef = coef.reshape(len(s), 3 * n)
         rhs = Hn @ x0 - np.einsum("ri,ri->r", nrm, q) - rad

@@ -697,11 +697,16 @@ class PlanGrid:
     def plan_states(self, x0: np.ndarray, idx: np.ndarray, dvs: np.ndarray,
                     j_end: int) -> np.ndarray:
         """Post-burn states (j_end+1, 6) of a plan at grid indices 0..j_end."""
-        y = np.zeros((j_end + 1, 6))
-        y[:] = x0 @ self.Ginv[0].T
-        inc = np.einsum("nij,nj->ni", self.GinvB[idx], dvs)    # (n, 6)
-        for m, d in zip(idx, inc):
-            y[m:] += d
+        # epoch-equivalent state y_j = Ginv[0] x0 + sum_{idx_i <= j} Ginv[idx_i] B dv_i as a
+        # running sum of the increments (the same additions, in the same order, as adding
+        # each increment to every later row)
+        d = np.zeros((j_end + 1, 6))
+        d[0] = x0 @ self.Ginv[0].T
+        idx = np.asarray(idx, int)
+        inside = idx <= j_end
+        np.add.at(d, idx[inside], np.einsum("nij,nj->ni", self.GinvB[idx[inside]],
+                                            np.asarray(dvs, float)[inside]))
+        y = np.cumsum(d, axis=0)
         return np.einsum("jik,jk->ji", self.G[:j_end + 1], y)
 
     def verify(self, x0, goal, idx, dvs, j_end: int, goal_tol_m: float = 1e-6,
@@ -718,22 +723,35 @@ class PlanGrid:
         post = self.plan_states(x0, idx, dvs, j_end)
         goal_ok = bool(np.linalg.norm(post[-1, :3] - goal[:3]) <= goal_tol_m
                        and np.linalg.norm(post[-1, 3:] - goal[3:]) <= goal_tol_mps)
-        # coasting segments between consecutive burn indices
-        bounds = sorted(set([0] + [int(m) for m in idx if m <= j_end] + [j_end]))
+        # coasting segments [a_k, b_k] between consecutive burn indices, all at once: the
+        # positions are the plan's at every grid index, a segment's velocities its post-burn
+        # ones on [a_k, b_k) and the pre-burn one at b_k; each segment padded by its own
+        # conservative pad (arc_pad), a sample shared by two segments by the larger one
+        starts = np.unique(np.concatenate([[0], idx[idx < j_end]]))
         min_clear = np.inf
         min_margin = np.inf
-        bad = []
-        if not self.keepouts.empty:
-            for a, b in zip(bounds[:-1], bounds[1:]):
-                if b <= a:
-                    continue
-                seg = self.arc_states(a, post[a][None, :], np.array([b - a]))[0]
-                clear = self.grid.clearance(seg[:, :3], a + np.arange(len(seg)))
-                pad = self.arc_pad(seg[None])[0]
-                slack = clear - self.r_req - pad
-                min_clear = min(min_clear, float(clear.min()) - o.robot_radius_m)
-                min_margin = min(min_margin, float(slack.min()))
-                bad.extend((a + np.nonzero(slack < 0)[0]).tolist())
+        bad = np.zeros(0, int)
+        if not self.keepouts.empty and j_end > 0:
+            ends = np.append(starts[1:], j_end)
+            burn = np.zeros((j_end + 1, 3))
+            inside = idx <= j_end
+            burn[idx[inside]] = dvs[inside]
+            v_post = np.sqrt(np.einsum("ji,ji->j", post[:, 3:], post[:, 3:]))
+            v_pre = post[:, 3:] - burn
+            v_pre = np.sqrt(np.einsum("ji,ji->j", v_pre, v_pre))
+            r = np.sqrt(np.einsum("ji,ji->j", post[:, :3], post[:, :3]))
+            speed = np.maximum(np.maximum.reduceat(v_post[:j_end], starts), v_pre[ends])
+            rmax = np.maximum(np.maximum.reduceat(r[:j_end], starts), r[ends])
+            a_max = relative_accel_bound(*self._acc, rmax, speed)
+            pad = (speed + a_max * self.dt / 2.0) * self.dt / 2.0            # (segments,)
+            seg = np.searchsorted(starts, np.arange(j_end + 1), side="right") - 1
+            pad_at = pad[seg]
+            pad_at[starts[1:]] = np.maximum(pad_at[starts[1:]], pad[:-1])
+            clear = self.grid.clearance(post[:, :3], np.arange(j_end + 1))
+            slack = clear - self.r_req - pad_at
+            min_clear = float(clear.min()) - o.robot_radius_m
+            min_margin = float(slack.min())
+            bad = np.flatnonzero(slack < 0)
         # plume of every non-zero burn at its (post-burn) position
         live = norms > 1e-12
         gaps = np.full(len(idx), np.inf)
@@ -742,10 +760,10 @@ class PlanGrid:
                                                    o.plume_half_angle_rad, o.plume_length_m)
         bad_burns = np.nonzero(gaps < o.plume_margin_m)[0]
         return Verification(
-            delta_v_ok=dv_ok, collision_free=not bad, plume_free=len(bad_burns) == 0,
-            goal_ok=goal_ok, min_clearance_m=float(min_clear), min_margin_m=float(min_margin),
+            delta_v_ok=dv_ok, collision_free=len(bad) == 0, plume_free=len(bad_burns) == 0,
+            goal_ok=goal_ok, min_clearance_m=min_clear, min_margin_m=min_margin,
             min_plume_gap_m=float(gaps.min()) if len(gaps) else float("inf"),
-            max_dv_mps=max_dv, bad_samples=np.unique(np.array(bad, int)),
+            max_dv_mps=max_dv, bad_samples=bad,
             bad_burns=bad_burns)
 
 
