@@ -89,7 +89,7 @@ _SPLIT_GROUPS = 4
 _INNER = np.arange(1, _FULL_SPLIT)
 # new milestones whose goal tests may wait to be done together (_Search.build_tree);
 # bounded so that a time budget ending mid-search leaves few of them untested
-_GOAL_BATCH = 128
+_GOAL_BATCH = 256
 _FRAC = np.array([1, 2, 3])
 
 REASONS = {
