@@ -1099,10 +1099,11 @@ class _Search:
         rt.grow(need)
         st = np.full((R, Q), self.p_min)
         pb = np.empty((R, Q, 6, 3))
-        if np.any(n < Q):
-            pb[n < Q] = np.eye(6, 3)                            # harmless filler (masked)
+        filler = np.eye(6, 3)                                   # harmless (masked below)
         for r, s_ in enumerate(steps):
             k = len(s_)
+            if k < Q:
+                pb[r, k:] = filler
             if k == 0:
                 continue
             st[r, :k] = s_
