@@ -78,7 +78,7 @@ __all__ = ["PlannerOptions", "PlanResult", "Planner", "PlanGrid", "Verification"
            "REASONS"]
 
 # first-level sample spacing (s) of the adaptive arc screen (PlanGrid.arcs_clear_screened)
-_SCREEN_STRIDE_S = 16.0
+_SCREEN_STRIDE_S = 24.0
 # unproven screen intervals of at most this many grid steps get every inner sample in one
 # level (fewer numpy calls per screen; the same answer)
 _FULL_SPLIT = 16
