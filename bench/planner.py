@@ -86,25 +86,31 @@ def table7(seed: int, dts, repeat: int = 3) -> None:
           "'feasible results'). Ratio = paper solution time / ours (wall clock; "
           "CPU = this process's CPU time, one BLAS thread). Times are the median of "
           f"{repeat} identical runs (same seed, same plans) against a shared machine's "
-          "noise.\n")
+          "noise. 'search' = the tree search alone (Tables 1-4, wall clock, the part the "
+          "paper's solution time measures; the rest is our LP floor, refinement and "
+          "checks).\n")
     print("| dt (s) | paper t (s) | paper feasible | paper time (s) | feasible | "
-          "time, 3 robots (s) | CPU (s) | per robot (s) | ratio | ratio (CPU) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "time, 3 robots (s) | CPU (s) | search (s) | per robot (s) | ratio | "
+          "ratio (CPU) | ratio (search) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for dt in dts:
         o = sc.options.replace(dt_s=dt, time_budget_s=600.0)
-        walls, cpus = [], []
+        walls, cpus, searches = [], [], []
         for _ in range(max(1, repeat)):
             t = time.perf_counter()
             c0 = time.process_time()
             res = plan_scenario(sc, seed=seed, options=o)
             walls.append(time.perf_counter() - t)
             cpus.append(time.process_time() - c0)
+            searches.append(sum(r.search_time_s for r in res))
         el = float(np.median(walls))
         cp = float(np.median(cpus))
+        se = float(np.median(searches))
         pt, pf, ps = PAPER_T7[dt]
         feas = ", ".join(str(r.feasible_count) for r in res)
         print(f"| {dt} | {pt} | {', '.join(map(str, pf))} | {ps} | {feas} | {el:.2f} | "
-              f"{cp:.2f} | {el / 3:.2f} | {ps / el:.0f}x | {ps / cp:.0f}x |")
+              f"{cp:.2f} | {se:.2f} | {el / 3:.2f} | {ps / el:.0f}x | {ps / cp:.0f}x | "
+              f"{ps / se:.0f}x |")
     print()
 
 

@@ -51,6 +51,8 @@ def check_against_truth(planner, res, keepouts, fine=10):
     assert res.lower_bound_delta_v <= res.delta_v + 1e-9
     assert res.lower_bound_delta_v <= res.unrefined_delta_v + 1e-9
     assert res.delta_v <= res.unrefined_delta_v + 1e-9
+    assert 0 < res.search_time_s and 0 <= res.refine_time_s
+    assert res.search_time_s + res.refine_time_s <= res.planning_time_s
     return X
 
 
@@ -195,6 +197,8 @@ robots:
                     "feasible_count"):
             assert key in p
         assert p["lower_bound_delta_v_mps"] <= p["delta_v_mps"] + 1e-9
+        assert 0 < p["search_time_s"] and 0 <= p["refine_time_s"]
+        assert p["search_time_s"] + p["refine_time_s"] <= p["planning_time_s"]
         assert abs(sum(abs(v) for i in p["impulses"] for v in i["dv"])
                    - p["delta_v_mps"]) < 1e-9
     assert d["plans"][0]["impulses"][0]["t"] == 600.0

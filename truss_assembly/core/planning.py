@@ -314,7 +314,9 @@ class PlanResult:
     sample_times (K,) s and sample_states (K,6): the plan every dt (post-burn at burns).
     feasible_count: milestones from which a feasible goal connection was found (paper's
     "feasible trajectories"); n_first/n_second: milestones added; iterations: x_rand
-    samples; planning_time_s: wall time.
+    samples; planning_time_s: wall time (s) of the whole request, of which
+    search_time_s is the tree search (Tables 1-4, the part the paper's solution times
+    measure) and refine_time_s the LP refinement (the LP floor and the checks are the rest).
     """
 
     success: bool
@@ -341,6 +343,8 @@ class PlanResult:
     iterations: int = 0
     refine_steps: int = 0
     planning_time_s: float = 0.0
+    search_time_s: float = 0.0
+    refine_time_s: float = 0.0
     feasible: bool = False
     delta_v_ok: bool = False
     collision_free: bool = False
@@ -374,6 +378,8 @@ class PlanResult:
             "lower_bound_delta_v_mps": f(self.lower_bound_delta_v),
             "unrefined_delta_v_mps": f(self.unrefined_delta_v),
             "planning_time_s": f(self.planning_time_s),
+            "search_time_s": f(self.search_time_s),
+            "refine_time_s": f(self.refine_time_s),
             "feasible_count": int(self.feasible_count),
             "first_milestones": int(self.n_first),
             "second_milestones": int(self.n_second),
@@ -1546,9 +1552,11 @@ class Planner:
                          rows=entry.get("rows"))
         if search.shared_rows:
             entry["rows"] = search.rows
+        t_search = time.perf_counter()
         search.build_tree()
         stats = dict(feasible_count=search.feasible_count, n_first=search.n_first,
-                     n_second=search.n_second, iterations=search.iterations)
+                     n_second=search.n_second, iterations=search.iterations,
+                     search_time_s=time.perf_counter() - t_search)
         if not search.solutions:
             return fail(search.stop_reason or "milestones_exhausted", **stats)
         best = min(search.solutions, key=lambda s: s.cost_j)
@@ -1560,9 +1568,11 @@ class Planner:
         dv0 = float(np.abs(dvs).sum())
         steps = 0
         lb = grid.lower_bound(start, goal, j_end, o.lower_bound_grid).value
+        t_refine = time.perf_counter()
         if o.refine and dv0 > lb * (1.0 + 1e-3):
             idx, dvs, ver, steps = refine_plan(grid, start, goal, idx, dvs, j_end, ver,
                                                deadline=t_start + budget)
+        refine_s = time.perf_counter() - t_refine
         dv = float(np.abs(dvs).sum())
         states = grid.plan_states(start, idx, dvs, j_end)
         return PlanResult(
@@ -1570,7 +1580,7 @@ class Planner:
             flight_time_s=T, delta_v=dv, delta_v_max_used=ver.max_dv_mps,
             cost_j=dv + o.k_weight * T, lower_bound_delta_v=lb, unrefined_delta_v=dv0,
             unrefined_cost_j=dv0 + o.k_weight * T, sample_times=grid.times[:j_end + 1],
-            sample_states=states, refine_steps=steps,
+            sample_states=states, refine_steps=steps, refine_time_s=refine_s,
             planning_time_s=time.perf_counter() - t_start, feasible=ver.feasible,
             delta_v_ok=ver.delta_v_ok, collision_free=ver.collision_free,
             plume_free=ver.plume_free, min_clearance_m=ver.min_clearance_m, **stats, **base)
