@@ -87,10 +87,10 @@ _FULL_SPLIT = 16
 _SPLIT_GROUPS = 4
 # inner sample offsets of a fully split screen interval, quarter points of a longer one
 _INNER = np.arange(1, _FULL_SPLIT)
+_FRAC = np.array([1, 2, 3])
 # new milestones whose goal tests may wait to be done together (_Search.build_tree);
 # bounded so that a time budget ending mid-search leaves few of them untested
 _GOAL_BATCH = 256
-_FRAC = np.array([1, 2, 3])
 
 REASONS = {
     "": "a plan was found",
