@@ -168,12 +168,13 @@ coordinator:
       replan_seeds: 3                         # planner attempts per departure time
       delay_step_s: 20.0                      # s, departure delay step after failures
       max_delays: 6                           # delays tried
-      lead_time_s: 200.0                      # s sim time between now and a departure
-                                              # (0.5 s wall at rate 400; doubled on retries)
+      lead_time_s: 300.0                      # s sim time between now and a departure
+                                              # (0.75 s wall at rate 400; doubled on retries)
       turnaround_s: 20.0                      # s between an installation end or arrival and
                                               # the robot's next departure
-      dispatch_margin_s: 60.0                 # s sim time a command precedes its action
-                                              # (0.15 s wall at rate 400)
+      dispatch_margin_s: 160.0                # s sim time a command precedes its action
+                                              # (0.4 s wall at rate 400: a loaded 2-core
+                                              # machine took > 0.15 s to deliver one)
       keep_out_horizon_s: 450.0               # s of other robots' tracks sent as keep-outs
                                               # (a transfer lasts <= planner t_max_s 400 s);
                                               # also: struts installed later than departure
