@@ -931,7 +931,10 @@ class Coordinator(CellNode):
                 return
             self._last_status_key = key
             st = cv.StatusData(t_s=max(now, 0.0), phase=self.phase,
-                               struts_total=len(m.tasks) if m else self._last_total,
+                               # (the mission read under the lock, with the phase: one
+                               # starting just now is not reported with the last total)
+                               struts_total=(len(self.mission.tasks) if self.mission
+                                             else self._last_total),
                                assembled_strut_ids=list(self.installed))
             st.total_delta_v_mps = float(sum(s.delta_v_spent_mps for s in self.states.values()))
             if m is not None and m.scheduler is not None:
