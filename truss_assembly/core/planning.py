@@ -503,6 +503,11 @@ class PlanGrid:
         """Conservative sampling pad (m) per arc (A,) from its sampled states (A,L,6)."""
         speed = np.sqrt(np.einsum("ali,ali->al", states[..., 3:], states[..., 3:])).max(axis=1)
         rmax = np.sqrt(np.einsum("ali,ali->al", states[..., :3], states[..., :3])).max(axis=1)
+        return self.pad_from(rmax, speed)
+
+    def pad_from(self, rmax, speed) -> np.ndarray:
+        """Conservative sampling pad (m) of arcs whose samples stay within ``rmax`` (m) of
+        the target at speeds <= ``speed`` (m/s): ``(v + a_max dt/2) dt/2``."""
         a_max = relative_accel_bound(*self._acc, rmax, speed)
         return (speed + a_max * self.dt / 2.0) * self.dt / 2.0
 
@@ -748,8 +753,7 @@ class PlanGrid:
             r = np.sqrt(np.einsum("ji,ji->j", post[:, :3], post[:, :3]))
             speed = np.maximum(np.maximum.reduceat(v_post[:j_end], starts), v_pre[ends])
             rmax = np.maximum(np.maximum.reduceat(r[:j_end], starts), r[ends])
-            a_max = relative_accel_bound(*self._acc, rmax, speed)
-            pad = (speed + a_max * self.dt / 2.0) * self.dt / 2.0            # (segments,)
+            pad = self.pad_from(rmax, speed)                                 # (segments,)
             seg = np.searchsorted(starts, np.arange(j_end + 1), side="right") - 1
             pad_at = pad[seg]
             pad_at[starts[1:]] = np.maximum(pad_at[starts[1:]], pad[:-1])
