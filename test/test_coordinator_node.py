@@ -279,15 +279,16 @@ def test_coordinator_drives_the_real_simulator(cell, tmp_path):
         "/**:\n  ros__parameters:\n    use_sim_time: true\n    cell: {num_robots: 3}\n"
         "    orbit: {semi_major_axis_m: 7200000.0, eccentricity: 0.1}\n"
         "    robots: {depot_positions_m: [-8.0, -8.0, 0.0, 8.0, -8.0, 0.0, 0.0, -10.0, 6.0]}\n"
-        # lead 300 s sim at 100x = 3 s wall for a plan, margin 1 s wall: the core planner
-        # services run in this process, so a plan computing for the next task holds up
-        # the coordinator's dispatch (0.24 s wall was seen on a slow 2-core machine with
-        # lead 100 s / margin 30 s); the test checks the dispatch, not how fast a loaded
-        # machine plans
+        # The core planner services run in this process: a plan for the next task (up to
+        # its 1 s budget = 100 s sim at 100x) can hold up the coordinator's dispatch, which
+        # fails a transfer later than margin / 2 before its departure -- so margin / 2 >
+        # 100 s, and the lead covers the margin plus planning (lead 100 / margin 30 and
+        # 300 / 100 both failed on a slow 2-core machine). The test checks the dispatch,
+        # not how fast a loaded machine plans.
         "simulator:\n  ros__parameters:\n    sim: {rate: 100.0, tick_s: 1.0}\n"
         "coordinator:\n  ros__parameters:\n    coordination:\n"
-        "      min_separation_m: 2.0\n      lead_time_s: 300.0\n"
-        "      dispatch_margin_s: 100.0\n")
+        "      min_separation_m: 2.0\n      lead_time_s: 600.0\n"
+        "      dispatch_margin_s: 300.0\n")
     ctx = h.context
     over = [Parameter("config_file", value=str(cfg))]
     sim = h.add(SimulatorNode(context=ctx, parameter_overrides=over))
