@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from truss_assembly.core import planning
 from truss_assembly.core.dynamics import propagate_nonlinear
 from truss_assembly.core.geometry import KeepOuts, MovingSphere, plume_hits
 from truss_assembly.core.planning import PlanGrid, Planner, PlannerOptions
@@ -263,6 +264,17 @@ def test_adaptive_arc_screen_equals_the_full_check(dt, stride):
     fast = grid.arcs_clear_screened(m0, x_post, steps, stride)
     assert 0.1 < full.mean() < 0.9           # a real mix of passing and failing arcs
     assert np.array_equal(full, fast)
+    # batches below _PRESCREEN_MIN skip the prescreen: the same answers
+    few = np.concatenate([grid.arcs_clear_screened(m0[s:s + 10], x_post[s:s + 10],
+                                                   steps[s:s + 10], stride)
+                          for s in range(0, A, 10)])
+    assert np.array_equal(full, few)
+    # the prescreen (positions at every other level-0 offset) rejects only failing arcs
+    # -- and rejects many of them
+    y = np.einsum("aij,aj->ai", grid.Ginv[m0], x_post)
+    ks = np.append(np.arange(0, int(steps.max()) + 1, stride), int(steps.max()) + 1)
+    dead = grid._prescreen(m0, steps, y, ks[planning._PRESCREEN_SLICE])
+    assert not (dead & full).any() and dead.sum() > 0.3 * (~full).sum()
 
 
 def test_grid_cache_shared_between_requests_gives_the_same_plans():

@@ -82,9 +82,13 @@ _SCREEN_STRIDE_S = 24.0
 # unproven screen intervals of at most this many grid steps get every inner sample in one
 # level (fewer numpy calls per screen; the same answer)
 _FULL_SPLIT = 16
-# first-milestone windows of at least this many x_rand screen each one's least-J arc
-# before the rest of its window (_Search._pick_batch)
+# candidate windows of at least this many groups (x_rand, or milestones tested for the
+# goal) screen each one's least-J arc before the rest of its window (_Search._pick_batch)
 _SPLIT_GROUPS = 4
+# arc batches of at least this many arcs are prescreened (PlanGrid._prescreen) at the
+# level-0 offsets ks[_PRESCREEN_SLICE] (every other one from the third, not the end)
+_PRESCREEN_MIN = 64
+_PRESCREEN_SLICE = slice(2, -1, 2)
 # inner sample offsets of a fully split screen interval, quarter points of a longer one
 _INNER = np.arange(1, _FULL_SPLIT)
 _FRAC = np.array([1, 2, 3])
@@ -524,7 +528,7 @@ class PlanGrid:
         return slack >= 0.0, slack
 
     def arcs_clear_screened(self, m0, x_post: np.ndarray, steps: np.ndarray,
-                            stride: int) -> np.ndarray:
+                            stride: int, _y: np.ndarray | None = None) -> np.ndarray:
         """Same answer as :meth:`arcs_clear` on the full samples (every grid step), for
         arcs leaving grid indices ``m0`` (A,) (or one int) with post-burn states
         ``x_post`` (A,6) for ``steps`` (A,) grid steps, computed coarse-first and refined
@@ -554,7 +558,21 @@ class PlanGrid:
         # arc's end (clipped to it below: the end sample)
         ks = np.append(np.arange(0, L + 1, stride), L + 1)
         per = max(1, 400_000 // len(ks))                          # arcs per gather block
-        y_all = np.einsum("aij,aj->ai", np.take(self.Ginv, m0, axis=0), x_post)
+        if _y is not None:                                         # (a prescreen's survivors)
+            y_all = _y
+        else:
+            y_all = np.einsum("aij,aj->ai", np.take(self.Ginv, m0, axis=0), x_post)
+        if _y is None and _PRESCREEN_MIN <= A <= per and len(ks) >= 4:
+            # most rejected arcs are inside a keep-out at every other level-0 sample:
+            # positions alone there reject them, before the states of the whole level
+            dead = self._prescreen(m0, steps, y_all, ks[_PRESCREEN_SLICE])
+            if dead.any():
+                live = np.flatnonzero(~dead)
+                ok = np.zeros(A, bool)
+                if len(live):
+                    ok[live] = self.arcs_clear_screened(
+                        m0[live], x_post[live], steps[live], stride, _y=y_all[live])
+                return ok
         if A <= per:
             reject, ambiguous, thr_up, thr_lo, v_rel, pend = self._screen_level0(
                 m0, steps, y_all, ks, stride)
@@ -618,6 +636,24 @@ class PlanGrid:
             m0 = np.ascontiguousarray(m0)
             ok[fall] = self._arcs_clear_fine(m0, x_post, steps, fall)[fall]
         return ok
+
+    def _prescreen(self, mm, stp, y, ks) -> np.ndarray:
+        """(a,) bool: arcs (as in :meth:`_screen_level0`) with a position at offsets ``ks``
+        (clipped to each arc's end) whose clearance is below ``r_req``. Every such sample
+        is a fine sample and the fine test's threshold is ``r_req`` + a pad >= 0, so these
+        arcs fail it."""
+        off = np.minimum(ks, stp[:, None])
+        idx = off + mm[:, None]
+        a, K = off.shape
+        pos = np.matmul(np.take(self._G3, idx, axis=0).reshape(a, K * 3, 6),
+                        y[:, :, None]).reshape(a, K, 3)
+        kg = self.grid
+        if kg._few:
+            comp = np.ascontiguousarray(pos.transpose(2, 0, 1)).reshape(3, -1)
+            D = kg.clearance_soa(comp, idx, (a, K), self.r_req + 1.0)
+        else:
+            D = kg.clearance(pos, idx, cutoff=self.r_req + 1.0)
+        return (D < self.r_req).any(axis=1)
 
     def _screen_level0(self, mm, stp, y, ks, stride):
         """Level 0 of :meth:`arcs_clear_screened` for arcs leaving grid indices ``mm``
@@ -1165,7 +1201,7 @@ class _Search:
         candidates are checked lazily in J order in windows of ``check_chunk``, then
         eight times as many, ... -- all groups' windows
         in one vectorised batch (the window's ranks by a partial sort); with at least
-        ``_SPLIT_GROUPS`` first-milestone groups, each group's least-J plume-free arc is
+        ``_SPLIT_GROUPS`` groups, each group's least-J plume-free arc is
         screened before the rest of its window (skipped when it passes). The answer
         equals checking every candidate and taking the least-J feasible one per group."""
         g, t = self.g, self.tree
@@ -1206,9 +1242,10 @@ class _Search:
                 ok = both[:n_c] & both[n_c:]
             k = np.nonzero(ok)[0]
             passes = [k]
-            if final_dv is None and len(rows) >= _SPLIT_GROUPS and len(k):
-                # many x_rand: screen each one's least-J plume-free arc first and the rest
-                # of the window only for those whose first arc failed (one more call,
+            if len(rows) >= _SPLIT_GROUPS and len(k):
+                # many groups (x_rand, or milestones tested for the goal): screen each
+                # one's least-J plume-free arc first and the rest of the window only for
+                # those whose first arc failed (one more call,
                 # most arcs of the window skipped; later candidates of a group whose
                 # first arc passes cannot change its answer)
                 head = np.ones(len(k), bool)
