@@ -915,17 +915,18 @@ class _Tree:
 class _Rows:
     """Explicit-equation rows (see :meth:`_Search._add_rows`): per row, for Q flight
     times, K = Phi12^-1 (R,3,3,Q) and as (R,3,Q,3) (``KT``, the matmul form), Phi22
-    (R,3,3,Q), flight steps and singular flags (R,Q), count (R,); ``of_m`` maps a
-    departure grid index to its shared row (-1: none yet). They depend only on the orbit,
-    the grid (t0, dt, n_steps) and the flight-time range, not on the request's start,
-    goal or keep-outs, so when every row is a shared one (each milestone's pool is every
+    (R,Q,3,3: one flight time's matrix contiguous, as the goal test gathers them),
+    flight steps and singular flags (R,Q), count (R,); ``of_m`` maps a departure grid
+    index to its shared row (-1: none yet). They depend only on the orbit, the grid (t0,
+    dt, n_steps) and the flight-time range, not on the request's start, goal or
+    keep-outs, so when every row is a shared one (each milestone's pool is every
     admissible flight time) :class:`Planner` keeps the table between requests."""
 
     def __init__(self, rcap: int, Q: int, n_grid: int):
         self.n_rows = 0
         self.K = np.zeros((rcap, 3, 3, Q))
         self.KT = np.zeros((rcap, 3, Q, 3))
-        self.P22 = np.zeros((rcap, 3, 3, Q))
+        self.P22 = np.zeros((rcap, Q, 3, 3))
         self.steps = np.zeros((rcap, Q), int)
         self.sing = np.ones((rcap, Q), bool)
         self.n = np.zeros(rcap, int)
@@ -1167,7 +1168,7 @@ class _Search:
         soa = (2, 0, 1, 3)                                      # (3,3,R,Q) -> (R,3,3,Q)
         rt.K[sl] = K.transpose(soa)
         rt.KT[sl] = K.transpose(2, 0, 3, 1)                     # (R,3,Q,3)
-        rt.P22[sl] = P[3:].transpose(soa)
+        rt.P22[sl] = pb[:, :, 3:]
         rt.steps[sl] = st
         rt.sing[sl] = sing
         rt.n[sl] = n
@@ -1292,22 +1293,29 @@ class _Search:
             return out
         rows = self.pool_row[nodes]
         self._goal_rows(rows)
+        N, Q = len(nodes), self.pool_q
         dv_dep = (np.take(self.row_Kg, rows, axis=0)                      # (N,3,Q) eq. 9
                   + np.take(self.pool_cv, nodes, axis=0))
-        v_dep = dv_dep + t.vel[nodes][:, :, None]
-        v_arr = np.take(self.pool_u, nodes, axis=0) + np.einsum(
-            "nijq,njq->niq", np.take(self.rows.P22, rows, axis=0),
-                                               v_dep)                       # eq. 10
-        dv_fin = self.goal[3:, None] - v_arr
-        steps = self.pool_steps[nodes]
         lim = o.delta_v_max_mps ** 2
-        good = ~self.pool_sing[nodes]
-        good &= np.einsum("niq,niq->nq", dv_dep, dv_dep) <= lim
-        good &= np.einsum("niq,niq->nq", dv_fin, dv_fin) <= lim
-        J = (t.cost[nodes][:, None] + np.abs(dv_dep).sum(1) + np.abs(dv_fin).sum(1)
-             + (o.k_weight * g.dt) * steps)
-        J = np.where(good, J, np.inf)
-        end = np.broadcast_to(self.goal[:3], (len(nodes), 3))
+        # eq. 12 on the departure burn first: only the flight times that pass it (a few
+        # per cent) get their arrival velocity (eq. 10) and final burn
+        good = np.einsum("niq,niq->nq", dv_dep, dv_dep) <= lim
+        good &= ~self.pool_sing[nodes]
+        n_i, q_i = np.nonzero(good)
+        dvd = dv_dep[n_i, :, q_i]                                           # (P,3)
+        v_arr = self.pool_u[nodes[n_i], :, q_i] + np.einsum(
+            "pij,pj->pi", self.rows.P22[rows[n_i], q_i], dvd + t.vel[nodes[n_i]])
+        dvf = self.goal[3:] - v_arr
+        fin_ok = np.einsum("pi,pi->p", dvf, dvf) <= lim                    # eq. 12, final
+        n_i, q_i, dvd, dvf = n_i[fin_ok], q_i[fin_ok], dvd[fin_ok], dvf[fin_ok]
+        steps = self.pool_steps[nodes]
+        J = np.full((N, Q), np.inf)
+        J[n_i, q_i] = (t.cost[nodes[n_i]] + np.abs(dvd).sum(1) + np.abs(dvf).sum(1)
+                       + (o.k_weight * g.dt) * steps[n_i, q_i])
+        # final burns where J is finite (_pick_batch reads no other entry)
+        dv_fin = np.empty((N, 3, Q))
+        dv_fin[n_i, :, q_i] = dvf
+        end = np.broadcast_to(self.goal[:3], (N, 3))
         best = self._pick_batch(J, nodes[:, None], dv_dep[:, None], end,
                                 final_dv=dv_fin[:, None])
         for gi in np.nonzero(best >= 0)[0]:
@@ -1381,7 +1389,7 @@ class _Search:
         st = self.pool_steps[pn, q]
         dvs = dv[sel, kk, :, q]                                         # (n,3)
         v_arr = self.pool_u[pn, :, q] + np.einsum(                      # dV^+ eq. 10
-            "nij,nj->ni", self.rows.P22[self.pool_row[pn], :, :, q], dvs + t.vel[pn])
+            "nij,nj->ni", self.rows.P22[self.pool_row[pn], q], dvs + t.vel[pn])
         self.n_first += len(sel)
         return t.add_many(xr[sel], v_arr, t.j[pn] + st, J[sel, c], pn, dvs,
                           t.depth[pn] + 1, 1, st)
