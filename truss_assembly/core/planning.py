@@ -924,10 +924,11 @@ class _Rows:
 
     def __init__(self, rcap: int, Q: int, n_grid: int):
         self.n_rows = 0
-        self.K = np.zeros((rcap, 3, 3, Q))
-        self.KT = np.zeros((rcap, 3, Q, 3))
-        self.P22 = np.zeros((rcap, Q, 3, 3))
-        self.steps = np.zeros((rcap, Q), int)
+        # rows below n_rows are written whole by _add_rows before any read: no zeroing
+        self.K = np.empty((rcap, 3, 3, Q))
+        self.KT = np.empty((rcap, 3, Q, 3))
+        self.P22 = np.empty((rcap, Q, 3, 3))
+        self.steps = np.empty((rcap, Q), int)
         self.sing = np.ones((rcap, Q), bool)
         self.n = np.zeros(rcap, int)
         self.of_m = np.full(n_grid, -1)
@@ -985,10 +986,11 @@ class _Search:
         # explicit-equation table holding its K, Phi22.
         cap = options.max_first_milestones * (1 + options.n_second) + 1
         self.pool_n = np.full(cap, -1)
-        self.pool_steps = np.zeros((cap, Q), int)
-        self.pool_cv = np.zeros((cap, 3, Q))
+        # (a pool's rows are written whole when it is computed, pool_n >= 0: no zeroing)
+        self.pool_steps = np.empty((cap, Q), int)
+        self.pool_cv = np.empty((cap, 3, Q))
         self.pool_base = np.full((cap, Q), np.inf)
-        self.pool_u = np.zeros((cap, 3, Q))
+        self.pool_u = np.empty((cap, 3, Q))
         self.pool_sing = np.ones((cap, Q), bool)
         self.pool_row = np.full(cap, -1)
         # explicit-equation rows (one per departure grid index m when the pool is every
@@ -1000,7 +1002,7 @@ class _Search:
         if rows is None or not self.shared_rows:
             rows = _Rows(rcap, Q, grid.n_steps + 1)
         self.rows = rows
-        self.row_Kg = np.zeros((len(rows.K), 3, Q))
+        self.row_Kg = np.empty((len(rows.K), 3, Q))            # read where row_has_Kg
         self.row_has_Kg = np.zeros(len(rows.K), bool)
         self.stride = max(1, int(round(_SCREEN_STRIDE_S / grid.dt)))
 
