@@ -1337,12 +1337,13 @@ class _Search:
     # --------------------------------------------------------------- milestones
     def _random_states(self, n: int) -> np.ndarray:
         """RandomState(), n times: positions uniform in the workspace box and in X_free
-        (static keep-outs, and moving ones at t0); resampled up to 100 times."""
+        (static keep-outs, and moving ones at t0 with the grid's motion pad, as the
+        search's checks see them); resampled up to 100 times."""
         out = np.zeros((0, 3))
         for _ in range(100):
             p = self.lo + (self.hi - self.lo) * self.rng.random((n - len(out), 3))
             if not self.g.keepouts.empty:
-                p = p[self.g.keepouts.clearance(p, self.g.t0) >= self.g.r_req]
+                p = p[self.g.grid.clearance(p, 0, cutoff=self.g.r_req + 1.0) >= self.g.r_req]
             out = np.concatenate([out, p])
             if len(out) >= n:
                 break
