@@ -359,3 +359,24 @@ def test_plan_verification_equals_checking_each_segment_on_its_own():
         assert ver.collision_free == (len(bad) == 0)
         n_bad += len(bad) > 0
     assert 5 < n_bad < 35                         # both outcomes exercised
+
+
+def test_reachability_precheck_from_the_grid_table_agrees_with_kepler_solves():
+    """reachable_within on the request's STM table (flight times on its steps) gives the
+    answer of the orbit's own two-impulse solves: near goals pass at once, far ones fail
+    (the LP floor), in between both agree."""
+    from truss_assembly.core.lower_bound import reachable_within
+    o = OPT.replace(dt_s=1.0)
+    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 3.0)])
+    grid = PlanGrid(PLANNER.orbit, o, 600.0, ko, int(round(o.t_max_s / o.dt_s)))
+    rng = np.random.default_rng(3)
+    answers = []
+    for dist in (10.0, 60.0, 200.0, 400.0, 1000.0, 5000.0):
+        for _ in range(3):
+            start = np.concatenate([rng.uniform(-20, 20, 3), rng.normal(0, 0.01, 3)])
+            goal = np.concatenate([start[:3] + dist * rng.normal(size=3) / np.sqrt(3), [0, 0, 0]])
+            a = reachable_within(PLANNER.orbit, start, goal, 600.0, o, grid=grid)
+            b = reachable_within(PLANNER.orbit, start, goal, 600.0, o)
+            assert a == b, (dist, start, goal)
+            answers.append(a)
+    assert answers[0] and not answers[-1]

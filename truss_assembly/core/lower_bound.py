@@ -220,21 +220,32 @@ def lower_bound_convergence(orbit, start, goal, t0: float, T: float,
 
 
 def reachable_within(orbit, start, goal, t0: float, options, n_times: int = 4,
-                     n_grid: int = 48) -> bool:
+                     n_grid: int = 48, grid=None) -> bool:
     """Pre-check: False when, at every one of ``n_times`` flight times evenly spread in
     (0, T_max], even the Delta V floor exceeds what ``max_impulses`` impulses of
     ``delta_v_max`` can deliver (``max_impulses * sqrt(3) * delta_v_max`` in the 1-norm),
     by a 20 % margin (the test runs at sampled T only). A two-impulse transfer within
-    eq. 12 at one of 16 flight times proves reachability without any LP."""
+    eq. 12 at one of 16 flight times proves reachability without any LP. With the
+    request's :class:`~truss_assembly.core.planning.PlanGrid` ``grid`` (starting at t0)
+    those 16 arcs come from its STM table (flight times rounded to its steps) instead of
+    new Kepler solves."""
     start = np.asarray(start, float)
     goal = np.asarray(goal, float)
     Tq = np.linspace(options.t_edge_min_s, options.t_max_s, 16)
-    arc = orbit.two_impulse(start[:3], start[3:], goal[:3], t0, Tq)
+    if grid is not None:
+        steps = np.unique(np.clip(np.round(Tq / grid.dt).astype(int), 1, grid.n_steps))
+        n = len(steps)
+        vd, va, singular = grid.explicit_equation(np.zeros(n, int), steps,
+                                                  np.broadcast_to(start[:3], (n, 3)),
+                                                  np.broadcast_to(start[3:], (n, 3)), goal[:3])
+        dv_dep, dv_arr = vd - start[3:], goal[3:] - va
+    else:
+        arc = orbit.two_impulse(start[:3], start[3:], goal[:3], t0, Tq)
+        singular, dv_dep, dv_arr = arc.singular, arc.dv_depart, arc.dv_arrive_to(goal[3:])
     with np.errstate(invalid="ignore"):
-        ok = (~arc.singular
-              & (np.linalg.norm(arc.dv_depart, axis=-1) <= options.delta_v_max_mps)
-              & (np.linalg.norm(arc.dv_arrive_to(goal[3:]), axis=-1)
-                 <= options.delta_v_max_mps))
+        ok = (~singular
+              & (np.linalg.norm(dv_dep, axis=-1) <= options.delta_v_max_mps)
+              & (np.linalg.norm(dv_arr, axis=-1) <= options.delta_v_max_mps))
     if np.any(ok):
         return True
     cap = options.max_impulses * math.sqrt(3.0) * options.delta_v_max_mps

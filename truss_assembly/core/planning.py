@@ -1592,7 +1592,7 @@ class Planner:
             gc = grid.grid.clearance(np.broadcast_to(goal[:3], (len(jj), 3)), jj)
             if np.all(gc < grid.r_req):
                 return fail("goal_in_keepout")
-        if not reachable_within(self.orbit, start, goal, t0, o):
+        if not reachable_within(self.orbit, start, goal, t0, o, grid=grid):
             return fail("unreachable")
         if workspace is None:
             lo = np.minimum(start[:3], goal[:3])
