@@ -44,6 +44,7 @@ result is never worse and never infeasible.
 from __future__ import annotations
 
 import math
+import threading
 import time
 from dataclasses import dataclass
 
@@ -83,6 +84,28 @@ class LPSolution:
     x: np.ndarray | None = None
     fun: float = math.inf
     eq_duals: np.ndarray | None = None
+
+
+_SOLVERS = threading.local()
+
+
+def _solver(dual_simplex: bool, time_limit: float):
+    """This thread's HiGHS instance (creating one costs ~0.1 ms, a tenth of a refinement
+    LP), emptied of the previous model and solution (no warm start: every LP is solved
+    from scratch, as by a new instance), with this call's options."""
+    h = getattr(_SOLVERS, "highs", None)
+    if h is None:
+        h = _highs._Highs()
+        h.setOptionValue("output_flag", False)
+        h.setOptionValue("presolve", "off")
+        h.setOptionValue("simplex_strategy", 1)                # dual simplex, as linprog
+        _SOLVERS.highs = h
+    else:
+        h.clearModel()
+    h.setOptionValue("solver", "simplex" if dual_simplex else "choose")
+    h.setOptionValue("time_limit", float(max(time_limit, 1e-3))
+                     if math.isfinite(time_limit) else math.inf)
+    return h
 
 
 def solve_lp(c, A_ub=None, b_ub=None, A_eq=None, b_eq=None, time_limit: float = math.inf,
@@ -128,14 +151,7 @@ def solve_lp(c, A_ub=None, b_ub=None, A_eq=None, b_eq=None, time_limit: float = 
     np.cumsum(np.bincount(col, minlength=n), out=start[1:])
     rl = np.concatenate(lo) if lo else np.zeros(0)
     ru = np.concatenate(hi) if hi else np.zeros(0)
-    h = _highs._Highs()
-    h.setOptionValue("output_flag", False)
-    h.setOptionValue("presolve", "off")
-    h.setOptionValue("simplex_strategy", 1)                    # dual simplex, as linprog
-    if dual_simplex:
-        h.setOptionValue("solver", "simplex")
-    if math.isfinite(time_limit):
-        h.setOptionValue("time_limit", float(max(time_limit, 1e-3)))
+    h = _solver(dual_simplex, time_limit)
     # the array form of passModel: numpy buffers straight into HiGHS (assigning a HighsLp's
     # vector fields converts element by element, ~3 ms for the 20 k non-zeros of a
     # refinement LP); integrality all continuous (0)
