@@ -893,14 +893,20 @@ class _Tree:
         pts = pts.reshape(-1, 3)
         P = self.pos[:self.n]
         k = min(k, self.n)
-        diff = pts[:, None, :] - P[None, :, :]
-        d2 = np.einsum("xni,xni->xn", diff, diff)
+        # squared distances component by component on (X, n) arrays (no (X, n, 3)
+        # temporary)
+        a = pts[:, 0:1] - P[:, 0]
+        d2 = a * a
+        for c in (1, 2):
+            a = pts[:, c:c + 1] - P[:, c]
+            a *= a
+            d2 += a
         if k < self.n:
-            cand = np.argpartition(d2, k - 1, axis=1)[:, :k]
+            cand = np.sort(np.argpartition(d2, k - 1, axis=1)[:, :k], axis=1)
         else:
             cand = np.broadcast_to(np.arange(self.n), d2.shape)
-        # nearest first; equal distances by index
-        order = np.lexsort((cand, np.take_along_axis(d2, cand, axis=1)), axis=1)
+        # nearest first; equal distances by index (a stable sort of index-sorted ones)
+        order = np.argsort(np.take_along_axis(d2, cand, axis=1), axis=1, kind="stable")
         ids = np.take_along_axis(cand, order, axis=1)
         return ids[0] if one else ids
 
