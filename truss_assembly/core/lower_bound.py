@@ -145,10 +145,13 @@ def solve_lp(c, A_ub=None, b_ub=None, A_eq=None, b_eq=None, time_limit: float = 
         return LPSolution(True, np.asarray(res.x), float(res.fun), duals)
     A = np.concatenate(blocks) if blocks else np.zeros((0, n))
     inf = _highs.kHighsInf
-    At = A.T
-    col, row = np.nonzero(At)                                  # CSC, column by column
+    # CSC, column by column: the non-zeros of A^T in row-major order
+    At = np.ascontiguousarray(A.T)
+    mask = At != 0
+    nz = np.flatnonzero(mask)
     start = np.zeros(n + 1, np.int32)
-    np.cumsum(np.bincount(col, minlength=n), out=start[1:])
+    np.cumsum(mask.sum(axis=1), out=start[1:])
+    row = nz % max(len(A), 1)
     rl = np.concatenate(lo) if lo else np.zeros(0)
     ru = np.concatenate(hi) if hi else np.zeros(0)
     h = _solver(dual_simplex, time_limit)
@@ -160,7 +163,7 @@ def solve_lp(c, A_ub=None, b_ub=None, A_eq=None, b_eq=None, time_limit: float = 
         int(_highs.ObjSense.kMinimize), 0.0, np.ascontiguousarray(c), np.zeros(n),
         np.full(n, inf), np.where(np.isfinite(rl), rl, -inf),
         np.where(np.isfinite(ru), ru, inf), start, row.astype(np.int32),
-        np.ascontiguousarray(At[col, row]), np.zeros(n, np.int32))
+        At.ravel()[nz], np.zeros(n, np.int32))
     if status == _highs.HighsStatus.kError:                  # (kWarning: e.g. tiny entries)
         return LPSolution(False)
     h.run()
