@@ -670,8 +670,10 @@ class PlanGrid:
         # states (a, K+1, 6): one small matrix product per arc (BLAS)
         st = np.matmul(np.take(self.G, idx, axis=0).reshape(a, K1 * 6, 6),
                        y[:, :, None]).reshape(a, K1, 6)
-        sq = st.reshape(a, K1, 2, 3)
-        rmax, speed = np.sqrt(np.einsum("akci,akci->akc", sq, sq).max(axis=1)).T
+        sq = np.square(st).reshape(a, K1, 2, 3)                  # |r|^2, |v|^2 per sample
+        n2 = sq[..., 0] + sq[..., 1]
+        n2 += sq[..., 2]
+        rmax, speed = np.sqrt(n2.max(axis=1)).T
         # relative_accel_bound(rmax + speed * stride dt, speed + 1) with its
         # coefficients precomputed
         a_max = self._acc_v * (speed + 1.0) + self._acc_r * (rmax + speed * (2.0 * half))
