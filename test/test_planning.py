@@ -311,14 +311,22 @@ def test_deferred_goal_tests_give_the_plans_of_testing_every_batch(monkeypatch, 
     ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 6.0)])
     args = ([-4.0, -18, 0, 0, 0, 0], [4.0, 18, 0, 0, 0, 0], 600.0)
     deferred = Planner(o).plan(*args, keepouts=ko, rng=np.random.default_rng(4))
-    monkeypatch.setattr(planning, "_GOAL_BATCH", 1)
-    every = Planner(o).plan(*args, keepouts=ko, rng=np.random.default_rng(4))
-    assert deferred.success and every.success
-    assert deferred.feasible_count == every.feasible_count > 1
-    assert (deferred.n_first, deferred.n_second) == (every.n_first, every.n_second)
-    assert_allclose(deferred.unrefined_delta_v, every.unrefined_delta_v, rtol=0, atol=0)
-    assert_allclose(deferred.impulse_dvs, every.impulse_dvs, rtol=0, atol=0)
-    assert_allclose(deferred.impulse_times, every.impulse_times, rtol=0, atol=0)
+    batches = []
+    real_try = planning._Search._try_goals
+    monkeypatch.setattr(planning._Search, "_try_goals",
+                        lambda self, nodes: (batches.append(len(nodes)), real_try(self, nodes)))
+    for name, value in (("_GOAL_BATCH", 1), ("_GOAL_WAIT", 0.0)):   # by count, by time
+        with monkeypatch.context() as m:
+            m.setattr(planning, name, value)
+            batches.clear()
+            every = Planner(o).plan(*args, keepouts=ko, rng=np.random.default_rng(4))
+        assert max(batches) <= 2 * o.milestone_batch         # tested after every batch
+        assert deferred.success and every.success
+        assert deferred.feasible_count == every.feasible_count > 1
+        assert (deferred.n_first, deferred.n_second) == (every.n_first, every.n_second)
+        assert_allclose(deferred.unrefined_delta_v, every.unrefined_delta_v, rtol=0, atol=0)
+        assert_allclose(deferred.impulse_dvs, every.impulse_dvs, rtol=0, atol=0)
+        assert_allclose(deferred.impulse_times, every.impulse_times, rtol=0, atol=0)
 
 
 def _verify_by_segments(grid, x0, idx, dvs, j_end):

@@ -92,9 +92,11 @@ _PRESCREEN_SLICE = slice(2, -1, 2)
 # inner sample offsets of a fully split screen interval, quarter points of a longer one
 _INNER = np.arange(1, _FULL_SPLIT)
 _FRAC = np.array([1, 2, 3])
-# new milestones whose goal tests may wait to be done together (_Search.build_tree);
-# bounded so that a time budget ending mid-search leaves few of them untested
-_GOAL_BATCH = 256
+# new milestones whose goal tests may wait to be done together (_Search.build_tree), at
+# most this many and at most this fraction of the request's time budget: a budget ending
+# mid-search leaves untested only the milestones of its last tenth
+_GOAL_BATCH = 1024
+_GOAL_WAIT = 0.1
 
 REASONS = {
     "": "a plan was found",
@@ -1440,12 +1442,15 @@ class _Search:
         o = self.o
         self._try_goals([0])
         batch = 1
-        # Goal tests of new milestones are deferred (up to _GOAL_BATCH of them) while
-        # even all of them succeeding could not complete I solutions: the loop would go
-        # on either way, so the tree, the solutions and the stop are the same as testing
-        # after every batch, in fewer, larger batches (fewer numpy calls). Pools are
-        # still computed when a milestone is added, so RandomTime draws keep their order.
+        # Goal tests of new milestones are deferred (up to _GOAL_BATCH of them, for at
+        # most _GOAL_WAIT of the budget) while even all of them succeeding could not
+        # complete I solutions: the loop would go on either way, so the tree, the
+        # solutions and the stop are the same as testing after every batch, in fewer,
+        # larger batches (fewer numpy calls). Pools are still computed when a milestone
+        # is added, so RandomTime draws keep their order.
         pending: list[int] = []
+        flushed = time.perf_counter()
+        wait = _GOAL_WAIT * max(self.deadline - flushed, 0.0)
         try:
             while len(self.solutions) < o.n_solutions:
                 if self.n_first >= o.max_first_milestones:
@@ -1465,9 +1470,11 @@ class _Search:
                     self._ensure_pools(np.asarray(new))
                     pending += new
                 if (len(self.solutions) + len(pending) >= o.n_solutions
-                        or len(pending) >= _GOAL_BATCH):
+                        or len(pending) >= _GOAL_BATCH
+                        or time.perf_counter() - flushed >= wait):
                     self._try_goals(pending)
                     pending = []
+                    flushed = time.perf_counter()
                 if self._out_of_time() and len(self.solutions) < o.n_solutions:
                     self.stop_reason = "budget_exhausted"
                     return
