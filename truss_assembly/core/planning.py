@@ -546,7 +546,10 @@ class PlanGrid:
         every interval is proven or has no inner sample. An evaluated sample (itself a
         fine sample) below ``r_req + pad(coarse max speed)`` (<= the fine threshold)
         rejects its arc; an arc with a sample between the two thresholds gets the full
-        fine test. Accepted arcs therefore pass the fine test and rejected ones fail it."""
+        fine test. Accepted arcs therefore pass the fine test and rejected ones fail it.
+        Batches of at least ``_PRESCREEN_MIN`` arcs first go through :meth:`_prescreen`
+        (positions at every other level-0 offset); only its survivors get level 0 (``_y``,
+        internal: their epoch states, already computed)."""
         steps = np.asarray(steps)
         A = len(steps)
         if self.keepouts.empty or A == 0:
