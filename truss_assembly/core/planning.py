@@ -1439,11 +1439,17 @@ class _Search:
     def build_tree(self) -> None:
         """Build_Tree (Table 2), repeated until I solutions (Table 1) or a budget ends.
 
-        The root x_init is tried first; then rounds of First_Milestone (a batch of
-        x_rand, 1, 2, 4, ... up to ``milestone_batch``), Second_Milestone for each new
-        x_fms, and the goal test from every new milestone (one batch)."""
+        The root x_init is tried first (its goal test deferred like the others' when I >
+        1); then rounds of First_Milestone (a batch of x_rand, 1, 2, 4, ... up to
+        ``milestone_batch``), Second_Milestone for each new x_fms, and the goal test from
+        every new milestone (one batch)."""
         o = self.o
-        self._try_goals([0])
+        self._ensure_pools(np.array([0]))           # the root's RandomTime draw comes first
+        if o.n_solutions <= 1:
+            self._try_goals([0])
+            pending: list[int] = []
+        else:
+            pending = [0]
         batch = 1
         # Goal tests of new milestones are deferred (up to _GOAL_BATCH of them, for at
         # most _GOAL_WAIT of the budget) while even all of them succeeding could not
@@ -1451,7 +1457,6 @@ class _Search:
         # solutions and the stop are the same as testing after every batch, in fewer,
         # larger batches (fewer numpy calls). Pools are still computed when a milestone
         # is added, so RandomTime draws keep their order.
-        pending: list[int] = []
         flushed = time.perf_counter()
         wait = _GOAL_WAIT * max(self.deadline - flushed, 0.0)
         try:
