@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -77,10 +78,15 @@ def cell(monkeypatch, tmp_path, request):
 
     def spin_and_publish():
         k = 0
+        n_status = 0
         while not stop.is_set():
             if k % 10 == 0:
-                status_pub.publish(AssemblyStatus(sequence_id=4, phase="executing",
-                                                  struts_total=24, assembled_strut_ids=[11]))
+                for _ in range(4):          # bursts: the bridge must keep their order
+                    status_pub.publish(AssemblyStatus(sequence_id=4, phase="executing",
+                                                      total_delta_v_mps=float(n_status),
+                                                      struts_total=24,
+                                                      assembled_strut_ids=[11]))
+                    n_status += 1
                 st = RobotState(robot_id=2, mode=RobotState.MODE_TRANSFERRING)
                 st.state = [1.0, 2.0, 3.0, 0.0, 0.1, 0.0]
                 state_pub.publish(st)
@@ -127,6 +133,28 @@ def test_publishes_and_answers_queries_plan_disabled(cell):
     # nothing writable: no answer to a plan request, and the planner was never called
     assert [e for e in events if e.get("key") == f"{P}/robot/2/plan"][0]["event"] == "noreply"
     assert cell["calls"] == []
+
+
+@pytest.mark.parametrize("cell", [False], indirect=True)
+def test_forwards_each_topic_in_order(cell, monkeypatch):
+    """Statuses published in bursts reach a Zenoh subscriber in publication order, even
+    when converting one takes a random while (as on a loaded machine: with callbacks of
+    one topic run concurrently, a later status could overtake an earlier one)."""
+    import random
+
+    from truss_assembly.nodes import zenoh_bridge
+
+    convert = zenoh_bridge.message_to_jsonable
+
+    def slow(msg):
+        time.sleep(random.uniform(0.0, 0.004))
+        return convert(msg)
+
+    monkeypatch.setattr(zenoh_bridge, "message_to_jsonable", slow)
+    events = run_client(cell["endpoint"], "--sub", f"{P}/status", "--count", "40")
+    times = [e["value"]["total_delta_v_mps"] for e in events if e["event"] == "sample"]
+    assert len(times) == 40
+    assert all(b > a for a, b in zip(times, times[1:])), times
 
 
 @pytest.mark.parametrize("cell", [True], indirect=True)

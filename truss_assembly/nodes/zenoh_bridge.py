@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 import rclpy
-from rclpy.callback_groups import ReentrantCallbackGroup
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -201,7 +201,12 @@ class ZenohBridge(Node):
                 self.latest[key] = payload
             self._zpublishers[key].put(payload)
 
-        self.create_subscription(msg_type, topic, forward, qos, callback_group=self._group)
+        # one mutually exclusive group per bridged topic: its messages are forwarded one
+        # at a time, in arrival order (with the shared reentrant group two executor
+        # threads could put a topic's samples out of order, e.g. a status going back
+        # from 16 installed struts to 15); different topics still run in parallel
+        self.create_subscription(msg_type, topic, forward, qos,
+                                 callback_group=MutuallyExclusiveCallbackGroup())
 
     def _on_query(self, query) -> None:
         """Answers gets on the bridged keys (wildcards allowed) with the latest JSON."""
