@@ -272,7 +272,7 @@ def test_adaptive_arc_screen_equals_the_full_check(dt, stride):
     # the prescreen (positions at every other level-0 offset) rejects only failing arcs
     # -- and rejects many of them
     y = np.einsum("aij,aj->ai", grid.Ginv[m0], x_post)
-    ks = np.append(np.arange(0, int(steps.max()) + 1, stride), int(steps.max()) + 1)
+    ks = grid._level0_offsets(steps, stride)
     dead = grid._prescreen(m0, steps, y, ks[planning._PRESCREEN_SLICE])
     assert not (dead & full).any() and dead.sum() > 0.3 * (~full).sum()
 

@@ -530,7 +530,7 @@ class PlanGrid:
         return slack >= 0.0, slack
 
     def arcs_clear_screened(self, m0, x_post: np.ndarray, steps: np.ndarray,
-                            stride: int, _y: np.ndarray | None = None) -> np.ndarray:
+                            stride: int) -> np.ndarray:
         """Same answer as :meth:`arcs_clear` on the full samples (every grid step), for
         arcs leaving grid indices ``m0`` (A,) (or one int) with post-burn states
         ``x_post`` (A,6) for ``steps`` (A,) grid steps, computed coarse-first and refined
@@ -548,8 +548,7 @@ class PlanGrid:
         rejects its arc; an arc with a sample between the two thresholds gets the full
         fine test. Accepted arcs therefore pass the fine test and rejected ones fail it.
         Batches of at least ``_PRESCREEN_MIN`` arcs first go through :meth:`_prescreen`
-        (positions at every other level-0 offset); only its survivors get level 0 (``_y``,
-        internal: their epoch states, already computed)."""
+        (positions at every other level-0 offset); only its survivors get level 0."""
         steps = np.asarray(steps)
         A = len(steps)
         if self.keepouts.empty or A == 0:
@@ -558,16 +557,9 @@ class PlanGrid:
         if m0.shape != (A,):
             m0 = np.broadcast_to(m0, (A,))
         stride = max(1, int(stride))
-        L = int(steps.max())
-        # level-0 offsets 0, stride, 2 stride, ... <= L and a last column beyond every
-        # arc's end (clipped to it below: the end sample)
-        ks = np.append(np.arange(0, L + 1, stride), L + 1)
-        per = max(1, 400_000 // len(ks))                          # arcs per gather block
-        if _y is not None:                                         # (a prescreen's survivors)
-            y_all = _y
-        else:
-            y_all = np.einsum("aij,aj->ai", np.take(self.Ginv, m0, axis=0), x_post)
-        if _y is None and _PRESCREEN_MIN <= A <= per and len(ks) >= 4:
+        y_all = np.einsum("aij,aj->ai", np.take(self.Ginv, m0, axis=0), x_post)
+        ks = self._level0_offsets(steps, stride)
+        if _PRESCREEN_MIN <= A <= max(1, 400_000 // len(ks)) and len(ks) >= 4:
             # most rejected arcs are inside a keep-out at every other level-0 sample:
             # positions alone there reject them, before the states of the whole level
             dead = self._prescreen(m0, steps, y_all, ks[_PRESCREEN_SLICE])
@@ -575,9 +567,25 @@ class PlanGrid:
                 live = np.flatnonzero(~dead)
                 ok = np.zeros(A, bool)
                 if len(live):
-                    ok[live] = self.arcs_clear_screened(
-                        m0[live], x_post[live], steps[live], stride, _y=y_all[live])
+                    ok[live] = self._screen(m0[live], x_post[live], steps[live],
+                                            y_all[live], stride)
                 return ok
+        return self._screen(m0, x_post, steps, y_all, stride, ks)
+
+    @staticmethod
+    def _level0_offsets(steps, stride: int) -> np.ndarray:
+        """Level-0 offsets 0, stride, 2 stride, ... <= L = max(steps) and a last column
+        beyond every arc's end (clipped to each arc's end by the caller: its end sample)."""
+        L = int(np.max(steps))
+        return np.append(np.arange(0, L + 1, stride), L + 1)
+
+    def _screen(self, m0, x_post, steps, y_all, stride: int, ks=None) -> np.ndarray:
+        """Level 0 and its refinement (:meth:`arcs_clear_screened`) for arcs with epoch
+        states ``y_all`` (A,6) (= Ginv[m0] x_post); ``ks`` its offsets when known."""
+        A = len(steps)
+        if ks is None:
+            ks = self._level0_offsets(steps, stride)
+        per = max(1, 400_000 // len(ks))                          # arcs per gather block
         if A <= per:
             reject, ambiguous, thr_up, thr_lo, v_rel, pend = self._screen_level0(
                 m0, steps, y_all, ks, stride)
