@@ -481,6 +481,7 @@ def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool, wall0: float
     from truss_assembly_interfaces.action import ExecuteAssembly
 
     from truss_assembly.nodes import conversions as cv
+    from truss_assembly.nodes.action_goal import GoalRejected, ReliableGoal
 
     ctx = rclpy.Context()
     # rclpy's own SIGINT handler would only shut this context down (the mission went on
@@ -578,8 +579,19 @@ def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool, wall0: float
         req = SetParameters.Request(parameters=[ParameterMsg(
             name="sim.paused", value=ParameterValue(type=ParameterType.PARAMETER_BOOL,
                                                     bool_value=bool(paused)))])
-        fut = sim_params.call_async(req)
-        spin_until(fut.done, "the simulator to take sim.paused", time.monotonic() + 10.0)
+        # Setting a parameter is idempotent: ask again if an answer is lost (a response
+        # sent before the service matched this client's reader is dropped by DDS).
+        give_up = time.monotonic() + 15.0
+        while True:
+            fut = sim_params.call_async(req)
+            try:
+                spin_until(fut.done, "the simulator to take sim.paused",
+                           min(give_up, time.monotonic() + 3.0))
+                break
+            except TimeoutError:
+                sim_params.remove_pending_request(fut)
+                if time.monotonic() >= give_up:
+                    raise
         res = fut.result()
         if res is None or not res.results or not res.results[0].successful:
             raise RuntimeError(f"the simulator refused sim.paused={paused}")
@@ -612,43 +624,37 @@ def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool, wall0: float
                     print("\r" + line if sys.stdout.isatty() else line,
                           end="" if sys.stdout.isatty() else "\n", flush=True)
 
-        def send_goal():
-            # A goal sent before a (re)started server is matched is lost: send again
-            # every 5 s until one is answered.
-            while True:
-                send = client.send_goal_async(ExecuteAssembly.Goal(sequence_id=0),
-                                              feedback_callback=on_feedback)
-                try:
-                    spin_until(send.done, "the goal to be accepted", time.monotonic() + 5.0)
-                    break
-                except TimeoutError:
-                    if time.monotonic() > deadline:
-                        raise
-            handle = send.result()
-            if not handle.accepted:
-                raise RuntimeError("the coordinator rejected the goal")
-            return handle.get_result_async()
+        goal = ReliableGoal(node, client, cv.ACTION_EXECUTE)
+
+        def send_goal() -> None:
+            # Re-sent under one UUID until answered: a response lost to discovery (the
+            # goal runs, its acceptance never arrives) neither hangs nor doubles the run.
+            try:
+                goal.send(ExecuteAssembly.Goal(sequence_id=0), spin_until,
+                          feedback_callback=on_feedback)
+            except GoalRejected:
+                raise RuntimeError("the coordinator rejected the goal") from None
 
         say("sending the ExecuteAssembly goal")
-        res = send_goal()
+        send_goal()
         sup["goal_sent_wall"] = time.monotonic()
         sup["supervise"] = True
         try:
             while True:
-                spin_until(lambda res=res: res.done() or sup["coordinator_restarted"],
+                spin_until(lambda: goal.result_done() or sup["coordinator_restarted"],
                            "the mission to finish")
-                if res.done():
+                if goal.result_done():
                     break
                 sup["coordinator_restarted"] = False     # the goal died with it: again
                 spin_until(client.server_is_ready, "the restarted coordinator")
                 say("sending the ExecuteAssembly goal again (coordinator restarted)")
-                res = send_goal()
+                send_goal()
                 mark_recovered("coordinator")
         finally:
             if not quiet and sys.stdout.isatty():
                 print()
         sup["supervise"] = False
-        result = res.result().result
+        result = goal.result().result
         return result, "" if result.success else result.message
     except (RuntimeError, TimeoutError) as exc:
         return None, str(exc)
