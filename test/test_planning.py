@@ -388,3 +388,41 @@ def test_reachability_precheck_from_the_grid_table_agrees_with_kepler_solves():
             assert a == b, (dist, start, goal)
             answers.append(a)
     assert answers[0] and not answers[-1]
+
+
+@pytest.mark.parametrize("dt, chunks", [(2.0, 3), (2.0, 1), (0.5, 3), (0.5, 7)])
+def test_first_milestone_candidates_equal_the_dense_evaluation(monkeypatch, dt, chunks):
+    """_Search._first_candidates evaluates each (x_rand, neighbour) pair only on the pool
+    columns that can give a first milestone, in chunks of similar length: J and dV^- are
+    those of the dense evaluation over every column (bit for bit where J is finite, inf
+    elsewhere) -- on a grown tree, with shared rows (dt = 2 s) and RandomTime draws
+    (dt = 0.5 s), however many chunks."""
+    import truss_assembly.core.planning as planning
+    monkeypatch.setattr(planning, "_FM_CHUNKS", chunks)
+    o = OPT.replace(dt_s=dt, t_max_s=250.0, max_first_milestones=60, n_solutions=10_000,
+                    time_budget_s=60.0)
+    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 6.0)])
+    seen = []
+    real = planning._Search._first_candidates
+
+    def spy(self, xr, nb):
+        J, dv = real(self, xr, nb)
+        X, k = nb.shape
+        rows = self.pool_row[nb]
+        Kx = np.einsum("xkiqj,xj->xkiq", self.rows.KT[rows], xr)
+        dense = Kx + self.pool_cv[nb]
+        Jd = self.pool_base[nb] + np.abs(dense).sum(axis=2)
+        Jd[np.einsum("xkiq,xkiq->xkq", dense, dense) > o.delta_v_max_mps ** 2] = np.inf
+        fin = np.isfinite(Jd)
+        assert np.array_equal(np.isfinite(J), fin)
+        assert_allclose(J[fin], Jd[fin], rtol=1e-13, atol=0)
+        g, n, q = np.nonzero(fin)
+        assert_allclose(dv.at(g, n, q), dense[g, n, :, q], rtol=1e-13, atol=1e-15)
+        seen.append(fin.mean())
+        return J, dv
+
+    monkeypatch.setattr(planning._Search, "_first_candidates", spy)
+    res = Planner(o).plan([-4.0, -18, 0, 0, 0, 0], [4.0, 18, 0, 0, 0, 0], 600.0,
+                          keepouts=ko, rng=np.random.default_rng(4))
+    assert res.success and len(seen) > 5
+    assert 0 < min(seen) and max(seen) < 1

@@ -96,6 +96,9 @@ _FRAC = np.array([1, 2, 3])
 # most this many and at most this fraction of the request's time budget: a budget ending
 # mid-search leaves untested only the milestones of its last tenth
 _GOAL_BATCH = 1024
+# First_Milestone candidates (x_rand, neighbour) are evaluated in this many chunks of
+# similar useful pool length (_Search._first_candidates)
+_FM_CHUNKS = 3
 _GOAL_WAIT = 0.1
 
 REASONS = {
@@ -963,6 +966,20 @@ class _Rows:
                     [arr, np.zeros((extra,) + arr.shape[1:], arr.dtype)]))
 
 
+class _PackedBurns:
+    """Candidate burns dV (m/s, LVLH) of (group g, neighbour n, flight column q), stored
+    per (g, n) pair as a (3, span) block at ``buf[off:]`` (component-major), for columns
+    q < span (:meth:`_Search._first_candidates`); ``at`` gathers (m,3) rows."""
+
+    def __init__(self, buf: np.ndarray, off: np.ndarray, span: np.ndarray, k: int):
+        self.buf, self.off, self.span, self.k = buf, off, span, k
+
+    def at(self, g, n, q) -> np.ndarray:
+        p = np.asarray(g) * self.k + np.asarray(n)
+        first = self.off[p] + np.asarray(q)
+        return self.buf[first[:, None] + self.span[p][:, None] * np.arange(3)]
+
+
 @dataclass
 class _Solution:
     node: int
@@ -1011,6 +1028,10 @@ class _Search:
         self.pool_steps = np.empty((cap, Q), int)
         self.pool_cv = np.empty((cap, 3, Q))
         self.pool_base = np.full((cap, Q), np.inf)
+        # per milestone: its pool's first-milestone columns end here (pool_base is inf
+        # from this column on: later flight times leave no room for a goal connection --
+        # pools are sorted by flight time -- or the tree is at its depth limit)
+        self.pool_nfm = np.zeros(cap, int)
         self.pool_u = np.empty((cap, 3, Q))
         self.pool_sing = np.ones((cap, Q), bool)
         self.pool_row = np.full(cap, -1)
@@ -1065,6 +1086,7 @@ class _Search:
             self.pool_steps = np.concatenate([self.pool_steps, np.zeros((extra, Q), int)])
             self.pool_cv = np.concatenate([self.pool_cv, np.zeros((extra, 3, Q))])
             self.pool_base = np.concatenate([self.pool_base, np.full((extra, Q), np.inf)])
+            self.pool_nfm = np.concatenate([self.pool_nfm, np.zeros(extra, int)])
             self.pool_u = np.concatenate([self.pool_u, np.zeros((extra, 3, Q))])
             self.pool_sing = np.concatenate([self.pool_sing, np.ones((extra, Q), bool)])
             self.pool_row = np.concatenate([self.pool_row, np.full(extra, -1)])
@@ -1156,6 +1178,7 @@ class _Search:
         keep &= ~self.pool_sing[nodes]
         keep &= (t.depth[nodes] + 3 <= self.o.max_impulses)[:, None]
         self.pool_base[nodes] = np.where(keep, base, np.inf)
+        self.pool_nfm[nodes] = np.where(keep.any(axis=1), Q - np.argmax(keep[:, ::-1], axis=1), 0)
 
     def _add_rows(self, m: np.ndarray, steps: list, n: np.ndarray) -> None:
         """Explicit-equation rows for departure grid indices m (R,) and flight steps
@@ -1230,7 +1253,7 @@ class _Search:
         equals checking every candidate and taking the least-J feasible one per group."""
         g, t = self.g, self.tree
         G, C = J.shape
-        Q = dv.shape[-1]
+        Q = C // par.shape[1]                  # flight columns per parent
         best = np.full(G, -1)
         if G == 0 or C == 0:
             return best
@@ -1256,12 +1279,13 @@ class _Search:
             pn = par[gi, cn]
             jp = t.j[pn]
             stp = self.pool_steps[pn, cq]
+            dsel = dv[gi, cn, :, cq] if isinstance(dv, np.ndarray) else dv.at(gi, cn, cq)
             if final_dv is None:
-                ok = g.plume_ok(t.pos[pn], dv[gi, cn, :, cq], jp)
+                ok = g.plume_ok(t.pos[pn], dsel, jp)
             else:
                 n_c = len(gi)
                 both = g.plume_ok(np.concatenate([t.pos[pn], end_pos[gi]]),
-                                  np.concatenate([dv[gi, cn, :, cq], final_dv[gi, cn, :, cq]]),
+                                  np.concatenate([dsel, final_dv[gi, cn, :, cq]]),
                                   np.concatenate([jp, jp + stp]))
                 ok = both[:n_c] & both[n_c:]
             k = np.nonzero(ok)[0]
@@ -1282,7 +1306,7 @@ class _Search:
                 if len(kk) == 0:
                     continue
                 x_post = np.concatenate([t.pos[pn[kk]],
-                                         t.vel[pn[kk]] + dv[gi[kk], cn[kk], :, cq[kk]]], axis=1)
+                                         t.vel[pn[kk]] + dsel[kk]], axis=1)
                 res = g.arcs_clear_screened(jp[kk], x_post, stp[kk],
                                             self.stride)
                 ok[kk] = res
@@ -1386,22 +1410,15 @@ class _Search:
         X, k = nb.shape
         self._ensure_pools(nb.reshape(-1))
         Q = self.pool_q                                                 # t_p: the pools
-        rows = self.pool_row[nb]
         # Explicit_Equation: dV^- = v_depart - v_parent = K x_rand + c - v_parent (eq. 9)
-        # K x_rand for all (x_rand, neighbour, flight time) as one batched matrix-vector
-        # product per x_rand over the (k, i, q) rows of K^T (BLAS; fewer instructions than
-        # the einsum reduction over j)
-        Kx = np.matmul(np.take(self.rows.KT, rows, axis=0).reshape(X, k * 3 * Q, 3),
-                       xr[:, :, None]).reshape(X, k, 3, Q)
-        dv = np.add(Kx, np.take(self.pool_cv, nb, axis=0), out=Kx)
-        # J = cost-to-come + |dV^-|_1 + k t (eq. 15) where eq. 12 holds and the flight
-        # leaves room for the goal connection after the new milestone (pool_base)
-        ad = np.abs(dv)
-        l1 = np.add(ad[:, :, 0], ad[:, :, 1])
-        l1 += ad[:, :, 2]
-        J = np.take(self.pool_base, nb, axis=0)
-        J += l1
-        np.copyto(J, np.inf, where=np.einsum("xkiq,xkiq->xkq", dv, dv) > o.delta_v_max_mps ** 2)
+        # K x_rand as one batched matrix-vector product per (x_rand, neighbour) over the
+        # (i, q) rows of K^T (BLAS; fewer instructions than the einsum reduction over j),
+        # only on the flight times that can give a first milestone: a neighbour's pool
+        # columns from pool_nfm on have J = inf whatever x_rand is (about two thirds of
+        # them: late parents leave little time). Pairs sorted by that count are done in
+        # _FM_CHUNKS chunks, each over the columns its longest pair needs; J = inf and dv
+        # unset (never read) elsewhere.
+        J, dv = self._first_candidates(xr, nb)
         J = J.reshape(X, k * Q)
         best = self._pick_batch(J, nb, dv, xr)
         sel = np.flatnonzero(best >= 0)                         # V_pn empty: dropped
@@ -1411,12 +1428,53 @@ class _Search:
         kk, q = np.divmod(c, Q)
         pn = nb[sel, kk]                                                # x_pn
         st = self.pool_steps[pn, q]
-        dvs = dv[sel, kk, :, q]                                         # (n,3)
+        dvs = dv.at(sel, kk, q)                                         # (n,3)
         v_arr = self.pool_u[pn, :, q] + np.einsum(                      # dV^+ eq. 10
             "nij,nj->ni", self.rows.P22[self.pool_row[pn], q], dvs + t.vel[pn])
         self.n_first += len(sel)
         return t.add_many(xr[sel], v_arr, t.j[pn] + st, J[sel, c], pn, dvs,
                           t.depth[pn] + 1, 1, st)
+
+    def _first_candidates(self, xr, nb) -> tuple[np.ndarray, _PackedBurns]:
+        """(J (X, k, Q), dV^-) of First_Milestone for samples ``xr`` (X,3) and their
+        neighbours ``nb`` (X, k): J = cost-to-come + |dV^-|_1 + k t (eq. 15) where eq. 12
+        holds and the flight leaves room for the goal connection after the new milestone
+        (pool_base), else inf; dV^- (m/s) packed chunk by chunk, read where J is finite."""
+        X, k = nb.shape
+        Q = self.pool_q
+        lim = self.o.delta_v_max_mps ** 2
+        pairs = nb.reshape(-1)
+        n_fm = self.pool_nfm[pairs]
+        order = np.argsort(n_fm, kind="stable")
+        parts = [q for q in np.array_split(order, _FM_CHUNKS) if len(q) and n_fm[q[-1]] > 0]
+        Ls = [int(n_fm[q[-1]]) for q in parts]              # each chunk's longest (sorted)
+        sizes = [3 * len(q) * L for q, L in zip(parts, Ls)]
+        buf = np.empty(sum(sizes))
+        off = np.zeros(X * k, int)
+        span = np.zeros(X * k, int)
+        J = np.full((X * k, Q), np.inf)
+        rows_p = self.pool_row[pairs]
+        KT, cv, base = self.rows.KT, self.pool_cv, self.pool_base
+        at = 0
+        for part, L, size in zip(parts, Ls, sizes):
+            n = len(part)
+            p_nb, p_row = pairs[part], rows_p[part]
+            off[part] = at + 3 * L * np.arange(n)
+            span[part] = L
+            # (fancy indexing: np.take would first copy the whole non-contiguous view)
+            d = np.matmul(KT[p_row, :, :L].reshape(n, 3 * L, 3),
+                          np.take(xr, part // k, axis=0)[:, :, None],
+                          out=buf[at:at + size].reshape(n, 3 * L, 1)).reshape(n, 3, L)
+            np.add(d, cv[p_nb, :, :L], out=d)
+            ad = np.abs(d)
+            l1 = np.add(ad[:, 0], ad[:, 1])
+            l1 += ad[:, 2]
+            Jc = base[p_nb, :L]
+            Jc += l1
+            np.copyto(Jc, np.inf, where=np.einsum("piq,piq->pq", d, d) > lim)
+            J[part, :L] = Jc
+            at += size
+        return J.reshape(X, k, Q), _PackedBurns(buf, off, span, k)
 
     def second_milestone(self, f: int) -> list[int]:
         """Second_Milestone(x_fms, dV_fms, t_fms) (Table 4): n_s splits of the verified
