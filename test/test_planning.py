@@ -413,6 +413,8 @@ def test_first_milestone_candidates_equal_the_dense_evaluation(monkeypatch, dt, 
         dense = Kx + self.pool_cv[nb]
         Jd = self.pool_base[nb] + np.abs(dense).sum(axis=2)
         Jd[np.einsum("xkiq,xkiq->xkq", dense, dense) > o.delta_v_max_mps ** 2] = np.inf
+        assert np.isinf(Jd[:, :, J.shape[2]:]).all()       # the columns not stored
+        Jd = Jd[:, :, :J.shape[2]]
         fin = np.isfinite(Jd)
         assert np.array_equal(np.isfinite(J), fin)
         assert_allclose(J[fin], Jd[fin], rtol=1e-13, atol=0)

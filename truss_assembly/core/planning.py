@@ -1409,7 +1409,7 @@ class _Search:
         nb = t.neighbours(xr, o.n_neighbors).reshape(len(xr), -1)       # N_n (X, k)
         X, k = nb.shape
         self._ensure_pools(nb.reshape(-1))
-        Q = self.pool_q                                                 # t_p: the pools
+        # t_p: the pools (Q flight columns; the candidates keep Q' <= Q of them)
         # Explicit_Equation: dV^- = v_depart - v_parent = K x_rand + c - v_parent (eq. 9)
         # K x_rand as one batched matrix-vector product per (x_rand, neighbour) over the
         # (i, q) rows of K^T (BLAS; fewer instructions than the einsum reduction over j),
@@ -1419,6 +1419,7 @@ class _Search:
         # _FM_CHUNKS chunks, each over the columns its longest pair needs; J = inf and dv
         # unset (never read) elsewhere.
         J, dv = self._first_candidates(xr, nb)
+        Q = J.shape[2]                           # (columns beyond every pair's dropped)
         J = J.reshape(X, k * Q)
         best = self._pick_batch(J, nb, dv, xr)
         sel = np.flatnonzero(best >= 0)                         # V_pn empty: dropped
@@ -1436,12 +1437,11 @@ class _Search:
                           t.depth[pn] + 1, 1, st)
 
     def _first_candidates(self, xr, nb) -> tuple[np.ndarray, _PackedBurns]:
-        """(J (X, k, Q), dV^-) of First_Milestone for samples ``xr`` (X,3) and their
+        """(J (X, k, Q' <= Q), dV^-) of First_Milestone for samples ``xr`` (X,3) and their
         neighbours ``nb`` (X, k): J = cost-to-come + |dV^-|_1 + k t (eq. 15) where eq. 12
         holds and the flight leaves room for the goal connection after the new milestone
         (pool_base), else inf; dV^- (m/s) packed chunk by chunk, read where J is finite."""
         X, k = nb.shape
-        Q = self.pool_q
         lim = self.o.delta_v_max_mps ** 2
         pairs = nb.reshape(-1)
         n_fm = self.pool_nfm[pairs]
@@ -1452,7 +1452,9 @@ class _Search:
         buf = np.empty(sum(sizes))
         off = np.zeros(X * k, int)
         span = np.zeros(X * k, int)
-        J = np.full((X * k, Q), np.inf)
+        # columns from the longest pair's length on are inf for every pair: not stored
+        # (the column order, hence every tie-break by column, is unchanged)
+        J = np.full((X * k, max(Ls, default=1)), np.inf)
         rows_p = self.pool_row[pairs]
         KT, cv, base = self.rows.KT, self.pool_cv, self.pool_base
         at = 0
@@ -1471,10 +1473,13 @@ class _Search:
             l1 += ad[:, 2]
             Jc = base[p_nb, :L]
             Jc += l1
-            np.copyto(Jc, np.inf, where=np.einsum("piq,piq->pq", d, d) > lim)
+            sq = np.multiply(ad, ad, out=ad)                # |dV^-|^2 (eq. 12)
+            n2 = np.add(sq[:, 0], sq[:, 1])
+            n2 += sq[:, 2]
+            np.copyto(Jc, np.inf, where=n2 > lim)
             J[part, :L] = Jc
             at += size
-        return J.reshape(X, k, Q), _PackedBurns(buf, off, span, k)
+        return J.reshape(X, k, -1), _PackedBurns(buf, off, span, k)
 
     def second_milestone(self, f: int) -> list[int]:
         """Second_Milestone(x_fms, dV_fms, t_fms) (Table 4): n_s splits of the verified
