@@ -428,3 +428,53 @@ def test_first_milestone_candidates_equal_the_dense_evaluation(monkeypatch, dt, 
                           keepouts=ko, rng=np.random.default_rng(4))
     assert res.success and len(seen) > 5
     assert 0 < min(seen) and max(seen) < 1
+
+
+@pytest.mark.parametrize("dt", [2.0, 1.0])
+def test_candidate_windows_pick_the_least_cost_feasible_arc(monkeypatch, dt):
+    """_Search._pick_batch (windows in J order, passes by rank within a window) returns,
+    per group, exactly the least-J candidate whose burns' plumes and whose whole arc
+    (every grid sample, _arcs_clear_fine) are clear -- checked by brute force over every
+    finite candidate, for first milestones and goal connections."""
+    import truss_assembly.core.planning as planning
+    o = OPT.replace(dt_s=dt, t_max_s=250.0, max_first_milestones=40, n_solutions=10_000,
+                    time_budget_s=60.0)
+    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 6.0)],
+                        moving=[MovingSphere(np.array([600.0, 900.0]),
+                                             np.array([[0.0, -12.0, 2.0], [0.0, 12.0, -2.0]]),
+                                             0.5)])
+    real = planning._Search._pick_batch
+    checked = {"first": 0, "goal": 0}
+
+    def spy(self, J, par, dv, end_pos, final_dv=None):
+        best = real(self, J, par, dv, end_pos, final_dv)
+        kind = "first" if final_dv is None else "goal"
+        if checked[kind] >= 4:
+            return best
+        checked[kind] += 1
+        g, t = self.g, self.tree
+        G, C = J.shape
+        Q = C // par.shape[1]
+        gi, ci = np.nonzero(np.isfinite(J))
+        cn, cq = np.divmod(ci, Q)
+        pn = par[gi, cn]
+        d = dv[gi, cn, :, cq] if isinstance(dv, np.ndarray) else dv.at(gi, cn, cq)
+        jp, stp = t.j[pn], self.pool_steps[pn, cq]
+        ok = g.plume_ok(t.pos[pn], d, jp)
+        if final_dv is not None:
+            ok &= g.plume_ok(end_pos[gi], final_dv[gi, cn, :, cq], jp + stp)
+        x_post = np.concatenate([t.pos[pn], t.vel[pn] + d], axis=1)
+        ok &= g._arcs_clear_fine(jp, x_post, stp, np.arange(len(gi)))
+        for group in range(G):
+            mine = np.flatnonzero(ok & (gi == group))
+            want = -1
+            if len(mine):
+                want = ci[mine][np.argsort(J[group, ci[mine]], kind="stable")[0]]
+            assert best[group] == want, (kind, group, best[group], want)
+        return best
+
+    monkeypatch.setattr(planning._Search, "_pick_batch", spy)
+    res = Planner(o).plan([-4.0, -18, 0, 0, 0, 0], [4.0, 18, 0, 0, 0, 0], 600.0,
+                          keepouts=ko, rng=np.random.default_rng(3))
+    assert res.success
+    assert checked["first"] == 4 and checked["goal"] >= 1     # goals: one deferred batch

@@ -82,9 +82,6 @@ _SCREEN_STRIDE_S = 24.0
 # unproven screen intervals of at most this many grid steps get every inner sample in one
 # level (fewer numpy calls per screen; the same answer)
 _FULL_SPLIT = 16
-# candidate windows of at least this many groups (x_rand, or milestones tested for the
-# goal) screen each one's least-J arc before the rest of its window (_Search._pick_batch)
-_SPLIT_GROUPS = 4
 # arc batches of at least this many arcs are prescreened (PlanGrid._prescreen) at the
 # level-0 offsets ks[_PRESCREEN_SLICE] (every other one from the third, not the end)
 _PRESCREEN_MIN = 64
@@ -96,6 +93,8 @@ _FRAC = np.array([1, 2, 3])
 # most this many and at most this fraction of the request's time budget: a budget ending
 # mid-search leaves untested only the milestones of its last tenth
 _GOAL_BATCH = 1024
+# shared explicit-equation rows are computed for aligned blocks of this many grid indices
+_ROW_BLOCK = 16
 # First_Milestone candidates (x_rand, neighbour) are evaluated in this many chunks of
 # similar useful pool length (_Search._first_candidates)
 _FM_CHUNKS = 3
@@ -689,7 +688,9 @@ class PlanGrid:
         sq = np.square(st).reshape(a, K1, 2, 3)                  # |r|^2, |v|^2 per sample
         n2 = sq[..., 0] + sq[..., 1]
         n2 += sq[..., 2]
-        rmax, speed = np.sqrt(n2.max(axis=1)).T
+        # (max over the samples of a contiguous (a, 2, K+1) copy: 2.5x faster than over
+        # the middle axis of (a, K+1, 2))
+        rmax, speed = np.sqrt(np.ascontiguousarray(n2.transpose(0, 2, 1)).max(axis=2)).T
         # relative_accel_bound(rmax + speed * stride dt, speed + 1) with its
         # coefficients precomputed
         a_max = self._acc_v * (speed + 1.0) + self._acc_r * (rmax + speed * (2.0 * half))
@@ -1100,7 +1101,12 @@ class _Search:
             rows = self.rows.of_m[jn]
             miss = rows < 0
             if miss.any():
-                new_m = np.unique(jn[miss])
+                # rows for whole aligned blocks of _ROW_BLOCK grid indices (fewer, larger
+                # batches; most of a block's grid times get milestones soon anyway)
+                blk = np.unique(jn[miss] // _ROW_BLOCK)
+                new_m = (blk[:, None] * _ROW_BLOCK + np.arange(_ROW_BLOCK)).ravel()
+                new_m = new_m[new_m <= g.n_steps]
+                new_m = new_m[self.rows.of_m[new_m] < 0]
                 self.rows.of_m[new_m] = self.rows.n_rows + np.arange(len(new_m))
                 his = np.minimum(self.p_edge_max, g.n_steps - new_m)
                 self._add_rows(new_m, [np.arange(self.p_min, h + 1) for h in his.tolist()],
@@ -1241,16 +1247,17 @@ class _Search:
 
         Candidates as dense (G, C) arrays: cost J (inf = excluded, e.g. eq. 12 failed),
         parent milestones ``par`` (G, k) (flight steps: the parents' pools); departure
-        burn ``dv`` at the parent as (G, k, 3, Q) with C = k Q (column c = neighbour
-        c // Q, flight time c % Q);
+        burn ``dv`` at the parent as (G, k, 3, Q) or :class:`_PackedBurns` with C = k Q
+        (column c = neighbour c // Q, flight time c % Q);
         arrival points ``end_pos`` (G,3) and, for goal connections, the final burn
         ``final_dv`` (G, k, 3, Q) whose plume is checked at the arrival. Each group's
         candidates are checked lazily in J order in windows of ``check_chunk``, then
         eight times as many, ... -- all groups' windows
-        in one vectorised batch (the window's ranks by a partial sort); with at least
-        ``_SPLIT_GROUPS`` groups, each group's least-J plume-free arc is
-        screened before the rest of its window (skipped when it passes). The answer
-        equals checking every candidate and taking the least-J feasible one per group."""
+        in one vectorised batch (the window's ranks by a partial sort); within a window
+        the plume-free arcs are screened by rank in their group (the least-J one, then
+        ranks 1-7, 8-63, ...), each pass only for groups still without a feasible arc.
+        The answer equals checking every candidate and taking the least-J feasible one
+        per group."""
         g, t = self.g, self.tree
         G, C = J.shape
         Q = C // par.shape[1]                  # flight columns per parent
@@ -1288,30 +1295,33 @@ class _Search:
                                   np.concatenate([dsel, final_dv[gi, cn, :, cq]]),
                                   np.concatenate([jp, jp + stp]))
                 ok = both[:n_c] & both[n_c:]
+            # screen the plume-free candidates of the window in passes by their rank in
+            # their group -- rank 0, then 1-7, 8-63, 64-511, ... -- each pass only for
+            # the groups without a feasible arc yet: later candidates of a group with one
+            # cannot change its answer, and most groups' least-J arc passes (98 % for
+            # first milestones), so most of a window is never screened
             k = np.nonzero(ok)[0]
-            passes = [k]
-            if len(rows) >= _SPLIT_GROUPS and len(k):
-                # many groups (x_rand, or milestones tested for the goal): screen each
-                # one's least-J plume-free arc first and the rest of the window only for
-                # those whose first arc failed (one more call,
-                # most arcs of the window skipped; later candidates of a group whose
-                # first arc passes cannot change its answer)
-                head = np.ones(len(k), bool)
-                head[1:] = gi[k][1:] != gi[k][:-1]
-                passes = [k[head], k[~head]]
             ok[k] = False
-            for n_pass, kk in enumerate(passes):
-                if n_pass:
-                    kk = kk[best[gi[kk]] < 0]
-                if len(kk) == 0:
-                    continue
-                x_post = np.concatenate([t.pos[pn[kk]],
-                                         t.vel[pn[kk]] + dsel[kk]], axis=1)
-                res = g.arcs_clear_screened(jp[kk], x_post, stp[kk],
-                                            self.stride)
-                ok[kk] = res
-                if n_pass == 0 and len(passes) > 1:
-                    best[gi[kk[res]]] = ci[kk[res]]          # each group's first feasible
+            if len(k):
+                gk = gi[k]
+                head = np.ones(len(k), bool)
+                head[1:] = gk[1:] != gk[:-1]
+                starts = np.flatnonzero(head)
+                rank = np.arange(len(k)) - np.repeat(starts, np.diff(np.append(starts, len(k))))
+                top = int(rank.max())
+                resolved = np.zeros(G, bool)
+                r_lo, r_hi = 0, 1
+                while r_lo <= top:
+                    kk = k[(rank >= r_lo) & (rank < r_hi)] if r_lo or top else k
+                    if r_lo:
+                        kk = kk[~resolved[gi[kk]]]
+                    if len(kk):
+                        x_post = np.concatenate([t.pos[pn[kk]],
+                                                 t.vel[pn[kk]] + dsel[kk]], axis=1)
+                        res = g.arcs_clear_screened(jp[kk], x_post, stp[kk], self.stride)
+                        ok[kk] = res
+                        resolved[gi[kk[res]]] = True
+                    r_lo, r_hi = r_hi, 8 * r_hi
             # first feasible per group in J order (gi is by group, then by J)
             hit = np.nonzero(ok)[0]
             if len(hit):
