@@ -477,7 +477,7 @@ class KeepOutGrid:
             # plume_distance's arithmetic on (B, T) arrays without broadcasting copies;
             # grid indices outside 0..n_steps are clipped (np.take mode)
             u = dv3 / -np.sqrt(n2)[:, None]                                   # unit axis
-            q = np.take(self.body_targets, jj, axis=0, mode="clip") - a3[:, None, :]
+            q = self.body_targets.take(jj, axis=0, mode="clip") - a3[:, None, :]
             d = _sector_distance(np.einsum("bti,bti->bt", q, q),
                                  np.einsum("bti,bi->bt", q, u), half_angle, length)
             best = (d - self.body_target_radii).min(axis=-1)
@@ -539,10 +539,10 @@ class KeepOutGrid:
             jj = jj.reshape(-1)
             if len(self.moving_radii) <= 8:
                 for m, r in enumerate(self.moving_radii):
-                    d = comp - np.take(self._moving_soa[m], jj, axis=1, mode="clip")  # (3, n)
+                    d = comp - self._moving_soa[m].take(jj, axis=1, mode="clip")  # (3, n)
                     np.minimum(out, np.sqrt(np.einsum("in,in->n", d, d)) - r, out=out)
             else:
-                diff = flat[:, None, :] - np.take(self.moving_centers, jj, axis=0, mode="clip")
+                diff = flat[:, None, :] - self.moving_centers.take(jj, axis=0, mode="clip")
                 d = np.sqrt(np.einsum("nci,nci->nc", diff, diff)) - self.moving_radii
                 out = np.minimum(out, d.min(axis=-1))
         return out.reshape(shape)
@@ -558,7 +558,7 @@ def _clearance_soa_impl(grid, comp, j, shape, cutoff=np.inf):
         jj = np.asarray(j)
         if jj.shape != shape:
             jj = np.broadcast_to(jj, shape)
-        c = np.take(grid._pt_soa, jj.reshape(-1), axis=1, mode="clip")
+        c = grid._pt_soa.take(jj.reshape(-1), axis=1, mode="clip")
         d = comp - c.reshape(-1, 3, n)                                # (T, 3, n)
     else:
         d = comp - grid._pt_static

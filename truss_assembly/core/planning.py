@@ -559,14 +559,14 @@ class PlanGrid:
         if m0.shape != (A,):
             m0 = np.broadcast_to(m0, (A,))
         stride = max(1, int(stride))
-        y_all = np.einsum("aij,aj->ai", np.take(self.Ginv, m0, axis=0), x_post)
+        y_all = np.einsum("aij,aj->ai", self.Ginv.take(m0, axis=0), x_post)
         ks = self._level0_offsets(steps, stride)
         if _PRESCREEN_MIN <= A <= max(1, 400_000 // len(ks)) and len(ks) >= 4:
             # most rejected arcs are inside a keep-out at every other level-0 sample:
             # positions alone there reject them, before the states of the whole level
             dead = self._prescreen(m0, steps, y_all, ks[_PRESCREEN_SLICE])
             if dead.any():
-                live = np.flatnonzero(~dead)
+                live = (~dead).nonzero()[0]
                 ok = np.zeros(A, bool)
                 if len(live):
                     ok[live] = self._screen(m0[live], x_post[live], steps[live],
@@ -578,8 +578,8 @@ class PlanGrid:
     def _level0_offsets(steps, stride: int) -> np.ndarray:
         """Level-0 offsets 0, stride, 2 stride, ... <= L = max(steps) and a last column
         beyond every arc's end (clipped to each arc's end by the caller: its end sample)."""
-        L = int(np.max(steps))
-        return np.append(np.arange(0, L + 1, stride), L + 1)
+        L = int(steps.max())
+        return np.concatenate((np.arange(0, L + 1, stride), (L + 1,)))
 
     def _screen(self, m0, x_post, steps, y_all, stride: int, ks=None) -> np.ndarray:
         """Level 0 and its refinement (:meth:`arcs_clear_screened`) for arcs with epoch
@@ -623,14 +623,14 @@ class PlanGrid:
                                          axis=1)
                 pts = ka[:, None] + np.where(full[:, None], _INNER, quarter)
             valid = pts < kb[:, None]
-            pa = np.broadcast_to(arc[:, None], pts.shape)[valid]
+            pa = np.repeat(arc, valid.sum(axis=1))             # arc of each sample
             pk = pts[valid]
-            j = np.take(m0, pa) + pk
-            pos = np.matmul(np.take(G3, j, axis=0), np.take(y_all, pa, axis=0)[:, :, None])
-            tu_p = np.take(thr_up, pa)
-            cutoff = float(np.max(tu_p + np.take(v_rel, pa) * half)) + 1.0
+            j = m0.take(pa) + pk
+            pos = np.matmul(G3.take(j, axis=0), y_all.take(pa, axis=0)[:, :, None])
+            tu_p = thr_up.take(pa)
+            cutoff = float((tu_p + v_rel.take(pa) * half).max()) + 1.0
             d = self.grid.clearance(pos[:, :, 0], j, cutoff=cutoff)
-            reject[pa[d < np.take(thr_lo, pa)]] = True
+            reject[pa[d < thr_lo.take(pa)]] = True
             ambiguous[pa[d < tu_p]] = True
             if full.all():                      # every inner sample evaluated: done
                 break
@@ -642,11 +642,11 @@ class PlanGrid:
             lk, rk = Bk[:, :-1], Bk[:, 1:]
             bound = 0.5 * (BD[:, :-1] + BD[:, 1:] - v_rel[arc][:, None] * (rk - lk) * dt)
             todo = (rk - lk >= 2) & (bound < thr_up[arc][:, None])
-            ii, ci = np.nonzero(todo)
+            ii, ci = todo.nonzero()
             arc, ka, kb = arc[ii], lk[ii, ci], rk[ii, ci]
             Da, Db = BD[ii, ci], BD[ii, ci + 1]
         ok = ~(reject | ambiguous)
-        fall = np.flatnonzero(ambiguous & ~reject)
+        fall = (ambiguous & ~reject).nonzero()[0]
         if len(fall):
             m0 = np.ascontiguousarray(m0)
             ok[fall] = self._arcs_clear_fine(m0, x_post, steps, fall)[fall]
@@ -660,7 +660,7 @@ class PlanGrid:
         off = np.minimum(ks, stp[:, None])
         idx = off + mm[:, None]
         a, K = off.shape
-        pos = np.matmul(np.take(self._G3, idx, axis=0).reshape(a, K * 3, 6),
+        pos = np.matmul(self._G3.take(idx, axis=0).reshape(a, K * 3, 6),
                         y[:, :, None]).reshape(a, K, 3)
         kg = self.grid
         if kg._few:
@@ -683,7 +683,7 @@ class PlanGrid:
         idx = off + mm[:, None]
         K1 = off.shape[1]
         # states (a, K+1, 6): one small matrix product per arc (BLAS)
-        st = np.matmul(np.take(self.G, idx, axis=0).reshape(a, K1 * 6, 6),
+        st = np.matmul(self.G.take(idx, axis=0).reshape(a, K1 * 6, 6),
                        y[:, :, None]).reshape(a, K1, 6)
         sq = np.square(st).reshape(a, K1, 2, 3)                  # |r|^2, |v|^2 per sample
         n2 = sq[..., 0] + sq[..., 1]
@@ -698,7 +698,7 @@ class PlanGrid:
         tu = self.r_req + (v_up + a_max * (dt / 2.0)) * (dt / 2.0)   # >= fine threshold
         tl = self.r_req + speed * (dt / 2.0)                         # <= fine threshold
         vr = v_up + self.grid.max_moving_speed
-        cutoff = float(np.max(tu + vr * half)) + 1.0
+        cutoff = float((tu + vr * half).max()) + 1.0
         kg = self.grid
         if kg._few:                                             # component-major input
             comp = np.ascontiguousarray(st[..., :3].transpose(2, 0, 1)).reshape(3, -1)
@@ -711,7 +711,7 @@ class PlanGrid:
         ka, kb = off[:, :-1], off[:, 1:]
         bound = 0.5 * (D[:, :-1] + D[:, 1:] - vr[:, None] * (kb - ka) * dt)
         todo = (kb - ka >= 2) & (bound < tu[:, None]) & ~reject[:, None]
-        fi = np.flatnonzero(todo)
+        fi = todo.ravel().nonzero()[0]
         ai = fi // (K1 - 1)
         fo = fi + ai                                            # flat index in (a, K+1)
         offr, Dr = off.ravel(), D.ravel()
@@ -920,13 +920,15 @@ class _Tree:
             a = pts[:, c:c + 1] - P[:, c]
             a *= a
             d2 += a
+        r_ = np.arange(len(d2))[:, None]
         if k < self.n:
-            cand = np.sort(np.argpartition(d2, k - 1, axis=1)[:, :k], axis=1)
+            cand = d2.argpartition(k - 1, axis=1)[:, :k]
+            cand.sort(axis=1)
         else:
             cand = np.broadcast_to(np.arange(self.n), d2.shape)
         # nearest first; equal distances by index (a stable sort of index-sorted ones)
-        order = np.argsort(np.take_along_axis(d2, cand, axis=1), axis=1, kind="stable")
-        ids = np.take_along_axis(cand, order, axis=1)
+        order = d2[r_, cand].argsort(axis=1, kind="stable")
+        ids = cand[r_, order]
         return ids[0] if one else ids
 
     def path(self, i: int) -> list[int]:
@@ -1138,10 +1140,10 @@ class _Search:
             if new_m:
                 self._add_rows(np.array(new_m, int), new_steps, np.array(new_n, int))
         self.pool_row[nodes] = rows
-        st = np.take(self.rows.steps, rows, axis=0)             # (n,Q)
-        pn = np.take(self.rows.n, rows)
+        st = self.rows.steps.take(rows, axis=0)             # (n,Q)
+        pn = self.rows.n.take(rows)
         self.pool_steps[nodes] = st
-        self.pool_sing[nodes] = np.take(self.rows.sing, rows, axis=0)
+        self.pool_sing[nodes] = self.rows.sing.take(rows, axis=0)
         self.pool_n[nodes] = pn
         # w = Phi11 r_i and u = Phi21 r_i for all flight times: G[m+p] (Ginv[m][:, :3] r_i)
         a = np.einsum("nij,nj->ni", g.Ginv[jn, :, :3], t.pos[nodes])   # (n,6)
@@ -1156,7 +1158,7 @@ class _Search:
                 arr = np.where(valid, arr, 0)
             flat = ((np.arange(len(nodes)) * (6 * n_grid))[:, None, None]
                     + (np.arange(6) * n_grid)[:, None] + arr[:, None, :])  # (n,6,Q)
-            wu = np.take(M, flat)                                           # (n,6,Q)
+            wu = M.take(flat)                                           # (n,6,Q)
             if not valid.all():
                 np.copyto(wu, 0.0, where=~valid[:, None, :])
         else:
@@ -1173,7 +1175,7 @@ class _Search:
                 wu[r, :n_i] = (Gs.reshape(-1, 6) @ a[r]).reshape(n_i, 6)
                 wu[r, n_i:] = 0.0
             wu = wu.transpose(0, 2, 1)                          # (n,6,Q)
-        self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq", np.take(self.rows.K, rows, axis=0),
+        self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq", self.rows.K.take(rows, axis=0),
                                           wu[:, :3])
                                - t.vel[nodes][:, :, None])
         self.pool_u[nodes] = wu[:, 3:]
@@ -1267,20 +1269,21 @@ class _Search:
         open_ = np.isfinite(J).any(axis=1)
         lo, hi = 0, self.o.check_chunk
         while lo < C:
-            rows = np.nonzero(open_)[0]
+            rows = open_.nonzero()[0]
             if len(rows) == 0 or self._out_of_time():
                 return best
             Jr = J if len(rows) == G else J[rows]
+            r_ = np.arange(len(Jr))[:, None]          # (row index for 2-D gathers)
             if hi < C:
-                part = np.argpartition(Jr, hi - 1, axis=1)[:, :hi]
-                o = np.argsort(np.take_along_axis(Jr, part, axis=1), axis=1, kind="stable")
-                cols = np.take_along_axis(part, o, axis=1)[:, lo:hi]
+                part = Jr.argpartition(hi - 1, axis=1)[:, :hi]
+                o = Jr[r_, part].argsort(axis=1, kind="stable")
+                cols = part[r_, o][:, lo:hi]
             else:
-                cols = np.argsort(Jr, axis=1, kind="stable")[:, lo:hi]
-            live = np.isfinite(np.take_along_axis(Jr, cols, axis=1))
+                cols = Jr.argsort(axis=1, kind="stable")[:, lo:hi]
+            live = np.isfinite(Jr[r_, cols])
             # a window reaching an excluded candidate ends its group after this round
             open_[rows[~live.all(axis=1)]] = False
-            gi = np.broadcast_to(rows[:, None], cols.shape)[live]
+            gi = np.repeat(rows, live.sum(axis=1))            # group of each candidate
             ci = cols[live]
             cn, cq = np.divmod(ci, Q)
             pn = par[gi, cn]
@@ -1300,14 +1303,14 @@ class _Search:
             # the groups without a feasible arc yet: later candidates of a group with one
             # cannot change its answer, and most groups' least-J arc passes (98 % for
             # first milestones), so most of a window is never screened
-            k = np.nonzero(ok)[0]
+            k = ok.nonzero()[0]
             ok[k] = False
             if len(k):
                 gk = gi[k]
                 head = np.ones(len(k), bool)
                 head[1:] = gk[1:] != gk[:-1]
-                starts = np.flatnonzero(head)
-                rank = np.arange(len(k)) - np.repeat(starts, np.diff(np.append(starts, len(k))))
+                starts = head.nonzero()[0]
+                rank = np.arange(len(k)) - starts[np.cumsum(head) - 1]
                 top = int(rank.max())
                 resolved = np.zeros(G, bool)
                 r_lo, r_hi = 0, 1
@@ -1323,10 +1326,13 @@ class _Search:
                         resolved[gi[kk[res]]] = True
                     r_lo, r_hi = r_hi, 8 * r_hi
             # first feasible per group in J order (gi is by group, then by J)
-            hit = np.nonzero(ok)[0]
+            hit = ok.nonzero()[0]
             if len(hit):
                 hg = gi[hit]
-                first = np.unique(hg, return_index=True)[1]
+                new_g = np.empty(len(hg), bool)          # (hg is sorted by group)
+                new_g[0] = True
+                np.not_equal(hg[1:], hg[:-1], out=new_g[1:])
+                first = new_g.nonzero()[0]
                 best[hg[first]] = ci[hit[first]]
                 open_[hg[first]] = False
             lo, hi = hi, hi + 8 * (hi - lo)               # windows of 8, 64, 512, ... candidates
@@ -1351,14 +1357,14 @@ class _Search:
         rows = self.pool_row[nodes]
         self._goal_rows(rows)
         N, Q = len(nodes), self.pool_q
-        dv_dep = (np.take(self.row_Kg, rows, axis=0)                      # (N,3,Q) eq. 9
-                  + np.take(self.pool_cv, nodes, axis=0))
+        dv_dep = (self.row_Kg.take(rows, axis=0)                      # (N,3,Q) eq. 9
+                  + self.pool_cv.take(nodes, axis=0))
         lim = o.delta_v_max_mps ** 2
         # eq. 12 on the departure burn first: only the flight times that pass it (a few
         # per cent) get their arrival velocity (eq. 10) and final burn
         good = np.einsum("niq,niq->nq", dv_dep, dv_dep) <= lim
         good &= ~self.pool_sing[nodes]
-        n_i, q_i = np.nonzero(good)
+        n_i, q_i = good.nonzero()
         dvd = dv_dep[n_i, :, q_i]                                           # (P,3)
         v_arr = self.pool_u[nodes[n_i], :, q_i] + np.einsum(
             "pij,pj->pi", self.rows.P22[rows[n_i], q_i], dvd + t.vel[nodes[n_i]])
@@ -1432,7 +1438,7 @@ class _Search:
         Q = J.shape[2]                           # (columns beyond every pair's dropped)
         J = J.reshape(X, k * Q)
         best = self._pick_batch(J, nb, dv, xr)
-        sel = np.flatnonzero(best >= 0)                         # V_pn empty: dropped
+        sel = (best >= 0).nonzero()[0]                          # V_pn empty: dropped
         if len(sel) == 0:
             return []
         c = best[sel]
@@ -1456,7 +1462,10 @@ class _Search:
         pairs = nb.reshape(-1)
         n_fm = self.pool_nfm[pairs]
         order = np.argsort(n_fm, kind="stable")
-        parts = [q for q in np.array_split(order, _FM_CHUNKS) if len(q) and n_fm[q[-1]] > 0]
+        n_all = len(order)
+        cuts = [c * n_all // _FM_CHUNKS for c in range(_FM_CHUNKS + 1)]
+        parts = [order[c0:c1] for c0, c1 in zip(cuts[:-1], cuts[1:])
+                 if c1 > c0 and n_fm[order[c1 - 1]] > 0]
         Ls = [int(n_fm[q[-1]]) for q in parts]              # each chunk's longest (sorted)
         sizes = [3 * len(q) * L for q, L in zip(parts, Ls)]
         buf = np.empty(sum(sizes))
@@ -1475,7 +1484,7 @@ class _Search:
             span[part] = L
             # (fancy indexing: np.take would first copy the whole non-contiguous view)
             d = np.matmul(KT[p_row, :, :L].reshape(n, 3 * L, 3),
-                          np.take(xr, part // k, axis=0)[:, :, None],
+                          xr.take(part // k, axis=0)[:, :, None],
                           out=buf[at:at + size].reshape(n, 3 * L, 1)).reshape(n, 3, L)
             np.add(d, cv[p_nb, :, :L], out=d)
             ad = np.abs(d)
