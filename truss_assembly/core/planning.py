@@ -1148,19 +1148,38 @@ class _Search:
         # w = Phi11 r_i and u = Phi21 r_i for all flight times: G[m+p] (Ginv[m][:, :3] r_i)
         a = np.einsum("nij,nj->ni", g.Ginv[jn, :, :3], t.pos[nodes])   # (n,6)
         n_grid = g.n_steps + 1
+        vel = t.vel[nodes][:, :, None]
         if n_grid <= 3 * Q:
             # few grid times: G[j] a_r for every grid time j and node r as one matrix
-            # product (component-major: M[r, i, j]), then each node's flight times taken
+            # product (component-major: M[r, i, j]), then each node's flight times taken --
+            # only its first pool_n (the others are excluded everywhere: cv = -v, u = 0
+            # there), nodes sorted by that count in _FM_CHUNKS chunks (as the candidates)
             M = a @ g.G_cm                                                 # (n, 6 n_grid)
-            valid = np.arange(Q) < pn[:, None]                             # (n,Q)
-            arr = jn[:, None] + st
-            if not valid.all():
-                arr = np.where(valid, arr, 0)
-            flat = ((np.arange(len(nodes)) * (6 * n_grid))[:, None, None]
-                    + (np.arange(6) * n_grid)[:, None] + arr[:, None, :])  # (n,6,Q)
-            wu = M.take(flat)                                           # (n,6,Q)
-            if not valid.all():
-                np.copyto(wu, 0.0, where=~valid[:, None, :])
+            order = np.argsort(pn, kind="stable")
+            cuts = [c * len(order) // _FM_CHUNKS for c in range(_FM_CHUNKS + 1)]
+            for c0, c1 in zip(cuts[:-1], cuts[1:]):
+                if c1 == c0:
+                    continue
+                part = order[c0:c1]
+                nd, L = nodes[part], int(pn[part[-1]])
+                if L < Q:
+                    self.pool_cv[nd, :, L:] = -vel[part]
+                    self.pool_u[nd, :, L:] = 0.0
+                if L == 0:
+                    continue
+                valid = np.arange(L) < pn[part, None]                     # (c,L)
+                arr = jn[part, None] + st[part, :L]
+                if not valid.all():
+                    arr = np.where(valid, arr, 0)
+                flat = ((part * (6 * n_grid))[:, None, None]
+                        + (np.arange(6) * n_grid)[:, None] + arr[:, None, :])  # (c,6,L)
+                wu = M.take(flat)                                           # (c,6,L)
+                if not valid.all():
+                    np.copyto(wu, 0.0, where=~valid[:, None, :])
+                self.pool_cv[nd, :, :L] = (-np.einsum("nijq,njq->niq",
+                                                      self.rows.K[rows[part], :, :, :L],
+                                                      wu[:, :3]) - vel[part])
+                self.pool_u[nd, :, :L] = wu[:, 3:]
         else:
             wu = np.empty((len(nodes), Q, 6))
             for r, i in enumerate(nodes):
@@ -1175,10 +1194,9 @@ class _Search:
                 wu[r, :n_i] = (Gs.reshape(-1, 6) @ a[r]).reshape(n_i, 6)
                 wu[r, n_i:] = 0.0
             wu = wu.transpose(0, 2, 1)                          # (n,6,Q)
-        self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq", self.rows.K.take(rows, axis=0),
-                                          wu[:, :3])
-                               - t.vel[nodes][:, :, None])
-        self.pool_u[nodes] = wu[:, 3:]
+            self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq", self.rows.K.take(rows, axis=0),
+                                              wu[:, :3]) - vel)
+            self.pool_u[nodes] = wu[:, 3:]
         # first-milestone cost without the burn: cost-to-come + k * flight time, for
         # flight times that leave room for a goal connection (Table 3, eq. 15)
         base = t.cost[nodes][:, None] + (self.o.k_weight * g.dt) * st
@@ -1198,33 +1216,46 @@ class _Search:
         rt = self.rows
         need = rt.n_rows + R
         rt.grow(need)
-        st = np.full((R, Q), self.p_min)
-        pb = np.empty((R, Q, 6, 3))
         filler = np.eye(6, 3)                                   # harmless (masked below)
-        for r, s_ in enumerate(steps):
-            k = len(s_)
-            if k < Q:
-                pb[r, k:] = filler
-            if k == 0:
+        # rows in chunks of _ROW_BLOCK, each over the flight columns its longest row has
+        # (a late departure leaves few: the table is nearly triangular); beyond them K,
+        # K^T = 0, steps = p_min, singular (Phi22 there is never read)
+        for c0 in range(0, R, _ROW_BLOCK):
+            c1 = min(R, c0 + _ROW_BLOCK)
+            rs = slice(rt.n_rows + c0, rt.n_rows + c1)
+            L = max(len(s_) for s_ in steps[c0:c1])
+            if L < Q:
+                rt.K[rs, :, :, L:] = 0.0
+                rt.KT[rs, :, L:] = 0.0
+                rt.steps[rs, L:] = self.p_min
+                rt.sing[rs, L:] = True
+            if L == 0:
                 continue
-            st[r, :k] = s_
-            j0 = int(m[r])
-            Gs = (g.G[j0 + s_[0]:j0 + s_[0] + k] if s_[-1] - s_[0] == k - 1
-                  else g.G[j0 + s_])
-            pb[r, :k] = (Gs.reshape(-1, 6) @ g.GinvB[j0]).reshape(k, 6, 3)
-        P = pb.transpose(2, 3, 0, 1)                            # (6,3,R,Q) view
-        p12 = np.ascontiguousarray(P[:3])                       # component-major
-        K, det = _inv3(p12)                                     # (3,3,R,Q)
-        scale = (np.sqrt(np.einsum("ijrq,ijrq->rq", p12, p12)) / np.sqrt(3.0)) ** 3
-        sing = ~(np.abs(det) > 1e-10 * scale) | (np.arange(Q)[None, :] >= n[:, None])
-        np.copyto(K, 0.0, where=sing)
+            st = rt.steps[rs, :L]                               # (view: written below)
+            st[...] = self.p_min
+            pb = np.empty((c1 - c0, L, 6, 3))
+            for r, s_ in enumerate(steps[c0:c1]):
+                k = len(s_)
+                if k < L:
+                    pb[r, k:] = filler
+                if k == 0:
+                    continue
+                st[r, :k] = s_
+                j0 = int(m[c0 + r])
+                Gs = (g.G[j0 + s_[0]:j0 + s_[0] + k] if s_[-1] - s_[0] == k - 1
+                      else g.G[j0 + s_])
+                pb[r, :k] = (Gs.reshape(-1, 6) @ g.GinvB[j0]).reshape(k, 6, 3)
+            P = pb.transpose(2, 3, 0, 1)                        # (6,3,r,L) view
+            p12 = np.ascontiguousarray(P[:3])                   # component-major
+            K, det = _inv3(p12)                                 # (3,3,r,L)
+            scale = (np.sqrt(np.einsum("ijrq,ijrq->rq", p12, p12)) / np.sqrt(3.0)) ** 3
+            sing = ~(np.abs(det) > 1e-10 * scale) | (np.arange(L)[None, :] >= n[c0:c1, None])
+            np.copyto(K, 0.0, where=sing)
+            rt.K[rs, :, :, :L] = K.transpose(2, 0, 1, 3)        # (3,3,r,L) -> (r,3,3,L)
+            rt.KT[rs, :, :L] = K.transpose(2, 0, 3, 1)          # (r,3,L,3)
+            rt.P22[rs, :L] = pb[:, :, 3:]
+            rt.sing[rs, :L] = sing
         sl = slice(rt.n_rows, need)
-        soa = (2, 0, 1, 3)                                      # (3,3,R,Q) -> (R,3,3,Q)
-        rt.K[sl] = K.transpose(soa)
-        rt.KT[sl] = K.transpose(2, 0, 3, 1)                     # (R,3,Q,3)
-        rt.P22[sl] = pb[:, :, 3:]
-        rt.steps[sl] = st
-        rt.sing[sl] = sing
         rt.n[sl] = n
         rt.n_rows = need
 
