@@ -1269,9 +1269,19 @@ class _Search:
         r = np.unique(rows[~self.row_has_Kg[rows]])
         if len(r) == 0:
             return
-        K = self.rows.K[r]                                      # (n,3,3,Q)
+        # only each row's first n flight columns (the only ones connect_goals reads), rows
+        # sorted by that count in _FM_CHUNKS chunks
         gl = self.goal[:3]
-        self.row_Kg[r] = K[:, :, 0] * gl[0] + K[:, :, 1] * gl[1] + K[:, :, 2] * gl[2]
+        cnt = self.rows.n[r]
+        order = np.argsort(cnt, kind="stable")
+        cuts = [c * len(order) // _FM_CHUNKS for c in range(_FM_CHUNKS + 1)]
+        for c0, c1 in zip(cuts[:-1], cuts[1:]):
+            L = int(cnt[order[c1 - 1]]) if c1 > c0 else 0
+            if L == 0:
+                continue
+            rr = r[order[c0:c1]]
+            K = self.rows.K[rr, :, :, :L]                       # (n,3,3,L)
+            self.row_Kg[rr, :, :L] = K[:, :, 0] * gl[0] + K[:, :, 1] * gl[1] + K[:, :, 2] * gl[2]
         self.row_has_Kg[r] = True
 
     def _pick_batch(self, J, par, dv, end_pos, final_dv=None) -> np.ndarray:
@@ -1388,14 +1398,32 @@ class _Search:
         rows = self.pool_row[nodes]
         self._goal_rows(rows)
         N, Q = len(nodes), self.pool_q
-        dv_dep = (self.row_Kg.take(rows, axis=0)                      # (N,3,Q) eq. 9
-                  + self.pool_cv.take(nodes, axis=0))
         lim = o.delta_v_max_mps ** 2
-        # eq. 12 on the departure burn first: only the flight times that pass it (a few
-        # per cent) get their arrival velocity (eq. 10) and final burn
-        good = np.einsum("niq,niq->nq", dv_dep, dv_dep) <= lim
-        good &= ~self.pool_sing[nodes]
-        n_i, q_i = good.nonzero()
+        # departure burns (eq. 9) on each node's first pool_n flight columns (the others
+        # reach beyond T_max), nodes sorted by that count in _FM_CHUNKS chunks; dv_dep is
+        # read only where J is finite. Eq. 12 on the departure burn first: only the
+        # flight times that pass it (a few per cent) get their arrival velocity (eq. 10)
+        # and final burn.
+        pn = self.pool_n[nodes]
+        dv_dep = np.empty((N, 3, Q))
+        order = np.argsort(pn, kind="stable")
+        cuts = [c * N // _FM_CHUNKS for c in range(_FM_CHUNKS + 1)]
+        hits = []
+        for c0, c1 in zip(cuts[:-1], cuts[1:]):
+            L = int(pn[order[c1 - 1]]) if c1 > c0 else 0
+            if L == 0:
+                continue
+            part = order[c0:c1]
+            d = self.row_Kg[rows[part], :, :L] + self.pool_cv[nodes[part], :, :L]
+            dv_dep[part, :, :L] = d
+            good = np.einsum("niq,niq->nq", d, d) <= lim
+            good &= ~self.pool_sing[nodes[part], :L]
+            ni, qi = good.nonzero()
+            hits.append((part[ni], qi))
+        if not hits:
+            return out
+        n_i = np.concatenate([h[0] for h in hits])
+        q_i = np.concatenate([h[1] for h in hits])
         dvd = dv_dep[n_i, :, q_i]                                           # (P,3)
         v_arr = self.pool_u[nodes[n_i], :, q_i] + np.einsum(
             "pij,pj->pi", self.rows.P22[rows[n_i], q_i], dvd + t.vel[nodes[n_i]])
