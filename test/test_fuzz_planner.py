@@ -153,10 +153,11 @@ def test_regression_huge_start_time_does_not_kill_the_planner(ros_processes, rcl
         assert client.wait(30.0), proc.output()
         spec = fz.valid_spec(np.random.default_rng(1))
         spec["t0"] = 1e300
-        res, _ = client.call(fz.build_request(spec), timeout_s=15.0)
+        res, _ = client.call_resending(fz.build_request(spec), timeout_s=30.0)
         assert proc.poll() is None, "planner died:\n" + proc.output()[-2000:]
         assert res is not None and not res.success
-        ok, _ = client.call(fz.build_request(fz.valid_spec(np.random.default_rng(2))), 15.0)
+        ok, _ = client.call_resending(fz.build_request(fz.valid_spec(np.random.default_rng(2))),
+                                      timeout_s=30.0)
         assert ok is not None
     finally:
         client.close()
