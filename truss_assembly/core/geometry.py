@@ -478,24 +478,9 @@ class KeepOutGrid:
             # grid indices outside 0..n_steps are clipped (np.take mode)
             u = dv3 / -np.sqrt(n2)[:, None]                                   # unit axis
             q = self.body_targets.take(jj, axis=0, mode="clip") - a3[:, None, :]
-            d2 = np.einsum("bti,bti->bt", q, q)
-            along = np.einsum("bti,bi->bt", q, u)
-            if math.isfinite(cutoff):
-                # every point of the sector is within `length` of the apex, so a body at
-                # |q| has gap >= |q| - length - radius: where that reaches the cutoff it
-                # stands in for the exact sector distance (see the docstring)
-                gap = np.sqrt(d2) - (length + self.body_target_radii)
-                near = gap < cutoff
-                if near.all():
-                    gap = _sector_distance(d2, along, half_angle, length) \
-                        - self.body_target_radii
-                elif near.any():
-                    gap[near] = (_sector_distance(d2[near], along[near], half_angle, length)
-                                 - np.broadcast_to(self.body_target_radii, near.shape)[near])
-                best = gap.min(axis=-1)
-            else:
-                d = _sector_distance(d2, along, half_angle, length)
-                best = (d - self.body_target_radii).min(axis=-1)
+            d = _sector_distance(np.einsum("bti,bti->bt", q, q),
+                                 np.einsum("bti,bi->bt", q, u), half_angle, length)
+            best = (d - self.body_target_radii).min(axis=-1)
         if self._plume_groups:
             a, u = a3[:, None, :], -dv3[:, None, :]
             # per strut group: the exact sector distance to its bounding sphere is a lower
