@@ -951,10 +951,9 @@ class _Rows:
 
     def __init__(self, rcap: int, Q: int, n_grid: int):
         self.n_rows = 0
-        # rows below n_rows are written by _add_rows before any read -- K and K^T only
-        # up to each chunk's longest row: zero beyond (never written, so zeroed here)
-        self.K = np.zeros((rcap, 3, 3, Q))
-        self.KT = np.zeros((rcap, 3, Q, 3))
+        # rows below n_rows are written whole by _add_rows before any read: no zeroing
+        self.K = np.empty((rcap, 3, 3, Q))
+        self.KT = np.empty((rcap, 3, Q, 3))
         self.P22 = np.empty((rcap, Q, 3, 3))
         self.steps = np.empty((rcap, Q), int)
         self.sing = np.ones((rcap, Q), bool)
@@ -1028,17 +1027,15 @@ class _Search:
         # explicit-equation table holding its K, Phi22.
         cap = options.max_first_milestones * (1 + options.n_second) + 1
         self.pool_n = np.full(cap, -1)
-        # (a pool's rows are written when it is computed, pool_n >= 0 -- cv and u only on
-        # its first pool_n columns: zero beyond, never written, so zeroed here; those
-        # columns are excluded everywhere)
+        # (a pool's rows are written whole when it is computed, pool_n >= 0: no zeroing)
         self.pool_steps = np.empty((cap, Q), int)
-        self.pool_cv = np.zeros((cap, 3, Q))
+        self.pool_cv = np.empty((cap, 3, Q))
         self.pool_base = np.full((cap, Q), np.inf)
         # per milestone: its pool's first-milestone columns end here (pool_base is inf
         # from this column on: later flight times leave no room for a goal connection --
         # pools are sorted by flight time -- or the tree is at its depth limit)
         self.pool_nfm = np.zeros(cap, int)
-        self.pool_u = np.zeros((cap, 3, Q))
+        self.pool_u = np.empty((cap, 3, Q))
         self.pool_sing = np.ones((cap, Q), bool)
         self.pool_row = np.full(cap, -1)
         # explicit-equation rows (one per departure grid index m when the pool is every
@@ -1155,8 +1152,8 @@ class _Search:
         if n_grid <= 3 * Q:
             # few grid times: G[j] a_r for every grid time j and node r as one matrix
             # product (component-major: M[r, i, j]), then each node's flight times taken --
-            # only its first pool_n (the others are excluded everywhere and stay zero),
-            # nodes sorted by that count in _FM_CHUNKS chunks (as the candidates)
+            # only its first pool_n (the others are excluded everywhere: cv = -v, u = 0
+            # there), nodes sorted by that count in _FM_CHUNKS chunks (as the candidates)
             M = a @ g.G_cm                                                 # (n, 6 n_grid)
             order = np.argsort(pn, kind="stable")
             cuts = [c * len(order) // _FM_CHUNKS for c in range(_FM_CHUNKS + 1)]
@@ -1165,6 +1162,9 @@ class _Search:
                     continue
                 part = order[c0:c1]
                 nd, L = nodes[part], int(pn[part[-1]])
+                if L < Q:
+                    self.pool_cv[nd, :, L:] = -vel[part]
+                    self.pool_u[nd, :, L:] = 0.0
                 if L == 0:
                     continue
                 valid = np.arange(L) < pn[part, None]                     # (c,L)
@@ -1224,7 +1224,9 @@ class _Search:
             c1 = min(R, c0 + _ROW_BLOCK)
             rs = slice(rt.n_rows + c0, rt.n_rows + c1)
             L = max(len(s_) for s_ in steps[c0:c1])
-            if L < Q:                                           # (K, K^T: zero already)
+            if L < Q:
+                rt.K[rs, :, :, L:] = 0.0
+                rt.KT[rs, :, L:] = 0.0
                 rt.steps[rs, L:] = self.p_min
                 rt.sing[rs, L:] = True
             if L == 0:
