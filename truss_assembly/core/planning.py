@@ -93,6 +93,9 @@ _FRAC = np.array([1, 2, 3])
 # most this many and at most this fraction of the request's time budget: a budget ending
 # mid-search leaves untested only the milestones of its last tenth
 _GOAL_BATCH = 1024
+# a first candidate window of fewer groups than this is screened in one call (a head
+# pass would cost a call for a few arcs); others by rank passes (_Search._pick_batch)
+_SPLIT_GROUPS = 4
 # shared explicit-equation rows are computed for aligned blocks of this many grid indices
 _ROW_BLOCK = 16
 # First_Milestone candidates (x_rand, neighbour) are evaluated in this many chunks of
@@ -1343,7 +1346,8 @@ class _Search:
             # their group -- rank 0, then 1-7, 8-63, 64-511, ... -- each pass only for
             # the groups without a feasible arc yet: later candidates of a group with one
             # cannot change its answer, and most groups' least-J arc passes (98 % for
-            # first milestones), so most of a window is never screened
+            # first milestones), so most of a window is never screened (the first window
+            # of fewer than _SPLIT_GROUPS groups: one pass)
             k = ok.nonzero()[0]
             ok[k] = False
             if len(k):
@@ -1355,6 +1359,8 @@ class _Search:
                 top = int(rank.max())
                 resolved = np.zeros(G, bool)
                 r_lo, r_hi = 0, 1
+                if lo == 0 and len(rows) < _SPLIT_GROUPS:
+                    r_hi = top + 1          # few groups, first window: one call for all
                 while r_lo <= top:
                     kk = k[(rank >= r_lo) & (rank < r_hi)] if r_lo or top else k
                     if r_lo:
