@@ -1099,7 +1099,12 @@ class _Search:
         nodes = nodes[self.pool_n[nodes] < 0]
         if len(nodes) == 0:
             return
-        nodes = np.unique(nodes)                                # sorted: RandomTime order
+        nodes = np.sort(nodes)                                  # sorted: RandomTime order
+        if len(nodes) > 1:                                      # (np.unique, cheaper)
+            first = np.empty(len(nodes), bool)
+            first[0] = True
+            np.not_equal(nodes[1:], nodes[:-1], out=first[1:])
+            nodes = nodes[first]
         jn = t.j[nodes]
         if self.shared_rows:
             # every milestone's pool is every admissible flight time: rows by grid index
@@ -1183,6 +1188,7 @@ class _Search:
                                                       self.rows.K[rows[part], :, :, :L],
                                                       wu[:, :3]) - vel[part])
                 self.pool_u[nd, :, :L] = wu[:, 3:]
+                self._pool_costs(nd, jn[part], st[part], L)
         else:
             wu = np.empty((len(nodes), Q, 6))
             for r, i in enumerate(nodes):
@@ -1200,14 +1206,22 @@ class _Search:
             self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq", self.rows.K.take(rows, axis=0),
                                               wu[:, :3]) - vel)
             self.pool_u[nodes] = wu[:, 3:]
-        # first-milestone cost without the burn: cost-to-come + k * flight time, for
-        # flight times that leave room for a goal connection (Table 3, eq. 15)
+            self._pool_costs(nodes, jn, st, Q)
+
+    def _pool_costs(self, nodes, jn, st, L: int) -> None:
+        """pool_base and pool_nfm of ``nodes`` (grid indices ``jn``, pool flight steps
+        ``st`` (n, >= L)) from their first L pool columns (pool_base stays inf beyond,
+        as allocated): the first-milestone cost without the burn, cost-to-come + k *
+        flight time, for flight times that leave room for a goal connection (Table 3,
+        eq. 15), else inf."""
+        g, t = self.g, self.tree
+        st = st[:, :L]
         base = t.cost[nodes][:, None] + (self.o.k_weight * g.dt) * st
         keep = jn[:, None] + st <= g.n_steps - self.p_min
-        keep &= ~self.pool_sing[nodes]
+        keep &= ~self.pool_sing[nodes, :L]
         keep &= (t.depth[nodes] + 3 <= self.o.max_impulses)[:, None]
-        self.pool_base[nodes] = np.where(keep, base, np.inf)
-        self.pool_nfm[nodes] = np.where(keep.any(axis=1), Q - np.argmax(keep[:, ::-1], axis=1), 0)
+        self.pool_base[nodes, :L] = np.where(keep, base, np.inf)
+        self.pool_nfm[nodes] = np.where(keep.any(axis=1), L - np.argmax(keep[:, ::-1], axis=1), 0)
 
     def _add_rows(self, m: np.ndarray, steps: list, n: np.ndarray) -> None:
         """Explicit-equation rows for departure grid indices m (R,) and flight steps
