@@ -99,10 +99,6 @@ def _solver(dual_simplex: bool, time_limit: float):
         h.setOptionValue("output_flag", False)
         h.setOptionValue("presolve", "off")
         h.setOptionValue("simplex_strategy", 1)                # dual simplex, as linprog
-        # max-value scaling (5) instead of the default equilibration, whose passes over
-        # the matrix were a third of HiGHS's time on these small LPs (~200 columns, ~150
-        # rows, 10-25 simplex iterations); same optima (test_direct_highs_matches_linprog)
-        h.setOptionValue("simplex_scale_strategy", 5)
         _SOLVERS.highs = h
     else:
         h.clearModel()
