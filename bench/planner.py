@@ -43,7 +43,7 @@ from truss_assembly.core.config import load_cell_config  # noqa: E402
 from truss_assembly.core.dynamics import Orbit  # noqa: E402
 from truss_assembly.core.geometry import KeepOuts, MovingSphere  # noqa: E402
 from truss_assembly.core.planning import Planner, PlannerOptions  # noqa: E402
-from truss_assembly.machine import cpu_name  # noqa: E402
+from truss_assembly.machine import cpu_name, keep_freed_memory  # noqa: E402
 
 PAPER_T6 = [(193.7, 0.7916, 0.32929), (228.8, 0.33124, 0.33124), (195.4, 0.39134, 0.72352)]
 PAPER_T7 = {0.05: (546, (221, 350, 323), 342), 0.1: (437, (238, 241, 272), 161),
@@ -52,9 +52,13 @@ PAPER_T7 = {0.05: (546, (221, 350, 323), 342), 0.1: (437, (238, 241, 272), 161),
 SCENARIO = ROOT / "config" / "scenarios" / "paper_fig2.yaml"
 
 
+MALLOC_TUNED = keep_freed_memory()     # as the planner node runs (machine.keep_freed_memory)
+
+
 def machine() -> str:
     return (f"{cpu_name()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-            f"numpy {np.__version__}")
+            f"numpy {np.__version__}, freed memory kept in the heap: "
+            f"{'yes' if MALLOC_TUNED else 'no (glibc default)'}")
 
 
 def table6(seed: int) -> None:

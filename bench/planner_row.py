@@ -34,6 +34,7 @@ sys.path.insert(0, str(ROOT))
 
 from truss_assembly.commands.plan import load_scenario, plan_scenario  # noqa: E402
 from truss_assembly.core.planning import Planner, PlannerOptions  # noqa: E402
+from truss_assembly.machine import keep_freed_memory  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -42,6 +43,7 @@ def main(argv=None) -> int:
     ap.add_argument("n", type=int, nargs="?", default=1, help="rows planned (default 1)")
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args(argv)
+    keep_freed_memory()                     # as the planner node runs (TRUSS_ASSEMBLY_MALLOC)
     sc = load_scenario(ROOT / "config" / "scenarios" / "paper_fig2.yaml")
     Planner(PlannerOptions()).plan([0, -10, 0, 0, 0, 0], [0, 10, 0, 0, 0, 0], 0.0)  # warm-up
     o = sc.options.replace(dt_s=args.dt, time_budget_s=600.0)

@@ -46,6 +46,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from truss_assembly.machine import keep_freed_memory
+
+    keep_freed_memory()                     # plan/sequence/... run the planners in-process
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

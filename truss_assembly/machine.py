@@ -15,3 +15,41 @@ def cpu_name() -> str:
     except OSError:
         pass
     return platform.processor() or platform.machine() or "unknown CPU"
+
+
+#: glibc mallopt parameters (malloc.h)
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+#: environment variable: set to "default" to leave glibc's allocator settings alone
+MALLOC_ENV = "TRUSS_ASSEMBLY_MALLOC"
+
+
+def keep_freed_memory(mmap_threshold_bytes: int = 64 << 20,
+                      trim_threshold_bytes: int = 128 << 20) -> bool:
+    """Let a planning process reuse the memory of its freed numpy temporaries (glibc).
+
+    A plan request allocates and frees many arrays of 0.1-10 MB (candidate tables,
+    pools, gathers). By default glibc serves those from fresh ``mmap`` regions (or trims
+    the heap top after a free), so every request page-faults them in again: ~3,000 minor
+    faults and 4-5 % of the CPU time of a Table 7 row at dt = 2 s. With a 64 MiB mmap
+    threshold and a 128 MiB trim threshold they come from the heap and stay there (the
+    process keeps its peak working set, ~100 MB for the paper scenario). Called by the
+    cell's nodes (:func:`truss_assembly.nodes.base.run_node`), ``truss-cell`` and the
+    bench scripts; ``TRUSS_ASSEMBLY_MALLOC=default`` in the environment skips it. Returns
+    True if the settings were applied (False off glibc, or skipped).
+    """
+    import ctypes
+    import ctypes.util
+    import os
+    import sys
+
+    if os.environ.get(MALLOC_ENV, "") == "default" or not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
+    mallopt.restype = ctypes.c_int
+    return bool(mallopt(_M_MMAP_THRESHOLD, int(mmap_threshold_bytes))
+                and mallopt(_M_TRIM_THRESHOLD, int(trim_threshold_bytes)))

@@ -46,6 +46,7 @@ from rclpy.parameter import Parameter
 
 from truss_assembly.core.config import CellConfig, default_config_path, load_cell_config
 from truss_assembly.core.errors import UserError
+from truss_assembly.machine import keep_freed_memory
 
 Check = Callable[[Any], "str | None"]
 
@@ -292,6 +293,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     A :class:`UserError` while building the node (bad config or parameter) prints one line
     ``<exe>: error: <source>: <field>: <problem>`` and returns 2.
     """
+    keep_freed_memory()                     # long-running: reuse freed numpy temporaries
     rclpy.init(args=args)
     node = None
     executor = None
