@@ -478,3 +478,33 @@ def test_candidate_windows_pick_the_least_cost_feasible_arc(monkeypatch, dt):
                           keepouts=ko, rng=np.random.default_rng(3))
     assert res.success
     assert checked["first"] == 4 and checked["goal"] >= 1     # goals: one deferred batch
+
+
+@pytest.mark.parametrize("junk", [np.nan, 1e300, -np.inf])
+def test_unset_pool_columns_change_nothing(monkeypatch, junk):
+    """Pools, rows' K r_goal and candidate burns are computed only on the columns that can
+    matter; the others stay unset (np.empty). Whatever they hold -- NaN, huge, -inf --
+    the plan is the same and no floating-point warning is raised."""
+    import warnings
+
+    import truss_assembly.core.planning as planning
+    o = OPT.replace(dt_s=2.0, t_max_s=250.0, max_first_milestones=40, n_solutions=10_000,
+                    time_budget_s=60.0)
+    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 6.0)])
+    args = ([-4.0, -18, 0, 0, 0, 0], [4.0, 18, 0, 0, 0, 0], 600.0)
+    ref = Planner(o).plan(*args, keepouts=ko, rng=np.random.default_rng(4))
+    real_init = planning._Search.__init__
+
+    def init(self, *a, **kw):
+        real_init(self, *a, **kw)
+        for name in ("pool_cv", "pool_u", "row_Kg"):
+            getattr(self, name).fill(junk)
+
+    monkeypatch.setattr(planning._Search, "__init__", init)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        res = Planner(o).plan(*args, keepouts=ko, rng=np.random.default_rng(4))
+    assert ref.success and res.success
+    assert res.feasible_count == ref.feasible_count
+    assert_allclose(res.impulse_dvs, ref.impulse_dvs, rtol=0, atol=0)
+    assert_allclose(res.impulse_times, ref.impulse_times, rtol=0, atol=0)

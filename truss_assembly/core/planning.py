@@ -1030,7 +1030,8 @@ class _Search:
         # explicit-equation table holding its K, Phi22.
         cap = options.max_first_milestones * (1 + options.n_second) + 1
         self.pool_n = np.full(cap, -1)
-        # (a pool's rows are written whole when it is computed, pool_n >= 0: no zeroing)
+        # (a pool's rows are written when it is computed, pool_n >= 0 -- cv and u only up
+        # to its chunk's longest pool_n, the columns beyond unset: no zeroing)
         self.pool_steps = np.empty((cap, Q), int)
         self.pool_cv = np.empty((cap, 3, Q))
         self.pool_base = np.full((cap, Q), np.inf)
@@ -1160,8 +1161,10 @@ class _Search:
         if n_grid <= 3 * Q:
             # few grid times: G[j] a_r for every grid time j and node r as one matrix
             # product (component-major: M[r, i, j]), then each node's flight times taken --
-            # only its first pool_n (the others are excluded everywhere: cv = -v, u = 0
-            # there), nodes sorted by that count in _FM_CHUNKS chunks (as the candidates)
+            # only up to its chunk's longest pool_n (nodes sorted by that count in
+            # _FM_CHUNKS chunks, as the candidates); columns beyond stay unset: they are
+            # excluded everywhere (pool_base inf, pool_sing true) and their reads are
+            # NaN-safe (_first_candidates, connect_goals)
             M = a @ g.G_cm                                                 # (n, 6 n_grid)
             order = np.argsort(pn, kind="stable")
             cuts = [c * len(order) // _FM_CHUNKS for c in range(_FM_CHUNKS + 1)]
@@ -1170,20 +1173,13 @@ class _Search:
                     continue
                 part = order[c0:c1]
                 nd, L = nodes[part], int(pn[part[-1]])
-                if L < Q:
-                    self.pool_cv[nd, :, L:] = -vel[part]
-                    self.pool_u[nd, :, L:] = 0.0
                 if L == 0:
                     continue
-                valid = np.arange(L) < pn[part, None]                     # (c,L)
-                arr = jn[part, None] + st[part, :L]
-                if not valid.all():
-                    arr = np.where(valid, arr, 0)
-                flat = ((part * (6 * n_grid))[:, None, None]
-                        + (np.arange(6) * n_grid)[:, None] + arr[:, None, :])  # (c,6,L)
-                wu = M.take(flat)                                           # (c,6,L)
-                if not valid.all():
-                    np.copyto(wu, 0.0, where=~valid[:, None, :])
+                # (a node's columns from its pool_n on index past its flights -- clipped;
+                # K = 0 there, so cv = -v exactly, and u is never read there)
+                flat = ((part * (6 * n_grid))[:, None, None] + (np.arange(6) * n_grid)[:, None]
+                        + (jn[part, None] + st[part, :L])[:, None, :])       # (c,6,L)
+                wu = M.take(flat, mode="clip")                              # (c,6,L)
                 self.pool_cv[nd, :, :L] = (-np.einsum("nijq,njq->niq",
                                                       self.rows.K[rows[part], :, :, :L],
                                                       wu[:, :3]) - vel[part])
@@ -1434,9 +1430,12 @@ class _Search:
             if L == 0:
                 continue
             part = order[c0:c1]
-            d = self.row_Kg[rows[part], :, :L] + self.pool_cv[nodes[part], :, :L]
-            dv_dep[part, :, :L] = d
-            good = np.einsum("niq,niq->nq", d, d) <= lim
+            # (columns past a node's own pool_n are unset -- any value, NaN or huge --
+            # and singular: excluded below; no floating-point warnings from them)
+            with np.errstate(over="ignore", invalid="ignore"):
+                d = self.row_Kg[rows[part], :, :L] + self.pool_cv[nodes[part], :, :L]
+                dv_dep[part, :, :L] = d
+                good = np.einsum("niq,niq->nq", d, d) <= lim
             good &= ~self.pool_sing[nodes[part], :L]
             ni, qi = good.nonzero()
             hits.append((part[ni], qi))
@@ -1556,27 +1555,31 @@ class _Search:
         rows_p = self.pool_row[pairs]
         KT, cv, base = self.rows.KT, self.pool_cv, self.pool_base
         at = 0
-        for part, L, size in zip(parts, Ls, sizes):
-            n = len(part)
-            p_nb, p_row = pairs[part], rows_p[part]
-            off[part] = at + 3 * L * np.arange(n)
-            span[part] = L
-            # (fancy indexing: np.take would first copy the whole non-contiguous view)
-            d = np.matmul(KT[p_row, :, :L].reshape(n, 3 * L, 3),
-                          xr.take(part // k, axis=0)[:, :, None],
-                          out=buf[at:at + size].reshape(n, 3 * L, 1)).reshape(n, 3, L)
-            np.add(d, cv[p_nb, :, :L], out=d)
-            ad = np.abs(d)
-            l1 = np.add(ad[:, 0], ad[:, 1])
-            l1 += ad[:, 2]
-            Jc = base[p_nb, :L]
-            Jc += l1
-            sq = np.multiply(ad, ad, out=ad)                # |dV^-|^2 (eq. 12)
-            n2 = np.add(sq[:, 0], sq[:, 1])
-            n2 += sq[:, 2]
-            np.copyto(Jc, np.inf, where=n2 > lim)
-            J[part, :L] = Jc
-            at += size
+        # (a pair's columns past its own node's pool_n are unset -- any value, NaN or huge
+        # -- with base = inf: J = inf there; no floating-point warnings from them)
+        with np.errstate(over="ignore", invalid="ignore"):
+            for part, L, size in zip(parts, Ls, sizes):
+                n = len(part)
+                p_nb, p_row = pairs[part], rows_p[part]
+                off[part] = at + 3 * L * np.arange(n)
+                span[part] = L
+                # (fancy indexing: np.take would first copy the whole non-contiguous view)
+                d = np.matmul(KT[p_row, :, :L].reshape(n, 3 * L, 3),
+                              xr.take(part // k, axis=0)[:, :, None],
+                              out=buf[at:at + size].reshape(n, 3 * L, 1)).reshape(n, 3, L)
+                np.add(d, cv[p_nb, :, :L], out=d)
+                ad = np.abs(d)
+                l1 = np.add(ad[:, 0], ad[:, 1])
+                l1 += ad[:, 2]
+                Jc = base[p_nb, :L]
+                Jc += l1
+                sq = np.multiply(ad, ad, out=ad)                # |dV^-|^2 (eq. 12)
+                n2 = np.add(sq[:, 0], sq[:, 1])
+                n2 += sq[:, 2]
+                # (not <=: a neighbour's unset pool columns may hold NaN; J = inf there)
+                np.copyto(Jc, np.inf, where=~(n2 <= lim))
+                J[part, :L] = Jc
+                at += size
         return J.reshape(X, k, -1), _PackedBurns(buf, off, span, k)
 
     def second_milestone(self, f: int) -> list[int]:
