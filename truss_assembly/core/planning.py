@@ -101,6 +101,14 @@ _ROW_BLOCK = 16
 # First_Milestone candidates (x_rand, neighbour) are evaluated in this many chunks of
 # similar useful pool length (_Search._first_candidates)
 _FM_CHUNKS = 3
+# ... but batches of fewer items than this are done in one (per-call cost dominates there)
+_CHUNK_MIN = 48
+
+
+def _chunk_cuts(n: int) -> list[int]:
+    """Bounds of the (up to) _FM_CHUNKS chunks of n sorted items (one if n < _CHUNK_MIN)."""
+    c = _FM_CHUNKS if n >= _CHUNK_MIN else 1
+    return [i * n // c for i in range(c + 1)]
 _GOAL_WAIT = 0.1
 
 REASONS = {
@@ -1167,7 +1175,7 @@ class _Search:
             # NaN-safe (_first_candidates, connect_goals)
             M = a @ g.G_cm                                                 # (n, 6 n_grid)
             order = np.argsort(pn, kind="stable")
-            cuts = [c * len(order) // _FM_CHUNKS for c in range(_FM_CHUNKS + 1)]
+            cuts = _chunk_cuts(len(order))
             for c0, c1 in zip(cuts[:-1], cuts[1:]):
                 if c1 == c0:
                     continue
@@ -1287,7 +1295,7 @@ class _Search:
         gl = self.goal[:3]
         cnt = self.rows.n[r]
         order = np.argsort(cnt, kind="stable")
-        cuts = [c * len(order) // _FM_CHUNKS for c in range(_FM_CHUNKS + 1)]
+        cuts = _chunk_cuts(len(order))
         for c0, c1 in zip(cuts[:-1], cuts[1:]):
             L = int(cnt[order[c1 - 1]]) if c1 > c0 else 0
             if L == 0:
@@ -1423,7 +1431,7 @@ class _Search:
         pn = self.pool_n[nodes]
         dv_dep = np.empty((N, 3, Q))
         order = np.argsort(pn, kind="stable")
-        cuts = [c * N // _FM_CHUNKS for c in range(_FM_CHUNKS + 1)]
+        cuts = _chunk_cuts(N)
         hits = []
         for c0, c1 in zip(cuts[:-1], cuts[1:]):
             L = int(pn[order[c1 - 1]]) if c1 > c0 else 0
@@ -1541,7 +1549,7 @@ class _Search:
         n_fm = self.pool_nfm[pairs]
         order = np.argsort(n_fm, kind="stable")
         n_all = len(order)
-        cuts = [c * n_all // _FM_CHUNKS for c in range(_FM_CHUNKS + 1)]
+        cuts = _chunk_cuts(n_all)
         parts = [order[c0:c1] for c0, c1 in zip(cuts[:-1], cuts[1:])
                  if c1 > c0 and n_fm[order[c1 - 1]] > 0]
         Ls = [int(n_fm[q[-1]]) for q in parts]              # each chunk's longest (sorted)
