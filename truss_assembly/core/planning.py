@@ -1377,6 +1377,10 @@ class _Search:
                 top = int(rank.max())
                 resolved = np.zeros(G, bool)
                 r_lo, r_hi = 0, 1
+                # first milestones: after a failed least-J arc the next feasible one is
+                # rarely among the next 7 (runs of one parent's neighbouring flight times
+                # fail together), so ranks 1-63 go in one pass; goal tests by 1-7, 8-63
+                step = 64 if final_dv is None else 8
                 if lo == 0 and len(rows) < _SPLIT_GROUPS:
                     r_hi = top + 1          # few groups, first window: one call for all
                 while r_lo <= top:
@@ -1389,7 +1393,7 @@ class _Search:
                         res = g.arcs_clear_screened(jp[kk], x_post, stp[kk], self.stride)
                         ok[kk] = res
                         resolved[gi[kk[res]]] = True
-                    r_lo, r_hi = r_hi, 8 * r_hi
+                    r_lo, r_hi = r_hi, step * r_hi
             # first feasible per group in J order (gi is by group, then by J)
             hit = ok.nonzero()[0]
             if len(hit):
