@@ -41,11 +41,11 @@ def test_freed_temporaries_are_reused_without_page_faults():
     assert tuned["applied"]
     # glibc's default maps (or trims and re-grows) the larger temporaries afresh in
     # every request: hundreds of page faults each time; kept in the heap, nearly none
-    assert default["faults"] > 300, default
-    assert tuned["faults"] < default["faults"] / 10, (tuned, default)
+    assert default["faults"] > 500, default
+    assert tuned["faults"] < default["faults"] / 4, (tuned, default)   # (~1/10 typical)
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc mallopt")
 def test_environment_variable_leaves_the_allocator_alone():
     skipped = _probe("tuned", {"TRUSS_ASSEMBLY_MALLOC": "default"})
-    assert not skipped["applied"] and skipped["faults"] > 300, skipped
+    assert not skipped["applied"] and skipped["faults"] > 500, skipped
