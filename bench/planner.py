@@ -52,13 +52,10 @@ PAPER_T7 = {0.05: (546, (221, 350, 323), 342), 0.1: (437, (238, 241, 272), 161),
 SCENARIO = ROOT / "config" / "scenarios" / "paper_fig2.yaml"
 
 
-MALLOC_TUNED = keep_freed_memory()     # as the planner node runs (machine.keep_freed_memory)
-
-
-def machine() -> str:
+def machine(malloc_tuned: bool) -> str:
     return (f"{cpu_name()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
             f"numpy {np.__version__}, freed memory kept in the heap: "
-            f"{'yes' if MALLOC_TUNED else 'no (glibc default)'}")
+            f"{'yes' if malloc_tuned else 'no (glibc default)'}")
 
 
 def table6(seed: int) -> None:
@@ -263,7 +260,8 @@ def main(argv=None) -> int:
     ap.add_argument("--repeat", type=int, default=3,
                     help="runs per Table 7 row (median reported; plans are identical)")
     args = ap.parse_args(argv)
-    print(f"Machine: {machine()}\n")
+    # as the planner node runs (machine.keep_freed_memory; TRUSS_ASSEMBLY_MALLOC=default)
+    print(f"Machine: {machine(keep_freed_memory())}\n")
     # warm-up (imports, caches) so the first row is not charged for them
     Planner(PlannerOptions()).plan([0, -10, 0, 0, 0, 0], [0, 10, 0, 0, 0, 0], 0.0)
     lb_convergence()

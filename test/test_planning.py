@@ -299,6 +299,17 @@ def test_grid_cache_shared_between_requests_gives_the_same_plans():
     assert len(warm._cache) == Planner.CACHE_ENTRIES
 
 
+# Fig. 2-like request of one robot around the 6 m sphere, growing a tree of
+# ``first`` first milestones (every one tested for the goal): (options, keep-outs, args)
+GROWN_ARGS = ([-4.0, -18, 0, 0, 0, 0], [4.0, 18, 0, 0, 0, 0], 600.0)
+
+
+def _grown_tree_request(dt, first, moving=()):
+    o = OPT.replace(dt_s=dt, t_max_s=250.0, max_first_milestones=first, n_solutions=10_000,
+                    time_budget_s=60.0)
+    return o, KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 6.0)], moving=list(moving))
+
+
 @pytest.mark.parametrize("dt", [2.0, 0.5])
 def test_deferred_goal_tests_give_the_plans_of_testing_every_batch(monkeypatch, dt):
     """Build_Tree may defer the goal tests of new milestones (while even all of them
@@ -306,10 +317,8 @@ def test_deferred_goal_tests_give_the_plans_of_testing_every_batch(monkeypatch, 
     equal testing after every batch -- also where RandomTime draws pools (dt = 0.5 s:
     more admissible flight times than N_s)."""
     import truss_assembly.core.planning as planning
-    o = OPT.replace(dt_s=dt, t_max_s=250.0, max_first_milestones=60, n_solutions=10_000,
-                    time_budget_s=60.0)
-    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 6.0)])
-    args = ([-4.0, -18, 0, 0, 0, 0], [4.0, 18, 0, 0, 0, 0], 600.0)
+    o, ko = _grown_tree_request(dt, 60)
+    args = GROWN_ARGS
     deferred = Planner(o).plan(*args, keepouts=ko, rng=np.random.default_rng(4))
     batches = []
     real_try = planning._Search._try_goals
@@ -399,9 +408,7 @@ def test_first_milestone_candidates_equal_the_dense_evaluation(monkeypatch, dt, 
     (dt = 0.5 s), however many chunks."""
     import truss_assembly.core.planning as planning
     monkeypatch.setattr(planning, "_FM_CHUNKS", chunks)
-    o = OPT.replace(dt_s=dt, t_max_s=250.0, max_first_milestones=60, n_solutions=10_000,
-                    time_budget_s=60.0)
-    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 6.0)])
+    o, ko = _grown_tree_request(dt, 60)
     seen = []
     real = planning._Search._first_candidates
 
@@ -424,8 +431,7 @@ def test_first_milestone_candidates_equal_the_dense_evaluation(monkeypatch, dt, 
         return J, dv
 
     monkeypatch.setattr(planning._Search, "_first_candidates", spy)
-    res = Planner(o).plan([-4.0, -18, 0, 0, 0, 0], [4.0, 18, 0, 0, 0, 0], 600.0,
-                          keepouts=ko, rng=np.random.default_rng(4))
+    res = Planner(o).plan(*GROWN_ARGS, keepouts=ko, rng=np.random.default_rng(4))
     assert res.success and len(seen) > 5
     assert 0 < min(seen) and max(seen) < 1
 
@@ -437,12 +443,9 @@ def test_candidate_windows_pick_the_least_cost_feasible_arc(monkeypatch, dt):
     (every grid sample, _arcs_clear_fine) are clear -- checked by brute force over every
     finite candidate, for first milestones and goal connections."""
     import truss_assembly.core.planning as planning
-    o = OPT.replace(dt_s=dt, t_max_s=250.0, max_first_milestones=40, n_solutions=10_000,
-                    time_budget_s=60.0)
-    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 6.0)],
-                        moving=[MovingSphere(np.array([600.0, 900.0]),
-                                             np.array([[0.0, -12.0, 2.0], [0.0, 12.0, -2.0]]),
-                                             0.5)])
+    o, ko = _grown_tree_request(
+        dt, 40, moving=[MovingSphere(np.array([600.0, 900.0]),
+                                     np.array([[0.0, -12.0, 2.0], [0.0, 12.0, -2.0]]), 0.5)])
     real = planning._Search._pick_batch
     checked = {"first": 0, "goal": 0}
 
@@ -474,8 +477,7 @@ def test_candidate_windows_pick_the_least_cost_feasible_arc(monkeypatch, dt):
         return best
 
     monkeypatch.setattr(planning._Search, "_pick_batch", spy)
-    res = Planner(o).plan([-4.0, -18, 0, 0, 0, 0], [4.0, 18, 0, 0, 0, 0], 600.0,
-                          keepouts=ko, rng=np.random.default_rng(3))
+    res = Planner(o).plan(*GROWN_ARGS, keepouts=ko, rng=np.random.default_rng(3))
     assert res.success
     assert checked["first"] == 4 and checked["goal"] >= 1     # goals: one deferred batch
 
@@ -488,10 +490,8 @@ def test_unset_pool_columns_change_nothing(monkeypatch, junk):
     import warnings
 
     import truss_assembly.core.planning as planning
-    o = OPT.replace(dt_s=2.0, t_max_s=250.0, max_first_milestones=40, n_solutions=10_000,
-                    time_budget_s=60.0)
-    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 6.0)])
-    args = ([-4.0, -18, 0, 0, 0, 0], [4.0, 18, 0, 0, 0, 0], 600.0)
+    o, ko = _grown_tree_request(2.0, 40)
+    args = GROWN_ARGS
     ref = Planner(o).plan(*args, keepouts=ko, rng=np.random.default_rng(4))
     real_init = planning._Search.__init__
 

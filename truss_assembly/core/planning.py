@@ -93,23 +93,41 @@ _FRAC = np.array([1, 2, 3])
 # most this many and at most this fraction of the request's time budget: a budget ending
 # mid-search leaves untested only the milestones of its last tenth
 _GOAL_BATCH = 1024
+_GOAL_WAIT = 0.1
 # a first candidate window of fewer groups than this is screened in one call (a head
 # pass would cost a call for a few arcs); others by rank passes (_Search._pick_batch)
 _SPLIT_GROUPS = 4
 # shared explicit-equation rows are computed for aligned blocks of this many grid indices
 _ROW_BLOCK = 16
-# First_Milestone candidates (x_rand, neighbour) are evaluated in this many chunks of
-# similar useful pool length (_Search._first_candidates)
+# items with a useful column count (First_Milestone pairs, pools, goal tests, K r_goal
+# rows) are evaluated in this many chunks of similar count (_chunks_by) ...
 _FM_CHUNKS = 3
-# ... but batches of fewer items than this are done in one (per-call cost dominates there)
+# ... but batches of fewer items than this in one (per-call cost dominates there)
 _CHUNK_MIN = 48
 
 
-def _chunk_cuts(n: int) -> list[int]:
-    """Bounds of the (up to) _FM_CHUNKS chunks of n sorted items (one if n < _CHUNK_MIN)."""
+def _chunks_by(count: np.ndarray):
+    """Yield ``(part, L)``: the indices of the items in each of up to ``_FM_CHUNKS`` chunks
+    of items sorted by ``count`` (one chunk for fewer than ``_CHUNK_MIN`` items), and the
+    chunk's largest count L (chunks with L = 0 are skipped) -- so each chunk needs only
+    its first L columns."""
+    order = np.argsort(count, kind="stable")
+    n = len(order)
     c = _FM_CHUNKS if n >= _CHUNK_MIN else 1
-    return [i * n // c for i in range(c + 1)]
-_GOAL_WAIT = 0.1
+    cuts = [i * n // c for i in range(c + 1)]
+    for c0, c1 in zip(cuts[:-1], cuts[1:]):
+        if c1 > c0 and count[order[c1 - 1]] > 0:
+            yield order[c0:c1], int(count[order[c1 - 1]])
+
+
+def _run_starts(a: np.ndarray) -> np.ndarray:
+    """Boolean mask of the first element of each run of equal values in 1-D ``a``
+    (``a`` sorted: its unique values; grouped: each group's first)."""
+    first = np.empty(len(a), bool)
+    if len(a):
+        first[0] = True
+        np.not_equal(a[1:], a[:-1], out=first[1:])
+    return first
 
 REASONS = {
     "": "a plan was found",
@@ -1109,11 +1127,7 @@ class _Search:
         if len(nodes) == 0:
             return
         nodes = np.sort(nodes)                                  # sorted: RandomTime order
-        if len(nodes) > 1:                                      # (np.unique, cheaper)
-            first = np.empty(len(nodes), bool)
-            first[0] = True
-            np.not_equal(nodes[1:], nodes[:-1], out=first[1:])
-            nodes = nodes[first]
+        nodes = nodes[_run_starts(nodes)]                       # (np.unique, cheaper)
         jn = t.j[nodes]
         if self.shared_rows:
             # every milestone's pool is every admissible flight time: rows by grid index
@@ -1174,15 +1188,8 @@ class _Search:
             # excluded everywhere (pool_base inf, pool_sing true) and their reads are
             # NaN-safe (_first_candidates, connect_goals)
             M = a @ g.G_cm                                                 # (n, 6 n_grid)
-            order = np.argsort(pn, kind="stable")
-            cuts = _chunk_cuts(len(order))
-            for c0, c1 in zip(cuts[:-1], cuts[1:]):
-                if c1 == c0:
-                    continue
-                part = order[c0:c1]
-                nd, L = nodes[part], int(pn[part[-1]])
-                if L == 0:
-                    continue
+            for part, L in _chunks_by(pn):
+                nd = nodes[part]
                 # (a node's columns from its pool_n on index past its flights -- clipped;
                 # K = 0 there, so cv = -v exactly, and u is never read there)
                 flat = ((part * (6 * n_grid))[:, None, None] + (np.arange(6) * n_grid)[:, None]
@@ -1293,14 +1300,8 @@ class _Search:
         # only each row's first n flight columns (the only ones connect_goals reads), rows
         # sorted by that count in _FM_CHUNKS chunks
         gl = self.goal[:3]
-        cnt = self.rows.n[r]
-        order = np.argsort(cnt, kind="stable")
-        cuts = _chunk_cuts(len(order))
-        for c0, c1 in zip(cuts[:-1], cuts[1:]):
-            L = int(cnt[order[c1 - 1]]) if c1 > c0 else 0
-            if L == 0:
-                continue
-            rr = r[order[c0:c1]]
+        for part, L in _chunks_by(self.rows.n[r]):
+            rr = r[part]
             K = self.rows.K[rr, :, :, :L]                       # (n,3,3,L)
             self.row_Kg[rr, :, :L] = K[:, :, 0] * gl[0] + K[:, :, 1] * gl[1] + K[:, :, 2] * gl[2]
         self.row_has_Kg[r] = True
@@ -1319,7 +1320,8 @@ class _Search:
         eight times as many, ... -- all groups' windows
         in one vectorised batch (the window's ranks by a partial sort); within a window
         the plume-free arcs are screened by rank in their group (the least-J one, then
-        ranks 1-7, 8-63, ...), each pass only for groups still without a feasible arc.
+        ranks 1-7, 8-63, ... for goal tests, 1-63, 64-4095, ... for first milestones),
+        each pass only for groups still without a feasible arc.
         The answer equals checking every candidate and taking the least-J feasible one
         per group."""
         g, t = self.g, self.tree
@@ -1369,9 +1371,7 @@ class _Search:
             k = ok.nonzero()[0]
             ok[k] = False
             if len(k):
-                gk = gi[k]
-                head = np.ones(len(k), bool)
-                head[1:] = gk[1:] != gk[:-1]
+                head = _run_starts(gi[k])
                 starts = head.nonzero()[0]
                 rank = np.arange(len(k)) - starts[np.cumsum(head) - 1]
                 top = int(rank.max())
@@ -1398,10 +1398,7 @@ class _Search:
             hit = ok.nonzero()[0]
             if len(hit):
                 hg = gi[hit]
-                new_g = np.empty(len(hg), bool)          # (hg is sorted by group)
-                new_g[0] = True
-                np.not_equal(hg[1:], hg[:-1], out=new_g[1:])
-                first = new_g.nonzero()[0]
+                first = _run_starts(hg).nonzero()[0]      # (hg is sorted by group)
                 best[hg[first]] = ci[hit[first]]
                 open_[hg[first]] = False
             lo, hi = hi, hi + 8 * (hi - lo)               # windows of 8, 64, 512, ... candidates
@@ -1434,14 +1431,8 @@ class _Search:
         # and final burn.
         pn = self.pool_n[nodes]
         dv_dep = np.empty((N, 3, Q))
-        order = np.argsort(pn, kind="stable")
-        cuts = _chunk_cuts(N)
         hits = []
-        for c0, c1 in zip(cuts[:-1], cuts[1:]):
-            L = int(pn[order[c1 - 1]]) if c1 > c0 else 0
-            if L == 0:
-                continue
-            part = order[c0:c1]
+        for part, L in _chunks_by(pn):
             # (columns past a node's own pool_n are unset -- any value, NaN or huge --
             # and singular: excluded below; no floating-point warnings from them)
             with np.errstate(over="ignore", invalid="ignore"):
@@ -1551,26 +1542,21 @@ class _Search:
         lim = self.o.delta_v_max_mps ** 2
         pairs = nb.reshape(-1)
         n_fm = self.pool_nfm[pairs]
-        order = np.argsort(n_fm, kind="stable")
-        n_all = len(order)
-        cuts = _chunk_cuts(n_all)
-        parts = [order[c0:c1] for c0, c1 in zip(cuts[:-1], cuts[1:])
-                 if c1 > c0 and n_fm[order[c1 - 1]] > 0]
-        Ls = [int(n_fm[q[-1]]) for q in parts]              # each chunk's longest (sorted)
-        sizes = [3 * len(q) * L for q, L in zip(parts, Ls)]
+        chunks = list(_chunks_by(n_fm))
+        sizes = [3 * len(q) * L for q, L in chunks]
         buf = np.empty(sum(sizes))
         off = np.zeros(X * k, int)
         span = np.zeros(X * k, int)
         # columns from the longest pair's length on are inf for every pair: not stored
         # (the column order, hence every tie-break by column, is unchanged)
-        J = np.full((X * k, max(Ls, default=1)), np.inf)
+        J = np.full((X * k, max((L for _, L in chunks), default=1)), np.inf)
         rows_p = self.pool_row[pairs]
         KT, cv, base = self.rows.KT, self.pool_cv, self.pool_base
         at = 0
         # (a pair's columns past its own node's pool_n are unset -- any value, NaN or huge
         # -- with base = inf: J = inf there; no floating-point warnings from them)
         with np.errstate(over="ignore", invalid="ignore"):
-            for part, L, size in zip(parts, Ls, sizes):
+            for (part, L), size in zip(chunks, sizes):
                 n = len(part)
                 p_nb, p_row = pairs[part], rows_p[part]
                 off[part] = at + 3 * L * np.arange(n)

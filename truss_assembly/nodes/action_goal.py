@@ -121,6 +121,7 @@ class ReliableGoal:
                     self.handle = accepted[0]
                 elif key in self._status:
                     # Accepted, but its response was lost: the status is the receipt.
+                    # (rclpy has no public accessor for the client's action type)
                     response = self.client._action_type.Impl.SendGoalService.Response(
                         accepted=True, stamp=self._status[key].goal_info.stamp)
                     self.handle = ClientGoalHandle(self.client, goal_id, response)
