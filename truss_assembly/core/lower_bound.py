@@ -99,6 +99,11 @@ def _solver(dual_simplex: bool, time_limit: float):
         h.setOptionValue("output_flag", False)
         h.setOptionValue("presolve", "off")
         h.setOptionValue("simplex_strategy", 1)                # dual simplex, as linprog
+        # no HiGHS scaling: these LPs are small and well scaled already (unit L1 rows,
+        # STM rows of entries <= ~T, the floor's rows normalised by lower_bound_from_w);
+        # equilibrating them cost ~15 % of a refinement (the same plans at every Table 7
+        # step; one cell transfer of 60 moves by 1e-9 m/s)
+        h.setOptionValue("simplex_scale_strategy", 0)
         _SOLVERS.highs = h
     else:
         h.clearModel()
@@ -111,8 +116,8 @@ def _solver(dual_simplex: bool, time_limit: float):
 def solve_lp(c, A_ub=None, b_ub=None, A_eq=None, b_eq=None, time_limit: float = math.inf,
              dual_simplex: bool = False, use_linprog: bool = False) -> LPSolution:
     """min c.x s.t. A_ub x <= b_ub, A_eq x = b_eq, x >= 0 (dense matrices), with HiGHS,
-    presolve off. Calls scipy's bundled HiGHS directly (same solver, same answer as
-    ``scipy.optimize.linprog(method="highs")``, without its per-call overhead); falls
+    presolve off, no scaling. Calls scipy's bundled HiGHS directly (same solver, the same
+    optimum as ``scipy.optimize.linprog(method="highs")``, without its per-call overhead); falls
     back to ``linprog`` when that module is unavailable or ``use_linprog``."""
     c = np.asarray(c, float)
     n = len(c)
