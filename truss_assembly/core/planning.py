@@ -77,8 +77,10 @@ from truss_assembly.core.lower_bound import lower_bound_from_w, reachable_within
 __all__ = ["PlannerOptions", "PlanResult", "Planner", "PlanGrid", "Verification",
            "REASONS"]
 
-# first-level sample spacing (s) of the adaptive arc screen (PlanGrid.arcs_clear_screened)
-_SCREEN_STRIDE_S = 24.0
+# first-level sample spacing (s) of the adaptive arc screen (PlanGrid.arcs_clear_screened;
+# its answer does not depend on it: 16 s took 2 % fewer instructions per Table 7 row at
+# dt = 0.5, 1 and 2 s than 24 s, 12 / 20 s about the same as 16 s, 36 s 4 % more)
+_SCREEN_STRIDE_S = 16.0
 # unproven screen intervals of at most this many grid steps get every inner sample in one
 # level (fewer numpy calls per screen; the same answer)
 _FULL_SPLIT = 16
