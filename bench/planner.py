@@ -7,7 +7,8 @@
    next to the paper's numbers.
 2. Table 7 re-run: the same scenario for dt in {0.05, 0.1, 0.5, 1, 2} s: feasible counts
    per robot and the solution time of all three robots, next to the paper's, with the
-   speed-up ratio (paper time / ours); median of ``--repeat`` identical runs.
+   speed-up ratio (paper time / ours); median and best of ``--repeat`` identical runs
+   (the rows take turns, so each row's runs spread over the table's whole time).
 3. Cell transfers: seeded transfers of three robots between strut sites of a growing
    10-node/24-strut truss (installed struts as capsules, a 3 m target body as a sphere,
    the other robots' committed plans as moving keep-outs), with the planner settings of
@@ -78,40 +79,46 @@ def table6(seed: int) -> None:
     print()
 
 
-def table7(seed: int, dts, repeat: int = 3) -> None:
+def table7(seed: int, dts, repeat: int = 7) -> None:
     sc = load_scenario(SCENARIO)
+    n = max(1, repeat)
     print("### Table 7 re-run: different simulation steps\n")
     print("Each row plans all three robots (200 first + 200 second milestones each, "
           "every milestone tested for a goal connection, then refinement). "
           "'feasible' = milestones with a feasible goal connection (the paper's "
           "'feasible results'). Ratio = paper solution time / ours (wall clock; "
-          "CPU = this process's CPU time, one BLAS thread). Times are the median of "
-          f"{repeat} identical runs (same seed, same plans) against a shared machine's "
-          "noise. 'search' = the tree search alone (Tables 1-4, wall clock, the part the "
-          "paper's solution time measures; the rest is our LP floor, refinement and "
-          "checks).\n")
+          "CPU = this process's CPU time, one BLAS thread). Each row is planned "
+          f"{n} times (same seed, same plans), the rows taking turns so that every row's "
+          "runs spread over the whole table's time; 'median' is typical of the shared "
+          "machine's load at the time, 'best' the fastest run -- the code's speed with "
+          "the least interference from other jobs (timeit's convention). 'search' = the "
+          "tree search alone (Tables 1-4, median wall clock, the part the paper's "
+          "solution time measures; the rest is our LP floor, refinement and checks).\n")
     print("| dt (s) | paper t (s) | paper feasible | paper time (s) | feasible | "
-          "time, 3 robots (s) | CPU (s) | search (s) | per robot (s) | ratio | "
-          "ratio (CPU) | ratio (search) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for dt in dts:
-        o = sc.options.replace(dt_s=dt, time_budget_s=600.0)
-        walls, cpus, searches = [], [], []
-        for _ in range(max(1, repeat)):
+          "time, 3 robots (s), median | best (s) | CPU (s), median | search (s) | "
+          "per robot (s) | ratio (median) | ratio (best) | ratio (CPU) | ratio (search) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    runs = {dt: ([], [], []) for dt in dts}
+    feasible = {}
+    for _ in range(n):
+        for dt in dts:
+            o = sc.options.replace(dt_s=dt, time_budget_s=600.0)
+            walls, cpus, searches = runs[dt]
             t = time.perf_counter()
             c0 = time.process_time()
             res = plan_scenario(sc, seed=seed, options=o)
             walls.append(time.perf_counter() - t)
             cpus.append(time.process_time() - c0)
             searches.append(sum(r.search_time_s for r in res))
-        el = float(np.median(walls))
-        cp = float(np.median(cpus))
-        se = float(np.median(searches))
+            feasible[dt] = ", ".join(str(r.feasible_count) for r in res)
+    for dt in dts:
+        walls, cpus, searches = runs[dt]
+        el, best = float(np.median(walls)), float(min(walls))
+        cp, se = float(np.median(cpus)), float(np.median(searches))
         pt, pf, ps = PAPER_T7[dt]
-        feas = ", ".join(str(r.feasible_count) for r in res)
-        print(f"| {dt} | {pt} | {', '.join(map(str, pf))} | {ps} | {feas} | {el:.2f} | "
-              f"{cp:.2f} | {se:.2f} | {el / 3:.2f} | {ps / el:.0f}x | {ps / cp:.0f}x | "
-              f"{ps / se:.0f}x |")
+        print(f"| {dt} | {pt} | {', '.join(map(str, pf))} | {ps} | {feasible[dt]} | "
+              f"{el:.3f} | {best:.3f} | {cp:.3f} | {se:.3f} | {el / 3:.3f} | "
+              f"{ps / el:.0f}x | {ps / best:.0f}x | {ps / cp:.0f}x | {ps / se:.0f}x |")
     print()
 
 
@@ -257,8 +264,9 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer rows and transfers")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--transfers", type=int, default=None)
-    ap.add_argument("--repeat", type=int, default=3,
-                    help="runs per Table 7 row (median reported; plans are identical)")
+    ap.add_argument("--repeat", type=int, default=7,
+                    help="runs per Table 7 row, rows taking turns (median and best "
+                         "reported; plans are identical)")
     args = ap.parse_args(argv)
     # as the planner node runs (machine.keep_freed_memory; TRUSS_ASSEMBLY_MALLOC=default)
     print(f"Machine: {machine(keep_freed_memory())}\n")
