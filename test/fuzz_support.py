@@ -218,23 +218,22 @@ class Client:
 
     def call_resending(self, request, timeout_s: float, resend_s: float = 5.0):
         """Like :meth:`call`, but the (idempotent) request is sent again every
-        ``resend_s`` until an answer arrives: right after discovery a server's response
-        can be lost (it has not matched this client's response reader yet, though the
-        client sees the service as ready)."""
-        t = time.perf_counter()
-        deadline = time.monotonic() + timeout_s
-        futs = []
-        while True:
-            futs.append(self.cli.call_async(request))
-            resend_at = min(deadline, time.monotonic() + resend_s)
-            while not any(f.done() for f in futs) and time.monotonic() < resend_at:
+        ``resend_s`` until an answer arrives (``nodes.action_goal.call_idempotent``): right
+        after discovery a server's response can be lost (it has not matched this client's
+        response reader yet, though the client sees the service as ready)."""
+        from truss_assembly.nodes.action_goal import call_idempotent
+
+        def spin(pred, what):
+            while not pred():
                 self.executor.spin_once(timeout_sec=0.05)
-            done = [f for f in futs if f.done()]
-            if done or time.monotonic() >= deadline:
-                for f in futs:
-                    if not f.done():
-                        self.cli.remove_pending_request(f)
-                return (done[0].result() if done else None), time.perf_counter() - t
+
+        t = time.perf_counter()
+        try:
+            res = call_idempotent(self.cli, request, spin, "the planner", timeout_s=timeout_s,
+                                  resend_s=resend_s)
+        except TimeoutError:
+            res = None
+        return res, time.perf_counter() - t
 
     def close(self):
         self.executor.shutdown()

@@ -1,4 +1,5 @@
-"""nodes.action_goal.ReliableGoal: a lost, late or refused goal response, in process.
+"""nodes.action_goal.ReliableGoal: a lost, late or refused goal response, in process; and
+call_idempotent: lost service responses.
 
 The server mimics the coordinator: one goal at a time (a second is rejected while one
 runs), executed until the test lets it finish. The "lost" responses are dropped in the
@@ -19,9 +20,14 @@ rclpy = require_ros()
 from rclpy.action import ActionClient, ActionServer, GoalResponse  # noqa: E402
 from rclpy.callback_groups import ReentrantCallbackGroup  # noqa: E402
 from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
 from truss_assembly_interfaces.action import ExecuteAssembly  # noqa: E402
 
-from truss_assembly.nodes.action_goal import GoalRejected, ReliableGoal  # noqa: E402
+from truss_assembly.nodes.action_goal import (  # noqa: E402
+    GoalRejected,
+    ReliableGoal,
+    call_idempotent,
+)
 
 ACTION = "/test_action_goal/execute"
 
@@ -178,3 +184,91 @@ def test_second_goal_while_one_runs_is_rejected(cell):
     other.destroy()
     res = _finish(server, goal, spin)
     assert res.result.success and server.executions == 1
+
+
+# ------------------------------------------------------------------ call_idempotent
+SERVICE = "/test_action_goal/trigger"
+
+
+@pytest.fixture
+def trigger(rclpy_context):
+    """(server node's request count, client, spin) -- a Trigger server in its own thread
+    answering "request N"; ``lose(n)`` makes the client drop the next n responses (the
+    executor finds no pending request for them, as when DDS loses them)."""
+    made = {"requests": 0}
+    server = rclpy.create_node("trigger_server", context=rclpy_context)
+
+    def on_request(req, res):
+        made["requests"] += 1
+        res.success, res.message = True, f"request {made['requests']}"
+        return res
+
+    server.create_service(Trigger, SERVICE, on_request)
+    server_ex = SingleThreadedExecutor(context=rclpy_context)
+    server_ex.add_node(server)
+    thread = threading.Thread(target=server_ex.spin, daemon=True)
+    thread.start()
+    node = rclpy.create_node("trigger_client", context=rclpy_context)
+    client = node.create_client(Trigger, SERVICE)
+    ex = SingleThreadedExecutor(context=rclpy_context)
+    ex.add_node(node)
+    assert spin_until(ex, client.service_is_ready, 10.0)
+    real = client.get_pending_request
+    drops = {"n": 0}
+
+    def lossy(sequence):
+        if drops["n"] > 0:
+            drops["n"] -= 1
+            raise KeyError(sequence)
+        return real(sequence)
+
+    client.get_pending_request = lossy
+
+    def spin(pred, what, timeout_s=20.0):
+        if not spin_until(ex, pred, timeout_s):
+            raise TimeoutError(f"timed out waiting for {what}")
+
+    def lose(n):
+        drops["n"] = n
+
+    yield made, client, spin, lose
+    server_ex.shutdown()
+    thread.join(5.0)
+    ex.shutdown()
+    node.destroy_node()
+    server.destroy_node()
+
+
+def _no_unanswered_copies(client) -> bool:
+    # (rclpy drops an answered request from the client itself, through its executor)
+    return all(f.done() for f in client._pending_requests.values())
+
+
+def test_answered_request_is_sent_once(trigger):
+    made, client, spin, _ = trigger
+    res = call_idempotent(client, Trigger.Request(), spin, "the trigger", timeout_s=10.0,
+                          resend_s=0.5)
+    assert res.success and res.message == "request 1" and made["requests"] == 1
+    assert _no_unanswered_copies(client)
+
+
+def test_lost_responses_are_asked_again(trigger):
+    made, client, spin, lose = trigger
+    lose(2)
+    t0 = time.monotonic()
+    res = call_idempotent(client, Trigger.Request(), spin, "the trigger", timeout_s=10.0,
+                          resend_s=0.3)
+    assert res.message == "request 3" and made["requests"] == 3
+    assert 0.5 <= time.monotonic() - t0 < 5.0
+    assert _no_unanswered_copies(client)          # the lost copies are dropped
+
+
+def test_no_answer_times_out(trigger):
+    made, client, spin, lose = trigger
+    lose(10**6)
+    t0 = time.monotonic()
+    with pytest.raises(TimeoutError, match="the trigger"):
+        call_idempotent(client, Trigger.Request(), spin, "the trigger", timeout_s=1.0,
+                        resend_s=0.3)
+    assert 0.9 <= time.monotonic() - t0 < 3.0
+    assert made["requests"] >= 3 and _no_unanswered_copies(client)

@@ -481,7 +481,7 @@ def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool, wall0: float
     from truss_assembly_interfaces.action import ExecuteAssembly
 
     from truss_assembly.nodes import conversions as cv
-    from truss_assembly.nodes.action_goal import GoalRejected, ReliableGoal
+    from truss_assembly.nodes.action_goal import GoalRejected, ReliableGoal, call_idempotent
 
     ctx = rclpy.Context()
     # rclpy's own SIGINT handler would only shut this context down (the mission went on
@@ -581,18 +581,8 @@ def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool, wall0: float
                                                     bool_value=bool(paused)))])
         # Setting a parameter is idempotent: ask again if an answer is lost (a response
         # sent before the service matched this client's reader is dropped by DDS).
-        give_up = time.monotonic() + 15.0
-        while True:
-            fut = sim_params.call_async(req)
-            try:
-                spin_until(fut.done, "the simulator to take sim.paused",
-                           min(give_up, time.monotonic() + 3.0))
-                break
-            except TimeoutError:
-                sim_params.remove_pending_request(fut)
-                if time.monotonic() >= give_up:
-                    raise
-        res = fut.result()
+        res = call_idempotent(sim_params, req, spin_until, "the simulator to take sim.paused",
+                              timeout_s=15.0, resend_s=3.0)
         if res is None or not res.results or not res.results[0].successful:
             raise RuntimeError(f"the simulator refused sim.paused={paused}")
 

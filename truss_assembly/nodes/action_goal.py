@@ -19,6 +19,10 @@ from the status. A rejection is final only if the status topic still does not li
 UUID ``confirm_s`` after it (a duplicate's rejection can overtake the status sample of
 the original). The result request is re-sent likewise while the status says the goal has
 ended and no result has arrived.
+
+The same loss hits a service response. For an *idempotent* request (setting a parameter,
+a query) a second copy is harmless: :func:`call_idempotent` sends it again every
+``resend_s`` until any copy is answered.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from collections.abc import Callable
 from action_msgs.msg import GoalStatus, GoalStatusArray
 from rclpy.action import ActionClient
 from rclpy.action.client import ClientGoalHandle
+from rclpy.client import Client
 from rclpy.node import Node
 from rclpy.qos import qos_profile_action_status_default
 from rclpy.task import Future
@@ -170,3 +175,34 @@ class ReliableGoal:
         if self._sub is not None:
             self.node.destroy_subscription(self._sub)
             self._sub = None
+
+
+def call_idempotent(client: Client, request, spin_until: SpinUntil, what: str, *,
+                    timeout_s: float, resend_s: float = 3.0,
+                    clock: Callable[[], float] = time.monotonic):
+    """The response to the idempotent service ``request`` on ``client``, sent again every
+    ``resend_s`` (wall seconds) until a copy is answered -- whichever copy answers first
+    (module doc). ``spin_until(predicate, what)`` spins the caller's executor (and raises
+    ``TimeoutError`` at the caller's own deadline); ``TimeoutError`` also after
+    ``timeout_s`` without an answer. Copies still pending at the end are removed from the
+    client, so a late answer runs no callback."""
+    give_up = clock() + float(timeout_s)
+    sent: list[Future] = []
+    try:
+        while True:
+            sent.append(client.call_async(request))
+            resend_at = min(give_up, clock() + float(resend_s))
+
+            def answered_or_due(resend_at: float = resend_at) -> bool:
+                return any(f.done() for f in sent) or clock() >= resend_at
+
+            spin_until(answered_or_due, what)
+            for f in sent:
+                if f.done():
+                    return f.result()
+            if clock() >= give_up:
+                raise TimeoutError(f"timed out waiting for {what}")
+    finally:
+        for f in sent:
+            if not f.done():
+                client.remove_pending_request(f)
