@@ -1322,8 +1322,8 @@ class _Search:
         eight times as many, ... -- all groups' windows
         in one vectorised batch (the window's ranks by a partial sort); within a window
         the plume-free arcs are screened by rank in their group (the least-J one, then
-        ranks 1-7, 8-63, ... for goal tests, 1-63, 64-4095, ... for first milestones),
-        each pass only for groups still without a feasible arc.
+        ranks 1-63, 64-4095, ...), each pass only for groups still without a feasible arc;
+        goal tests' second window is all their remaining candidates.
         The answer equals checking every candidate and taking the least-J feasible one
         per group."""
         g, t = self.g, self.tree
@@ -1365,7 +1365,7 @@ class _Search:
                                   np.concatenate([jp, jp + stp]))
                 ok = both[:n_c] & both[n_c:]
             # screen the plume-free candidates of the window in passes by their rank in
-            # their group -- rank 0, then 1-7, 8-63, 64-511, ... -- each pass only for
+            # their group -- rank 0, then 1-63, 64-4095, ... -- each pass only for
             # the groups without a feasible arc yet: later candidates of a group with one
             # cannot change its answer, and most groups' least-J arc passes (98 % for
             # first milestones), so most of a window is never screened (the first window
@@ -1379,10 +1379,11 @@ class _Search:
                 top = int(rank.max())
                 resolved = np.zeros(G, bool)
                 r_lo, r_hi = 0, 1
-                # first milestones: after a failed least-J arc the next feasible one is
-                # rarely among the next 7 (runs of one parent's neighbouring flight times
-                # fail together), so ranks 1-63 go in one pass; goal tests by 1-7, 8-63
-                step = 64 if final_dv is None else 8
+                # after a failed least-J arc the next feasible one is rarely among the
+                # next 7 (runs of one parent's neighbouring flight times fail together;
+                # a goal connection rarely succeeds past its least-J arc at all), so
+                # ranks 1-63 go in one pass
+                step = 64
                 if lo == 0 and len(rows) < _SPLIT_GROUPS:
                     r_hi = top + 1          # few groups, first window: one call for all
                 while r_lo <= top:
@@ -1403,7 +1404,11 @@ class _Search:
                 first = _run_starts(hg).nonzero()[0]      # (hg is sorted by group)
                 best[hg[first]] = ci[hit[first]]
                 open_[hg[first]] = False
-            lo, hi = hi, hi + 8 * (hi - lo)               # windows of 8, 64, 512, ... candidates
+            # windows of 8, 64, 512, ... candidates; for goal tests 8, then all the rest:
+            # past its least-J arcs a goal connection rarely succeeds (a few of ~300 groups
+            # per robot here), so nearly every later candidate is screened anyway -- in
+            # fewer, larger calls
+            lo, hi = hi, (hi + 8 * (hi - lo) if final_dv is None else C)
         return best
 
     # ------------------------------------------------------------ goal connection
