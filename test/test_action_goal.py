@@ -92,6 +92,15 @@ class LossyClient(ActionClient):
         await super().execute(taken_data)
 
 
+def _spinner(ex):
+    """``spin(predicate, what)`` on executor ``ex`` (the SpinUntil of nodes.action_goal):
+    TimeoutError after 20 s."""
+    def spin(pred, what, timeout_s=20.0):
+        if not spin_until(ex, pred, timeout_s):
+            raise TimeoutError(f"timed out waiting for {what}")
+    return spin
+
+
 @pytest.fixture
 def cell(rclpy_context):
     made = {}
@@ -106,12 +115,7 @@ def cell(rclpy_context):
         made["node"], made["ex"] = node, ex
         assert spin_until(ex, client.server_is_ready, 10.0)
         goal = ReliableGoal(node, client, ACTION, resend_s=0.5, confirm_s=0.5)
-
-        def spin(pred, what, timeout_s=20.0):
-            if not spin_until(ex, pred, timeout_s):
-                raise TimeoutError(f"timed out waiting for {what}")
-
-        return made["server"], goal, spin
+        return made["server"], goal, _spinner(ex)
 
     yield make
     if "server" in made:
@@ -192,7 +196,7 @@ SERVICE = "/test_action_goal/trigger"
 
 @pytest.fixture
 def trigger(rclpy_context):
-    """(server node's request count, client, spin) -- a Trigger server in its own thread
+    """(counts {"requests": n}, client, spin, lose) -- a Trigger server in its own thread
     answering "request N"; ``lose(n)`` makes the client drop the next n responses (the
     executor finds no pending request for them, as when DDS loses them)."""
     made = {"requests": 0}
@@ -224,14 +228,10 @@ def trigger(rclpy_context):
 
     client.get_pending_request = lossy
 
-    def spin(pred, what, timeout_s=20.0):
-        if not spin_until(ex, pred, timeout_s):
-            raise TimeoutError(f"timed out waiting for {what}")
-
     def lose(n):
         drops["n"] = n
 
-    yield made, client, spin, lose
+    yield made, client, _spinner(ex), lose
     server_ex.shutdown()
     thread.join(5.0)
     ex.shutdown()
