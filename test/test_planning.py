@@ -436,16 +436,19 @@ def test_first_milestone_candidates_equal_the_dense_evaluation(monkeypatch, dt, 
     assert 0 < min(seen) and max(seen) < 1
 
 
-@pytest.mark.parametrize("dt", [2.0, 1.0])
-def test_candidate_windows_pick_the_least_cost_feasible_arc(monkeypatch, dt):
-    """_Search._pick_batch (windows in J order, passes by rank within a window) returns,
-    per group, exactly the least-J candidate whose burns' plumes and whose whole arc
-    (every grid sample, _arcs_clear_fine) are clear -- checked by brute force over every
-    finite candidate, for first milestones and goal connections."""
+@pytest.mark.parametrize("dt, chunk", [(2.0, 1), (1.0, 1), (2.0, 8), (1.0, 3)])
+def test_candidate_windows_pick_the_least_cost_feasible_arc(monkeypatch, dt, chunk):
+    """_Search._pick_batch (windows in J order -- the first one the least-J candidate
+    alone (check_chunk 1, a min reduction) or a partial sort of check_chunk -- passes by
+    rank within a window) returns, per group, exactly the least-J candidate whose burns'
+    plumes and whose whole arc (every grid sample, _arcs_clear_fine) are clear -- checked
+    by brute force over every finite candidate, for first milestones and goal
+    connections."""
     import truss_assembly.core.planning as planning
     o, ko = _grown_tree_request(
         dt, 40, moving=[MovingSphere(np.array([600.0, 900.0]),
                                      np.array([[0.0, -12.0, 2.0], [0.0, 12.0, -2.0]]), 0.5)])
+    o = o.replace(check_chunk=chunk)
     real = planning._Search._pick_batch
     checked = {"first": 0, "goal": 0}
 

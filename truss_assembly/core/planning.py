@@ -187,7 +187,7 @@ class PlannerOptions:
     max_iterations: int = 20000           # x_rand samples before giving up
     time_budget_s: float = 2.0            # wall time per plan (s)
     workspace_margin_m: float = 20.0      # x_rand box = start/goal box +- this (m)
-    check_chunk: int = 8                  # candidate arcs per x_rand checked per round
+    check_chunk: int = 1                  # candidate arcs per x_rand checked per round
     milestone_batch: int = 32             # x_rand samples evaluated together at most
     refine: bool = True                   # LP/SCP refinement toward the lower bound
     refine_impulses: int = 32             # impulse-time grid of the refinement LP
@@ -1318,9 +1318,10 @@ class _Search:
         (column c = neighbour c // Q, flight time c % Q);
         arrival points ``end_pos`` (G,3) and, for goal connections, the final burn
         ``final_dv`` (G, k, 3, Q) whose plume is checked at the arrival. Each group's
-        candidates are checked lazily in J order in windows of ``check_chunk``, then
-        eight times as many, ... -- all groups' windows
-        in one vectorised batch (the window's ranks by a partial sort); within a window
+        candidates are checked lazily in J order in windows of ``check_chunk`` (default 1:
+        the least-J candidate, by a min reduction), then eight times as many, ... -- all
+        groups' windows in one vectorised batch (the window's ranks by a partial sort);
+        within a window
         the plume-free arcs are screened by rank in their group (the least-J one, then
         ranks 1-63, 64-4095, ...), each pass only for groups still without a feasible arc;
         goal tests' second window is all their remaining candidates.
@@ -1340,7 +1341,11 @@ class _Search:
                 return best
             Jr = J if len(rows) == G else J[rows]
             r_ = np.arange(len(Jr))[:, None]          # (row index for 2-D gathers)
-            if hi < C:
+            if hi == 1:
+                # the least-J candidate alone (the usual first window): a min reduction,
+                # several times cheaper than a partial sort of the whole row
+                cols = Jr.argmin(axis=1)[:, None]
+            elif hi < C:
                 part = Jr.argpartition(hi - 1, axis=1)[:, :hi]
                 o = Jr[r_, part].argsort(axis=1, kind="stable")
                 cols = part[r_, o][:, lo:hi]
