@@ -212,3 +212,32 @@ def test_grid_plume_clearance_matches_all_targets_below_cutoff():
     assert_allclose(fast[low], ref[low], atol=1e-12)
     assert np.all(fast[~low] >= cutoff - 1e-12)
     assert np.all(fast <= ref + 1e-12)
+
+
+def test_plume_body_gap_bounds_every_plume_from_the_point():
+    """KeepOutGrid.plume_body_gap(p, j) - L bounds the plume clearance of every burn fired
+    from p at grid index j (obstacle sphere, moving robot, strut groups), and is the
+    exact distance to the nearest sphere-like body when there are no struts."""
+    from truss_assembly.core.geometry import plume_clearance
+
+    rng = np.random.default_rng(5)
+    struts = [(rng.uniform(-6, 6, 3), rng.uniform(-6, 6, 3), 0.05) for _ in range(20)]
+    m = MovingSphere([0.0, 100.0], [(0, -10, 0), (0, 10, 0)], 0.5)
+    ko = KeepOuts.build(spheres=[((0, 0, 8), 2.0)], capsules=struts, moving=[m])
+    grid = KeepOutGrid(ko, 0.0, 1.0, 100)
+    apex = rng.uniform(-25, 25, (300, 3))
+    j = rng.integers(0, 101, 300)
+    gap = grid.plume_body_gap(apex, j)
+    L, alpha = 8.0, 0.2618
+    assert 0.1 < (gap >= L).mean() < 0.9                 # both kinds of points occur
+    for _ in range(6):                                   # burns in random directions
+        dv = rng.normal(size=(300, 3)) * rng.uniform(0.01, 1.0)
+        ref = plume_clearance(apex, dv, j * 1.0, ko, alpha, L)
+        assert np.all(ref >= gap - L - 1e-9)
+    # spheres only: the distance to the nearest surface, at the body's grid time
+    ko2 = KeepOuts.build(spheres=[((0, 0, 8), 2.0)], moving=[m])
+    g2 = KeepOutGrid(ko2, 0.0, 1.0, 100)
+    want = np.minimum(np.linalg.norm(apex - [0, 0, 8], axis=1) - 2.0,
+                      np.linalg.norm(apex - m.centers_at(j * 1.0), axis=1) - 0.5)
+    assert_allclose(g2.plume_body_gap(apex, j), want, atol=1e-12)
+    assert np.all(KeepOutGrid(KeepOuts(), 0.0, 1.0, 10).plume_body_gap(apex[:3], 0) == np.inf)

@@ -304,10 +304,10 @@ def test_grid_cache_shared_between_requests_gives_the_same_plans():
 GROWN_ARGS = ([-4.0, -18, 0, 0, 0, 0], [4.0, 18, 0, 0, 0, 0], 600.0)
 
 
-def _grown_tree_request(dt, first, moving=()):
+def _grown_tree_request(dt, first, moving=(), spheres=()):
     o = OPT.replace(dt_s=dt, t_max_s=250.0, max_first_milestones=first, n_solutions=10_000,
                     time_budget_s=60.0)
-    return o, KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 6.0)], moving=list(moving))
+    return o, KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 6.0), *spheres], moving=list(moving))
 
 
 @pytest.mark.parametrize("dt", [2.0, 0.5])
@@ -436,19 +436,24 @@ def test_first_milestone_candidates_equal_the_dense_evaluation(monkeypatch, dt, 
     assert 0 < min(seen) and max(seen) < 1
 
 
-@pytest.mark.parametrize("dt, chunk", [(2.0, 1), (1.0, 1), (2.0, 8), (1.0, 3)])
-def test_candidate_windows_pick_the_least_cost_feasible_arc(monkeypatch, dt, chunk):
+@pytest.mark.parametrize("dt, chunk, plume", [(2.0, 1, 8.0), (1.0, 1, 8.0), (2.0, 8, 8.0),
+                                              (1.0, 3, 8.0), (2.0, 1, 20.0)])
+def test_candidate_windows_pick_the_least_cost_feasible_arc(monkeypatch, dt, chunk, plume):
     """_Search._pick_batch (windows in J order -- the first one the least-J candidate
     alone (check_chunk 1, a min reduction) or a partial sort of check_chunk -- passes by
     rank within a window) returns, per group, exactly the least-J candidate whose burns'
     plumes and whose whole arc (every grid sample, _arcs_clear_fine) are clear -- checked
     by brute force over every finite candidate, for first milestones and goal
-    connections."""
+    connections -- also with a 20 m plume, which rules out many least-J candidates (and
+    lets fewer burns skip the plume test: PlanGrid.plume_free_around)."""
     import truss_assembly.core.planning as planning
     o, ko = _grown_tree_request(
         dt, 40, moving=[MovingSphere(np.array([600.0, 900.0]),
-                                     np.array([[0.0, -12.0, 2.0], [0.0, 12.0, -2.0]]), 0.5)])
-    o = o.replace(check_chunk=chunk)
+                                     np.array([[0.0, -12.0, 2.0], [0.0, 12.0, -2.0]]), 0.5)],
+        # (behind the start, at the goal's far side: in the way of long plumes)
+        spheres=[((-4.0, -27.0, 0.0), 2.0), ((4.0, 27.0, 0.0), 2.0)] if plume > 10 else ())
+    o = o.replace(check_chunk=chunk, plume_length_m=plume)
+    plume_ruled_out = [0]
     real = planning._Search._pick_batch
     checked = {"first": 0, "goal": 0}
 
@@ -470,8 +475,12 @@ def test_candidate_windows_pick_the_least_cost_feasible_arc(monkeypatch, dt, chu
         if final_dv is not None:
             ok &= g.plume_ok(end_pos[gi], final_dv[gi, cn, :, cq], jp + stp)
         x_post = np.concatenate([t.pos[pn], t.vel[pn] + d], axis=1)
+        plume_clear = ok.copy()
         ok &= g._arcs_clear_fine(jp, x_post, stp, np.arange(len(gi)))
         for group in range(G):
+            every = np.flatnonzero(gi == group)
+            if len(every):                     # is the group's least-J candidate plumed?
+                plume_ruled_out[0] += not plume_clear[every[np.argmin(J[group, ci[every]])]]
             mine = np.flatnonzero(ok & (gi == group))
             want = -1
             if len(mine):
@@ -483,6 +492,8 @@ def test_candidate_windows_pick_the_least_cost_feasible_arc(monkeypatch, dt, chu
     res = Planner(o).plan(*GROWN_ARGS, keepouts=ko, rng=np.random.default_rng(3))
     assert res.success
     assert checked["first"] == 4 and checked["goal"] >= 1     # goals: one deferred batch
+    if plume > 10.0:
+        assert plume_ruled_out[0] >= 5, plume_ruled_out
 
 
 @pytest.mark.parametrize("junk", [np.nan, 1e300, -np.inf])

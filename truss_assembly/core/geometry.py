@@ -445,6 +445,25 @@ class KeepOutGrid:
             self._pt_static = keepouts.sphere_centers.reshape(n_sph, 3, 1).copy()
             self._pt_r = np.concatenate([keepouts.sphere_radii, self.moving_radii])[:, None]
 
+    def plume_body_gap(self, points, j) -> np.ndarray:
+        """Lower bound (m) of the distance from each point (A,3) at grid index j (A,)
+        (clipped to 0..n_steps) to the surface of every body a plume must miss: obstacle
+        spheres, other robots (bare radius) and the strut groups' bounding spheres; inf
+        if there is none. A plume of length L fired from the point is clear by at least
+        this bound - L (its sector lies in the ball of radius L around the apex), so
+        :meth:`plume_clearance` there is >= bound - L whatever the burn."""
+        p = np.asarray(points, float).reshape(-1, 3)
+        out = np.full(len(p), np.inf)
+        if len(self.body_target_radii):
+            q = self.body_targets.take(np.asarray(j).reshape(-1), axis=0, mode="clip") \
+                - p[:, None, :]
+            out = (np.sqrt(np.einsum("bti,bti->bt", q, q)) - self.body_target_radii).min(1)
+        if len(self._plume_group_r):
+            q = p[:, None, :] - self._plume_group_c
+            g = (np.sqrt(np.einsum("bgi,bgi->bg", q, q)) - self._plume_group_r).min(1)
+            out = np.minimum(out, g)
+        return out
+
     def plume_clearance(self, apex, dv, j, half_angle: float, length: float,
                         cutoff: float = np.inf) -> np.ndarray:
         """Smallest gap (m) between the plume of each burn and any keep-out body.

@@ -91,6 +91,9 @@ _PRESCREEN_SLICE = slice(2, -1, 2)
 # inner sample offsets of a fully split screen interval, quarter points of a longer one
 _INNER = np.arange(1, _FULL_SPLIT)
 _FRAC = np.array([1, 2, 3])
+# burns farther than plume length + margin + this (m) from every body skip the plume
+# test (PlanGrid.plume_free_around): its answer there is known
+_PLUME_FREE_SLACK_M = 1e-6
 # new milestones whose goal tests may wait to be done together (_Search.build_tree), at
 # most this many and at most this fraction of the request's time budget: a budget ending
 # mid-search leaves untested only the milestones of its last tenth
@@ -773,6 +776,14 @@ class PlanGrid:
             ok[w] = clear.min(axis=1) - self.r_req - pad >= 0.0
         return ok
 
+    def plume_free_around(self, points, j) -> np.ndarray:
+        """(A,) bool: every burn fired at point (A,3) at grid index j (A,) passes
+        :meth:`plume_ok` -- no body within plume length + margin of it (by a micrometre
+        more, against rounding): its exhaust cone, inside that ball, cannot reach one."""
+        o = self.options
+        return (self.grid.plume_body_gap(points, j)
+                >= o.plume_length_m + o.plume_margin_m + _PLUME_FREE_SLACK_M)
+
     def plume_ok(self, apex, dv, j) -> np.ndarray:
         """(A,) bool: burns dv (A,3) at positions apex (A,3), grid indices j, plume no
         body (eq. 14)."""
@@ -1070,6 +1081,12 @@ class _Search:
         self.pool_u = np.empty((cap, 3, Q))
         self.pool_sing = np.ones((cap, Q), bool)
         self.pool_row = np.full(cap, -1)
+        # per milestone (with its pool): no body within plume reach of it at its grid
+        # time, so every departure burn there passes eq. 14 (PlanGrid.plume_free_around);
+        # likewise per grid index for the final burn at the goal (set at the first goal
+        # test)
+        self.pool_free = np.zeros(cap, bool)
+        self.goal_free = None
         # explicit-equation rows (one per departure grid index m when the pool is every
         # flight time, else one per milestone): K = Phi12^-1, Phi22 (:class:`_Rows`,
         # shared between requests when ``rows`` is given) and, per request, K r_goal
@@ -1125,12 +1142,14 @@ class _Search:
             self.pool_u = np.concatenate([self.pool_u, np.zeros((extra, 3, Q))])
             self.pool_sing = np.concatenate([self.pool_sing, np.ones((extra, Q), bool)])
             self.pool_row = np.concatenate([self.pool_row, np.full(extra, -1)])
+            self.pool_free = np.concatenate([self.pool_free, np.zeros(extra, bool)])
         nodes = nodes[self.pool_n[nodes] < 0]
         if len(nodes) == 0:
             return
         nodes = np.sort(nodes)                                  # sorted: RandomTime order
         nodes = nodes[_run_starts(nodes)]                       # (np.unique, cheaper)
         jn = t.j[nodes]
+        self.pool_free[nodes] = g.plume_free_around(t.pos[nodes], jn)
         if self.shared_rows:
             # every milestone's pool is every admissible flight time: rows by grid index
             rows = self.rows.of_m[jn]
@@ -1361,14 +1380,23 @@ class _Search:
             jp = t.j[pn]
             stp = self.pool_steps[pn, cq]
             dsel = dv[gi, cn, :, cq] if isinstance(dv, np.ndarray) else dv.at(gi, cn, cq)
+            # eq. 14 only for burns with a body within plume reach (most milestones and
+            # arrival times have none: PlanGrid.plume_free_around)
+            ok = np.ones(len(gi), bool)
             if final_dv is None:
-                ok = g.plume_ok(t.pos[pn], dsel, jp)
+                w = (~self.pool_free[pn]).nonzero()[0]
+                if len(w):
+                    ok[w] = g.plume_ok(t.pos[pn[w]], dsel[w], jp[w])
             else:
-                n_c = len(gi)
-                both = g.plume_ok(np.concatenate([t.pos[pn], end_pos[gi]]),
-                                  np.concatenate([dsel, final_dv[gi, cn, :, cq]]),
-                                  np.concatenate([jp, jp + stp]))
-                ok = both[:n_c] & both[n_c:]
+                w = (~self.pool_free[pn]).nonzero()[0]
+                jf = jp + stp
+                f = (~self.goal_free[jf]).nonzero()[0]
+                if len(w) or len(f):
+                    both = g.plume_ok(np.concatenate([t.pos[pn[w]], end_pos[gi[f]]]),
+                                      np.concatenate([dsel[w], final_dv[gi[f], cn[f], :, cq[f]]]),
+                                      np.concatenate([jp[w], jf[f]]))
+                    ok[w] = both[:len(w)]
+                    ok[f] &= both[len(w):]
             # screen the plume-free candidates of the window in passes by their rank in
             # their group -- rank 0, then 1-63, 64-4095, ... -- each pass only for
             # the groups without a feasible arc yet: later candidates of a group with one
@@ -1434,6 +1462,10 @@ class _Search:
             return out
         rows = self.pool_row[nodes]
         self._goal_rows(rows)
+        if self.goal_free is None:
+            n1 = g.n_steps + 1
+            self.goal_free = g.plume_free_around(np.broadcast_to(self.goal[:3], (n1, 3)),
+                                                 np.arange(n1))
         N, Q = len(nodes), self.pool_q
         lim = o.delta_v_max_mps ** 2
         # departure burns (eq. 9) on each node's first pool_n flight columns (the others
