@@ -102,6 +102,8 @@ _GOAL_WAIT = 0.1
 # a first candidate window of fewer groups than this is screened in one call (a head
 # pass would cost a call for a few arcs); others by rank passes (_Search._pick_batch)
 _SPLIT_GROUPS = 4
+# ... and the first pass of the second window (all the rest) ranks 0 to this - 1
+_LATE_PASS = 32
 # shared explicit-equation rows are computed for aligned blocks of this many grid indices
 _ROW_BLOCK = 16
 # items with a useful column count (First_Milestone pairs, pools, goal tests, K r_goal
@@ -1337,15 +1339,14 @@ class _Search:
         (column c = neighbour c // Q, flight time c % Q);
         arrival points ``end_pos`` (G,3) and, for goal connections, the final burn
         ``final_dv`` (G, k, 3, Q) whose plume is checked at the arrival. Each group's
-        candidates are checked lazily in J order in windows of ``check_chunk`` (default 1:
-        the least-J candidate, by a min reduction), then eight times as many, ... -- all
-        groups' windows in one vectorised batch (the window's ranks by a partial sort);
-        within a window
-        the plume-free arcs are screened by rank in their group (the least-J one, then
-        ranks 1-63, 64-4095, ...), each pass only for groups still without a feasible arc;
-        goal tests' second window is all their remaining candidates.
-        The answer equals checking every candidate and taking the least-J feasible one
-        per group."""
+        candidates are checked lazily in J order: a first window of ``check_chunk``
+        (default 1: the least-J candidate, by a min reduction; else a partial sort), then
+        all the rest for the groups without a feasible one -- all groups' windows in one
+        vectorised batch; within a window the plume-free arcs are screened by rank in
+        their group (first window: the least-J one, then ranks 1-63, 64-4095, ...; second
+        window: ranks 0-31, 32-255, ...), each pass only for groups still without a
+        feasible arc. The answer equals checking every candidate and taking the least-J
+        feasible one per group."""
         g, t = self.g, self.tree
         G, C = J.shape
         Q = C // par.shape[1]                  # flight columns per parent
@@ -1398,10 +1399,11 @@ class _Search:
                     ok[w] = both[:len(w)]
                     ok[f] &= both[len(w):]
             # screen the plume-free candidates of the window in passes by their rank in
-            # their group -- rank 0, then 1-63, 64-4095, ... -- each pass only for
-            # the groups without a feasible arc yet: later candidates of a group with one
+            # their group -- first window: rank 0, then 1-63, 64-4095, ...; the second
+            # (the rest): ranks 0-31, 32-255, 256-2047, ... -- each pass only for the
+            # groups without a feasible arc yet: later candidates of a group with one
             # cannot change its answer, and most groups' least-J arc passes (98 % for
-            # first milestones), so most of a window is never screened (the first window
+            # first milestones), so most candidates are never screened (the first window
             # of fewer than _SPLIT_GROUPS groups: one pass)
             k = ok.nonzero()[0]
             ok[k] = False
@@ -1411,13 +1413,14 @@ class _Search:
                 rank = np.arange(len(k)) - starts[np.cumsum(head) - 1]
                 top = int(rank.max())
                 resolved = np.zeros(G, bool)
-                r_lo, r_hi = 0, 1
-                # after a failed least-J arc the next feasible one is rarely among the
-                # next 7 (runs of one parent's neighbouring flight times fail together;
-                # a goal connection rarely succeeds past its least-J arc at all), so
-                # ranks 1-63 go in one pass
-                step = 64
-                if lo == 0 and len(rows) < _SPLIT_GROUPS:
+                r_lo, r_hi, step = 0, 1, 64
+                if lo:
+                    # after a failed least-J arc the next feasible one is rarely among
+                    # the next 30 (runs of one parent's neighbouring flight times fail
+                    # together: a first milestone's is at rank ~100 in the median; a goal
+                    # connection rarely succeeds past its least-J arc at all)
+                    r_hi, step = _LATE_PASS, 8
+                elif len(rows) < _SPLIT_GROUPS:
                     r_hi = top + 1          # few groups, first window: one call for all
                 while r_lo <= top:
                     kk = k[(rank >= r_lo) & (rank < r_hi)] if r_lo or top else k
@@ -1437,11 +1440,9 @@ class _Search:
                 first = _run_starts(hg).nonzero()[0]      # (hg is sorted by group)
                 best[hg[first]] = ci[hit[first]]
                 open_[hg[first]] = False
-            # windows of 8, 64, 512, ... candidates; for goal tests 8, then all the rest:
-            # past its least-J arcs a goal connection rarely succeeds (a few of ~300 groups
-            # per robot here), so nearly every later candidate is screened anyway -- in
-            # fewer, larger calls
-            lo, hi = hi, (hi + 8 * (hi - lo) if final_dv is None else C)
+            # then one window of all the rest (one sort of the few groups left, their
+            # plumes in one call; rank passes keep the screening lazy)
+            lo, hi = hi, C
         return best
 
     # ------------------------------------------------------------ goal connection
