@@ -1515,11 +1515,9 @@ class _Search:
         return out
 
     def _try_goals(self, nodes) -> None:
-        sols = self.connect_goals(nodes)
-        for i in nodes:
-            if int(i) in sols:
-                self.feasible_count += 1
-                self.solutions.append(sols[int(i)])
+        sols = self.connect_goals(nodes)            # (in the order of ``nodes``)
+        self.feasible_count += len(sols)
+        self.solutions.extend(sols.values())
 
     # --------------------------------------------------------------- milestones
     def _random_states(self, n: int) -> np.ndarray:
