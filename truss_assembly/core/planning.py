@@ -1260,8 +1260,9 @@ class _Search:
     def _add_rows(self, m: np.ndarray, steps: list, n: np.ndarray) -> None:
         """Explicit-equation rows for departure grid indices m (R,) and flight steps
         (list of R arrays, <= Q each): ``[Phi12; Phi22] = G[m+p] Ginv[m] [0; I]`` (one
-        matrix product per row), K = Phi12^-1 (3x3 cofactor inverse, vectorised); Phi12
-        with |det| < 1e-10 (|Phi12|_F/sqrt 3)^3 is marked singular (K = 0)."""
+        stacked matrix product per block of rows), K = Phi12^-1 (3x3 cofactor inverse,
+        vectorised); Phi12 with |det| < 1e-10 (|Phi12|_F/sqrt 3)^3 is marked singular
+        (K = 0)."""
         g, Q = self.g, self.pool_q
         R = len(m)
         rt = self.rows
@@ -1284,18 +1285,17 @@ class _Search:
                 continue
             st = rt.steps[rs, :L]                               # (view: written below)
             st[...] = self.p_min
-            pb = np.empty((c1 - c0, L, 6, 3))
+            ks = n[c0:c1]
+            pad = np.arange(L) >= ks[:, None]                   # (r, L) past a row's count
             for r, s_ in enumerate(steps[c0:c1]):
-                k = len(s_)
-                if k < L:
-                    pb[r, k:] = filler
-                if k == 0:
-                    continue
-                st[r, :k] = s_
-                j0 = int(m[c0 + r])
-                Gs = (g.G[j0 + s_[0]:j0 + s_[0] + k] if s_[-1] - s_[0] == k - 1
-                      else g.G[j0 + s_])
-                pb[r, :k] = (Gs.reshape(-1, 6) @ g.GinvB[j0]).reshape(k, 6, 3)
+                st[r, :len(s_)] = s_
+            # [Phi12; Phi22] of every (row, flight time) of the block: one gather of the
+            # grid table at m + p and one stacked product with Ginv[m] B (padding
+            # columns: clipped indices, replaced by the filler)
+            mb = m[c0:c1]
+            pb = np.matmul(g.G.take(mb[:, None] + st, axis=0, mode="clip").reshape(-1, 6 * L, 6),
+                           g.GinvB.take(mb, axis=0)).reshape(-1, L, 6, 3)
+            pb[pad] = filler
             P = pb.transpose(2, 3, 0, 1)                        # (6,3,r,L) view
             p12 = np.ascontiguousarray(P[:3])                   # component-major
             K, det = _inv3(p12)                                 # (3,3,r,L)
@@ -1507,11 +1507,12 @@ class _Search:
         end = np.broadcast_to(self.goal[:3], (N, 3))
         best = self._pick_batch(J, nodes[:, None], dv_dep[:, None], end,
                                 final_dv=dv_fin[:, None])
-        for gi in np.nonzero(best >= 0)[0]:
-            c = best[gi]
-            out[int(nodes[gi])] = _Solution(int(nodes[gi]), int(steps[gi, c]),
-                                            dv_dep[gi, :, c].copy(), dv_fin[gi, :, c].copy(),
-                                            float(J[gi, c]))
+        gi = (best >= 0).nonzero()[0]
+        c = best[gi]
+        # (gathered once: rows of fresh arrays, no per-solution numpy indexing)
+        for n_, st_, dd, df, j_ in zip(nodes[gi].tolist(), steps[gi, c].tolist(),
+                                       dv_dep[gi, :, c], dv_fin[gi, :, c], J[gi, c].tolist()):
+            out[n_] = _Solution(n_, st_, dd, df, j_)
         return out
 
     def _try_goals(self, nodes) -> None:
