@@ -1338,7 +1338,9 @@ class _Search:
         burn ``dv`` at the parent as (G, k, 3, Q) or :class:`_PackedBurns` with C = k Q
         (column c = neighbour c // Q, flight time c % Q);
         arrival points ``end_pos`` (G,3) and, for goal connections, the final burn
-        ``final_dv`` (G, k, 3, Q) whose plume is checked at the arrival. Each group's
+        ``final_dv`` (G, k, 3, Q) whose plume is checked at the arrival (end_pos is then
+        the goal: plume tests are skipped at the grid indices ``goal_free`` marks, as at
+        the milestones ``pool_free`` marks). Each group's
         candidates are checked lazily in J order: a first window of ``check_chunk``
         (default 1: the least-J candidate, by a min reduction; else a partial sort), then
         all the rest for the groups without a feasible one -- all groups' windows in one
