@@ -1386,12 +1386,11 @@ class _Search:
             # eq. 14 only for burns with a body within plume reach (most milestones and
             # arrival times have none: PlanGrid.plume_free_around)
             ok = np.ones(len(gi), bool)
+            w = (~self.pool_free[pn]).nonzero()[0]             # departures near a body
             if final_dv is None:
-                w = (~self.pool_free[pn]).nonzero()[0]
                 if len(w):
                     ok[w] = g.plume_ok(t.pos[pn[w]], dsel[w], jp[w])
             else:
-                w = (~self.pool_free[pn]).nonzero()[0]
                 jf = jp + stp
                 f = (~self.goal_free[jf]).nonzero()[0]
                 if len(w) or len(f):
