@@ -79,6 +79,25 @@ def table6(seed: int) -> None:
     print()
 
 
+_PROBE_A = np.linspace(0.0, 1.0, 64)
+
+
+def machine_probe() -> float:
+    """Wall time (s) of a fixed reference workload of the kind a planning row is made of
+    (an interpreter loop and small-array numpy calls, one core). Timed beside each Table 7
+    run: on a shared machine its spread shows how fast the core ran at the time, apart
+    from the planner's own variation."""
+    t = time.perf_counter()
+    s = 0
+    for i in range(60_000):
+        s += i * i
+    a = _PROBE_A
+    for _ in range(600):
+        b = np.minimum(a * 2.0 + 1.0, 2.5)
+        b.max()
+    return time.perf_counter() - t
+
+
 def table7(seed: int, dts, repeat: int = 7) -> None:
     sc = load_scenario(SCENARIO)
     n = max(1, repeat)
@@ -100,8 +119,10 @@ def table7(seed: int, dts, repeat: int = 7) -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     runs = {dt: ([], [], []) for dt in dts}
     feasible = {}
+    probes = []
     for _ in range(n):
         for dt in dts:
+            probes.append(machine_probe())
             o = sc.options.replace(dt_s=dt, time_budget_s=600.0)
             walls, cpus, searches = runs[dt]
             t = time.perf_counter()
@@ -119,7 +140,11 @@ def table7(seed: int, dts, repeat: int = 7) -> None:
         print(f"| {dt} | {pt} | {', '.join(map(str, pf))} | {ps} | {feasible[dt]} | "
               f"{el:.3f} | {best:.3f} | {cp:.3f} | {se:.3f} | {el / 3:.3f} | "
               f"{ps / el:.0f}x | {ps / best:.0f}x | {ps / cp:.0f}x | {ps / se:.0f}x |")
-    print()
+    pm, pb = 1000 * float(np.median(probes)), 1000 * float(min(probes))
+    print(f"\nMachine speed during these runs: a fixed reference workload (`machine_probe`: "
+          f"an interpreter loop and small numpy calls) timed before each run took {pm:.1f} ms "
+          f"median, {pb:.1f} ms at best ({pm / pb:.2f}x): the median runs met a core "
+          f"running at ~{100 * pb / pm:.0f} % of its best speed in these minutes.\n")
 
 
 # ------------------------------------------------------------------ cell transfers
