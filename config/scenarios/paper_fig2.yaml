@@ -38,8 +38,9 @@ planner:                     # overrides of config/cell.yaml planner.ros__parame
   milestone_batch: 128       # x_rand per round at most (1, 2, 4, ... then 128): this search
                              # never stops early, so larger late rounds only make the tree a
                              # round staler -- over 40 seeds x 3 robots the same mean J as 32
-                             # (+0.0004 +- 0.0036 at dt 2 s, +0.0031 +- 0.0035 at 1 s), 8-16 %
-                             # fewer instructions per Table 7 row (README, round eleven)
+                             # (+0.0004 +- 0.0036 at dt 2 s, +0.0031 +- 0.0035 at 1 s), 6-16 %
+                             # fewer instructions per Table 7 row at dt 1-2 s (seeds 1-3;
+                             # README, round eleven)
   time_budget_s: 30.0
   robot_radius_m: 0.5
   safety_margin_m: 0.2
