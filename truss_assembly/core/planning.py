@@ -662,10 +662,10 @@ class PlanGrid:
             pa = np.repeat(arc, valid.sum(axis=1))             # arc of each sample
             pk = pts[valid]
             j = m0.take(pa) + pk
-            pos = np.matmul(G3.take(j, axis=0), y_all.take(pa, axis=0)[:, :, None])
+            pos = np.einsum("pij,pj->pi", G3.take(j, axis=0), y_all.take(pa, axis=0))
             tu_p = thr_up.take(pa)
             cutoff = float((tu_p + v_rel.take(pa) * half).max()) + 1.0
-            d = self.grid.clearance(pos[:, :, 0], j, cutoff=cutoff)
+            d = self.grid.clearance(pos, j, cutoff=cutoff)
             reject[pa[d < thr_lo.take(pa)]] = True
             ambiguous[pa[d < tu_p]] = True
             if full.all():                      # every inner sample evaluated: done
