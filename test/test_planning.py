@@ -454,6 +454,7 @@ def test_candidate_windows_pick_the_least_cost_feasible_arc(monkeypatch, dt, chu
         spheres=[((-4.0, -27.0, 0.0), 2.0), ((4.0, 27.0, 0.0), 2.0)] if plume > 10 else ())
     o = o.replace(check_chunk=chunk, plume_length_m=plume)
     plume_ruled_out = [0]
+    plumed_later = [0]
     real = planning._Search._pick_batch
     checked = {"first": 0, "goal": 0}
 
@@ -476,11 +477,19 @@ def test_candidate_windows_pick_the_least_cost_feasible_arc(monkeypatch, dt, chu
             ok &= g.plume_ok(end_pos[gi], final_dv[gi, cn, :, cq], jp + stp)
         x_post = np.concatenate([t.pos[pn], t.vel[pn] + d], axis=1)
         plume_clear = ok.copy()
-        ok &= g._arcs_clear_fine(jp, x_post, stp, np.arange(len(gi)))
+        arc_clear = g._arcs_clear_fine(jp, x_post, stp, np.arange(len(gi)))
+        ok &= arc_clear
         for group in range(G):
             every = np.flatnonzero(gi == group)
             if len(every):                     # is the group's least-J candidate plumed?
-                plume_ruled_out[0] += not plume_clear[every[np.argmin(J[group, ci[every]])]]
+                least = every[np.argmin(J[group, ci[every]])]
+                plume_ruled_out[0] += not plume_clear[least]
+                if kind == "goal":
+                    # candidates past the least-J one (the second window, where goal
+                    # connections screen arcs before plumes) whose arc is clear but not
+                    # their plumes
+                    later = every[every != least]
+                    plumed_later[0] += int((arc_clear[later] & ~plume_clear[later]).sum())
             mine = np.flatnonzero(ok & (gi == group))
             want = -1
             if len(mine):
@@ -494,6 +503,7 @@ def test_candidate_windows_pick_the_least_cost_feasible_arc(monkeypatch, dt, chu
     assert checked["first"] == 4 and checked["goal"] >= 1     # goals: one deferred batch
     if plume > 10.0:
         assert plume_ruled_out[0] >= 5, plume_ruled_out
+        assert plumed_later[0] >= 5, plumed_later
 
 
 @pytest.mark.parametrize("junk", [np.nan, 1e300, -np.inf])

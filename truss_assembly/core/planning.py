@@ -1347,8 +1347,10 @@ class _Search:
         vectorised batch; within a window the plume-free arcs are screened by rank in
         their group (first window: the least-J one, then ranks 1-63, 64-4095, ...; second
         window: ranks 0-31, 32-255, ...), each pass only for groups still without a
-        feasible arc. The answer equals checking every candidate and taking the least-J
-        feasible one per group."""
+        feasible arc (in a goal test's second window the ranks are over all its candidates
+        and only the arcs that pass get their plumes tested: there nearly every arc fails
+        and few plumes touch a body). The answer equals checking every candidate and
+        taking the least-J feasible one per group."""
         g, t = self.g, self.tree
         G, C = J.shape
         Q = C // par.shape[1]                  # flight columns per parent
@@ -1383,22 +1385,12 @@ class _Search:
             jp = t.j[pn]
             stp = self.pool_steps[pn, cq]
             dsel = dv[gi, cn, :, cq] if isinstance(dv, np.ndarray) else dv.at(gi, cn, cq)
-            # eq. 14 only for burns with a body within plume reach (most milestones and
-            # arrival times have none: PlanGrid.plume_free_around)
-            ok = np.ones(len(gi), bool)
-            w = (~self.pool_free[pn]).nonzero()[0]             # departures near a body
-            if final_dv is None:
-                if len(w):
-                    ok[w] = g.plume_ok(t.pos[pn[w]], dsel[w], jp[w])
-            else:
-                jf = jp + stp
-                f = (~self.goal_free[jf]).nonzero()[0]
-                if len(w) or len(f):
-                    both = g.plume_ok(np.concatenate([t.pos[pn[w]], end_pos[gi[f]]]),
-                                      np.concatenate([dsel[w], final_dv[gi[f], cn[f], :, cq[f]]]),
-                                      np.concatenate([jp[w], jf[f]]))
-                    ok[w] = both[:len(w)]
-                    ok[f] &= both[len(w):]
+            # eq. 14 before the arc screen -- except in a goal test's second window, where
+            # nearly every candidate fails its arc (its group's least-J arc already did)
+            # and few plumes touch a body: there only arcs that pass get the plume test
+            arcs_first = lo > 0 and final_dv is not None
+            ok = (np.ones(len(gi), bool) if arcs_first else
+                  self._plumes_clear(pn, dsel, jp, gi, cn, cq, stp, end_pos, final_dv))
             # screen the plume-free candidates of the window in passes by their rank in
             # their group -- first window: rank 0, then 1-63, 64-4095, ...; the second
             # (the rest): ranks 0-31, 32-255, 256-2047, ... -- each pass only for the
@@ -1431,6 +1423,11 @@ class _Search:
                         x_post = np.concatenate([t.pos[pn[kk]],
                                                  t.vel[pn[kk]] + dsel[kk]], axis=1)
                         res = g.arcs_clear_screened(jp[kk], x_post, stp[kk], self.stride)
+                        if arcs_first and res.any():
+                            a_ = kk[res]
+                            res[res] = self._plumes_clear(pn[a_], dsel[a_], jp[a_], gi[a_],
+                                                          cn[a_], cq[a_], stp[a_], end_pos,
+                                                          final_dv)
                         ok[kk] = res
                         resolved[gi[kk[res]]] = True
                     r_lo, r_hi = r_hi, step * r_hi
@@ -1445,6 +1442,29 @@ class _Search:
             # plumes in one call; rank passes keep the screening lazy)
             lo, hi = hi, C
         return best
+
+    def _plumes_clear(self, pn, dsel, jp, gi, cn, cq, stp, end_pos, final_dv) -> np.ndarray:
+        """Eq. 14 for candidates of :meth:`_pick_batch` (parents ``pn``, departure burns
+        ``dsel`` (n,3) at grid indices ``jp``; groups ``gi``, columns ``cn``/``cq``, flight
+        steps ``stp``): the departure plume, and for goal connections (``final_dv`` given)
+        the final burn's at the goal. Only burns with a body within plume reach are tested
+        (most milestones and arrival times have none: PlanGrid.plume_free_around)."""
+        g, t = self.g, self.tree
+        ok = np.ones(len(pn), bool)
+        w = (~self.pool_free[pn]).nonzero()[0]             # departures near a body
+        if final_dv is None:
+            if len(w):
+                ok[w] = g.plume_ok(t.pos[pn[w]], dsel[w], jp[w])
+            return ok
+        jf = jp + stp
+        f = (~self.goal_free[jf]).nonzero()[0]
+        if len(w) or len(f):
+            both = g.plume_ok(np.concatenate([t.pos[pn[w]], end_pos[gi[f]]]),
+                              np.concatenate([dsel[w], final_dv[gi[f], cn[f], :, cq[f]]]),
+                              np.concatenate([jp[w], jf[f]]))
+            ok[w] = both[:len(w)]
+            ok[f] &= both[len(w):]
+        return ok
 
     # ------------------------------------------------------------ goal connection
     def connect_goals(self, nodes) -> dict:
