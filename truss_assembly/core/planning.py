@@ -1391,7 +1391,8 @@ class _Search:
             arcs_first = lo > 0 and final_dv is not None
             ok = (np.ones(len(gi), bool) if arcs_first else
                   self._plumes_clear(pn, dsel, jp, gi, cn, cq, stp, end_pos, final_dv))
-            # screen the plume-free candidates of the window in passes by their rank in
+            # screen the window's candidates (plume-free ones; in a goal test's second
+            # window all, their plumes after their arcs) in passes by their rank in
             # their group -- first window: rank 0, then 1-63, 64-4095, ...; the second
             # (the rest): ranks 0-31, 32-255, 256-2047, ... -- each pass only for the
             # groups without a feasible arc yet: later candidates of a group with one
@@ -1438,8 +1439,8 @@ class _Search:
                 first = _run_starts(hg).nonzero()[0]      # (hg is sorted by group)
                 best[hg[first]] = ci[hit[first]]
                 open_[hg[first]] = False
-            # then one window of all the rest (one sort of the few groups left, their
-            # plumes in one call; rank passes keep the screening lazy)
+            # then one window of all the rest (one sort of the few groups left; rank
+            # passes keep the screening lazy)
             lo, hi = hi, C
         return best
 
