@@ -416,7 +416,7 @@ def test_first_milestone_candidates_equal_the_dense_evaluation(monkeypatch, dt, 
         J, dv = real(self, xr, nb)
         X, k = nb.shape
         rows = self.pool_row[nb]
-        Kx = np.einsum("xkiqj,xj->xkiq", self.rows.KT[rows], xr)
+        Kx = np.einsum("xkijq,xj->xkiq", self.rows.K[rows], xr)
         dense = Kx + self.pool_cv[nb]
         Jd = self.pool_base[nb] + np.abs(dense).sum(axis=2)
         Jd[np.einsum("xkiq,xkiq->xkq", dense, dense) > o.delta_v_max_mps ** 2] = np.inf
