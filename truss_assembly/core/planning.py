@@ -1001,12 +1001,19 @@ class _Rows:
         self.steps = np.empty((rcap, Q), int)
         self.sing = np.ones((rcap, Q), bool)
         self.n = np.zeros(rcap, int)
+        # per row, what a milestone's first-milestone costs need and which depends only
+        # on the row (see _Search._pool_costs): the flight steps as floats, the columns
+        # that leave room for a goal connection and are not singular, and the count up
+        # to the last such column
+        self.steps_f = np.empty((rcap, Q))
+        self.fm_keep = np.zeros((rcap, Q), bool)
+        self.fm_n = np.zeros(rcap, int)
         self.of_m = np.full(n_grid, -1)
 
     def grow(self, need: int) -> None:
         if need > len(self.K):
             extra = max(need, 2 * len(self.K)) - len(self.K)
-            for name in ("K", "P22", "steps", "sing", "n"):
+            for name in ("K", "P22", "steps", "sing", "n", "steps_f", "fm_keep", "fm_n"):
                 arr = getattr(self, name)
                 setattr(self, name, np.concatenate(
                     [arr, np.zeros((extra,) + arr.shape[1:], arr.dtype)]))
@@ -1221,7 +1228,7 @@ class _Search:
                                                       self.rows.K[rows[part], :, :, :L],
                                                       wu[:, :3]) - vel[part])
                 self.pool_u[nd, :, :L] = wu[:, 3:]
-                self._pool_costs(nd, jn[part], st[part], L)
+                self._pool_costs(nd, rows[part], L)
         else:
             wu = np.empty((len(nodes), Q, 6))
             for r, i in enumerate(nodes):
@@ -1239,22 +1246,26 @@ class _Search:
             self.pool_cv[nodes] = (-np.einsum("nijq,njq->niq", self.rows.K.take(rows, axis=0),
                                               wu[:, :3]) - vel)
             self.pool_u[nodes] = wu[:, 3:]
-            self._pool_costs(nodes, jn, st, Q)
+            self._pool_costs(nodes, rows, Q)
 
-    def _pool_costs(self, nodes, jn, st, L: int) -> None:
-        """pool_base and pool_nfm of ``nodes`` (grid indices ``jn``, pool flight steps
-        ``st`` (n, >= L)) from their first L pool columns (pool_base stays inf beyond,
-        as allocated): the first-milestone cost without the burn, cost-to-come + k *
-        flight time, for flight times that leave room for a goal connection (Table 3,
-        eq. 15), else inf."""
-        g, t = self.g, self.tree
-        st = st[:, :L]
-        base = t.cost[nodes][:, None] + (self.o.k_weight * g.dt) * st
-        keep = jn[:, None] + st <= g.n_steps - self.p_min
-        keep &= ~self.pool_sing[nodes, :L]
-        keep &= (t.depth[nodes] + 3 <= self.o.max_impulses)[:, None]
-        self.pool_base[nodes, :L] = np.where(keep, base, np.inf)
-        self.pool_nfm[nodes] = np.where(keep.any(axis=1), L - np.argmax(keep[:, ::-1], axis=1), 0)
+    def _pool_costs(self, nodes, rows, L: int) -> None:
+        """pool_base and pool_nfm of ``nodes`` (explicit-equation rows ``rows``) from
+        their first L pool columns (pool_base stays inf beyond, as allocated): the
+        first-milestone cost without the burn, cost-to-come + k * flight time, for flight
+        times that leave room for a goal connection and are not singular (Table 3, eq.
+        15; the row's ``fm_keep``), else inf -- and inf for all of a milestone at the
+        depth limit. The row-level parts come precomputed from _add_rows (the same
+        values as computing them here per milestone; several milestones share a row)."""
+        t, rt = self.tree, self.rows
+        base = rt.steps_f[rows, :L]
+        base *= self.o.k_weight * self.g.dt
+        base += t.cost[nodes][:, None]
+        np.copyto(base, np.inf, where=~rt.fm_keep[rows, :L])
+        deep = t.depth[nodes] + 3 > self.o.max_impulses
+        if deep.any():
+            base[deep] = np.inf
+        self.pool_base[nodes, :L] = base
+        self.pool_nfm[nodes] = np.where(deep, 0, np.minimum(rt.fm_n[rows], L))
 
     def _add_rows(self, m: np.ndarray, steps: list, n: np.ndarray) -> None:
         """Explicit-equation rows for departure grid indices m (R,) and flight steps
@@ -1305,6 +1316,14 @@ class _Search:
             rt.sing[rs, :L] = sing
         sl = slice(rt.n_rows, need)
         rt.n[sl] = n
+        # a flight of p steps from grid index m leaves room for the goal connection after
+        # the new milestone when m + p <= n_steps - p_min (Table 3); columns past a row's
+        # count are singular, hence excluded
+        st = rt.steps[sl]
+        keep = (m[:, None] + st <= g.n_steps - self.p_min) & ~rt.sing[sl]
+        rt.steps_f[sl] = st
+        rt.fm_keep[sl] = keep
+        rt.fm_n[sl] = np.where(keep.any(axis=1), Q - np.argmax(keep[:, ::-1], axis=1), 0)
         rt.n_rows = need
 
     def _goal_rows(self, rows: np.ndarray) -> None:
