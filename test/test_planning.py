@@ -532,3 +532,38 @@ def test_unset_pool_columns_change_nothing(monkeypatch, junk):
     assert res.feasible_count == ref.feasible_count
     assert_allclose(res.impulse_dvs, ref.impulse_dvs, rtol=0, atol=0)
     assert_allclose(res.impulse_times, ref.impulse_times, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("growth, batch", [(2, 32), (4, 128), (1, 1), (3, 20)])
+def test_first_milestone_rounds_grow_by_milestone_growth(monkeypatch, growth, batch):
+    """Build_Tree's First_Milestone rounds take 1, g, g^2, ... x_rand up to
+    milestone_batch (g = milestone_growth; g = 1, batch 1: one x_rand at a time, as the
+    paper), cut only by the first milestones still to grow; every x_rand counts as one
+    iteration, and the plan is verified whatever the rounds."""
+    import truss_assembly.core.planning as planning
+    o, ko = _grown_tree_request(2.0, 60)
+    o = o.replace(milestone_growth=growth, milestone_batch=batch)
+    sizes, left = [], []
+    real = planning._Search.first_milestones
+
+    def spy(self, n):
+        sizes.append(n)
+        left.append(o.max_first_milestones - self.n_first)
+        return real(self, n)
+
+    monkeypatch.setattr(planning._Search, "first_milestones", spy)
+    res = Planner(o).plan(*GROWN_ARGS, keepouts=ko, rng=np.random.default_rng(4))
+    assert res.success and res.feasible and res.n_first == 60
+    want, b = [], 1
+    for _ in sizes:
+        want.append(b)
+        b = min(growth * b, batch)
+    assert sizes == [min(w, r) for w, r in zip(want, left)]
+    assert len(sizes) >= 3 and sizes[:3] == want[:3]
+    assert res.iterations == sum(sizes)
+
+
+def test_milestone_growth_must_be_a_positive_integer():
+    for bad in (0, -2, 1.5, True):
+        with pytest.raises(ValueError, match="milestone_growth"):
+            PlannerOptions(milestone_growth=bad)

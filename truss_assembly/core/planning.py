@@ -194,6 +194,7 @@ class PlannerOptions:
     workspace_margin_m: float = 20.0      # x_rand box = start/goal box +- this (m)
     check_chunk: int = 1                  # candidate arcs per x_rand checked per round
     milestone_batch: int = 32             # x_rand samples evaluated together at most
+    milestone_growth: int = 2             # x_rand per round: 1, g, g^2, ... up to the batch
     refine: bool = True                   # LP/SCP refinement toward the lower bound
     refine_impulses: int = 32             # impulse-time grid of the refinement LP
     refine_rounds: int = 6                # LP solves of the refinement at most
@@ -220,7 +221,7 @@ class PlannerOptions:
             raise ValueError("PlannerOptions.plume_half_angle_rad must be in (0, pi/2]")
         ints = ["n_flight_times", "n_neighbors", "n_solutions", "max_impulses",
                 "max_first_milestones", "max_iterations", "check_chunk", "milestone_batch",
-                "refine_impulses",
+                "milestone_growth", "refine_impulses",
                 "lower_bound_grid"]
         for name in ints:
             v = getattr(self, name)
@@ -1704,9 +1705,12 @@ class _Search:
         """Build_Tree (Table 2), repeated until I solutions (Table 1) or a budget ends.
 
         The root x_init is tried first (its goal test deferred like the others' when I >
-        1); then rounds of First_Milestone (a batch of x_rand, 1, 2, 4, ... up to
-        ``milestone_batch``), Second_Milestone for each new x_fms, and the goal test from
-        every new milestone (one batch)."""
+        1); then rounds of First_Milestone (a batch of x_rand, 1, g, g^2, ... up to
+        ``milestone_batch``, g = ``milestone_growth``; g = 1 with batch 1 is the paper's
+        one x_rand at a time), Second_Milestone for each new x_fms, and the goal test from
+        every new milestone (one batch). Each x_rand of a round sees the tree as it stood
+        before the round: larger rounds mean fewer, larger numpy batches and a staler
+        tree for their samples."""
         o = self.o
         self._ensure_pools(np.array([0]))           # the root's RandomTime draw comes first
         if o.n_solutions <= 1:
@@ -1750,7 +1754,7 @@ class _Search:
                 if self._out_of_time() and len(self.solutions) < o.n_solutions:
                     self.stop_reason = "budget_exhausted"
                     return
-                batch = min(2 * batch, o.milestone_batch)
+                batch = min(o.milestone_growth * batch, o.milestone_batch)
         finally:
             if pending:                 # (past the deadline _pick_batch stops at once)
                 self._try_goals(pending)
