@@ -567,3 +567,39 @@ def test_milestone_growth_must_be_a_positive_integer():
     for bad in (0, -2, 1.5, True):
         with pytest.raises(ValueError, match="milestone_growth"):
             PlannerOptions(milestone_growth=bad)
+
+
+@pytest.mark.parametrize("dt, max_impulses", [(2.0, 12), (0.5, 12), (2.0, 4)])
+def test_pool_first_milestone_costs_equal_their_definition(monkeypatch, dt, max_impulses):
+    """Every pooled milestone's first-milestone cost columns (pool_base, pool_nfm; built
+    from per-row parts) equal the definition (Table 3, eq. 15): cost-to-come + k * flight
+    time where the flight leaves room for the goal connection (j + p <= n_steps - p_min),
+    the explicit equation is not singular and the tree is below its depth limit, else
+    inf; pool_nfm is one past the last such column -- with shared rows (dt = 2 s),
+    RandomTime draws (0.5 s) and milestones at the depth limit (max_impulses 4)."""
+    import truss_assembly.core.planning as planning
+    o, ko = _grown_tree_request(dt, 40)
+    o = o.replace(max_impulses=max_impulses)
+    seen = []
+    real = planning._Search.build_tree
+
+    def spy(self):
+        real(self)
+        t, g = self.tree, self.g
+        done = (self.pool_n[:t.n] >= 0).nonzero()[0]
+        st = self.pool_steps[done]
+        ok = ((t.j[done][:, None] + st <= g.n_steps - self.p_min) & ~self.pool_sing[done]
+              & (t.depth[done] + 3 <= o.max_impulses)[:, None])
+        want = np.where(ok, t.cost[done][:, None] + o.k_weight * g.dt * st, np.inf)
+        assert_allclose(self.pool_base[done], want, rtol=0, atol=0)
+        nfm = np.where(ok.any(axis=1), ok.shape[1] - np.argmax(ok[:, ::-1], axis=1), 0)
+        assert np.array_equal(self.pool_nfm[done], nfm)
+        seen.append((len(done), int((~ok.any(axis=1)).sum()), bool(ok.any())))
+
+    monkeypatch.setattr(planning._Search, "build_tree", spy)
+    res = Planner(o).plan(*GROWN_ARGS, keepouts=ko, rng=np.random.default_rng(4))
+    assert res.success and len(seen) == 1
+    n, none_ok, any_ok = seen[0]
+    assert n > 40 and any_ok
+    if max_impulses == 4:
+        assert none_ok > 0                     # some milestones at the depth limit

@@ -1593,11 +1593,10 @@ class _Search:
         # Explicit_Equation: dV^- = v_depart - v_parent = K x_rand + c - v_parent (eq. 9)
         # K x_rand as one matrix product per run of (x_rand, neighbour) pairs sharing a
         # row of K (BLAS; see _first_candidates), only on the flight times that can give
-        # a first milestone: a neighbour's pool
-        # columns from pool_nfm on have J = inf whatever x_rand is (about two thirds of
-        # them: late parents leave little time). Pairs sorted by that count are done in
-        # _FM_CHUNKS chunks, each over the columns its longest pair needs; J = inf and dv
-        # unset (never read) elsewhere.
+        # a first milestone: a neighbour's pool columns from pool_nfm on have J = inf
+        # whatever x_rand is (about two thirds of them: late parents leave little time).
+        # Pairs sorted by that count are done in _FM_CHUNKS chunks, each over the columns
+        # its longest pair needs; J = inf and dv unset (never read) elsewhere.
         J, dv = self._first_candidates(xr, nb)
         Q = J.shape[2]                           # (columns beyond every pair's dropped)
         J = J.reshape(X, k * Q)
