@@ -1034,6 +1034,21 @@ class _PackedBurns:
         return self.buf[first[:, None] + self.span[p][:, None] * np.arange(3)]
 
 
+class _GoalBurns:
+    """Departure burns dV^- = K r_goal + c - v (m/s, LVLH) of a goal test's candidates
+    (group g = node ``nodes[g]`` with explicit-equation row ``rows[g]``, flight column
+    q), computed where read -- :meth:`_Search._pick_batch` and the solutions read only
+    the few with finite J; ``at`` returns (m,3) rows (n: the one parent column, 0)."""
+
+    def __init__(self, row_Kg: np.ndarray, rows: np.ndarray, pool_cv: np.ndarray,
+                 nodes: np.ndarray):
+        self.row_Kg, self.rows, self.pool_cv, self.nodes = row_Kg, rows, pool_cv, nodes
+
+    def at(self, g, n, q) -> np.ndarray:
+        g = np.asarray(g)
+        return self.row_Kg[self.rows[g], :, q] + self.pool_cv[self.nodes[g], :, q]
+
+
 @dataclass
 class _Solution:
     node: int
@@ -1352,8 +1367,8 @@ class _Search:
 
         Candidates as dense (G, C) arrays: cost J (inf = excluded, e.g. eq. 12 failed),
         parent milestones ``par`` (G, k) (flight steps: the parents' pools); departure
-        burn ``dv`` at the parent as (G, k, 3, Q) or :class:`_PackedBurns` with C = k Q
-        (column c = neighbour c // Q, flight time c % Q);
+        burn ``dv`` at the parent as (G, k, 3, Q), :class:`_PackedBurns` or
+        :class:`_GoalBurns`, with C = k Q (column c = neighbour c // Q, flight time c % Q);
         arrival points ``end_pos`` (G,3) and, for goal connections, the final burn
         ``final_dv`` (G, k, 3, Q) whose plume is checked at the arrival (end_pos is then
         the goal: plume tests are skipped at the grid indices ``goal_free`` marks, as at
@@ -1509,19 +1524,18 @@ class _Search:
         N, Q = len(nodes), self.pool_q
         lim = o.delta_v_max_mps ** 2
         # departure burns (eq. 9) on each node's first pool_n flight columns (the others
-        # reach beyond T_max), nodes sorted by that count in _FM_CHUNKS chunks; dv_dep is
-        # read only where J is finite. Eq. 12 on the departure burn first: only the
-        # flight times that pass it (a few per cent) get their arrival velocity (eq. 10)
+        # reach beyond T_max), nodes sorted by that count in _FM_CHUNKS chunks, for eq. 12
+        # only: they are read again only where J is finite (a few per cent), recomputed
+        # there by _GoalBurns (the same sum), not stored. Eq. 12 on the departure burn
+        # first: only the flight times that pass it get their arrival velocity (eq. 10)
         # and final burn.
         pn = self.pool_n[nodes]
-        dv_dep = np.empty((N, 3, Q))
         hits = []
         for part, L in _chunks_by(pn):
             # (columns past a node's own pool_n are unset -- any value, NaN or huge --
             # and singular: excluded below; no floating-point warnings from them)
             with np.errstate(over="ignore", invalid="ignore"):
                 d = self.row_Kg[rows[part], :, :L] + self.pool_cv[nodes[part], :, :L]
-                dv_dep[part, :, :L] = d
                 good = np.einsum("niq,niq->nq", d, d) <= lim
             good &= ~self.pool_sing[nodes[part], :L]
             ni, qi = good.nonzero()
@@ -1530,27 +1544,28 @@ class _Search:
             return out
         n_i = np.concatenate([h[0] for h in hits])
         q_i = np.concatenate([h[1] for h in hits])
-        dvd = dv_dep[n_i, :, q_i]                                           # (P,3)
+        dv_dep = _GoalBurns(self.row_Kg, rows, self.pool_cv, nodes)
+        dvd = dv_dep.at(n_i, 0, q_i)                                        # (P,3)
         v_arr = self.pool_u[nodes[n_i], :, q_i] + np.einsum(
             "pij,pj->pi", self.rows.P22[rows[n_i], q_i], dvd + t.vel[nodes[n_i]])
         dvf = self.goal[3:] - v_arr
         fin_ok = np.einsum("pi,pi->p", dvf, dvf) <= lim                    # eq. 12, final
         n_i, q_i, dvd, dvf = n_i[fin_ok], q_i[fin_ok], dvd[fin_ok], dvf[fin_ok]
-        steps = self.pool_steps[nodes]
         J = np.full((N, Q), np.inf)
         J[n_i, q_i] = (t.cost[nodes[n_i]] + np.abs(dvd).sum(1) + np.abs(dvf).sum(1)
-                       + (o.k_weight * g.dt) * steps[n_i, q_i])
+                       + (o.k_weight * g.dt) * self.pool_steps[nodes[n_i], q_i])
         # final burns where J is finite (_pick_batch reads no other entry)
         dv_fin = np.empty((N, 3, Q))
         dv_fin[n_i, :, q_i] = dvf
         end = np.broadcast_to(self.goal[:3], (N, 3))
-        best = self._pick_batch(J, nodes[:, None], dv_dep[:, None], end,
+        best = self._pick_batch(J, nodes[:, None], dv_dep, end,
                                 final_dv=dv_fin[:, None])
         gi = (best >= 0).nonzero()[0]
         c = best[gi]
         # (gathered once: rows of fresh arrays, no per-solution numpy indexing)
-        for n_, st_, dd, df, j_ in zip(nodes[gi].tolist(), steps[gi, c].tolist(),
-                                       dv_dep[gi, :, c], dv_fin[gi, :, c], J[gi, c].tolist()):
+        steps = self.pool_steps[nodes[gi], c].tolist()
+        for n_, st_, dd, df, j_ in zip(nodes[gi].tolist(), steps, dv_dep.at(gi, 0, c),
+                                       dv_fin[gi, :, c], J[gi, c].tolist()):
             out[n_] = _Solution(n_, st_, dd, df, j_)
         return out
 
