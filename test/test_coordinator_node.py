@@ -14,9 +14,10 @@ import threading
 
 import numpy as np
 import pytest
-from node_harness import ros  # noqa: F401 - fixture
 
 pytest.importorskip("rclpy")
+
+pytest_plugins = ["node_harness"]      # the `ros` fixture
 
 from rclpy.action import ActionClient  # noqa: E402
 from rclpy.node import Node  # noqa: E402
