@@ -13,6 +13,8 @@ import time
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from truss_assembly.core import planning
@@ -603,3 +605,97 @@ def test_pool_first_milestone_costs_equal_their_definition(monkeypatch, dt, max_
     assert n > 40 and any_ok
     if max_impulses == 4:
         assert none_ok > 0                     # some milestones at the depth limit
+
+
+# ---------------------------------------------------------------- random scenes
+SCENE_OPT = OPT.replace(max_first_milestones=60, time_budget_s=10.0)
+SCENE_PLANNERS = {dt: Planner(SCENE_OPT.replace(dt_s=dt)) for dt in (0.5, 1.0, 2.0)}
+_SCENE_FAILURES = {"start_in_keepout", "goal_in_keepout", "unreachable",
+                   "milestones_exhausted", "iterations_exhausted"}
+
+
+def random_scene(rng):
+    """A random request (m, m/s, LVLH), ``open`` or ``lattice`` at even odds.
+
+    open: 0-3 spheres (radius 1-6 m) in the way (centres within 5 m of the y axis, |y| <=
+    12 m) and 0-8 struts (2-8 m, radius 0.05-0.15 m) in the box |x|, |y|, |z| <= 12 m;
+    start near y = -25 m, goal near y = +25 m, each at rest or drifting at up to 2 cm/s
+    per axis. lattice: 3-11 struts (4 m, radius 0.1 m) of a cubic lattice, a sphere
+    (radius 1-4 m) anywhere in the box, the goal at rest 0.85-2 m from a point of a strut
+    (a strut site), the start 0.75-3 m outside the sphere drifting at up to 5 cm/s per
+    axis. Both: at 6 of 10 scenes another robot (radius 0.5 m) moving through the box on
+    a three-point path over 250 s; t0 anywhere on the first two orbits."""
+    box = 12.0
+    t0 = rng.uniform(0.0, 12_000.0)
+    moving = []
+    if rng.random() < 0.6:
+        moving.append(MovingSphere(t0 + np.array([0.0, 100.0, 250.0]),
+                                   rng.uniform(-box, box, (3, 3)), 0.5))
+    if rng.random() < 0.5:                                        # open
+        spheres = [(rng.uniform([-5.0, -box, -5.0], [5.0, box, 5.0]), rng.uniform(1.0, 6.0))
+                   for _ in range(rng.integers(0, 4))]
+        struts = []
+        for _ in range(rng.integers(0, 9)):
+            a = rng.uniform(-box, box, 3)
+            d = rng.normal(size=3)
+            struts.append((a, a + rng.uniform(2.0, 8.0) * d / np.linalg.norm(d),
+                           rng.uniform(0.05, 0.15)))
+
+        def end(y):
+            v = rng.uniform(-0.02, 0.02, 3) if rng.random() < 0.5 else np.zeros(3)
+            return np.concatenate([[rng.uniform(-8, 8), y + rng.uniform(-5, 5),
+                                    rng.uniform(-8, 8)], v])
+
+        start, goal = end(-25.0), end(25.0)
+    else:                                                         # lattice
+        base = rng.uniform(-6.0, 6.0, 3)
+        struts = []
+        for _ in range(rng.integers(3, 12)):
+            a = base + 4.0 * rng.integers(-1, 2, 3)
+            struts.append((a, a + 4.0 * np.eye(3)[rng.integers(0, 3)], 0.1))
+        center, radius = rng.uniform(-box, box, 3), rng.uniform(1.0, 4.0)
+        spheres = [(center, radius)]
+        a, b, _ = struts[rng.integers(len(struts))]
+        u, w = rng.normal(size=3), rng.normal(size=3)
+        goal = np.concatenate([a + rng.uniform() * (b - a)
+                               + rng.uniform(0.85, 2.0) * u / np.linalg.norm(u), np.zeros(3)])
+        start = np.concatenate([center + (radius + rng.uniform(0.75, 3.0)) * w
+                                / np.linalg.norm(w), rng.uniform(-0.05, 0.05, 3)])
+    ko = KeepOuts.build(spheres=spheres, capsules=struts, moving=moving)
+    return ko, start, goal, t0
+
+
+def _plan_random_scene(seed):
+    """Plan random_scene(seed) at dt = 0.5, 1 or 2 s (by seed); check the answer: a plan
+    against the nonlinear truth (check_against_truth), a failure for its reason and
+    empty plan; both within the budget. Returns the result."""
+    rng = np.random.default_rng(seed)
+    ko, start, goal, t0 = random_scene(rng)
+    planner = SCENE_PLANNERS[(0.5, 1.0, 2.0)[seed % 3]]
+    res = planner.plan(start, goal, t0, keepouts=ko, rng=rng)
+    if res.success:
+        check_against_truth(planner, res, ko)
+    else:
+        assert res.reason in _SCENE_FAILURES, (res.reason, res.detail)
+        assert len(res.impulse_times) == 0
+    assert res.planning_time_s <= SCENE_OPT.time_budget_s + 0.5
+    return res
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2**32 - 1))
+def test_random_scenes_plans_are_safe_under_nonlinear_motion(seed):
+    """Any scene, any seed, dt = 0.5, 1 or 2 s: a returned plan, re-propagated with the
+    nonlinear truth at a ten times finer step, reaches its goal, never touches a
+    keep-out (spheres, struts, the moving robot), never plumes one and keeps every burn
+    within delta_v_max; a request that cannot be planned says why, within its budget."""
+    _plan_random_scene(seed)
+
+
+def test_random_scenes_are_mostly_planned():
+    """The scene generator is no vacuous input for the test above: of 30 fixed scenes
+    (both kinds, all three steps) most are planned -- and checked -- and the rest fail
+    for a stated reason (at the time of writing 27 of 30 planned; two goals lie inside a
+    keep-out, one search ran out of milestones)."""
+    results = [_plan_random_scene(seed) for seed in range(30)]
+    assert sum(r.success for r in results) >= 20
