@@ -448,6 +448,20 @@ class SequenceResult:
 
 
 # ---------------------------------------------------------------------------- problem
+def _max_last(a: np.ndarray) -> np.ndarray:
+    """``a.max(axis=-1)`` for the short last axis of the max-plus products (K + 1 crew
+    slots): pairwise ``np.maximum`` of its columns -- the same values (max is exact; NaN
+    propagates alike), 2-4x faster than numpy's reduction over a short contiguous axis
+    for the (lanes, K + 1[, K + 1]) arrays of the time model (measured: 141 vs 312 us for
+    4,420 lanes of K + 1 = 4, 222 vs 969 us with the extra axis)."""
+    if a.shape[-1] == 1:
+        return a[..., 0].copy()
+    m = np.maximum(a[..., 0], a[..., 1])
+    for i in range(2, a.shape[-1]):
+        np.maximum(m, a[..., i], out=m)
+    return m
+
+
 class _Pool:
     """Growable arrays holding every lower-level option built so far (all SVEs).
 
@@ -489,13 +503,41 @@ class _Pool:
 class _OptionSet:
     """Options of SVE ``j`` for one set of remaining struts: pool indices [lo, hi),
     ``inst`` the strut indices it installs, ``k`` crew size, ``nr`` strut count, ``key``
-    its cache key (SVE and remaining-strut bit mask, enough to rebuild it)."""
+    its cache key (SVE and remaining-strut bit mask, enough to rebuild it); ``sid`` its
+    row in the problem's :class:`_SetTable`."""
 
-    __slots__ = ("j", "lo", "hi", "inst", "k", "nr", "key")
+    __slots__ = ("j", "lo", "hi", "inst", "k", "nr", "key", "sid")
 
-    def __init__(self, j, lo, hi, inst, k, nr, key):
+    def __init__(self, j, lo, hi, inst, k, nr, key, sid=-1):
         self.j, self.lo, self.hi, self.inst, self.k, self.nr = j, lo, hi, inst, k, nr
-        self.key = key
+        self.key, self.sid = key, sid
+
+
+class _SetTable:
+    """Growable per-option-set arrays (row = ``_OptionSet.sid``): pool range ``lo``,
+    option count ``cnt``, strut count ``nr`` and ``inst`` (Q,) zero-padded -- so the
+    time model gathers a batch of sets with four takes instead of a Python loop."""
+
+    def __init__(self, Q: int):
+        self.n, self.Q = 0, Q
+        self.lo = np.zeros(0, np.int64)
+        self.cnt = np.zeros(0, np.int64)
+        self.nr = np.zeros(0, np.int64)
+        self.inst = np.zeros((0, Q), np.int64)
+
+    def add(self, s: _OptionSet) -> int:
+        if self.n == len(self.lo):
+            cap = max(256, 2 * self.n)
+            for f in ("lo", "cnt", "nr", "inst"):
+                old = getattr(self, f)
+                new = np.zeros((cap,) + old.shape[1:], np.int64)
+                new[:self.n] = old[:self.n]
+                setattr(self, f, new)
+        i = self.n
+        self.lo[i], self.cnt[i], self.nr[i] = s.lo, s.hi - s.lo, s.nr
+        self.inst[i, :s.nr] = s.inst
+        self.n += 1
+        return i
 
 
 class _Trie:
@@ -664,6 +706,7 @@ class _Problem:
         self.pool = _Pool()
         self._opt_cache: dict = {}
         self.sets: list[_OptionSet] = []
+        self.set_table = _SetTable(self.Q)
         self._templates: dict = {}
         ao = opts.aco
         #: lower-level beam width: labels kept per prefix (module doc)
@@ -784,6 +827,7 @@ class _Problem:
                                bits=tp["bits"], oset=np.full(N, len(self.sets), np.int32),
                                nins=np.full(N, nr, np.int16))
         res = _OptionSet(j, lo, hi, order[pos], k, nr, key)
+        res.sid = self.set_table.add(res)
         self.sets.append(res)
         self._opt_cache[key] = res
         return res
@@ -802,6 +846,7 @@ class _Problem:
         self.pool = _Pool()
         self._opt_cache = {}
         self.sets = []
+        self.set_table = _SetTable(self.Q)
         self._new_trie()
         self.order_memo = {}
 
@@ -855,16 +900,12 @@ class _Problem:
         max-plus inputs and ``tend`` (L,) the end of each option's last install; the full
         result of lanes ``sub`` is :meth:`full` ``(idx[sub], x[sub])``."""
         pool, tm, R, Q = self.pool, self.tm, self.R, self.Q
-        U = len(sets)
-        cnt = np.fromiter((s.hi - s.lo for s in sets), np.int64, U)
-        lo = np.fromiter((s.lo for s in sets), np.int64, U)
-        nr = np.fromiter((s.nr for s in sets), np.int64, U)
-        inst = np.zeros((U, Q), np.int64)
-        for g, s in enumerate(sets):
-            inst[g, :s.nr] = s.inst
+        sid = np.fromiter((s.sid for s in sets), np.int64, len(sets))
         if sidx is not None:
-            sidx = np.asarray(sidx, np.int64)
-            cnt, lo, nr, inst = cnt[sidx], lo[sidx], nr[sidx], inst[sidx]
+            sid = sid[np.asarray(sidx, np.int64)]
+        st = self.set_table
+        cnt, lo, nr = st.cnt.take(sid), st.lo.take(sid), st.nr.take(sid)
+        inst = st.inst.take(sid, axis=0)
         G = len(cnt)
         seg = np.repeat(np.arange(G), cnt)
         start = np.cumsum(cnt) - cnt
@@ -879,17 +920,19 @@ class _Problem:
         A[g3, rr, q3] = F[g3, rr] + c
         crew = pool.crew[idx]
         x = np.empty((len(idx), self.K + 1))
-        x[:, 1:] = A[seg[:, None], crew, pool.fidx[idx]]       # dummy robot row: -inf
+        # (one flat take: a third faster than the three-array fancy index)
+        x[:, 1:] = A.reshape(-1).take((seg[:, None] * (R + 1) + crew) * Q
+                                      + pool.fidx.take(idx, axis=0))  # dummy robot row: -inf
         gap = (tm.crew_change_s * (pool.bits[idx] != last_crew[seg])
                + tm.direction_change_s * (pool.dir[idx] != last_dir[seg]))
         x[:, 0] = T[seg] + np.where(first[seg], 0.0, gap)
-        tend = (pool.M[idx, 0, :] + x).max(axis=1)
+        tend = _max_last(pool.M.take(idx, axis=0)[:, 0, :] + x)
         return idx, seg, x, tend
 
     def full(self, idx, x):
         """(L, K+1) results of options ``idx`` with max-plus inputs ``x``: column 0 the new
         T, column 1 + i the new free time of crew slot i (see :meth:`options`)."""
-        return (self.pool.M[idx] + x[:, None, :]).max(axis=2)
+        return _max_last(self.pool.M.take(idx, axis=0) + x[:, None, :])
 
     def best_of_sets(self, P, F, T, last_dir, last_crew, first, sets, sidx=None):
         """Per segment, the lower-level choice (:func:`_segment_best` order: earliest end,
@@ -983,7 +1026,7 @@ class _Problem:
         gap = (tm.crew_change_s * (pool.bits[oi] != last_crew)
                + tm.direction_change_s * (pool.dir[oi] != last_dir))
         x[:, 0] = T + np.where(first, 0.0, gap)
-        return (pool.M[oi] + x[:, None, :]).max(axis=2)
+        return _max_last(pool.M.take(oi, axis=0) + x[:, None, :])
 
     def commit(self, P, F, rows, oi, out):
         """Write the robot part of ``evaluate``'s result for lanes ``out`` of state rows
