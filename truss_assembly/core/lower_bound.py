@@ -104,6 +104,10 @@ def _solver(dual_simplex: bool, time_limit: float):
         # equilibrating them cost ~15 % of a refinement (the same plans at every Table 7
         # step; one cell transfer of 60 moves by 1e-9 m/s)
         h.setOptionValue("simplex_scale_strategy", 0)
+        # one thread: this serial dual simplex uses no more, and with the default (0 =
+        # automatic) every run() asks the OS for the CPU count again (an open/read/close
+        # of /sys/devices/system/cpu/online per LP, seen with strace and py-spy)
+        h.setOptionValue("threads", 1)
         _SOLVERS.highs = h
     else:
         h.clearModel()
