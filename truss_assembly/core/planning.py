@@ -1700,7 +1700,8 @@ class _Search:
         grid steps (0, t_fms - t_pn); the coasting state there is x_sms (same departure
         burn at x_pn)."""
         o, g, t = self.o, self.g, self.tree
-        fs = np.asarray([f for f in fs if t.steps[f] >= 2], int)
+        fs = np.asarray(fs, int)
+        fs = fs[t.steps[fs] >= 2]                   # (an edge of one step has no inner time)
         if len(fs) == 0 or o.n_second == 0:
             return []
         fs = np.repeat(fs, o.n_second)
