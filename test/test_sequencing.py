@@ -427,3 +427,17 @@ def test_pareto_filter_matches_definition(seed, n):
         and (vec[b] <= vec[a]).all() and ((vec[b] < vec[a]).any() or b < a)
         for b in range(n))]
     assert _pareto(P, F, T, ld, lc).tolist() == want
+
+
+@pytest.mark.parametrize("shape", [(7, 1), (50, 2), (300, 4), (40, 4, 4), (9, 3, 6)])
+def test_max_last_equals_numpy_max_over_the_last_axis(shape):
+    """The time model's pairwise maximum (``_max_last``) gives numpy's ``max(axis=-1)``
+    bit for bit, with -inf padding and NaN (propagated alike)."""
+    from truss_assembly.core.sequencing import _max_last
+    rng = np.random.default_rng(len(shape) * 100 + shape[-1])
+    a = rng.normal(size=shape) * 1e3
+    a[rng.random(shape) < 0.2] = -np.inf
+    a.reshape(-1)[::17] = np.nan
+    got = _max_last(a)
+    np.testing.assert_array_equal(got, a.max(axis=-1))
+    assert got.shape == shape[:-1] and not np.shares_memory(got, a)
