@@ -682,7 +682,7 @@ def _plan_random_scene(seed):
     return res
 
 
-@settings(max_examples=20, deadline=None)
+@settings(max_examples=60, deadline=None)
 @given(st.integers(0, 2**32 - 1))
 def test_random_scenes_plans_are_safe_under_nonlinear_motion(seed):
     """Any scene, any seed, dt = 0.5, 1 or 2 s: a returned plan, re-propagated with the
