@@ -610,8 +610,8 @@ def test_pool_first_milestone_costs_equal_their_definition(monkeypatch, dt, max_
 # ---------------------------------------------------------------- random scenes
 SCENE_OPT = OPT.replace(max_first_milestones=60, time_budget_s=10.0)
 SCENE_PLANNERS = {dt: Planner(SCENE_OPT.replace(dt_s=dt)) for dt in (0.5, 1.0, 2.0)}
-_SCENE_FAILURES = {"start_in_keepout", "goal_in_keepout", "unreachable",
-                   "milestones_exhausted", "iterations_exhausted", "budget_exhausted"}
+# every stated reason but success, a malformed request and a bug (planning.REASONS)
+_SCENE_FAILURES = set(planning.REASONS) - {"", "invalid_request", "internal_error"}
 
 
 def random_scene(rng):
