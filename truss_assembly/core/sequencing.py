@@ -482,7 +482,7 @@ class _Pool:
             setattr(self, f, None)
 
     def add(self, **arrays) -> tuple[int, int]:
-        k = len(arrays["dir"])
+        k = len(arrays[self.FIELDS[0]])
         if self.n + k > self.cap:
             cap = max(256, 2 * (self.n + k))
             for f in self.FIELDS:
@@ -513,31 +513,24 @@ class _OptionSet:
         self.key, self.sid = key, sid
 
 
-class _SetTable:
-    """Growable per-option-set arrays (row = ``_OptionSet.sid``): pool range ``lo``,
-    option count ``cnt``, strut count ``nr`` and ``inst`` (Q,) zero-padded -- so the
-    time model gathers a batch of sets with four takes instead of a Python loop."""
+class _SetTable(_Pool):
+    """Per-option-set arrays on the pool's growable storage (row = ``_OptionSet.sid``):
+    pool range start ``lo``, option count ``cnt``, strut count ``nr`` and ``inst`` (Q,)
+    zero-padded -- so the time model gathers a batch of sets with four takes instead of
+    a Python loop."""
+
+    FIELDS = ("lo", "cnt", "nr", "inst")
 
     def __init__(self, Q: int):
-        self.n, self.Q = 0, Q
-        self.lo = np.zeros(0, np.int64)
-        self.cnt = np.zeros(0, np.int64)
-        self.nr = np.zeros(0, np.int64)
-        self.inst = np.zeros((0, Q), np.int64)
+        super().__init__()
+        self.Q = Q
 
-    def add(self, s: _OptionSet) -> int:
-        if self.n == len(self.lo):
-            cap = max(256, 2 * self.n)
-            for f in ("lo", "cnt", "nr", "inst"):
-                old = getattr(self, f)
-                new = np.zeros((cap,) + old.shape[1:], np.int64)
-                new[:self.n] = old[:self.n]
-                setattr(self, f, new)
-        i = self.n
-        self.lo[i], self.cnt[i], self.nr[i] = s.lo, s.hi - s.lo, s.nr
-        self.inst[i, :s.nr] = s.inst
-        self.n += 1
-        return i
+    def add_set(self, s: _OptionSet) -> int:
+        inst = np.zeros((1, self.Q), np.int64)
+        inst[0, :s.nr] = s.inst
+        row, _ = self.add(lo=np.array([s.lo], np.int64), cnt=np.array([s.hi - s.lo], np.int64),
+                          nr=np.array([s.nr], np.int64), inst=inst)
+        return row
 
 
 class _Trie:
@@ -827,7 +820,7 @@ class _Problem:
                                bits=tp["bits"], oset=np.full(N, len(self.sets), np.int32),
                                nins=np.full(N, nr, np.int16))
         res = _OptionSet(j, lo, hi, order[pos], k, nr, key)
-        res.sid = self.set_table.add(res)
+        res.sid = self.set_table.add_set(res)
         self.sets.append(res)
         self._opt_cache[key] = res
         return res
