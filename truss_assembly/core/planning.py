@@ -200,7 +200,10 @@ class PlannerOptions:
     refine_rounds: int = 6                # LP solves of the refinement at most
     refine_sample_step_s: float = 2.0     # keep-out linearisation sample step (s)
     refine_active_m: float = 3.0          # linearise keep-outs within this clearance (m)
-    lower_bound_grid: int = 240           # impulse times of the lower-bound LP
+    # impulse times of the lower-bound LP (its dual is then certified on every grid time,
+    # so any n gives a rigorous floor): over the 60 bench cell transfers 32 times give
+    # floors within 1.7e-5 (relative) of 240's in half the time (0.40 vs 0.82 ms)
+    lower_bound_grid: int = 32
 
     def __post_init__(self):
         positive = ["orbit_a_m", "orbit_mu", "delta_v_max_mps", "dt_s", "t_max_s",
