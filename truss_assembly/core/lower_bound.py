@@ -399,7 +399,8 @@ def refine_plan(grid, x0, goal, idx, dvs, j_end, ver, deadline=math.inf):
     coarse = np.unique(np.concatenate([np.arange(0, j_end + 1, h), [j_end]]))
     forbidden: set[int] = set()
     extra: set[int] = set()
-    lin_states = grid.plan_states(x0, cur_idx, cur_dvs, j_end)
+    lin_states = (ver.states if getattr(ver, "states", None) is not None
+                  else grid.plan_states(x0, cur_idx, cur_dvs, j_end))
     accepted = 0
     for _ in range(o.refine_rounds):
         if time.perf_counter() > deadline:
@@ -425,7 +426,7 @@ def refine_plan(grid, x0, goal, idx, dvs, j_end, ver, deadline=math.inf):
         if new_ver.feasible:
             gain = (cur_dv - new_dv) / max(cur_dv, 1e-12)
             cur_idx, cur_dvs, cur_ver, cur_dv = new_idx, new_dvs, new_ver, new_dv
-            lin_states = grid.plan_states(x0, cur_idx, cur_dvs, j_end)
+            lin_states = new_ver.states             # (= plan_states of the new plan)
             accepted += 1
             if gain < 0.005:
                 break
@@ -448,7 +449,7 @@ def refine_plan(grid, x0, goal, idx, dvs, j_end, ver, deadline=math.inf):
                                 goal_tol_mps=1e-7)
             if b_ver.feasible:
                 cur_idx, cur_dvs, cur_ver, cur_dv = b_idx, b_dvs, b_ver, b_dv
-                lin_states = grid.plan_states(x0, cur_idx, cur_dvs, j_end)
+                lin_states = b_ver.states
                 accepted += 1
                 break
     return cur_idx, cur_dvs, cur_ver, accepted

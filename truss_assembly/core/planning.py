@@ -324,7 +324,8 @@ class Verification:
     state = goal); min_clearance_m: smallest gap (m) between the robot body and a keep-out
     surface at the samples (inf without keep-outs); min_margin_m: smallest slack of the
     padded collision test (m, >= 0 when collision_free); min_plume_gap_m: smallest gap
-    between a plume cone and a body (m); max_dv_mps: largest |dv|_2.
+    between a plume cone and a body (m); max_dv_mps: largest |dv|_2; states: the plan's
+    post-burn states (j_end+1, 6) at grid indices 0..j_end that were checked (m, m/s).
     """
 
     delta_v_ok: bool
@@ -337,6 +338,7 @@ class Verification:
     max_dv_mps: float
     bad_samples: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     bad_burns: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    states: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     @property
     def feasible(self) -> bool:
@@ -877,7 +879,7 @@ class PlanGrid:
             goal_ok=goal_ok, min_clearance_m=min_clear, min_margin_m=min_margin,
             min_plume_gap_m=float(gaps.min()) if len(gaps) else float("inf"),
             max_dv_mps=max_dv, bad_samples=bad,
-            bad_burns=bad_burns)
+            bad_burns=bad_burns, states=post)
 
 
 def _inv3(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1935,7 +1937,7 @@ class Planner:
                                                deadline=t_start + budget)
         refine_s = time.perf_counter() - t_refine
         dv = float(np.abs(dvs).sum())
-        states = grid.plan_states(start, idx, dvs, j_end)
+        states = ver.states                     # (the verified plan's, = plan_states)
         return PlanResult(
             success=True, reason="", impulse_times=grid.times[idx], impulse_dvs=dvs,
             flight_time_s=T, delta_v=dv, delta_v_max_used=ver.max_dv_mps,
