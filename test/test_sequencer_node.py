@@ -181,3 +181,44 @@ def test_transfer_costs_from_the_planners(ros, tmp_path):
     depot = np.array([-8.0, -8.0, 0.0]) if first.robot_id == 1 else np.array([8.0, -8.0, 0.0])
     estimate = 10.0 + np.linalg.norm(first.site - depot) / 0.05
     assert abs(first.planned_transfer_s - estimate) > 1.0
+
+
+def test_planner_costed_replan_with_one_executor_thread(ros, tmp_path):
+    """As `ros2 run` spins it (run_node: a SingleThreadedExecutor), a replan with
+    sequencer.transfer_costs: planner blocks the node's only executor thread while its
+    cost queries are in flight: their answers must still arrive (the plan clients have
+    their own executor), so every move is planner-costed, not the distance fallback."""
+    import threading
+
+    from rclpy.executors import SingleThreadedExecutor
+
+    from truss_assembly.nodes.planner import PlannerNode
+    truss_file = tmp_path / "tetra.yaml"
+    truss_file.write_text(TETRA)
+    for r in (1, 2):                       # the planners spin in the harness's executor
+        ros.add(PlannerNode(context=ros.context, namespace=f"robot_{r}", parameter_overrides=[
+            Parameter("robot_id", value=r)]))
+    over = {"aco.iterations": 5, "cell.truss_file": str(truss_file), "cell.num_robots": 2,
+            "cell.truss_origin_m": [0.0, 0.0, 0.0], "sequencer.transfer_costs": "planner",
+            "sequencer.cost_time_budget_s": 5.0,
+            # bounded: a blocked executor would end in the fallback after this
+            "sequencer.cost_timeout_s": 30.0}
+    node = SequencerNode(context=ros.context,
+                         parameter_overrides=[Parameter(k, value=v) for k, v in over.items()])
+    executor = SingleThreadedExecutor(context=ros.context)
+    executor.add_node(node)
+    spinner = threading.Thread(target=executor.spin, daemon=True)
+    spinner.start()
+    try:
+        probe = ros.node("replan_probe")
+        cli = probe.create_client(ReplanSequence, cv.SERVICE_REPLAN)
+        assert ros.spin_until(lambda: node.sequence is not None, 60.0), node.last_cost_report
+        res = ros.call(cli, ReplanSequence.Request(seed=3), timeout_s=60.0)
+        assert res.success, res.message
+        assert "planner costs: 42 of 42 moves planned" in res.message, res.message
+        assert res.sequence.sequence_id == 2
+        assert sorted(t.strut_id for t in res.sequence.tasks) == [1, 2, 3, 4, 5, 6]
+    finally:
+        executor.shutdown(timeout_sec=2.0)
+        spinner.join(timeout=5.0)
+        node.destroy_node()

@@ -286,7 +286,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     ``threads`` 1 (default): a SingleThreadedExecutor -- for nodes whose callbacks never
     block (the coordinator's mission runs in a worker thread). More: a
     MultiThreadedExecutor with that many threads, for nodes with a callback that blocks
-    (a planner's CPU-bound plan, the sequencer's replan waiting for cost queries). rclpy
+    (a planner's CPU-bound plan, served while parameter requests go on). rclpy
     7.1.6's MultiThreadedExecutor re-checks every pending task on each wake-up, which
     costs seconds of CPU in a node woken hundreds of times a second.
 

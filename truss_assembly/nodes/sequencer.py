@@ -38,6 +38,11 @@ truss model is then republished with those sites before each sequence, so the si
 checks installs against the sites the tasks name). The ACO,
 time and crew parameters can be changed at run time (used by the next replan; a change
 the core options refuse is refused with their message).
+
+Threading: the node spins one executor thread, which a replan occupies while it runs
+(solving and, with planner costs, waiting for the cost queries); the planners' clients are
+on a helper node, ``<name>_plan_client`` in the same namespace, spun by its own
+single-threaded executor in a thread, so their answers arrive meanwhile.
 """
 
 from __future__ import annotations
@@ -49,6 +54,8 @@ import time
 
 import numpy as np
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.parameter import Parameter
 from truss_assembly_interfaces.msg import MissionSequence, RobotState, Truss
 from truss_assembly_interfaces.srv import PlanTrajectory, ReplanSequence
@@ -172,11 +179,26 @@ class SequencerNode(CellNode):
         self.states = {r: LatestMessage(self, RobotState, cv.robot_topic(r, "state"),
                                          cv.reliable_qos(10), callback_group=states)
                         for r in range(1, len(self.depots) + 1)}
-        self._clients_group = ReentrantCallbackGroup()
-        self.plan_clients = {r: self.create_client(PlanTrajectory,
-                                                   cv.robot_topic(r, "plan_trajectory"),
-                                                   callback_group=self._clients_group)
+        # The planners' clients live on a helper node spun by its own single-threaded
+        # executor in a thread, so that a replan -- a service callback that may wait for
+        # cost queries (sequencer.transfer_costs: planner, settable at run time) -- can
+        # block this node's executor, which therefore needs one thread only. (rclpy 7.1.6's
+        # MultiThreadedExecutor re-sees a ready subscription until a worker has taken it:
+        # with ~1,500 state and clock messages per paper-case run the sequencer spent 4.4-6.3 s
+        # of CPU with 4 threads, 5.2-6.1 s with 2, 2.0-2.3 s with one; bench/cell_run.py.)
+        # The helper ignores the process's global ROS arguments (a node-name remap meant for
+        # the sequencer would otherwise name it too); it takes the sequencer's namespace.
+        self._cost_node = Node(f"{self.get_name()}_plan_client", namespace=self.get_namespace(),
+                               context=self.context, use_global_arguments=False,
+                               enable_rosout=False, start_parameter_services=False)
+        self.plan_clients = {r: self._cost_node.create_client(
+                                 PlanTrajectory, cv.robot_topic(r, "plan_trajectory"))
                              for r in range(1, len(self.depots) + 1)}
+        self._cost_executor = SingleThreadedExecutor(context=self.context)
+        self._cost_executor.add_node(self._cost_node)
+        self._cost_thread = threading.Thread(target=self._spin_costs, daemon=True,
+                                             name="sequencer-plan-clients")
+        self._cost_thread.start()
         self.last_cost_report = ""
         self.srv = self.create_service(ReplanSequence, cv.SERVICE_REPLAN, self._on_replan,
                                        qos_profile=cv.reliable_qos(10),
@@ -190,6 +212,22 @@ class SequencerNode(CellNode):
         self.initial = threading.Thread(target=self._initial_sequence, daemon=True,
                                         name="sequencer-initial")
         self.initial.start()
+
+    def _spin_costs(self) -> None:
+        try:
+            self._cost_executor.spin()
+        except Exception:  # the context shut down under it: a normal end
+            pass
+
+    def destroy_node(self):
+        """Stop the plan clients' executor and node, then this node."""
+        ex = getattr(self, "_cost_executor", None)
+        if ex is not None:
+            ex.shutdown(timeout_sec=1.0)
+            self._cost_thread.join(timeout=2.0)
+            self._cost_node.destroy_node()
+            self._cost_executor = None
+        return super().destroy_node()
 
     # ------------------------------------------------------------------ options
     def _crew(self, changes: dict | None = None) -> dict[str, int]:
@@ -403,7 +441,8 @@ class SequencerNode(CellNode):
 
 
 def main(args=None) -> int:
-    return run_node(lambda: SequencerNode(), args, threads=4)
+    # one thread: the replan may block it (the plan clients have their own executor)
+    return run_node(lambda: SequencerNode(), args)
 
 
 if __name__ == "__main__":
