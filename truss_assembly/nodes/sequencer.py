@@ -185,7 +185,7 @@ class SequencerNode(CellNode):
         # block this node's executor, which therefore needs one thread only. (rclpy 7.1.6's
         # MultiThreadedExecutor re-sees a ready subscription until a worker has taken it:
         # with ~1,500 state and clock messages per paper-case run the sequencer spent 4.4-6.3 s
-        # of CPU with 4 threads, 5.2-6.1 s with 2, 2.0-2.3 s with one; bench/cell_run.py.)
+        # of CPU with 4 threads, 5.2-6.1 s with 2, 1.7-2.3 s with one; bench/cell_run.py.)
         # The helper ignores the process's global ROS arguments (a node-name remap meant for
         # the sequencer would otherwise name it too); it takes the sequencer's namespace.
         self._cost_node = Node(f"{self.get_name()}_plan_client", namespace=self.get_namespace(),
@@ -216,8 +216,11 @@ class SequencerNode(CellNode):
     def _spin_costs(self) -> None:
         try:
             self._cost_executor.spin()
-        except Exception:  # the context shut down under it: a normal end
-            pass
+        except Exception as exc:
+            # the context shut down under it (a normal end, as in run_node), else say so:
+            # cost queries would then wait for their timeout and fall back to distances
+            if self.context.ok():
+                self.get_logger().error(f"plan clients' executor stopped: {exc!r}")
 
     def destroy_node(self):
         """Stop the plan clients' executor and node, then this node."""
