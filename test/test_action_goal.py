@@ -35,9 +35,11 @@ ACTION = "/test_action_goal/execute"
 class OneAtATimeServer:
     """An ExecuteAssembly server in its own thread: rejects goals while one runs."""
 
-    def __init__(self, ctx, accept_delay_s: float = 0.0, reject_all: bool = False):
+    def __init__(self, ctx, accept_delay_s: float = 0.0, reject_all: bool = False,
+                 result_delay_s: float = 0.0):
         self.node = rclpy.create_node("one_at_a_time_server", context=ctx)
         self.accept_delay_s = accept_delay_s
+        self.result_delay_s = result_delay_s    # between the terminal status and the result
         self.reject_all = reject_all
         self.goal_callbacks = 0
         self.executions = 0
@@ -65,7 +67,8 @@ class OneAtATimeServer:
         with self.lock:
             self.executions += 1
         self.finish.wait(30.0)
-        handle.succeed()
+        handle.succeed()                       # publishes the terminal status
+        time.sleep(self.result_delay_s)
         with self.lock:
             self.running = False
         return ExecuteAssembly.Result(success=True, message=f"goal {self.executions}")
@@ -167,6 +170,21 @@ def test_lost_result_response_is_requested_again(cell):
     goal.send(ExecuteAssembly.Goal(sequence_id=0), spin)
     res = _finish(server, goal, spin)
     assert res.result.success and goal.result_requests == 2
+
+
+def test_result_after_its_status_is_not_requested_twice(cell):
+    """The terminal status arrives 0.3 s before the result of a goal that ran longer than
+    the resend period: the request made at the start still gets the one answer (a
+    re-send then brought a second one -- rclpy's "more than one action server" warning)."""
+    server, goal, spin = cell(result_delay_s=0.3)
+    goal = ReliableGoal(goal.node, goal.client, ACTION, resend_s=1.0, confirm_s=0.5)
+    goal.send(ExecuteAssembly.Goal(sequence_id=0), spin)
+    assert not goal.result_done()                     # the result is requested now
+    t_end = time.monotonic() + 1.5                    # the goal runs past resend_s
+    spin(lambda: goal.result_done() or time.monotonic() > t_end, "time to pass")
+    res = _finish(server, goal, spin)
+    assert res.result.success and goal.result_requests == 1
+    goal.destroy()
 
 
 def test_real_rejection_is_reported(cell):

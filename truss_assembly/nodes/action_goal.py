@@ -73,6 +73,7 @@ class ReliableGoal:
         self._status: dict[bytes, GoalStatus] = {}
         self._result: Future | None = None
         self._result_sent_at = 0.0
+        self._ended_at: float | None = None     # when the status first said the goal ended
         self._sub = node.create_subscription(
             GoalStatusArray, action_name.rstrip("/") + "/_action/status", self._on_status,
             qos_profile_action_status_default)
@@ -96,6 +97,7 @@ class ReliableGoal:
         goal_id = UUID(uuid=list(uuid.uuid4().bytes))
         key = bytes(goal_id.uuid)
         self.handle, self._result, self.sends, self.result_requests = None, None, 0, 0
+        self._ended_at = None
         pending: list[Future] = []
         rejected_at: float | None = None
         try:
@@ -143,8 +145,11 @@ class ReliableGoal:
     def result_done(self) -> bool:
         """True once the goal's result has arrived (spin between calls).
 
-        Requests the result on the first call and again every ``resend_s`` while the status
-        says the goal has ended but no result came (a lost result response).
+        Requests the result on the first call and again when the status has said for
+        ``resend_s`` that the goal ended but no result came (a lost result response), then
+        every ``resend_s``. (Counting from the end, not from the first request: the status
+        usually arrives a little before the result, and a re-send then would bring a second
+        answer that rclpy reports as from "more than one action server".)
         """
         if self.handle is None:
             raise RuntimeError("ReliableGoal.result_done() before an accepted send()")
@@ -153,10 +158,12 @@ class ReliableGoal:
             self._request_result(now)
         elif self._result.done():
             return self._result.result() is not None
-        elif (self.status_of(bytes(self.handle.goal_id.uuid)) in TERMINAL_STATUSES
-              and now - self._result_sent_at >= self.resend_s):
-            self._result.cancel()
-            self._request_result(now)
+        elif self.status_of(bytes(self.handle.goal_id.uuid)) in TERMINAL_STATUSES:
+            if self._ended_at is None:
+                self._ended_at = now
+            if now - max(self._result_sent_at, self._ended_at) >= self.resend_s:
+                self._result.cancel()
+                self._request_result(now)
         return False
 
     def _request_result(self, now: float) -> None:
