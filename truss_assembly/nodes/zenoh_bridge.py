@@ -192,6 +192,8 @@ class ZenohBridge(Node):
 
     # ROS -> zenoh ------------------------------------------------------------------------
     def _bridge(self, msg_type, topic: str, leaf: str, qos) -> None:
+        import zenoh
+
         key = f"{self.prefix}/{leaf}"
         self._zpublishers[key] = self.session.declare_publisher(key)
 
@@ -199,7 +201,13 @@ class ZenohBridge(Node):
             payload = json.dumps(message_to_jsonable(msg)).encode()
             with self._lock:
                 self.latest[key] = payload
-            self._zpublishers[key].put(payload)
+            try:
+                self._zpublishers[key].put(payload)
+            except zenoh.ZError:
+                # close() may close the session while an executor thread still forwards
+                # a sample (Ctrl-C, test teardown): drop it then; otherwise a real error
+                if not self._stop.is_set():
+                    raise
 
         # one mutually exclusive group per bridged topic: its messages are forwarded one
         # at a time, in arrival order (with the shared reentrant group two executor
