@@ -284,7 +284,9 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     """``main()`` of every node: init, build, spin, shut down.
 
     ``threads`` 1 (default): a SingleThreadedExecutor -- for nodes whose callbacks never
-    block (the coordinator's mission runs in a worker thread). More: a
+    block (the coordinator's mission runs in a worker thread), or block on nothing that
+    needs this executor (the sequencer's replan waits for cost queries whose clients have
+    an executor of their own). More: a
     MultiThreadedExecutor with that many threads, for nodes with a callback that blocks
     (a planner's CPU-bound plan, served while parameter requests go on). rclpy
     7.1.6's MultiThreadedExecutor re-checks every pending task on each wake-up, which
