@@ -399,7 +399,8 @@ def refine_plan(grid, x0, goal, idx, dvs, j_end, ver, deadline=math.inf):
     coarse = np.unique(np.concatenate([np.arange(0, j_end + 1, h), [j_end]]))
     forbidden: set[int] = set()
     extra: set[int] = set()
-    lin_states = (ver.states if getattr(ver, "states", None) is not None
+    # the states the verification checked (a hand-made Verification may carry none)
+    lin_states = (ver.states if ver.states is not None
                   else grid.plan_states(x0, cur_idx, cur_dvs, j_end))
     accepted = 0
     for _ in range(o.refine_rounds):
