@@ -84,6 +84,8 @@ sequencer:
       cost_time_budget_s: 0.2                 # s of planner wall time per cost query
       cost_timeout_s: 120.0                   # s of wall time for all cost queries
       cost_in_flight: 3                       # cost queries in flight per planner
+      cost_wait_s: 5.0                        # s to wait for the planners to come up (all
+                                              # together) before a costing
       sites: static                           # install sites: static (Truss.strut_sites,
                                               # the paper case) or access (chosen along the
                                               # sequence's order: clear, with a corridor

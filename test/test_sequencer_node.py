@@ -183,6 +183,52 @@ def test_transfer_costs_from_the_planners(ros, tmp_path):
     assert abs(first.planned_transfer_s - estimate) > 1.0
 
 
+def test_planner_costs_wait_for_a_late_planner_and_go_on_without_a_missing_one(ros,
+                                                                              tmp_path):
+    """The cell's processes come up in any order: a costing waits for all the planners
+    together (sequencer.cost_wait_s), so one that starts 3 s late still plans its robot's
+    moves (a fixed 2 s wait per planner left it out); a replan while one planner is down
+    waits no longer than that, and the others plan its moves."""
+    import time
+
+    from truss_assembly.nodes.planner import PlannerNode
+    truss_file = tmp_path / "tetra.yaml"
+    truss_file.write_text(TETRA)
+
+    def planner(r):
+        return PlannerNode(context=ros.context, namespace=f"robot_{r}", parameter_overrides=[
+            Parameter("robot_id", value=r)])
+
+    for r in (1, 2):
+        ros.add(planner(r))
+    node = _sequencer(ros, **{"cell.truss_file": str(truss_file), "cell.num_robots": 3,
+                              "cell.truss_origin_m": [0.0, 0.0, 0.0],
+                              "sequencer.transfer_costs": "planner",
+                              "sequencer.cost_time_budget_s": 5.0,
+                              "sequencer.cost_wait_s": 30.0})
+    t0 = time.monotonic()
+    late = []
+
+    def started_late():
+        if not late and time.monotonic() - t0 > 3.0:
+            late.append(ros.add(planner(3)))
+        return node.sequence is not None
+
+    assert ros.spin_until(started_late, 90.0), node.last_cost_report
+    assert late, "the sequence did not wait for the third planner"
+    # 3 x 6 depot moves + 6 x 5 strut-to-strut moves, robot 3's by its own planner
+    assert node.last_cost_report.startswith(
+        "planner costs: 48 of 48 moves planned by robots [1, 2, 3]"), node.last_cost_report
+
+    ros.remove(late[0])
+    assert ros.spin_until(lambda: not node.plan_clients[3].service_is_ready(), 10.0)
+    node.set_parameters([Parameter("sequencer.cost_wait_s", value=0.5)])
+    cli = ros.node("replan_probe").create_client(ReplanSequence, cv.SERVICE_REPLAN)
+    res = ros.call(cli, ReplanSequence.Request(seed=3), timeout_s=60.0)
+    assert res.success, res.message
+    assert "planner costs: 48 of 48 moves planned by robots [1, 2] " in res.message, res.message
+
+
 def test_planner_costed_replan_with_one_executor_thread(ros, tmp_path):
     """As `ros2 run` spins it (run_node: a SingleThreadedExecutor), a replan with
     sequencer.transfer_costs: planner blocks the node's only executor thread while its

@@ -30,7 +30,9 @@ crew/direction change gaps, transfer speed estimate), ``sequencer.solver``,
 ``sequencer.transfer_costs`` ("distance": the time model's distance estimate; "planner":
 every move's flight time planned by the robots' planners -- see :meth:`_planner_costs`),
 ``sequencer.cost_time_budget_s``, ``sequencer.cost_timeout_s``,
-``sequencer.cost_in_flight``, ``sequencer.sites`` (``static``: every strut at
+``sequencer.cost_in_flight``, ``sequencer.cost_wait_s`` (how long a costing waits for the
+planners' services to come up, all together; the moves of robots whose planner is not up
+then are planned by the others), ``sequencer.sites`` (``static``: every strut at
 ``Truss.strut_sites()``; ``access``: the access-aware sites of the sequence's installation
 order, :mod:`truss_assembly.core.access`, with ``access.<AccessOptions field>`` and the
 robots' exhaust cone ``robots.plume_length_m`` / ``robots.plume_half_angle_rad`` -- the
@@ -131,6 +133,9 @@ class SequencerNode(CellNode):
                    positive)
         self.param("sequencer.cost_in_flight", 3, "cost queries in flight per planner",
                    at_least(1))
+        self.param("sequencer.cost_wait_s", 5.0,
+                   "s of wall time to wait for the planners' services before the cost "
+                   "queries (all planners together)", positive)
         self.param("sequencer.sites", "static",
                    "install sites: static (Truss.strut_sites) or access (access-aware "
                    "sites of the sequence's installation order, core/access.py)",
@@ -350,7 +355,7 @@ class SequencerNode(CellNode):
         jobs = [(S + k, b, r) for k, r in enumerate(ids) for b in range(S)]
         jobs += [(a, b, ids[(a * S + b) % len(ids)]) for a in range(S) for b in range(S)
                  if a != b]
-        avail = [r for r in ids if self.plan_clients[r].wait_for_service(timeout_sec=2.0)]
+        avail = self._ready_planners(ids, float(self.p("sequencer.cost_wait_s")))
         table: dict[tuple[int, int], float] = {}
         failed = 0
         t_wall = time.monotonic()
@@ -370,6 +375,18 @@ class SequencerNode(CellNode):
                 return float(fallback(np.array([0]), np.array([a]), np.array([b]), sites)[0])
             return tm.transfer_overhead_s + v
         return PairwiseTransferCost(fn)
+
+    def _ready_planners(self, ids: list[int], wait_s: float) -> list[int]:
+        """The robots of ``ids`` whose planner service is up, after waiting up to ``wait_s``
+        (s of wall time) for all of them together: one planner still starting (the cell's
+        processes come up in any order) does not cost a timeout per planner, and one that
+        is late but within the wait is used rather than left out of the whole costing."""
+        deadline = time.monotonic() + wait_s
+        while True:
+            ready = [r for r in ids if self.plan_clients[r].service_is_ready()]
+            if len(ready) == len(ids) or time.monotonic() >= deadline:
+                return ready
+            time.sleep(0.05)                        # (discovery updates arrive meanwhile)
 
     def _query_costs(self, jobs, xyz, planners, seed) -> tuple[dict, int]:
         """Flight times (s) of the moves ``jobs`` [(from, to, robot)], asynchronously."""
