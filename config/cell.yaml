@@ -177,6 +177,10 @@ coordinator:
       dispatch_margin_s: 160.0                # s sim time a command precedes its action
                                               # (0.4 s wall at rate 400: a loaded 2-core
                                               # machine took > 0.15 s to deliver one)
+      late_replans: 3                         # a command that still reaches the simulator
+                                              # too late: stop the robots, plan the struts
+                                              # left again from there (this many times per
+                                              # mission; 0 = the mission fails)
       keep_out_horizon_s: 450.0               # s of other robots' tracks sent as keep-outs
                                               # (a transfer lasts <= planner t_max_s 400 s);
                                               # also: struts installed later than departure

@@ -322,3 +322,113 @@ def test_coordinator_drives_the_real_simulator(cell, tmp_path):
     assert sim.installed == [1, 2, 3, 4]
     assert result.total_delta_v_mps > 0
     assert result.min_separation_m >= 2.0
+
+
+class LateDeliveryProxy(Node):
+    """``/simulator/command`` in front of the real simulator (whose service is remapped to
+    ``/simulator/command_real``): forwards every command at once, except robot
+    ``robot_id``'s first transfer (and the coordinator's resends of it), which it holds
+    until the simulator's clock has passed that transfer's first impulse -- a command
+    reaching the simulator too late, as from a coordinator or a transport slower than
+    the lead time. Records the simulator's refusals of late commands."""
+
+    def __init__(self, robot_id: int, **kw):
+        from rclpy.callback_groups import ReentrantCallbackGroup
+
+        super().__init__("late_delivery_proxy", **kw)
+        group = ReentrantCallbackGroup()
+        self.robot_id = robot_id
+        self.now = -math.inf
+        self.held_impulse_s: float | None = None
+        self.waiting = []                        # (sim time to wait for, Future)
+        self.refused = []                        # the simulator's answers to late commands
+        self.client = self.create_client(CommandRobot, cv.SERVICE_COMMAND + "_real",
+                                         callback_group=group)
+        self.create_service(CommandRobot, cv.SERVICE_COMMAND, self.forward,
+                            callback_group=group)
+        self.create_subscription(ClockMsg, cv.TOPIC_CLOCK, self.on_clock, cv.clock_qos(),
+                                 callback_group=group)
+
+    def on_clock(self, msg):
+        self.now = msg.clock.sec + 1e-9 * msg.clock.nanosec
+        for item in [w for w in self.waiting if self.now > w[0]]:
+            self.waiting.remove(item)
+            item[1].set_result(True)
+
+    async def forward(self, req, resp):
+        from rclpy.task import Future
+
+        held = False
+        if req.command == CommandRobot.Request.COMMAND_TRANSFER and \
+                req.robot_id == self.robot_id:
+            first = float(cv.trajectory_from_msg(req.trajectory).impulse_times_s[0])
+            if self.held_impulse_s is None:
+                self.held_impulse_s = first
+            if first == self.held_impulse_s:         # that transfer: too late on purpose
+                held = True
+                gate = Future()
+                self.waiting.append((first + 2.0, gate))
+                await gate
+        answer = await self.client.call_async(req)
+        resp.accepted, resp.message = answer.accepted, answer.message
+        if held and not answer.accepted:
+            self.refused.append(answer.message)
+        return resp
+
+
+def test_coordinator_replans_after_a_command_reached_the_simulator_too_late(cell, tmp_path):
+    """A transfer that reaches the simulator after its departure (held back by a proxy
+    until the sim clock has passed it) is refused by the simulator; the coordinator stops
+    the robots and plans the struts left again from where they hold, and the mission
+    completes -- every strut once, in sequence order, the separation kept (it failed
+    with 'simulator rejected transfer ...' before)."""
+    h = cell
+    from truss_assembly.nodes.coordinator import Coordinator
+    from truss_assembly.nodes.simulator import SimulatorNode
+
+    cfg = tmp_path / "cell.yaml"
+    cfg.write_text(
+        "/**:\n  ros__parameters:\n    use_sim_time: true\n    cell: {num_robots: 3}\n"
+        "    orbit: {semi_major_axis_m: 7200000.0, eccentricity: 0.1}\n"
+        "    robots: {depot_positions_m: [-8.0, -8.0, 0.0, 8.0, -8.0, 0.0, 0.0, -10.0, 6.0]}\n"
+        "simulator:\n  ros__parameters:\n    sim: {rate: 100.0, tick_s: 1.0}\n"
+        # (the margins of test_coordinator_drives_the_real_simulator; more late re-plans
+        # allowed than the one forced here, in case in-process planning adds one)
+        "coordinator:\n  ros__parameters:\n    coordination:\n"
+        "      min_separation_m: 2.0\n      lead_time_s: 600.0\n"
+        "      dispatch_margin_s: 300.0\n      late_replans: 5\n")
+    ctx = h.context
+    over = [Parameter("config_file", value=str(cfg))]
+    sim = h.add(SimulatorNode(context=ctx, parameter_overrides=over, cli_args=[
+        "--ros-args", "-r", f"{cv.SERVICE_COMMAND}:={cv.SERVICE_COMMAND}_real"]))
+    proxy = h.add(LateDeliveryProxy(2, context=ctx))
+    for r in (1, 2, 3):
+        h.add(CorePlannerService(r, context=ctx))
+    h.add(Coordinator(context=ctx, parameter_overrides=over))
+    client_node = h.node("test_client3")
+    sites = np.array([[-3.0, 2.0, 1.0], [3.0, 2.0, 1.0], [0.0, 6.0, 3.0], [-4.0, 8.0, -1.0]])
+    truss = cv.TrussData(
+        name="t4", node_ids=[1, 2, 3, 4, 5],
+        node_positions=[[-3, 2, -1.5], [3, 2, -1.5], [0, 6, 0.5], [-4, 8, -3.5], [4, 8, -3.5]],
+        strut_ids=[1, 2, 3, 4], strut_nodes=[[1, 2], [2, 3], [3, 4], [4, 5]],
+        strut_sites=sites, strut_radius_m=0.05)
+    tasks = [cv.TaskData(i, i + 1, "a", r, 1, sites[i], planned_duration_s=40.0)
+             for i, r in enumerate([1, 2, 3, 1])]
+    seq = cv.SequenceData(1, "t4", "greedy", 1, ["a"], tasks, [1, 2, 3])
+    pub_t = client_node.create_publisher(Truss, cv.TOPIC_TRUSS, cv.latched_qos())
+    pub_s = client_node.create_publisher(MissionSequence, cv.TOPIC_SEQUENCE, cv.latched_qos())
+    pub_t.publish(cv.truss_msg(truss))
+    pub_s.publish(cv.sequence_msg(seq))
+    action = ActionClient(client_node, ExecuteAssembly, cv.ACTION_EXECUTE)
+    assert h.spin_until(lambda: action.server_is_ready(), 10.0)
+    send = action.send_goal_async(ExecuteAssembly.Goal(sequence_id=1))
+    assert h.spin_until(send.done, 10.0) and send.result().accepted
+    res = send.result().get_result_async()
+    assert h.spin_until(res.done, 120.0), "mission did not finish"
+    result = res.result().result
+    assert result.success, result.message
+    assert proxy.refused and "before now" in proxy.refused[0], proxy.refused
+    assert "re-plan(s) after a command reached the simulator too late" in result.message
+    assert result.struts_assembled == result.struts_total == 4
+    assert sim.installed == [1, 2, 3, 4]                  # each once, in sequence order
+    assert result.min_separation_m >= 2.0

@@ -28,7 +28,14 @@ callback ever blocks and one executor thread serves them all. Each robot's simul
 commands go out in commit order, one in flight per robot, as soon as they are committed
 (the simulator queues a transfer behind the robot's committed transfer or installation).
 A commit whose departure is already too close to "now" when planning ends (planning was
-slower than ``lead_time_s``) is rolled back and planned again with more lead.
+slower than ``lead_time_s``) is rolled back and planned again with more lead. A command
+that still reaches the simulator too late -- the dispatch finds its departure within half
+of ``dispatch_margin_s``, or the simulator refuses it as "before now" (the coordinator or
+the transport stalled after the commit) -- leaves its robot where the schedule does not
+have it: every robot is then stopped (held; an installing robot finishes its strut first)
+and the struts not installed are planned again, in sequence order, from where the robots
+hold, on a fresh schedule (``coordination.late_replans`` times per mission at most; the
+result message counts them).
 
 Crash recovery (README ``## Reliability``):
 
@@ -170,6 +177,8 @@ class _Mission:
     lost: list[int] = field(default_factory=list)            # robots retired, in order
     replans: list[dict] = field(default_factory=list)        # {robot, sequence_id, ...}
     task_data: dict[int, cv.TaskData] = field(default_factory=dict)  # index -> task
+    late: str = ""                    # a command reached the simulator too late: why
+    late_replans: list[dict] = field(default_factory=list)   # {sim_time_s, why, tasks}
 
 
 class Coordinator(CellNode):
@@ -200,6 +209,10 @@ class Coordinator(CellNode):
         self.dispatch_margin_s = self.param(P + "dispatch_margin_s", 1.0,
                                             "s sim time a command must precede its action",
                                             check=non_negative)
+        self.late_replans = self.param(
+            P + "late_replans", 3, "times a mission stops and plans its remaining tasks "
+            "again from where the robots are when a command reaches the simulator too late "
+            "(0 = the mission fails instead)", check=at_least(0))
         self.startup_timeout_s = self.param(P + "startup_timeout_s", 20.0,
                                             "s wall time to wait for truss, sequence, "
                                             "robots and services", check=positive)
@@ -341,6 +354,7 @@ class Coordinator(CellNode):
                 "pre_assembled_strut_ids": list(m.pre_assembled) if m is not None else [],
                 "lost_robots": list(m.lost) if m is not None else [],
                 "replans": list(m.replans) if m is not None else [],
+                "late_replans": list(m.late_replans) if m is not None else [],
                 "depots": ({str(r): np.asarray(p).tolist() for r, p in m.scheduler.depots.items()}
                            if m is not None and m.scheduler else {}),
                 "sim_time_s": None if math.isnan(self.now()) else self.now(),
@@ -369,15 +383,19 @@ class Coordinator(CellNode):
             return None
         return data if data.get("phase") == "executing" else None
 
-    def _reconcile(self) -> str:
-        """After a coordinator crash: stop what the robots still do for the dead
-        coordinator. Holds every robot not installing at once, lets installing robots
-        finish their strut, then holds them; returns "" or why it could not."""
+    def _reconcile(self, finishing: set[int] | None = None) -> str:
+        """Stop what the robots do (after a coordinator crash: for the dead coordinator;
+        after a late command: for the schedule). Holds every robot not installing at once,
+        lets installing robots finish their strut, then holds them; the struts they
+        finish are added to ``finishing``. Returns "" or why it could not."""
         end = time.monotonic() + self.startup_timeout_s
         held: set[int] = set()
         while time.monotonic() < end:
             states = self.states
             assembling = {r for r, st in states.items() if st.mode == Mode.ASSEMBLING}
+            if finishing is not None:
+                finishing |= {int(states[r].current_strut) for r in assembling
+                              if r not in held and states[r].current_strut > 0}
             todo = [r for r in self.robot_ids if r not in held and r not in assembling]
             for r in todo:
                 if not self._call_command(cv.hold_command(r)):
@@ -541,49 +559,133 @@ class Coordinator(CellNode):
             if why:
                 return self._finish(goal_handle, False, why, m)
         i = 0
-        while i < len(m.tasks):
-            task = m.tasks[i]
-            if goal_handle.is_cancel_requested:
-                return self._abort(m, goal_handle, "canceled")
-            if m.error:
-                break
-            try:
-                self._commit(m, task, m.tasks[i + 1:])
-            except SchedulingError as exc:
-                m.error = str(exc)
-                break
-            except RobotLost as exc:
-                self.get_logger().error(f"task {task.index}: {exc}; retiring robot "
-                                        f"{exc.robot_id} and replanning without it")
-                self._retire(m, exc.robot_id)
-                m.lost.append(exc.robot_id)
-                why = self._replan(m, exc.robot_id, i, str(exc))
+        while True:
+            while i < len(m.tasks) and not m.late:
+                task = m.tasks[i]
+                if goal_handle.is_cancel_requested:
+                    return self._abort(m, goal_handle, "canceled")
+                if m.error:
+                    break
+                with self.lock:
+                    installed = task.strut_id in self._installed_set
+                if installed:                  # (in place already: never installed twice)
+                    i += 1
+                    continue
+                try:
+                    self._commit(m, task, m.tasks[i + 1:])
+                except SchedulingError as exc:
+                    m.error = str(exc)
+                    break
+                except RobotLost as exc:
+                    self.get_logger().error(f"task {task.index}: {exc}; retiring robot "
+                                            f"{exc.robot_id} and replanning without it")
+                    self._retire(m, exc.robot_id)
+                    m.lost.append(exc.robot_id)
+                    why = self._replan(m, exc.robot_id, i, str(exc))
+                    if why:
+                        m.error = why
+                        break
+                    continue                   # m.tasks[i:] is the new sequence now
+                self._save_state(m)
+                self._feedback(m)
+                i += 1
+            if m.late and not m.error:
+                i, why = self._replan_late(m)
                 if why:
                     m.error = why
-                    break
-                continue                   # m.tasks[i:] is the new sequence now
-            self._save_state(m)
-            self._feedback(m)
-            i += 1
-        # Wait for the simulator to report every installation (truth), or fail.
-        target = {t.strut_id for t in m.tasks}
-        end_s = scheduler.last_install_end_s + self.completion_grace_s
-        while not m.error:
-            with self.lock:
-                if target <= self._installed_set:
-                    break
-            if goal_handle.is_cancel_requested:
-                return self._abort(m, goal_handle, "canceled")
-            if self.now() > end_s:
-                m.error = (f"struts {sorted(target - self._installed_set)} not reported "
-                           f"installed by t = {end_s:.1f} s")
-            self._feedback(m)
-            time.sleep(0.02)
+                continue                       # commit the tasks left (or fail below)
+            # Wait for the simulator to report every installation (truth), or fail.
+            target = {t.strut_id for t in m.tasks}
+            end_s = m.scheduler.last_install_end_s + self.completion_grace_s
+            while not m.error and not m.late:
+                with self.lock:
+                    if target <= self._installed_set:
+                        break
+                if goal_handle.is_cancel_requested:
+                    return self._abort(m, goal_handle, "canceled")
+                if self.now() > end_s:
+                    m.error = (f"struts {sorted(target - self._installed_set)} not reported "
+                               f"installed by t = {end_s:.1f} s")
+                self._feedback(m)
+                time.sleep(0.02)
+            if m.late and not m.error:
+                continue                       # a late command while waiting: re-plan
+            break
         if m.error:
             self._hold_all(m)
             return self._finish(goal_handle, False, m.error, m)
         self._feedback(m, phase="done")           # the last one shows every strut in
-        return self._finish(goal_handle, True, f"{len(m.tasks)} struts installed", m)
+        late = (f"; {len(m.late_replans)} re-plan(s) after a command reached the simulator "
+                "too late" if m.late_replans else "")
+        return self._finish(goal_handle, True, f"{len(m.tasks)} struts installed{late}", m)
+
+    def _replan_late(self, m: _Mission) -> tuple[int, str]:
+        """A command reached the simulator too late (``m.late``: its departure or install
+        start had passed -- the coordinator or the transport was slower than the lead
+        time): that robot is not where the committed schedule has it, so none of the
+        schedule can be trusted. Every robot is stopped (as when a mission resumes after a
+        coordinator crash: robots not installing are held at once, installing ones when
+        their strut is done), the commands not yet sent are dropped, and the struts not
+        installed are planned again, in sequence order, from where the robots hold, with
+        a fresh schedule (at most ``coordination.late_replans`` times per mission).
+        Returns (the task position to go on from, "") or (0, why not)."""
+        why_late = m.late
+        if len(m.late_replans) >= self.late_replans:
+            return 0, (f"{why_late} (after {len(m.late_replans)} re-plans for late "
+                       "commands; raise coordination.lead_time_s or lower the sim rate)")
+        self.get_logger().warning(f"{why_late}: stopping the robots to plan the tasks left "
+                                  "again from where they hold")
+        t0 = time.monotonic()
+        with self.lock:
+            for r in m.queues:
+                m.queues[r].clear()
+                cmd = m.in_flight[r]
+                if cmd is not None and cmd.future is not None:
+                    self.command_client.remove_pending_request(cmd.future)
+                m.in_flight[r] = None           # (a late answer to it is ignored)
+        finishing: set[int] = set()
+        why = self._reconcile(finishing)
+        if why:
+            return 0, f"{why_late}; stopping the robots: {why}"
+        # the struts the hold let finish count once the simulator reports them
+        end = time.monotonic() + self.startup_timeout_s
+        while True:
+            with self.lock:
+                missing = finishing - self._installed_set
+            if not missing:
+                break
+            if time.monotonic() > end:
+                return 0, f"{why_late}; struts {sorted(missing)} not reported installed"
+            time.sleep(0.02)
+        with self.lock:
+            states = self.states
+            held = {r: states[r].state[:3].copy() for r in self.robot_ids}
+            start = self.now()
+            installed = set(self._installed_set)
+            already = list(m.pre_assembled) + [s for s in self.installed
+                                               if s not in m.pre_assembled]
+        try:
+            scheduler = CellScheduler(self.options, held, self._plan_via_service, start,
+                                      self.static_keep_outs,
+                                      [_capsule(m.truss, s) for s in already],
+                                      homes=m.scheduler.depots)
+        except ValueError as exc:
+            return 0, f"{why_late}; new schedule: {exc}"
+        m.scheduler = scheduler
+        m.late = ""
+        for r in m.lost:                          # retired robots stay retired
+            self._retire(m, r)
+        i = next((k for k, t in enumerate(m.tasks) if t.strut_id not in installed),
+                 len(m.tasks))
+        m.late_replans.append({"sim_time_s": start, "why": why_late,
+                               "tasks_left": len(m.tasks) - i,
+                               "stop_wall_s": round(time.monotonic() - t0, 3)})
+        self._save_state(m)
+        self.get_logger().warning(
+            f"robots held at t = {start:.1f} s after {time.monotonic() - t0:.2f} s; planning "
+            f"the {len(m.tasks) - i} tasks left again (late re-plan {len(m.late_replans)} of "
+            f"at most {self.late_replans})")
+        return i, ""
 
     def _retire(self, m: _Mission, robot_id: int) -> None:
         """Retire a lost robot and park it at its depot (a transfer planned by another
@@ -826,8 +928,8 @@ class Coordinator(CellNode):
     def _dispatch(self) -> None:
         """Send each robot's next queued command (one in flight per robot)."""
         m = self.mission
-        if m is None or m.error:
-            return
+        if m is None or m.error or m.late:
+            return                                # (late: the mission thread re-plans)
         now = self.now()
         wall = time.monotonic()
         with self.lock:
@@ -848,9 +950,9 @@ class Coordinator(CellNode):
                     continue
                 if now > cmd.deadline_s - self.dispatch_margin_s * 0.5 and \
                         cmd.kind == "transfer":
-                    m.error = (f"{cmd.label}: sim time {now:.1f} s passed its departure "
-                               f"{cmd.deadline_s:.1f} s before the robot was free "
-                               "(raise coordination.lead_time_s or lower the sim rate)")
+                    m.late = (f"{cmd.label}: sim time {now:.1f} s passed its departure "
+                              f"{cmd.deadline_s:.1f} s before the robot was free "
+                              "(raise coordination.lead_time_s or lower the sim rate)")
                     return
                 if not self.command_client.service_is_ready():
                     continue                      # simulator (re)starting: wait
@@ -874,6 +976,11 @@ class Coordinator(CellNode):
             if cmd.kind == "transfer" and "transferring" in why and \
                     self.now() < cmd.deadline_s - self.dispatch_margin_s:
                 m.queues[cmd.robot_id].appendleft(cmd)   # still arriving: retry shortly
+                return
+            if "before now" in why:
+                # it reached the simulator after its departure / install start (the
+                # simulator refuses actions in its past): the schedule is re-planned
+                m.late = f"simulator rejected {cmd.label}: {why}"
                 return
             m.error = f"simulator rejected {cmd.label}: {why}"
 
