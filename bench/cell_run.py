@@ -52,6 +52,8 @@ def one_run(out: Path, seed: int, config: Path) -> dict:
             "sep": s["min_separation_m"], "requests": req, "failed": failed,
             "rejected": rejected, "plan_s": plan_s, "rtt_s": rtt_s,
             "cpu": s.get("cpu_time_s", {}),
+            # commands that reached the simulator too late, re-planned (coordinator)
+            "late": log.count("stopping the robots to plan the tasks left"),
             "why": "; ".join(filter(None, [s.get("error", "")] + s.get("problems", [])))}
 
 
@@ -77,6 +79,8 @@ def main() -> int:
         print(f"| {k} | {r['exit']} | {r['struts']} | {r['wall']:.1f} | {r['command']:.1f} "
               f"| {r['makespan']:.0f} | {r['dv']:.2f} | {sep} | {r['requests']} "
               f"({r['failed']}, {r['rejected']}) | {r['plan_s']} | {r['rtt_s']} |")
+    print("\nLate commands re-planned (the coordinator stopped the robots and planned the "
+          "struts left again): " + " / ".join(str(r["late"]) for r in rows) + " (per run)")
     for k, r in enumerate(rows, 1):
         if r["exit"] != 0:
             print(f"\nRun {k} failed: {r['why'][:600]}")

@@ -96,7 +96,7 @@ def main(argv=None) -> int:
                 for s in range(0, int(stamps[-1]) + 1, 120)
                 if np.any((stamps >= s) & (stamps < s + 120))]
         print(f"| {dt} | {paper} | {np.median(v):.3f} | {paper / np.median(v):.0f}x | "
-              f"{100 * np.mean(paper / v >= 100):.0f} % | {100 * np.mean(paper / m7 >= 100):.0f} "
+              f"{100 * np.mean(paper / v >= 100):.1f} % | {100 * np.mean(paper / m7 >= 100):.1f} "
               f"% of {len(m7)} | {paper / m7.max():.0f}x / {paper / m7.min():.0f}x | "
               f"{min(mins):.0f}-{max(mins):.0f}x |")
     # what the rows follow: correlation of log times over 10-pair medians
