@@ -64,6 +64,12 @@ sequencer:
                                               # order prefix (1 = greedy per-SVE direction,
                                               # start strut and crew)
       lower_level_max_sves: 12                # beam only up to this many SVEs (else 1)
+      stagnation_iterations: 0                # stop after this many iterations without a
+                                              # better best-so-far (0 = all N_max, the paper).
+                                              # The paper case finds its best by iteration 8
+                                              # (40 runs): 25 gives the same answers in ~0.6x
+                                              # the time; 100-SVE beams still improve after
+                                              # gaps of up to 52 iterations, so the cell keeps 0
     exact:
       max_sves: 10                            # exact solver refuses larger trusses
       max_listed: 1000                        # optimal SVE orders listed at most

@@ -27,12 +27,13 @@ sequencer:
   ros__parameters:
     aco: {ants: 4, iterations: 5, alpha: 1.0, beta: 0.8, gamma: 0.1, deposit_w: 10.0, evaporation_rho: 0.1,
       initial_pheromone: 1.0, seed: 1, time_beta: 4.0, elitist_weight: 1.0, seed_with_greedy: true, local_search_ants: 1,
-      local_search_max_sves: 12, candidates: 3, max_sve_steps: 150000, lower_level_labels: 2, lower_level_max_sves: 12}
+      local_search_max_sves: 12, candidates: 3, max_sve_steps: 150000, lower_level_labels: 2, lower_level_max_sves: 12,
+      stagnation_iterations: 0}
     exact: {max_sves: 10, max_listed: 1000}
     time: {install_time_s: 60.0, crew_change_s: 30.0, direction_change_s: 10.0, robot_speed_mps: 0.05,
       transfer_overhead_s: 10.0}
     sequencer: {solver: aco, transfer_costs: distance, cost_time_budget_s: 0.2, cost_timeout_s: 120.0,
-      cost_in_flight: 3, sites: access}
+      cost_in_flight: 3, cost_wait_s: 5.0, sites: access}
     access: {clearance_m: 1.0, corridor_m: 1.3, n_angles: 24, n_corridor_dirs: 96, candidates: 6, outward_weight: 0.6,
       separation_m: 2.5}
 simulator:
@@ -54,9 +55,9 @@ coordinator:
   ros__parameters:
     coordination: {min_separation_m: 2.0, keep_out_pad_m: 0.25, plan_time_budget_s: 1.5, plan_time_budget_max_s: 6.0,
       plan_timeout_s: 10.0, robot_lost_after_s: 30.0, replan_timeout_s: 60.0, replan_seeds: 3, delay_step_s: 20.0,
-      max_delays: 6, lead_time_s: 800.0, turnaround_s: 20.0, dispatch_margin_s: 400.0, keep_out_horizon_s: 450.0,
-      park_after_installs: 1, park_lead_s: 400.0, clear_way_m: 4.0, base_seed: 1, completion_grace_s: 120.0,
-      startup_timeout_s: 600.0, command_timeout_s: 1.0, clock_gap_s: 1.0, state_file: ''}
+      max_delays: 6, lead_time_s: 800.0, turnaround_s: 20.0, dispatch_margin_s: 400.0, late_replans: 3,
+      keep_out_horizon_s: 450.0, park_after_installs: 1, park_lead_s: 400.0, clear_way_m: 4.0, base_seed: 1,
+      completion_grace_s: 120.0, startup_timeout_s: 600.0, command_timeout_s: 1.0, clock_gap_s: 1.0, state_file: ''}
 zenoh_bridge:
   ros__parameters:
     enabled: false

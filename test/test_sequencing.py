@@ -441,3 +441,24 @@ def test_max_last_equals_numpy_max_over_the_last_axis(shape):
     got = _max_last(a)
     np.testing.assert_array_equal(got, a.max(axis=-1))
     assert got.shape == shape[:-1] and not np.shares_memory(got, a)
+
+
+def test_stagnation_stop_ends_early_with_the_full_runs_answer(paper_cell_15):
+    """aco.stagnation_iterations: the colony stops once that many iterations in a row did
+    not improve the best-so-far; the iterations before are those of the full run (same
+    random stream), so where the full run's best came early the answer is the same, in
+    fewer iterations (reported as run)."""
+    opts, fleet, ex = paper_cell_15
+    stag = replace(opts, aco=replace(opts.aco, stagnation_iterations=10))
+    for seed in (0, 1, 2):
+        full = Sequencer(opts).solve(PAPER, fleet, solver="aco", seed=seed)
+        short = Sequencer(stag).solve(PAPER, fleet, solver="aco", seed=seed)
+        assert full.iterations == opts.aco.iterations
+        assert full.best_iteration + 10 < full.iterations     # (the case's best is early)
+        assert short.iterations == full.best_iteration + 10
+        assert short.best_iteration == full.best_iteration
+        assert short.assembly_time_s == full.assembly_time_s
+        assert short.sve_order == full.sve_order and short.tasks == full.tasks
+        assert short.history == full.history[:short.iterations]
+    with pytest.raises(ValueError, match="stagnation_iterations"):
+        replace(opts.aco, stagnation_iterations=-1)

@@ -194,6 +194,11 @@ class AcoOptions:
     max_sve_steps: cap on ants * iterations * n_sves (iterations reduced above it).
     lower_level_labels: lower-level beam width B (labels kept per SVE-order prefix; 1 =
         the greedy per-SVE rule); lower_level_max_sves: beam only up to this many SVEs.
+    stagnation_iterations: stop once this many iterations in a row have not improved the
+        best-so-far (the usual ACO stagnation rule; 0 = always N_max iterations, the
+        paper). The iterations before the stop are the same as without it (same seed,
+        same random stream), so the answer differs only if a later iteration would have
+        improved it.
     """
 
     ants: int = 15
@@ -213,6 +218,7 @@ class AcoOptions:
     max_sve_steps: int = 150_000
     lower_level_labels: int = 2
     lower_level_max_sves: int = 12
+    stagnation_iterations: int = 0
 
     def __post_init__(self):
         if self.ants < 1 or self.iterations < 1:
@@ -223,7 +229,7 @@ class AcoOptions:
             raise ValueError("AcoOptions: initial_pheromone > 0 and deposit_w >= 0 required")
         for k in ("time_beta", "elitist_weight", "local_search_ants", "local_search_max_sves",
                   "candidates", "max_sve_steps", "lower_level_labels",
-                  "lower_level_max_sves"):
+                  "lower_level_max_sves", "stagnation_iterations"):
             v = getattr(self, k)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"AcoOptions.{k} must be finite and >= 0, got {v!r}")
@@ -1842,7 +1848,9 @@ def _colony(prob: _Problem, rng: np.random.Generator, uniform: bool):
             if ao.elitist_weight > 0 and best_plan is not None:
                 i, j = _transitions(best_plan, n)
                 sigma[i, j] += ao.elitist_weight * ao.deposit_w / quality(best_val)
-    info = dict(iterations=iters, best_iteration=best_it, evaluations=evals,
+        if ao.stagnation_iterations and it - best_it >= ao.stagnation_iterations:
+            break                        # stagnation (best_it 0: the greedy seed's)
+    info = dict(iterations=it, best_iteration=best_it, evaluations=evals,
                 history=tuple(history), ants_best=ants_best)
     return best_plan, best_val, info
 
@@ -2115,7 +2123,9 @@ def sequencer_options_from_config(cfg) -> SequencerOptions:
             max_sve_steps=g("aco.max_sve_steps", d_aco.max_sve_steps, int),
             lower_level_labels=g("aco.lower_level_labels", d_aco.lower_level_labels, int),
             lower_level_max_sves=g("aco.lower_level_max_sves", d_aco.lower_level_max_sves,
-                                   int))
+                                   int),
+            stagnation_iterations=g("aco.stagnation_iterations",
+                                    d_aco.stagnation_iterations, int))
         tm = TimeModel(**{f: g(f"time.{f}", getattr(d_tm, f), float) for f in (
             "install_time_s", "crew_change_s", "direction_change_s", "robot_speed_mps",
             "transfer_overhead_s")})
