@@ -268,35 +268,32 @@ class CorePlannerService(Node):
         return resp
 
 
-def test_coordinator_drives_the_real_simulator(cell, tmp_path):
-    h = cell
-    """Coordinator + the simulator node + core-planner services: the simulator accepts
-    every command (timing of the dispatch) and reports every installation."""
-    from truss_assembly.nodes.coordinator import Coordinator
-    from truss_assembly.nodes.simulator import SimulatorNode
+def _real_sim_config(tmp_path, coordination_extra: str = ""):
+    """cell.yaml of the tests with the real simulator node (3 robots, 100x).
 
+    The core planner services run in this process: a plan for the next task (up to its
+    1 s budget = 100 s sim at 100x) can hold up the coordinator's dispatch, which fails a
+    transfer later than margin / 2 before its departure -- so margin / 2 > 100 s, and the
+    lead covers the margin plus planning (lead 100 / margin 30 and 300 / 100 both failed
+    on a slow 2-core machine). The tests check the dispatch, not how fast a loaded
+    machine plans."""
     cfg = tmp_path / "cell.yaml"
     cfg.write_text(
         "/**:\n  ros__parameters:\n    use_sim_time: true\n    cell: {num_robots: 3}\n"
         "    orbit: {semi_major_axis_m: 7200000.0, eccentricity: 0.1}\n"
         "    robots: {depot_positions_m: [-8.0, -8.0, 0.0, 8.0, -8.0, 0.0, 0.0, -10.0, 6.0]}\n"
-        # The core planner services run in this process: a plan for the next task (up to
-        # its 1 s budget = 100 s sim at 100x) can hold up the coordinator's dispatch, which
-        # fails a transfer later than margin / 2 before its departure -- so margin / 2 >
-        # 100 s, and the lead covers the margin plus planning (lead 100 / margin 30 and
-        # 300 / 100 both failed on a slow 2-core machine). The test checks the dispatch,
-        # not how fast a loaded machine plans.
         "simulator:\n  ros__parameters:\n    sim: {rate: 100.0, tick_s: 1.0}\n"
         "coordinator:\n  ros__parameters:\n    coordination:\n"
         "      min_separation_m: 2.0\n      lead_time_s: 600.0\n"
-        "      dispatch_margin_s: 300.0\n")
-    ctx = h.context
-    over = [Parameter("config_file", value=str(cfg))]
-    sim = h.add(SimulatorNode(context=ctx, parameter_overrides=over))
-    for r in (1, 2, 3):
-        h.add(CorePlannerService(r, context=ctx))
-    h.add(Coordinator(context=ctx, parameter_overrides=over))
-    client_node = h.node("test_client2")
+        "      dispatch_margin_s: 300.0\n" + coordination_extra)
+    return cfg
+
+
+def _four_strut_mission(h, client: str, timeout_s: float):
+    """Publish a four-strut truss and a sequence for robots 1, 2, 3, 1 from a client node
+    named ``client``, send the ExecuteAssembly goal and return its result (within
+    ``timeout_s`` of wall time)."""
+    client_node = h.node(client)
     sites = np.array([[-3.0, 2.0, 1.0], [3.0, 2.0, 1.0], [0.0, 6.0, 3.0], [-4.0, 8.0, -1.0]])
     truss = cv.TrussData(
         name="t4", node_ids=[1, 2, 3, 4, 5],
@@ -315,8 +312,25 @@ def test_coordinator_drives_the_real_simulator(cell, tmp_path):
     send = action.send_goal_async(ExecuteAssembly.Goal(sequence_id=1))
     assert h.spin_until(send.done, 10.0) and send.result().accepted
     res = send.result().get_result_async()
-    assert h.spin_until(res.done, 90.0), "mission did not finish"
-    result = res.result().result
+    assert h.spin_until(res.done, timeout_s), "mission did not finish"
+    return res.result().result
+
+
+def test_coordinator_drives_the_real_simulator(cell, tmp_path):
+    h = cell
+    """Coordinator + the simulator node + core-planner services: the simulator accepts
+    every command (timing of the dispatch) and reports every installation."""
+    from truss_assembly.nodes.coordinator import Coordinator
+    from truss_assembly.nodes.simulator import SimulatorNode
+
+    cfg = _real_sim_config(tmp_path)
+    ctx = h.context
+    over = [Parameter("config_file", value=str(cfg))]
+    sim = h.add(SimulatorNode(context=ctx, parameter_overrides=over))
+    for r in (1, 2, 3):
+        h.add(CorePlannerService(r, context=ctx))
+    h.add(Coordinator(context=ctx, parameter_overrides=over))
+    result = _four_strut_mission(h, "test_client2", 90.0)
     assert result.success, result.message
     assert result.struts_assembled == 4
     assert sim.installed == [1, 2, 3, 4]
@@ -386,17 +400,9 @@ def test_coordinator_replans_after_a_command_reached_the_simulator_too_late(cell
     from truss_assembly.nodes.coordinator import Coordinator
     from truss_assembly.nodes.simulator import SimulatorNode
 
-    cfg = tmp_path / "cell.yaml"
-    cfg.write_text(
-        "/**:\n  ros__parameters:\n    use_sim_time: true\n    cell: {num_robots: 3}\n"
-        "    orbit: {semi_major_axis_m: 7200000.0, eccentricity: 0.1}\n"
-        "    robots: {depot_positions_m: [-8.0, -8.0, 0.0, 8.0, -8.0, 0.0, 0.0, -10.0, 6.0]}\n"
-        "simulator:\n  ros__parameters:\n    sim: {rate: 100.0, tick_s: 1.0}\n"
-        # (the margins of test_coordinator_drives_the_real_simulator; more late re-plans
-        # allowed than the one forced here, in case in-process planning adds one)
-        "coordinator:\n  ros__parameters:\n    coordination:\n"
-        "      min_separation_m: 2.0\n      lead_time_s: 600.0\n"
-        "      dispatch_margin_s: 300.0\n      late_replans: 5\n")
+    # (more late re-plans allowed than the one forced here, in case in-process planning
+    # adds one)
+    cfg = _real_sim_config(tmp_path, "      late_replans: 5\n")
     ctx = h.context
     over = [Parameter("config_file", value=str(cfg))]
     sim = h.add(SimulatorNode(context=ctx, parameter_overrides=over, cli_args=[
@@ -405,27 +411,7 @@ def test_coordinator_replans_after_a_command_reached_the_simulator_too_late(cell
     for r in (1, 2, 3):
         h.add(CorePlannerService(r, context=ctx))
     h.add(Coordinator(context=ctx, parameter_overrides=over))
-    client_node = h.node("test_client3")
-    sites = np.array([[-3.0, 2.0, 1.0], [3.0, 2.0, 1.0], [0.0, 6.0, 3.0], [-4.0, 8.0, -1.0]])
-    truss = cv.TrussData(
-        name="t4", node_ids=[1, 2, 3, 4, 5],
-        node_positions=[[-3, 2, -1.5], [3, 2, -1.5], [0, 6, 0.5], [-4, 8, -3.5], [4, 8, -3.5]],
-        strut_ids=[1, 2, 3, 4], strut_nodes=[[1, 2], [2, 3], [3, 4], [4, 5]],
-        strut_sites=sites, strut_radius_m=0.05)
-    tasks = [cv.TaskData(i, i + 1, "a", r, 1, sites[i], planned_duration_s=40.0)
-             for i, r in enumerate([1, 2, 3, 1])]
-    seq = cv.SequenceData(1, "t4", "greedy", 1, ["a"], tasks, [1, 2, 3])
-    pub_t = client_node.create_publisher(Truss, cv.TOPIC_TRUSS, cv.latched_qos())
-    pub_s = client_node.create_publisher(MissionSequence, cv.TOPIC_SEQUENCE, cv.latched_qos())
-    pub_t.publish(cv.truss_msg(truss))
-    pub_s.publish(cv.sequence_msg(seq))
-    action = ActionClient(client_node, ExecuteAssembly, cv.ACTION_EXECUTE)
-    assert h.spin_until(lambda: action.server_is_ready(), 10.0)
-    send = action.send_goal_async(ExecuteAssembly.Goal(sequence_id=1))
-    assert h.spin_until(send.done, 10.0) and send.result().accepted
-    res = send.result().get_result_async()
-    assert h.spin_until(res.done, 120.0), "mission did not finish"
-    result = res.result().result
+    result = _four_strut_mission(h, "test_client3", 120.0)
     assert result.success, result.message
     assert proxy.refused and "before now" in proxy.refused[0], proxy.refused
     assert "re-plan(s) after a command reached the simulator too late" in result.message
