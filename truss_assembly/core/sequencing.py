@@ -195,10 +195,10 @@ class AcoOptions:
     lower_level_labels: lower-level beam width B (labels kept per SVE-order prefix; 1 =
         the greedy per-SVE rule); lower_level_max_sves: beam only up to this many SVEs.
     stagnation_iterations: stop once this many iterations in a row have not improved the
-        best-so-far (the usual ACO stagnation rule; 0 = always N_max iterations, the
-        paper). The iterations before the stop are the same as without it (same seed,
-        same random stream), so the answer differs only if a later iteration would have
-        improved it.
+        best-so-far (the usual ACO stagnation rule; random restarts stop by it too; 0 =
+        always N_max iterations, the paper). The iterations before the stop are the same
+        as without it (same seed, same random stream), so the answer differs only if a
+        later iteration would have improved it.
     """
 
     ants: int = 15
