@@ -383,19 +383,20 @@ class Coordinator(CellNode):
             return None
         return data if data.get("phase") == "executing" else None
 
-    def _reconcile(self, finishing: set[int] | None = None) -> str:
+    def _reconcile(self) -> str:
         """Stop what the robots do (after a coordinator crash: for the dead coordinator;
         after a late command: for the schedule). Holds every robot not installing at once,
-        lets installing robots finish their strut, then holds them; the struts they
-        finish are added to ``finishing``. Returns "" or why it could not."""
+        lets installing robots finish their strut, then holds them, and waits until the
+        simulator reports the struts they finished installed (so a fresh schedule never
+        commits one of them again). Returns "" or why it could not."""
         end = time.monotonic() + self.startup_timeout_s
         held: set[int] = set()
+        finishing: set[int] = set()
         while time.monotonic() < end:
             states = self.states
             assembling = {r for r, st in states.items() if st.mode == Mode.ASSEMBLING}
-            if finishing is not None:
-                finishing |= {int(states[r].current_strut) for r in assembling
-                              if r not in held and states[r].current_strut > 0}
+            finishing |= {int(states[r].current_strut) for r in assembling
+                          if states[r].current_strut > 0}
             todo = [r for r in self.robot_ids if r not in held and r not in assembling]
             for r in todo:
                 if not self._call_command(cv.hold_command(r)):
@@ -406,11 +407,17 @@ class Coordinator(CellNode):
             time.sleep(0.02)
         else:
             return f"robots {sorted(set(self.robot_ids) - held)} still installing"
-        # wait for states showing every robot held (published at the hold event)
+        # wait for states showing every robot held (published at the hold event) and for
+        # the finished struts on /simulator/installed (another topic: it may come later)
         while time.monotonic() < end:
-            if all(st.mode in (Mode.HOLDING, Mode.IDLE) for st in self.states.values()):
+            with self.lock:
+                missing = finishing - self._installed_set
+            if not missing and all(st.mode in (Mode.HOLDING, Mode.IDLE)
+                                   for st in self.states.values()):
                 return ""
             time.sleep(0.02)
+        if missing:
+            return f"struts {sorted(missing)} not reported installed after the hold"
         return "robots not reported holding after the hold"
 
     def _call_command(self, req) -> bool:
@@ -521,22 +528,14 @@ class Coordinator(CellNode):
             tasks = [self._task(t, truss) for t in seq.tasks if t.strut_id not in skip]
         except (KeyError, ValueError) as exc:
             return self._finish(goal_handle, False, f"sequence does not match truss: {exc}")
-        with self.lock:
-            states = self.states
-            depots = {r: states[r].state[:3].copy() for r in self.robot_ids}
-            start = self.now()
-            already = list(seq.assembled_strut_ids) + [s for s in self.installed
-                                                       if s not in seq.assembled_strut_ids]
         homes = None
         if saved is not None and saved.get("depots"):     # resumed: the original depots
             homes = {int(r): np.asarray(p, float) for r, p in saved["depots"].items()}
-        pre = [_capsule(truss, s) for s in already]
         try:
-            scheduler = CellScheduler(self.options, depots, self._plan_via_service, start,
-                                      self.static_keep_outs, pre, homes=homes)
+            scheduler = self._schedule_from_here(truss, seq.assembled_strut_ids, homes)
         except ValueError as exc:
             return self._finish(goal_handle, False, str(exc))
-        m = _Mission(goal_handle, seq, truss, tasks, scheduler, t_start_s=start,
+        m = _Mission(goal_handle, seq, truss, tasks, scheduler, t_start_s=scheduler.t0_s,
                      queues={r: deque() for r in self.robot_ids},
                      in_flight={r: None for r in self.robot_ids},
                      pre_assembled=pre_assembled,
@@ -547,7 +546,7 @@ class Coordinator(CellNode):
             self.phase = "executing"
         self._save_state(m)
         self.get_logger().info(f"executing sequence {seq.sequence_id}: {len(tasks)} tasks, "
-                               f"robots {self.robot_ids}, from t = {start:.1f} s")
+                               f"robots {self.robot_ids}, from t = {m.t_start_s:.1f} s")
         if lost:
             # resumed after losing robots: retire them again; struts the dead coordinator
             # had committed were stopped by the reconcile, so sequence what is not
@@ -589,11 +588,6 @@ class Coordinator(CellNode):
                 self._save_state(m)
                 self._feedback(m)
                 i += 1
-            if m.late and not m.error:
-                i, why = self._replan_late(m)
-                if why:
-                    m.error = why
-                continue                       # commit the tasks left (or fail below)
             # Wait for the simulator to report every installation (truth), or fail.
             target = {t.strut_id for t in m.tasks}
             end_s = m.scheduler.last_install_end_s + self.completion_grace_s
@@ -608,9 +602,13 @@ class Coordinator(CellNode):
                                f"installed by t = {end_s:.1f} s")
                 self._feedback(m)
                 time.sleep(0.02)
-            if m.late and not m.error:
-                continue                       # a late command while waiting: re-plan
-            break
+            if not m.late or m.error:
+                break
+            # a command was late (while committing or waiting): plan the rest again
+            i, why = self._replan_late(m)
+            if why:
+                m.error = why
+                break
         if m.error:
             self._hold_all(m)
             return self._finish(goal_handle, False, m.error, m)
@@ -618,6 +616,21 @@ class Coordinator(CellNode):
         late = (f"; {len(m.late_replans)} re-plan(s) after a command reached the simulator "
                 "too late" if m.late_replans else "")
         return self._finish(goal_handle, True, f"{len(m.tasks)} struts installed{late}", m)
+
+    def _schedule_from_here(self, truss: cv.TrussData, assembled,
+                            homes: dict | None = None) -> CellScheduler:
+        """A fresh schedule from now: every robot held where its latest state has it, the
+        struts ``assembled`` (in place before the mission) and every strut the simulator
+        reports installed as capsules, ``homes`` the robots' depots (None: where they
+        are). ValueError (CellScheduler's) for robots closer than the separation."""
+        with self.lock:
+            states = self.states
+            held = {r: states[r].state[:3].copy() for r in self.robot_ids}
+            start = self.now()
+            already = list(assembled) + [s for s in self.installed if s not in assembled]
+        return CellScheduler(self.options, held, self._plan_via_service, start,
+                             self.static_keep_outs, [_capsule(truss, s) for s in already],
+                             homes=homes)
 
     def _replan_late(self, m: _Mission) -> tuple[int, str]:
         """A command reached the simulator too late (``m.late``: its departure or install
@@ -643,34 +656,16 @@ class Coordinator(CellNode):
                 if cmd is not None and cmd.future is not None:
                     self.command_client.remove_pending_request(cmd.future)
                 m.in_flight[r] = None           # (a late answer to it is ignored)
-        finishing: set[int] = set()
-        why = self._reconcile(finishing)
+        why = self._reconcile()
         if why:
             return 0, f"{why_late}; stopping the robots: {why}"
-        # the struts the hold let finish count once the simulator reports them
-        end = time.monotonic() + self.startup_timeout_s
-        while True:
-            with self.lock:
-                missing = finishing - self._installed_set
-            if not missing:
-                break
-            if time.monotonic() > end:
-                return 0, f"{why_late}; struts {sorted(missing)} not reported installed"
-            time.sleep(0.02)
-        with self.lock:
-            states = self.states
-            held = {r: states[r].state[:3].copy() for r in self.robot_ids}
-            start = self.now()
+        with self.lock:                           # (the robots hold: nothing installs now)
             installed = set(self._installed_set)
-            already = list(m.pre_assembled) + [s for s in self.installed
-                                               if s not in m.pre_assembled]
         try:
-            scheduler = CellScheduler(self.options, held, self._plan_via_service, start,
-                                      self.static_keep_outs,
-                                      [_capsule(m.truss, s) for s in already],
-                                      homes=m.scheduler.depots)
+            scheduler = self._schedule_from_here(m.truss, m.pre_assembled, m.scheduler.depots)
         except ValueError as exc:
             return 0, f"{why_late}; new schedule: {exc}"
+        start = scheduler.t0_s
         m.scheduler = scheduler
         m.late = ""
         for r in m.lost:                          # retired robots stay retired
