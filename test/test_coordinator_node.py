@@ -344,7 +344,9 @@ class LateDeliveryProxy(Node):
     ``robot_id``'s first transfer (and the coordinator's resends of it), which it holds
     until the simulator's clock has passed that transfer's first impulse -- a command
     reaching the simulator too late, as from a coordinator or a transport slower than
-    the lead time. Records the simulator's refusals of late commands."""
+    the lead time. Records the simulator's refusals of late commands. Spun by its own
+    many-threaded executor (:meth:`start`): a held request blocks one of its threads,
+    never the test harness's."""
 
     def __init__(self, robot_id: int, **kw):
         from rclpy.callback_groups import ReentrantCallbackGroup
@@ -354,7 +356,6 @@ class LateDeliveryProxy(Node):
         self.robot_id = robot_id
         self.now = -math.inf
         self.held_impulse_s: float | None = None
-        self.waiting = []                        # (sim time to wait for, Future)
         self.refused = []                        # the simulator's answers to late commands
         self.client = self.create_client(CommandRobot, cv.SERVICE_COMMAND + "_real",
                                          callback_group=group)
@@ -362,15 +363,25 @@ class LateDeliveryProxy(Node):
                             callback_group=group)
         self.create_subscription(ClockMsg, cv.TOPIC_CLOCK, self.on_clock, cv.clock_qos(),
                                  callback_group=group)
+        self.executor_ = None
+
+    def start(self):
+        from rclpy.executors import MultiThreadedExecutor
+
+        self.executor_ = MultiThreadedExecutor(num_threads=32, context=self.context)
+        self.executor_.add_node(self)
+        threading.Thread(target=self.executor_.spin, daemon=True).start()
+        return self
+
+    def stop(self):
+        self.executor_.shutdown(timeout_sec=2.0)
+        self.destroy_node()
 
     def on_clock(self, msg):
         self.now = msg.clock.sec + 1e-9 * msg.clock.nanosec
-        for item in [w for w in self.waiting if self.now > w[0]]:
-            self.waiting.remove(item)
-            item[1].set_result(True)
 
-    async def forward(self, req, resp):
-        from rclpy.task import Future
+    def forward(self, req, resp):
+        import time
 
         held = False
         if req.command == CommandRobot.Request.COMMAND_TRANSFER and \
@@ -380,10 +391,17 @@ class LateDeliveryProxy(Node):
                 self.held_impulse_s = first
             if first == self.held_impulse_s:         # that transfer: too late on purpose
                 held = True
-                gate = Future()
-                self.waiting.append((first + 2.0, gate))
-                await gate
-        answer = await self.client.call_async(req)
+                end = time.monotonic() + 60.0
+                while self.now <= first + 2.0 and time.monotonic() < end:
+                    time.sleep(0.01)
+        done = threading.Event()
+        fut = self.client.call_async(req)
+        fut.add_done_callback(lambda _f: done.set())
+        if not done.wait(10.0):
+            self.client.remove_pending_request(fut)
+            resp.accepted, resp.message = False, "proxy: no answer from the simulator"
+            return resp
+        answer = fut.result()
         resp.accepted, resp.message = answer.accepted, answer.message
         if held and not answer.accepted:
             self.refused.append(answer.message)
@@ -407,11 +425,14 @@ def test_coordinator_replans_after_a_command_reached_the_simulator_too_late(cell
     over = [Parameter("config_file", value=str(cfg))]
     sim = h.add(SimulatorNode(context=ctx, parameter_overrides=over, cli_args=[
         "--ros-args", "-r", f"{cv.SERVICE_COMMAND}:={cv.SERVICE_COMMAND}_real"]))
-    proxy = h.add(LateDeliveryProxy(2, context=ctx))
+    proxy = LateDeliveryProxy(2, context=ctx).start()   # (its own executor)
     for r in (1, 2, 3):
         h.add(CorePlannerService(r, context=ctx))
     h.add(Coordinator(context=ctx, parameter_overrides=over))
-    result = _four_strut_mission(h, "test_client3", 120.0)
+    try:
+        result = _four_strut_mission(h, "test_client3", 120.0)
+    finally:
+        proxy.stop()
     assert result.success, result.message
     assert proxy.refused and "before now" in proxy.refused[0], proxy.refused
     assert "re-plan(s) after a command reached the simulator too late" in result.message
