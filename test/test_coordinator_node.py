@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -231,6 +232,51 @@ def test_coordinator_rejects_bad_parameter(ros, tmp_path):  # noqa: F811
     with pytest.raises(UserError, match="min_separation_m"):
         Coordinator(context=ros.context,
                     parameter_overrides=[Parameter("config_file", value=str(cfg))])
+
+
+class RefusingSim(Node):
+    """A /simulator/command that refuses every command with a message."""
+
+    def __init__(self, **kw):
+        super().__init__("simulator", **kw)
+        self.create_service(CommandRobot, cv.SERVICE_COMMAND, self.command)
+
+    def command(self, req, resp):
+        resp.accepted, resp.message = False, f"robot {req.robot_id} is docked for service"
+        return resp
+
+
+def test_a_failed_hold_says_whether_the_simulator_refused_it_or_never_answered(cell, tmp_path):
+    """The coordinator's blocking simulator command (mission resume and late re-plans hold
+    every robot with it) tells a refusal, with the simulator's message, from no answer."""
+    h = cell
+    from truss_assembly.nodes.coordinator import Coordinator
+
+    cfg = tmp_path / "cell.yaml"
+    cfg.write_text("/**:\n  ros__parameters:\n    cell: {num_robots: 2}\n"
+                   "coordinator:\n  ros__parameters:\n    coordination:\n"
+                   "      command_timeout_s: 0.2\n")
+    coord = h.add(Coordinator(context=h.context, parameter_overrides=[
+        Parameter("config_file", value=str(cfg))]))
+
+    def call_from_worker(tries):
+        out = []
+        th = threading.Thread(target=lambda: out.append(
+            coord._call_command(cv.hold_command(1), tries=tries)))
+        th.start()
+        assert h.spin_until(lambda: bool(out), 10.0)
+        th.join()
+        return out[0]
+
+    # nobody serves /simulator/command: every try times out
+    t = time.monotonic()
+    why = call_from_worker(2)
+    assert why == "not answered by /simulator/command (2 tries, 0.2 s each)"
+    assert time.monotonic() - t >= 0.4
+    sim = h.add(RefusingSim(context=h.context))
+    assert h.spin_until(coord.command_client.service_is_ready, 10.0)
+    assert call_from_worker(5) == "refused by the simulator: robot 1 is docked for service"
+    h.remove(sim)
 
 
 class CorePlannerService(Node):

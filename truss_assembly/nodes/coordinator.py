@@ -399,8 +399,9 @@ class Coordinator(CellNode):
                           if states[r].current_strut > 0}
             todo = [r for r in self.robot_ids if r not in held and r not in assembling]
             for r in todo:
-                if not self._call_command(cv.hold_command(r)):
-                    return f"robot {r}: hold not accepted"
+                why = self._call_command(cv.hold_command(r))
+                if why:
+                    return f"robot {r}: hold {why}"
                 held.add(r)
             if len(held) == len(self.robot_ids):
                 break
@@ -420,17 +421,24 @@ class Coordinator(CellNode):
             return f"struts {sorted(missing)} not reported installed after the hold"
         return "robots not reported holding after the hold"
 
-    def _call_command(self, req) -> bool:
-        """Blocking simulator command from the worker thread (retried on lost answers)."""
-        for _ in range(5):
+    def _call_command(self, req, tries: int = 5) -> str:
+        """Blocking simulator command from the worker thread, retried when no answer
+        comes within ``command_timeout_s`` (wall). Returns "" when accepted, else why
+        not: the simulator's refusal with its message, or that it never answered -- a
+        mission that ends on it says which, so a user knows whether to look at the
+        simulator's state or at the graph (is it running, is the service reachable)."""
+        for _ in range(tries):
             done = threading.Event()
             fut = self.command_client.call_async(req)
             fut.add_done_callback(lambda _f, done=done: done.set())
             if done.wait(self.command_timeout_s):
                 resp = fut.result()
-                return resp is not None and resp.accepted
+                if resp is None:
+                    return "failed: the service call returned no response"
+                return "" if resp.accepted else f"refused by the simulator: {resp.message}"
             self.command_client.remove_pending_request(fut)
-        return False
+        return (f"not answered by {self.command_client.srv_name} ({tries} tries, "
+                f"{self.command_timeout_s} s each)")
 
     def _mark_installed(self, ids) -> None:
         for s in ids:
