@@ -73,16 +73,18 @@ def main(argv=None) -> int:
     print("\n| per run (s) | median | p95 | max |\n|---|---:|---:|---:|")
     for name, a in (("cell run (planning + scheduling)", plan), ("verification", ver)):
         print(f"| {name} | {np.median(a):.2f} | {np.percentile(a, 95):.2f} | {a.max():.2f} |")
-    mins = [(r.verification.min_clearance_m, r.verification.min_separation_m,
-             r.verification.min_plume_gap_m, r.verification.max_goal_miss_m) for r in results
-            if r.verification is not None]
-    if mins:
-        m = np.array(mins)
-        print("\n| worst over all runs | value |\n|---|---:|")
-        print(f"| min body clearance to a keep-out (m) | {np.min(m[:, 0]):.3f} |")
-        print(f"| min robot separation (m, required 2.0) | {np.min(m[:, 1]):.3f} |")
-        print(f"| min plume gap (m) | {np.min(m[:, 2]):.3f} |")
-        print(f"| max goal miss, truth vs commanded (m) | {np.max(m[:, 3]):.2e} |")
+    checked = [r for r in results if r.verification is not None]
+    if checked:
+        m = np.array([(r.verification.min_clearance_m, r.verification.min_separation_m,
+                       r.verification.min_plume_gap_m, -r.verification.max_goal_miss_m)
+                      for r in checked])
+        worst = [checked[int(i)].seed for i in m.argmin(axis=0)]
+        print("\n| worst over all runs | value | seed |\n|---|---:|---:|")
+        print(f"| min body clearance to a keep-out (m) | {m[:, 0].min():.3f} | {worst[0]} |")
+        print(f"| min robot separation (m, required 2.0) | {m[:, 1].min():.3f} | {worst[1]} |")
+        # (a gap down to -tol_m is within the verifier's tolerance, not a violation)
+        print(f"| min plume gap (m) | {m[:, 2].min():.2e} | {worst[2]} |")
+        print(f"| max goal miss, truth vs commanded (m) | {-m[:, 3].min():.2e} | {worst[3]} |")
     if bad_runs:
         print("\nRuns with violations (seed: first violations):\n")
         for r in bad_runs:
