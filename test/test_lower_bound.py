@@ -122,3 +122,77 @@ def test_direct_highs_matches_linprog(seed):
     np.testing.assert_allclose(A_eq @ direct.x, b_eq, atol=1e-7)
     infeasible = solve_lp(np.ones(2), A_eq=np.ones((1, 2)), b_eq=[-1.0])
     assert not infeasible.ok
+
+
+def _in_a_new_thread(fn):
+    """fn() in a thread of its own (a fresh thread-local HiGHS instance); its result."""
+    import threading
+
+    out = []
+    th = threading.Thread(target=lambda: out.append(fn()))
+    th.start()
+    th.join()
+    return out[0]
+
+
+def test_lp_time_limit_holds_per_lp_not_for_all_lps_of_a_thread():
+    """HiGHS adds the time of every run of an instance into one clock; solve_lp reuses a
+    thread's instance, so each LP's time_limit must count from where that clock stands.
+    Before the fix every LP failed once the thread's LPs had taken time_limit in all."""
+    from truss_assembly.core import lower_bound as lbm
+
+    rng = np.random.default_rng(0)
+    n, m = 120, 80
+    A_eq = rng.random((m, n))
+    b_eq = A_eq @ rng.random(n)
+    c = rng.random(n)
+    limit = 0.02
+
+    def many():
+        oks, i = [], 0
+        # until this thread's LPs have taken 5x the per-LP limit in all (bounded)
+        while i < 20_000 and (i == 0 or lbm._SOLVERS.highs.getRunTime() < 5 * limit):
+            oks.append(lbm.solve_lp(c, A_eq=A_eq, b_eq=b_eq, time_limit=limit).ok)
+            i += 1
+        return oks, lbm._SOLVERS.highs.getRunTime()
+
+    oks, clock = _in_a_new_thread(many)
+    assert clock >= 5 * limit
+    assert all(oks), f"{oks.count(False)} of {len(oks)} LPs failed"
+    # the limit still stops an LP that needs longer than it
+    big = np.random.default_rng(1).random((400, 900))
+    slow = _in_a_new_thread(lambda: lbm.solve_lp(np.ones(900), A_eq=big,
+                                                 b_eq=big @ np.ones(900), time_limit=1e-3))
+    assert not slow.ok
+
+
+def test_a_long_lived_planner_refines_as_well_as_a_fresh_one():
+    """The same request planned in a fresh thread and again after that thread's LPs have
+    taken longer than the request's time budget: the same refined plan (a planner node
+    serves requests for hours on the same threads)."""
+    from truss_assembly.core import lower_bound as lbm
+
+    o = PlannerOptions(dt_s=1.0, t_max_s=300.0, time_budget_s=0.3)
+    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 10.0)])
+    start = np.array([0.0, -30.0, 0.0, 0.0, 0.0, 0.0])
+    goal = np.array([0.0, 30.0, 0.0, 0.0, 0.0, 0.0])
+    rng = np.random.default_rng(0)
+    A_eq = rng.random((80, 120))
+    b_eq = A_eq @ rng.random(120)
+
+    def twice():
+        planner = Planner(o, ORBIT)
+        first = planner.plan(start, goal, 0.0, keepouts=ko, rng=np.random.default_rng(3))
+        for _ in range(20_000):
+            if lbm._SOLVERS.highs.getRunTime() > 2 * o.time_budget_s:
+                break
+            lbm.solve_lp(rng.random(120), A_eq=A_eq, b_eq=b_eq)
+        again = planner.plan(start, goal, 0.0, keepouts=ko, rng=np.random.default_rng(3))
+        return first, again
+
+    first, again = _in_a_new_thread(twice)
+    assert first.success and again.success
+    assert first.refine_steps > 0 and first.delta_v < first.unrefined_delta_v
+    assert again.refine_steps == first.refine_steps
+    np.testing.assert_allclose(again.delta_v, first.delta_v, rtol=1e-12)
+    np.testing.assert_allclose(again.impulse_dvs, first.impulse_dvs, atol=1e-12)

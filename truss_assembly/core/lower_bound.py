@@ -112,7 +112,13 @@ def _solver(dual_simplex: bool, time_limit: float):
     else:
         h.clearModel()
     h.setOptionValue("solver", "simplex" if dual_simplex else "choose")
-    h.setOptionValue("time_limit", float(max(time_limit, 1e-3))
+    # HiGHS compares time_limit with the instance's run clock, which adds up the time of
+    # every run() since the instance was made (clearModel does not reset it; scipy's
+    # binding has no zeroAllClocks): the limit of this LP is therefore set past the clock
+    # as it stands. (Before: once a thread's LPs had taken time_limit in all -- about 1 s
+    # of them in a Monte Carlo process, or a planner node's time budget -- every LP
+    # stopped at once, and refinements silently stopped improving plans.)
+    h.setOptionValue("time_limit", h.getRunTime() + float(max(time_limit, 1e-3))
                      if math.isfinite(time_limit) else math.inf)
     return h
 
