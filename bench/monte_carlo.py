@@ -73,6 +73,14 @@ def main(argv=None) -> int:
     print("\n| per run (s) | median | p95 | max |\n|---|---:|---:|---:|")
     for name, a in (("cell run (planning + scheduling)", plan), ("verification", ver)):
         print(f"| {name} | {np.median(a):.2f} | {np.percentile(a, 95):.2f} | {a.max():.2f} |")
+    # Delta V per transfer (sum |dv|_1, m/s): the plans' quality, to compare code versions
+    per = np.array([r.delta_v_mps / r.n_transfers for r in results if r.n_transfers])
+    if len(per):
+        total = sum(r.delta_v_mps for r in results)
+        n_tr = sum(r.n_transfers for r in results)
+        print(f"\nDelta V (sum |dv|_1) over all {n_tr} transfers: {total:.2f} m/s, "
+              f"{total / n_tr:.4f} m/s per transfer; per run's mean transfer: median "
+              f"{np.median(per):.4f}, p95 {np.percentile(per, 95):.4f} m/s.")
     checked = [r for r in results if r.verification is not None]
     if checked:
         m = np.array([(r.verification.min_clearance_m, r.verification.min_separation_m,

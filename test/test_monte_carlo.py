@@ -34,6 +34,17 @@ def test_monte_carlo_run_has_no_violations(seed):
     assert res.violations == [], res.verification.summary()
     # a failed mission is not unsafe, but the small cases must all complete
     assert res.success, res.message
+    assert res.delta_v_mps > 0.0 if res.n_transfers else res.delta_v_mps == 0.0
+
+
+def test_a_case_run_again_in_the_same_process_gives_the_same_mission():
+    """Seeded runs depend on nothing a process keeps between them (the 4,000-run bench
+    once differed between two runs in one process: HiGHS time limits added up)."""
+    first = [run_case(s, SMALL) for s in SEEDS[:3]]
+    again = [run_case(s, SMALL) for s in SEEDS[:3]]
+    for a, b in zip(first, again):
+        assert (a.n_transfers, a.verification.n_burns) == (b.n_transfers, b.verification.n_burns)
+        assert a.delta_v_mps == b.delta_v_mps and a.makespan_s == b.makespan_s
 
 
 # Every violation the 200-run bench found (bench/monte_carlo.py, seeds 0-199) before the

@@ -107,7 +107,8 @@ class Case:
 @dataclass
 class CaseResult:
     """Outcome of :func:`run_case`: mission success/message, the verification, timing (s)
-    and the mission's figures (struts assembled, min separation m, makespan s)."""
+    and the mission's figures (struts assembled, min separation m, makespan s, Delta V =
+    sum |dv|_1 over every committed transfer's burns, m/s)."""
 
     seed: int
     n_robots: int
@@ -121,6 +122,7 @@ class CaseResult:
     verify_wall_s: float
     makespan_s: float = math.nan
     n_transfers: int = 0
+    delta_v_mps: float = 0.0
     decisions: list = field(default_factory=list)
 
     @property
@@ -265,4 +267,6 @@ def run_case(seed: int, options: MonteCarloOptions | None = None,
                       struts_assembled=mission.struts_assembled, verification=ver,
                       plan_wall_s=plan_wall, verify_wall_s=verify_wall,
                       makespan_s=mission.makespan_s, n_transfers=len(plans),
+                      delta_v_mps=float(sum(np.abs(dv).sum() for p in plans
+                                            for _, dv in p.impulses)),
                       decisions=[d for r in sched.records for d in r.decisions])
