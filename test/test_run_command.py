@@ -143,9 +143,13 @@ def test_ctrl_c_or_sigterm_stops_a_run_and_every_node(tmp_path, sig):
     out = tmp_path / "run"
     env = dict(os.environ)
     env.pop("ROS_DOMAIN_ID", None)                  # the run picks an isolated one
+    # SIGINT as a terminal gives it: a test run started in the background of a
+    # non-interactive shell inherits SIGINT ignored, and Python then keeps it ignored
+    # (the run went on to the end: seen in a local `.ci/run &`)
     proc = subprocess.Popen([sys.executable, "-m", "truss_assembly.cli", "run", "--out",
                              str(out), "--no-report", "--timeout", "200"], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     seen = []
     try:
         for line in proc.stdout:                    # until a strut is in
