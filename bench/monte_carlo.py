@@ -70,9 +70,10 @@ def main(argv=None) -> int:
         print(f"| {k} | {kinds.get(k, 0)} |")
     plan = np.array([r.plan_wall_s for r in results])
     ver = np.array([r.verify_wall_s for r in results])
-    print("\n| per run (s) | median | p95 | max |\n|---|---:|---:|---:|")
+    print("\n| per run (s) | median | p95 | max | seed of the max |\n|---|---:|---:|---:|---:|")
     for name, a in (("cell run (planning + scheduling)", plan), ("verification", ver)):
-        print(f"| {name} | {np.median(a):.2f} | {np.percentile(a, 95):.2f} | {a.max():.2f} |")
+        print(f"| {name} | {np.median(a):.2f} | {np.percentile(a, 95):.2f} | {a.max():.2f} | "
+              f"{results[int(a.argmax())].seed} |")
     # Delta V per transfer (sum |dv|_1, m/s): the plans' quality, to compare code versions
     per = np.array([r.delta_v_mps / r.n_transfers for r in results if r.n_transfers])
     if len(per):
