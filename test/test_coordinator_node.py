@@ -485,3 +485,20 @@ def test_coordinator_replans_after_a_command_reached_the_simulator_too_late(cell
     assert result.struts_assembled == result.struts_total == 4
     assert sim.installed == [1, 2, 3, 4]                  # each once, in sequence order
     assert result.min_separation_m >= 2.0
+
+
+def test_status_separation_is_the_holding_robots_distance_before_the_schedule_starts():
+    """A status published at or before the mission's start time reports the distance of
+    the robots where the schedule starts them (it was inf then: an 'executing' status with
+    no separation, seen in a CI run), and later ones the minimum so far."""
+    from truss_assembly.core.coordination import CellScheduler, CoordinationOptions
+    from truss_assembly.nodes.coordinator import Coordinator, _Mission
+
+    sched = CellScheduler(CoordinationOptions(), DEPOTS, plan_fn=None, t0_s=16.0)
+    m = _Mission(goal_handle=None, sequence=None, truss=None, tasks=[], scheduler=sched)
+    gap = float(np.linalg.norm(np.subtract(DEPOTS[1], DEPOTS[2])))
+    for now in (10.0, 16.0, 16.0, 40.0):
+        assert Coordinator._separation_so_far(None, m, now) == pytest.approx(gap)
+    one = CellScheduler(CoordinationOptions(), {1: DEPOTS[1]}, plan_fn=None, t0_s=16.0)
+    m1 = _Mission(goal_handle=None, sequence=None, truss=None, tasks=[], scheduler=one)
+    assert Coordinator._separation_so_far(None, m1, 20.0) == math.inf     # no pair

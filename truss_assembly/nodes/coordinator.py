@@ -1064,16 +1064,20 @@ class Coordinator(CellNode):
 
     def _separation_so_far(self, m: _Mission, now: float) -> float:
         """m, smallest robot distance of the committed schedule up to ``now``: computed
-        over the time since the last call only (the past of a schedule never changes)."""
+        over the time since the last call only (the past of a schedule never changes).
+        Until the schedule's start time the robots hold where it starts them, so a status
+        published at or before it reports their distance there (was inf: nothing computed
+        while now <= start; with one robot it stays inf, there is no pair)."""
         s = m.scheduler
         t_from = max(m.sep_t_s, s.t0_s)
         best = m.sep_min_m
-        if now > t_from:
+        t_to = max(now, s.t0_s)
+        if t_to > t_from or not math.isfinite(best):
             ids = sorted(s.tracks)
             for i, a in enumerate(ids):
                 for b in ids[i + 1:]:
-                    best = min(best, min_separation(s.tracks[a], s.tracks[b], t_from, now)[0])
-            m.sep_t_s, m.sep_min_m = now, best
+                    best = min(best, min_separation(s.tracks[a], s.tracks[b], t_from, t_to)[0])
+            m.sep_t_s, m.sep_min_m = t_to, best
         return best
 
     def _abort(self, m: _Mission, goal_handle, why: str):
