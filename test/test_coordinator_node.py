@@ -427,8 +427,6 @@ class LateDeliveryProxy(Node):
         self.now = msg.clock.sec + 1e-9 * msg.clock.nanosec
 
     def forward(self, req, resp):
-        import time
-
         held = False
         if req.command == CommandRobot.Request.COMMAND_TRANSFER and \
                 req.robot_id == self.robot_id:

@@ -1142,15 +1142,17 @@ class CellScheduler:
         self.last_install_end_s = last
 
     # -- whole-schedule measures ---------------------------------------------------------
-    def min_separation_all(self, t_to: float = math.inf
+    def min_separation_all(self, t_to: float = math.inf, t_from: float | None = None
                            ) -> tuple[float, tuple[int, int], float]:
-        """Smallest inter-robot distance over the committed schedule up to ``t_to`` (s):
-        ``(distance_m, (robot_a, robot_b), time_s)``."""
+        """Smallest inter-robot distance over the committed schedule from ``t_from``
+        (default its start) up to ``t_to`` (s): ``(distance_m, (robot_a, robot_b),
+        time_s)``; inf with fewer than two robots."""
         best = (math.inf, (0, 0), math.nan)
+        t_from = self.t0_s if t_from is None else t_from
         ids = sorted(self.tracks)
         for i, a in enumerate(ids):
             for b in ids[i + 1:]:
-                d, t = min_separation(self.tracks[a], self.tracks[b], self.t0_s, t_to)
+                d, t = min_separation(self.tracks[a], self.tracks[b], t_from, t_to)
                 if d < best[0]:
                     best = (d, (a, b), t)
         return best

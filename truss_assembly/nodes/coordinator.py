@@ -111,7 +111,6 @@ from truss_assembly.core.coordination import (
     TaskRecord,
     TransferPlan,
     TransferRequest,
-    min_separation,
     sphere_keep_outs,
 )
 from truss_assembly.core.errors import UserError
@@ -1073,10 +1072,7 @@ class Coordinator(CellNode):
         best = m.sep_min_m
         t_to = max(now, s.t0_s)
         if t_to > t_from or not math.isfinite(best):
-            ids = sorted(s.tracks)
-            for i, a in enumerate(ids):
-                for b in ids[i + 1:]:
-                    best = min(best, min_separation(s.tracks[a], s.tracks[b], t_from, t_to)[0])
+            best = min(best, s.min_separation_all(t_to, t_from)[0])
             m.sep_t_s, m.sep_min_m = t_to, best
         return best
 
