@@ -49,3 +49,33 @@ def test_freed_temporaries_are_reused_without_page_faults():
 def test_environment_variable_leaves_the_allocator_alone():
     skipped = _probe("tuned", {"TRUSS_ASSEMBLY_MALLOC": "default"})
     assert not skipped["applied"] and skipped["faults"] > 500, skipped
+
+
+_EPYC = """processor\t: 0
+vendor_id\t: AuthenticAMD
+cpu family\t: 26
+model\t\t: 2
+model name\t: AMD EPYC
+stepping\t: 1
+
+processor\t: 1
+cpu family\t: 99
+model name\t: AMD EPYC
+"""
+
+
+def test_cpu_name_adds_family_model_stepping_to_a_generic_model_name():
+    from truss_assembly.machine import cpu_name
+    assert cpu_name(_EPYC) == "AMD EPYC (family 26 model 2 stepping 1)"
+
+
+def test_cpu_name_keeps_a_full_model_name_as_it_is():
+    from truss_assembly.machine import cpu_name
+    text = ("processor\t: 0\ncpu family\t: 6\nmodel\t\t: 85\n"
+            "model name\t: Intel(R) Xeon(R) Platinum 8259CL CPU @ 2.50GHz\n")
+    assert cpu_name(text) == "Intel(R) Xeon(R) Platinum 8259CL CPU @ 2.50GHz"
+
+
+def test_cpu_name_without_cpuinfo_falls_back_to_platform():
+    from truss_assembly.machine import cpu_name
+    assert cpu_name("") and cpu_name("") != "AMD EPYC"

@@ -6,15 +6,36 @@ import platform
 from pathlib import Path
 
 
-def cpu_name() -> str:
-    """The CPU model from /proc/cpuinfo, else what :mod:`platform` knows."""
+def cpu_name(cpuinfo: str | None = None) -> str:
+    """The CPU model from /proc/cpuinfo (or the text ``cpuinfo``), else what
+    :mod:`platform` knows.
+
+    Under a hypervisor the model name is often generic ("AMD EPYC", "Intel(R) Xeon(R)
+    Processor"), so hosts of different generations print the same name: the CPU family,
+    model and stepping are appended then (e.g. ``AMD EPYC (family 26 model 2 stepping
+    1)``, a Zen 5 part), which tell benchmark machine kinds apart."""
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
+        text = Path("/proc/cpuinfo").read_text() if cpuinfo is None else cpuinfo
     except OSError:
-        pass
-    return platform.processor() or platform.machine() or "unknown CPU"
+        text = ""
+    fields: dict[str, str] = {}
+    for line in text.splitlines():
+        key, sep, value = line.partition(":")
+        key = key.strip()
+        if not sep:
+            if fields:                      # (a blank line ends the first processor)
+                break
+            continue
+        fields.setdefault(key, value.strip())
+    name = fields.get("model name")
+    if not name:
+        return platform.processor() or platform.machine() or "unknown CPU"
+    if any(ch.isdigit() for ch in name):    # a full model name already says which part
+        return name
+    ids = [(label, fields[key]) for key, label in (("cpu family", "family"),
+                                                   ("model", "model"),
+                                                   ("stepping", "stepping")) if key in fields]
+    return f"{name} ({' '.join(f'{k} {v}' for k, v in ids)})" if ids else name
 
 
 #: glibc mallopt parameters (malloc.h)
