@@ -39,6 +39,12 @@ _MEM = np.random.default_rng(1).random(8_000_000)       # 64 MB
 _SMALL = _L2[:8]
 
 
+def _share(ok: np.ndarray) -> str:
+    """'99.9 % (3,291 of 3,294)': the share and the counts (a rounded 100.0 % can hide a
+    miss)."""
+    return f"{100 * np.mean(ok):.1f} % ({int(ok.sum()):,} of {len(ok):,})"
+
+
 def probes() -> dict:
     """Wall times (s) of the four reference workloads."""
     out = {}
@@ -85,8 +91,9 @@ def main(argv=None) -> int:
     print(f"Machine: {cpu_name()}, {os.cpu_count()} cores; {len(stamps)} pairs of rows in "
           f"{stamps[-1] / 60:.1f} min\n")
     print("| dt (s) | paper time (s) | row median (s) | ratio (median) | rows >= 100x | "
-          "medians of 7 >= 100x | lowest / highest median of 7 | 2-minute medians |")
-    print("|---|---|---|---|---|---|---|---|")
+          "medians of 7 >= 100x | lowest / highest median of 7 | 2-minute medians | "
+          "slowest row |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for dt in DTS:
         v = np.array(rows[dt])
         paper = PAPER_T7[dt][2]
@@ -96,9 +103,9 @@ def main(argv=None) -> int:
                 for s in range(0, int(stamps[-1]) + 1, 120)
                 if np.any((stamps >= s) & (stamps < s + 120))]
         print(f"| {dt} | {paper} | {np.median(v):.3f} | {paper / np.median(v):.0f}x | "
-              f"{100 * np.mean(paper / v >= 100):.1f} % | {100 * np.mean(paper / m7 >= 100):.1f} "
-              f"% of {len(m7)} | {paper / m7.max():.0f}x / {paper / m7.min():.0f}x | "
-              f"{min(mins):.0f}-{max(mins):.0f}x |")
+              f"{_share(paper / v >= 100)} | {_share(paper / m7 >= 100)} | "
+              f"{paper / m7.max():.0f}x / {paper / m7.min():.0f}x | "
+              f"{min(mins):.0f}-{max(mins):.0f}x | {paper / v.max():.0f}x |")
     # what the rows follow: correlation of log times over 10-pair medians
     n10 = len(stamps) // 10 * 10
     if n10 >= 30:
