@@ -77,5 +77,9 @@ def test_cpu_name_keeps_a_full_model_name_as_it_is():
 
 
 def test_cpu_name_without_cpuinfo_falls_back_to_platform():
+    import platform
+
     from truss_assembly.machine import cpu_name
-    assert cpu_name("") and cpu_name("") != "AMD EPYC"
+    expected = platform.processor() or platform.machine() or "unknown CPU"
+    assert cpu_name("") == expected
+    assert cpu_name("processor\t: 0\ncpu family\t: 26\n") == expected   # no model name
