@@ -221,6 +221,56 @@ def test_coordinator_executes_sequence_with_feedback_and_status(cell, tmp_path):
     assert all(math.isfinite(s.min_separation_m) for s in statuses if s.phase == "executing")
 
 
+def test_destroying_the_coordinator_under_a_running_mission_stops_it_quietly(cell, tmp_path,
+                                                                          monkeypatch):
+    """Shutdown (the node destroyed, as after Ctrl-C) while a mission runs: its thread
+    stops within the second destroy_node gives it, without an exception (it used to die
+    on the destroyed feedback publisher, then again publishing a failure status -- an
+    unhandled thread exception), and the state file still records the mission as
+    executing, so a coordinator started again resumes it instead of seeing it failed."""
+    import json
+
+    h = cell
+    from truss_assembly.nodes.coordinator import Coordinator
+
+    state = tmp_path / "coordinator_state.json"
+    cfg = tmp_path / "cell.yaml"
+    cfg.write_text("/**:\n  ros__parameters:\n    use_sim_time: true\n"
+                   "    cell: {num_robots: 2}\n"
+                   "coordinator:\n  ros__parameters:\n    coordination:\n"
+                   "      min_separation_m: 3.0\n      lead_time_s: 200.0\n"
+                   f"      dispatch_margin_s: 60.0\n      state_file: {state}\n")
+    errors = []
+    monkeypatch.setattr(threading, "excepthook", errors.append)
+    ctx = h.context
+    h.add(KinematicSim(context=ctx))
+    for r in DEPOTS:
+        h.add(StraightPlanner(r, context=ctx))
+    coord = h.add(Coordinator(context=ctx, parameter_overrides=[
+        Parameter("config_file", value=str(cfg))]))
+    client_node = h.node("test_client_shutdown")
+    truss, seq = _truss_and_sequence()
+    pub_t = client_node.create_publisher(Truss, cv.TOPIC_TRUSS, cv.latched_qos())
+    pub_s = client_node.create_publisher(MissionSequence, cv.TOPIC_SEQUENCE, cv.latched_qos())
+    pub_t.publish(cv.truss_msg(truss))
+    pub_s.publish(cv.sequence_msg(seq))
+    feedback = []
+    action = ActionClient(client_node, ExecuteAssembly, cv.ACTION_EXECUTE)
+    assert h.spin_until(lambda: action.server_is_ready(), 10.0)
+    send = action.send_goal_async(ExecuteAssembly.Goal(sequence_id=0),
+                                  feedback_callback=lambda f: feedback.append(f.feedback))
+    assert h.spin_until(send.done, 10.0) and send.result().accepted
+    assert h.spin_until(lambda: feedback, 20.0), "no feedback: the mission did not start"
+    thread = coord._mission_thread
+    assert thread is not None and thread.is_alive()
+    h.remove(coord)                                   # destroy_node under the mission
+    thread.join(timeout=2.0)
+    assert not thread.is_alive(), "the mission thread went on after destroy_node"
+    assert errors == [], [str(e.exc_value) for e in errors]
+    saved = json.loads(state.read_text())
+    assert saved["phase"] == "executing" and saved["sequence_id"] == 1
+
+
 def test_coordinator_rejects_bad_parameter(ros, tmp_path):  # noqa: F811
     from truss_assembly.core.errors import UserError
     from truss_assembly.nodes.coordinator import Coordinator
@@ -390,18 +440,27 @@ class LateDeliveryProxy(Node):
     ``robot_id``'s first transfer (and the coordinator's resends of it), which it holds
     until the simulator's clock has passed that transfer's first impulse -- a command
     reaching the simulator too late, as from a coordinator or a transport slower than
-    the lead time. Records the simulator's refusals of late commands. Spun by its own
-    many-threaded executor (:meth:`start`): a held request blocks one of its threads,
-    never the test harness's."""
+    the lead time. Records the simulator's refusals of late commands.
+
+    Spun by its own single-threaded executor (:meth:`start`), never the test harness's;
+    the service callback is a coroutine, so a held request (the coordinator resends it
+    every ``command_timeout_s``: dozens of them) waits on a future completed by the clock
+    callback and occupies no thread. (It used to block one thread of a 32-thread
+    executor each; that executor's threads then took the GIL so often that the in-process
+    simulator's clock ran at ~5-20x instead of 100x and the mission timed out -- on the
+    quicker host of 2026-12-24 in every run.)"""
 
     def __init__(self, robot_id: int, **kw):
         from rclpy.callback_groups import ReentrantCallbackGroup
 
         super().__init__("late_delivery_proxy", **kw)
+        # (reentrant: a mutually exclusive group stays taken while a coroutine callback
+        # awaits, so the clock and the simulator's answers could not come in)
         group = ReentrantCallbackGroup()
         self.robot_id = robot_id
         self.now = -math.inf
         self.held_impulse_s: float | None = None
+        self.waiting = []                        # (release time, future) of held requests
         self.refused = []                        # the simulator's answers to late commands
         self.client = self.create_client(CommandRobot, cv.SERVICE_COMMAND + "_real",
                                          callback_group=group)
@@ -412,9 +471,9 @@ class LateDeliveryProxy(Node):
         self.executor_ = None
 
     def start(self):
-        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.executors import SingleThreadedExecutor
 
-        self.executor_ = MultiThreadedExecutor(num_threads=32, context=self.context)
+        self.executor_ = SingleThreadedExecutor(context=self.context)
         self.executor_.add_node(self)
         threading.Thread(target=self.executor_.spin, daemon=True).start()
         return self
@@ -425,8 +484,14 @@ class LateDeliveryProxy(Node):
 
     def on_clock(self, msg):
         self.now = msg.clock.sec + 1e-9 * msg.clock.nanosec
+        due = [f for t, f in self.waiting if self.now > t]
+        self.waiting = [(t, f) for t, f in self.waiting if self.now <= t]
+        for f in due:
+            f.set_result(True)
 
-    def forward(self, req, resp):
+    async def forward(self, req, resp):
+        from rclpy.task import Future
+
         held = False
         if req.command == CommandRobot.Request.COMMAND_TRANSFER and \
                 req.robot_id == self.robot_id:
@@ -435,17 +500,11 @@ class LateDeliveryProxy(Node):
                 self.held_impulse_s = first
             if first == self.held_impulse_s:         # that transfer: too late on purpose
                 held = True
-                end = time.monotonic() + 60.0
-                while self.now <= first + 2.0 and time.monotonic() < end:
-                    time.sleep(0.01)
-        done = threading.Event()
-        fut = self.client.call_async(req)
-        fut.add_done_callback(lambda _f: done.set())
-        if not done.wait(10.0):
-            self.client.remove_pending_request(fut)
-            resp.accepted, resp.message = False, "proxy: no answer from the simulator"
-            return resp
-        answer = fut.result()
+                if self.now <= first + 2.0:
+                    release = Future(executor=self.executor_)
+                    self.waiting.append((first + 2.0, release))
+                    await release
+        answer = await self.client.call_async(req)
         resp.accepted, resp.message = answer.accepted, answer.message
         if held and not answer.accepted:
             self.refused.append(answer.message)

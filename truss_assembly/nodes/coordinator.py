@@ -140,6 +140,12 @@ _OPTION_CHECKS = {
 }
 
 
+class _NodeClosing(Exception):
+    """The coordinator node is being destroyed (shutdown) under a running mission: the
+    mission thread stops where it is, publishing and writing nothing more -- the state
+    file keeps the mission as executing, so a coordinator started again resumes it."""
+
+
 class _KeepsOutlasting(RuntimeError):
     """Planning kept outlasting the lead time (:meth:`Coordinator._ahead_of_time`)."""
 
@@ -184,6 +190,8 @@ class Coordinator(CellNode):
     """The cell's coordinator (see module docstring)."""
 
     def __init__(self, **kwargs):
+        self._closing = False                    # destroy_node: the mission thread stops
+        self._mission_thread: threading.Thread | None = None
         super().__init__("coordinator", **kwargs)
         self.num_robots = self.param("cell.num_robots", 3, "robots in the cell",
                                      check=at_least(1), read_only=True)
@@ -404,7 +412,7 @@ class Coordinator(CellNode):
                 held.add(r)
             if len(held) == len(self.robot_ids):
                 break
-            time.sleep(0.02)
+            self._pause(0.02)
         else:
             return f"robots {sorted(set(self.robot_ids) - held)} still installing"
         # wait for states showing every robot held (published at the hold event) and for
@@ -415,7 +423,7 @@ class Coordinator(CellNode):
             if not missing and all(st.mode in (Mode.HOLDING, Mode.IDLE)
                                    for st in self.states.values()):
                 return ""
-            time.sleep(0.02)
+            self._pause(0.02)
         if missing:
             return f"struts {sorted(missing)} not reported installed after the hold"
         return "robots not reported holding after the hold"
@@ -430,7 +438,7 @@ class Coordinator(CellNode):
             done = threading.Event()
             fut = self.command_client.call_async(req)
             fut.add_done_callback(lambda _f, done=done: done.set())
-            if done.wait(self.command_timeout_s):
+            if self._wait(done, self.command_timeout_s):
                 resp = fut.result()
                 if resp is None:
                     return "failed: the service call returned no response"
@@ -464,14 +472,52 @@ class Coordinator(CellNode):
         def worker():
             try:
                 result = self._run_mission(goal_handle)
+            except _NodeClosing:
+                return
             except Exception as exc:  # noqa: BLE001 - report, never kill the node
+                if self._closing:
+                    # (a publisher or client destroyed under the thread before it saw
+                    # the flag: the same shutdown, not a mission failure)
+                    return
                 self.get_logger().error(f"mission failed: {exc!r}")
                 result = self._finish(goal_handle, False, f"internal error: {exc!r}")
             future.set_result(result)
             self._wake.trigger()
 
-        threading.Thread(target=worker, name="mission", daemon=True).start()
+        self._mission_thread = threading.Thread(target=worker, name="mission", daemon=True)
+        self._mission_thread.start()
         return await future
+
+    def destroy_node(self) -> None:
+        """Destroy the node; a running mission's thread is told to stop first and given
+        a second to do so (it stops at its next pause or feedback, at once unless it is
+        waiting on a planner or the simulator). A stopped mission publishes no result and
+        keeps its state file as executing: a coordinator started again resumes it."""
+        self._closing = True
+        t = self._mission_thread
+        if t is not None and t is not threading.current_thread():
+            t.join(timeout=1.0)
+        super().destroy_node()
+
+    def _pause(self, seconds: float) -> None:
+        """Sleep in the mission thread; raises _NodeClosing once the node is closing."""
+        time.sleep(seconds)
+        if self._closing:
+            raise _NodeClosing()
+
+    def _wait(self, event: threading.Event, timeout_s: float) -> bool:
+        """``event.wait(timeout_s)`` in the mission thread (an answer from a planner,
+        the sequencer or the simulator), in slices of 0.05 s: raises _NodeClosing once
+        the node is closing, whose executor completes no more futures."""
+        end = time.monotonic() + timeout_s
+        while True:
+            left = end - time.monotonic()
+            if event.wait(min(max(left, 0.0), 0.05)):
+                return True
+            if self._closing:
+                raise _NodeClosing()
+            if left <= 0.0:
+                return False
 
     def _wait_ready(self, seq_id: int, resuming: bool = False, lost=()
                     ) -> tuple[str, cv.SequenceData | None]:
@@ -501,7 +547,7 @@ class Coordinator(CellNode):
                 if unknown:
                     return f"sequence assigns tasks to unknown robots {unknown}", None
                 return "", seq
-            time.sleep(0.01)
+            self._pause(0.01)
         return f"not ready after {self.startup_timeout_s} s: waiting for {missing}", None
 
     def _run_mission(self, goal_handle) -> ExecuteAssembly.Result:
@@ -608,7 +654,7 @@ class Coordinator(CellNode):
                     m.error = (f"struts {sorted(target - self._installed_set)} not reported "
                                f"installed by t = {end_s:.1f} s")
                 self._feedback(m)
-                time.sleep(0.02)
+                self._pause(0.02)
             if not m.late or m.error:
                 break
             # a command was late (while committing or waiting): plan the rest again
@@ -732,7 +778,7 @@ class Coordinator(CellNode):
         ready = threading.Event()
         future = self.replan_client.call_async(req)
         future.add_done_callback(lambda _f: ready.set())
-        if not ready.wait(self.replan_timeout_s):
+        if not self._wait(ready, self.replan_timeout_s):
             self.replan_client.remove_pending_request(future)
             return f"{why}: no replan within {self.replan_timeout_s} s"
         res = future.result()
@@ -853,7 +899,7 @@ class Coordinator(CellNode):
         t0 = time.perf_counter()
         future = client.call_async(cv.plan_request(data))
         future.add_done_callback(lambda _f: done.set())
-        if not done.wait(self.plan_timeout_s):
+        if not self._wait(done, self.plan_timeout_s):
             client.remove_pending_request(future)
             self.get_logger().warning(f"plan request to robot {pid}'s planner (task "
                                       f"{req.task_index}): no answer within "
@@ -1012,6 +1058,8 @@ class Coordinator(CellNode):
         return (recs[-1] if recs else None), "waiting"
 
     def _feedback(self, m: _Mission, phase: str | None = None) -> None:
+        if self._closing:
+            raise _NodeClosing()
         now = self.now()
         rec, active = self._active(m, now)
         phase = phase or active
