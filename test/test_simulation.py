@@ -111,6 +111,38 @@ def test_hold_aborts_transfer_and_counts_stop_burn():
     np.testing.assert_array_equal(sim.state(1)[:3], pos)
 
 
+def test_hold_lets_an_installation_in_progress_finish_and_cancels_what_follows():
+    """A hold while a robot installs (e.g. sent on a state a few ms old, as a coordinator
+    stopping the robots after a crash does) finishes that installation -- it used to
+    tear it off, and the strut was installed a second time later -- and cancels the
+    actions committed after it; a hold before the installation starts cancels it."""
+    sim = Simulation(ORBIT)
+    sim.add_robot(1, np.r_[R1, 0, 0, 0])
+    sim.command_install(1, strut_id=17, start_time_s=100.0, duration_s=300.0)
+    back, _ = _plan(ORBIT, R1, R0, 500.0, 700.0)
+    sim.command_transfer(1, back, 1200.0)
+    sim.step_to(150.0)
+    assert sim.status(1).mode == Mode.ASSEMBLING
+    ev = sim.command_hold(1)
+    assert [e.kind for e in ev] == ["aborted", "hold"]       # the transfer after it
+    assert "strut 17" in ev[-1].message
+    with pytest.raises(ValueError, match="busy"):            # still installing
+        sim.command_install(1, 3, 200.0, 10.0)
+    ev = sim.step_to(2000.0)
+    assert [e.kind for e in ev] == ["install_done"] and ev[0].strut_id == 17
+    st = sim.status(1)
+    assert st.mode == Mode.HOLDING
+    np.testing.assert_array_equal(st.state[:3], R1)           # never left the site
+
+    early = Simulation(ORBIT)
+    early.add_robot(1, np.r_[R1, 0, 0, 0])
+    early.command_install(1, strut_id=5, start_time_s=100.0, duration_s=300.0)
+    early.step_to(50.0)
+    assert [e.kind for e in early.command_hold(1)] == ["aborted", "hold"]
+    assert early.step_to(1000.0) == []                       # never started
+    assert early.status(1).mode == Mode.HOLDING
+
+
 def test_install_after_arrival_and_then_depart():
     sim = Simulation(ORBIT)
     sim.add_robot(1, np.r_[R0, 0, 0, 0])

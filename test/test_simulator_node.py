@@ -16,6 +16,7 @@ from truss_assembly_interfaces.srv import CommandRobot  # noqa: E402
 
 from truss_assembly.core.dynamics import Orbit  # noqa: E402
 from truss_assembly.core.errors import UserError  # noqa: E402
+from truss_assembly.core.simulation import Mode  # noqa: E402
 from truss_assembly.nodes import conversions as cv  # noqa: E402
 from truss_assembly.nodes.simulator import SimulatorNode  # noqa: E402
 
@@ -119,6 +120,33 @@ def test_transfer_reaches_goal_and_install_marks_strut(ros):
     # a second install of the same strut is refused
     res = ros.call(cli, cv.install_command(1, 7, 200.0, 5.0))
     assert not res.accepted and "already installed" in res.message
+    ros.remove(sim)
+    ros.remove(probe)
+
+
+def test_a_hold_during_an_installation_lets_it_finish(ros):
+    """A hold reaching a robot that has begun installing (a coordinator stopping the
+    robots on a state a few ms old) answers that the robot holds after the installation;
+    the strut stays in progress (nobody may install it meanwhile) and is reported
+    installed once, at its end."""
+    sim = _sim(ros)
+    probe = ros.node("hold_probe")
+    pub = probe.create_publisher(type(_truss()), cv.TOPIC_TRUSS, cv.latched_qos())
+    pub.publish(_truss())
+    cli = probe.create_client(CommandRobot, cv.SERVICE_COMMAND)
+    assert ros.spin_until(lambda: sim.truss is not None, 10.0)
+    assert ros.call(cli, cv.transfer_command(1, _transfer(), task_index=0)).accepted
+    assert ros.call(cli, cv.install_command(1, 7, 110.0, 30.0, task_index=0)).accepted
+    for k in range(1, 121):
+        sim.step(float(k))
+    assert sim.sim.status(1).mode == Mode.ASSEMBLING
+    res = ros.call(cli, cv.hold_command(1))
+    assert res.accepted and "after the installation of strut 7" in res.message
+    res = ros.call(cli, cv.install_command(2, 7, 200.0, 5.0))
+    assert not res.accepted and "already being installed" in res.message
+    for k in range(121, 151):
+        sim.step(float(k))
+    assert sim.installed == [7] and sim.sim.status(1).mode == Mode.HOLDING
     ros.remove(sim)
     ros.remove(probe)
 

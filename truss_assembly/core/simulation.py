@@ -141,6 +141,7 @@ class _Robot:
     impulses: int = 0
     busy_until: float = -math.inf
     generation: int = 0             # increments on command_hold: cancels queued actions
+    install_end: float = -math.inf  # s, end of the installation in progress
 
 
 class Simulation:
@@ -287,18 +288,35 @@ class Simulation:
             raise ValueError(f"strut_id: must be >= 0, got {strut_id}")
         r.busy_until = start + duration
         self._push(start, _P_INSTALL_START, r, "install_start", (int(strut_id),
-                                                                 int(task_index)))
+                                                                 int(task_index),
+                                                                 start + duration))
         self._push(start + duration, _P_INSTALL_END, r, "install_end", None)
 
     def command_hold(self, robot_id: int) -> list[Event]:
         """Station-keep now where the robot is. A transfer in progress or pending is
         aborted (its remaining impulses dropped, event ``"aborted"``); a coasting robot is
         stopped by an impulse ``-v`` (counted in the delta-v). Pending installations are
-        cancelled. Returns the events (also appended to :attr:`events`)."""
+        cancelled; an installation in progress is finished, not torn off (the robot is
+        at rest at its site already): the robot stays assembling until its end, then
+        holds there, and every later action is cancelled. (Before, a hold sent on a
+        state a few ms old -- a coordinator stopping the robots after a crash -- aborted
+        an installation just begun, and the strut was installed again later.) Returns
+        the events (also appended to :attr:`events`)."""
         r = self._robot(robot_id)
         out = []
         x = self._state_at(r, self._t)
         r.generation += 1                  # invalidates queued actions of this robot
+        if r.mode == Mode.ASSEMBLING and r.install_end > self._t:
+            if r.busy_until > r.install_end:
+                out.append(self._event(r, "aborted", x.copy(), strut_id=0,
+                                       message="actions after the installation cancelled"))
+            r.busy_until = r.install_end
+            self._push(r.install_end, _P_INSTALL_END, r, "install_end", None)
+            out.append(self._event(r, "hold", x.copy(),
+                                   message=f"holding after the installation of strut "
+                                           f"{r.strut} (ends at {r.install_end:.1f} s)"))
+            self.events.extend(out)
+            return out
         if r.busy_until > self._t:
             out.append(self._event(r, "aborted", x.copy(),
                                    message="pending transfer/installation cancelled"))
@@ -422,7 +440,8 @@ class Simulation:
             out.append(self._event(r, "arrived", x.copy(), t=t, miss_m=miss,
                                    residual_mps=residual))
         elif kind == "install_start":
-            strut, task = data
+            strut, task, *end = data          # (a snapshot of an older version: no end)
+            r.install_end = end[0] if end else math.inf
             if r.mode not in _HELD:
                 x = self._state_at(r, t)
                 out.append(self._event(r, "aborted", x, t=t, strut_id=strut,

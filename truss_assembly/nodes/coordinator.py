@@ -263,6 +263,7 @@ class Coordinator(CellNode):
         self.installed: list[int] = []        # strut ids in installation order (truth)
         self._installed_set: set[int] = set()
         self.sim_now_s = math.nan
+        self._clock_step_s = 0.0              # s, the latest /clock increment (a tick)
         self.lock = threading.RLock()
         self.mission: _Mission | None = None
         self.phase = "idle"
@@ -326,7 +327,10 @@ class Coordinator(CellNode):
         if wall - self._clock_wall_s > self.clock_gap_s:
             self._clock_resumed_wall_s = wall     # the simulator was away (restart?)
         self._clock_wall_s = wall
-        self.sim_now_s = cv.from_stamp(msg.clock)
+        t = cv.from_stamp(msg.clock)
+        if t > self.sim_now_s:                    # (False while sim_now_s is NaN)
+            self._clock_step_s = t - self.sim_now_s
+        self.sim_now_s = t
 
     @property
     def states(self) -> dict[int, cv.RobotStateData]:
@@ -416,12 +420,26 @@ class Coordinator(CellNode):
         else:
             return f"robots {sorted(set(self.robot_ids) - held)} still installing"
         # wait for states showing every robot held (published at the hold event) and for
-        # the finished struts on /simulator/installed (another topic: it may come later)
+        # the finished struts on /simulator/installed (another topic: it may come later).
+        # The states must be from two ticks after the holds at least: a hold sent on a
+        # state a few ms old may reach a robot that has just begun installing -- the
+        # simulator lets that installation finish (Simulation.command_hold), and only a
+        # newer state shows it (before, the hold tore it off and the strut was later
+        # installed a second time, seen once in a coordinator-crash test)
+        # (a paused or slow simulator, whose clock has not got there within a second:
+        # states at the latest clock -- a state lag is ~0 s of sim time there anyway)
+        fresh_s = self.now() + 2.0 * self._clock_step_s
+        patience = time.monotonic() + 1.0
         while time.monotonic() < end:
+            if time.monotonic() > patience:
+                fresh_s = min(fresh_s, self.now())
+            states = self.states
+            finishing |= {int(st.current_strut) for st in states.values()
+                          if st.mode == Mode.ASSEMBLING and st.current_strut > 0}
             with self.lock:
                 missing = finishing - self._installed_set
-            if not missing and all(st.mode in (Mode.HOLDING, Mode.IDLE)
-                                   for st in self.states.values()):
+            if not missing and all(st.mode in (Mode.HOLDING, Mode.IDLE) and
+                                   st.t_s >= fresh_s for st in states.values()):
                 return ""
             self._pause(0.02)
         if missing:

@@ -403,8 +403,14 @@ class SimulatorNode(CellNode):
             for ev in self.sim.command_hold(r):
                 self._publish_event(ev)
             self._goal.pop(r, None)
-            for s in [s for s, q in self.in_progress.items() if q == r]:
+            st = self.sim.status(r)
+            # an installation in progress finishes (Simulation.command_hold): its strut
+            # stays in progress until install_done reports it installed
+            finishing = int(st.current_strut) if st.mode == Mode.ASSEMBLING else 0
+            for s in [s for s, q in self.in_progress.items() if q == r and s != finishing]:
                 self.in_progress.pop(s)
+            if finishing:
+                return f"robot {r}: holding after the installation of strut {finishing}"
             return f"robot {r}: holding"
         raise ValueError(f"command {req.command}: unknown (1 transfer, 2 install, 3 hold)")
 
