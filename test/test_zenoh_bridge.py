@@ -151,7 +151,11 @@ def test_forwards_each_topic_in_order(cell, monkeypatch):
         return convert(msg)
 
     monkeypatch.setattr(zenoh_bridge, "message_to_jsonable", slow)
-    events = run_client(cell["endpoint"], "--sub", f"{P}/status", "--count", "40")
+    # (60 s for the 40 samples: on the host of 2026-12-24 the Zenoh subscriber got only
+    # ~2-4 statuses/s of the fixture's flood -- ROS keeps the last 10, the bridge
+    # forwards what it can -- and 20 s missed the 40th; the order is what is tested)
+    events = run_client(cell["endpoint"], "--sub", f"{P}/status", "--count", "40",
+                        "--timeout", "60", timeout=90)
     times = [e["value"]["total_delta_v_mps"] for e in events if e["event"] == "sample"]
     assert len(times) == 40
     assert all(b > a for a, b in zip(times, times[1:])), times
