@@ -440,8 +440,10 @@ class Simulation:
             out.append(self._event(r, "arrived", x.copy(), t=t, miss_m=miss,
                                    residual_mps=residual))
         elif kind == "install_start":
-            strut, task, *end = data          # (a snapshot of an older version: no end)
-            r.install_end = end[0] if end else math.inf
+            # (a snapshot of an older version has no end: unknown, so a hold then
+            # cancels the installation as that version did, never waits forever)
+            strut, task, *end = data
+            r.install_end = end[0] if end else -math.inf
             if r.mode not in _HELD:
                 x = self._state_at(r, t)
                 out.append(self._event(r, "aborted", x, t=t, strut_id=strut,
