@@ -24,7 +24,7 @@ from setuptools import find_packages, setup
 
 PACKAGE = "truss_assembly"
 NODES = ["sequencer", "planner", "coordinator", "simulator", "zenoh_bridge", "recorder",
-         "markers"]
+         "markers", "viewer"]
 HERE = os.path.dirname(os.path.abspath(__file__))
 LAUNCHER_DIR = os.path.join("build", "ament_launchers")  # relative to HERE (gitignored)
 
@@ -101,12 +101,15 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
+    # the J2 gravity file of the Basilisk propagator (read at run time, nothing downloaded)
+    package_data={PACKAGE: ["data/*.csv", "data/*.md"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
         (f"share/{PACKAGE}/config/trusses", glob("config/trusses/*.yaml")),
         (f"share/{PACKAGE}/config/scenarios", glob("config/scenarios/*.yaml")),
+        (f"share/{PACKAGE}/config/campaigns", glob("config/campaigns/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
     install_requires=["setuptools", "numpy", "scipy", "PyYAML"],

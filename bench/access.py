@@ -28,12 +28,16 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from truss_assembly.core.access import AccessOptions, access_report, access_sites  # noqa: E402
+from truss_assembly.core.cell_config import (  # noqa: E402
+    coordination_options,
+    fleet_of_cell,
+    planner_options,
+    robot_spec,
+    sequencer_options,
+)
 from truss_assembly.core.config import load_cell_config  # noqa: E402
-from truss_assembly.core.planning import PlannerOptions  # noqa: E402
 from truss_assembly.core.sequencing import (  # noqa: E402
     Sequencer,
-    fleet_from_config,
-    sequencer_options_from_config,
 )
 from truss_assembly.core.truss import load_truss  # noqa: E402
 
@@ -65,8 +69,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     cfg = load_cell_config(args.config)
     truss = load_truss(cfg.resolve(cfg.get("cell.truss_file", kind=str)))
-    fleet = fleet_from_config(cfg)
-    opts = sequencer_options_from_config(cfg)
+    fleet = fleet_of_cell(cfg)
+    opts = sequencer_options(cfg)
     t0 = time.perf_counter()
     if args.sequence_cache and args.sequence_cache.exists():
         res = pickle.loads(args.sequence_cache.read_bytes())
@@ -75,15 +79,14 @@ def main(argv=None) -> int:
         if args.sequence_cache:
             args.sequence_cache.write_bytes(pickle.dumps(res))
     t_seq = time.perf_counter() - t0
-    order = [truss.strut_index(t.strut) for t in res.tasks]
-    # the robots' cone with the nodes' defaults (PlannerOptions'), as the sequencer reads it
+    order = [truss.strut_index(t.strut_id) for t in res.tasks]
+    # the robots' cone, as the sequencer reads it
+    robot = robot_spec(cfg)
     aopts = AccessOptions(
         clearance_m=args.clearance, corridor_m=args.corridor,
-        plume_length_m=0.0 if args.no_plume else cfg.get(
-            "robots.plume_length_m", PlannerOptions.plume_length_m),
-        plume_half_angle_rad=cfg.get("robots.plume_half_angle_rad",
-                                     PlannerOptions.plume_half_angle_rad))
-    robots = [t.robot for t in res.tasks]
+        plume_length_m=0.0 if args.no_plume else robot.plume_length_m,
+        plume_half_angle_rad=robot.plume_half_angle_rad)
+    robots = [t.robot_id for t in res.tasks]
     t0 = time.perf_counter()
     static = access_report(truss, order, truss.strut_sites(), aopts, robots=robots)
     t_rep = time.perf_counter() - t0
@@ -119,36 +122,22 @@ def run_inprocess(cfg, truss, res, sites, limit: int) -> None:
     """The mission through :class:`CellExecutor` with the core planner (no ROS), the
     cell's planner and coordination options; prints how many struts got installed."""
 
-    from truss_assembly.core.coordination import (
-        CapsuleKeepOut,
-        CellExecutor,
-        SphereKeepOut,
-        Task,
-        coordination_options_from_config,
-        planner_plan_function,
+    from truss_assembly.core.cell_run import (
+        depots_from_config,
+        mission_tasks,
+        static_keep_outs_from_config,
     )
+    from truss_assembly.core.coordination import planner_plan_function
+    from truss_assembly.core.inprocess import CellExecutor
     from truss_assembly.core.planning import Planner
 
-    popts = PlannerOptions.from_cell_config(cfg)
+    popts = planner_options(cfg)
     # the coordinator node's options (its parameters, one table in core)
-    copts = coordination_options_from_config(cfg)
-    origin = np.asarray(cfg.get("cell.truss_origin_m", [0.0, 0.0, 0.0]), float)
-    n = cfg.get("cell.num_robots", kind=int)
-    dep = np.asarray(cfg.get("robots.depot_positions_m"), float).reshape(-1, 3)[:n]
-    depots = {r + 1: dep[r] for r in range(n)}
-    ko = cfg.get("keep_outs.centers_m", [])
-    kr = cfg.get("keep_outs.radii_m", [])
-    static = [SphereKeepOut(f"keep_out_{i}", float(r), np.asarray(ko[3 * i:3 * i + 3],
-                                                                  float)[None])
-              for i, r in enumerate(kr)]
-    ends = truss.strut_endpoints() + origin
-    tasks = []
-    for i, t in enumerate(res.tasks):
-        k = truss.strut_index(t.strut)
-        tasks.append(Task(i, int(t.strut), int(t.robot), sites[k] + origin, t.duration_s,
-                          sve_id=t.sve, strut=CapsuleKeepOut(ends[k, 0], ends[k, 1],
-                                                             truss.strut_radius_m,
-                                                             f"strut_{t.strut}")))
+    copts = coordination_options(cfg)
+    depots = depots_from_config(cfg)
+    static = static_keep_outs_from_config(cfg)
+    tasks = mission_tasks(truss, res, cfg.get("cell.truss_origin_m", [0.0, 0.0, 0.0]),
+                          sites=sites)
     if limit:
         tasks = tasks[:limit]
     t0 = time.perf_counter()

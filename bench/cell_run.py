@@ -4,7 +4,7 @@
 
 Each run is the real main job (every node its own process over DDS on loopback, the bag,
 the checks from the bag); this script reads each run's ``summary.json`` and the
-coordinator's log and prints Markdown tables for the README: per run the wall time (start
+coordinator's log and prints Markdown tables for docs/benchmarks.md: per run the wall time (start
 to the cell stopped, report not included), makespan (s of sim time), total dV, planning
 requests and their planning / round-trip wall time, and the CPU seconds of each process.
 Runs are sequential (one cell at a time on a shared 2-core machine); the load average

@@ -6,7 +6,7 @@ coordinator); every outcome read back from the run's bag (``core/runlog`` checks
     python bench/crash_recovery.py [--quick] [--seed N] [--out DIR]
 
 Prints a Markdown table (node killed, kill time, recovery time, struts installed, doubles,
-lost, checks) for the README's ``## Reliability`` section. ``--quick``: the three runs
+lost, checks) for docs/benchmarks.md (method: docs/reliability.md). ``--quick``: the three runs
 once (the default repeats each with 3 seeds). Times are wall clock on a shared 2-core
 machine: noisy.
 """

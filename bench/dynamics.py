@@ -1,6 +1,6 @@
 """Benchmark of truss_assembly.core.dynamics: propagation throughput and YA-vs-truth error.
 
-Prints Markdown tables for README.md (section "Relative dynamics"). Frame: target LVLH
+Prints Markdown tables for docs/benchmarks.md ("Relative dynamics"). Frame: target LVLH
 (x radial out, y along-track, z orbit normal); SI units; t in s since periapsis.
 
     python bench/dynamics.py [--quick]

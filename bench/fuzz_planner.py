@@ -5,7 +5,7 @@ discovery), sends ``--requests`` requests drawn from ``np.random.default_rng(--s
 (~30 % valid short transfers, the rest with NaN/inf, out-of-range values, unknown robot
 ids, empty/huge/malformed keep-out lists, wild struts; see ``test/fuzz_support.py``) one
 at a time, and checks each answer (well-formed, consistent, round trip bounded). Prints
-Markdown tables for README.md (section "Reliability"). States in m, m/s, LVLH.
+Markdown tables for docs/benchmarks.md (method: docs/reliability.md). States in m, m/s, LVLH.
 
     python bench/fuzz_planner.py [--requests 10000] [--quick] [--seed 0]
 

@@ -13,9 +13,9 @@ its standard error -- the check that a faster setting does not buy its speed wit
 plans.
 
 Why paired and in one process: on a shared machine the core's speed changes for minutes
-at a time (README, Table 7 rounds nine to twelve), so two settings timed minutes apart are
-not comparable, and instruction counts (callgrind) miss memory traffic. Times are CPU
-seconds of this process with one BLAS thread; frame LVLH, SI units.
+at a time (docs/performance-history.md, Table 7 rounds nine to twelve), so two settings
+timed minutes apart are not comparable, and instruction counts (callgrind) miss memory
+traffic. Times are CPU seconds of this process with one BLAS thread; frame LVLH, SI units.
 """
 
 from __future__ import annotations

@@ -34,6 +34,7 @@ from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from truss_assembly_interfaces.srv import PlanTrajectory
 
+from truss_assembly.core.geometry import SphereKeepOut
 from truss_assembly.nodes import conversions as cv
 
 START = np.array([-8.0, -8.0, 0.0, 0, 0, 0])
@@ -43,7 +44,7 @@ GOAL = np.array([-2.0, -1.0, 0.5, 0, 0, 0])
 def request(robot_id: int, seed: int) -> PlanTrajectory.Request:
     return cv.plan_request(cv.PlanRequestData(
         robot_id=robot_id, start_state=START, goal_state=GOAL, start_time_s=10.0,
-        keep_outs=[cv.KeepOutData("obstacle_1", 1.0, [[-5.0, -4.5, 0.0]])], seed=seed))
+        keep_outs=[SphereKeepOut("obstacle_1", 1.0, [[-5.0, -4.5, 0.0]])], seed=seed))
 
 
 def measure(node, executor, client, n: int, style: str, valid: bool) -> dict:

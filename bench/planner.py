@@ -1,27 +1,49 @@
-"""Benchmark of the impulsive motion planner (paper §4) -- prints Markdown tables.
+"""Benchmark of the impulsive motion planner (paper §4) -- prints Markdown tables or JSON.
 
-    python bench/planner.py [--quick] [--seed N] [--transfers N] [--repeat N]
+    python bench/planner.py [--settings paper|cell|scenario] [--json] [--quick] [--seed N]
+                            [--transfers N] [--repeat N]
 
-1. Table 6 re-run: ``config/scenarios/paper_fig2.yaml`` (three robots around a static
-   sphere, 200 first + 200 second milestones each): flight time, Delta V, J per robot,
-   next to the paper's numbers.
-2. Table 7 re-run: the same scenario for dt in {0.05, 0.1, 0.5, 1, 2} s: feasible counts
-   per robot and the solution time of all three robots, next to the paper's, with the
-   speed-up ratio (paper time / ours); median and best of ``--repeat`` identical runs
-   (the rows take turns, so each row's runs spread over the table's whole time).
-3. Cell transfers: seeded transfers of three robots between strut sites of a growing
-   10-node/24-strut truss (installed struts as capsules, a 3 m target body as a sphere,
-   the other robots' committed plans as moving keep-outs), with the planner settings of
-   config/cell.yaml: median and p95 planning time and median Delta V / LP bound after
-   refinement.
+``--settings`` chooses the planner's *search* settings; the *problem* is always
+``config/scenarios/paper_fig2.yaml`` (orbit, the 6 m sphere, three robots, Delta V_max,
+plume, k, T_max = 250 s, t_edge_min; dt per Table 7 row):
+
+* ``paper`` -- the paper's search (:func:`truss_assembly.core.planning.paper_search`):
+  N_n = V (every milestone a candidate parent), N_s = 256, 200 first + 200 second
+  milestones, the whole tree built (no early stop at I solutions), every milestone tested
+  for a goal connection; no time budget (600 s).
+* ``cell`` -- the search settings of ``config/cell.yaml`` (the cell's planner nodes):
+  n_n = 12, I = 1 (stop at the first solution), 32 x_rand per round at most, T_max's
+  problem value kept, a 2 s budget.
+* ``scenario`` (default) -- the scenario file as written (n_n = 12 from the cell, I
+  never reached, 128 x_rand per round): the tables of earlier rounds.
+
+Sections (Markdown):
+
+1. LP floor convergence (not settings-dependent).
+2. Table 6 re-run: flight time, Delta V, J per robot next to the paper's, with T_max
+   raised to 400 s so that no flight is cut by it (``t_max_binds`` says where one is).
+3. Table 7 re-run: for dt in {0.05, 0.1, 0.5, 1, 2} s, feasible counts per robot and the
+   three robots' times next to the paper's, with the speed-up ratio (paper time / ours;
+   ``time_s`` and the ratio are for the tree searches, Tables 1-4 -- the part the paper's
+   solution time measures); median and best of ``--repeat`` identical runs, the rows
+   taking turns.
+4. Cell transfers: seeded transfers of three robots between strut sites of a growing
+   10-node/24-strut truss with the planner settings of config/cell.yaml (whatever
+   ``--settings``).
+
+``--json`` prints one object instead: ``settings``, ``machine``, ``table7`` (a list of
+``{dt_s, feasible: [3 robots], time_s, paper_time_s, ratio, ...}``) and ``table6`` (per
+robot ``flight_time_s``, ``delta_v_mps``, ``cost_j``, ``t_max_s``, ``t_max_binds``).
 
 Units: s, m/s; Delta V = sum |dv|_1 (the measure of J, eq. 15). Timings are wall time on
-one core of whatever machine runs this (printed); they are noisy on a shared machine.
+one core of whatever machine runs this (printed, with the load average); they are noisy
+on a shared machine. Tables: docs/benchmarks.md.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import sys
@@ -40,10 +62,11 @@ from truss_assembly.commands.plan import (  # noqa: E402
     load_scenario,
     plan_scenario,
 )
+from truss_assembly.core.cell_config import planner_options  # noqa: E402
 from truss_assembly.core.config import load_cell_config  # noqa: E402
 from truss_assembly.core.dynamics import Orbit  # noqa: E402
-from truss_assembly.core.geometry import KeepOuts, MovingSphere  # noqa: E402
-from truss_assembly.core.planning import Planner, PlannerOptions  # noqa: E402
+from truss_assembly.core.geometry import KeepOuts, SphereKeepOut  # noqa: E402
+from truss_assembly.core.planning import Planner, PlannerOptions, paper_search  # noqa: E402
 from truss_assembly.machine import cpu_name, keep_freed_memory  # noqa: E402
 
 PAPER_T6 = [(193.7, 0.7916, 0.32929), (228.8, 0.33124, 0.33124), (195.4, 0.39134, 0.72352)]
@@ -51,31 +74,91 @@ PAPER_T7 = {0.05: (546, (221, 350, 323), 342), 0.1: (437, (238, 241, 272), 161),
             0.5: (353, (143, 172, 165), 32), 1.0: (341, (79, 95, 172), 19),
             2.0: (337, (34, 73, 130), 12)}
 SCENARIO = ROOT / "config" / "scenarios" / "paper_fig2.yaml"
+SETTINGS = ("paper", "cell", "scenario")
+#: the search settings (PlannerOptions fields) that ``--settings cell`` takes from
+#: config/cell.yaml; the other fields (orbit, limits, k, dt, T_max, bodies) are the problem's
+SEARCH_FIELDS = ("n_flight_times", "n_second", "n_neighbors", "n_solutions",
+                 "max_impulses", "max_first_milestones", "max_iterations", "time_budget_s",
+                 "check_chunk", "milestone_batch", "milestone_growth", "refine",
+                 "refine_impulses", "refine_rounds", "refine_sample_step_s",
+                 "refine_active_m", "lower_bound_grid")
+#: T_max (s) of the Table 6 re-run: above every flight the search prefers here
+TABLE6_T_MAX_S = 400.0
+#: what each setting's search does differently from the paper's (Table 7's caption)
+DIFFERENCES = {
+    "paper": "the paper's search; deviations kept: x_rand in rounds of 1, 2, 4, ... 128 "
+             "(each sees the tree as it stood before its round), t_j = the t_p of least J "
+             "(not the least t_p), RandomTime drawn once per milestone, then an LP "
+             "refinement of the plan (not timed in 'search')",
+    "cell": "n_n = 12 nearest milestones (not V), I = 1: the search stops at the first "
+            "goal connection (not the whole tree), 1, 2, 4, ... 32 x_rand per round",
+    "scenario": "n_n = 12 nearest milestones (not V), 1, 2, 4, ... 128 x_rand per round",
+}
 
 
 def machine(malloc_tuned: bool) -> str:
     return (f"{cpu_name()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
             f"numpy {np.__version__}, freed memory kept in the heap: "
-            f"{'yes' if malloc_tuned else 'no (glibc default)'}")
+            f"{'yes' if malloc_tuned else 'no (glibc default)'}, load average "
+            f"{os.getloadavg()[0]:.1f} at the start")
 
 
-def table6(seed: int) -> None:
+def search_options(settings: str, scenario) -> PlannerOptions:
+    """The scenario's options with the search settings ``settings`` (module doc)."""
+    options = scenario.options
+    if settings == "paper":
+        return paper_search(options).replace(time_budget_s=600.0)
+    if settings == "cell":
+        cell = planner_options(load_cell_config(ROOT / "config" / "cell.yaml"))
+        return options.replace(**{f: getattr(cell, f) for f in SEARCH_FIELDS})
+    if settings == "scenario":
+        return options.replace(time_budget_s=600.0)
+    raise ValueError(f"unknown settings {settings!r} (known: {', '.join(SETTINGS)})")
+
+
+def table6(seed: int, options: PlannerOptions) -> list[dict]:
+    """Table 6 rows (per robot) at ``options`` with T_max = TABLE6_T_MAX_S, dt = 1 s."""
     sc = load_scenario(SCENARIO)
-    res = plan_scenario(sc, seed=seed)
-    print("### Table 6 re-run: costs of three feasible trajectories\n")
-    print(f"Scenario `{SCENARIO.relative_to(ROOT)}`, seed {seed}, dt = {sc.options.dt_s} s, "
-          f"k = {sc.options.k_weight} (m/s)/s. The paper's J column is not "
-          "dV + kT for any single k (row 2 has J = dV); it is shown as printed.\n")
-    print("| robot | paper T (s) | paper dV (m/s) | paper J | T (s) | dV (m/s) | J | "
-          "LP floor at T (m/s) | dV before refinement | impulses | feasible |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for (name, _, _), r, p in zip(sc.robots, res, PAPER_T6):
+    o = options.replace(t_max_s=max(options.t_max_s, TABLE6_T_MAX_S), dt_s=1.0)
+    rows = []
+    for (name, _, _), r, p in zip(sc.robots, plan_scenario(sc, seed=seed, options=o),
+                                  PAPER_T6):
+        row = {"robot": name, "success": bool(r.success), "reason": r.reason,
+               "paper": {"flight_time_s": p[0], "delta_v_mps": p[1], "cost_j": p[2]},
+               "t_max_s": o.t_max_s, "feasible": int(r.feasible_count)}
         if r.success:
-            print(f"| {name} | {p[0]} | {p[1]} | {p[2]} | {r.flight_time_s:.1f} | "
-                  f"{r.delta_v:.4f} | {r.cost_j:.4f} | {r.lower_bound_delta_v:.4f} | "
-                  f"{r.unrefined_delta_v:.4f} | {len(r.impulse_times)} | {r.feasible_count} |")
+            row.update(flight_time_s=float(r.flight_time_s), delta_v_mps=float(r.delta_v),
+                       cost_j=float(r.cost_j), lower_bound_mps=float(r.lower_bound_delta_v),
+                       unrefined_delta_v_mps=float(r.unrefined_delta_v),
+                       impulses=len(r.impulse_times),
+                       t_max_binds=bool(r.flight_time_s >= o.t_max_s - 0.5 * o.dt_s))
+        rows.append(row)
+    return rows
+
+
+def print_table6(rows: list[dict], seed: int, settings: str) -> None:
+    print("### Table 6 re-run: costs of three feasible trajectories\n")
+    t_max = rows[0]["t_max_s"]
+    binds = [r["robot"] for r in rows if r.get("t_max_binds")]
+    print(f"Scenario `{SCENARIO.relative_to(ROOT)}`, settings `{settings}`, seed {seed}, "
+          f"dt = 1 s, T_max = {t_max:g} s (raised from the scenario's 250 s so that the cap "
+          f"does not choose the flight time: "
+          f"{'it binds for ' + ', '.join(binds) if binds else 'no robot ends at it'}). "
+          "The paper's J column is not dV + kT for any single k (row 2 has J = dV); it is "
+          "shown as printed.\n")
+    print("| robot | paper T (s) | paper dV (m/s) | paper J | T (s) | dV (m/s) | J | "
+          "LP floor at T (m/s) | dV before refinement | impulses | feasible | T_max binds |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        p = r["paper"]
+        head = f"| {r['robot']} | {p['flight_time_s']} | {p['delta_v_mps']} | {p['cost_j']} |"
+        if r["success"]:
+            print(f"{head} {r['flight_time_s']:.1f} | {r['delta_v_mps']:.4f} | "
+                  f"{r['cost_j']:.4f} | {r['lower_bound_mps']:.4f} | "
+                  f"{r['unrefined_delta_v_mps']:.4f} | {r['impulses']} | {r['feasible']} | "
+                  f"{'yes' if r['t_max_binds'] else 'no'} |")
         else:
-            print(f"| {name} | {p[0]} | {p[1]} | {p[2]} | failed: {r.reason} | | | | | | |")
+            print(f"{head} failed: {r['reason']} | | | | | | | |")
     print()
 
 
@@ -98,32 +181,18 @@ def machine_probe() -> float:
     return time.perf_counter() - t
 
 
-def table7(seed: int, dts, repeat: int = 7) -> None:
+def table7(seed: int, dts, options: PlannerOptions, repeat: int = 7) -> dict:
+    """Table 7 rows at ``options`` for each dt: every row planned ``repeat`` times (same
+    seed, same plans), the rows taking turns; times of the median and best run."""
     sc = load_scenario(SCENARIO)
     n = max(1, repeat)
-    print("### Table 7 re-run: different simulation steps\n")
-    print("Each row plans all three robots (200 first + 200 second milestones each, "
-          "every milestone tested for a goal connection, then refinement). "
-          "'feasible' = milestones with a feasible goal connection (the paper's "
-          "'feasible results'). Ratio = paper solution time / ours (wall clock; "
-          "CPU = this process's CPU time, one BLAS thread). Each row is planned "
-          f"{n} times (same seed, same plans), the rows taking turns so that every row's "
-          "runs spread over the whole table's time; 'median' is typical of the shared "
-          "machine's load at the time, 'best' the fastest run -- the code's speed with "
-          "the least interference from other jobs (timeit's convention). 'search' = the "
-          "tree search alone (Tables 1-4, median wall clock, the part the paper's "
-          "solution time measures; the rest is our LP floor, refinement and checks).\n")
-    print("| dt (s) | paper t (s) | paper feasible | paper time (s) | feasible | "
-          "time, 3 robots (s), median | best (s) | CPU (s), median | search (s) | "
-          "per robot (s) | ratio (median) | ratio (best) | ratio (CPU) | ratio (search) |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     runs = {dt: ([], [], []) for dt in dts}
     feasible = {}
     probes = []
     for _ in range(n):
         for dt in dts:
             probes.append(machine_probe())
-            o = sc.options.replace(dt_s=dt, time_budget_s=600.0)
+            o = options.replace(dt_s=dt)
             walls, cpus, searches = runs[dt]
             t = time.perf_counter()
             c0 = time.process_time()
@@ -131,20 +200,53 @@ def table7(seed: int, dts, repeat: int = 7) -> None:
             walls.append(time.perf_counter() - t)
             cpus.append(time.process_time() - c0)
             searches.append(sum(r.search_time_s for r in res))
-            feasible[dt] = ", ".join(str(r.feasible_count) for r in res)
+            feasible[dt] = [int(r.feasible_count) for r in res]
+    rows = []
     for dt in dts:
         walls, cpus, searches = runs[dt]
-        el, best = float(np.median(walls)), float(min(walls))
-        cp, se = float(np.median(cpus)), float(np.median(searches))
         pt, pf, ps = PAPER_T7[dt]
-        print(f"| {dt} | {pt} | {', '.join(map(str, pf))} | {ps} | {feasible[dt]} | "
-              f"{el:.3f} | {best:.3f} | {cp:.3f} | {se:.3f} | {el / 3:.3f} | "
-              f"{ps / el:.0f}x | {ps / best:.0f}x | {ps / cp:.0f}x | {ps / se:.0f}x |")
-    pm, pb = 1000 * float(np.median(probes)), 1000 * float(min(probes))
-    print(f"\nMachine speed during these runs: a fixed reference workload (`machine_probe`: "
-          f"an interpreter loop and small numpy calls) timed before each run took {pm:.1f} ms "
-          f"median, {pb:.1f} ms at best ({pm / pb:.2f}x): the median runs met a core "
-          f"running at ~{100 * pb / pm:.0f} % of its best speed in these minutes.\n")
+        search, search_best = float(np.median(searches)), float(min(searches))
+        plan, plan_best = float(np.median(walls)), float(min(walls))
+        rows.append({"dt_s": dt, "feasible": feasible[dt], "time_s": search,
+                     "paper_time_s": ps, "ratio": ps / search,
+                     "best_time_s": search_best, "ratio_best": ps / search_best,
+                     "plan_time_s": plan, "plan_best_s": plan_best,
+                     "plan_cpu_s": float(np.median(cpus)), "ratio_plan": ps / plan,
+                     "paper_feasible": list(pf), "paper_t_s": pt, "runs": n})
+    return {"rows": rows, "probe_ms": [1000 * float(np.median(probes)),
+                                       1000 * float(min(probes))]}
+
+
+def print_table7(table: dict, settings: str) -> None:
+    rows = table["rows"]
+    n = rows[0]["runs"]
+    print("### Table 7 re-run: different simulation steps\n")
+    print(f"Settings `{settings}`: {DIFFERENCES[settings]}. Each row plans all three "
+          "robots (every milestone tested for a goal connection, then refinement). "
+          "'feasible' = milestones with a feasible goal connection (the paper's "
+          "'feasible results'). 'search' = the three tree searches (Tables 1-4, wall "
+          "clock; the part the paper's solution time measures), 'plan' = the whole plans "
+          "(search + LP floor, refinement and checks; CPU: this process, one BLAS thread). "
+          f"Each row is planned {n} times (same seed, same plans), the rows taking turns; "
+          "'median' is typical of the shared machine's load at the time, 'best' the "
+          "fastest run. Ratio = paper solution time / ours.\n")
+    print("| dt (s) | paper t (s) | paper feasible | paper time (s) | feasible | "
+          "search, 3 robots (s), median | best (s) | ratio (search, median) | "
+          "ratio (search, best) | plan (s), median | plan CPU (s) | ratio (plan) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['dt_s']} | {r['paper_t_s']} | {', '.join(map(str, r['paper_feasible']))} "
+              f"| {r['paper_time_s']} | {', '.join(map(str, r['feasible']))} | "
+              f"{r['time_s']:.3f} | {r['best_time_s']:.3f} | {r['ratio']:.0f}x | "
+              f"{r['ratio_best']:.0f}x | {r['plan_time_s']:.3f} | {r['plan_cpu_s']:.3f} | "
+              f"{r['ratio_plan']:.0f}x |")
+    pm, pb = table["probe_ms"]
+    low = min(r["ratio"] for r in rows)
+    print(f"\nEvery row's search >= 100x faster than the paper (median): "
+          f"{'yes' if low >= 100 else 'no'} (lowest {low:.0f}x). Machine speed during these "
+          f"runs: a fixed reference workload (`machine_probe`: an interpreter loop and small "
+          f"numpy calls) timed before each run took {pm:.1f} ms median, {pb:.1f} ms at best "
+          f"({pm / pb:.2f}x); load average {os.getloadavg()[0]:.1f} at the end.\n")
 
 
 # ------------------------------------------------------------------ cell transfers
@@ -172,7 +274,7 @@ def cell_truss():
 
 def cell_transfers(n: int, seed: int) -> None:
     cfg = load_cell_config(ROOT / "config" / "cell.yaml")
-    o = PlannerOptions.from_cell_config(cfg)
+    o = planner_options(cfg)
     orbit = Orbit(7.1e6, 0.05)
     planner = Planner(o, orbit)
     nodes, struts = cell_truss()
@@ -205,9 +307,9 @@ def cell_transfers(n: int, seed: int) -> None:
                 continue
             if committed[q] is not None:
                 ts, xs = committed[q]
-                moving.append(MovingSphere(ts, xs, o.robot_radius_m))
+                moving.append(SphereKeepOut.along(ts, xs, o.robot_radius_m))
             else:
-                moving.append(MovingSphere([t0], [pos[q]], o.robot_radius_m))
+                moving.append(SphereKeepOut.along([t0], [pos[q]], o.robot_radius_m))
         ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 3.0)], capsules=installed,
                             moving=moving)
         # the work site: 2 m from the strut, away from the truss (else above/below it),
@@ -266,7 +368,7 @@ def cell_transfers(n: int, seed: int) -> None:
 
 
 def lb_convergence() -> None:
-    from truss_assembly.core.lower_bound import lower_bound_convergence
+    from truss_assembly.core.planning.lower_bound import lower_bound_convergence
 
     orbit = Orbit(7.1e6, 0.05)
     start = np.array([0.0, -30.0, 5.0, 0.01, 0.0, 0.0])
@@ -286,6 +388,11 @@ def lb_convergence() -> None:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--settings", choices=SETTINGS, default="scenario",
+                    help="search settings: the paper's, the cell's (config/cell.yaml) or "
+                         "the scenario file's (default)")
+    ap.add_argument("--json", action="store_true",
+                    help="print one JSON object (settings, machine, table7, table6)")
     ap.add_argument("--quick", action="store_true", help="fewer rows and transfers")
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--transfers", type=int, default=None)
@@ -294,13 +401,24 @@ def main(argv=None) -> int:
                          "reported; plans are identical)")
     args = ap.parse_args(argv)
     # as the planner node runs (machine.keep_freed_memory; TRUSS_ASSEMBLY_MALLOC=default)
-    print(f"Machine: {machine(keep_freed_memory())}\n")
+    host = machine(keep_freed_memory())
+    options = search_options(args.settings, load_scenario(SCENARIO))
     # warm-up (imports, caches) so the first row is not charged for them
     Planner(PlannerOptions()).plan([0, -10, 0, 0, 0, 0], [0, 10, 0, 0, 0, 0], 0.0)
+    dts = [0.5, 1.0, 2.0] if args.quick else [0.05, 0.1, 0.5, 1.0, 2.0]
+    repeat = 1 if args.quick else args.repeat
+    if args.json:
+        t7 = table7(args.seed, dts, options, repeat=repeat)
+        print(json.dumps({"settings": args.settings, "differences": DIFFERENCES[args.settings],
+                          "seed": args.seed, "machine": host,
+                          "load_average_end": os.getloadavg()[0],
+                          "probe_ms": t7["probe_ms"], "table7": t7["rows"],
+                          "table6": table6(args.seed, options)}, indent=1))
+        return 0
+    print(f"Machine: {host}\n")
     lb_convergence()
-    table6(args.seed)
-    table7(args.seed, [0.5, 1.0, 2.0] if args.quick else [0.05, 0.1, 0.5, 1.0, 2.0],
-           repeat=1 if args.quick else args.repeat)
+    print_table6(table6(args.seed, options), args.seed, args.settings)
+    print_table7(table7(args.seed, dts, options, repeat=repeat), args.settings)
     cell_transfers(args.transfers or (20 if args.quick else 60), args.seed)
     return 0
 

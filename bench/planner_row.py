@@ -1,6 +1,6 @@
 """Plan one Table 7 row (3 robots of ``config/scenarios/paper_fig2.yaml``) n times after
 the imports and a warm-up plan -- the unit of the planner's instruction-count
-measurements (README "Motion planning", performance rounds four and five).
+measurements (docs/performance-history.md, performance rounds four and five).
 
     python bench/planner_row.py DT [N] [--seed S]
 

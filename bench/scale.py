@@ -11,7 +11,7 @@ discovery) and reads the run's ``summary.json``: struts installed (from the bag)
 (s, start to the cell stopped), makespan (s of sim time), total delta-v, and per node the
 CPU time (s, user + system) each process reported when it ended; the whole run's CPU
 (``truss-cell run`` and every node it waited for) comes from ``getrusage(RUSAGE_CHILDREN)``.
-Prints Markdown tables for README.md (section "Scale").
+Prints Markdown tables for docs/benchmarks.md ("Scale").
 
 The truss: :func:`truss_assembly.core.lattice.octet_truss` with 4 m struts (2.83 m lattice
 spacing), install sites 1.5 m off each strut's axis (every site is >= 0.98 m from every

@@ -1,4 +1,4 @@
-"""Benchmark of the mission sequencer; prints Markdown tables for the README.
+"""Benchmark of the mission sequencer; prints Markdown tables for docs/benchmarks.md.
 
 1. Paper case (config/trusses/paper_case.yaml, robots and time model from
    config/cell.yaml), at the cell's install-site standoff (1.5 m, the file) and at 0.75 m:
@@ -32,13 +32,12 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from truss_assembly.core.cell_config import fleet_of_cell, sequencer_options  # noqa: E402
 from truss_assembly.core.config import load_cell_config  # noqa: E402
 from truss_assembly.core.lattice import octet_truss  # noqa: E402
 from truss_assembly.core.sequencing import (  # noqa: E402
     RobotFleet,
     Sequencer,
-    fleet_from_config,
-    sequencer_options_from_config,
 )
 from truss_assembly.core.truss import Truss, load_truss  # noqa: E402
 from truss_assembly.machine import cpu_name  # noqa: E402
@@ -62,9 +61,9 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true")
     a = ap.parse_args()
     cfg = load_cell_config(ROOT / "config" / "cell.yaml")
-    opts = sequencer_options_from_config(cfg)
+    opts = sequencer_options(cfg)
     alone = replace(opts, aco=replace(opts.aco, local_search_ants=0))
-    fleet = fleet_from_config(cfg)
+    fleet = fleet_of_cell(cfg)
     seq = Sequencer(opts)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"machine: {cpu_name()}, {os.cpu_count()} cores "

@@ -27,6 +27,8 @@
                                               # farther from every keep-out
       plume_half_angle_rad: 0.2618            # rad, eq. 14 exhaust cone half-angle (15 deg)
       plume_length_m: 8.0                     # m, eq. 14 exhaust cone slant length
+      delta_v_max_mps: 0.5                    # m/s, eq. 12 per-impulse limit |dv|_2 (planned,
+                                              # correction and station-keeping burns)
     keep_outs:                                # static obstacles: spheres (m, LVLH), the
                                               # radius is the body's (KeepOut.msg); used by
                                               # the coordinator (sent to the planners),
@@ -37,6 +39,27 @@
     crew:                                     # robots an SVE type needs (paper section 5)
       tetrahedron: 2
       pyramid: 3
+    dispersions:                              # what the simulator flies (docs/execution.md):
+                                              # all 1 sigma, seeded; here (/**) so every node
+                                              # that needs them reads the same values
+      enabled: false                          # false: exact burns and navigation (as always)
+      burn_magnitude_sigma: 0.02              # fraction of each burn's magnitude (2 %)
+      burn_pointing_sigma_rad: 0.0174533      # rad per perpendicular axis (1 deg)
+      min_impulse_bit_mps: 0.0                # m/s per LVLH axis, burns quantised (0 = off)
+      nav_position_sigma_m: 0.05              # m per axis, estimate = truth + noise
+      nav_velocity_sigma_mps: 0.001           # m/s per axis
+      nav_correlation_s: 50.0                 # s, correlation time of the navigation error
+                                              # (a filter output: first-order Gauss-Markov
+                                              # per axis; 50 s = 5 cm / 1 mm/s; 0 = white)
+      seed: 1                                 # seed of every burn and navigation draw
+
+    uncertainty:                              # how far a robot may fly off its plan under
+                                              # the dispersions (core/uncertainty.py): the
+                                              # planners' margin, the robot keep-outs and the
+                                              # separation grow by it (0 with dispersions off)
+      k_sigma: 3.0                            # standard deviations covered
+      burn_mps: 0.25                          # m/s, a planned burn's size for the transfer
+                                              # pad (the cell's typical largest burn)
 
 sequencer:
   ros__parameters:
@@ -115,22 +138,78 @@ simulator:                                    # the clock source: never uses sim
       tick_s: 10.0                            # s of sim time per step (and per /clock, odom;
                                               # 40 steps per wall second at rate 400)
       start_time_s: 0.0                       # s since target periapsis at start
-      propagator: stm                         # stm (Yamanaka-Ankersen) or nonlinear
+      propagator: stm                         # stm (Yamanaka-Ankersen: the planners' model),
+                                              # nonlinear (two-body truth) or basilisk
+                                              # (Basilisk spacecraft; docs/execution.md)
+      j2: false                               # basilisk: Earth's J2 (shipped coefficient)
+      drag: false                             # basilisk: differential drag (exponential
+                                              # atmosphere; the paper orbit's perigee is at
+                                              # 102 km altitude: drag is not meaningful there)
+      holds: auto                             # auto (ideal with stm, station keeping with the
+                                              # others), ideal (at rest, no propellant) or
+                                              # station_keeping (dead band, real burns)
+      basilisk:                               # BasiliskOptions
+        inclination_rad: 0.9005899            # rad, target orbit plane (51.6 deg; J2 sees it)
+        raan_rad: 0.0                         # rad, right ascension of the ascending node
+        arg_periapsis_rad: 0.0                # rad, argument of periapsis
+        max_step_s: 5.0                       # s, longest RK4 step
+        target_ballistic_coefficient_kgpm2: 100.0   # kg/m^2, B = m / (C_D A) of the target
+        robot_ballistic_coefficients_kgpm2: [50.0]  # kg/m^2, robot 1, 2, ... (last repeats)
+        atmosphere_reference_density_kgpm3: 2.0e-12 # kg/m^3 at the reference altitude
+        atmosphere_reference_altitude_m: 400000.0   # m above the equatorial radius
+        atmosphere_scale_height_m: 60000.0          # m
       paused: false                           # true: /clock stops (settable at run time)
       site_tolerance_m: 0.5                   # m, an install needs the robot this close to
                                               # its strut's site (0: not checked)
+      install_wait_s: 60.0                    # s an install due while the robot is off its
+                                              # site (station keeping) waits for it to come
+                                              # back, never past its next commitment (0:
+                                              # refused at once); then install_refused on
+                                              # /robot_<i>/off_plan
       state_file: ""                          # restart state; truss-cell run sets
                                               # OUT/simulator_state.pkl
       resume_delay_s: 2.0                     # s wall time a restored simulator waits
+    guidance:                                 # closed-loop flight of transfers (robots'
+                                              # on-board guidance; core/guidance.py); burns
+                                              # within robots.delta_v_max_mps
+      enabled: false                          # false: plans flown open loop (as always)
+      first_check_s: 20.0                     # s after each planned burn: first checkpoint
+      correction_interval_s: 60.0             # s between later checkpoints
+      replan_threshold_m: 2.0                 # m from the committed trajectory: no correction,
+                                              # /robot_<i>/off_plan instead
+      correction_deadband_m: 0.1              # m, predicted miss at the next waypoint below
+                                              # which no correction is made
+      nav_deadband_sigmas: 2.0                # nor below 2 sigma of the miss the navigation
+                                              # error alone predicts (it grows with the time
+                                              # to go)
+      velocity_deadband_mps: 0.002            # m/s, velocity error below which the last
+                                              # burn gets no correction
+      min_time_to_go_s: 30.0                  # s, no correction closer to the next waypoint
+      retry_interval_s: 10.0                  # s, a correction the keep-outs or plume cone
+                                              # refuse is tried again this much later
+      report_blocked_miss_m: 0.5              # m, one still refused at its last try is sent
+                                              # to /robot_<i>/off_plan when the predicted
+                                              # miss at the waypoint exceeds this
+    station_keeping:                          # holds with sim.holds station keeping: hover
+                                              # arcs (core/station_keeping.py); burns within
+                                              # robots.delta_v_max_mps
+      dead_band_m: 0.25                       # m around the hold point at a site: the
+                                              # estimate beyond it (and off its arc) re-plans
+      depot_dead_band_m: 1.0                  # m, the same for a robot idle at its depot,
+                                              # away from the structure (cheaper)
+      arc_fraction: 0.7                       # hover arcs stay within 0.7 x the dead band
+      check_interval_s: 5.0                   # s between dead-band checks
+      hop_time_s: 100.0                       # s, direct return from beyond 1.5 dead bands
+                                              # (hover coast times: hop_time_s / 4 and up)
+      max_coast_s: 150.0                      # s, longest hover arc
 
 /**/planner:                                  # every robot's planner (namespace /robot_<i>)
   ros__parameters:
     use_sim_time: false                       # a planner never reads a clock (a request
                                               # carries its times): no /clock subscription
     # robot_id: not here -- set per process (-p robot_id:=i; launch does it)
-    # orbit.*, robots.radius_m, robots.safety_margin_m and robots.plume_*: from /**
+    # orbit.* and robots.* (body, margin, plume cone, delta-v limit): from /**
     planner:                                  # core PlannerOptions (same names and units)
-      delta_v_max_mps: 0.5                    # m/s, eq. 12 per-impulse limit |dv|_2
       plume_margin_m: 0.0                     # m, extra gap plume <-> bodies
       k_weight: 0.002                         # (m/s)/s, eq. 15 weight of flight time
       n_flight_times: 256                     # N_s, flight times sampled per neighbour
@@ -162,7 +241,12 @@ simulator:                                    # the clock source: never uses sim
 
 coordinator:
   ros__parameters:
-    coordination:                             # serial assembly strategy (core/coordination.py)
+    coordination:                             # the assembly strategy (core/coordination/)
+      strategy: serial                        # serial: one installation at a time (the
+                                              # paper's); concurrent: installations overlap
+                                              # when their sites are far enough apart and
+                                              # their struts share no node (beyond the paper)
+      concurrent_separation_m: 4.0            # m, sites of overlapping installations
       min_separation_m: 2.0                   # m, smallest robot centre-to-centre distance
       keep_out_pad_m: 0.25                    # m, margin of the robot keep-outs sent to the
                                               # planners (they keep centres >= 2.25 m apart)
@@ -227,3 +311,12 @@ markers:                                      # node markers: /visualization/mar
       rate_hz: 5.0                            # Hz of wall time (none while time stands still)
       plume_show_s: 5.0                       # s a burn's cone stays visible
     # robot size, plume cone and keep-outs: robots.* and keep_outs.* of /**
+
+viewer:                                       # node viewer: the live Rerun view (truss-cell
+  ros__parameters:                            # run --view; mode, file and ports: set by it)
+    viewer:
+      max_frames: 500                         # odometry/state/status messages waiting at
+                                              # most; beyond, the oldest is dropped (never
+                                              # the truss, sequences, trajectories, installs)
+      burn_show_s: 30.0                       # s of sim time a burn's arrow and cone stay
+      nice: 10                                # lower CPU priority than the cell's nodes

@@ -19,10 +19,14 @@
       safety_margin_m: 0.2
       plume_half_angle_rad: 0.2618
       plume_length_m: 4.0
+      delta_v_max_mps: 0.5
     keep_outs:
       centers_m: [0.0, 0.0, -20.79795897113271]
       radii_m: [1.5]
     crew: {tetrahedron: 2, pyramid: 3}
+    dispersions: {enabled: false, burn_magnitude_sigma: 0.02, burn_pointing_sigma_rad: 0.0174533, min_impulse_bit_mps: 0.0,
+      nav_position_sigma_m: 0.05, nav_velocity_sigma_mps: 0.001, nav_correlation_s: 50.0, seed: 1}
+    uncertainty: {k_sigma: 3.0, burn_mps: 0.25}
 sequencer:
   ros__parameters:
     aco: {ants: 4, iterations: 5, alpha: 1.0, beta: 0.8, gamma: 0.1, deposit_w: 10.0, evaporation_rho: 0.1,
@@ -38,26 +42,52 @@ sequencer:
       separation_m: 2.5}
 simulator:
   ros__parameters:
-    sim: {rate: 200.0, tick_s: 20.0, start_time_s: 0.0, propagator: stm, paused: false, site_tolerance_m: 0.5,
-      state_file: '', resume_delay_s: 2.0}
+    sim:
+      rate: 200.0
+      tick_s: 20.0
+      start_time_s: 0.0
+      propagator: stm
+      j2: false
+      drag: false
+      holds: auto
+      basilisk:
+        inclination_rad: 0.9005899
+        raan_rad: 0.0
+        arg_periapsis_rad: 0.0
+        max_step_s: 5.0
+        target_ballistic_coefficient_kgpm2: 100.0
+        robot_ballistic_coefficients_kgpm2: [50.0]
+        atmosphere_reference_density_kgpm3: 2.0e-12
+        atmosphere_reference_altitude_m: 400000.0
+        atmosphere_scale_height_m: 60000.0
+      paused: false
+      site_tolerance_m: 0.5
+      install_wait_s: 60.0
+      state_file: ''
+      resume_delay_s: 2.0
+    guidance: {enabled: false, first_check_s: 20.0, correction_interval_s: 60.0, replan_threshold_m: 2.0,
+      correction_deadband_m: 0.1, nav_deadband_sigmas: 2.0, velocity_deadband_mps: 0.002, min_time_to_go_s: 30.0,
+      retry_interval_s: 10.0, report_blocked_miss_m: 0.5}
+    station_keeping: {dead_band_m: 0.25, depot_dead_band_m: 1.0, arc_fraction: 0.7, check_interval_s: 5.0,
+      hop_time_s: 100.0, max_coast_s: 150.0}
 /**/planner:
   ros__parameters:
     use_sim_time: false
-    planner: {delta_v_max_mps: 0.5, plume_margin_m: 0.0, k_weight: 0.002, n_flight_times: 256, n_second: 1,
-      n_neighbors: 12, n_solutions: 1, dt_s: 1.0, t_max_s: 400.0, t_edge_min_s: 10.0, max_impulses: 12,
-      max_first_milestones: 200, max_iterations: 20000, time_budget_s: 2.0, workspace_margin_m: 20.0,
-      refine: true}
+    planner: {plume_margin_m: 0.0, k_weight: 0.002, n_flight_times: 256, n_second: 1, n_neighbors: 12,
+      n_solutions: 1, dt_s: 1.0, t_max_s: 400.0, t_edge_min_s: 10.0, max_impulses: 12, max_first_milestones: 200,
+      max_iterations: 20000, time_budget_s: 2.0, workspace_margin_m: 20.0, refine: true}
     debug: {answer_delay_s: 0.0}
     request: {max_keep_outs: 64, max_keep_out_samples: 20000, max_struts: 2000, max_position_m: 1000.0,
       max_speed_mps: 10.0, max_flight_time_s: 20000.0, max_start_time_s: 1000000000.0, max_delta_v_mps: 10.0,
       max_time_budget_s: 60.0}
 coordinator:
   ros__parameters:
-    coordination: {min_separation_m: 2.0, keep_out_pad_m: 0.25, plan_time_budget_s: 1.5, plan_time_budget_max_s: 6.0,
-      plan_timeout_s: 10.0, robot_lost_after_s: 30.0, replan_timeout_s: 60.0, replan_seeds: 3, delay_step_s: 20.0,
-      max_delays: 6, lead_time_s: 800.0, turnaround_s: 20.0, dispatch_margin_s: 400.0, late_replans: 3,
-      keep_out_horizon_s: 450.0, park_after_installs: 1, park_lead_s: 400.0, clear_way_m: 4.0, base_seed: 1,
-      completion_grace_s: 120.0, startup_timeout_s: 600.0, command_timeout_s: 1.0, clock_gap_s: 1.0, state_file: ''}
+    coordination: {strategy: serial, concurrent_separation_m: 4.0, min_separation_m: 2.0, keep_out_pad_m: 0.25,
+      plan_time_budget_s: 1.5, plan_time_budget_max_s: 6.0, plan_timeout_s: 10.0, robot_lost_after_s: 30.0,
+      replan_timeout_s: 60.0, replan_seeds: 3, delay_step_s: 20.0, max_delays: 6, lead_time_s: 800.0,
+      turnaround_s: 20.0, dispatch_margin_s: 400.0, late_replans: 3, keep_out_horizon_s: 450.0, park_after_installs: 1,
+      park_lead_s: 400.0, clear_way_m: 4.0, base_seed: 1, completion_grace_s: 120.0, startup_timeout_s: 600.0,
+      command_timeout_s: 1.0, clock_gap_s: 1.0, state_file: ''}
 zenoh_bridge:
   ros__parameters:
     enabled: false
@@ -73,3 +103,6 @@ zenoh_bridge:
 markers:
   ros__parameters:
     markers: {rate_hz: 5.0, plume_show_s: 5.0}
+viewer:
+  ros__parameters:
+    viewer: {max_frames: 500, burn_show_s: 30.0, nice: 10}

@@ -20,6 +20,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Trajectory.msg"
   "msg/RobotState.msg"
   "msg/AssemblyStatus.msg"
+  "msg/Burn.msg"
+  "msg/OffPlan.msg"
   "srv/PlanTrajectory.srv"
   "srv/ReplanSequence.srv"
   "srv/CommandRobot.srv"

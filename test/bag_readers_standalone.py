@@ -48,6 +48,8 @@ def main(bag: str) -> int:
     own = ("truss_assembly", "nav_msgs", "visualization")
     assert not [t for t in empty.types if t.startswith(own)]
     with AnyReader([Path(bag)], default_typestore=empty) as rd:
+        # every recorded topic, also one without messages (e.g. no robot left its plan)
+        out["rosbags"] = {conn.topic: 0 for conn in rd.connections}
         for conn, _t, raw in rd.messages():
             msg = rd.deserialize(raw, conn.msgtype)
             out["rosbags"][conn.topic] = out["rosbags"].get(conn.topic, 0) + 1
@@ -58,6 +60,8 @@ def main(bag: str) -> int:
     (mcap_file,) = Path(bag).glob("*.mcap")
     with mcap_file.open("rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        out["mcap"] = {channel.topic: 0 for channel in summary.channels.values()}
         for _schema, channel, _message, msg in reader.iter_decoded_messages():
             out["mcap"][channel.topic] = out["mcap"].get(channel.topic, 0) + 1
             if channel.topic == "/assembly/sequence":

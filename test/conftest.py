@@ -5,6 +5,8 @@
 ``ros_processes``  start processes in that environment; all are ended at teardown.
 ``rclpy_context``  an initialised rclpy context in that environment, shut down after.
 ``repo_root``      the source tree (folder holding setup.py).
+``paper_run``      the session's one real ``truss-cell run`` of the paper case (with the
+                   Zenoh bridge and the live view on): test/paper_run.py.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from paper_run import paper_run  # noqa: F401  (session fixture)
 from ros_helpers import (
     ROS_VARIABLES_REMOVED,
     Processes,

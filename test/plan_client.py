@@ -17,6 +17,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from truss_assembly_interfaces.srv import PlanTrajectory
 
+from truss_assembly.core.geometry import SphereKeepOut
 from truss_assembly.nodes import conversions as cv
 
 
@@ -38,7 +39,7 @@ def main() -> int:
         req = cv.plan_request(cv.PlanRequestData(
             robot_id=robot, start_state=np.array([-8.0, -8.0, 0, 0, 0, 0]),
             goal_state=np.array([-2.0, -1.0, 0.5, 0, 0, 0]), start_time_s=10.0,
-            keep_outs=[cv.KeepOutData("obstacle_1", 1.0, [[-5.0, -4.5, 0.0]])], seed=3))
+            keep_outs=[SphereKeepOut("obstacle_1", 1.0, [[-5.0, -4.5, 0.0]])], seed=3))
         fut = cli.call_async(req)
         while not fut.done():
             if time.monotonic() > deadline:

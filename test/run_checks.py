@@ -25,9 +25,10 @@ def check_bag_assembly(out: Path, config: Path, robots: list[int], n_struts: int
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
 
+    from truss_assembly.core.cell_config import run_limits
     from truss_assembly.core.config import load_cell_config
     from truss_assembly.core.coordination import min_separation, path_clearance
-    from truss_assembly.core.runlog import RunLimits, read_run
+    from truss_assembly.core.runlog import read_run
 
     bag = Path(out) / "bag"
     assert (bag / "metadata.yaml").exists() and list(bag.glob("*.mcap"))
@@ -39,7 +40,7 @@ def check_bag_assembly(out: Path, config: Path, robots: list[int], n_struts: int
         assert types[f"/robot_{r}/odom"] == "nav_msgs/msg/Odometry"
 
     log = read_run(bag)
-    lim = RunLimits.from_config(load_cell_config(config))
+    lim = run_limits(load_cell_config(config))
     seq = [t["strut"] for t in log.tasks]
     assert len(seq) == n_struts
     assert sorted(seq) == sorted(log.strut_sites) == list(range(1, n_struts + 1))
@@ -57,7 +58,8 @@ def check_bag_assembly(out: Path, config: Path, robots: list[int], n_struts: int
         t, p = log.odom[ins.robot_id]
         inside = (t >= ins.start_s) & (t <= ins.end_s)
         assert inside.sum() >= 2
-        assert np.linalg.norm(p[inside] - task["site"], axis=1).max() < 0.05
+        # (5 cm in an exact world, the simulator's site tolerance with dispersions on)
+        assert np.linalg.norm(p[inside] - task["site"], axis=1).max() < lim.site_tolerance_m
     tracks = {r: log.track(r) for r in log.robots}
     assert sorted(tracks) == sorted(robots)
     assert all(len(tr.times) > 10 for tr in tracks.values())

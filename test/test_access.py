@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from truss_assembly.core.access import AccessOptions, access_report, access_sites
-from truss_assembly.core.coordination import CapsuleKeepOut, Track, path_clearance
+from truss_assembly.core.coordination import Track, path_clearance
+from truss_assembly.core.geometry import CapsuleKeepOut
 from truss_assembly.core.lattice import octet_truss
 from truss_assembly.core.sequencing import (
     AcoOptions,
@@ -119,14 +120,14 @@ def test_sequencer_access_sites_are_the_tasks_sites():
     opts = SequencerOptions(aco=AcoOptions(ants=3, iterations=2))
     st = Sequencer(opts).solve(truss, fleet, solver="greedy")
     ac = Sequencer(opts).solve(truss, fleet, solver="greedy", sites="access")
-    assert [t.strut for t in st.tasks] == [t.strut for t in ac.tasks]
-    assert [t.robot for t in st.tasks] == [t.robot for t in ac.tasks]
-    order = [truss.strut_index(t.strut) for t in ac.tasks]
-    expect = access_sites(truss, order, AccessOptions(), robots=[t.robot for t in ac.tasks])
+    assert [t.strut_id for t in st.tasks] == [t.strut_id for t in ac.tasks]
+    assert [t.robot_id for t in st.tasks] == [t.robot_id for t in ac.tasks]
+    order = [truss.strut_index(t.strut_id) for t in ac.tasks]
+    expect = access_sites(truss, order, AccessOptions(), robots=[t.robot_id for t in ac.tasks])
     for t, k in zip(ac.tasks, order):
         np.testing.assert_allclose(t.site, expect.sites[k])
     for t in st.tasks:
-        np.testing.assert_allclose(t.site, truss.strut_sites()[truss.strut_index(t.strut)])
+        np.testing.assert_allclose(t.site, truss.strut_sites()[truss.strut_index(t.strut_id)])
     assert math.isfinite(ac.assembly_time_s) and ac.assembly_time_s > 0
     with pytest.raises(ValueError, match="site policy"):
         Sequencer(opts).solve(truss, fleet, solver="greedy", sites="nearest")
@@ -155,27 +156,8 @@ def test_a_strut_is_an_obstacle_from_its_installation_on():
     assert path_clearance(hold, (), [strut], capsules_from_s=[1e6]) == pytest.approx(0.25)
 
 
-def _straight(flight_s: float = 100.0):
-    """Kinematic plan function: straight line start -> goal in ``flight_s`` s (records the
-    requests)."""
-    from truss_assembly.core.coordination import TransferPlan
-    calls = []
-
-    def plan(req):
-        calls.append(req)
-        s = np.linspace(0.0, 1.0, 101)
-        p = req.start_state[:3] + s[:, None] * (req.goal_state[:3] - req.start_state[:3])
-        v = np.tile((req.goal_state[:3] - req.start_state[:3]) / flight_s, (101, 1))
-        return TransferPlan(True, "", req.start_time_s + s * flight_s, np.hstack([p, v]),
-                            np.array([req.start_time_s, req.start_time_s + flight_s]),
-                            np.array([v[0], -v[0]]), float(2 * np.abs(v[0]).sum()))
-
-    plan.calls = calls
-    return plan
-
-
 def _tasks(spec, install_s=50.0, strut_at=None):
-    from truss_assembly.core.coordination import Task
+    from truss_assembly.core.tasks import Task
     out = []
     for i, (sid, robot, site) in enumerate(spec):
         cap = None if strut_at is None else strut_at(sid)
@@ -184,17 +166,19 @@ def _tasks(spec, install_s=50.0, strut_at=None):
 
 
 def test_idle_robots_park_at_their_depots_and_leave_just_in_time():
-    from truss_assembly.core.coordination import CellExecutor, CoordinationOptions
+    from test_coordination import ideal_options, straight_plan
+
+    from truss_assembly.core.inprocess import CellExecutor
     depots = {1: [0.0, -20.0, 0.0], 2: [0.0, 20.0, 0.0], 3: [20.0, 0.0, 0.0]}
     spec = [(1, 1, [0, -4, 0]), (2, 2, [0, 4, 0]), (3, 3, [4, 0, 0]), (4, 2, [0, 6, 3]),
             (5, 3, [6, 0, 3]), (6, 2, [0, 8, 6]), (7, 1, [-4, 0, 0])]
-    base = CoordinationOptions(min_separation_m=2.0, turnaround_s=5.0, plume_length_m=0.0)
-    held = CellExecutor(base, depots, _straight()).run(_tasks(spec))
+    base = ideal_options(min_separation_m=2.0, turnaround_s=5.0, plume_length_m=0.0)
+    held = CellExecutor(base, depots, straight_plan()).run(_tasks(spec))
     assert held.success and all(r.retreat is None for r in held.records)
-    opts = CoordinationOptions(min_separation_m=2.0, turnaround_s=5.0, plume_length_m=0.0,
+    opts = ideal_options(min_separation_m=2.0, turnaround_s=5.0, plume_length_m=0.0,
                                park_after_installs=3,
                                park_lead_s=120.0)
-    res = CellExecutor(opts, depots, _straight()).run(_tasks(spec))
+    res = CellExecutor(opts, depots, straight_plan()).run(_tasks(spec))
     assert res.success and res.struts_assembled == 7
     recs = res.records
     # robot 1: task 0, next task 6 (6 tasks later): home right after the installation
@@ -211,7 +195,9 @@ def test_idle_robots_park_at_their_depots_and_leave_just_in_time():
 
 
 def test_struts_installed_after_the_flight_are_not_sent_to_the_planner():
-    from truss_assembly.core.coordination import CellExecutor, CoordinationOptions
+    from test_coordination import ideal_options, straight_plan
+
+    from truss_assembly.core.inprocess import CellExecutor
     depots = {1: [0.0, -20.0, 0.0], 2: [0.0, 20.0, 0.0]}
 
     def strut_at(sid):
@@ -220,8 +206,8 @@ def test_struts_installed_after_the_flight_are_not_sent_to_the_planner():
 
     spec = [(1, 1, [10, 28, 0]), (2, 1, [20, 28, 0]), (3, 1, [30, 28, 0]),
             (4, 2, [0, 10, 0])]
-    plan = _straight()
-    opts = CoordinationOptions(min_separation_m=2.0, keep_out_horizon_s=150.0,
+    plan = straight_plan()
+    opts = ideal_options(min_separation_m=2.0, keep_out_horizon_s=150.0,
                                plume_length_m=0.0)
     res = CellExecutor(opts, depots, plan).run(_tasks(spec, strut_at=strut_at))
     assert res.success
@@ -234,16 +220,18 @@ def test_struts_installed_after_the_flight_are_not_sent_to_the_planner():
 
 
 def test_a_robot_holding_in_the_way_is_sent_home_when_nothing_else_works():
-    from truss_assembly.core.coordination import CellExecutor, CoordinationOptions
+    from test_coordination import ideal_options, straight_plan
+
+    from truss_assembly.core.inprocess import CellExecutor
     depots = {1: [0.0, -20.0, 0.0], 2: [20.0, 0.0, 0.0]}
     # robot 2 installs at the origin and holds there, on robot 1's straight way from
     # y = -10 to y = 10
     spec = [(1, 2, [0.0, 0.0, 0.0]), (2, 1, [0.0, -10.0, 0.0]), (3, 1, [0.0, 10.0, 0.0])]
     base = dict(min_separation_m=2.0, plume_length_m=0.0, max_delays=1)
-    failed = CellExecutor(CoordinationOptions(**base), depots, _straight()).run(_tasks(spec))
+    failed = CellExecutor(ideal_options(**base), depots, straight_plan()).run(_tasks(spec))
     assert not failed.success and failed.struts_assembled == 2
-    res = CellExecutor(CoordinationOptions(**base, clear_way_m=1.0), depots,
-                       _straight()).run(_tasks(spec))
+    res = CellExecutor(ideal_options(**base, clear_way_m=1.0), depots,
+                       straight_plan()).run(_tasks(spec))
     assert res.success and res.struts_assembled == 3
     rec = res.records[2]
     assert [ev.robot_id for ev in rec.evacuations] == [2]

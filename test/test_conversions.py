@@ -11,6 +11,9 @@ require_ros()
 
 from rclpy.serialization import deserialize_message, serialize_message  # noqa: E402
 
+from truss_assembly.core.geometry import CapsuleKeepOut, SphereKeepOut  # noqa: E402
+from truss_assembly.core.tasks import Task  # noqa: E402
+from truss_assembly.core.trajectory import Trajectory  # noqa: E402
 from truss_assembly.nodes import conversions as cv  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -67,37 +70,37 @@ def test_robot_state_round_trip():
 
 
 def test_keep_out_moving_interpolation_and_round_trip():
-    k = cv.KeepOutData("robot_2", 1.5, centers=[[0, 0, 0], [10, 0, 0]], times_s=[0, 10])
-    assert_allclose(k.center_at(2.5), [2.5, 0, 0])
-    assert_allclose(k.center_at([-1.0, 20.0]), [[0, 0, 0], [10, 0, 0]])
+    k = SphereKeepOut("robot_2", 1.5, centers=[[0, 0, 0], [10, 0, 0]], times=[0, 10])
+    assert_allclose(k.centers_at(2.5), [2.5, 0, 0])
+    assert_allclose(k.centers_at([-1.0, 20.0]), [[0, 0, 0], [10, 0, 0]])
     back = cv.keep_out_from_msg(_wire(cv.keep_out_msg(k)))
     assert back.label == "robot_2" and back.radius_m == 1.5
     assert_allclose(back.centers, k.centers)
-    assert_allclose(back.times_s, k.times_s)
-    s = cv.KeepOutData("obstacle_1", 2.0, centers=[[1, 2, 3]])
-    assert s.is_static
-    assert_allclose(s.center_at(np.zeros(4)), np.tile([1, 2, 3], (4, 1)))
+    assert_allclose(back.times, k.times)
+    s = SphereKeepOut("obstacle_1", 2.0, centers=[[1, 2, 3]])
+    assert not s.moving
+    assert_allclose(s.centers_at(np.zeros(4)), np.tile([1, 2, 3], (4, 1)))
 
 
 @pytest.mark.parametrize("kw,match", [
-    (dict(centers=[[0, 0, 0], [1, 0, 0]], times_s=[0.0]), "times for"),
+    (dict(centers=[[0, 0, 0], [1, 0, 0]], times=[0.0]), "times for"),
     (dict(centers=[[0, 0, 0], [1, 0, 0]]), "static keep-out has one centre"),
     (dict(centers=[[np.nan, 0, 0]]), "finite"),
     (dict(centers=[[0, 0, 0]], radius_m=-1.0), "radius_m"),
-    (dict(centers=[[0, 0, 0], [1, 0, 0]], times_s=[1.0, 0.0]), "non-decreasing"),
+    (dict(centers=[[0, 0, 0], [1, 0, 0]], times=[1.0, 0.0]), "non-decreasing"),
     (dict(centers=np.zeros((0, 3))), "at least one"),
 ])
 def test_keep_out_rejects(kw, match):
     kw.setdefault("radius_m", 1.0)
     with pytest.raises(ValueError, match=match):
-        cv.KeepOutData("k", **kw)
+        SphereKeepOut("k", **kw)
 
 
 def _trajectory():
     ts = np.linspace(100.0, 200.0, 11)
     states = np.column_stack([np.linspace(0, 10, 11), np.zeros((11, 2)),
                               np.full(11, 0.1), np.zeros((11, 2))])
-    return cv.TrajectoryData(
+    return Trajectory(
         robot_id=2, task_index=5, t_start_s=100.0, t_end_s=200.0,
         start_state=[0, 0, 0, 0, 0, 0], goal_state=[10, 0, 0, 0, 0, 0],
         impulse_times_s=[100.0, 200.0], impulse_dv=[[0.1, 0, 0], [-0.1, 0.02, 0]],
@@ -134,8 +137,8 @@ def test_trajectory_rejects_bad_sample_states():
 def test_plan_request_round_trip():
     d = cv.PlanRequestData(
         robot_id=1, start_state=np.zeros(6), goal_state=[5, 5, 0, 0, 0, 0],
-        start_time_s=50.0, keep_outs=[cv.KeepOutData("obstacle_1", 3.0, [[2, 2, 0]])],
-        struts=[cv.CapsuleData(np.zeros(3), np.ones(3), 0.2)], time_budget_s=0.5, seed=7)
+        start_time_s=50.0, keep_outs=[SphereKeepOut("obstacle_1", 3.0, [[2, 2, 0]])],
+        struts=[CapsuleKeepOut(np.zeros(3), np.ones(3), 0.2)], time_budget_s=0.5, seed=7)
     back = cv.plan_request_from_msg(_wire(cv.plan_request(d)))
     assert back.robot_id == 1 and back.seed == 7 and back.time_budget_s == 0.5
     assert_allclose(back.goal_state, d.goal_state)
@@ -186,8 +189,8 @@ def test_truss_rejects_unknown_node():
 
 
 def test_sequence_and_status_round_trip():
-    tasks = [cv.TaskData(index=i, strut_id=s, sve_id="c", robot_id=r, direction=d,
-                         site=[i, 0, 0], planned_start_s=10.0 * i, planned_duration_s=5.0)
+    tasks = [Task(index=i, strut_id=s, robot_id=r, site=[i, 0, 0], install_s=5.0,
+                  sve_id="c", direction=d, planned_start_s=10.0 * i)
              for i, (s, r, d) in enumerate([(11, 1, 1), (5, 2, -1)])]
     seq = cv.SequenceData(sequence_id=2, truss_name="paper_case", solver="aco", seed=1,
                           sve_order=["c", "f"], tasks=tasks, robot_ids=[1, 2, 3],
@@ -200,7 +203,7 @@ def test_sequence_and_status_round_trip():
     assert_allclose(back.tasks[1].site, [1, 0, 0])
     assert back.assembled_strut_ids == [8] and back.evaluations == 1500
     with pytest.raises(ValueError, match="direction"):
-        cv.task_msg(cv.TaskData(0, 1, "a", 1, 0, [0, 0, 0]))
+        cv.task_msg(Task(0, 1, 1, [0, 0, 0], 5.0, sve_id="a", direction=0))
     st = cv.StatusData(t_s=3.0, phase="executing", struts_total=24,
                        assembled_strut_ids=[11, 5], active_task=2, active_strut=7,
                        active_robot=3, min_separation_m=4.0, total_delta_v_mps=0.7)

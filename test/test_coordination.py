@@ -8,6 +8,7 @@ conflicts it must resolve easy to construct by hand. Frame LVLH, m, s.
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -16,13 +17,9 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from truss_assembly.core.coordination import (
-    CapsuleKeepOut,
-    CellExecutor,
     CellScheduler,
     CoordinationOptions,
     SchedulingError,
-    SphereKeepOut,
-    Task,
     Track,
     TransferPlan,
     TransferRequest,
@@ -31,6 +28,18 @@ from truss_assembly.core.coordination import (
     segment_point_distance,
     segment_segment_distance,
 )
+from truss_assembly.core.geometry import CapsuleKeepOut, SphereKeepOut
+from truss_assembly.core.inprocess import CellExecutor
+from truss_assembly.core.tasks import Task
+from truss_assembly.core.trajectory import Trajectory
+
+
+def ideal_options(**changes) -> CoordinationOptions:
+    """CoordinationOptions of an idealised in-process cell: no command latency to cover
+    (lead time and turnaround 0) and the other robots' whole tracks sent as keep-outs
+    (horizon 1e4 s) -- the times these tests compute by hand assume them."""
+    return CoordinationOptions(**{"lead_time_s": 0.0, "turnaround_s": 0.0,
+                                  "keep_out_horizon_s": 1.0e4, **changes})
 
 
 def straight_plan(flight_s: float = 100.0, dt: float = 1.0):
@@ -43,10 +52,12 @@ def straight_plan(flight_s: float = 100.0, dt: float = 1.0):
         s = np.linspace(0.0, 1.0, n + 1)
         p = req.start_state[:3] + s[:, None] * (req.goal_state[:3] - req.start_state[:3])
         v = np.tile((req.goal_state[:3] - req.start_state[:3]) / flight_s, (n + 1, 1))
-        dv = float(2 * np.abs(v[0]).sum())
-        return TransferPlan(True, "", req.start_time_s + s * flight_s, np.hstack([p, v]),
-                            np.array([req.start_time_s, req.start_time_s + flight_s]),
-                            np.array([v[0], -v[0]]), dv)
+        t0 = req.start_time_s
+        return TransferPlan(True, "", Trajectory(
+            req.robot_id, t0, t0 + flight_s, req.start_state, req.goal_state,
+            impulse_times_s=[t0, t0 + flight_s], impulse_dv=[v[0], -v[0]],
+            sample_times_s=t0 + s * flight_s, sample_states=np.hstack([p, v]),
+            task_index=req.task_index))
 
     plan.calls = calls
     return plan
@@ -134,7 +145,7 @@ def test_serial_strategy_times():
     plan = straight_plan(100.0)
     tasks = tasks_for({11: (1, [0, -10, 5]), 5: (2, [0, 10, 5]), 7: (1, [-10, -10, 5]),
                        6: (3, [10, 0, -5])}, install_s=50.0)
-    res = CellExecutor(CoordinationOptions(min_separation_m=2.0), DEPOTS, plan).run(tasks)
+    res = CellExecutor(ideal_options(min_separation_m=2.0), DEPOTS, plan).run(tasks)
     assert res.success and res.struts_assembled == 4
     r = res.records
     # first task: robot 1 leaves at t0, arrives after 100 s, installs 50 s
@@ -160,7 +171,7 @@ def test_serial_strategy_times():
 
 def test_request_carries_other_robots_as_keep_outs():
     plan = straight_plan(100.0)
-    opts = CoordinationOptions(min_separation_m=2.0, keep_out_pad_m=0.5)
+    opts = ideal_options(min_separation_m=2.0, keep_out_pad_m=0.5)
     s = CellScheduler(opts, DEPOTS, plan)
     s.commit_task(Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0))
     s.commit_task(Task(1, 2, 2, np.array([0, 10, 5.0]), 50.0))
@@ -185,7 +196,7 @@ def test_request_carries_other_robots_as_keep_outs():
 
 def test_robot_keep_outs_stop_at_the_horizon():
     plan = straight_plan(100.0)
-    s = CellScheduler(CoordinationOptions(keep_out_horizon_s=30.0), DEPOTS, plan)
+    s = CellScheduler(ideal_options(keep_out_horizon_s=30.0), DEPOTS, plan)
     s.commit_task(Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0))
     (ko,) = [k for k in s.robot_keep_outs(2, 10.0) if k.label == "robot_1"]
     assert_allclose(ko.times[[0, -1]], [10.0, 40.0])
@@ -198,7 +209,7 @@ def test_conflicting_transfer_is_delayed_not_committed():
     rejected, a delayed departure is committed."""
     plan = straight_plan(100.0)
     depots = {1: [-50.0, 0, 0], 2: [0, -50.0, 0]}
-    opts = CoordinationOptions(min_separation_m=3.0, replan_seeds=2, delay_step_s=20.0)
+    opts = ideal_options(min_separation_m=3.0, replan_seeds=2, delay_step_s=20.0)
     tasks = [Task(0, 1, 1, np.array([50.0, 0, 0]), 10.0),
              Task(1, 2, 2, np.array([0, 50.0, 0]), 10.0)]
     res = CellExecutor(opts, depots, plan).run(tasks)
@@ -216,7 +227,7 @@ def test_conflicting_transfer_is_delayed_not_committed():
 def test_waits_for_conflicting_robot_as_last_resort():
     plan = straight_plan(100.0)
     depots = {1: [-50.0, 0, 0], 2: [0, -50.0, 0]}
-    opts = CoordinationOptions(min_separation_m=3.0, replan_seeds=1, max_delays=0)
+    opts = ideal_options(min_separation_m=3.0, replan_seeds=1, max_delays=0)
     tasks = [Task(0, 1, 1, np.array([50.0, 0, 0]), 10.0),
              Task(1, 2, 2, np.array([0, 50.0, 0]), 10.0)]
     res = CellExecutor(opts, depots, plan).run(tasks)
@@ -229,7 +240,7 @@ def test_a_robot_passing_the_goal_after_the_arrival_is_waited_for_at_once():
     """The conflict is in the hold after the arrival: no other seed or small delay can
     avoid it, so the scheduler waits for the passing robot right away."""
     plan = straight_plan(100.0)
-    opts = CoordinationOptions(min_separation_m=2.0, replan_seeds=3, max_delays=6)
+    opts = ideal_options(min_separation_m=2.0, replan_seeds=3, max_delays=6)
     s = CellScheduler(opts, {1: [0.0, -30.0, 0.0], 2: [10.0, 0.0, 0.0]}, plan)
     s.tracks[2] = Track(np.array([200.0, 300.0]), np.array([[10.0, 0, 0], [-10.0, 0, 0]]))
     rec = s.commit_task(Task(0, 1, 1, np.array([0.0, 0.0, 0.0]), 50.0))
@@ -249,7 +260,7 @@ def test_a_goal_blocked_by_a_holding_robot_is_planned_when_it_clears():
             return TransferPlan(False, "goal_in_keepout: the goal position is inside ...")
         return ok(req)
 
-    s = CellScheduler(CoordinationOptions(), {1: [0.0, -30.0, 0.0], 2: [1.0, 0.0, 0.0]}, plan)
+    s = CellScheduler(ideal_options(), {1: [0.0, -30.0, 0.0], 2: [1.0, 0.0, 0.0]}, plan)
     s.tracks[2] = Track(np.array([0.0, 250.0, 300.0]),
                         np.array([[1.0, 0, 0], [1.0, 0, 0], [20.0, 0, 0]]))
     assert s.site_clear_from(np.zeros(3), 1) == 300.0
@@ -264,11 +275,11 @@ def test_never_commits_an_unverified_plan():
 
     def bad(req):
         p = good(req)
-        p.states = p.states.copy()
-        p.states[-1, :3] += 1.0
-        return p
+        states = p.trajectory.sample_states.copy()
+        states[-1, :3] += 1.0
+        return replace(p, trajectory=replace(p.trajectory, sample_states=states))
 
-    s = CellScheduler(CoordinationOptions(max_delays=1), DEPOTS, bad)
+    s = CellScheduler(ideal_options(max_delays=1), DEPOTS, bad)
     with pytest.raises(SchedulingError, match="from the site"):
         s.commit_task(Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0))
     assert s.transfers == [] and s.records == []
@@ -279,7 +290,7 @@ def test_planner_failure_reason_is_reported():
     def failing(req):
         return TransferPlan(False, "budget exhausted")
 
-    res = CellExecutor(CoordinationOptions(max_delays=0, replan_seeds=2), DEPOTS,
+    res = CellExecutor(ideal_options(max_delays=0, replan_seeds=2), DEPOTS,
                        failing).run([Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0)])
     assert not res.success and res.struts_assembled == 0
     assert "budget exhausted" in res.message
@@ -295,11 +306,11 @@ def test_a_plan_out_of_time_is_retried_with_a_doubled_budget():
             return TransferPlan(False, "budget_exhausted: the wall-time budget ended")
         return ok(req)
 
-    opts = CoordinationOptions(replan_seeds=4, time_budget_s=0.3, time_budget_max_s=1.0)
+    opts = ideal_options(replan_seeds=4, time_budget_s=0.3, time_budget_max_s=1.0)
     res = CellExecutor(opts, DEPOTS, slow).run([Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0)])
     assert res.success
     assert budgets == [0.3, 0.6, 1.0]              # doubled, capped at the maximum
-    no_growth = CoordinationOptions(replan_seeds=2, max_delays=0, time_budget_s=0.3)
+    no_growth = ideal_options(replan_seeds=2, max_delays=0, time_budget_s=0.3)
     budgets.clear()
     CellExecutor(no_growth, DEPOTS, slow).run([Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0)])
     assert budgets == [0.3, 0.3]
@@ -308,7 +319,7 @@ def test_a_plan_out_of_time_is_retried_with_a_doubled_budget():
 def test_plan_into_a_keep_out_is_rejected():
     plan = straight_plan(100.0)
     obstacle = SphereKeepOut("obstacle_1", 3.0, np.array([[0.0, -20.0, 2.5]]))
-    res = CellExecutor(CoordinationOptions(max_delays=0), DEPOTS, plan,
+    res = CellExecutor(ideal_options(max_delays=0), DEPOTS, plan,
                        static_keep_outs=[obstacle]).run(
         [Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0)])
     assert not res.success
@@ -320,7 +331,7 @@ def test_holding_robot_at_the_goal_site_makes_room_nearby():
     depots = {1: [0.0, -30.0, 0.0], 2: [0.0, 30.0, 0.0]}
     # plume check off: the kinematic plan's arrival burn fires straight down the y axis,
     # at the standby point robot 1 makes room at (plumes: the two tests further below)
-    opts = CoordinationOptions(min_separation_m=4.0, keep_out_pad_m=0.25, plume_length_m=0.0)
+    opts = ideal_options(min_separation_m=4.0, keep_out_pad_m=0.25, plume_length_m=0.0)
     tasks = [Task(0, 1, 1, np.array([0.0, 0.0, 0.0]), 20.0),
              Task(1, 2, 2, np.array([0.0, 2.0, 0.0]), 20.0)]  # 2 m from robot 1's hold
     res = CellExecutor(opts, depots, plan).run(tasks)
@@ -337,7 +348,7 @@ def test_holding_robot_at_the_goal_site_makes_room_nearby():
 def test_room_is_made_at_the_next_task_site_when_it_is_free():
     plan = straight_plan(50.0)
     depots = {1: [0.0, -30.0, 0.0], 2: [0.0, 30.0, 0.0]}
-    opts = CoordinationOptions(min_separation_m=4.0)
+    opts = ideal_options(min_separation_m=4.0)
     tasks = [Task(0, 1, 1, np.array([0.0, 0.0, 0.0]), 20.0),
              Task(1, 2, 2, np.array([0.0, 2.0, 0.0]), 20.0),
              Task(2, 3, 1, np.array([8.0, 0.0, 0.0]), 20.0)]  # robot 1's next site: free
@@ -349,7 +360,7 @@ def test_room_is_made_at_the_next_task_site_when_it_is_free():
     last = res.records[2]
     assert last.transfer is None                       # already there
     assert (last.transfer_start_s, last.arrive_s) == (ev.t_start_s, ev.t_end_s)
-    assert last.delta_v_mps == ev.plan.delta_v_mps
+    assert last.delta_v_mps == ev.plan.trajectory.delta_v_mps
     assert_allclose(res.tracks[1].final_position, [8.0, 0.0, 0.0])
     assert res.min_separation_m >= 4.0
 
@@ -357,7 +368,7 @@ def test_room_is_made_at_the_next_task_site_when_it_is_free():
 def test_room_is_made_at_the_depot_when_no_standby_point_is_free():
     plan = straight_plan(50.0)
     depots = {1: [0.0, -30.0, 0.0], 2: [0.0, 30.0, 0.0]}
-    opts = CoordinationOptions(min_separation_m=4.0)
+    opts = ideal_options(min_separation_m=4.0)
     # a big obstacle around the site (its body reaches 2 m from it) blocks every point
     # the standby search tries, up to separation + 2 pads + 3 m from the site
     wall = [SphereKeepOut(f"o{k}", 6.0, np.array([c])) for k, c in
@@ -371,24 +382,24 @@ def test_room_is_made_at_the_depot_when_no_standby_point_is_free():
 
 def test_lead_time_and_now_delay_departures():
     plan = straight_plan(10.0)
-    s = CellScheduler(CoordinationOptions(lead_time_s=5.0), DEPOTS, plan)
+    s = CellScheduler(ideal_options(lead_time_s=5.0), DEPOTS, plan)
     rec = s.commit_task(Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0), now_s=100.0)
     assert_allclose(rec.transfer_start_s, 105.0)
 
 
 def test_depots_too_close_rejected_and_options_validated():
     with pytest.raises(ValueError, match="apart"):
-        CellScheduler(CoordinationOptions(min_separation_m=5.0),
+        CellScheduler(ideal_options(min_separation_m=5.0),
                       {1: [0, 0, 0], 2: [1, 0, 0]}, straight_plan())
     with pytest.raises(ValueError):
-        CoordinationOptions(min_separation_m=-1.0)
+        ideal_options(min_separation_m=-1.0)
     with pytest.raises(ValueError):
-        CoordinationOptions(delay_step_s=math.nan)
+        ideal_options(delay_step_s=math.nan)
 
 
 def test_snapshot_restore_undoes_commits():
     plan = straight_plan(100.0)
-    s = CellScheduler(CoordinationOptions(), DEPOTS, plan)
+    s = CellScheduler(ideal_options(), DEPOTS, plan)
     s.commit_task(Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0))
     snap = s.snapshot()
     s.commit_task(Task(1, 2, 2, np.array([0, 10, 5.0]), 50.0))
@@ -416,7 +427,7 @@ def test_cell_executor_with_the_core_planner():
              (1, [-4.0, 8.0, -1.0])]
     tasks = [Task(i, 10 + i, r, np.array(p), 40.0) for i, (r, p) in enumerate(sites)]
     obstacle = SphereKeepOut("obstacle_1", 1.5, np.array([[0.0, 0.0, 8.0]]))
-    opts = CoordinationOptions(min_separation_m=2.0, base_seed=7)
+    opts = ideal_options(min_separation_m=2.0, base_seed=7)
 
     def run():
         ex = CellExecutor(opts, depots, planner_plan_function(planner),
@@ -437,7 +448,7 @@ def test_cell_executor_with_the_core_planner():
 
 def test_turnaround_separates_install_end_and_departure():
     plan = straight_plan(10.0)
-    s = CellScheduler(CoordinationOptions(turnaround_s=1.5), DEPOTS, plan)
+    s = CellScheduler(ideal_options(turnaround_s=1.5), DEPOTS, plan)
     a = s.commit_task(Task(0, 1, 1, np.array([0, -10, 5.0]), 50.0))
     b = s.commit_task(Task(1, 2, 1, np.array([0, -15, 5.0]), 50.0))
     assert_allclose(b.transfer_start_s, a.install_end_s + 1.5)
@@ -451,14 +462,14 @@ def test_holding_in_an_earlier_committed_burns_plume_is_rejected_then_delayed():
     depots = {1: [-20.0, 0, 0], 2: [24.0, -30.0, 0]}
     tasks = [Task(0, 1, 1, np.array([20.0, 0, 0]), 10.0),
              Task(1, 2, 2, np.array([24.0, 0, 0]), 10.0)]
-    opts = CoordinationOptions(min_separation_m=2.0, replan_seeds=1, delay_step_s=20.0,
+    opts = ideal_options(min_separation_m=2.0, replan_seeds=1, delay_step_s=20.0,
                                plume_half_angle_rad=math.radians(15), plume_length_m=8.0,
                                robot_radius_m=0.5)
     res = CellExecutor(opts, depots, straight_plan(100.0)).run(tasks)
     assert res.success
     rec = res.records[1]
     assert rec.transfer_start_s > 0.0 and any("delayed" in d for d in rec.decisions)
-    unchecked = CellExecutor(CoordinationOptions(min_separation_m=2.0, replan_seeds=1,
+    unchecked = CellExecutor(ideal_options(min_separation_m=2.0, replan_seeds=1,
                                                  plume_length_m=0.0),
                              depots, straight_plan(100.0)).run(tasks)
     assert unchecked.success and unchecked.records[1].transfer_start_s == 0.0
@@ -468,7 +479,7 @@ def test_own_burn_into_a_holding_robot_is_never_committed():
     """Robot 1's departure burn would fire its exhaust straight at robot 2 holding 4 m
     behind it: no plan of that shape can be committed (robot 2 never moves)."""
     depots = {1: [-20.0, 0, 0], 2: [-24.0, 0, 0]}
-    s = CellScheduler(CoordinationOptions(min_separation_m=2.0, max_delays=1,
+    s = CellScheduler(ideal_options(min_separation_m=2.0, max_delays=1,
                                           replan_seeds=1), depots, straight_plan(100.0))
     with pytest.raises(SchedulingError, match="plume impingement with robot"):
         s.commit_task(Task(0, 1, 1, np.array([20.0, 0, 0]), 10.0))
@@ -498,7 +509,7 @@ def test_lost_robot_is_retired_and_its_tasks_replanned_for_the_others():
     ``replan`` with the committed struts as assembled, and every strut is installed
     exactly once, robot 2 doing nothing after its loss. Sites on a circle (straight
     chords between them stay clear of the others), depots above its centre."""
-    opts = CoordinationOptions(min_separation_m=2.0)
+    opts = ideal_options(min_separation_m=2.0)
     depots = {1: [0.0, 0.0, 25.0], 2: [0.0, 6.0, 30.0], 3: [0.0, -6.0, 30.0]}
     ang = np.linspace(0.0, 2.0 * np.pi, 9, endpoint=False)
     sites = {s: [15.0 * np.cos(a), 15.0 * np.sin(a), 0.0] for s, a in zip(range(1, 10), ang)}
@@ -533,7 +544,7 @@ def test_lost_robot_is_retired_and_its_tasks_replanned_for_the_others():
 
 
 def test_lost_robot_without_replan_fails_the_mission_cleanly():
-    opts = CoordinationOptions(min_separation_m=2.0)
+    opts = ideal_options(min_separation_m=2.0)
     depots = {1: [-20.0, 0.0, 0.0], 2: [20.0, 0.0, 0.0]}
     tasks = tasks_for({1: (1, [-5.0, 0.0, 0.0]), 2: (2, [5.0, 0.0, 0.0])})
     ex = CellExecutor(opts, depots, _losing(straight_plan(60.0), 2, after_calls=0))
@@ -545,7 +556,7 @@ def test_lost_robot_without_replan_fails_the_mission_cleanly():
 
 def test_a_site_next_to_a_lost_robot_fails_with_the_reason():
     """A lost robot is never moved to make room: a task whose site it blocks fails."""
-    opts = CoordinationOptions(min_separation_m=2.0)
+    opts = ideal_options(min_separation_m=2.0)
     s = CellScheduler(opts, {1: [-20.0, 0.0, 0.0], 2: [5.0, 1.0, 0.0]}, straight_plan(60.0))
     s.retire(2)
     with pytest.raises(SchedulingError, match="lost robot 2"):
@@ -578,23 +589,21 @@ def test_lost_robot_replanned_by_the_core_sequencer_on_the_paper_case():
     depots = {1: [-12.0, -4.0, 2.0], 2: [12.0, -4.0, 2.0], 3: [0.0, -12.0, 8.0]}
     seqr = Sequencer(SequencerOptions())
 
-    def as_tasks(result, first):
-        return [Task(first + k, int(t.strut), int(t.robot), np.asarray(t.site, float),
-                     float(t.duration_s), sve_id=str(t.sve), strut=caps[int(t.strut)])
-                for k, t in enumerate(result.tasks)]
+    def as_tasks(result):
+        # (the sequencer numbers a replanned sequence's tasks after its assembled struts)
+        return [replace(t, strut=caps[t.strut_id]) for t in result.tasks]
 
     fleet = RobotFleet.at([depots[r] for r in (1, 2, 3)], ids=(1, 2, 3))
     first = seqr.solve(truss, fleet, solver="greedy")
 
     def replan(robots, assembled):
         f = RobotFleet.at([depots[r] for r in robots], ids=robots)
-        return as_tasks(seqr.solve(truss, f, solver="greedy", assembled=assembled),
-                        len(assembled))
+        return as_tasks(seqr.solve(truss, f, solver="greedy", assembled=assembled))
 
     planner = Planner(PlannerOptions(time_budget_s=2.0, t_max_s=400.0, refine=False))
-    ex = CellExecutor(CoordinationOptions(min_separation_m=2.0, base_seed=3), depots,
+    ex = CellExecutor(ideal_options(min_separation_m=2.0, base_seed=3), depots,
                       _losing(planner_plan_function(planner), 3, after_calls=2))
-    res = ex.run(as_tasks(first, 0), replan=replan)
+    res = ex.run(as_tasks(first), replan=replan)
     assert res.success, res.message
     order = [r.task.strut_id for r in res.records]
     assert sorted(order) == sorted(int(s) for s in truss.strut_ids)
@@ -602,3 +611,45 @@ def test_lost_robot_replanned_by_the_core_sequencer_on_the_paper_case():
     assert order[:len(lost_at)] == lost_at
     assert all(r.task.robot_id != 3 for r in res.records[len(lost_at):])
     assert res.min_separation_m >= 2.0 and res.min_obstacle_clearance_m >= 0.0
+
+
+# ------------------------------------------------------------------- concurrent strategy
+def _cross_tasks():
+    """Four struts at the corners of a 20 m square, two robots: each robot's pair."""
+    corners = {1: [-10.0, -10.0, 0.0], 2: [10.0, 10.0, 0.0], 3: [-10.0, 10.0, 0.0],
+               4: [10.0, -10.0, 0.0]}
+    ends = {s: (np.asarray(p) - [0, 0, 2.0], np.asarray(p) - [0, 0, 1.0]) for s, p in
+            corners.items()}
+    return [Task(i, s, 1 + i % 2, np.asarray(corners[s]), 50.0,
+                 strut=CapsuleKeepOut(*ends[s], 0.05, f"strut_{s}"))
+            for i, s in enumerate(corners)]
+
+
+def test_concurrent_installations_overlap_only_far_apart_and_never_sharing_a_node():
+    depots = {1: [-30.0, 0.0, 5.0], 2: [30.0, 0.0, 5.0]}
+    tasks = _cross_tasks()
+    serial = CellExecutor(ideal_options(plume_length_m=0.0), depots,
+                          straight_plan(60.0)).run(tasks)
+    concurrent = CellExecutor(ideal_options(plume_length_m=0.0, strategy="concurrent",
+                                            concurrent_separation_m=4.0), depots,
+                              straight_plan(60.0)).run(tasks)
+    assert serial.success and concurrent.success
+    r = concurrent.records
+    assert r[1].install_start_s < r[0].install_end_s          # they overlap ...
+    assert concurrent.makespan_s < serial.makespan_s
+    starts = [x.install_start_s for x in r]
+    assert starts == sorted(starts)                             # ... starts in order
+    # sites closer than the concurrent separation: no overlap
+    close = CellExecutor(ideal_options(plume_length_m=0.0, strategy="concurrent",
+                                       concurrent_separation_m=50.0), depots,
+                         straight_plan(60.0)).run(tasks)
+    assert all(b.install_start_s >= a.install_end_s for a, b in zip(close.records,
+                                                                     close.records[1:]))
+    # struts sharing a node never overlap, however far their sites
+    shared = [t if t.index != 1 else replace(t, strut=CapsuleKeepOut(
+        tasks[0].strut.b, tasks[0].strut.b + [0.0, 0.0, 1.0], 0.05, "shares")) for t in tasks]
+    res = CellExecutor(ideal_options(plume_length_m=0.0, strategy="concurrent"), depots,
+                       straight_plan(60.0)).run(shared)
+    assert res.records[1].install_start_s >= res.records[0].install_end_s
+    with pytest.raises(ValueError, match="strategy"):
+        ideal_options(strategy="parallel")

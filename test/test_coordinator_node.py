@@ -34,6 +34,8 @@ from truss_assembly_interfaces.msg import (  # noqa: E402
 )
 from truss_assembly_interfaces.srv import CommandRobot, PlanTrajectory  # noqa: E402
 
+from truss_assembly.core.tasks import Task  # noqa: E402
+from truss_assembly.core.trajectory import Trajectory as CoreTrajectory  # noqa: E402
 from truss_assembly.nodes import conversions as cv  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -59,7 +61,7 @@ class StraightPlanner(Node):
         pos = a + s[:, None] * (b - a)
         v = (b - a) / FLIGHT_S
         states = np.hstack([pos, np.tile(v, (len(s), 1))])
-        data = cv.TrajectoryData(robot_id=req.robot_id, t_start_s=t0, t_end_s=t0 + FLIGHT_S,
+        data = CoreTrajectory(robot_id=req.robot_id, t_start_s=t0, t_end_s=t0 + FLIGHT_S,
                                  start_state=req.start_state, goal_state=req.goal_state,
                                  impulse_times_s=[t0, t0 + FLIGHT_S], impulse_dv=[v, -v],
                                  sample_times_s=t0 + s * FLIGHT_S, sample_states=states,
@@ -143,7 +145,7 @@ def _truss_and_sequence():
         node_positions=[[5, -10, 0], [5, 10, 0], [-5, -10, 0], [-5, 10, 0]],
         strut_ids=[1, 2, 3], strut_nodes=[[1, 3], [2, 4], [3, 4]], strut_sites=sites,
         strut_radius_m=0.1)
-    tasks = [cv.TaskData(i, s, "a", r, 1, sites[s - 1], planned_duration_s=30.0)
+    tasks = [Task(i, s, r, sites[s - 1], 30.0, sve_id="a", direction=1)
              for i, (s, r) in enumerate([(1, 1), (2, 2), (3, 1)])]
     seq = cv.SequenceData(sequence_id=1, truss_name="t3", solver="greedy", seed=1,
                           sve_order=["a"], tasks=tasks, robot_ids=[1, 2])
@@ -301,6 +303,7 @@ def test_a_failed_hold_says_whether_the_simulator_refused_it_or_never_answered(c
     every robot with it) tells a refusal, with the simulator's message, from no answer."""
     h = cell
     from truss_assembly.nodes.coordinator import Coordinator
+    from truss_assembly.nodes.coordinator_ports import RosCell
 
     cfg = tmp_path / "cell.yaml"
     cfg.write_text("/**:\n  ros__parameters:\n    cell: {num_robots: 2}\n"
@@ -312,7 +315,7 @@ def test_a_failed_hold_says_whether_the_simulator_refused_it_or_never_answered(c
     def call_from_worker(tries):
         out = []
         th = threading.Thread(target=lambda: out.append(
-            coord._call_command(cv.hold_command(1), tries=tries)))
+            RosCell(coord, goal_handle=None).call_command(cv.hold_command(1), tries=tries)))
         th.start()
         assert h.spin_until(lambda: bool(out), 10.0)
         th.join()
@@ -342,25 +345,15 @@ class CorePlannerService(Node):
         self.create_service(PlanTrajectory, "plan_trajectory", self.plan)
 
     def plan(self, req, resp):
-        from truss_assembly.core.coordination import (
-            CapsuleKeepOut,
-            SphereKeepOut,
-            TransferRequest,
-        )
+        from truss_assembly.core.coordination import TransferRequest
+
         d = cv.plan_request_from_msg(req)
-        tr = TransferRequest(
-            d.robot_id, d.start_state, d.goal_state, d.start_time_s,
-            tuple(SphereKeepOut(k.label, k.radius_m, k.centers, k.times_s)
-                  for k in d.keep_outs),
-            tuple(CapsuleKeepOut(c.a, c.b, c.radius_m) for c in d.struts), d.seed)
+        tr = TransferRequest(d.robot_id, d.start_state, d.goal_state, d.start_time_s,
+                             tuple(d.keep_outs), tuple(d.struts), d.seed)
         p = self.plan_fn(tr)
         resp.success, resp.reason = p.success, p.reason
         if p.success:
-            resp.trajectory = cv.trajectory_msg(cv.TrajectoryData(
-                robot_id=d.robot_id, t_start_s=float(p.times[0]), t_end_s=float(p.times[-1]),
-                start_state=d.start_state, goal_state=d.goal_state,
-                impulse_times_s=p.impulse_times, impulse_dv=p.impulses,
-                sample_times_s=p.times, sample_states=p.states, feasible=True))
+            resp.trajectory = cv.trajectory_msg(p.trajectory)
         return resp
 
 
@@ -396,7 +389,7 @@ def _four_strut_mission(h, client: str, timeout_s: float):
         node_positions=[[-3, 2, -1.5], [3, 2, -1.5], [0, 6, 0.5], [-4, 8, -3.5], [4, 8, -3.5]],
         strut_ids=[1, 2, 3, 4], strut_nodes=[[1, 2], [2, 3], [3, 4], [4, 5]],
         strut_sites=sites, strut_radius_m=0.05)
-    tasks = [cv.TaskData(i, i + 1, "a", r, 1, sites[i], planned_duration_s=40.0)
+    tasks = [Task(i, i + 1, r, sites[i], 40.0, sve_id="a", direction=1)
              for i, r in enumerate([1, 2, 3, 1])]
     seq = cv.SequenceData(1, "t4", "greedy", 1, ["a"], tasks, [1, 2, 3])
     pub_t = client_node.create_publisher(Truss, cv.TOPIC_TRUSS, cv.latched_qos())
@@ -549,13 +542,18 @@ def test_status_separation_is_the_holding_robots_distance_before_the_schedule_st
     the robots where the schedule starts them (it was inf then: an 'executing' status with
     no separation, seen in a CI run), and later ones the minimum so far."""
     from truss_assembly.core.coordination import CellScheduler, CoordinationOptions
+    from truss_assembly.core.mission import MissionState
     from truss_assembly.nodes.coordinator import Coordinator, _Mission
 
+    def mission(scheduler):
+        return _Mission(goal_handle=None, state=MissionState(0, [], scheduler), cell=None,
+                        truss=None, task_data={})
+
     sched = CellScheduler(CoordinationOptions(), DEPOTS, plan_fn=None, t0_s=16.0)
-    m = _Mission(goal_handle=None, sequence=None, truss=None, tasks=[], scheduler=sched)
+    m = mission(sched)
     gap = float(np.linalg.norm(np.subtract(DEPOTS[1], DEPOTS[2])))
     for now in (10.0, 16.0, 16.0, 40.0):
         assert Coordinator._separation_so_far(None, m, now) == pytest.approx(gap)
     one = CellScheduler(CoordinationOptions(), {1: DEPOTS[1]}, plan_fn=None, t0_s=16.0)
-    m1 = _Mission(goal_handle=None, sequence=None, truss=None, tasks=[], scheduler=one)
+    m1 = mission(one)
     assert Coordinator._separation_so_far(None, m1, 20.0) == math.inf     # no pair

@@ -53,8 +53,9 @@ def _clock_stamps(bag: Path) -> np.ndarray:
 @pytest.mark.parametrize("node,seed", [("planner_1", 11), ("simulator", 12),
                                        ("coordinator", 13)])
 def test_cell_recovers_from_a_killed_process(crash_config, tmp_path, node, seed):
+    from truss_assembly.core.cell_config import run_limits
     from truss_assembly.core.config import load_cell_config
-    from truss_assembly.core.runlog import RunLimits, check_run, read_run
+    from truss_assembly.core.runlog import check_run, read_run
 
     out = tmp_path / "run"
     proc, summary, spec = crash.crash_run(crash_config, out, node, seed)
@@ -70,7 +71,7 @@ def test_cell_recovers_from_a_killed_process(crash_config, tmp_path, node, seed)
     # outcome from the bag, checked here again
     bag = out / "bag"
     log = read_run(bag)
-    lim = RunLimits.from_config(load_cell_config(crash_config))
+    lim = run_limits(load_cell_config(crash_config))
     check = check_run(log, lim.min_separation_m, lim.keep_outs,
                       site_tolerance_m=lim.site_tolerance_m, robot_radius_m=lim.robot_radius_m)
     assert check.ok, check.problems
@@ -105,8 +106,9 @@ def test_a_robot_whose_planner_stays_down_is_replanned_away(crash_config, tmp_pa
     nothing after the replan, separation and clearance held."""
     import json
 
+    from truss_assembly.core.cell_config import run_limits
     from truss_assembly.core.config import load_cell_config
-    from truss_assembly.core.runlog import RunLimits, check_run, read_run
+    from truss_assembly.core.runlog import check_run, read_run
 
     out = tmp_path / "run"
     proc, summary, spec = crash.crash_run(crash_config, out, "planner_2:lost", 21)
@@ -119,7 +121,7 @@ def test_a_robot_whose_planner_stays_down_is_replanned_away(crash_config, tmp_pa
     assert len(log.sequences) == 2, [q["sequence_id"] for q in log.sequences]
     first, second = log.sequences
     assert {t["robot"] for t in second["tasks"]} <= {1, 3}
-    lim = RunLimits.from_config(load_cell_config(crash_config))
+    lim = run_limits(load_cell_config(crash_config))
     check = check_run(log, lim.min_separation_m, lim.keep_outs,
                       site_tolerance_m=lim.site_tolerance_m, robot_radius_m=lim.robot_radius_m)
     assert check.ok, check.problems

@@ -2,24 +2,23 @@
 (isolated domain, localhost discovery), checked FROM THE BAG with rosbags -- not from the
 nodes' own claims (the run's summary is compared against the independent check).
 
-One run per session (module-scoped fixture), with the cell config copied and the Zenoh
-bridge enabled on a free loopback port: a separate Zenoh client process listens to the
-cell's status while the run goes on."""
+One run per session (the ``paper_run`` fixture of test/paper_run.py, shared with the
+viewer's tests), with the cell config copied and the Zenoh bridge enabled on a free
+loopback port: a separate Zenoh client process listens to the cell's status while the run
+goes on; the live Rerun view is on too (``--view --save``)."""
 
 from __future__ import annotations
 
 import json
 import math
 import os
-import shutil
 import subprocess
 import sys
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 from run_checks import (
     check_bag_assembly,
     check_published_equals_recorded,
@@ -34,67 +33,11 @@ pytest.importorskip("truss_assembly_interfaces")
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
 ROOT = Path(__file__).resolve().parents[1]
-ZENOH_CLIENT = Path(__file__).with_name("zenoh_client.py")
+COMPLETED = ["orbit.semi_major_axis_m", "orbit.eccentricity", "orbit.mu_m3ps2",
+             "robots.plume_half_angle_rad", "robots.plume_length_m"]
 
 
-@dataclass
-class PaperRun:
-    proc: subprocess.CompletedProcess
-    out: Path
-    config: Path
-    zenoh_events: list
-
-
-def _free_port() -> int:
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-@pytest.fixture(scope="module")
-def paper_run(tmp_path_factory) -> PaperRun:
-    base = tmp_path_factory.mktemp("run")
-    cfg_dir = base / "config"
-    shutil.copytree(ROOT / "config", cfg_dir)
-    config = cfg_dir / "cell.yaml"
-    port = _free_port()
-    raw = yaml.safe_load(config.read_text())
-    zb = raw["zenoh_bridge"]["ros__parameters"]
-    zb["enabled"] = True
-    zb["zenoh"]["listen"] = [f"tcp/127.0.0.1:{port}"]
-    config.write_text(yaml.safe_dump(raw, sort_keys=False))
-    out = base / "paper"
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(1 + (os.getpid() * 7) % 100)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(ROOT), env.get("PYTHONPATH")]))
-    run = subprocess.Popen(
-        [sys.executable, "-m", "truss_assembly.cli", "run", "--config", str(config),
-         "--out", str(out), "--seed", "1", "--timeout", "240"],
-        env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    client = subprocess.Popen(
-        [sys.executable, str(ZENOH_CLIENT), "--connect", f"tcp/127.0.0.1:{port}",
-         "--sub", "truss/paper_case/status", "--until", "phase=done", "--timeout", "240"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        stdout, stderr = run.communicate(timeout=300)
-    finally:
-        if run.poll() is None:
-            run.kill()
-            run.wait()
-    try:
-        zout, _ = client.communicate(timeout=20)
-    except subprocess.TimeoutExpired:
-        client.kill()
-        zout, _ = client.communicate()
-    events = [json.loads(line) for line in zout.splitlines() if line.startswith("{")]
-    proc = subprocess.CompletedProcess(run.args, run.returncode, stdout, stderr)
-    return PaperRun(proc, out, config, events)
-
-
-def _ok(run: PaperRun) -> None:
+def _ok(run) -> None:
     assert run.proc.returncode == 0, run.proc.stderr[-3000:] + run.proc.stdout[-2000:]
 
 
@@ -119,6 +62,40 @@ def test_run_exits_zero_and_writes_summary(paper_run):
                                     "sequencer", "planner_1", "planner_2", "planner_3"}
 
 
+def test_summary_splits_delta_v_by_purpose_and_reports_arrival_and_site_errors(paper_run):
+    """An exact world (stm, no dispersions): every executed burn is a planned one (the
+    summary's Delta-V by purpose, read from /robot_<i>/burns, adds up to the robots' own
+    count), every robot truly arrives at its committed goal and stays on its site."""
+    _ok(paper_run)
+    s = json.loads((paper_run.out / "summary.json").read_text())
+    assert s["correction_delta_v_mps"] == 0.0 and s["station_keeping_delta_v_mps"] == 0.0
+    assert s["nominal_delta_v_mps"] == pytest.approx(s["total_delta_v_mps"], rel=1e-9)
+    assert s["cell_spec"]["dispersions"]["enabled"] is False
+    misses = [e["arrival_miss_m"] for e in s["task_log"] if e["arrival_miss_m"] is not None]
+    assert misses and max(misses) < 1e-3
+    assert s["max_site_error_m"] is not None and s["max_site_error_m"] < 1e-3
+
+
+def test_values_left_out_of_the_config_are_completed_alike_for_every_node(paper_run):
+    """The fixture's config has no orbit and no plume cone: the run says so and every node
+    ran with the spec's defaults -- the bag checks (every robot within the site tolerance
+    at every install, separation, clearance) pass only when the planners and the simulator
+    flew the same orbit."""
+    from truss_assembly.core.spec import DEFAULT_ORBIT, DEFAULT_ROBOT
+
+    _ok(paper_run)
+    assert "not in the config, every node uses the default: " + ", ".join(COMPLETED) in \
+        paper_run.proc.stdout
+    s = json.loads((paper_run.out / "summary.json").read_text())
+    spec = s["cell_spec"]
+    assert spec["completed_from_defaults"] == COMPLETED
+    assert spec["orbit"] == {"semi_major_axis_m": DEFAULT_ORBIT.semi_major_axis_m,
+                             "eccentricity": DEFAULT_ORBIT.eccentricity,
+                             "mu_m3ps2": DEFAULT_ORBIT.mu_m3ps2}
+    assert spec["robot"]["plume_length_m"] == DEFAULT_ROBOT.plume_length_m
+    assert s["checks_passed"] and not s["problems"]
+
+
 def test_bag_shows_a_correct_assembly(paper_run):
     """Independent of the summary: decode the bag and check every property again."""
     _ok(paper_run)
@@ -127,12 +104,13 @@ def test_bag_shows_a_correct_assembly(paper_run):
 
 def test_runlog_checks_pass_on_the_run_and_catch_broken_records(paper_run):
     """core.runlog's checks on the real bag pass -- and fail on doctored copies of it."""
+    from truss_assembly.core.cell_config import run_limits
     from truss_assembly.core.config import load_cell_config
-    from truss_assembly.core.runlog import RunLimits, check_run, read_run
+    from truss_assembly.core.runlog import check_run, read_run
 
     _ok(paper_run)
     log = read_run(paper_run.out / "bag")
-    lim = RunLimits.from_config(load_cell_config(paper_run.config))
+    lim = run_limits(load_cell_config(paper_run.config))
 
     def check(lg):
         return check_run(lg, lim.min_separation_m, lim.keep_outs,
@@ -164,7 +142,7 @@ def test_runlog_checks_pass_on_the_run_and_catch_broken_records(paper_run):
     clash = replace(log, odom={**log.odom, b: (ta, pa + [0.5, 0.0, 0.0])})
     assert any("came" in q and "close" in q for q in check(clash).problems)
     # a static keep-out around a robot's depot: clearance broken
-    from truss_assembly.core.coordination import SphereKeepOut
+    from truss_assembly.core.geometry import SphereKeepOut
 
     ko = SphereKeepOut("x", 1.0, pb[:1].copy())
     bad = check_run(log, lim.min_separation_m, [ko], robot_radius_m=lim.robot_radius_m)

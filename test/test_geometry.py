@@ -10,7 +10,7 @@ from truss_assembly.core.dynamics import Orbit
 from truss_assembly.core.geometry import (
     KeepOutGrid,
     KeepOuts,
-    MovingSphere,
+    SphereKeepOut,
     conservative_pad,
     plume_distance,
     plume_hits,
@@ -80,7 +80,7 @@ def test_plume_hits_sphere_capsule_and_moving_robot():
     strut = KeepOuts.build(capsules=[((4.0, -3, 0), (4.0, 3, 0), 0.05)])
     assert plume_hits((0, 0, 0), (-0.1, 0, 0), 0.0, strut, 0.1, 8.0)
     assert not plume_hits((0, 0, 0), (0, -0.1, 0), 0.0, strut, 0.1, 8.0)
-    robot = KeepOuts.build(moving=[MovingSphere([0.0, 10.0], [(20.0, 0, 0), (4.0, 0, 0)],
+    robot = KeepOuts.build(moving=[SphereKeepOut.along([0.0, 10.0], [(20.0, 0, 0), (4.0, 0, 0)],
                                                 0.5)])
     assert not plume_hits((0, 0, 0), (-0.1, 0, 0), 0.0, robot, 0.26, 8.0)
     assert plume_hits((0, 0, 0), (-0.1, 0, 0), 10.0, robot, 0.26, 8.0)
@@ -110,16 +110,16 @@ def test_point_segment_distance_and_clearance():
 
 
 def test_moving_sphere_interpolates_and_holds_ends():
-    m = MovingSphere([10.0, 20.0], [(0, 0, 0), (10, 0, 0)], 1.0)
+    m = SphereKeepOut.along([10.0, 20.0], [(0, 0, 0), (10, 0, 0)], 1.0)
     c = m.centers_at(np.array([0.0, 10.0, 15.0, 25.0]))
     assert_allclose(c[:, 0], [0, 0, 5, 10])
     assert_allclose(m.max_speed, 1.0)
     with pytest.raises(ValueError):
-        MovingSphere([1.0, 0.0], [(0, 0, 0), (1, 0, 0)], 1.0)
+        SphereKeepOut.along([1.0, 0.0], [(0, 0, 0), (1, 0, 0)], 1.0)
 
 
 def test_keepout_grid_matches_direct_clearance():
-    m = MovingSphere([0.0, 50.0], [(0, -20, 0), (0, 20, 0)], 1.0)
+    m = SphereKeepOut.along([0.0, 50.0], [(0, -20, 0), (0, 20, 0)], 1.0)
     ko = KeepOuts.build(spheres=[((5, 5, 5), 2.0)], moving=[m])
     grid = KeepOutGrid(ko, 0.0, 0.5, 100)
     pts = np.random.default_rng(0).normal(size=(101, 3)) * 5
@@ -196,7 +196,7 @@ def test_grid_plume_clearance_matches_all_targets_below_cutoff():
 
     rng = np.random.default_rng(3)
     struts = [(rng.uniform(-6, 6, 3), rng.uniform(-6, 6, 3), 0.05) for _ in range(20)]
-    m = MovingSphere([0.0, 100.0], [(0, -10, 0), (0, 10, 0)], 0.5)
+    m = SphereKeepOut.along([0.0, 100.0], [(0, -10, 0), (0, 10, 0)], 0.5)
     ko = KeepOuts.build(spheres=[((0, 0, 8), 2.0)], capsules=struts, moving=[m])
     dt = 1.0
     grid = KeepOutGrid(ko, 0.0, dt, 100)
@@ -222,7 +222,7 @@ def test_plume_body_gap_bounds_every_plume_from_the_point():
 
     rng = np.random.default_rng(5)
     struts = [(rng.uniform(-6, 6, 3), rng.uniform(-6, 6, 3), 0.05) for _ in range(20)]
-    m = MovingSphere([0.0, 100.0], [(0, -10, 0), (0, 10, 0)], 0.5)
+    m = SphereKeepOut.along([0.0, 100.0], [(0, -10, 0), (0, 10, 0)], 0.5)
     ko = KeepOuts.build(spheres=[((0, 0, 8), 2.0)], capsules=struts, moving=[m])
     grid = KeepOutGrid(ko, 0.0, 1.0, 100)
     apex = rng.uniform(-25, 25, (300, 3))

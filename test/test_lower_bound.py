@@ -7,12 +7,9 @@ from hypothesis import strategies as st
 
 from truss_assembly.core.dynamics import Orbit
 from truss_assembly.core.geometry import KeepOuts
-from truss_assembly.core.lower_bound import (
-    delta_v_lower_bound,
-    lower_bound_convergence,
-    refine_plan,
-)
 from truss_assembly.core.planning import PlanGrid, Planner, PlannerOptions
+from truss_assembly.core.planning.lower_bound import delta_v_lower_bound, lower_bound_convergence
+from truss_assembly.core.planning.refine import refine_plan
 
 ORBIT = Orbit(7.1e6, 0.05)
 
@@ -104,7 +101,7 @@ def test_refinement_reaches_the_floor_in_free_space():
 def test_direct_highs_matches_linprog(seed):
     """solve_lp (scipy's HiGHS called directly) = scipy.optimize.linprog on random LPs
     with inequality and equality rows: same optimum, same equality duals."""
-    from truss_assembly.core.lower_bound import solve_lp
+    from truss_assembly.core.planning.lp import solve_lp
 
     rng = np.random.default_rng(seed)
     n = 40
@@ -139,7 +136,7 @@ def test_lp_time_limit_holds_per_lp_not_for_all_lps_of_a_thread():
     """HiGHS adds the time of every run of an instance into one clock; solve_lp reuses a
     thread's instance, so each LP's time_limit must count from where that clock stands.
     Before the fix every LP failed once the thread's LPs had taken time_limit in all."""
-    from truss_assembly.core import lower_bound as lbm
+    from truss_assembly.core.planning import lp as lbm
 
     rng = np.random.default_rng(0)
     n, m = 120, 80
@@ -170,7 +167,7 @@ def test_a_long_lived_planner_refines_as_well_as_a_fresh_one():
     """The same request planned in a fresh thread and again after that thread's LPs have
     taken longer than the request's time budget: the same refined plan (a planner node
     serves requests for hours on the same threads)."""
-    from truss_assembly.core import lower_bound as lbm
+    from truss_assembly.core.planning import lp as lbm
 
     o = PlannerOptions(dt_s=1.0, t_max_s=300.0, time_budget_s=0.3)
     ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 10.0)])
@@ -196,3 +193,14 @@ def test_a_long_lived_planner_refines_as_well_as_a_fresh_one():
     assert again.refine_steps == first.refine_steps
     np.testing.assert_allclose(again.delta_v, first.delta_v, rtol=1e-12)
     np.testing.assert_allclose(again.impulse_dvs, first.impulse_dvs, atol=1e-12)
+
+
+def test_old_lower_bound_module_re_exports_the_planning_functions():
+    """truss_assembly.core.lower_bound (the module before the planning package) still
+    gives the same functions under the same names."""
+    from truss_assembly.core import lower_bound as old
+    from truss_assembly.core.planning import lower_bound, lp, refine
+
+    for name in old.__all__:
+        new = next(m for m in (lower_bound, lp, refine) if hasattr(m, name))
+        assert getattr(old, name) is getattr(new, name), name

@@ -83,14 +83,14 @@ def test_coordinator_options_match_the_in_process_reading(ros, name):
     read the same CoordinationOptions from a cell config."""
     from pathlib import Path
 
+    from truss_assembly.core.cell_config import coordination_options
     from truss_assembly.core.config import load_cell_config
-    from truss_assembly.core.coordination import coordination_options_from_config
     from truss_assembly.nodes.coordinator import Coordinator
 
     path = Path(__file__).resolve().parents[1] / "config" / name
     node = ros.add(Coordinator(context=ros.context, parameter_overrides=[
         Parameter("config_file", value=str(path))]))
-    core = coordination_options_from_config(load_cell_config(path))
+    core = coordination_options(load_cell_config(path))
     assert node.options == core
     if name == "cell_scale.yaml":      # values from the file, not defaults
         assert (core.park_after_installs, core.clear_way_m, core.plume_length_m) == \
@@ -99,17 +99,17 @@ def test_coordinator_options_match_the_in_process_reading(ros, name):
 
 @pytest.mark.parametrize("name", ["cell.yaml", "cell_scale.yaml"])
 def test_planner_options_match_the_in_process_reading(ros, name):
-    """The planner node and PlannerOptions.from_cell_config (truss-cell plan/run checks,
+    """The planner node and cell_config.planner_options (truss-cell plan/run checks,
     bench scripts) read the same PlannerOptions from a cell config, the cell-wide orbit
     and robot values included."""
     from pathlib import Path
 
+    from truss_assembly.core.cell_config import planner_options
     from truss_assembly.core.config import load_cell_config
-    from truss_assembly.core.planning import PlannerOptions
 
     path = str(Path(__file__).resolve().parents[1] / "config" / name)
     node = _planner(ros, path)
-    core = PlannerOptions.from_cell_config(load_cell_config(path))
+    core = planner_options(load_cell_config(path))
     assert node._options({}) == core
     cfg = load_cell_config(path)
     assert (core.orbit_a_m, core.orbit_e, core.plume_length_m) == (
@@ -119,15 +119,15 @@ def test_planner_options_match_the_in_process_reading(ros, name):
 
 def test_planner_options_from_cell_config_name_the_field(tmp_path):
     """A bad cell-wide value or a planner.* copy of one names the file and the field."""
+    from truss_assembly.core.cell_config import planner_options
     from truss_assembly.core.config import load_cell_config
-    from truss_assembly.core.planning import PlannerOptions
 
     bad = tmp_path / "bad.yaml"
     bad.write_text(CONFIG.replace("NEIGHBORS", "7").replace(
         "robots: {", "robots: {radius_m: -1.0, "))
     with pytest.raises(UserError, match="robots.radius_m"):
-        PlannerOptions.from_cell_config(load_cell_config(bad))
+        planner_options(load_cell_config(bad))
     dup = tmp_path / "dup.yaml"
     dup.write_text(CONFIG.replace("NEIGHBORS", "7, plume_length_m: 3.0"))
     with pytest.raises(UserError, match=r"planner\.plume_length_m.*/\*\* section"):
-        PlannerOptions.from_cell_config(load_cell_config(dup))
+        planner_options(load_cell_config(dup))

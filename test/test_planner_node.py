@@ -16,6 +16,7 @@ from truss_assembly_interfaces.srv import PlanTrajectory  # noqa: E402
 
 from truss_assembly.core.dynamics import Orbit  # noqa: E402
 from truss_assembly.core.errors import UserError  # noqa: E402
+from truss_assembly.core.geometry import CapsuleKeepOut, SphereKeepOut  # noqa: E402
 from truss_assembly.nodes import conversions as cv  # noqa: E402
 from truss_assembly.nodes.planner import PlannerNode  # noqa: E402
 
@@ -34,8 +35,8 @@ def _planner(ros, robot_id=2, namespace="robot_2", **params):
 
 def _request(**kw):
     base = dict(robot_id=2, start_state=START, goal_state=GOAL, start_time_s=10.0,
-                keep_outs=[cv.KeepOutData("obstacle_1", 1.0, [[-5.0, -4.5, 0.0]])],
-                struts=[cv.CapsuleData([-3, -1, -1.0], [-1, -1, -1.0], 0.05)], seed=3)
+                keep_outs=[SphereKeepOut("obstacle_1", 1.0, [[-5.0, -4.5, 0.0]])],
+                struts=[CapsuleKeepOut([-3, -1, -1.0], [-1, -1, -1.0], 0.05)], seed=3)
     base.update(kw)
     return cv.plan_request(cv.PlanRequestData(**base))
 
@@ -79,7 +80,7 @@ def test_valid_request_gives_feasible_trajectory(ros, client):
 
 
 def _huge():
-    k = cv.keep_out_msg(cv.KeepOutData("x", 1.0, [[50.0, 50.0, 50.0]]))
+    k = cv.keep_out_msg(SphereKeepOut("x", 1.0, [[50.0, 50.0, 50.0]]))
     return [k] * 65
 
 
@@ -113,7 +114,7 @@ def test_inconsistent_keep_out_refused(ros, client):
 def test_infeasible_request_reason_and_time_budget(ros, client):
     node, cli = client
     # the goal is inside an obstacle: the core answers with its reason code
-    res = ros.call(cli, _request(keep_outs=[cv.KeepOutData("o", 2.0, [GOAL[:3]])]))
+    res = ros.call(cli, _request(keep_outs=[SphereKeepOut("o", 2.0, [GOAL[:3]])]))
     assert not res.success and res.reason.startswith("goal_in_keepout")
     # a plan that cannot finish (many solutions wanted) stops at the request's budget
     node.set_parameters([Parameter("planner.n_solutions", value=100000),

@@ -19,8 +19,12 @@ from numpy.testing import assert_allclose
 
 from truss_assembly.core import planning
 from truss_assembly.core.dynamics import propagate_nonlinear
-from truss_assembly.core.geometry import KeepOuts, MovingSphere, plume_hits
+from truss_assembly.core.geometry import KeepOuts, SphereKeepOut, plume_hits
 from truss_assembly.core.planning import PlanGrid, Planner, PlannerOptions
+from truss_assembly.core.planning import arc_screen as plan_arc_screen
+from truss_assembly.core.planning import chunks as plan_chunks
+from truss_assembly.core.planning import search as plan_search
+from truss_assembly.core.planning.pick import CandidatePicker
 
 GOAL_TOL_M = 1e-2
 GOAL_TOL_MPS = 1e-3
@@ -80,7 +84,7 @@ def test_plan_around_a_sphere_is_safe_under_nonlinear_motion():
 
 
 def test_struts_and_a_moving_robot_are_avoided_and_not_plumed():
-    other = MovingSphere(600.0 + np.array([0.0, 100.0, 200.0]),
+    other = SphereKeepOut.along(600.0 + np.array([0.0, 100.0, 200.0]),
                          [(-15.0, 5.0, 0.0), (0.0, 0.0, 0.0), (15.0, -5.0, 0.0)], 0.5)
     struts = [((-3.0, -2.0, -6.0), (-3.0, -2.0, 6.0), 0.05),
               ((3.0, 2.0, -6.0), (3.0, 2.0, 6.0), 0.05),
@@ -245,7 +249,7 @@ def test_adaptive_arc_screen_equals_the_full_check(dt, stride):
     refinement) gives exactly the answer of the full check at every grid step, on arcs
     that graze, cross and miss spheres, struts and a moving robot."""
     o = OPT.replace(dt_s=dt)
-    other = MovingSphere(600.0 + np.array([0.0, 150.0, 300.0]),
+    other = SphereKeepOut.along(600.0 + np.array([0.0, 150.0, 300.0]),
                          [(-15.0, 5.0, 0.0), (0.0, 0.0, 0.0), (15.0, -5.0, 0.0)], 0.5)
     struts = [((-3.0, -2.0, -6.0), (-3.0, -2.0, 6.0), 0.05),
               ((3.0, 2.0, -6.0), (3.0, 2.0, 6.0), 0.05),
@@ -273,9 +277,9 @@ def test_adaptive_arc_screen_equals_the_full_check(dt, stride):
     assert np.array_equal(full, few)
     # the prescreen (positions at every other level-0 offset) rejects only failing arcs
     # -- and rejects many of them
-    y = np.einsum("aij,aj->ai", grid.Ginv[m0], x_post)
+    y = np.einsum("aij,aj->ai", grid.stm_inv[m0], x_post)
     ks = grid._level0_offsets(steps, stride)
-    dead = grid._prescreen(m0, steps, y, ks[planning._PRESCREEN_SLICE])
+    dead = grid._prescreen(m0, steps, y, ks[plan_arc_screen._PRESCREEN_SLICE])
     assert not (dead & full).any() and dead.sum() > 0.3 * (~full).sum()
 
 
@@ -318,17 +322,16 @@ def test_deferred_goal_tests_give_the_plans_of_testing_every_batch(monkeypatch, 
     succeeding could not complete I solutions); the tree, the feasible count and the plan
     equal testing after every batch -- also where RandomTime draws pools (dt = 0.5 s:
     more admissible flight times than N_s)."""
-    import truss_assembly.core.planning as planning
     o, ko = _grown_tree_request(dt, 60)
     args = GROWN_ARGS
     deferred = Planner(o).plan(*args, keepouts=ko, rng=np.random.default_rng(4))
     batches = []
-    real_try = planning._Search._try_goals
-    monkeypatch.setattr(planning._Search, "_try_goals",
+    real_try = plan_search.TreeSearch._try_goals
+    monkeypatch.setattr(plan_search.TreeSearch, "_try_goals",
                         lambda self, nodes: (batches.append(len(nodes)), real_try(self, nodes)))
     for name, value in (("_GOAL_BATCH", 1), ("_GOAL_WAIT", 0.0)):   # by count, by time
         with monkeypatch.context() as m:
-            m.setattr(planning, name, value)
+            m.setattr(plan_search, name, value)
             batches.clear()
             every = Planner(o).plan(*args, keepouts=ko, rng=np.random.default_rng(4))
         assert max(batches) <= 2 * o.milestone_batch         # tested after every batch
@@ -348,7 +351,8 @@ def _verify_by_segments(grid, x0, idx, dvs, j_end):
     margin, bad = np.inf, []
     for a, b in zip(bounds[:-1], bounds[1:]):
         seg = grid.arc_states(a, post[a][None, :], np.array([b - a]))[0]
-        slack = (grid.grid.clearance(seg[:, :3], a + np.arange(len(seg))) - grid.r_req
+        slack = (grid.keepout_grid.clearance(seg[:, :3], a + np.arange(len(seg)))
+                 - grid.required_clearance_m
                  - grid.arc_pad(seg[None])[0])
         margin = min(margin, float(slack.min()))
         bad.extend((a + np.nonzero(slack < 0)[0]).tolist())
@@ -359,7 +363,7 @@ def test_plan_verification_equals_checking_each_segment_on_its_own():
     """verify() checks all coasting segments in one pass; random multi-burn plans past a
     sphere, a strut and a moving robot give the same margins and the same bad samples as
     propagating and padding every segment separately."""
-    other = MovingSphere([600.0, 800.0], [(-10.0, 0.0, 0.0), (10.0, 0.0, 0.0)], 0.5)
+    other = SphereKeepOut.along([600.0, 800.0], [(-10.0, 0.0, 0.0), (10.0, 0.0, 0.0)], 0.5)
     ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 5.0)],
                         capsules=[((-3.0, 8.0, -4.0), (-3.0, 8.0, 4.0), 0.05)], moving=[other])
     grid = PlanGrid(PLANNER.orbit, OPT, 600.0, ko, 200)
@@ -384,7 +388,7 @@ def test_reachability_precheck_from_the_grid_table_agrees_with_kepler_solves():
     """reachable_within on the request's STM table (flight times on its steps) gives the
     answer of the orbit's own two-impulse solves: near goals pass at once, far ones fail
     (the LP floor), in between both agree."""
-    from truss_assembly.core.lower_bound import reachable_within
+    from truss_assembly.core.planning.lower_bound import reachable_within
     o = OPT.replace(dt_s=1.0)
     ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 3.0)])
     grid = PlanGrid(PLANNER.orbit, o, 600.0, ko, int(round(o.t_max_s / o.dt_s)))
@@ -403,24 +407,23 @@ def test_reachability_precheck_from_the_grid_table_agrees_with_kepler_solves():
 
 @pytest.mark.parametrize("dt, chunks", [(2.0, 3), (2.0, 1), (0.5, 3), (0.5, 7)])
 def test_first_milestone_candidates_equal_the_dense_evaluation(monkeypatch, dt, chunks):
-    """_Search._first_candidates evaluates each (x_rand, neighbour) pair only on the pool
+    """TreeSearch._first_candidates evaluates each (x_rand, neighbour) pair only on the pool
     columns that can give a first milestone, in chunks of similar length: J and dV^- are
     those of the dense evaluation over every column (bit for bit where J is finite, inf
     elsewhere) -- on a grown tree, with shared rows (dt = 2 s) and RandomTime draws
     (dt = 0.5 s), however many chunks."""
-    import truss_assembly.core.planning as planning
-    monkeypatch.setattr(planning, "_FM_CHUNKS", chunks)
+    monkeypatch.setattr(plan_chunks, "_N_CHUNKS", chunks)
     o, ko = _grown_tree_request(dt, 60)
     seen = []
-    real = planning._Search._first_candidates
+    real = plan_search.TreeSearch._first_candidates
 
     def spy(self, xr, nb):
         J, dv = real(self, xr, nb)
         X, k = nb.shape
-        rows = self.pool_row[nb]
-        Kx = np.einsum("xkijq,xj->xkiq", self.rows.K[rows], xr)
-        dense = Kx + self.pool_cv[nb]
-        Jd = self.pool_base[nb] + np.abs(dense).sum(axis=2)
+        rows = self.pools.row[nb]
+        Kx = np.einsum("xkijq,xj->xkiq", self.rows.phi12_inv[rows], xr)
+        dense = Kx + self.pools.depart_offset[nb]
+        Jd = self.pools.base_cost[nb] + np.abs(dense).sum(axis=2)
         Jd[np.einsum("xkiq,xkiq->xkq", dense, dense) > o.delta_v_max_mps ** 2] = np.inf
         assert np.isinf(Jd[:, :, J.shape[2]:]).all()       # the columns not stored
         Jd = Jd[:, :, :J.shape[2]]
@@ -432,7 +435,7 @@ def test_first_milestone_candidates_equal_the_dense_evaluation(monkeypatch, dt, 
         seen.append(fin.mean())
         return J, dv
 
-    monkeypatch.setattr(planning._Search, "_first_candidates", spy)
+    monkeypatch.setattr(plan_search.TreeSearch, "_first_candidates", spy)
     res = Planner(o).plan(*GROWN_ARGS, keepouts=ko, rng=np.random.default_rng(4))
     assert res.success and len(seen) > 5
     assert 0 < min(seen) and max(seen) < 1
@@ -441,39 +444,39 @@ def test_first_milestone_candidates_equal_the_dense_evaluation(monkeypatch, dt, 
 @pytest.mark.parametrize("dt, chunk, plume", [(2.0, 1, 8.0), (1.0, 1, 8.0), (2.0, 8, 8.0),
                                               (1.0, 3, 8.0), (2.0, 1, 20.0)])
 def test_candidate_windows_pick_the_least_cost_feasible_arc(monkeypatch, dt, chunk, plume):
-    """_Search._pick_batch (windows in J order -- the first one the least-J candidate
+    """CandidatePicker.pick (windows in J order -- the first one the least-J candidate
     alone (check_chunk 1, a min reduction) or a partial sort of check_chunk -- passes by
     rank within a window) returns, per group, exactly the least-J candidate whose burns'
     plumes and whose whole arc (every grid sample, _arcs_clear_fine) are clear -- checked
     by brute force over every finite candidate, for first milestones and goal
     connections -- also with a 20 m plume, which rules out many least-J candidates (and
     lets fewer burns skip the plume test: PlanGrid.plume_free_around)."""
-    import truss_assembly.core.planning as planning
     o, ko = _grown_tree_request(
-        dt, 40, moving=[MovingSphere(np.array([600.0, 900.0]),
+        dt, 40, moving=[SphereKeepOut.along(np.array([600.0, 900.0]),
                                      np.array([[0.0, -12.0, 2.0], [0.0, 12.0, -2.0]]), 0.5)],
         # (behind the start, at the goal's far side: in the way of long plumes)
         spheres=[((-4.0, -27.0, 0.0), 2.0), ((4.0, 27.0, 0.0), 2.0)] if plume > 10 else ())
     o = o.replace(check_chunk=chunk, plume_length_m=plume)
     plume_ruled_out = [0]
     plumed_later = [0]
-    real = planning._Search._pick_batch
+    real = CandidatePicker.pick
     checked = {"first": 0, "goal": 0}
 
-    def spy(self, J, par, dv, end_pos, final_dv=None):
-        best = real(self, J, par, dv, end_pos, final_dv)
+    def spy(self, J, par, dv, end_pos, final_burns=None):
+        best = real(self, J, par, dv, end_pos, final_burns)
+        final_dv = final_burns
         kind = "first" if final_dv is None else "goal"
         if checked[kind] >= 4:
             return best
         checked[kind] += 1
-        g, t = self.g, self.tree
+        g, t = self.grid, self.tree
         G, C = J.shape
         Q = C // par.shape[1]
         gi, ci = np.nonzero(np.isfinite(J))
         cn, cq = np.divmod(ci, Q)
         pn = par[gi, cn]
         d = dv[gi, cn, :, cq] if isinstance(dv, np.ndarray) else dv.at(gi, cn, cq)
-        jp, stp = t.j[pn], self.pool_steps[pn, cq]
+        jp, stp = t.grid_index[pn], self.pools.steps[pn, cq]
         ok = g.plume_ok(t.pos[pn], d, jp)
         if final_dv is not None:
             ok &= g.plume_ok(end_pos[gi], final_dv[gi, cn, :, cq], jp + stp)
@@ -499,7 +502,7 @@ def test_candidate_windows_pick_the_least_cost_feasible_arc(monkeypatch, dt, chu
             assert best[group] == want, (kind, group, best[group], want)
         return best
 
-    monkeypatch.setattr(planning._Search, "_pick_batch", spy)
+    monkeypatch.setattr(CandidatePicker, "pick", spy)
     res = Planner(o).plan(*GROWN_ARGS, keepouts=ko, rng=np.random.default_rng(3))
     assert res.success
     assert checked["first"] == 4 and checked["goal"] >= 1     # goals: one deferred batch
@@ -515,18 +518,17 @@ def test_unset_pool_columns_change_nothing(monkeypatch, junk):
     the plan is the same and no floating-point warning is raised."""
     import warnings
 
-    import truss_assembly.core.planning as planning
     o, ko = _grown_tree_request(2.0, 40)
     args = GROWN_ARGS
     ref = Planner(o).plan(*args, keepouts=ko, rng=np.random.default_rng(4))
-    real_init = planning._Search.__init__
+    real_init = plan_search.TreeSearch.__init__
 
     def init(self, *a, **kw):
         real_init(self, *a, **kw)
-        for name in ("pool_cv", "pool_u", "row_Kg"):
-            getattr(self, name).fill(junk)
+        for name in ("depart_offset", "arrive_offset", "k_goal"):
+            getattr(self.pools, name).fill(junk)
 
-    monkeypatch.setattr(planning._Search, "__init__", init)
+    monkeypatch.setattr(plan_search.TreeSearch, "__init__", init)
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
         res = Planner(o).plan(*args, keepouts=ko, rng=np.random.default_rng(4))
@@ -542,18 +544,17 @@ def test_first_milestone_rounds_grow_by_milestone_growth(monkeypatch, growth, ba
     milestone_batch (g = milestone_growth; g = 1, batch 1: one x_rand at a time, as the
     paper), cut only by the first milestones still to grow; every x_rand counts as one
     iteration, and the plan is verified whatever the rounds."""
-    import truss_assembly.core.planning as planning
     o, ko = _grown_tree_request(2.0, 60)
     o = o.replace(milestone_growth=growth, milestone_batch=batch)
     sizes, left = [], []
-    real = planning._Search.first_milestones
+    real = plan_search.TreeSearch.first_milestones
 
     def spy(self, n):
         sizes.append(n)
         left.append(o.max_first_milestones - self.n_first)
         return real(self, n)
 
-    monkeypatch.setattr(planning._Search, "first_milestones", spy)
+    monkeypatch.setattr(plan_search.TreeSearch, "first_milestones", spy)
     res = Planner(o).plan(*GROWN_ARGS, keepouts=ko, rng=np.random.default_rng(4))
     assert res.success and res.feasible and res.n_first == 60
     want, b = [], 1
@@ -573,32 +574,31 @@ def test_milestone_growth_must_be_a_positive_integer():
 
 @pytest.mark.parametrize("dt, max_impulses", [(2.0, 12), (0.5, 12), (2.0, 4)])
 def test_pool_first_milestone_costs_equal_their_definition(monkeypatch, dt, max_impulses):
-    """Every pooled milestone's first-milestone cost columns (pool_base, pool_nfm; built
+    """Every pooled milestone's first-milestone cost columns (base_cost, first_count; built
     from per-row parts) equal the definition (Table 3, eq. 15): cost-to-come + k * flight
     time where the flight leaves room for the goal connection (j + p <= n_steps - p_min),
     the explicit equation is not singular and the tree is below its depth limit, else
-    inf; pool_nfm is one past the last such column -- with shared rows (dt = 2 s),
+    inf; first_count is one past the last such column -- with shared rows (dt = 2 s),
     RandomTime draws (0.5 s) and milestones at the depth limit (max_impulses 4)."""
-    import truss_assembly.core.planning as planning
     o, ko = _grown_tree_request(dt, 40)
     o = o.replace(max_impulses=max_impulses)
     seen = []
-    real = planning._Search.build_tree
+    real = plan_search.TreeSearch.build_tree
 
     def spy(self):
         real(self)
-        t, g = self.tree, self.g
-        done = (self.pool_n[:t.n] >= 0).nonzero()[0]
-        st = self.pool_steps[done]
-        ok = ((t.j[done][:, None] + st <= g.n_steps - self.p_min) & ~self.pool_sing[done]
-              & (t.depth[done] + 3 <= o.max_impulses)[:, None])
+        t, g, pools = self.tree, self.grid, self.pools
+        done = (pools.count[:t.size] >= 0).nonzero()[0]
+        st = pools.steps[done]
+        ok = ((t.grid_index[done][:, None] + st <= g.n_steps - self.min_arc_steps)
+              & ~pools.singular[done] & (t.depth[done] + 3 <= o.max_impulses)[:, None])
         want = np.where(ok, t.cost[done][:, None] + o.k_weight * g.dt * st, np.inf)
-        assert_allclose(self.pool_base[done], want, rtol=0, atol=0)
+        assert_allclose(pools.base_cost[done], want, rtol=0, atol=0)
         nfm = np.where(ok.any(axis=1), ok.shape[1] - np.argmax(ok[:, ::-1], axis=1), 0)
-        assert np.array_equal(self.pool_nfm[done], nfm)
+        assert np.array_equal(pools.first_count[done], nfm)
         seen.append((len(done), int((~ok.any(axis=1)).sum()), bool(ok.any())))
 
-    monkeypatch.setattr(planning._Search, "build_tree", spy)
+    monkeypatch.setattr(plan_search.TreeSearch, "build_tree", spy)
     res = Planner(o).plan(*GROWN_ARGS, keepouts=ko, rng=np.random.default_rng(4))
     assert res.success and len(seen) == 1
     n, none_ok, any_ok = seen[0]
@@ -629,7 +629,7 @@ def random_scene(rng):
     t0 = rng.uniform(0.0, 12_000.0)
     moving = []
     if rng.random() < 0.6:
-        moving.append(MovingSphere(t0 + np.array([0.0, 100.0, 250.0]),
+        moving.append(SphereKeepOut.along(t0 + np.array([0.0, 100.0, 250.0]),
                                    rng.uniform(-box, box, (3, 3)), 0.5))
     if rng.random() < 0.5:                                        # open
         spheres = [(rng.uniform([-5.0, -box, -5.0], [5.0, box, 5.0]), rng.uniform(1.0, 6.0))

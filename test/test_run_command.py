@@ -86,7 +86,8 @@ def test_console_script_is_installed():
 
 
 def test_skip_names_nodes_started_elsewhere():
-    from truss_assembly.commands.run import Cell, skip_set
+    from truss_assembly.commands.run import skip_set
+    from truss_assembly.commands.supervisor import CellProcesses
     from truss_assembly.core.errors import UserError
 
     assert skip_set("planner", 3, False) == {"planner"}
@@ -98,7 +99,7 @@ def test_skip_names_nodes_started_elsewhere():
         skip_set("zenoh_bridge", 3, False)
     with pytest.raises(UserError, match="recorder"):
         skip_set("recorder", 3, False)
-    cell = Cell.__new__(Cell)
+    cell = CellProcesses.__new__(CellProcesses)
     cell.skip, cell.procs = frozenset({"planner"}), []
     assert cell.start("planner_1", "planner") is None and cell.procs == []
 

@@ -39,7 +39,7 @@ def _check_sequence(seq: cv.SequenceData, truss: cv.TrussData, struts, robots):
     assert {t.robot_id for t in seq.tasks} <= set(robots)
     for t in seq.tasks:
         assert_allclose(t.site, truss.site_of(t.strut_id), atol=1e-9)      # LVLH sites
-        assert t.direction in (1, -1) and t.planned_duration_s == 60.0
+        assert t.direction in (1, -1) and t.install_s == 60.0
     starts = [t.planned_start_s for t in seq.tasks]
     assert all(b >= a + 60.0 - 1e-9 for a, b in zip(starts, starts[1:]))  # serial
     assert seq.assembly_time_s == pytest.approx(starts[-1] + 60.0)

@@ -17,6 +17,12 @@ from truss_assembly.core.sequencing import (
     Sequencer,
     SequencerOptions,
 )
+from truss_assembly.core.sequencing import aco as aco_module
+from truss_assembly.core.sequencing.batch import Batch
+from truss_assembly.core.sequencing.decoding import decode, lower_step
+from truss_assembly.core.sequencing.exact import label_search, pareto_front
+from truss_assembly.core.sequencing.model import Problem, max_last
+from truss_assembly.core.sequencing.replay import build_result
 from truss_assembly.core.truss import load_truss
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,7 +34,7 @@ SMALL_ACO = SequencerOptions(aco=AcoOptions(ants=8, iterations=30))
 def check_sequence(truss, res, opts, fleet, assembled=()):
     """Every strut once, connectivity kept, crew sizes respected, times consistent."""
     pre = set(assembled)
-    installed = [t.strut for t in res.tasks]
+    installed = [t.strut_id for t in res.tasks]
     assert len(installed) == len(set(installed))
     assert set(installed) | pre == set(int(s) for s in truss.strut_ids)
     assert not (set(installed) & pre)
@@ -45,24 +51,24 @@ def check_sequence(truss, res, opts, fleet, assembled=()):
     # crew sizes: distinct robots per SVE = min(crew, robots, struts it installs)
     by = {}
     for t in res.tasks:
-        by.setdefault(t.sve, []).append(t)
+        by.setdefault(t.sve_id, []).append(t)
     for v, ts in by.items():
         need = opts.crew_size(truss.sve_types[truss.sve_index(v)])
-        assert len({t.robot for t in ts}) == min(need, len(fleet), len(ts))
+        assert len({t.robot_id for t in ts}) == min(need, len(fleet), len(ts))
         assert {t.direction for t in ts} <= {1, -1} and len({t.direction for t in ts}) == 1
         # a strut installed by SVE v belongs to v, and no earlier SVE had it
         for t in ts:
-            assert truss.strut_index(t.strut) in set(truss.sve_struts[truss.sve_index(v)])
+            assert truss.strut_index(t.strut_id) in set(truss.sve_struts[truss.sve_index(v)])
     # serial strategy and robot timelines
-    ends = [t.start_s for t in res.tasks]
-    assert all(b >= a + t.duration_s - 1e-9 for a, b, t in zip(ends, ends[1:], res.tasks))
+    ends = [t.planned_start_s for t in res.tasks]
+    assert all(b >= a + t.install_s - 1e-9 for a, b, t in zip(ends, ends[1:], res.tasks))
     for r in fleet.ids:
-        mine = [t for t in res.tasks if t.robot == r]
+        mine = [t for t in res.tasks if t.robot_id == r]
         for a, b in zip(mine, mine[1:]):
-            assert b.transfer_start_s >= a.end_s - 1e-9
-            assert b.start_s >= b.transfer_start_s + b.transfer_s - 1e-9
-    assert res.assembly_time_s == pytest.approx(res.tasks[-1].end_s if res.tasks else 0.0)
-    assert set(t.robot for t in res.tasks) <= set(fleet.ids)
+            assert b.planned_transfer_start_s >= a.planned_end_s - 1e-9
+            assert b.planned_start_s >= b.planned_transfer_start_s + b.planned_transfer_s - 1e-9
+    assert res.assembly_time_s == pytest.approx(res.tasks[-1].planned_end_s if res.tasks else 0.0)
+    assert set(t.robot_id for t in res.tasks) <= set(fleet.ids)
 
 
 def test_single_tetrahedron_by_hand():
@@ -81,7 +87,7 @@ def test_single_tetrahedron_by_hand():
     # two robots alternate: each robot's next transfer (<= 10 s + 3.5 m / (1 m/s)) fits in
     # the other's 60 s install, so no wait at all is possible, and the solver finds it
     assert res.assembly_time_s == pytest.approx(10.0 + 6 * tm.install_time_s)
-    assert res.tasks[0].start_s == pytest.approx(10.0)
+    assert res.tasks[0].planned_start_s == pytest.approx(10.0)
 
 
 @pytest.mark.parametrize("sves", [["d", "e"], ["a", "d"], ["d", "e", "f"]])
@@ -131,7 +137,7 @@ def test_assembled_struts_are_not_replanned():
     pre = [int(s) for s in PAPER.strut_ids[PAPER.sve_struts[PAPER.sve_index("d")]]]
     r = Sequencer(SMALL_ACO).solve(PAPER, FLEET, solver="aco", seed=1, assembled=pre)
     check_sequence(PAPER, r, SMALL_ACO, FLEET, assembled=pre)
-    assert "d" not in r.sve_order and not any(t.sve == "d" for t in r.tasks)
+    assert "d" not in r.sve_order and not any(t.sve_id == "d" for t in r.tasks)
 
 
 def test_pluggable_cost_is_used():
@@ -144,7 +150,7 @@ def test_pluggable_cost_is_used():
     t = PAPER.subset(["d", "e"])
     r = Sequencer(SMALL_ACO).solve(t, FLEET, solver="greedy", cost=PairwiseTransferCost(fn))
     assert calls and all(isinstance(c[0], int) and c[0] >= 1 for c in calls)
-    assert all(task.transfer_s in (0.0, 5.0) for task in r.tasks)
+    assert all(task.planned_transfer_s in (0.0, 5.0) for task in r.tasks)
     d = Sequencer(SMALL_ACO).solve(t, FLEET, solver="greedy",
                                    cost=DistanceTransferCost(1e9, 0.0))
     assert d.assembly_time_s == pytest.approx(len(d.tasks) * 60.0 + sum(
@@ -164,23 +170,22 @@ def test_properties_on_generated_trusses(length, robots, seed, solver):
 
 
 def test_config_defaults_are_the_papers():
+    from truss_assembly.core.cell_config import fleet_of_cell, sequencer_options
     from truss_assembly.core.config import default_config_path, load_cell_config
-    from truss_assembly.core.sequencing import fleet_from_config, sequencer_options_from_config
     cfg = load_cell_config(default_config_path())
-    o = sequencer_options_from_config(cfg)
+    o = sequencer_options(cfg)
     a = o.aco
     assert (a.ants, a.iterations, a.alpha, a.beta, a.gamma, a.deposit_w, a.evaporation_rho,
             a.initial_pheromone) == (15, 100, 1.0, 0.8, 0.1, 10.0, 0.1, 1.0)
     assert o.crew_size("pyramid") == 3 and o.crew_size("tetrahedron") == 2
-    assert len(fleet_from_config(cfg)) == 3
+    assert len(fleet_of_cell(cfg)) == 3
 
 
 # ------------------------------------------------------------------ round 2: engine
 def _problem(truss, fleet, opts=None):
-    from truss_assembly.core import sequencing as sq
     opts = opts or SequencerOptions()
     cost = DistanceTransferCost(opts.time.robot_speed_mps, opts.time.transfer_overhead_s)
-    return sq, sq._Problem(truss, fleet, opts, cost, ())
+    return Problem(truss, fleet, opts, cost, ())
 
 
 def _paper_at_standoff(standoff_m: float):
@@ -199,11 +204,11 @@ PAPER_075 = _paper_at_standoff(0.75)
 
 
 def _cell(truss):
+    from truss_assembly.core.cell_config import fleet_of_cell, sequencer_options
     from truss_assembly.core.config import default_config_path, load_cell_config
-    from truss_assembly.core.sequencing import fleet_from_config, sequencer_options_from_config
     cfg = load_cell_config(default_config_path())
-    opts = sequencer_options_from_config(cfg)
-    fleet = fleet_from_config(cfg)
+    opts = sequencer_options(cfg)
+    fleet = fleet_of_cell(cfg)
     return opts, fleet, Sequencer(opts).solve(truss, fleet, solver="exact")
 
 
@@ -231,10 +236,10 @@ def test_aco_reaches_exact_optimum_at_the_cells_site_standoff(paper_cell_15):
         check_sequence(PAPER, r, opts, fleet)
         assert r.assembly_time_s == pytest.approx(ex.assembly_time_s, abs=1e-6)
         assert tuple(r.sve_order) in ex.optimal_orders
-    sq, prob = _problem(PAPER, fleet, replace(opts, aco=replace(opts.aco,
-                                                                lower_level_labels=1)))
+    prob = _problem(PAPER, fleet, replace(opts, aco=replace(opts.aco,
+                                                            lower_level_labels=1)))
     ids = list(PAPER.sve_ids)
-    T, _ = sq._decode(prob, [[ids.index(x) for x in o] for o in ex.optimal_orders])
+    T, _ = decode(prob, [[ids.index(x) for x in o] for o in ex.optimal_orders])
     assert T.min() > ex.assembly_time_s + 1.0
 
 
@@ -258,44 +263,45 @@ def test_exact_optimal_orders_are_all_optimal_and_complete(paper_cell):
     better with the greedy lower level (a random sample of orders), and those of the
     sample that reach the optimum are listed."""
     opts, fleet, ex = paper_cell
-    sq, prob = _problem(PAPER_075, fleet, opts)
+    prob = _problem(PAPER_075, fleet, opts)
     ids = list(PAPER_075.sve_ids)
     assert len(ex.optimal_orders) >= 1
     for order in ex.optimal_orders:
-        v, found, _ = sq._label_search(prob, np.inf, fixed=[ids.index(x) for x in order])
+        v, found, _ = label_search(prob, np.inf, fixed=[ids.index(x) for x in order])
         assert v == pytest.approx(ex.assembly_time_s, abs=1e-6)
     from itertools import permutations
     perms = [list(p) for p in permutations(range(PAPER_075.n_sves))]
     pick = np.random.default_rng(0).choice(len(perms), 150, replace=False)
     orders = [perms[i] for i in pick] + [[ids.index(x) for x in o] for o in ex.optimal_orders]
-    T, _ = sq._decode(prob, orders)
+    T, _ = decode(prob, orders)
     assert T.min() >= ex.assembly_time_s - 1e-6
     for i in np.flatnonzero(T <= ex.assembly_time_s + 1e-6):
         assert tuple(ids[j] for j in orders[i]) in ex.optimal_orders
 
 
-def _brute_force(sq, prob):
+def _brute_force(prob):
     """Every SVE order x every option of every SVE, by the per-lane evaluator."""
     from itertools import permutations, product
     best, arg = np.inf, set()
-    for order in permutations(range(prob.n)):
-        b = sq._Batch.start(prob, 1)
+    for order in permutations(range(prob.n_sves)):
+        b = Batch.start(prob, 1)
         if not _connected_order(prob, order):
             continue
-        rows = [(b.P[0], b.F[0], b.T[0], b.ldir[0], b.lcrew[0], b.first[0], b.installed[0])]
+        rows = [(b.robot_site[0], b.robot_free_s[0], b.end_s[0], b.last_dir[0],
+                 b.last_crew_bits[0], b.first[0], b.installed[0])]
         for j in order:
             nxt = []
             for P, F, T, ld, lc, first, inst in rows:
-                s = prob.options(j, inst)
-                for o in range(s.lo, s.hi):
+                s = prob.option_set(j, inst)
+                for o in range(s.start, s.stop):
                     out = prob.evaluate(P[None], F[None], np.array([T]), np.array([ld]),
                                         np.array([lc]), np.array([first]), np.array([o]))
                     P2, F2 = P[None].copy(), F[None].copy()
                     prob.commit(P2, F2, [0], np.array([o]), out)
                     i2 = inst.copy()
                     i2[prob.sve_strut_pad[j]] = True
-                    nxt.append((P2[0], F2[0], out[0, 0], int(prob.pool.dir[o]),
-                                int(prob.pool.bits[o]), False, i2))
+                    nxt.append((P2[0], F2[0], out[0, 0], int(prob.pool.direction[o]),
+                                int(prob.pool.crew_bits[o]), False, i2))
             rows = nxt
         v = min(r[2] for r in rows)
         if v < best - 1e-6:
@@ -319,8 +325,8 @@ def _connected_order(prob, order):
 @pytest.mark.parametrize("sves", [["d", "e"], ["a", "d"], ["f", "g"]])
 def test_exact_agrees_with_brute_force(sves):
     t = PAPER.subset(sves)
-    sq, prob = _problem(t, FLEET)
-    best, arg = _brute_force(sq, prob)
+    prob = _problem(t, FLEET)
+    best, arg = _brute_force(prob)
     ex = Sequencer(SequencerOptions()).solve(t, FLEET, solver="exact")
     assert ex.assembly_time_s == pytest.approx(best, abs=1e-6)
     ids = list(t.sve_ids)
@@ -336,20 +342,20 @@ def test_max_plus_decode_equals_scalar_replay(length, robots, seed):
     rng = np.random.default_rng(seed)
     fleet = RobotFleet.at(rng.uniform(-6, 6, size=(robots, 3)),
                           free_at_s=rng.uniform(0, 100, size=robots))
-    sq, prob = _problem(t, fleet)
+    prob = _problem(t, fleet)
     orders = []
     for _ in range(3):   # random connected orders: grow from a random SVE
-        b = sq._Batch.start(prob, 1)
+        b = Batch.start(prob, 1)
         o, node = [], np.zeros(1, np.int64)
         while not b.assembled[0].all():
             j = int(rng.choice(b.allowed(0)))
             o.append(j)
-            node = sq._lower_step(prob, b, [0], [j], node)
+            node = lower_step(prob, b, [0], [j], node)
         orders.append(o)
-    T, plans = sq._decode(prob, orders)
+    T, plans = decode(prob, orders)
     for v, plan in zip(T, plans):
-        res = sq._build_result(prob, plan, "test", None, 0.0,
-                               dict(iterations=1, best_iteration=1, evaluations=1))
+        res = build_result(prob, plan, "test", None, 0.0,
+                           dict(iterations=1, best_iteration=1, evaluations=1))
         assert res.assembly_time_s == pytest.approx(v, rel=1e-12, abs=1e-9)
         check_sequence(t, res, SequencerOptions(), fleet)
 
@@ -371,12 +377,11 @@ def test_large_truss_aco_beats_baselines_quickly():
 
 def test_cache_reset_keeps_the_answer(monkeypatch):
     """Dropping the option cache mid-run (memory bound of large trusses) changes nothing."""
-    from truss_assembly.core import sequencing as sq
     t = octet_truss(1, 1, 3)
     fleet = RobotFleet.at([[-6.0, 0, 0], [0, -6.0, 3], [0, 6.0, 3]])
     o = SequencerOptions(aco=AcoOptions(iterations=3))
     a = Sequencer(o).solve(t, fleet, solver="aco", seed=2)
-    monkeypatch.setattr(sq, "POOL_LIMIT", 1500)
+    monkeypatch.setattr(aco_module, "POOL_LIMIT", 1500)
     b = Sequencer(o).solve(t, fleet, solver="aco", seed=2)
     assert a.tasks == b.tasks and a.assembly_time_s == b.assembly_time_s
 
@@ -393,13 +398,13 @@ def test_snapshot_decode_equals_batch_decode():
     from itertools import permutations
     opts, fleet = SequencerOptions(), FLEET
     orders = [list(p) for p in permutations(range(PAPER.n_sves))][::37] + [[0, 0, 1, 2]]
-    sq, a = _problem(PAPER, fleet, opts)
-    _, b = _problem(PAPER, fleet, opts)
-    assert a.snap and a.beam == opts.aco.lower_level_labels > 1
-    b.snap = False
-    b._new_trie()
-    Ta, Pa = sq._decode(a, orders)
-    Tb, Pb = sq._decode(b, orders)
+    a = _problem(PAPER, fleet, opts)
+    b = _problem(PAPER, fleet, opts)
+    assert a.use_snapshots and a.beam == opts.aco.lower_level_labels > 1
+    b.use_snapshots = False
+    b.new_trie()
+    Ta, Pa = decode(a, orders)
+    Tb, Pb = decode(b, orders)
     assert np.isfinite(Ta).any() and np.isinf(Ta).any()
     np.testing.assert_allclose(Ta, Tb, rtol=0, atol=1e-9)
     for pa, pb in zip(Pa, Pb):
@@ -415,7 +420,6 @@ def test_pareto_filter_matches_definition(seed, n):
     """The vectorized Pareto filter of the exact solver = the pairwise definition: drop a
     label when another with the same (sites, direction, crew) has all times <= its own
     (of exact duplicates the lowest index stays)."""
-    from truss_assembly.core.sequencing import _pareto
     rng = np.random.default_rng(seed)
     P = rng.integers(0, 2, (n, 3))
     F = rng.integers(0, 3, (n, 3)).astype(float)
@@ -426,19 +430,18 @@ def test_pareto_filter_matches_definition(seed, n):
         b != a and (P[b] == P[a]).all() and ld[b] == ld[a] and lc[b] == lc[a]
         and (vec[b] <= vec[a]).all() and ((vec[b] < vec[a]).any() or b < a)
         for b in range(n))]
-    assert _pareto(P, F, T, ld, lc).tolist() == want
+    assert pareto_front(P, F, T, ld, lc).tolist() == want
 
 
 @pytest.mark.parametrize("shape", [(7, 1), (50, 2), (300, 4), (40, 4, 4), (9, 3, 6)])
 def test_max_last_equals_numpy_max_over_the_last_axis(shape):
-    """The time model's pairwise maximum (``_max_last``) gives numpy's ``max(axis=-1)``
+    """The time model's pairwise maximum (``max_last``) gives numpy's ``max(axis=-1)``
     bit for bit, with -inf padding and NaN (propagated alike)."""
-    from truss_assembly.core.sequencing import _max_last
     rng = np.random.default_rng(len(shape) * 100 + shape[-1])
     a = rng.normal(size=shape) * 1e3
     a[rng.random(shape) < 0.2] = -np.inf
     a.reshape(-1)[::17] = np.nan
-    got = _max_last(a)
+    got = max_last(a)
     np.testing.assert_array_equal(got, a.max(axis=-1))
     assert got.shape == shape[:-1] and not np.shares_memory(got, a)
 

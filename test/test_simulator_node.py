@@ -17,6 +17,7 @@ from truss_assembly_interfaces.srv import CommandRobot  # noqa: E402
 from truss_assembly.core.dynamics import Orbit  # noqa: E402
 from truss_assembly.core.errors import UserError  # noqa: E402
 from truss_assembly.core.simulation import Mode  # noqa: E402
+from truss_assembly.core.trajectory import Trajectory  # noqa: E402
 from truss_assembly.nodes import conversions as cv  # noqa: E402
 from truss_assembly.nodes.simulator import SimulatorNode  # noqa: E402
 
@@ -36,7 +37,7 @@ def _sim(ros, **params):
 def _transfer(t0=5.0, dt=100.0, r0=DEPOT1, r1=SITE, robot=1):
     arc = ORBIT.two_impulse(r0, np.zeros(3), r1, t0, dt)
     ts = np.linspace(t0, t0 + dt, 21)
-    return cv.trajectory_msg(cv.TrajectoryData(
+    return cv.trajectory_msg(Trajectory(
         robot_id=robot, task_index=0, t_start_s=t0, t_end_s=t0 + dt,
         start_state=np.r_[r0, 0, 0, 0], goal_state=np.r_[r1, 0, 0, 0],
         impulse_times_s=[t0, t0 + dt], impulse_dv=[arc.dv_depart, arc.dv_arrive_to(np.zeros(3))],
@@ -199,3 +200,104 @@ def test_main_bad_parameter_exits_2_with_one_line(ros_env):
     assert proc.returncode == 2, proc.stderr
     lines = [ln for ln in proc.stderr.splitlines() if "error" in ln]
     assert len(lines) == 1 and "sim.propagator" in lines[0] and "Traceback" not in proc.stderr
+
+
+def test_basilisk_with_dispersions_publishes_estimates_and_burns(ros):
+    """sim.propagator basilisk with J2, the issue's dispersions, guidance and station
+    keeping: /robot_1/odom is the truth, /robot_1/odom_estimate differs from it by the
+    navigation noise (its variances on the covariance diagonal), every executed burn
+    comes on /robot_1/burns with its purpose -- the planned ones dispersed from what was
+    commanded, corrections during the transfer, station keeping at the site -- and
+    RobotState counts all of them."""
+    pytest.importorskip("Basilisk")
+    sim = _sim(ros, **{"sim.propagator": "basilisk", "sim.j2": True,
+                       "dispersions.enabled": True, "dispersions.seed": 4,
+                       "guidance.enabled": True})
+    assert sim.sim.options.station_kept and sim.sim.options.j2
+    probe = ros.node("estimate_probe")
+    from truss_assembly_interfaces.msg import Burn
+    odoms, estimates, burns, states = [], [], [], []
+    probe.create_subscription(Odometry, "/robot_1/odom", odoms.append, cv.reliable_qos(500))
+    probe.create_subscription(Odometry, "/robot_1/odom_estimate", estimates.append,
+                              cv.reliable_qos(500))
+    probe.create_subscription(Burn, "/robot_1/burns", burns.append, cv.reliable_qos(200))
+    probe.create_subscription(RobotState, "/robot_1/state", states.append,
+                              cv.reliable_qos(500))
+    cli = probe.create_client(CommandRobot, cv.SERVICE_COMMAND)
+    assert ros.call(cli, cv.transfer_command(1, _transfer(t0=20.0, dt=200.0),
+                                             task_index=0)).accepted
+    for k in range(1, 61):
+        sim.step(10.0 * k)
+    assert ros.spin_until(lambda: len(estimates) >= 60 and len(odoms) >= 60
+                          and states and cv.from_stamp(states[-1].header.stamp) >= 600.0,
+                          10.0)
+    truth = {cv.from_stamp(m.header.stamp): cv.odometry_state(m)[1] for m in odoms}
+    errors = np.array([cv.odometry_state(m)[1] - truth[cv.odometry_state(m)[0]]
+                       for m in estimates])
+    assert estimates[-1].header.frame_id == "lvlh"
+    assert 0.01 < np.abs(errors[:, :3]).mean() < 0.1          # 5 cm sigma per axis
+    assert 1e-4 < np.abs(errors[:, 3:]).mean() < 3e-3          # 1 mm/s sigma per axis
+    assert estimates[-1].pose.covariance[0] == pytest.approx(0.05**2)
+    assert estimates[-1].twist.covariance[14] == pytest.approx(0.001**2)
+    assert ros.spin_until(lambda: len(burns) >= 3, 5.0)
+    purposes = [b.purpose for b in burns]
+    assert purposes.count("planned") == 2 and "correction" in purposes
+    assert "station_keeping" in purposes
+    planned = [b for b in burns if b.purpose == "planned"]
+    executed = np.array([[b.delta_v.x, b.delta_v.y, b.delta_v.z] for b in planned])
+    commanded = np.array([[b.delta_v_commanded.x, b.delta_v_commanded.y,
+                           b.delta_v_commanded.z] for b in planned])
+    assert not np.allclose(executed, commanded)                 # the burns were dispersed
+    assert np.allclose(executed, commanded, rtol=0.2, atol=2e-3)
+    assert all(b.robot_id == 1 and b.header.frame_id == "lvlh" for b in burns)
+    total = sum(abs(b.delta_v.x) + abs(b.delta_v.y) + abs(b.delta_v.z) for b in burns)
+    assert states[-1].delta_v_spent_mps == pytest.approx(total)
+    assert states[-1].impulses_applied == len(burns)
+    ros.remove(sim)
+    ros.remove(probe)
+
+
+def test_the_scene_and_a_refused_installation_on_off_plan(ros):
+    """The simulator's scene: robots.* (body, cone), keep_outs.* (static spheres) and the
+    struts of /truss/model, each a keep-out once installed; the burn limit of guidance and
+    station keeping is the shared robots.delta_v_max_mps. A robot whose burns end 0.8 m
+    from its site (the plan flown wrong) cannot install there: with sim.install_wait_s 0
+    the installation is refused at once, /robot_1/off_plan says so (kind
+    install_refused, the strut, the site error) and the strut is free again."""
+    from truss_assembly_interfaces.msg import OffPlan
+
+    sim = _sim(ros, **{"sim.propagator": "nonlinear", "sim.install_wait_s": 0.0,
+                       "robots.delta_v_max_mps": 0.4, "robots.plume_length_m": 6.0,
+                       "keep_outs.centers_m": [1.4, -5.5, 0.0], "keep_outs.radii_m": [1.5]})
+    scene = sim.sim.scene
+    assert scene.robot.plume_length_m == 6.0 and len(scene.spheres) == 1
+    assert sim.sim.options.guidance.delta_v_max_mps == 0.4
+    assert sim.sim.options.station_keeping.delta_v_max_mps == 0.4
+    assert not sim.has_parameter("guidance.delta_v_max_mps")
+    probe = ros.node("scene_probe")
+    pub = probe.create_publisher(type(_truss()), cv.TOPIC_TRUSS, cv.latched_qos())
+    pub.publish(_truss())
+    assert ros.spin_until(lambda: len(scene.struts) == 2, 10.0)
+    assert set(scene.struts) == {7, 8} and scene.installed == []
+    assert_allclose(scene.struts[7][0], [-3, -1, -0.25])
+    off = []
+    probe.create_subscription(OffPlan, "/robot_1/off_plan", off.append, cv.reliable_qos(10))
+    cli = probe.create_client(CommandRobot, cv.SERVICE_COMMAND)
+    t0, dt = 5.0, 100.0
+    wrong = SITE + [0.8, 0.0, 0.0]
+    arc = ORBIT.two_impulse(DEPOT1, np.zeros(3), wrong, t0, dt)
+    traj = cv.trajectory_msg(Trajectory(
+        robot_id=1, task_index=0, t_start_s=t0, t_end_s=t0 + dt,
+        start_state=np.r_[DEPOT1, 0, 0, 0], goal_state=np.r_[SITE, 0, 0, 0],
+        impulse_times_s=[t0, t0 + dt], impulse_dv=[arc.dv_depart, arc.dv_arrive_to(np.zeros(3))],
+        sample_times_s=[t0, t0 + dt], sample_states=np.zeros((2, 6)), feasible=True))
+    assert ros.call(cli, cv.transfer_command(1, traj, task_index=0)).accepted
+    assert ros.call(cli, cv.install_command(1, 7, t0 + dt, 30.0, task_index=0)).accepted
+    for k in range(1, 12):
+        sim.step(10.0 * k)
+    assert ros.spin_until(lambda: off, 10.0)
+    assert off[0].kind == "install_refused" and off[0].strut_id == 7
+    assert off[0].deviation_m > 0.5 and "from its site" in off[0].reason
+    assert 7 not in sim.in_progress and scene.installed == []
+    ros.remove(sim)
+    ros.remove(probe)

@@ -24,7 +24,9 @@ COMMAND_MODULES = [
     "truss_assembly.commands.plan",
     "truss_assembly.commands.run",
     "truss_assembly.commands.replay",
+    "truss_assembly.commands.view",
     "truss_assembly.commands.report",
+    "truss_assembly.commands.campaign",
 ]
 
 

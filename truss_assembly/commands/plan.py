@@ -31,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from truss_assembly.core.cell_config import planner_options, planner_options_from_mapping
 from truss_assembly.core.config import (
     check_type,
     default_config_path,
@@ -39,7 +40,7 @@ from truss_assembly.core.config import (
 )
 from truss_assembly.core.dynamics import MU_EARTH, Orbit
 from truss_assembly.core.errors import UserError
-from truss_assembly.core.geometry import KeepOuts, MovingSphere
+from truss_assembly.core.geometry import KeepOuts, SphereKeepOut
 from truss_assembly.core.planning import Planner, PlannerOptions, PlanResult
 
 
@@ -69,7 +70,7 @@ def load_scenario(path, config_path=None) -> Scenario:
     if not isinstance(raw, dict):
         raise UserError(path, "file", "expected a mapping")
     cfg = load_cell_config(config_path or default_config_path())
-    base = PlannerOptions.from_cell_config(cfg)
+    base = planner_options(cfg)
     orbit_raw = raw.get("orbit")
     if not isinstance(orbit_raw, dict):
         raise UserError(path, "orbit", "expected a mapping with a_m, e (and mu)")
@@ -83,7 +84,7 @@ def load_scenario(path, config_path=None) -> Scenario:
     over = raw.get("planner") or {}
     if not isinstance(over, dict):
         raise UserError(path, "planner", "expected a mapping of planner options")
-    options = PlannerOptions.from_mapping(over, path, base=base.replace(
+    options = planner_options_from_mapping(over, path, base=base.replace(
         orbit_a_m=a, orbit_e=e, orbit_mu=mu))
     t0 = check_type(path, "t0_s", raw.get("t0_s", 0.0), float)
     obstacles = []
@@ -126,9 +127,9 @@ def plan_scenario(sc: Scenario, seed: int = 1, options: PlannerOptions | None = 
         moving = []
         for (_, s_other, _), res in zip(sc.robots, results):
             if res.success:
-                moving.append(MovingSphere(res.sample_times, res.sample_states[:, :3], body))
+                moving.append(SphereKeepOut.along(res.sample_times, res.sample_states[:, :3], body))
             else:
-                moving.append(MovingSphere([sc.t0], [s_other[:3]], body))
+                moving.append(SphereKeepOut.along([sc.t0], [s_other[:3]], body))
         spheres = list(sc.obstacles)
         spheres += [(s_other[:3], body) for _, s_other, _ in sc.robots[i + 1:]]
         ko = KeepOuts.build(spheres=spheres, capsules=sc.struts, moving=moving)

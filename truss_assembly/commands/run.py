@@ -79,20 +79,23 @@ import math
 import os
 import random
 import signal
-import subprocess
 import sys
 import time
+from dataclasses import asdict
 from pathlib import Path
 
+from truss_assembly.commands.supervisor import CellProcesses, KillSpec, Supervisor
+from truss_assembly.core.cell_config import (
+    completed_parameters,
+    dispersion_options,
+    orbit_spec,
+    planner_options,
+    robot_spec,
+    run_limits,
+)
 from truss_assembly.core.config import CellConfig, default_config_path, load_cell_config
-from truss_assembly.core.dynamics import MU_EARTH, Orbit
 from truss_assembly.core.errors import UserError
-from truss_assembly.core.planning import PlannerOptions
 
-NODE_MODULE = "truss_assembly.nodes.{}"
-MAX_RESTARTS = 3                                        # per process and run
-BUSY_MARK = "plan request received"                     # planner log line (debug delay)
-SERVING_MARK = ": serving /robot_"                      # planner log line when it serves
 PUBLISH_COUNTS_PREFIX = "published message counts: "   # = nodes.base.PUBLISH_COUNTS_PREFIX
 CPU_TIME_PREFIX = "cpu time s: "                        # = nodes.base.CPU_TIME_PREFIX
 
@@ -125,92 +128,10 @@ def add_parser(subparsers) -> None:
                         "it answers a request; lost: never restart it")
     p.add_argument("--dry-run", action="store_true",
                    help="check the config, print what a run would start, start nothing")
+    from truss_assembly.commands.view import add_live_view_options
+
+    add_live_view_options(p)           # --view [--web [--port P] | --save FILE.rrd]
     p.set_defaults(func=handler)
-
-
-class Cell:
-    """The processes of one run; :meth:`stop` ends every one of them."""
-
-    def __init__(self, out: Path, env: dict, config: Path):
-        self.out, self.env, self.config = out, env, config
-        self.procs: list[tuple[str, subprocess.Popen]] = []
-        self.skip: frozenset[str] = frozenset()     # labels / node names started elsewhere
-        self.specs: dict[str, tuple] = {}
-        self.restarts: dict[str, int] = {}
-        self.killed: set[int] = set()          # pids the run SIGKILLed on purpose
-        (out / "logs").mkdir(parents=True, exist_ok=True)
-
-    def log_path(self, label: str) -> Path:
-        return self.out / "logs" / f"{label}.log"
-
-    def start(self, label: str, node: str, ros_args: list[str] = (),
-              params: dict | None = None) -> subprocess.Popen:
-        """Start node module ``node`` as process ``label``. ``params`` (dotted name ->
-        value) go into a second params file ``OUT/params/<label>.yaml`` under the node's
-        own name: ROS lets a node's section of a params file win over ``-p`` overrides, so
-        only a later params file overrides what the cell config sets for that node.
-        Returns None (starts nothing) when ``label`` or ``node`` is in :attr:`skip`."""
-        if label in self.skip or node in self.skip:
-            return None
-        self.specs[label] = (node, list(ros_args), dict(params or {}))
-        log = open(self.log_path(label), "ab" if label in self.restarts else "wb")  # noqa: SIM115
-        cmd = [sys.executable, "-m", NODE_MODULE.format(node), "--ros-args",
-               "--params-file", str(self.config)]
-        if params:
-            import yaml
-
-            folder = self.out / "params"
-            folder.mkdir(exist_ok=True)
-            path = folder / f"{label}.yaml"
-            path.write_text(yaml.safe_dump({node: {"ros__parameters": dict(params)}}))
-            cmd += ["--params-file", str(path)]
-        cmd += ["-p", f"config_file:={self.config}", *ros_args]
-        proc = subprocess.Popen(cmd, env=self.env, stdout=log, stderr=subprocess.STDOUT,
-                                stdin=subprocess.DEVNULL, start_new_session=True)
-        proc._log = log  # type: ignore[attr-defined]
-        self.procs = [(lbl, p) for lbl, p in self.procs if lbl != label] + [(label, proc)]
-        return proc
-
-    def proc(self, label: str) -> subprocess.Popen | None:
-        return next((p for lbl, p in self.procs if lbl == label), None)
-
-    def kill(self, label: str) -> None:
-        """SIGKILL process ``label`` (crash tests)."""
-        p = self.proc(label)
-        if p is not None and p.poll() is None:
-            self.killed.add(p.pid)
-            os.kill(p.pid, signal.SIGKILL)
-
-    def restart(self, label: str, params: dict | None = None) -> subprocess.Popen:
-        """Start ``label`` again with its arguments (``params`` updated)."""
-        old = self.proc(label)
-        if old is not None:
-            old._log.close()  # type: ignore[attr-defined]
-        self.restarts[label] = self.restarts.get(label, 0) + 1
-        node, ros_args, prm = self.specs[label]
-        prm.update(params or {})
-        return self.start(label, node, ros_args, prm)
-
-    def dead(self) -> list[str]:
-        """Labels of processes that ended (with their status)."""
-        return [f"{lbl} (exit {p.returncode})" for lbl, p in self.procs if p.poll() is not None]
-
-    def stop(self, labels_last: tuple[str, ...] = ("recorder", "zenoh_bridge")) -> None:
-        """SIGINT -> SIGTERM -> SIGKILL, the ``labels_last`` group after the others (the
-        recorder and the bridge get what the others published until they ended)."""
-        first = [(lbl, p) for lbl, p in self.procs if lbl not in labels_last]
-        last = [(lbl, p) for lbl, p in self.procs if lbl in labels_last]
-        _stop_group([p for _, p in first], 4.0)
-        if last and any(p.poll() is None for _, p in last):
-            time.sleep(1.0)        # let the recorder and the bridge work off their queues
-        _stop_group([p for _, p in last], 8.0)
-        for _, p in self.procs:
-            p._log.close()  # type: ignore[attr-defined]
-
-    def publish_counts(self) -> dict[str, int]:
-        """Messages published per topic, summed over the nodes' own counts (the line each
-        node prints when it ends, see :mod:`truss_assembly.nodes.base`)."""
-        return publish_counts(self.out / "logs")
 
 
 def publish_counts(log_dir: Path) -> dict[str, int]:
@@ -235,26 +156,6 @@ def cpu_times(log_dir: Path) -> dict[str, float]:
     return out
 
 
-def _stop_group(procs: list[subprocess.Popen], grace_s: float) -> None:
-    for sig, wait_s in ((signal.SIGINT, grace_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
-        alive = [p for p in procs if p.poll() is None]
-        if not alive:
-            return
-        for p in alive:
-            try:
-                p.send_signal(sig)
-            except ProcessLookupError:
-                pass
-        end = time.monotonic() + wait_s
-        while time.monotonic() < end and any(p.poll() is None for p in alive):
-            time.sleep(0.02)
-    for p in procs:
-        try:
-            p.wait(timeout=1.0)
-        except subprocess.TimeoutExpired:
-            pass
-
-
 def run_env(out: Path) -> dict:
     """Environment of the run: isolated domain unless the user set one, localhost
     discovery, logs under OUT."""
@@ -276,7 +177,9 @@ def cell_topics(n: int) -> list[str]:
     topics = [cv.TOPIC_CLOCK, cv.TOPIC_TRUSS, cv.TOPIC_SEQUENCE, cv.TOPIC_STATUS,
               cv.TOPIC_INSTALLED, MARKERS]
     for r in range(1, n + 1):
-        topics += [cv.robot_topic(r, leaf) for leaf in ("odom", "state", "trajectory", "path")]
+        topics += [cv.robot_topic(r, leaf) for leaf in ("odom", "odom_estimate", "state",
+                                                        "burns", "off_plan", "trajectory",
+                                                        "path")]
     return topics
 
 
@@ -285,22 +188,21 @@ def check_config(cfg: CellConfig) -> dict:
     use: robots, crews (none larger than the cell), depots, truss file, limits. Returns
     ``{name, num_robots, truss, crew, limits, zenoh}``; raises :class:`UserError` (file,
     field, problem) for the first problem."""
-    from truss_assembly.core.runlog import RunLimits
-    from truss_assembly.core.sequencing import fleet_from_config, sequencer_options_from_config
+    from truss_assembly.core.cell_config import fleet_of_cell, sequencer_options
     from truss_assembly.core.truss import load_truss
 
     n = cfg.get("cell.num_robots", kind=int)
     if n < 1:
         raise UserError(cfg.path, "cell.num_robots", f"must be >= 1, got {n}")
     name = cfg.get("cell.name", "cell", kind=str)
-    crew = dict(sequencer_options_from_config(cfg).crew)
+    crew = dict(sequencer_options(cfg).crew)
     for typ, k in sorted(crew.items()):
         if k > n:
             raise UserError(cfg.path, f"crew.{typ}", f"{k} robots per {typ}, but "
                             f"cell.num_robots is {n}")
-    fleet_from_config(cfg)
-    _check_orbit(cfg)
-    PlannerOptions.from_cell_config(cfg)
+    fleet_of_cell(cfg)
+    orbit, robot = orbit_spec(cfg), robot_spec(cfg)     # UserError names the field
+    planner_options(cfg)
     truss_path = cfg.resolve(cfg.get("cell.truss_file", kind=str))
     if not truss_path.is_file():
         raise UserError(cfg.path, "cell.truss_file", f"{truss_path} not found")
@@ -308,21 +210,11 @@ def check_config(cfg: CellConfig) -> dict:
     for typ in sorted(set(truss.sve_types) - set(crew)):
         raise UserError(cfg.path, f"crew.{typ}", f"missing: the truss has {typ} SVEs")
     return {"name": name, "num_robots": n, "truss": truss, "crew": crew,
-            "limits": RunLimits.from_config(cfg),
-            "zenoh": cfg.get("enabled", False, kind=bool, node="zenoh_bridge")}
-
-
-def _check_orbit(cfg: CellConfig) -> None:
-    """``orbit.*`` as the simulator and the planners build it (:class:`Orbit` validates);
-    the first bad field raises :class:`UserError`."""
-    defaults = {"a": 7.2e6, "e": 0.0, "mu": MU_EARTH}
-    keys = {"a": "orbit.semi_major_axis_m", "e": "orbit.eccentricity", "mu": "orbit.mu_m3ps2"}
-    for name, key in keys.items():
-        value = cfg.get(key, defaults[name], kind=float)      # finite, a number
-        try:
-            Orbit(**{**defaults, name: value})
-        except ValueError as exc:
-            raise UserError(cfg.path, key, str(exc)) from None
+            "limits": run_limits(cfg),
+            "zenoh": cfg.get("enabled", False, kind=bool, node="zenoh_bridge"),
+            "spec": {"orbit": asdict(orbit), "robot": asdict(robot),
+                     "completed_from_defaults": [p.name for p in completed_parameters(cfg)],
+                     "dispersions": dispersion_options(cfg).as_dict()}}
 
 
 def process_labels(n: int, zenoh: bool) -> list[str]:
@@ -375,6 +267,9 @@ def handler(args) -> int:
     if args.timeout <= 0 or not math.isfinite(args.timeout):
         raise UserError("--timeout", "value", f"must be > 0 s, got {args.timeout}")
     skip = skip_set(args.skip, n, zenoh)
+    from truss_assembly.commands.view import live_view_note, live_view_params
+
+    view = live_view_params(args)      # None without --view; option errors before starting
     out = Path(args.out or Path("runs") / f"{name}-{time.strftime('%Y%m%d-%H%M%S')}")
     if (out / "bag").exists():
         raise UserError(out, "bag", "exists already: choose another --out")
@@ -386,15 +281,18 @@ def handler(args) -> int:
     os.environ.pop("ROS_LOCALHOST_ONLY", None)
     say = (lambda *a: None) if args.quiet else (lambda *a: print(*a, flush=True))
     say(f"truss-cell run: {name}, {n} robots, domain {env['ROS_DOMAIN_ID']}, output {out}")
+    completed = info["spec"]["completed_from_defaults"]
+    if completed:
+        say(f"not in the config, every node uses the default: {', '.join(completed)}")
 
     kills = [_kill_spec(k) for k in args.kill]
     previous_term = signal.signal(signal.SIGTERM, _interrupt)   # SIGTERM = Ctrl-C here
-    cell = Cell(out, env, config)
+    cell = CellProcesses(out, env, config)
     cell.skip = skip
+    supervisor = Supervisor(cell, n, wall0 + args.timeout, say, args.quiet, wall0=wall0,
+                            kills=kills)
     result = None
     error = ""
-    recoveries: list[dict] = []
-    lost_nodes: list[dict] = []
     try:
         cell.start("recorder", "recorder", params={"bag_path": str(out / "bag")})
         cell.start("simulator", "simulator", params={
@@ -410,11 +308,12 @@ def handler(args) -> int:
             prm["coordination.base_seed"] = args.seed
         cell.start("coordinator", "coordinator", params=prm)
         cell.start("markers", "markers")
+        if view is not None:
+            cell.start("viewer", "viewer", params=view)
+            say(live_view_note(view))
         if zenoh:
             cell.start("zenoh_bridge", "zenoh_bridge")
-        result, error = _execute(cell, n, wall0 + args.timeout, say, args.quiet,
-                                 wall0=wall0, kills=kills, recoveries=recoveries,
-                                 lost_nodes=lost_nodes)
+        result, error = supervisor.run_mission()
     except KeyboardInterrupt:
         error = "interrupted"
         say("interrupted")
@@ -430,8 +329,9 @@ def handler(args) -> int:
             signal.signal(signal.SIGINT, previous_int)
             signal.signal(signal.SIGTERM, previous_term)
     wall = time.monotonic() - wall0
-    status = _report(out, result, error, limits, wall, env, cell.publish_counts(),
-                     cpu_times(out / "logs"), say, recoveries, lost_nodes)
+    status = _report(out, result, error, limits, wall, env, publish_counts(out / "logs"),
+                     cpu_times(out / "logs"), say, supervisor.recoveries,
+                     supervisor.lost_nodes, spec=info["spec"])
     if not args.no_report and (out / "bag" / "metadata.yaml").exists():
         try:
             from truss_assembly.report import write_report
@@ -443,19 +343,12 @@ def handler(args) -> int:
     return status
 
 
-def _log_count(path: Path, mark: str) -> int:
-    try:
-        return path.read_text(errors="replace").count(mark)
-    except OSError:
-        return 0
-
-
 def _interrupt(_signum, _frame):
     raise KeyboardInterrupt
 
 
-def _kill_spec(text: str) -> tuple[str, float, bool, bool]:
-    """``LABEL@S[:busy|:lost|:busy+lost]`` -> (label, s, busy, lost)."""
+def _kill_spec(text: str) -> KillSpec:
+    """``LABEL@S[:busy|:lost|:busy+lost]`` -> :class:`KillSpec`."""
     label, _, rest = text.partition("@")
     when, _, mode = rest.partition(":")
     try:
@@ -465,206 +358,12 @@ def _kill_spec(text: str) -> tuple[str, float, bool, bool]:
     modes = set(mode.split("+")) if mode else set()
     if not label or not math.isfinite(t) or t < 0 or not modes <= {"busy", "lost"}:
         raise UserError("--kill", text, "expected LABEL@SECONDS[:busy|:lost|:busy+lost]")
-    return label, t, "busy" in modes, "lost" in modes
-
-
-def _execute(cell: Cell, n: int, deadline: float, say, quiet: bool, wall0: float = 0.0,
-             kills=(), recoveries: list | None = None, lost_nodes: list | None = None):
-    """Start time, send the goal and follow it (this process's own rclpy node)."""
-    import rclpy
-    from rcl_interfaces.msg import Parameter as ParameterMsg
-    from rcl_interfaces.msg import ParameterType, ParameterValue
-    from rcl_interfaces.srv import SetParameters
-    from rclpy.action import ActionClient
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-    from truss_assembly_interfaces.action import ExecuteAssembly
-
-    from truss_assembly.nodes import conversions as cv
-    from truss_assembly.nodes.action_goal import GoalRejected, ReliableGoal, call_idempotent
-
-    ctx = rclpy.Context()
-    # rclpy's own SIGINT handler would only shut this context down (the mission went on
-    # and Ctrl-C seemed ignored): keep Python's KeyboardInterrupt, handled by handler()
-    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("truss_cell_run", context=ctx)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    sim_params = node.create_client(SetParameters, "/simulator/set_parameters")
-    recoveries = [] if recoveries is None else recoveries
-    lost_nodes = [] if lost_nodes is None else lost_nodes
-    sup = {"supervise": False, "goal_sent_wall": None, "pending": {}, "kills": list(kills),
-           "busy": {}, "clock_n": 0, "coordinator_restarted": False, "lost": set()}
-    from rosgraph_msgs.msg import Clock as ClockMsg
-
-    def on_clock(_msg):
-        sup["clock_n"] += 1
-    node.create_subscription(ClockMsg, cv.TOPIC_CLOCK, on_clock, cv.clock_qos())
-
-    def recovered(label: str, ev: dict) -> bool:
-        if label.startswith("planner_"):
-            # the graph may still list the dead planner's service (no goodbye after a
-            # SIGKILL): serving again = the new process logged that it serves
-            return _log_count(cell.log_path(label), SERVING_MARK) > ev["serving"]
-        if label == "simulator":
-            return sup["clock_n"] > ev["clock"]
-        if label == "coordinator":
-            return False                   # set when the re-sent goal is accepted
-        return True
-
-    def supervise() -> None:
-        now = time.monotonic()
-        t_goal = sup["goal_sent_wall"]
-        for spec in list(sup["kills"]):
-            label, at_s, busy, lost = spec
-            if t_goal is None or now - t_goal < at_s:
-                continue
-            if busy:
-                text = cell.log_path(label).read_text(errors="replace")
-                marks = text.count(BUSY_MARK)
-                first = sup["busy"].setdefault(label, [marks, None])
-                if marks <= first[0]:
-                    continue
-                if first[1] is None:
-                    first[1] = now
-                if now - first[1] < 0.1:
-                    continue
-            sup["kills"].remove(spec)
-            say(f"crash test: SIGKILL {label}" + (" (for good)" if lost else ""))
-            if lost:
-                sup["lost"].add(label)
-                lost_nodes.append({"node": label, "died_wall_s": round(now - wall0, 3)})
-            cell.kill(label)
-        for label, p in list(cell.procs):
-            if p.poll() is None or label in sup["pending"] or label in sup["lost"]:
-                continue
-            if not sup["supervise"] or label == "recorder" or \
-                    cell.restarts.get(label, 0) >= MAX_RESTARTS:
-                raise RuntimeError(f"{label} (exit {p.returncode}) ended "
-                                   f"(see {cell.out / 'logs'})")
-            died = now - wall0
-            say(f"{label} died (exit {p.returncode}) at {died:.2f} s: restarting it")
-            serving = _log_count(cell.log_path(label), SERVING_MARK)
-            cell.restart(label)
-            sup["pending"][label] = {"node": label, "died_wall_s": died,
-                                     "clock": sup["clock_n"], "serving": serving}
-            if label == "coordinator":
-                sup["coordinator_restarted"] = True
-        for label, ev in list(sup["pending"].items()):
-            if recovered(label, ev):
-                mark_recovered(label)
-
-    def mark_recovered(label: str) -> None:
-        ev = sup["pending"].pop(label, None)
-        if ev is None:
-            return
-        t = time.monotonic() - wall0
-        rec = {"node": label, "died_wall_s": round(ev["died_wall_s"], 3),
-               "recovered_wall_s": round(t, 3),
-               "recovery_s": round(t - ev["died_wall_s"], 3)}
-        recoveries.append(rec)
-        say(f"{label} recovered after {rec['recovery_s']:.2f} s")
-
-    def spin_until(pred, what: str, limit: float | None = None) -> bool:
-        end = deadline if limit is None else min(deadline, limit)
-        while not pred():
-            supervise()
-            if time.monotonic() > end:
-                raise TimeoutError(f"timed out waiting for {what}")
-            ex.spin_once(timeout_sec=0.02)
-        return True
-
-    def set_paused(paused: bool) -> None:
-        spin_until(sim_params.service_is_ready, "the simulator's parameter service")
-        req = SetParameters.Request(parameters=[ParameterMsg(
-            name="sim.paused", value=ParameterValue(type=ParameterType.PARAMETER_BOOL,
-                                                    bool_value=bool(paused)))])
-        # Setting a parameter is idempotent: ask again if an answer is lost (a response
-        # sent before the service matched this client's reader is dropped by DDS).
-        res = call_idempotent(sim_params, req, spin_until, "the simulator to take sim.paused",
-                              timeout_s=15.0, resend_s=3.0)
-        if res is None or not res.results or not res.results[0].successful:
-            raise RuntimeError(f"the simulator refused sim.paused={paused}")
-
-    running = False
-    try:
-        client = ActionClient(node, ExecuteAssembly, cv.ACTION_EXECUTE)
-        spin_until(client.server_is_ready, "the coordinator's action server")
-        topics = cell_topics(n)
-
-        def recorder_ready() -> bool:
-            return all(any(i.node_name == "recorder"
-                           for i in node.get_subscriptions_info_by_topic(t)) for t in topics)
-        spin_until(recorder_ready, "the recorder to subscribe to the cell's topics")
-        settle = time.monotonic() + 0.3          # let every publisher match the recorder
-        spin_until(lambda: time.monotonic() > settle, "discovery to settle")
-        set_paused(False)
-        running = True
-        state = {"last": None}
-
-        def on_feedback(msg):
-            f = msg.feedback
-            t = f.current_task
-            line = (f"[{f.struts_done:>3}/{f.struts_total}] task {t.index:>3}: strut "
-                    f"{t.strut_id:>3} robot {t.robot_id} {f.phase:<8} t = {f.sim_time_s:8.1f} s")
-            key = (f.struts_done, t.index, f.phase)
-            if key != state["last"]:
-                state["last"] = key
-                if not quiet:
-                    print("\r" + line if sys.stdout.isatty() else line,
-                          end="" if sys.stdout.isatty() else "\n", flush=True)
-
-        goal = ReliableGoal(node, client, cv.ACTION_EXECUTE)
-
-        def send_goal() -> None:
-            # Re-sent under one UUID until answered: a response lost to discovery (the
-            # goal runs, its acceptance never arrives) neither hangs nor doubles the run.
-            try:
-                goal.send(ExecuteAssembly.Goal(sequence_id=0), spin_until,
-                          feedback_callback=on_feedback)
-            except GoalRejected:
-                raise RuntimeError("the coordinator rejected the goal") from None
-
-        say("sending the ExecuteAssembly goal")
-        send_goal()
-        sup["goal_sent_wall"] = time.monotonic()
-        sup["supervise"] = True
-        try:
-            while True:
-                spin_until(lambda: goal.result_done() or sup["coordinator_restarted"],
-                           "the mission to finish")
-                if goal.result_done():
-                    break
-                sup["coordinator_restarted"] = False     # the goal died with it: again
-                spin_until(client.server_is_ready, "the restarted coordinator")
-                say("sending the ExecuteAssembly goal again (coordinator restarted)")
-                send_goal()
-                mark_recovered("coordinator")
-        finally:
-            if not quiet and sys.stdout.isatty():
-                print()
-        sup["supervise"] = False
-        result = goal.result().result
-        return result, "" if result.success else result.message
-    except (RuntimeError, TimeoutError) as exc:
-        return None, str(exc)
-    finally:
-        if running:                    # stop time, then let the last messages arrive
-            try:
-                set_paused(True)
-                drain = time.monotonic() + 0.5
-                while time.monotonic() < drain:
-                    ex.spin_once(timeout_sec=0.02)
-            except (RuntimeError, TimeoutError):
-                pass
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.try_shutdown(context=ctx)
+    return KillSpec(label, t, "busy" in modes, "lost" in modes)
 
 
 def _report(out: Path, result, error: str, limits, wall: float, env, published: dict,
             cpu: dict, say, recoveries: list | None = None,
-            lost_nodes: list | None = None) -> int:
+            lost_nodes: list | None = None, spec: dict | None = None) -> int:
     from truss_assembly.core import runlog
 
     bag = out / "bag"
@@ -675,7 +374,8 @@ def _report(out: Path, result, error: str, limits, wall: float, env, published: 
     log = runlog.read_run(bag)
     check = runlog.check_run(log, limits.min_separation_m, limits.keep_outs,
                              site_tolerance_m=limits.site_tolerance_m,
-                             robot_radius_m=limits.robot_radius_m)
+                             robot_radius_m=limits.robot_radius_m,
+                             concurrent_separation_m=limits.concurrent_separation_m)
     for topic, n_pub in published.items():
         n_rec = log.topics.get(topic, 0)
         if n_rec != n_pub and not ((recoveries or lost_nodes) and n_rec >= n_pub):
@@ -692,7 +392,8 @@ def _report(out: Path, result, error: str, limits, wall: float, env, published: 
                           recoveries=list(recoveries or []), lost=list(lost_nodes or []),
                           sequences=[{"sequence_id": q["sequence_id"],
                                       "assembled": len(q["assembled_strut_ids"]),
-                                      "tasks": len(q["tasks"])} for q in log.sequences])
+                                      "tasks": len(q["tasks"])} for q in log.sequences],
+                          cell_spec=spec or {})
     (out / "summary.json").write_text(json.dumps(data, indent=2) + "\n")
     ok = (not error and check.ok and data["struts_total"] > 0
           and data["struts_assembled"] == data["struts_total"])

@@ -12,13 +12,12 @@ import json
 
 import numpy as np
 
+from truss_assembly.core.cell_config import fleet_of_cell, sequencer_options
 from truss_assembly.core.config import default_config_path, load_cell_config
 from truss_assembly.core.errors import UserError
 from truss_assembly.core.sequencing import (
     SOLVERS,
     Sequencer,
-    fleet_from_config,
-    sequencer_options_from_config,
 )
 from truss_assembly.core.truss import load_truss
 
@@ -37,8 +36,8 @@ def add_parser(subparsers) -> None:
 
 def handler(args) -> int:
     cfg = load_cell_config(args.config or default_config_path())
-    opts = sequencer_options_from_config(cfg)
-    fleet = fleet_from_config(cfg)
+    opts = sequencer_options(cfg)
+    fleet = fleet_of_cell(cfg)
     truss = load_truss(args.truss)
     solver = args.solver or cfg.get("sequencer.solver", "aco", kind=str, node="sequencer")
     if solver not in SOLVERS:

@@ -42,9 +42,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from truss_assembly.core.geometry import pairwise_segment_distance as _segments_segments
+from truss_assembly.core.geometry import point_segment_distance as _point_segments
+from truss_assembly.core.spec import DEFAULT_ROBOT
 from truss_assembly.core.truss import Truss
-
-_TINY = 1e-12
 
 
 @dataclass(frozen=True)
@@ -85,8 +86,8 @@ class AccessOptions:
     candidates: int = 6
     outward_weight: float = 0.6
     separation_m: float = 2.5
-    plume_length_m: float = 0.0
-    plume_half_angle_rad: float = 0.2618
+    plume_length_m: float = 0.0           # (off; the cell's sequencer passes its robots')
+    plume_half_angle_rad: float = DEFAULT_ROBOT.plume_half_angle_rad
 
     def __post_init__(self):
         if not (isinstance(self.plume_half_angle_rad, (int, float))
@@ -167,22 +168,6 @@ def _perp_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     e1 = np.cross(axis, ref)
     e1 /= np.linalg.norm(e1)
     return e1, np.cross(axis, e1)
-
-
-def _point_segments(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(P, M) distance from points p (P, 3) to segments a-b (M, 3)."""
-    d = b - a
-    dd = np.maximum(np.einsum("ij,ij->i", d, d), _TINY)
-    s = np.clip(((p[:, None, :] - a[None]) * d[None]).sum(-1) / dd, 0.0, 1.0)
-    c = a[None] + s[..., None] * d[None]
-    return np.linalg.norm(p[:, None, :] - c, axis=-1)
-
-
-def _segments_segments(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray,
-                       q1: np.ndarray) -> np.ndarray:
-    """(P, M) smallest distance between segments p0-p1 (P, 3) and q0-q1 (M, 3)."""
-    from truss_assembly.core.coordination import segment_segment_distance
-    return segment_segment_distance(p0[:, None], p1[:, None], q0[None], q1[None])
 
 
 def _corridor(site: np.ndarray, out_dir: np.ndarray, a: np.ndarray, b: np.ndarray,

@@ -130,6 +130,12 @@ def load_yaml(path: str | Path) -> Any:
         raise UserError(path, "file", "not found") from None
     except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
         raise UserError(path, "file", f"cannot be read ({exc.__class__.__name__})") from None
+    return parse_yaml(text, path)
+
+
+def parse_yaml(text: str, path: str | Path) -> Any:
+    """YAML ``text`` parsed as :func:`load_yaml` parses a file; ``path`` names it in the
+    :class:`UserError` for bad YAML."""
     try:
         return yaml.load(text, Loader=_Loader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as exc:
@@ -141,7 +147,18 @@ def load_yaml(path: str | Path) -> Any:
 def load_cell_config(path: str | Path) -> CellConfig:
     """Read a ``ros__parameters`` YAML file; errors name the file and the problem."""
     path = Path(path)
-    raw = load_yaml(path)
+    return cell_config_from_mapping(load_yaml(path), path)
+
+
+def cell_config_from_text(text: str, path: str | Path) -> CellConfig:
+    """A cell config from its YAML ``text`` (e.g. the copy a run's bag stores in its
+    custom data); ``path`` names it in errors and anchors its relative paths."""
+    path = Path(path)
+    return cell_config_from_mapping(parse_yaml(text, path), path)
+
+
+def cell_config_from_mapping(raw: Any, path: Path) -> CellConfig:
+    """A :class:`CellConfig` from the parsed ``ros__parameters`` mapping of file ``path``."""
     if not isinstance(raw, dict):
         raise UserError(path, "file", "expected a mapping of node names to ros__parameters")
     cfg = CellConfig(path=path)

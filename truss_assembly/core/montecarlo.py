@@ -16,7 +16,7 @@ One *case* (:func:`generate_case`, everything drawn from ``np.random.default_rng
   near the middle of a depot->site line (so the direct transfer is blocked), all clear of
   depots, sites and struts.
 
-The mission runs through :class:`truss_assembly.core.coordination.CellExecutor` with the
+The mission runs through :class:`truss_assembly.core.inprocess.CellExecutor` with the
 core :class:`truss_assembly.core.planning.Planner` (the same scheduler the ROS coordinator
 drives: serial installation, other robots as keep-outs, struts as capsules once
 committed). Every committed transfer (including evacuations) is then re-propagated by
@@ -31,25 +31,40 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from truss_assembly.core.cell_config import padded_planner_options
+from truss_assembly.core.cell_run import (
+    committed_plans,
+    delta_v_of,
+    verifier_options_for,
+    verify_schedule,
+)
 from truss_assembly.core.coordination import (
-    CapsuleKeepOut,
-    CellExecutor,
     CoordinationOptions,
-    SphereKeepOut,
-    Task,
     planner_plan_function,
 )
+from truss_assembly.core.dispersions import DispersionOptions
 from truss_assembly.core.dynamics import Orbit
+from truss_assembly.core.geometry import CapsuleKeepOut, SphereKeepOut
+from truss_assembly.core.guidance import GuidanceOptions
+from truss_assembly.core.inprocess import CellExecutor
 from truss_assembly.core.planning import Planner, PlannerOptions
+from truss_assembly.core.scene import Scene
+from truss_assembly.core.simulation import Simulation, SimulationOptions
+from truss_assembly.core.spec import RobotSpec
+from truss_assembly.core.station_keeping import StationKeepingOptions
+from truss_assembly.core.tasks import Task
+from truss_assembly.core.uncertainty import (
+    UncertaintyOptions,
+    guided_legs,
+    hold_pad_m,
+    uncertainty_pad_m,
+)
+from truss_assembly.core.verify import Scene as TruthScene
 from truss_assembly.core.verify import (
-    Capsule,
-    CommandedPlan,
-    Scene,
-    Sphere,
     VerificationResult,
     Verifier,
     VerifierOptions,
@@ -70,7 +85,11 @@ class MonteCarloOptions:
     least distance between depots; install_s: (lo, hi) install time range (s);
     planner_time_budget_s: wall time per plan (s); planner_t_max_s: longest transfer (s);
     min_separation_m: inter-robot separation (m); verify_step_s: truth re-propagation
-    step (s).
+    step (s). execution: ``"schedule"`` or ``"flown"`` (module doc); for flown missions
+    the simulation's propagator (``propagator``, ``j2``), the 1-sigma dispersions
+    (``burn_magnitude_sigma`` fraction, ``burn_pointing_sigma_rad``, ``min_impulse_bit_mps``,
+    ``nav_position_sigma_m``, ``nav_velocity_sigma_mps``), ``guidance`` on or off, the
+    site tolerance (m) and the uncertainty pad's ``k_sigma``.
     """
 
     robots_min: int = 2
@@ -89,6 +108,68 @@ class MonteCarloOptions:
     planner_t_max_s: float = 300.0
     min_separation_m: float = 2.0
     verify_step_s: float = 0.2
+    # how a mission is executed: "schedule" (the committed schedule is the execution, as
+    # always) or "flown" (flown in a Simulation: the propagator below, the dispersions
+    # drawn from the case's seed, guidance and station keeping; checked from its truth)
+    execution: str = "schedule"
+    propagator: str = "basilisk"
+    j2: bool = True
+    burn_magnitude_sigma: float = 0.02
+    burn_pointing_sigma_rad: float = 0.0174533
+    min_impulse_bit_mps: float = 0.0
+    nav_position_sigma_m: float = 0.05
+    nav_velocity_sigma_mps: float = 0.001
+    guidance: bool = True
+    site_tolerance_m: float = 0.5
+    depot_dead_band_m: float = 1.0
+    k_sigma: float = 3.0
+
+    def __post_init__(self):
+        def number(name, value, integer=False):
+            kinds = (int,) if integer else (int, float)
+            if isinstance(value, bool) or not isinstance(value, kinds) or \
+                    not math.isfinite(value):
+                raise ValueError(f"MonteCarloOptions.{name} must be a finite "
+                                 f"{'integer' if integer else 'number'}, got {value!r}")
+        for name in ("robots_min", "robots_max", "struts_min", "struts_max",
+                     "obstacles_max", "blocking_max"):
+            number(name, getattr(self, name), integer=True)
+        for name in ("e_max", "strut_length_m", "strut_radius_m", "site_standoff_m",
+                     "depot_spacing_m", "planner_time_budget_s", "planner_t_max_s",
+                     "min_separation_m", "verify_step_s"):
+            number(name, getattr(self, name))
+        if self.execution not in ("schedule", "flown"):
+            raise ValueError(f"MonteCarloOptions.execution must be schedule or flown, got "
+                             f"{self.execution!r}")
+        for name in ("burn_magnitude_sigma", "burn_pointing_sigma_rad", "min_impulse_bit_mps",
+                     "nav_position_sigma_m", "nav_velocity_sigma_mps", "site_tolerance_m",
+                     "depot_dead_band_m", "k_sigma"):
+            number(name, getattr(self, name))
+        install = tuple(self.install_s)
+        if len(install) != 2:
+            raise ValueError(f"MonteCarloOptions.install_s must be (lo, hi), got {install!r}")
+        for value in install:
+            number("install_s", value)
+        object.__setattr__(self, "install_s", tuple(float(v) for v in install))
+        rules = (("robots_min", 1 <= self.robots_min <= self.robots_max,
+                  "1 <= robots_min <= robots_max"),
+                 ("struts_min", 1 <= self.struts_min <= self.struts_max,
+                  "1 <= struts_min <= struts_max"),
+                 ("obstacles_max", self.obstacles_max >= 1, "obstacles_max >= 1"),
+                 ("blocking_max", self.blocking_max >= 0, "blocking_max >= 0"),
+                 ("e_max", 0.0 <= self.e_max < 1.0, "0 <= e_max < 1"),
+                 ("install_s", 0.0 < install[0] <= install[1], "0 < install_s lo <= hi"),
+                 # depots are drawn until they fit (no try limit): keep the spacing easy to meet
+                 ("depot_spacing_m", 0.0 <= self.depot_spacing_m <= 15.0,
+                  "0 <= depot_spacing_m <= 15 (robots_max depots drawn on a 22-32 m ring)"))
+        for name, ok, text in rules:
+            if not ok:
+                raise ValueError(f"MonteCarloOptions.{name}: need {text}")
+        for name in ("strut_length_m", "strut_radius_m", "site_standoff_m",
+                     "planner_time_budget_s", "planner_t_max_s", "min_separation_m",
+                     "verify_step_s"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"MonteCarloOptions.{name} must be > 0")
 
 
 @dataclass
@@ -124,6 +205,24 @@ class CaseResult:
     n_transfers: int = 0
     delta_v_mps: float = 0.0
     decisions: list = field(default_factory=list)
+    # what the run used (read back by truss-cell campaign): the options, the target orbit,
+    # the start time (s), the planner's and coordinator's options, the obstacle count
+    options: MonteCarloOptions | None = None
+    orbit: Orbit | None = None
+    t0_s: float = math.nan
+    planner_options: PlannerOptions | None = None
+    coordination_options: CoordinationOptions | None = None
+    n_obstacles: int = 0
+    # flown missions: executed Delta-V by purpose (m/s, sum |dv|_1), the true arrival
+    # misses before correction and site errors during installations (m), re-plans from
+    # where the robots held, the uncertainty pad the nodes used (m)
+    nominal_delta_v_mps: float = math.nan
+    correction_delta_v_mps: float = math.nan
+    station_keeping_delta_v_mps: float = math.nan
+    max_arrival_miss_m: float = math.nan
+    max_site_error_m: float = math.nan
+    replans_from_here: int = 0
+    uncertainty_pad_m: float = 0.0
 
     @property
     def violations(self) -> list:
@@ -213,60 +312,152 @@ def generate_case(seed: int, options: MonteCarloOptions | None = None) -> Case:
     return Case(seed, orbit, t0, depots, tasks, obstacles, struts)
 
 
-def planner_options(o: MonteCarloOptions, orbit: Orbit) -> PlannerOptions:
-    """The planner settings of the Monte Carlo (the paper-case defaults, shorter budget)."""
-    return PlannerOptions(orbit_a_m=orbit.a, orbit_e=orbit.e, orbit_mu=orbit.mu,
-                          time_budget_s=o.planner_time_budget_s, t_max_s=o.planner_t_max_s)
+def planner_options(o: MonteCarloOptions, orbit: Orbit,
+                    base: PlannerOptions | None = None) -> PlannerOptions:
+    """The planner settings of the Monte Carlo: ``base`` (default the
+    :class:`PlannerOptions` defaults = the paper case's; a cell config's planner and robot
+    options with :meth:`PlannerOptions.from_cell_config`) with the case's orbit and the
+    Monte Carlo's shorter budget and longest transfer."""
+    return (base or PlannerOptions()).replace(
+        orbit_a_m=orbit.a, orbit_e=orbit.e, orbit_mu=orbit.mu,
+        time_budget_s=o.planner_time_budget_s, t_max_s=o.planner_t_max_s)
+
+
+def coordination_options(o: MonteCarloOptions, popts: PlannerOptions, seed: int
+                         ) -> CoordinationOptions:
+    """The scheduler settings of case ``seed``: the planner's body and exhaust cone, the
+    Monte Carlo's separation and budget."""
+    # in-process: no command latency to cover (no lead time, no turnaround) and the other
+    # robots' whole committed tracks sent to the planner (a 1e4 s horizon)
+    return CoordinationOptions(lead_time_s=0.0, turnaround_s=0.0, keep_out_horizon_s=1.0e4,
+                               min_separation_m=o.min_separation_m, base_seed=seed * 1000 + 1,
+                               time_budget_s=o.planner_time_budget_s,
+                               plume_half_angle_rad=popts.plume_half_angle_rad,
+                               plume_length_m=popts.plume_length_m,
+                               robot_radius_m=popts.robot_radius_m,
+                               safety_margin_m=popts.safety_margin_m)
 
 
 def run_case(seed: int, options: MonteCarloOptions | None = None,
-             verifier_options: VerifierOptions | None = None) -> CaseResult:
+             verifier_options: VerifierOptions | None = None,
+             planner_base: PlannerOptions | None = None) -> CaseResult:
     """Generate case ``seed``, run it through :class:`CellExecutor` with the core planner
-    and verify every committed transfer with the nonlinear truth."""
+    (options: :func:`planner_options` of ``planner_base``) and verify every committed
+    transfer with the nonlinear truth."""
     o = options or MonteCarloOptions()
     case = generate_case(seed, o)
-    popts = planner_options(o, case.orbit)
-    planner = Planner(popts, case.orbit)
-    copts = CoordinationOptions(min_separation_m=o.min_separation_m, base_seed=seed * 1000 + 1,
-                                time_budget_s=o.planner_time_budget_s,
-                                plume_half_angle_rad=popts.plume_half_angle_rad,
-                                plume_length_m=popts.plume_length_m,
-                                robot_radius_m=popts.robot_radius_m,
-                                safety_margin_m=popts.safety_margin_m)
+    popts = planner_options(o, case.orbit, planner_base)
+    copts = coordination_options(o, popts, seed)
     static = [SphereKeepOut(f"obstacle_{i}", r, np.asarray(c, float)[None])
               for i, (c, r) in enumerate(case.obstacles)]
+    if o.execution == "flown":
+        return _run_flown(seed, o, case, popts, copts, static)
+    planner = Planner(popts, case.orbit)
     t_wall = time.perf_counter()
     ex = CellExecutor(copts, case.depots, planner_plan_function(planner), t0_s=case.t0,
                       static_keep_outs=static)
     mission = ex.run(case.tasks)
     plan_wall = time.perf_counter() - t_wall
-    sched = ex.scheduler
-    plans = [CommandedPlan.from_result(ct.robot_id, ct.plan.raw,
-                                       label=f"task{ct.task_index}:")
-             for ct in sched.transfers]
-    caps = []
-    for rec in sched.records:
-        s = rec.task.strut
-        if s is not None:
-            caps.append(Capsule(s.a, s.b, s.radius_m, rec.install_start_s, s.label))
-    scene = Scene(spheres=tuple(Sphere(c, r, f"obstacle_{i}")
-                                for i, (c, r) in enumerate(case.obstacles)),
-                  capsules=tuple(caps))
-    vopts = verifier_options or VerifierOptions(
-        robot_radius_m=popts.robot_radius_m, min_separation_m=o.min_separation_m,
-        delta_v_max_mps=popts.delta_v_max_mps, plume_half_angle_rad=popts.plume_half_angle_rad,
-        plume_length_m=popts.plume_length_m, step_s=o.verify_step_s)
-    t_end = max([case.t0] + [r.install_end_s for r in sched.records]
-                + [p.t_end for p in plans])
+    plans = committed_plans(ex.scheduler)
+    vopts = verifier_options or verifier_options_for(popts, o.min_separation_m,
+                                                     o.verify_step_s)
     t_v = time.perf_counter()
-    ver = Verifier(vopts, case.orbit).verify(plans, scene, initial_positions=case.depots,
-                                             t_begin=case.t0, t_finish=t_end)
+    ver = verify_schedule(ex.scheduler, plans, case.orbit, static, case.depots, case.t0,
+                          vopts)
     verify_wall = time.perf_counter() - t_v
+    sched = ex.scheduler
     return CaseResult(seed=seed, n_robots=len(case.depots), n_struts=len(case.tasks),
                       e=case.orbit.e, success=mission.success, message=mission.message,
                       struts_assembled=mission.struts_assembled, verification=ver,
                       plan_wall_s=plan_wall, verify_wall_s=verify_wall,
                       makespan_s=mission.makespan_s, n_transfers=len(plans),
-                      delta_v_mps=float(sum(np.abs(dv).sum() for p in plans
-                                            for _, dv in p.impulses)),
-                      decisions=[d for r in sched.records for d in r.decisions])
+                      delta_v_mps=delta_v_of(plans),
+                      decisions=[d for r in sched.records for d in r.decisions],
+                      options=o, orbit=case.orbit, t0_s=case.t0, planner_options=popts,
+                      coordination_options=copts, n_obstacles=len(case.obstacles))
+
+
+def flown_simulation(o: MonteCarloOptions, case: Case, seed: int, popts: PlannerOptions,
+                     static) -> Simulation:
+    """The Simulation a flown case runs in: the case's orbit and start, ``o``'s propagator
+    and dispersions (drawn from the case's ``seed``), guidance, station-kept holds, the
+    site tolerance; its scene holds the obstacles and every strut (installed ones become
+    keep-outs for the robots' own burns), the robots at their depots."""
+    dispersions = DispersionOptions(
+        enabled=True, burn_magnitude_sigma=o.burn_magnitude_sigma,
+        burn_pointing_sigma_rad=o.burn_pointing_sigma_rad,
+        min_impulse_bit_mps=o.min_impulse_bit_mps,
+        nav_position_sigma_m=o.nav_position_sigma_m,
+        nav_velocity_sigma_mps=o.nav_velocity_sigma_mps, seed=int(seed))
+    robot = RobotSpec(radius_m=popts.robot_radius_m, safety_margin_m=popts.safety_margin_m,
+                      plume_half_angle_rad=popts.plume_half_angle_rad,
+                      plume_length_m=popts.plume_length_m,
+                      delta_v_max_mps=popts.delta_v_max_mps)
+    options = SimulationOptions(
+        propagator=o.propagator, j2=o.j2 and o.propagator == "basilisk",
+        holds="station_keeping", dispersions=dispersions,
+        guidance=GuidanceOptions(enabled=o.guidance, delta_v_max_mps=popts.delta_v_max_mps),
+        station_keeping=StationKeepingOptions(delta_v_max_mps=popts.delta_v_max_mps,
+                                              depot_dead_band_m=o.depot_dead_band_m),
+        site_tolerance_m=o.site_tolerance_m, install_wait_s=60.0)
+    scene = Scene(robot, spheres=[(k.centers[0], k.radius_m) for k in static])
+    scene.set_struts({sid: (a, b, o.strut_radius_m) for sid, (a, b) in case.struts.items()})
+    sim = Simulation(case.orbit, options, t0=case.t0, scene=scene)
+    for r, p in case.depots.items():
+        sim.add_robot(r, np.r_[np.asarray(p, float), 0.0, 0.0, 0.0])
+    return sim
+
+
+def _run_flown(seed: int, o: MonteCarloOptions, case: Case, popts: PlannerOptions,
+               copts: CoordinationOptions, static) -> CaseResult:
+    """A case flown in a Simulation (module doc): the nodes pad for the dispersions
+    (core/uncertainty.py), the mission loop stops the robots and plans the rest anew when
+    execution leaves the schedule, the verifier checks the flown truth."""
+    sim = flown_simulation(o, case, seed, popts, static)
+    # the nodes plan for robots that correct (guidance on): flown with ``guidance`` off,
+    # the same plans meet robots that do not -- the comparison the corrections are for
+    legs = guided_legs(sim.options.guidance.first_check_s,
+                       sim.options.guidance.correction_interval_s, 0.25, 0.01, True,
+                       popts.t_max_s)
+    unc = UncertaintyOptions(k_sigma=o.k_sigma)
+    pad = max(uncertainty_pad_m(case.orbit, sim.options.dispersions, legs, unc),
+              hold_pad_m(sim.options.station_keeping.dead_band_m, sim.options.dispersions,
+                         unc))
+    bare = popts
+    popts = padded_planner_options(popts, pad)
+    copts = replace(copts, uncertainty_pad_m=pad)
+    t_wall = time.perf_counter()
+    ex = CellExecutor(copts, case.depots, planner_plan_function(Planner(popts, case.orbit)),
+                      t0_s=case.t0, static_keep_outs=static, simulation=sim)
+    mission = ex.run(case.tasks)
+    ex.cell.finish(120.0)                        # the holds after the last installation
+    plan_wall = time.perf_counter() - t_wall
+    installed = {r.task.strut_id: r for r in mission.records}
+    scene = TruthScene(spheres=tuple(static),
+                   capsules=tuple(r.task.strut for r in installed.values()
+                                  if r.task.strut is not None),
+                   capsule_from_s=tuple(r.install_start_s for r in installed.values()
+                                        if r.task.strut is not None))
+    vopts = verifier_options_for(bare, o.min_separation_m, o.verify_step_s)
+    t_v = time.perf_counter()
+    ver = Verifier(vopts, case.orbit).verify_flown(ex.cell.flown(), ex.cell.burns, scene)
+    verify_wall = time.perf_counter() - t_v
+    by_purpose = ex.cell.delta_v_by_purpose()
+    sites = {t.strut_id: np.asarray(t.site, float) for t in case.tasks}
+    errors = ex.cell.site_errors(sites)
+    return CaseResult(
+        seed=seed, n_robots=len(case.depots), n_struts=len(case.tasks), e=case.orbit.e,
+        success=mission.success, message=mission.message,
+        struts_assembled=len(ex.cell.installed()), verification=ver, plan_wall_s=plan_wall,
+        verify_wall_s=verify_wall, makespan_s=mission.makespan_s,
+        n_transfers=sum(len(s.transfers) for s in [*ex.mission.history, ex.scheduler]),
+        delta_v_mps=mission.total_delta_v_mps,
+        decisions=[d for r in mission.records for d in r.decisions], options=o,
+        orbit=case.orbit, t0_s=case.t0, planner_options=popts, coordination_options=copts,
+        n_obstacles=len(case.obstacles),
+        nominal_delta_v_mps=by_purpose.get("planned", 0.0),
+        correction_delta_v_mps=by_purpose.get("correction", 0.0),
+        station_keeping_delta_v_mps=by_purpose.get("station_keeping", 0.0),
+        max_arrival_miss_m=max(ex.cell.arrival_misses, default=math.nan),
+        max_site_error_m=max(errors, default=math.nan),
+        replans_from_here=len(ex.mission.late_replans), uncertainty_pad_m=pad)

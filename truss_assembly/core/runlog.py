@@ -36,17 +36,17 @@ from pathlib import Path
 import numpy as np
 
 from truss_assembly.core.coordination import (
-    CapsuleKeepOut,
-    SphereKeepOut,
     Track,
     clean_samples,
     min_separation,
     path_clearance,
-    sphere_keep_outs,
 )
+from truss_assembly.core.geometry import CapsuleKeepOut, SphereKeepOut
 
 MODE_ASSEMBLING = 2
-_ROBOT_TOPIC = re.compile(r"^/robot_(\d+)/(odom|state|trajectory)$")
+_ROBOT_TOPIC = re.compile(r"^/robot_(\d+)/(odom|state|trajectory|burns)$")
+#: burn purposes of ``Burn.msg`` (the simulator's), in report order
+BURN_PURPOSES = ("planned", "correction", "station_keeping", "stop")
 
 
 def _t(stamp) -> float:
@@ -62,33 +62,14 @@ class RunLimits:
     """What a run is checked against (m): ``min_separation_m`` between robot centres,
     ``robot_radius_m`` (the body must stay out of every keep-out), ``keep_outs`` (static
     obstacle spheres, body radii), ``site_tolerance_m`` (a robot's largest distance from
-    its strut's site while installing)."""
+    its strut's site while installing), ``concurrent_separation_m`` (the concurrent
+    strategy's distance of overlapping installations; None: serial, none overlap)."""
 
     min_separation_m: float = 2.0
     robot_radius_m: float = 0.0
     keep_outs: tuple[SphereKeepOut, ...] = ()
     site_tolerance_m: float = 0.05
-
-    @classmethod
-    def from_config(cls, cfg) -> RunLimits:
-        """From a :class:`~truss_assembly.core.config.CellConfig`: the coordinator's
-        ``coordination.min_separation_m``, the shared ``robots.radius_m`` and
-        ``keep_outs.centers_m`` / ``keep_outs.radii_m`` -- the values the nodes use.
-        Raises :class:`~truss_assembly.core.errors.UserError` for bad values."""
-        from truss_assembly.core.errors import UserError
-
-        sep = cfg.get("coordination.min_separation_m", 2.0, kind=float, node="coordinator")
-        radius = cfg.get("robots.radius_m", 0.5, kind=float)
-        for name, v in (("coordination.min_separation_m", sep), ("robots.radius_m", radius)):
-            if v < 0:
-                raise UserError(cfg.path, name, f"must be >= 0, got {v}")
-        centres = cfg.get("keep_outs.centers_m", [], kind=list, node="coordinator")
-        radii = cfg.get("keep_outs.radii_m", [], kind=list, node="coordinator")
-        try:
-            spheres = sphere_keep_outs(centres, radii)
-        except (TypeError, ValueError) as exc:
-            raise UserError(cfg.path, "keep_outs.centers_m/radii_m", str(exc)) from None
-        return cls(sep, radius, tuple(spheres))
+    concurrent_separation_m: float | None = None   # None: serial strategy
 
 
 @dataclass
@@ -131,6 +112,8 @@ class RunLog:
     installs: list[Install] = field(default_factory=list)
     commits: list[Commit] = field(default_factory=list)
     delta_v_spent: dict[int, float] = field(default_factory=dict)
+    # every executed burn (dispersed truth): robot -> [(t_s, purpose, dv (3,) m/s)]
+    burns: dict[int, list] = field(default_factory=dict)
     installed_order: list[int] = field(default_factory=list)   # /simulator/installed
     topics: dict[str, int] = field(default_factory=dict)       # message counts
 
@@ -201,6 +184,10 @@ def read_run(bag: str | Path) -> RunLog:
                     p, v = msg.pose.pose.position, msg.twist.twist.linear
                     odom.setdefault(r, []).append((_t(msg.header.stamp), p.x, p.y, p.z,
                                                    v.x, v.y, v.z))
+                elif leaf == "burns":
+                    v = msg.delta_v
+                    log.burns.setdefault(r, []).append(
+                        (_t(msg.header.stamp), str(msg.purpose), np.array([v.x, v.y, v.z])))
                 elif leaf == "state":
                     states.setdefault(r, []).append(
                         (_t(msg.header.stamp), int(msg.mode), int(msg.current_strut),
@@ -245,10 +232,14 @@ class RunCheck:
 
 
 def check_run(log: RunLog, min_separation_m: float, static_keep_outs=(),
-              site_tolerance_m: float = 0.05, robot_radius_m: float = 0.0) -> RunCheck:
+              site_tolerance_m: float = 0.05, robot_radius_m: float = 0.0,
+              concurrent_separation_m: float | None = None) -> RunCheck:
     """Verify a run from its bag (module docstring). ``static_keep_outs``: spheres as
     :class:`SphereKeepOut` or ``(centre(3), radius)``; clearance is from the robot centre
-    to the keep-out surface minus ``robot_radius_m`` (m)."""
+    to the keep-out surface minus ``robot_radius_m`` (m). ``concurrent_separation_m``
+    None: the serial strategy (no two installations overlap); a distance: the concurrent
+    one (overlapping installations only at sites that far apart, struts sharing no
+    node)."""
     problems: list[str] = []
     spheres = [k if isinstance(k, SphereKeepOut)
                else SphereKeepOut("obstacle", float(k[1]), np.asarray(k[0], float)[None])
@@ -269,10 +260,25 @@ def check_run(log: RunLog, min_separation_m: float, static_keep_outs=(),
     if log.installed_order and log.installed_order != order:
         problems.append(f"/simulator/installed order {log.installed_order} differs from the "
                         f"robots' states {order}")
-    for a, b in zip(done, done[1:]):
-        if b.start_s < a.end_s - 1e-6:
-            problems.append(f"installations of struts {a.strut_id} and {b.strut_id} overlap "
-                            f"({a.start_s:.2f}-{a.end_s:.2f} s and {b.start_s:.2f} s)")
+    sites = {t["strut"]: t["site"] for t in log.tasks}
+    for i, a in enumerate(done):
+        for b in done[i + 1:]:
+            if b.start_s >= a.end_s - 1e-6:
+                continue
+            overlap = (f"installations of struts {a.strut_id} and {b.strut_id} overlap "
+                       f"({a.start_s:.2f}-{a.end_s:.2f} s and {b.start_s:.2f} s)")
+            if concurrent_separation_m is None:
+                problems.append(overlap)
+                continue
+            shared = set(log.strut_nodes.get(a.strut_id, ())) & \
+                set(log.strut_nodes.get(b.strut_id, ()))
+            apart = (float(np.linalg.norm(sites[a.strut_id] - sites[b.strut_id]))
+                     if a.strut_id in sites and b.strut_id in sites else math.nan)
+            if shared:
+                problems.append(f"{overlap}, their struts share node(s) {sorted(shared)}")
+            elif not apart >= concurrent_separation_m - 1e-9:
+                problems.append(f"{overlap} {apart:.3f} m apart (concurrent separation "
+                                f"{concurrent_separation_m} m)")
     by_strut = {t["strut"]: t for t in log.tasks}
     for ins in done:
         task = by_strut.get(ins.strut_id)
@@ -285,13 +291,11 @@ def check_run(log: RunLog, min_separation_m: float, static_keep_outs=(),
         if ins.robot_id not in log.odom:
             problems.append(f"no odometry of robot {ins.robot_id}")
             continue
-        t, p = log.odom[ins.robot_id]
-        inside = (t >= ins.start_s - 1e-9) & (t <= ins.end_s + 1e-9)
-        if not inside.any():
+        off = site_error(log, ins, task["site"])
+        if math.isnan(off):
             problems.append(f"no odometry of robot {ins.robot_id} during strut "
                             f"{ins.strut_id}'s installation")
             continue
-        off = float(np.linalg.norm(p[inside] - task["site"], axis=1).max())
         if off > site_tolerance_m:
             problems.append(f"robot {ins.robot_id} was up to {off:.3f} m from strut "
                             f"{ins.strut_id}'s site during its installation")
@@ -318,10 +322,46 @@ def check_run(log: RunLog, min_separation_m: float, static_keep_outs=(),
     return RunCheck(problems, sep, clear, len(set(order)))
 
 
+def site_error(log: RunLog, ins: Install, site) -> float:
+    """m, the robot's largest distance (truth: its odometry) from ``site`` during
+    installation ``ins``; NaN without odometry then."""
+    if ins.robot_id not in log.odom:
+        return math.nan
+    t, p = log.odom[ins.robot_id]
+    inside = (t >= ins.start_s - 1e-9) & (t <= ins.end_s + 1e-9)
+    if not inside.any():
+        return math.nan
+    return float(np.linalg.norm(p[inside] - site, axis=1).max())
+
+
+def arrival_miss(log: RunLog, commit: Commit) -> float:
+    """m, how far from its committed goal the robot truly was at the transfer's arrival
+    (its odometry there -- the simulator publishes a sample at every arrival -- before
+    station keeping moves it on); NaN without odometry."""
+    if commit.robot_id not in log.odom:
+        return math.nan
+    t, p = log.odom[commit.robot_id]
+    if len(t) == 0:
+        return math.nan
+    at = np.array([np.interp(commit.t_end_s, t, p[:, k]) for k in range(3)])
+    return float(np.linalg.norm(at - commit.goal))
+
+
+def delta_v_by_purpose(log: RunLog) -> dict[str, float]:
+    """m/s, the sum of ``|dv|_1`` of every executed burn by purpose (``BURN_PURPOSES``)."""
+    out = dict.fromkeys(BURN_PURPOSES, 0.0)
+    for rows in log.burns.values():
+        for _t_s, purpose, dv in rows:
+            out[purpose] = out.get(purpose, 0.0) + float(np.abs(dv).sum())
+    return out
+
+
 def task_log(log: RunLog) -> list[dict]:
     """Per strut in execution order: ``strut, sve, robot, transfer_start_s, arrive_s,
     install_start_s, install_end_s, delta_v_mps`` (the transfer is the robot's committed
-    trajectory for that task; no transfer = already at the site)."""
+    trajectory for that task; no transfer = already at the site), ``arrival_miss_m`` (truth
+    at the arrival, m; None without a transfer) and ``site_error_m`` (the robot's largest
+    distance from the site during the installation, m)."""
     commits = {(c.robot_id, c.task_index): c for c in log.commits}
     by_strut = {t["strut"]: t for t in log.tasks}
     out = []
@@ -334,7 +374,10 @@ def task_log(log: RunLog) -> list[dict]:
                     "arrive_s": c.t_end_s if c else None,
                     "install_start_s": ins.start_s,
                     "install_end_s": ins.end_s if math.isfinite(ins.end_s) else None,
-                    "delta_v_mps": c.delta_v_mps if c else 0.0})
+                    "delta_v_mps": c.delta_v_mps if c else 0.0,
+                    "arrival_miss_m": _num(arrival_miss(log, c)) if c else None,
+                    "site_error_m": _num(site_error(log, ins, task["site"]))
+                    if task else None})
     return out
 
 
@@ -345,12 +388,19 @@ def summary(log: RunLog, check: RunCheck, wall_time_s: float, **extra) -> dict:
     starts = [e["transfer_start_s"] for e in tl if e["transfer_start_s"] is not None]
     starts += [e["install_start_s"] for e in tl]
     makespan = (max(ends) - min(starts)) if ends and starts else 0.0
+    by_purpose = delta_v_by_purpose(log)
+    errors = [e["site_error_m"] for e in tl if e["site_error_m"] is not None]
     return {"truss": log.truss_name, "robots": log.robots, "struts_total": len(log.tasks),
             "struts_assembled": check.struts_installed, "task_log": tl,
             "min_separation_m": _num(check.min_separation_m),
             "min_obstacle_clearance_m": _num(check.min_obstacle_clearance_m),
             "total_delta_v_mps": float(sum(log.delta_v_spent.values())),
             "makespan_s": float(makespan), "wall_time_s": float(wall_time_s),
+            "nominal_delta_v_mps": by_purpose["planned"],
+            "correction_delta_v_mps": by_purpose["correction"],
+            "station_keeping_delta_v_mps": by_purpose["station_keeping"],
+            "delta_v_by_purpose_mps": by_purpose,
+            "max_site_error_m": max(errors, default=None),
             "checks_passed": check.ok, "problems": check.problems,
             "topics": dict(sorted(log.topics.items())), **extra}
 

@@ -12,19 +12,40 @@ tick, publishes :meth:`Simulation.status` of each robot and the returned events,
 ``CommandRobot`` requests onto :meth:`command_transfer`, :meth:`command_install` and
 :meth:`command_hold` (their ``ValueError`` becomes ``accepted = False`` with the message).
 
-Motion models:
+Motion models (docs/execution.md):
 
-* **transferring** (coasting between impulses): propagated exactly by the linear
-  Yamanaka–Ankersen STM from the last impulse (``propagator="stm"``, default), or by the
-  nonlinear two-body truth :func:`~truss_assembly.core.dynamics.propagate_nonlinear`
-  (``propagator="nonlinear"``, integrated tick to tick);
-* **holding / assembling / idle**: the robot stays at its hold position with zero relative
-  velocity, without drift. This is an *idealization* of closed-loop station keeping (a
-  point at rest in LVLH is not a natural motion on an elliptical orbit); the station
-  keeping propellant is not modelled and not counted. Entering a hold from a coasting
-  state zeroes the velocity: on arrival the residual velocity after the final burn is
-  reported in the event (a good plan leaves ~0); :meth:`command_hold` during a transfer is
-  an emergency stop whose burn ``-v`` *is* counted as an impulse.
+* **transferring** (coasting between impulses): one propagator of
+  :mod:`truss_assembly.core.propagators` -- the linear Yamanaka–Ankersen STM from the last
+  impulse (``propagator="stm"``, default), the nonlinear two-body truth
+  (``"nonlinear"``, integrated tick to tick) or Basilisk spacecraft with optional J2 and
+  differential drag (``"basilisk"``);
+* **holding / assembling / idle**, ``holds="ideal"`` (the default): the robot stays at its
+  hold position with zero relative velocity, without drift. This is an *idealization* of
+  closed-loop station keeping (a point at rest in LVLH is not a natural motion on an
+  elliptical orbit); the station keeping propellant is not modelled and not counted.
+  Entering a hold from a coasting state zeroes the velocity: on arrival the residual
+  velocity after the final burn is reported in the event (a good plan leaves ~0);
+  :meth:`command_hold` during a transfer is an emergency stop whose burn ``-v`` *is*
+  counted as an impulse;
+* ``holds="station_keeping"`` (``"auto"``: that for every propagator but ``stm``): the
+  robot keeps flying under the propagator and a hovering controller
+  (:mod:`~truss_assembly.core.station_keeping`) keeps it near its hold point (the
+  transfer's goal, or where a hold found it) with real, counted burns; an installation
+  starts and continues only while the robot is within ``site_tolerance_m`` of it, and
+  one due while it is not waits up to ``install_wait_s``
+  (:mod:`~truss_assembly.core.simulation_holds`).
+
+Execution under uncertainty (all off by default): ``dispersions``
+(:mod:`~truss_assembly.core.dispersions`) disperse every executed burn and give each
+robot a navigation estimate = truth + its navigation filter's error, which its guidance
+and station keeping use; ``guidance`` (:mod:`~truss_assembly.core.guidance`) flies every
+planned burn closed loop and makes correction burns at checkpoints of a transfer, or
+reports the robot ``off_plan``. Every burn the robots add (corrections, station keeping)
+is checked against the :class:`~truss_assembly.core.scene.Scene` -- static keep-outs,
+installed struts, the other robots along their predicted tracks: eq. 14 for its exhaust,
+eq. 13 for its arc, with margins of 3 sigma of the navigation and pointing errors (they
+are checked as commanded, from the estimate). Every burn's event says its ``purpose``:
+``"planned"``, ``"correction"``, ``"station_keeping"`` or ``"stop"``.
 
 Mode numbers equal ``truss_assembly_interfaces/RobotState`` ``MODE_*``.
 """
@@ -32,123 +53,49 @@ Mode numbers equal ``truss_assembly_interfaces/RobotState`` ``MODE_*``.
 from __future__ import annotations
 
 import heapq
-import math
 from collections.abc import Iterable
-from dataclasses import dataclass, field
-from enum import IntEnum
+from dataclasses import replace
 
 import numpy as np
 
-from truss_assembly.core.dynamics import Orbit, propagate_nonlinear
+from truss_assembly.core.dispersions import Dispersions
+from truss_assembly.core.dynamics import Orbit
+from truss_assembly.core.geometry import SphereKeepOut
+from truss_assembly.core.guidance import Guidance, GuidedTransfer
+from truss_assembly.core.propagators import make_propagator
+from truss_assembly.core.scene import Compliance, Scene
+from truss_assembly.core.simulation_holds import HoldsMixin
+from truss_assembly.core.simulation_types import (
+    _HELD,
+    _P_ARRIVE,
+    _P_GNC,
+    _P_IMPULSE,
+    _P_INSTALL_END,
+    _P_INSTALL_START,
+    Event,
+    Mode,
+    RobotStatus,
+    SimulationOptions,
+    _finite_scalar,
+    _impulses,
+    _Robot,
+    _robot_id,
+    _state,
+)
+from truss_assembly.core.station_keeping import StationKeeper
+
+_TRACK_STEP_S = 5.0     # s, sampling of the other robots' predicted tracks (scene checks)
+_MARGIN_SIGMAS = 3.0    # scene checks keep this many sigmas of the dispersions' errors
 
 
-class Mode(IntEnum):
-    """Robot mode; values equal ``RobotState.MODE_*``."""
-
-    IDLE = 0            # at the depot, no task (held)
-    TRANSFERRING = 1    # coasting between impulses of a committed trajectory
-    ASSEMBLING = 2      # holding at a strut site, installing it
-    HOLDING = 3         # station keeping (site or depot), waiting
-
-
-_HELD = (Mode.IDLE, Mode.ASSEMBLING, Mode.HOLDING)
-
-
-@dataclass(frozen=True)
-class SimulationOptions:
-    """Options of :class:`Simulation`.
-
-    Attributes:
-        propagator: ``"stm"`` (linear Yamanaka–Ankersen, exact for the linear model, fast)
-            or ``"nonlinear"`` (two-body truth, ``solve_ivp`` DOP853).
-        rtol: relative tolerance of the nonlinear integration (dimensionless).
-    """
-
-    propagator: str = "stm"
-    rtol: float = 1e-11
-
-    def __post_init__(self):
-        if self.propagator not in ("stm", "nonlinear"):
-            raise ValueError(f"SimulationOptions.propagator: expected 'stm' or 'nonlinear', "
-                             f"got {self.propagator!r}")
-        if not (math.isfinite(self.rtol) and 0 < self.rtol < 1e-3):
-            raise ValueError(f"SimulationOptions.rtol: expected 0 < rtol < 1e-3, "
-                             f"got {self.rtol!r}")
-
-
-@dataclass(frozen=True)
-class Event:
-    """Something that happened to a robot at ``t_s`` (s since periapsis).
-
-    ``kind`` is one of ``"departed"`` (first impulse of a transfer; mode -> transferring),
-    ``"impulse"`` (a burn ``dv``, m/s LVLH, was applied), ``"arrived"`` (end of a transfer;
-    ``miss_m`` = distance to the commanded goal position, ``residual_mps`` = speed left
-    after the final burn, zeroed by the hold), ``"hold"`` (command_hold),
-    ``"aborted"`` (a transfer was cancelled), ``"install_started"``, ``"install_done"``.
-    ``state`` is the robot state right after the event (m, m/s, LVLH).
-    """
-
-    t_s: float
-    robot_id: int
-    kind: str
-    state: np.ndarray
-    mode: Mode
-    dv: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    task_index: int = -1
-    strut_id: int = 0
-    miss_m: float = float("nan")
-    residual_mps: float = float("nan")
-    message: str = ""
-
-
-@dataclass(frozen=True)
-class RobotStatus:
-    """Snapshot of one robot (fields match ``RobotState.msg``; state m, m/s LVLH).
-
-    ``delta_v_spent_mps`` is the sum of ``||dv||_1`` of all impulses applied so far.
-    ``busy_until_s`` is the end time of the committed transfer or installation (``t_s``
-    when idle), ``hold_position`` the held position (NaN while transferring).
-    """
-
-    robot_id: int
-    t_s: float
-    mode: Mode
-    state: np.ndarray
-    current_task: int
-    current_strut: int
-    delta_v_spent_mps: float
-    impulses_applied: int
-    busy_until_s: float
-    hold_position: np.ndarray
-
-
-# priority of simultaneous actions of one robot
-# Order of actions due at the same instant: an installation ending at t frees the robot
-# for a departure burn at the same t; a final burn at t_arrive precedes the arrival; an
-# installation starts after the arrival it waits for.
-_P_INSTALL_END, _P_IMPULSE, _P_ARRIVE, _P_INSTALL_START = 0, 1, 2, 3
-
-
-@dataclass
-class _Robot:
-    robot_id: int
-    mode: Mode
-    t_anchor: float                 # s, epoch of `anchor`
-    anchor: np.ndarray              # state at t_anchor (coasting) or held state
-    task: int = -1
-    strut: int = 0
-    dv_spent: float = 0.0
-    impulses: int = 0
-    busy_until: float = -math.inf
-    generation: int = 0             # increments on command_hold: cancels queued actions
-    install_end: float = -math.inf  # s, end of the installation in progress
-
-
-class Simulation:
+class Simulation(HoldsMixin):
     """Robots in the target's LVLH frame (x radial out, y along-track, z orbit normal; SI).
 
-    ``Simulation(orbit, options, t0)`` starts at ``t0`` (s since periapsis) with no
-    robots. Typical use (a ROS node does the same on each tick)::
+    ``Simulation(orbit, options, t0, scene)`` starts at ``t0`` (s since periapsis) with no
+    robots; ``scene`` (:class:`~truss_assembly.core.scene.Scene`: static keep-outs, strut
+    geometry, the robots' body and exhaust cone; default: none, the default robot) is what
+    the robots' own burns keep clear of; an installed strut joins it when its
+    installation ends. Typical use (a ROS node does the same on each tick)::
 
         sim = Simulation(Orbit(7.0e6, 0.1))
         sim.add_robot(1, [0, -50, 0, 0, 0, 0])                  # held at the depot
@@ -159,15 +106,32 @@ class Simulation:
     """
 
     def __init__(self, orbit: Orbit, options: SimulationOptions | None = None,
-                 t0: float = 0.0):
+                 t0: float = 0.0, scene: Scene | None = None):
         if not isinstance(orbit, Orbit):
             raise ValueError(f"Simulation: orbit must be an Orbit, got {type(orbit).__name__}")
         self.orbit = orbit
         self.options = options or SimulationOptions()
+        self.scene = scene if scene is not None else Scene()
         self._t = _finite_scalar("t0", t0)
+        opts = self.options
+        self._prop = make_propagator(opts.propagator, orbit, self._t, rtol=opts.rtol,
+                                     j2=opts.j2, drag=opts.drag, basilisk=opts.basilisk)
+        self._dispersions = Dispersions(opts.dispersions)
+        self._keeper = StationKeeper(orbit, opts.station_keeping) if opts.station_kept \
+            else None
+        depot_band = opts.station_keeping.depot_dead_band_m
+        self._depot_keeper = StationKeeper(orbit, replace(
+            opts.station_keeping, dead_band_m=depot_band)) \
+            if opts.station_kept and depot_band > 0 else None
+        nav = opts.dispersions
+        self._guidance = Guidance(orbit, opts.guidance, (
+            nav.nav_position_sigma_m, nav.nav_velocity_sigma_mps) if nav.enabled else
+            (0.0, 0.0)) if opts.guidance.enabled else None
         self._robots: dict[int, _Robot] = {}
         self._queue: list[tuple] = []      # (t, priority, seq, robot_id, generation, kind, data)
         self._seq = 0
+        self._plans: dict[int, GuidedTransfer] = {}   # committed transfers by id
+        self._plan_seq = 0
         self.events: list[Event] = []      # the whole log, in time order
 
     # ------------------------------------------------------------------ robots
@@ -194,21 +158,43 @@ class Simulation:
         mode = Mode(mode)
         if mode in _HELD:
             x[3:] = 0.0
-        self._robots[robot_id] = _Robot(robot_id, mode, self._t, x, busy_until=self._t)
+        r = _Robot(robot_id, mode, self._t, x, busy_until=self._t)
+        self._robots[robot_id] = r
+        self._prop.set_state(robot_id, self._t, x)
+        if mode in _HELD:
+            self._start_hold(r, self._t, x[:3])
 
     def state(self, robot_id: int) -> np.ndarray:
-        """Current state (6,) of a robot (a copy; m, m/s, LVLH)."""
+        """Current true state (6,) of a robot (a copy; m, m/s, LVLH)."""
         return self._state_at(self._robot(robot_id), self._t)
+
+    def estimate(self, robot_id: int) -> np.ndarray:
+        """The robot's navigation estimate (6,) of its current state (m, m/s, LVLH)."""
+        return self.navigation_estimate(robot_id, self.state(robot_id))
+
+    def navigation_estimate(self, robot_id: int, state, t_s: float | None = None
+                            ) -> np.ndarray:
+        """An estimate (6,) of the true ``state`` (m, m/s, LVLH) of robot ``robot_id`` at
+        ``t_s`` (s; default now), as its navigation gives it: the truth without
+        dispersions, else truth + the navigation error (a correlated error: the one its
+        GNC flies on; white: a draw of the stream kept for observers, so asking does not
+        change what it flies)."""
+        return self._dispersions.published_estimate(self._robot(robot_id).robot_id, state,
+                                                    self._t if t_s is None else t_s)
 
     def status(self, robot_id: int) -> RobotStatus:
         """Snapshot of a robot at the current time."""
         r = self._robot(robot_id)
         held = r.mode in _HELD
+        if held and r.hold_point is not None:
+            hold = r.hold_point.copy()
+        else:
+            hold = r.anchor[:3].copy() if held else np.full(3, np.nan)
         return RobotStatus(
             robot_id=r.robot_id, t_s=self._t, mode=r.mode, state=self.state(robot_id),
             current_task=r.task, current_strut=r.strut, delta_v_spent_mps=r.dv_spent,
             impulses_applied=r.impulses, busy_until_s=max(r.busy_until, self._t),
-            hold_position=r.anchor[:3].copy() if held else np.full(3, np.nan))
+            hold_position=hold, delta_v_by_purpose_mps=dict(r.dv_by_purpose or {}))
 
     def statuses(self) -> list[RobotStatus]:
         """Snapshots of all robots, by id."""
@@ -218,7 +204,7 @@ class Simulation:
     def command_transfer(self, robot_id: int, impulses: Iterable, t_arrive: float,
                          goal_state=None, task_index: int = -1,
                          arrive_mode: Mode = Mode.HOLDING,
-                         t_depart: float | None = None) -> None:
+                         t_depart: float | None = None, start_state=None) -> None:
         """Commit an impulsive transfer; it may be queued behind what the robot is already
         committed to (a transfer or an installation ending by its first impulse).
 
@@ -230,9 +216,11 @@ class Simulation:
         after its start time) leaves the hold at its start and drifts freely until that
         burn --, coasts between impulses, and at ``t_arrive`` (after an impulse at that same
         time) holds where it is, in ``arrive_mode`` (event ``"arrived"`` with the miss
-        distance to ``goal_state[:3]`` when given). Raises ValueError for bad arguments or a
-        departure before the end of the robot's committed transfer or installation
-        (``busy_until_s``).
+        distance to ``goal_state[:3]`` when given; a station-kept hold keeps the goal).
+        ``start_state`` (6,): where the plan starts at ``t_depart`` (the guidance's nominal
+        trajectory; default: at rest at the robot's hold position then). Raises ValueError
+        for bad arguments or a departure before the end of the robot's committed transfer
+        or installation (``busy_until_s``).
         """
         r = self._robot(robot_id)
         t_arrive = _finite_scalar("t_arrive", t_arrive)
@@ -260,14 +248,22 @@ class Simulation:
         if arrive_mode not in _HELD:
             raise ValueError(f"arrive_mode: must be a held mode, got {arrive_mode.name}")
         goal = None if goal_state is None else _state("goal_state", goal_state)
+        start = None if start_state is None else _state("start_state", start_state)
         r.busy_until = t_arrive
+        self._plan_seq += 1
+        plan_id = self._plan_seq
+        plan = GuidedTransfer.from_impulses(t_dep, imps, t_arrive, int(task_index))
+        plan.robot_id = r.robot_id
+        if start is not None:
+            plan.start_state = start
+        self._plans[plan_id] = plan
         coast_first = t_dep < imps[0][0]
         if coast_first:
-            self._push(t_dep, _P_IMPULSE, r, "depart", int(task_index))
+            self._push(t_dep, _P_IMPULSE, r, "depart", (int(task_index), plan_id))
         for k, (ti, dv) in enumerate(imps):
             self._push(ti, _P_IMPULSE, r, "impulse",
-                       (dv, k == 0 and not coast_first, int(task_index)))
-        self._push(t_arrive, _P_ARRIVE, r, "arrive", (goal, arrive_mode))
+                       (dv, k == 0 and not coast_first, int(task_index), plan_id, k))
+        self._push(t_arrive, _P_ARRIVE, r, "arrive", (goal, arrive_mode, plan_id))
 
     def command_install(self, robot_id: int, strut_id: int, start_time_s: float,
                         duration_s: float, task_index: int = -1) -> None:
@@ -287,31 +283,35 @@ class Simulation:
         if int(strut_id) < 0:
             raise ValueError(f"strut_id: must be >= 0, got {strut_id}")
         r.busy_until = start + duration
-        self._push(start, _P_INSTALL_START, r, "install_start", (int(strut_id),
-                                                                 int(task_index),
-                                                                 start + duration))
+        self._push(start, _P_INSTALL_START, r, "install_start",
+                   (int(strut_id), int(task_index), start + duration))
         self._push(start + duration, _P_INSTALL_END, r, "install_end", None)
 
     def command_hold(self, robot_id: int) -> list[Event]:
         """Station-keep now where the robot is. A transfer in progress or pending is
         aborted (its remaining impulses dropped, event ``"aborted"``); a coasting robot is
-        stopped by an impulse ``-v`` (counted in the delta-v). Pending installations are
-        cancelled; an installation in progress is finished, not torn off (the robot is
-        at rest at its site already): the robot stays assembling until its end, then
-        holds there, and every later action is cancelled. (Before, a hold sent on a
-        state a few ms old -- a coordinator stopping the robots after a crash -- aborted
+        stopped by an impulse ``-v`` (counted in the delta-v; with station keeping ``-v``
+        of its estimate, dispersed, and it then holds its estimated position). Pending
+        installations are cancelled; an installation in progress is finished, not torn off
+        (the robot is at rest at its site already): the robot stays assembling until its
+        end, then holds there, and every later action is cancelled. (Before, a hold sent on
+        a state a few ms old -- a coordinator stopping the robots after a crash -- aborted
         an installation just begun, and the strut was installed again later.) Returns
         the events (also appended to :attr:`events`)."""
         r = self._robot(robot_id)
         out = []
         x = self._state_at(r, self._t)
         r.generation += 1                  # invalidates queued actions of this robot
+        for plan_id in [p for p, plan in self._plans.items() if plan.robot_id == r.robot_id]:
+            self._plans.pop(plan_id)
         if r.mode == Mode.ASSEMBLING and r.install_end > self._t:
             if r.busy_until > r.install_end:
                 out.append(self._event(r, "aborted", x.copy(), strut_id=0,
                                        message="actions after the installation cancelled"))
             r.busy_until = r.install_end
             self._push(r.install_end, _P_INSTALL_END, r, "install_end", None)
+            if self._keeper is not None:                # the generation cancelled its checks
+                self._push(self._t, _P_GNC, r, "sk_check", r.hold_epoch)
             out.append(self._event(r, "hold", x.copy(),
                                    message=f"holding after the installation of strut "
                                            f"{r.strut} (ends at {r.install_end:.1f} s)"))
@@ -321,15 +321,26 @@ class Simulation:
             out.append(self._event(r, "aborted", x.copy(),
                                    message="pending transfer/installation cancelled"))
         was_coasting = r.mode == Mode.TRANSFERRING
+        was_held = r.mode in _HELD
         r.mode = Mode.HOLDING
         r.busy_until = self._t
         r.strut = 0
+        r.plan_id = 0
+        if self._keeper is not None:
+            est = self._dispersions.estimate(r.robot_id, x, self._t)
+            if was_coasting:
+                x = self._fire(r, self._t, -est[3:], "stop", out, message="stop burn of hold")
+            self._start_hold(r, self._t, r.hold_point if was_held and r.hold_point is not None
+                             else est[:3])
+            out.append(self._event(r, "hold", x.copy(), estimate=est))
+            self.events.extend(out)
+            return out
         if was_coasting and np.any(x[3:] != 0):
             dv = -x[3:].copy()
             x[3:] = 0.0
-            r.dv_spent += float(np.abs(dv).sum())
-            r.impulses += 1
-            out.append(self._event(r, "impulse", x.copy(), dv=dv, message="stop burn of hold"))
+            self._count(r, dv, "stop")
+            out.append(self._event(r, "impulse", x.copy(), dv=dv, purpose="stop",
+                                   commanded_dv=dv.copy(), message="stop burn of hold"))
         x[3:] = 0.0
         r.t_anchor, r.anchor = self._t, x
         out.append(self._event(r, "hold", x.copy()))
@@ -338,13 +349,19 @@ class Simulation:
 
     # ------------------------------------------------------------------ persistence
     def snapshot(self) -> dict:
-        """The dynamic state (time, robots, queued actions) as a picklable dict -- what a
-        restarted simulator needs to continue exactly where this one was (see
-        :meth:`restore`); the event log is not included."""
+        """The dynamic state (time, robots, queued actions, committed plans, the
+        propagator's and the dispersions' states, the installed struts of the scene) as a
+        picklable dict -- what a restarted
+        simulator needs to continue exactly where this one was (see :meth:`restore`); the
+        event log is not included."""
         import copy
 
         return {"t": self._t, "robots": copy.deepcopy(self._robots),
-                "queue": list(self._queue), "seq": self._seq}
+                "queue": list(self._queue), "seq": self._seq,
+                "plans": copy.deepcopy(self._plans), "plan_seq": self._plan_seq,
+                "propagator": self._prop.snapshot(),
+                "dispersions": copy.deepcopy(self._dispersions),
+                "scene": copy.deepcopy(self.scene.snapshot())}
 
     def restore(self, snap: dict) -> None:
         """Continue from a :meth:`snapshot` (same orbit and options as the one that took
@@ -354,6 +371,17 @@ class Simulation:
         self._queue = list(snap["queue"])
         heapq.heapify(self._queue)
         self._seq = int(snap["seq"])
+        self._plans = dict(snap.get("plans", {}))
+        self._plan_seq = int(snap.get("plan_seq", 0))
+        if "propagator" in snap:
+            self._prop.restore(snap["propagator"])
+        else:                             # a snapshot of an older version: robot anchors
+            for r in self._robots.values():
+                self._prop.set_state(r.robot_id, r.t_anchor, r.anchor)
+        if "dispersions" in snap:
+            self._dispersions = snap["dispersions"]
+        if "scene" in snap:
+            self.scene.restore(snap["scene"])
 
     # ------------------------------------------------------------------ stepping
     def step_to(self, t: float) -> list[Event]:
@@ -388,77 +416,212 @@ class Simulation:
         self._seq += 1
         heapq.heappush(self._queue, (t, prio, self._seq, r.robot_id, r.generation, kind, data))
 
+    def _ideal_hold(self, r: _Robot) -> bool:
+        """Held at rest by the idealization (no propagation, no station keeping)."""
+        return self._keeper is None and r.mode in _HELD
+
     def _state_at(self, r: _Robot, t: float) -> np.ndarray:
-        if r.mode in _HELD or t == r.t_anchor:
+        if self._ideal_hold(r):
             return r.anchor.copy()
-        if self.options.propagator == "stm":
-            return self.orbit.propagate(r.anchor, r.t_anchor, t)
-        return propagate_nonlinear(self.orbit, r.anchor, r.t_anchor, [t],
-                                   rtol=self.options.rtol)[0]
+        return self._prop.state(r.robot_id, t)
 
     def _advance(self, r: _Robot, t: float) -> None:
-        """Move a coasting robot's anchor to ``t`` (nonlinear: always; STM: the anchor
-        stays at the last impulse, the STM is exact from there)."""
-        if r.mode in _HELD or t == r.t_anchor:
-            return
-        if self.options.propagator == "nonlinear":
-            r.anchor = self._state_at(r, t)
-            r.t_anchor = t
+        """Move a flying robot's state to ``t`` (nonlinear and basilisk: integrate; STM:
+        the anchor stays at the last impulse, the STM is exact from there)."""
+        if not self._ideal_hold(r):
+            self._prop.advance(r.robot_id, t)
 
-    def _rebase(self, r: _Robot, t: float) -> np.ndarray:
-        x = self._state_at(r, t)
-        r.t_anchor, r.anchor = t, x
+    def _count(self, r: _Robot, dv: np.ndarray, purpose: str) -> None:
+        cost = float(np.abs(dv).sum())
+        r.dv_spent += cost
+        r.impulses += 1
+        r.dv_by_purpose = dict(r.dv_by_purpose or {})
+        r.dv_by_purpose[purpose] = r.dv_by_purpose.get(purpose, 0.0) + cost
+
+    def _fire(self, r: _Robot, t: float, dv_commanded, purpose: str, out: list,
+              **kw) -> np.ndarray:
+        """Execute a burn (dispersed when dispersions are on), count it, log it; returns
+        the true state right after it."""
+        commanded = np.array(dv_commanded, dtype=float)
+        dv = self._dispersions.execute(r.robot_id, commanded)
+        x = self._prop.apply_impulse(r.robot_id, t, dv)
+        self._count(r, dv, purpose)
+        out.append(self._event(r, "impulse", x.copy(), dv=dv.copy(), t=t, purpose=purpose,
+                               commanded_dv=commanded, **kw))
         return x
+
+    def _depart(self, r: _Robot, t: float, task: int, plan_id: int, out: list) -> None:
+        """Leave the hold at ``t``: the plan's nominal trajectory starts here."""
+        x = self._state_at(r, t)
+        start_from = r.hold_point if r.hold_point is not None else x[:3]
+        if self._ideal_hold(r):
+            self._prop.set_state(r.robot_id, t, x)
+        r.mode = Mode.TRANSFERRING
+        r.strut = 0
+        r.task = task
+        r.hold_epoch += 1                   # ends the hold: its pending checks lapse
+        r.plan_id = plan_id
+        plan = self._plans.get(plan_id)
+        if plan is not None and self._guidance is not None:
+            start = plan.start_state if np.all(np.isfinite(plan.start_state)) \
+                else np.r_[start_from, 0.0, 0.0, 0.0]
+            plan.fly_nominal(self.orbit, start)
+            plan.checkpoints = self._guidance.checkpoint_times(plan)
+            for t_check in plan.checkpoints:
+                self._push(t_check, _P_GNC, r, "guidance", plan_id)
+        out.append(self._event(r, "departed", x.copy(), t=t))
 
     def _apply(self, r: _Robot, t: float, kind: str, data) -> list[Event]:
         out = []
         if kind == "depart":                 # leaves the hold: coasts from here on
-            x = self._rebase(r, t)
-            r.mode = Mode.TRANSFERRING
-            r.strut = 0
-            r.task = data
-            out.append(self._event(r, "departed", x.copy(), t=t))
+            task, plan_id = data if isinstance(data, tuple) else (data, 0)
+            self._depart(r, t, task, plan_id, out)
         elif kind == "impulse":
-            dv, first, task = data
-            x = self._rebase(r, t)
+            dv, first, task, *rest = data    # (older snapshots: no plan id and index)
+            plan = self._plans.get(rest[0]) if rest else None
             if first:
-                r.mode = Mode.TRANSFERRING
-                r.strut = 0
-                r.task = task
-                out.append(self._event(r, "departed", x.copy(), t=t))
-            x[3:] += dv
-            r.dv_spent += float(np.abs(dv).sum())
-            r.impulses += 1
-            out.append(self._event(r, "impulse", x.copy(), dv=dv.copy(), t=t))
+                self._depart(r, t, task, rest[0] if rest else 0, out)
+            if plan is None:
+                self._fire(r, t, dv, "planned", out)
+            else:
+                self._planned_burn(r, t, plan, rest[1], out)
         elif kind == "arrive":
-            goal, arrive_mode = data
-            x = self._rebase(r, t)
+            goal, arrive_mode, *plan_id = data
+            if plan_id:
+                self._plans.pop(plan_id[0], None)
+            x = self._state_at(r, t)
             residual = float(np.linalg.norm(x[3:]))
             miss = float("nan") if goal is None else float(np.linalg.norm(x[:3] - goal[:3]))
-            x[3:] = 0.0
             r.mode = arrive_mode
+            r.plan_id = 0
+            if self._keeper is not None:
+                self._start_hold(r, t, x[:3] if goal is None else goal[:3])
+            else:
+                x[3:] = 0.0
+                r.t_anchor, r.anchor = t, x
             out.append(self._event(r, "arrived", x.copy(), t=t, miss_m=miss,
                                    residual_mps=residual))
         elif kind == "install_start":
-            # (a snapshot of an older version has no end: unknown, so a hold then
-            # cancels the installation as that version did, never waits forever)
-            strut, task, *end = data
-            r.install_end = end[0] if end else -math.inf
-            if r.mode not in _HELD:
-                x = self._state_at(r, t)
-                out.append(self._event(r, "aborted", x, t=t, strut_id=strut,
-                                       message="install not started: robot not holding"))
-                return out
-            r.mode = Mode.ASSEMBLING
-            r.strut = strut
-            if task >= 0:
-                r.task = task
-            out.append(self._event(r, "install_started", r.anchor.copy(), t=t))
+            self._install_start(r, t, data, out)
+        elif kind == "install_retry":
+            self._install_retry(r, t, data, out)
         elif kind == "install_end":
-            if r.mode == Mode.ASSEMBLING:
-                out.append(self._event(r, "install_done", r.anchor.copy(), t=t))
-                r.mode = Mode.HOLDING
-                r.strut = 0
+            self._install_end(r, t, data, out)
+        elif kind == "sk_check":
+            self._station_keeping_check(r, t, data, out)
+        elif kind == "sk_end":
+            self._station_keeping_end(r, t, data, out)
+        elif kind == "guidance":
+            self._guidance_check(r, t, data, out)
+        return out
+
+    def _guidance_check(self, r: _Robot, t: float, plan_id: int, out: list) -> None:
+        """A checkpoint of the committed transfer ``plan_id`` (core/guidance.py)."""
+        plan = self._plans.get(plan_id)
+        if plan is None or r.plan_id != plan_id or r.mode != Mode.TRANSFERRING \
+                or plan.off_plan:
+            return
+        x = self._state_at(r, t)
+        est = self._dispersions.estimate(r.robot_id, x, t)
+        k = plan.next_impulse(t)
+        t_next = plan.impulse_times[k] if k is not None else plan.t_arrive
+        decision = self._guidance.check(t, est, plan, self._compliance(r, t, t_next))
+        if decision.kind == "blocked":
+            retry = t + self._guidance.options.retry_interval_s
+            later = [c for c in plan.checkpoints if c > t + 1e-9]
+            if later and later[0] <= retry + 1e-9:
+                pass                         # a checkpoint comes first anyway
+            elif retry < t_next - self._guidance.options.min_time_to_go_s:
+                plan.checkpoints = sorted(plan.checkpoints + [retry])
+                self._push(retry, _P_GNC, r, "guidance", plan_id)
+            elif not later and \
+                    decision.predicted_miss_m > self._guidance.options.report_blocked_miss_m:
+                # reported, but the plan is still flown closed loop: the robot is near it
+                out.append(self._event(r, "off_plan", x, t=t, estimate=est,
+                                       miss_m=decision.deviation_m, message=(
+                                           "no compliant correction before the waypoint "
+                                           f"(predicted miss {decision.predicted_miss_m:.2f}"
+                                           f" m): {decision.reason}")))
+            return
+        if decision.kind == "off_plan":
+            plan.off_plan = True
+            out.append(self._event(r, "off_plan", x, t=t, estimate=est,
+                                   miss_m=decision.deviation_m, message=decision.reason))
+        elif decision.kind == "correct":
+            plan.impulse_dvs[decision.k_next] = decision.dv_next
+            for part in decision.burns_now:
+                self._fire(r, t, part, "correction", out, estimate=est,
+                           miss_m=decision.predicted_miss_m)
+
+    def _planned_burn(self, r: _Robot, t: float, plan: GuidedTransfer, k: int,
+                      out: list) -> None:
+        """Planned impulse ``k`` of ``plan``; with guidance, closed loop: the correction the
+        estimate asks for is fired with it (core/guidance.py ``at_impulse``)."""
+        decision = None
+        if self._guidance is not None and plan.nominal_pre and not plan.off_plan:
+            x = self._state_at(r, t)
+            est = self._dispersions.estimate(r.robot_id, x, t)
+            t_next = plan.impulse_times[k + 1] if k + 1 < len(plan.impulse_times) else t
+            decision = self._guidance.at_impulse(t, est, plan, k,
+                                                 self._compliance(r, t, t_next))
+            if decision.kind == "off_plan":
+                plan.off_plan = True
+                out.append(self._event(r, "off_plan", x, t=t, estimate=est,
+                                       miss_m=decision.deviation_m, message=decision.reason))
+        self._fire(r, t, plan.impulse_dvs[k], "planned", out)
+        if decision is not None and decision.kind == "correct":
+            if decision.k_next >= 0:
+                plan.impulse_dvs[decision.k_next] = decision.dv_next
+            for part in decision.burns_now:
+                self._fire(r, t, part, "correction", out, estimate=est,
+                           miss_m=decision.predicted_miss_m,
+                           message=f"closed loop at planned burn {k}")
+
+    # ------------------------------------------------------------------ the scene
+    def _compliance(self, r: _Robot, t_from: float, t_to: float) -> Compliance:
+        """The scene's compliance check for burns and arcs of robot ``r`` between
+        ``t_from`` and ``t_to`` (s), with the other robots along their predicted tracks."""
+        times = np.unique(np.r_[np.arange(t_from, t_to, _TRACK_STEP_S), t_to])
+        others = [SphereKeepOut.along(times, self._predicted_positions(q, times),
+                                      self.scene.robot.radius_m, f"robot_{q.robot_id}")
+                  for q in self._robots.values() if q is not r]
+        disp = self._dispersions.options
+        if not disp.enabled:
+            return self.scene.checker(others)
+        # the robot checks its burns as commanded, from its estimate: margins of
+        # _MARGIN_SIGMAS of its navigation error and of its pointing error (per axis: the
+        # component towards a body is what matters)
+        return self.scene.checker(others, _MARGIN_SIGMAS * disp.nav_position_sigma_m,
+                                  _MARGIN_SIGMAS * disp.burn_pointing_sigma_rad)
+
+    def _predicted_positions(self, q: _Robot, times: np.ndarray) -> np.ndarray:
+        """Where robot ``q`` will be at ``times`` (s, from now; m, LVLH): its true state now,
+        held where it is while it holds, flown on the STM with the burns of its committed
+        plans, held again at their arrivals."""
+        t0 = float(times[0])
+        x = self._state_at(q, t0)
+        burns = sorted((t_k, np.asarray(dv, dtype=float))
+                       for plan in self._plans.values() if plan.robot_id == q.robot_id
+                       for t_k, dv in zip(plan.impulse_times, plan.impulse_dvs) if t_k >= t0)
+        arrivals = sorted(plan.t_arrive for plan in self._plans.values()
+                          if plan.robot_id == q.robot_id and plan.t_arrive >= t0)
+        held = q.mode in _HELD
+        if held:
+            x[3:] = 0.0
+        out = np.empty((len(times), 3))
+        t_state = t0
+        for i, t in enumerate(times):
+            while burns and burns[0][0] <= t:
+                t_k, dv = burns.pop(0)
+                if not held:
+                    x = self.orbit.propagate(x, t_state, t_k)
+                x[3:] = (0.0 if held else x[3:]) + dv
+                held, t_state = False, t_k
+            if arrivals and arrivals[0] <= t and not held:
+                x = self.orbit.propagate(x, t_state, arrivals.pop(0))
+                x[3:] = 0.0
+                held = True
+            out[i] = x[:3] if held else self.orbit.propagate(x, t_state, t)[:3]
         return out
 
     def _event(self, r: _Robot, kind: str, state, t: float | None = None, **kw) -> Event:
@@ -466,53 +629,6 @@ class Simulation:
         kw.setdefault("strut_id", r.strut)
         return Event(t_s=self._t if t is None else t, robot_id=r.robot_id, kind=kind,
                      state=np.asarray(state, dtype=float), mode=r.mode, **kw)
-
-
-# ------------------------------------------------------------------ validation
-def _finite_scalar(name: str, v) -> float:
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a number, got {v!r}") from None
-    if not math.isfinite(f):
-        raise ValueError(f"{name}: must be finite, got {v!r}")
-    return f
-
-
-def _state(name: str, v) -> np.ndarray:
-    x = np.array(v, dtype=float)
-    if x.shape != (6,):
-        raise ValueError(f"{name}: expected 6 values [x y z vx vy vz], got shape {x.shape}")
-    if not np.all(np.isfinite(x)):
-        raise ValueError(f"{name}: must be finite, got {x.tolist()}")
-    return x
-
-
-def _robot_id(v) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-        raise ValueError(f"robot_id: expected an integer >= 1, got {v!r}")
-    return int(v)
-
-
-def _impulses(impulses: Iterable) -> list[tuple[float, np.ndarray]]:
-    out = []
-    for k, item in enumerate(impulses):
-        if hasattr(item, "t_s") and hasattr(item, "dv"):
-            ti, dv = item.t_s, item.dv
-        else:
-            try:
-                ti, dv = item
-            except (TypeError, ValueError):
-                raise ValueError(f"impulses[{k}]: expected (t_s, dv[3]), got {item!r}") \
-                    from None
-        ti = _finite_scalar(f"impulses[{k}].t_s", ti)
-        dv = np.array(dv, dtype=float)
-        if dv.shape != (3,) or not np.all(np.isfinite(dv)):
-            raise ValueError(f"impulses[{k}].dv: expected 3 finite values (m/s, LVLH), "
-                             f"got {dv!r}")
-        out.append((ti, dv))
-    out.sort(key=lambda it: it[0])
-    return out
 
 
 __all__ = ["Event", "Mode", "RobotStatus", "Simulation", "SimulationOptions"]

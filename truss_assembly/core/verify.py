@@ -52,9 +52,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from truss_assembly.core.dynamics import Orbit, propagate_nonlinear
+from truss_assembly.core.geometry.keepouts import CapsuleKeepOut, SphereKeepOut
+from truss_assembly.core.spec import DEFAULT_ROBOT
 
 __all__ = [
-    "Sphere", "Capsule", "MovingSphere", "Scene", "CommandedPlan", "Violation",
+    "Scene", "Violation",
     "VerifierOptions", "VerificationResult", "Verifier", "KINDS",
     "segment_point_distance", "segment_segment_distance", "sector_point_distance",
     "sector_segment_distance",
@@ -66,6 +68,9 @@ KINDS = ("collision", "separation", "plume", "delta_v", "goal_miss", "discontinu
 
 
 # --------------------------------------------------------------------------- geometry
+# Deliberately a copy, not an import of truss_assembly.core.geometry.distance (the one
+# implementation the planner, coordination and access use): the verifier is independent
+# of the code it checks, so a bug there cannot hide itself here. Keep it separate.
 def segment_point_distance(p0, p1, c) -> np.ndarray:
     """Distance (m) from segments ``p0``-``p1`` (..., 3) to points ``c`` (..., 3).
 
@@ -173,79 +178,45 @@ def _vec(value, n: int, name: str) -> np.ndarray:
     return arr
 
 
-@dataclass(frozen=True)
-class Sphere:
-    """Static spherical keep-out: ``center`` (3,) m LVLH, ``radius`` m."""
-
-    center: np.ndarray
-    radius: float
-    label: str = ""
-
-    def __post_init__(self):
-        object.__setattr__(self, "center", _vec(self.center, 3, "Sphere.center"))
-        object.__setattr__(self, "radius", float(self.radius))
-
-
-@dataclass(frozen=True)
-class Capsule:
-    """Capsule keep-out (an installed strut): points within ``radius`` (m) of segment
-    ``a``-``b`` (m, LVLH), present for times ``t > active_from`` (s; ``-inf`` = always).
-    Typically ``active_from`` = the install start: the installing robot's arrival burn
-    (at that instant) happens before the strut is there."""
-
-    a: np.ndarray
-    b: np.ndarray
-    radius: float
-    active_from: float = -math.inf
-    label: str = ""
-
-    def __post_init__(self):
-        object.__setattr__(self, "a", _vec(self.a, 3, "Capsule.a"))
-        object.__setattr__(self, "b", _vec(self.b, 3, "Capsule.b"))
-        object.__setattr__(self, "radius", float(self.radius))
-        object.__setattr__(self, "active_from", float(self.active_from))
-
-
-@dataclass(frozen=True)
-class MovingSphere:
-    """Moving spherical keep-out: centres (N, 3) m at ``times`` (N,) s, linearly
-    interpolated, end centres held outside [times[0], times[-1]]; ``radius`` m."""
-
-    times: np.ndarray
-    centers: np.ndarray
-    radius: float
-    label: str = ""
-
-    def __post_init__(self):
-        t = np.atleast_1d(np.asarray(self.times, float))
-        c = np.asarray(self.centers, float).reshape(-1, 3)
-        if len(t) != len(c) or len(t) == 0:
-            raise ValueError("MovingSphere: need as many times as centres (>= 1)")
-        object.__setattr__(self, "times", t)
-        object.__setattr__(self, "centers", c)
-        object.__setattr__(self, "radius", float(self.radius))
-
-    def at(self, t) -> np.ndarray:
-        """Centres (len(t), 3) at times ``t`` (s)."""
-        t = np.atleast_1d(np.asarray(t, float))
-        return np.stack([np.interp(t, self.times, self.centers[:, i]) for i in range(3)], -1)
+def _centers_at(moving: SphereKeepOut, t) -> np.ndarray:
+    """Centres (len(t), 3) of a moving keep-out at times ``t`` (s): its own interpolation
+    (linear, end centres held), not the planner's."""
+    t = np.atleast_1d(np.asarray(t, float))
+    times = np.atleast_1d(moving.times) if moving.moving else np.zeros(1)
+    return np.stack([np.interp(t, times, moving.centers[:, i]) for i in range(3)], -1)
 
 
 @dataclass(frozen=True)
 class Scene:
-    """Everything the robots must avoid (m, LVLH, s)."""
+    """Everything the robots must avoid (m, LVLH, s), in the core's shared keep-out types
+    (only their numbers are read, none of their code): static ``spheres`` and moving
+    ``moving`` (:class:`~truss_assembly.core.geometry.SphereKeepOut`), ``capsules``
+    (:class:`~truss_assembly.core.geometry.CapsuleKeepOut`) each present for times
+    ``t > capsule_from_s[i]`` (s; missing or ``-inf`` = always; typically the install
+    start: the installing robot's arrival burn at that instant happens before the strut
+    is there)."""
 
     spheres: tuple = ()
     capsules: tuple = ()
+    capsule_from_s: tuple = ()
     moving: tuple = ()
+
+    def __post_init__(self):
+        object.__setattr__(self, "spheres", tuple(self.spheres))
+        object.__setattr__(self, "capsules", tuple(self.capsules))
+        object.__setattr__(self, "moving", tuple(self.moving))
+        starts = tuple(float(t) for t in self.capsule_from_s)
+        if len(starts) > len(self.capsules):
+            raise ValueError("Scene: more capsule_from_s than capsules")
+        starts += (-math.inf,) * (len(self.capsules) - len(starts))
+        object.__setattr__(self, "capsule_from_s", starts)
 
     @classmethod
     def from_keepouts(cls, keepouts, capsule_active_from: Sequence[float] | None = None,
                       ) -> Scene:
-        """Build from any object with the planner's ``KeepOuts`` data attributes
-        (``sphere_centers``, ``sphere_radii``, ``capsule_a``, ``capsule_b``,
-        ``capsule_radii``, ``moving`` items with ``times``/``centers``/``radius``). Only the
-        numbers are read, none of its checking code."""
+        """Build from the planner's ``KeepOuts`` data attributes (``sphere_centers``,
+        ``sphere_radii``, ``capsule_a``, ``capsule_b``, ``capsule_radii``, ``moving``).
+        Only the numbers are read, none of its checking code."""
         sc = np.asarray(getattr(keepouts, "sphere_centers", np.zeros((0, 3))), float)
         sr = np.asarray(getattr(keepouts, "sphere_radii", np.zeros(0)), float)
         ca = np.asarray(getattr(keepouts, "capsule_a", np.zeros((0, 3))), float)
@@ -254,52 +225,38 @@ class Scene:
         act = (np.full(len(cr), -math.inf) if capsule_active_from is None
                else np.asarray(capsule_active_from, float))
         return cls(
-            spheres=tuple(Sphere(c, r) for c, r in zip(sc.reshape(-1, 3), sr)),
-            capsules=tuple(Capsule(a, b, r, t) for a, b, r, t in
-                           zip(ca.reshape(-1, 3), cb.reshape(-1, 3), cr, act)),
-            moving=tuple(MovingSphere(m.times, m.centers, m.radius, getattr(m, "label", ""))
-                         for m in getattr(keepouts, "moving", ())),
+            spheres=tuple(SphereKeepOut.at(c, r) for c, r in zip(sc.reshape(-1, 3), sr)),
+            capsules=tuple(CapsuleKeepOut(a, b, r) for a, b, r in
+                           zip(ca.reshape(-1, 3), cb.reshape(-1, 3), cr)),
+            capsule_from_s=tuple(act),
+            moving=tuple(getattr(keepouts, "moving", ())),
         )
 
 
 # --------------------------------------------------------------------------- plans
 @dataclass(frozen=True)
-class CommandedPlan:
-    """One commanded transfer of robot ``robot_id``: ``start_state`` (6,) at ``t0`` (s),
-    ``impulses`` ((t_s, dv[3]) ...) in m/s LVLH, ``goal_state`` (6,) required right after
-    the last burn at ``t_end`` (s; default the last impulse time). ``goal_state`` None
-    skips the goal check (a plan whose goal is unknown)."""
+class _Plan:
+    """The verifier's own reading of one commanded transfer (a
+    :class:`~truss_assembly.core.trajectory.Trajectory`, only its numbers): robot
+    ``robot_id``, ``start_state`` (6,) at ``t0`` (s), ``impulses`` ((t_s, dv[3]) ...) in
+    m/s LVLH, ``goal_state`` (6,) required right after the last burn at ``t_end`` (s)."""
 
     robot_id: int
     t0: float
     start_state: np.ndarray
     impulses: tuple
-    goal_state: np.ndarray | None = None
-    t_end: float | None = None
+    goal_state: np.ndarray
+    t_end: float
     label: str = ""
 
-    def __post_init__(self):
-        object.__setattr__(self, "start_state",
-                           np.asarray(self.start_state, float).reshape(-1))
-        imps = tuple((float(t), np.asarray(dv, float).reshape(-1)) for t, dv in self.impulses)
-        object.__setattr__(self, "impulses", imps)
-        if self.goal_state is not None:
-            object.__setattr__(self, "goal_state", np.asarray(self.goal_state, float).reshape(-1))
-        if self.t_end is None:
-            t_end = max([t for t, _ in imps], default=float(self.t0))
-            object.__setattr__(self, "t_end", float(t_end))
-        object.__setattr__(self, "t0", float(self.t0))
-        object.__setattr__(self, "t_end", float(self.t_end))
-
     @classmethod
-    def from_result(cls, robot_id: int, result, label: str = "") -> CommandedPlan:
-        """From a planner result (attributes ``t0``, ``start``, ``goal``,
-        ``impulse_times``, ``impulse_dvs``, ``flight_time_s``) -- data only."""
-        t0 = float(result.t0)
-        return cls(robot_id=int(robot_id), t0=t0, start_state=result.start,
-                   impulses=tuple(zip(np.asarray(result.impulse_times, float),
-                                      np.asarray(result.impulse_dvs, float).reshape(-1, 3))),
-                   goal_state=result.goal, t_end=t0 + float(result.flight_time_s), label=label)
+    def of(cls, trajectory) -> _Plan:
+        return cls(robot_id=int(trajectory.robot_id), t0=float(trajectory.t_start_s),
+                   start_state=np.asarray(trajectory.start_state, float).reshape(-1),
+                   impulses=tuple((float(t), np.asarray(dv, float).reshape(-1)) for t, dv in
+                                  zip(trajectory.impulse_times_s, trajectory.impulse_dv)),
+                   goal_state=np.asarray(trajectory.goal_state, float).reshape(-1),
+                   t_end=float(trajectory.t_end_s), label=str(trajectory.label))
 
     def problem(self) -> str:
         """'' if well-formed, else why not."""
@@ -309,8 +266,7 @@ class CommandedPlan:
             return "t0/t_end must be finite"
         if self.t_end < self.t0:
             return "t_end before t0"
-        if self.goal_state is not None and (self.goal_state.shape != (6,)
-                                            or not np.all(np.isfinite(self.goal_state))):
+        if self.goal_state.shape != (6,) or not np.all(np.isfinite(self.goal_state)):
             return "goal_state must be 6 finite numbers"
         for k, (t, dv) in enumerate(self.impulses):
             if dv.shape != (3,) or not np.all(np.isfinite(dv)) or not math.isfinite(t):
@@ -355,11 +311,12 @@ class VerifierOptions:
     delta-v excess counts; rtol: integrator tolerance of the truth propagation.
     """
 
-    robot_radius_m: float = 0.5
+    # the limits are the cell's (core/spec.py); the checks are this module's own code
+    robot_radius_m: float = DEFAULT_ROBOT.radius_m
     min_separation_m: float = 2.0
-    delta_v_max_mps: float = 0.5
-    plume_half_angle_rad: float = 0.2618
-    plume_length_m: float = 8.0
+    delta_v_max_mps: float = DEFAULT_ROBOT.delta_v_max_mps
+    plume_half_angle_rad: float = DEFAULT_ROBOT.plume_half_angle_rad
+    plume_length_m: float = DEFAULT_ROBOT.plume_length_m
     step_s: float = 0.1
     goal_tol_m: float = 0.05
     goal_tol_mps: float = 1e-3
@@ -449,11 +406,13 @@ class Verifier:
             raise ValueError("Verifier: an Orbit is required")
         self.orbit = orbit
 
-    def verify(self, plans: Iterable[CommandedPlan], scene: Scene | None = None,
+    def verify(self, plans: Iterable, scene: Scene | None = None,
                initial_positions: Mapping[int, Sequence[float]] | None = None,
                t_begin: float | None = None, t_finish: float | None = None,
                ) -> VerificationResult:
-        """Re-propagate ``plans`` with the nonlinear two-body model and check them.
+        """Re-propagate ``plans`` (:class:`~truss_assembly.core.trajectory.Trajectory`:
+        start state, burns and goal are read, nothing else) with the nonlinear two-body
+        model and check them.
 
         ``initial_positions``: robot id -> position (3,) m where a robot holds before its
         first plan (default its first plan's start; robots with no plan but a position
@@ -467,8 +426,8 @@ class Verifier:
         scene = scene or Scene()
         res = VerificationResult()
         viol = res.violations
-        by_robot: dict[int, list[CommandedPlan]] = {}
-        for p in plans:
+        by_robot: dict[int, list[_Plan]] = {}
+        for p in map(_Plan.of, plans):
             why = p.problem()
             if why:
                 viol.append(Violation("invalid", p.robot_id, p.t0 if math.isfinite(p.t0)
@@ -499,7 +458,7 @@ class Verifier:
         t_b = max(t_b, t_a)
         extra = [p.t0 for p in all_plans] + [p.t_end for p in all_plans]
         extra += [t for p in all_plans for t, _ in p.impulses]
-        extra += [c.active_from for c in scene.capsules if math.isfinite(c.active_from)]
+        extra += [t for t in scene.capsule_from_s if math.isfinite(t)]
         for m in scene.moving:
             extra += list(m.times)
         n = max(1, int(math.ceil((t_b - t_a) / o.step_s)))
@@ -525,6 +484,63 @@ class Verifier:
         order = {k: i for i, k in enumerate(KINDS)}
         viol.sort(key=lambda v: (order.get(v.kind, 99), v.robot,
                                  v.time_s if math.isfinite(v.time_s) else -math.inf))
+        res.wall_time_s = _time.perf_counter() - wall
+        return res
+
+    def verify_flown(self, tracks: Mapping[int, tuple], burns: Iterable = (),
+                     scene: Scene | None = None) -> VerificationResult:
+        """Check what the robots truly flew (a simulation's record, not its plans):
+        ``tracks`` robot id -> ``(times (K,) s, positions (K, 3) m)`` sampled densely
+        enough that linear interpolation between samples is the path (a simulator's
+        ticks plus every event), ``burns`` ``(robot_id, t_s, dv (3,) m/s, label)`` every
+        executed burn (dispersed, station keeping and corrections included). Collisions,
+        separation, plume impingement (eq. 14, of every burn) and the Delta-V limit (eq.
+        12), with this module's own geometry on a grid of ``step_s`` plus every sample;
+        no propagation (the record is the truth)."""
+        import time as _time
+
+        wall = _time.perf_counter()
+        o = self.options
+        scene = scene or Scene()
+        res = VerificationResult()
+        recorded = {int(r): (np.asarray(t, float).reshape(-1),
+                             np.asarray(p, float).reshape(-1, 3)) for r, (t, p) in tracks.items()}
+        recorded = {r: tp for r, tp in recorded.items() if len(tp[0])}
+        if not recorded:
+            res.wall_time_s = _time.perf_counter() - wall
+            return res
+        t_a = min(float(t[0]) for t, _ in recorded.values())
+        t_b = max(float(t[-1]) for t, _ in recorded.values())
+        n = max(1, int(math.ceil((t_b - t_a) / o.step_s)))
+        extra = np.concatenate([t for t, _ in recorded.values()]
+                               + [np.asarray([t for t in scene.capsule_from_s
+                                              if math.isfinite(t)], float)])
+        grid = np.unique(np.concatenate([np.linspace(t_a, t_b, n + 1), extra]))
+        grid = grid[(grid >= t_a) & (grid <= t_b)]
+        flown = {r: _Track(np.stack([np.interp(grid, t, p[:, k]) for k in range(3)], -1), [])
+                 for r, (t, p) in recorded.items()}
+        for robot, t_s, dv, label in burns:
+            robot, dv = int(robot), np.asarray(dv, float).reshape(3)
+            if robot not in flown:
+                continue
+            j = int(np.argmin(np.abs(grid - float(t_s))))
+            flown[robot].burns.append((float(t_s), flown[robot].positions[j].copy(), dv,
+                                       str(label)))
+            mag = float(np.linalg.norm(dv))
+            res.max_dv_mps = max(res.max_dv_mps, mag)
+            if mag > o.delta_v_max_mps + o.tol_mps:
+                res.violations.append(Violation(
+                    "delta_v", robot, float(t_s), mag - o.delta_v_max_mps, str(label),
+                    f"|dv| = {mag:.6g} m/s > {o.delta_v_max_mps:g}"))
+        res.n_robots = len(flown)
+        res.n_samples = len(grid) * len(flown)
+        res.n_burns = sum(len(tr.burns) for tr in flown.values())
+        self._collisions(grid, flown, scene, res)
+        self._separation(grid, flown, res)
+        self._plumes(grid, flown, scene, res)
+        order = {k: i for i, k in enumerate(KINDS)}
+        res.violations.sort(key=lambda v: (order.get(v.kind, 99), v.robot,
+                                           v.time_s if math.isfinite(v.time_s) else -math.inf))
         res.wall_time_s = _time.perf_counter() - wall
         return res
 
@@ -556,16 +572,13 @@ class Verifier:
                                          rtol=o.rtol)
             pos[i0:i1] = states[np.searchsorted(t_eval, grid[i0:i1])][:, :3]
             final = states[-1]
-            if p.goal_state is not None:
-                miss = float(np.linalg.norm(final[:3] - p.goal_state[:3]))
-                vmiss = float(np.linalg.norm(final[3:] - p.goal_state[3:]))
-                res.max_goal_miss_m = max(res.max_goal_miss_m, miss)
-                if miss > o.goal_tol_m:
-                    viol.append(Violation("goal_miss", robot, p.t_end, miss, p.label,
-                                          "position"))
-                if vmiss > o.goal_tol_mps:
-                    viol.append(Violation("goal_miss", robot, p.t_end, vmiss, p.label,
-                                          "velocity"))
+            miss = float(np.linalg.norm(final[:3] - p.goal_state[:3]))
+            vmiss = float(np.linalg.norm(final[3:] - p.goal_state[3:]))
+            res.max_goal_miss_m = max(res.max_goal_miss_m, miss)
+            if miss > o.goal_tol_m:
+                viol.append(Violation("goal_miss", robot, p.t_end, miss, p.label, "position"))
+            if vmiss > o.goal_tol_mps:
+                viol.append(Violation("goal_miss", robot, p.t_end, vmiss, p.label, "velocity"))
             for k, (t, dv) in enumerate(p.impulses):
                 if np.any(dv != 0):
                     j = int(np.argmin(np.abs(t_eval - t)))
@@ -584,18 +597,18 @@ class Verifier:
             P = tr.positions
             p0, p1 = (P[:-1], P[1:]) if len(P) > 1 else (P, P)
             for s_i, sph in enumerate(scene.spheres):
-                gap = segment_point_distance(p0, p1, sph.center) - sph.radius - r_body
+                gap = segment_point_distance(p0, p1, sph.centers[0]) - sph.radius_m - r_body
                 self._report(res, "collision", robot, mid, gap, sph.label or f"sphere_{s_i}")
-            for c_i, cap in enumerate(scene.capsules):
-                gap = segment_segment_distance(p0, p1, cap.a, cap.b) - cap.radius - r_body
+            for c_i, (cap, t_from) in enumerate(zip(scene.capsules, scene.capsule_from_s)):
+                gap = segment_segment_distance(p0, p1, cap.a, cap.b) - cap.radius_m - r_body
                 seg_t0 = grid[:-1] if len(grid) > 1 else grid
-                gap = np.where(seg_t0 >= cap.active_from - 1e-12, gap, np.inf)
+                gap = np.where(seg_t0 >= t_from - 1e-12, gap, np.inf)
                 self._report(res, "collision", robot, mid, gap, cap.label or f"strut_{c_i}")
             for m_i, mov in enumerate(scene.moving):
-                C = mov.at(grid)
+                C = _centers_at(mov, grid)
                 D = P - C
                 d0, d1 = (D[:-1], D[1:]) if len(D) > 1 else (D, D)
-                gap = segment_point_distance(d0, d1, np.zeros(3)) - mov.radius - r_body
+                gap = segment_point_distance(d0, d1, np.zeros(3)) - mov.radius_m - r_body
                 self._report(res, "collision", robot, mid, gap, mov.label or f"moving_{m_i}")
 
     def _report(self, res, kind, robot, times, gap, other, detail="") -> None:
@@ -635,20 +648,21 @@ class Verifier:
                 axis = -dv
                 gaps, names = [], []
                 if scene.spheres:
-                    cs = np.array([s.center for s in scene.spheres])
-                    rs = np.array([s.radius for s in scene.spheres])
+                    cs = np.array([s.centers[0] for s in scene.spheres])
+                    rs = np.array([s.radius_m for s in scene.spheres])
                     gaps.append(sector_point_distance(apex, axis, ha, L, cs) - rs)
                     names += [s.label or f"sphere_{i}" for i, s in enumerate(scene.spheres)]
-                live = [c for c in scene.capsules if c.active_from < t]
+                live = [c for c, t_from in zip(scene.capsules, scene.capsule_from_s)
+                        if t_from < t]
                 if live:
                     a = np.array([c.a for c in live])
                     b = np.array([c.b for c in live])
-                    rs = np.array([c.radius for c in live])
+                    rs = np.array([c.radius_m for c in live])
                     gaps.append(sector_segment_distance(apex, axis, ha, L, a, b) - rs)
                     names += [c.label or f"strut_{scene.capsules.index(c)}" for c in live]
                 if scene.moving:
-                    cs = np.concatenate([m.at([t]) for m in scene.moving])
-                    rs = np.array([m.radius for m in scene.moving])
+                    cs = np.concatenate([_centers_at(m, [t]) for m in scene.moving])
+                    rs = np.array([m.radius_m for m in scene.moving])
                     gaps.append(sector_point_distance(apex, axis, ha, L, cs) - rs)
                     names += [m.label or f"moving_{i}" for i, m in enumerate(scene.moving)]
                 others = [r for r in tracks if r != robot]

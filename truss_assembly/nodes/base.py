@@ -46,6 +46,7 @@ from rclpy.parameter import Parameter
 
 from truss_assembly.core.config import CellConfig, default_config_path, load_cell_config
 from truss_assembly.core.errors import UserError
+from truss_assembly.core.spec import spec_from_parameters, spec_parameters
 from truss_assembly.machine import keep_freed_memory
 
 Check = Callable[[Any], "str | None"]
@@ -189,6 +190,40 @@ class CellNode(Node):
     def p(self, name: str) -> Any:
         """Current value of a declared parameter."""
         return self.get_parameter(name).value
+
+    def declare_spec(self, spec_class):
+        """Declare the shared parameters of a :mod:`truss_assembly.core.spec` spec
+        (:class:`~truss_assembly.core.spec.OrbitSpec`, :class:`~truss_assembly.core.spec.
+        RobotSpec`) read-only, with the spec's defaults -- the same for every node, so a
+        config that leaves one out is completed alike everywhere -- and return the spec.
+        :class:`UserError` names the first field the spec refuses."""
+        values = {p.name: self.param(p.name, p.default, p.description, read_only=True)
+                  for p in spec_parameters(spec_class)}
+        try:
+            return spec_from_parameters(spec_class, values.__getitem__)
+        except ValueError as exc:
+            field = next((n for n in values if n.split(".")[-1] in str(exc)),
+                         spec_class.PREFIX)
+            overridden = field in getattr(self, "_parameter_overrides", {})
+            raise UserError("ros parameter" if overridden else str(self.config_path),
+                            field, str(exc)) from None
+
+    def declare_keep_outs(self) -> list:
+        """Declare the shared static keep-outs ``keep_outs.centers_m`` (x y z per sphere, m
+        LVLH) and ``keep_outs.radii_m`` (body radii, m) read-only and return them as
+        :class:`~truss_assembly.core.coordination.SphereKeepOut` (``[0.0]`` = none);
+        :class:`UserError` for malformed lists."""
+        from truss_assembly.core.geometry import sphere_keep_outs
+
+        centres = self.param("keep_outs.centers_m", [0.0], "m LVLH, static spheres, x y z "
+                             "per sphere ([] or [0.0] = none)", read_only=True)
+        radii = self.param("keep_outs.radii_m", [0.0], "m, body radius of each static "
+                           "sphere", read_only=True)
+        try:
+            return sphere_keep_outs(centres, radii)
+        except ValueError as exc:
+            raise UserError(str(self.config_path), "keep_outs.centers_m/radii_m",
+                            str(exc)) from None
 
     def validate_parameters(self, params: list[Parameter]) -> str | None:
         """Node-level check of a ``set_parameters`` batch that already passed the

@@ -35,16 +35,14 @@ Robots
     ``odometry_state(msg) -> (t_s, state (6,))``;
     ``RobotStateData`` + ``robot_state_msg(data)`` / ``robot_state_from_msg(msg)``.
 Keep-outs and struts
-    ``KeepOutData(label, radius_m, times_s (K,), centers (K,3))`` with ``center_at(t)``,
-    ``is_static``; ``keep_out_msg(data)`` / ``keep_out_from_msg(msg)``;
-    ``CapsuleData(a (3,), b (3,), radius_m)``; ``capsule_msg`` / ``capsule_from_msg``;
-    ``capsules_to_arrays(capsules) -> (A (N,3), B (N,3), radius (N,))``.
+    the core's one keep-out family (:mod:`truss_assembly.core.geometry.keepouts`):
+    ``keep_out_msg(SphereKeepOut)`` / ``keep_out_from_msg(msg)``, ``capsule_msg(
+    CapsuleKeepOut)`` / ``capsule_from_msg(msg)``; ``capsules_to_arrays(capsules) ->
+    (A (N,3), B (N,3), radius (N,))``.
 Impulses and trajectories
     ``impulses_to_msgs(times (N,), dvs (N,3))`` / ``impulses_from_msgs(msgs) -> (times, dvs)``;
-    ``TrajectoryData`` (all Trajectory fields as numpy; ``position_at(t)``,
-    ``state_at(t)`` by linear interpolation of the samples, ``to_keep_out(radius_m,
-    label)`` = the moving keep-out other planners must avoid);
-    ``trajectory_msg(data, t_stamp_s=None)`` / ``trajectory_from_msg(msg)``;
+    the core's one plan type :class:`truss_assembly.core.trajectory.Trajectory`:
+    ``trajectory_msg(trajectory, t_stamp_s=None)`` / ``trajectory_from_msg(msg)``;
     ``path_msg(data) -> nav_msgs/Path`` (one PoseStamped per sample).
 Planning service
     ``PlanRequestData`` + ``plan_request(data) -> PlanTrajectory.Request`` /
@@ -57,12 +55,14 @@ Truss and sequence
     ``TrussData`` (LVLH arrays: node ids/positions, strut ids/end nodes/sites, radius, SVEs,
     crew; ``strut_endpoints(ids)``, ``site_of(id)``, ``capsules(ids)``); ``SveData``;
     ``truss_msg(data)`` / ``truss_from_msg(msg)``;
-    ``TaskData``, ``SequenceData``; ``sequence_msg(data)`` / ``sequence_from_msg(msg)``.
+    ``task_msg(Task)`` / ``task_from_msg(msg)`` (the core's one task type,
+    :class:`truss_assembly.core.tasks.Task`), ``SequenceData``; ``sequence_msg(data)`` /
+    ``sequence_from_msg(msg)``.
 Status
     ``StatusData`` + ``status_msg(data)`` / ``status_from_msg(msg)`` (AssemblyStatus).
 Core adapters (added as the core modules land; they import the core lazily, so this
 module imports without them): ``truss_data_from_core``, ``sequence_data_from_core``,
-``trajectory_data_from_plan``, ``keep_outs_to_core`` -- see each docstring.
+``keep_outs_to_core`` -- see each docstring.
 
 Arrays passed in are copied into messages; arrays returned are fresh ``float64`` /
 ``int64`` numpy arrays. Conversions raise ``ValueError`` (with the field name) on wrong
@@ -96,6 +96,10 @@ from truss_assembly_interfaces.msg import (
     Truss,
 )
 from truss_assembly_interfaces.srv import CommandRobot, PlanTrajectory
+
+from truss_assembly.core.geometry.keepouts import CapsuleKeepOut, SphereKeepOut
+from truss_assembly.core.tasks import Task
+from truss_assembly.core.trajectory import Trajectory as CoreTrajectory
 
 # --------------------------------------------------------------------------- graph names
 FRAME_LVLH = "lvlh"
@@ -320,85 +324,33 @@ def robot_state_from_msg(msg: RobotState) -> RobotStateData:
 
 
 # --------------------------------------------------------------------------- keep-outs
-@dataclass
-class KeepOutData:
-    """A spherical keep-out, static (one centre, no times) or moving.
-
-    ``centers`` (K,3) m LVLH at ``times_s`` (K,) s sim time, linearly interpolated between
-    samples, end centres held outside [times_s[0], times_s[-1]] (KeepOut.msg semantics).
-    ``radius_m`` is already padded by the sender.
-    """
-
-    label: str
-    radius_m: float
-    centers: np.ndarray
-    times_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
-
-    def __post_init__(self):
-        self.centers = _rows(self.centers, 3, f"keep_out {self.label!r} centers")
-        self.times_s = np.array(self.times_s, dtype=np.float64).reshape(-1)
-        if len(self.centers) == 0:
-            raise ValueError(f"keep_out {self.label!r}: needs at least one centre")
-        if self.times_s.size not in (0, len(self.centers)):
-            raise ValueError(f"keep_out {self.label!r}: {self.times_s.size} times for "
-                             f"{len(self.centers)} centres")
-        if self.times_s.size == 0 and len(self.centers) != 1:
-            raise ValueError(f"keep_out {self.label!r}: a static keep-out has one centre")
-        _finite(self.times_s, f"keep_out {self.label!r} times_s")
-        if np.any(np.diff(self.times_s) < 0):
-            raise ValueError(f"keep_out {self.label!r}: times_s must be non-decreasing")
-        r = float(self.radius_m)
-        if not math.isfinite(r) or r < 0:
-            raise ValueError(f"keep_out {self.label!r}: radius_m must be finite >= 0, got {r}")
-        self.radius_m = r
-
-    @property
-    def is_static(self) -> bool:
-        return self.times_s.size == 0
-
-    def center_at(self, t) -> np.ndarray:
-        """Centre(s) at sim time(s) ``t``: shape ``np.shape(t) + (3,)``."""
-        t = np.asarray(t, dtype=np.float64)
-        if self.is_static or len(self.centers) == 1:
-            return np.broadcast_to(self.centers[0], t.shape + (3,)).copy()
-        return np.stack([np.interp(t, self.times_s, self.centers[:, k]) for k in range(3)],
-                        axis=-1)
+def keep_out_msg(keep_out: SphereKeepOut) -> KeepOut:
+    """SphereKeepOut (static or moving) -> KeepOut."""
+    return KeepOut(label=str(keep_out.label), radius_m=float(keep_out.radius_m),
+                   times_s=_farray(keep_out.times), centers=to_points(keep_out.centers))
 
 
-def keep_out_msg(data: KeepOutData) -> KeepOut:
-    """KeepOutData -> KeepOut."""
-    return KeepOut(label=str(data.label), radius_m=float(data.radius_m),
-                   times_s=_farray(data.times_s), centers=to_points(data.centers))
+def keep_out_from_msg(msg: KeepOut) -> SphereKeepOut:
+    """KeepOut -> SphereKeepOut (ValueError on inconsistent sizes, NaN, negative radius)."""
+    return SphereKeepOut(label=msg.label, radius_m=msg.radius_m,
+                         centers=from_points(msg.centers),
+                         times=np.array(msg.times_s, dtype=np.float64))
 
 
-def keep_out_from_msg(msg: KeepOut) -> KeepOutData:
-    """KeepOut -> KeepOutData (ValueError on inconsistent sizes, NaN, negative radius)."""
-    return KeepOutData(label=msg.label, radius_m=msg.radius_m,
-                       centers=from_points(msg.centers),
-                       times_s=np.array(msg.times_s, dtype=np.float64))
+def capsule_msg(capsule: CapsuleKeepOut) -> Capsule:
+    """CapsuleKeepOut -> Capsule."""
+    return Capsule(a=to_point(capsule.a), b=to_point(capsule.b),
+                   radius_m=float(capsule.radius_m))
 
 
-@dataclass
-class CapsuleData:
-    """A capsule keep-out (installed strut): points within ``radius_m`` of segment a-b."""
-
-    a: np.ndarray        # (3,) m LVLH
-    b: np.ndarray        # (3,) m LVLH
-    radius_m: float
-
-
-def capsule_msg(data: CapsuleData) -> Capsule:
-    """CapsuleData -> Capsule."""
-    return Capsule(a=to_point(data.a), b=to_point(data.b), radius_m=float(data.radius_m))
-
-
-def capsule_from_msg(msg: Capsule) -> CapsuleData:
-    """Capsule -> CapsuleData."""
-    return CapsuleData(a=from_point(msg.a), b=from_point(msg.b), radius_m=float(msg.radius_m))
+def capsule_from_msg(msg: Capsule) -> CapsuleKeepOut:
+    """Capsule -> CapsuleKeepOut (ValueError on non-finite ends or a bad radius)."""
+    return CapsuleKeepOut(a=from_point(msg.a), b=from_point(msg.b),
+                          radius_m=float(msg.radius_m))
 
 
 def capsules_to_arrays(capsules: Sequence) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Capsule msgs or CapsuleData -> (A (N,3), B (N,3), radius (N,))."""
+    """Capsule msgs or CapsuleKeepOuts -> (A (N,3), B (N,3), radius (N,))."""
     n = len(capsules)
     a, b, r = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros(n)
     for i, c in enumerate(capsules):
@@ -427,80 +379,9 @@ def impulses_from_msgs(msgs: Sequence[Impulse]) -> tuple[np.ndarray, np.ndarray]
     return t, d
 
 
-@dataclass
-class TrajectoryData:
-    """Trajectory.msg as numpy. States (6,) / (K,6) in m, m/s LVLH; times s sim time."""
-
-    robot_id: int
-    t_start_s: float
-    t_end_s: float
-    start_state: np.ndarray
-    goal_state: np.ndarray
-    impulse_times_s: np.ndarray              # (N,)
-    impulse_dv: np.ndarray                   # (N,3) m/s LVLH
-    sample_times_s: np.ndarray               # (K,)
-    sample_states: np.ndarray                # (K,6)
-    task_index: int = -1
-    flight_time_s: float = float("nan")      # s; NaN -> t_end_s - t_start_s
-    delta_v_mps: float = float("nan")        # m/s; NaN -> sum ||dv||_1 of impulse_dv
-    delta_v_max_used_mps: float = float("nan")  # m/s; NaN -> max ||dv||_2
-    cost_j: float = float("nan")             # eq. 15; NaN -> delta_v + k * T
-    k_weight: float = 0.0                    # (m/s)/s
-    min_clearance_m: float = float("inf")
-    feasible: bool = False
-    delta_v_ok: bool = False
-    collision_free: bool = False
-    plume_free: bool = False
-
-    def __post_init__(self):
-        self.start_state = np.array(self.start_state, dtype=np.float64).reshape(6)
-        self.goal_state = np.array(self.goal_state, dtype=np.float64).reshape(6)
-        self.impulse_times_s = np.array(self.impulse_times_s, dtype=np.float64).reshape(-1)
-        self.impulse_dv = _rows(self.impulse_dv, 3, "impulse_dv", finite=False)
-        self.sample_times_s = np.array(self.sample_times_s, dtype=np.float64).reshape(-1)
-        self.sample_states = _rows(self.sample_states, 6, "sample_states", finite=False)
-        if len(self.impulse_times_s) != len(self.impulse_dv):
-            raise ValueError("trajectory: impulse_times_s and impulse_dv differ in length")
-        if len(self.sample_times_s) != len(self.sample_states):
-            raise ValueError("trajectory: sample_times_s and sample_states differ in length")
-        if math.isnan(self.flight_time_s):
-            self.flight_time_s = float(self.t_end_s - self.t_start_s)
-        if math.isnan(self.delta_v_mps):
-            self.delta_v_mps = float(np.abs(self.impulse_dv).sum())
-        if math.isnan(self.delta_v_max_used_mps):
-            self.delta_v_max_used_mps = float(np.linalg.norm(self.impulse_dv, axis=1).max()
-                                              if len(self.impulse_dv) else 0.0)
-        if math.isnan(self.cost_j):
-            self.cost_j = float(self.delta_v_mps + self.k_weight * self.flight_time_s)
-
-    def state_at(self, t) -> np.ndarray:
-        """State(s) at sim time(s) ``t`` by linear interpolation of the samples (the KeepOut
-        convention); before the first / after the last sample the end state holds.
-        Shape ``np.shape(t) + (6,)``. Exact propagation is the simulator's job."""
-        t = np.asarray(t, dtype=np.float64)
-        if len(self.sample_times_s) == 0:
-            ends = np.where((t >= self.t_end_s)[..., None], self.goal_state, self.start_state)
-            return ends
-        return np.stack([np.interp(t, self.sample_times_s, self.sample_states[:, k])
-                         for k in range(6)], axis=-1)
-
-    def position_at(self, t) -> np.ndarray:
-        """Position(s) (m, LVLH) at sim time(s) ``t``: ``state_at(t)[..., :3]``."""
-        return self.state_at(t)[..., :3]
-
-    def to_keep_out(self, radius_m: float, label: str | None = None) -> KeepOutData:
-        """The moving keep-out this trajectory is for other robots' planners."""
-        if len(self.sample_times_s) == 0:
-            centers = np.stack([self.start_state[:3], self.goal_state[:3]])
-            times = np.array([self.t_start_s, self.t_end_s])
-        else:
-            centers, times = self.sample_states[:, :3], self.sample_times_s
-        return KeepOutData(label=label or f"robot_{self.robot_id}", radius_m=radius_m,
-                           centers=centers, times_s=times)
-
-
-def trajectory_msg(data: TrajectoryData, t_stamp_s: float | None = None) -> Trajectory:
-    """TrajectoryData -> Trajectory. Header stamp = ``t_stamp_s`` (default t_start_s)."""
+def trajectory_msg(data: CoreTrajectory, t_stamp_s: float | None = None) -> Trajectory:
+    """The core's :class:`~truss_assembly.core.trajectory.Trajectory` -> Trajectory.msg.
+    Header stamp = ``t_stamp_s`` (default t_start_s)."""
     stamp = data.t_start_s if t_stamp_s is None else t_stamp_s
     return Trajectory(
         header=make_header(max(float(stamp), 0.0)), robot_id=int(data.robot_id),
@@ -518,13 +399,14 @@ def trajectory_msg(data: TrajectoryData, t_stamp_s: float | None = None) -> Traj
         collision_free=bool(data.collision_free), plume_free=bool(data.plume_free))
 
 
-def trajectory_from_msg(msg: Trajectory) -> TrajectoryData:
-    """Trajectory -> TrajectoryData (ValueError if sample_states is not 6 per sample)."""
+def trajectory_from_msg(msg: Trajectory) -> CoreTrajectory:
+    """Trajectory.msg -> the core's Trajectory (ValueError if sample_states is not 6 per
+    sample)."""
     times, dvs = impulses_from_msgs(msg.impulses)
     st = np.array(msg.sample_states, dtype=np.float64)
     if st.size % 6:
         raise ValueError(f"trajectory: sample_states has {st.size} values, not 6 per sample")
-    return TrajectoryData(
+    return CoreTrajectory(
         robot_id=int(msg.robot_id), task_index=int(msg.task_index),
         t_start_s=float(msg.t_start_s), t_end_s=float(msg.t_end_s),
         start_state=np.array(msg.start_state), goal_state=np.array(msg.goal_state),
@@ -538,7 +420,7 @@ def trajectory_from_msg(msg: Trajectory) -> TrajectoryData:
         collision_free=bool(msg.collision_free), plume_free=bool(msg.plume_free))
 
 
-def path_msg(data: TrajectoryData) -> Path:
+def path_msg(data: CoreTrajectory) -> Path:
     """nav_msgs/Path (frame ``lvlh``) with one pose per sample, stamped at its sample time."""
     path = Path(header=make_header(max(data.t_start_s, 0.0)))
     for t, s in zip(data.sample_times_s, data.sample_states):
@@ -561,8 +443,8 @@ class PlanRequestData:
     start_time_s: float                      # s since target periapsis
     max_flight_time_s: float = 0.0
     delta_v_max_mps: float = 0.0
-    keep_outs: list[KeepOutData] = field(default_factory=list)
-    struts: list[CapsuleData] = field(default_factory=list)
+    keep_outs: list[SphereKeepOut] = field(default_factory=list)
+    struts: list[CapsuleKeepOut] = field(default_factory=list)
     time_budget_s: float = 0.0
     seed: int = 0
 
@@ -575,9 +457,9 @@ def plan_request(data: PlanRequestData) -> PlanTrajectory.Request:
         goal_state=np.array(data.goal_state, dtype=np.float64).reshape(6),
         start_time_s=float(data.start_time_s), max_flight_time_s=float(data.max_flight_time_s),
         delta_v_max_mps=float(data.delta_v_max_mps),
-        keep_outs=[keep_out_msg(k) if isinstance(k, KeepOutData) else k
+        keep_outs=[keep_out_msg(k) if isinstance(k, SphereKeepOut) else k
                    for k in data.keep_outs],
-        struts=[capsule_msg(c) if isinstance(c, CapsuleData) else c for c in data.struts],
+        struts=[capsule_msg(c) if isinstance(c, CapsuleKeepOut) else c for c in data.struts],
         time_budget_s=float(data.time_budget_s), seed=int(data.seed))
 
 
@@ -685,11 +567,11 @@ class TrussData:
         return self.strut_sites[self._strut_row[int(strut_id)]].copy()
 
     def capsules(self, strut_ids: Iterable[int],
-                 radius_m: float | None = None) -> list[CapsuleData]:
+                 radius_m: float | None = None) -> list[CapsuleKeepOut]:
         """Capsule keep-outs of the given (installed) struts."""
         r = self.strut_radius_m if radius_m is None else float(radius_m)
         a, b = self.strut_endpoints(strut_ids)
-        return [CapsuleData(a=ai, b=bi, radius_m=r) for ai, bi in zip(a, b)]
+        return [CapsuleKeepOut(a=ai, b=bi, radius_m=r) for ai, bi in zip(a, b)]
 
 
 def truss_msg(data: TrussData) -> Truss:
@@ -727,22 +609,6 @@ def truss_from_msg(msg: Truss) -> TrussData:
 
 # --------------------------------------------------------------------------- sequence
 @dataclass
-class TaskData:
-    """One strut installation (AssemblyTask.msg). ``site`` (3,) m LVLH; times in s from
-    the sequence start (the sequencer's time model)."""
-
-    index: int
-    strut_id: int
-    sve_id: str
-    robot_id: int
-    direction: int                           # +1 clockwise, -1 counter-clockwise
-    site: np.ndarray
-    planned_start_s: float = 0.0
-    planned_transfer_s: float = 0.0
-    planned_duration_s: float = 0.0
-
-
-@dataclass
 class SequenceData:
     """MissionSequence.msg as Python data; ``tasks`` in execution order."""
 
@@ -751,7 +617,7 @@ class SequenceData:
     solver: str
     seed: int
     sve_order: list[str]
-    tasks: list[TaskData]
+    tasks: list[Task]
     robot_ids: list[int]
     assembled_strut_ids: list[int] = field(default_factory=list)
     assembly_time_s: float = 0.0
@@ -763,8 +629,9 @@ class SequenceData:
     stamp_s: float = 0.0
 
 
-def task_msg(t: TaskData) -> AssemblyTask:
-    """TaskData -> AssemblyTask."""
+def task_msg(t: Task) -> AssemblyTask:
+    """The core's :class:`~truss_assembly.core.tasks.Task` -> AssemblyTask (its planned
+    transfer start and strut capsule stay out: the message has no field for them)."""
     if int(t.direction) not in (AssemblyTask.DIRECTION_CLOCKWISE,
                                 AssemblyTask.DIRECTION_COUNTER_CLOCKWISE):
         raise ValueError(f"task {t.index}: direction must be +1 or -1, got {t.direction}")
@@ -772,16 +639,16 @@ def task_msg(t: TaskData) -> AssemblyTask:
                         robot_id=int(t.robot_id), direction=int(t.direction),
                         site=to_point(t.site), planned_start_s=float(t.planned_start_s),
                         planned_transfer_s=float(t.planned_transfer_s),
-                        planned_duration_s=float(t.planned_duration_s))
+                        planned_duration_s=float(t.install_s))
 
 
-def task_from_msg(m: AssemblyTask) -> TaskData:
-    """AssemblyTask -> TaskData."""
-    return TaskData(index=int(m.index), strut_id=int(m.strut_id), sve_id=m.sve_id,
-                    robot_id=int(m.robot_id), direction=int(m.direction),
-                    site=from_point(m.site), planned_start_s=float(m.planned_start_s),
-                    planned_transfer_s=float(m.planned_transfer_s),
-                    planned_duration_s=float(m.planned_duration_s))
+def task_from_msg(m: AssemblyTask) -> Task:
+    """AssemblyTask -> the core's Task (site in LVLH, as the sequencer sent it)."""
+    return Task(index=int(m.index), strut_id=int(m.strut_id), robot_id=int(m.robot_id),
+                site=from_point(m.site), install_s=float(m.planned_duration_s),
+                sve_id=m.sve_id, direction=int(m.direction),
+                planned_start_s=float(m.planned_start_s),
+                planned_transfer_s=float(m.planned_transfer_s))
 
 
 def sequence_msg(data: SequenceData) -> MissionSequence:
@@ -881,54 +748,15 @@ def truss_data_from_core(truss, origin_m=(0.0, 0.0, 0.0), crew: dict | None = No
 
 def keep_outs_to_core(keep_outs: Sequence = (), struts: Sequence = (),
                       plume_sample_spacing: float = 0.25):
-    """KeepOut msgs / KeepOutData and Capsule msgs / CapsuleData ->
+    """KeepOut msgs (or SphereKeepOuts) and Capsule msgs (or CapsuleKeepOuts) ->
     :class:`truss_assembly.core.geometry.KeepOuts` (static spheres, moving spheres with
     linear interpolation, capsules), all in m, LVLH, s sim time."""
-    from truss_assembly.core.geometry import KeepOuts, MovingSphere
+    from truss_assembly.core.geometry import KeepOuts
 
-    spheres, moving = [], []
-    for k in keep_outs:
-        d = k if isinstance(k, KeepOutData) else keep_out_from_msg(k)
-        if d.is_static:
-            spheres.append((d.centers[0], d.radius_m))
-        else:
-            moving.append(MovingSphere(times=d.times_s, centers=d.centers, radius=d.radius_m,
-                                       label=d.label))
-    a, b, r = capsules_to_arrays(list(struts))
-    return KeepOuts.build(spheres=spheres, capsules=list(zip(a, b, r)), moving=moving,
+    spheres = [k if isinstance(k, SphereKeepOut) else keep_out_from_msg(k) for k in keep_outs]
+    capsules = [c if isinstance(c, CapsuleKeepOut) else capsule_from_msg(c) for c in struts]
+    return KeepOuts.build(spheres=spheres, capsules=capsules,
                           plume_sample_spacing=plume_sample_spacing)
-
-
-def trajectory_data_from_plan(result, robot_id: int, task_index: int = -1) -> TrajectoryData:
-    """A :class:`truss_assembly.core.planning.PlanResult` -> :class:`TrajectoryData`.
-
-    ``t_start_s`` = the plan's t0, ``t_end_s`` = t0 + flight time (t0 when no plan was
-    found, with empty impulse/sample arrays); flags and costs are the core's. NaN costs of
-    a failed plan are sent as 0 (``min_clearance_m`` NaN as +inf: nothing was checked).
-    """
-    ok = bool(result.success)
-    t0 = float(result.t0) if math.isfinite(result.t0) else 0.0
-    flight = float(result.flight_time_s) if ok and math.isfinite(result.flight_time_s) else 0.0
-
-    def num(x, fallback=0.0):
-        x = float(x)
-        return x if math.isfinite(x) else fallback
-
-    start = np.array(result.start, dtype=np.float64).reshape(-1)
-    goal = np.array(result.goal, dtype=np.float64).reshape(-1)
-    return TrajectoryData(
-        robot_id=int(robot_id), task_index=int(task_index), t_start_s=t0, t_end_s=t0 + flight,
-        start_state=start if start.shape == (6,) else np.zeros(6),
-        goal_state=goal if goal.shape == (6,) else np.zeros(6),
-        impulse_times_s=np.asarray(result.impulse_times, dtype=np.float64),
-        impulse_dv=np.asarray(result.impulse_dvs, dtype=np.float64).reshape(-1, 3),
-        sample_times_s=np.asarray(result.sample_times, dtype=np.float64),
-        sample_states=np.asarray(result.sample_states, dtype=np.float64).reshape(-1, 6),
-        flight_time_s=flight, delta_v_mps=num(result.delta_v),
-        delta_v_max_used_mps=num(result.delta_v_max_used), cost_j=num(result.cost_j),
-        k_weight=num(result.k_weight), min_clearance_m=num(result.min_clearance_m, math.inf),
-        feasible=bool(result.feasible), delta_v_ok=bool(result.delta_v_ok),
-        collision_free=bool(result.collision_free), plume_free=bool(result.plume_free))
 
 
 def sequence_data_from_core(result, sequence_id: int, truss_name: str, robot_ids,
@@ -939,19 +767,11 @@ def sequence_data_from_core(result, sequence_id: int, truss_name: str, robot_ids
     Task sites move from the structure frame to LVLH by ``origin_m`` (m); task times stay
     in s from the sequence start (the core's time model: ``planned_start_s`` = install
     start, ``planned_transfer_s`` = transfer duration, ``planned_duration_s`` = install
-    time). ``seed`` None is sent as 0. Task ``index`` = ``len(assembled_strut_ids)`` +
-    position in ``result.tasks``.
+    time). ``seed`` None is sent as 0. Task indices are the sequencer's (a sequence
+    planned with assembled struts starts at their count).
     """
     off = _vec(origin_m, 3, "cell.truss_origin_m")
-    # indices count the mission's execution order: a replanned sequence's first task comes
-    # after its assembled struts (task indices then never repeat across a replan)
-    first = len(assembled_strut_ids)
-    tasks = [TaskData(index=first + i, strut_id=int(t.strut), sve_id=str(t.sve),
-                      robot_id=int(t.robot),
-                      direction=int(t.direction), site=np.asarray(t.site, dtype=float) + off,
-                      planned_start_s=float(t.start_s), planned_transfer_s=float(t.transfer_s),
-                      planned_duration_s=float(t.duration_s))
-             for i, t in enumerate(result.tasks)]
+    tasks = [t.placed(off) for t in result.tasks]
     return SequenceData(
         sequence_id=int(sequence_id), truss_name=str(truss_name), solver=str(result.solver),
         seed=int(result.seed or 0), sve_order=[str(s) for s in result.sve_order], tasks=tasks,

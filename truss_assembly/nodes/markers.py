@@ -33,6 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from truss_assembly.core.spec import DEFAULT_ROBOT, RobotSpec
+
 FRAME_ID = "lvlh"
 TOPIC = "/visualization/markers"
 
@@ -52,9 +54,9 @@ class MarkerOptions:
     is 0 (m). ``cone_segments``: facets of a cone.
     """
 
-    robot_radius_m: float = 0.5
-    plume_half_angle_rad: float = math.radians(15.0)
-    plume_length_m: float = 4.0
+    robot_radius_m: float = DEFAULT_ROBOT.radius_m
+    plume_half_angle_rad: float = DEFAULT_ROBOT.plume_half_angle_rad
+    plume_length_m: float = DEFAULT_ROBOT.plume_length_m
     plume_show_s: float = 5.0
     min_strut_width_m: float = 0.05
     cone_segments: int = 16
@@ -88,14 +90,16 @@ def robot_colour(robot_id: int):
 
 def keep_out_center(keep_out, t_s: float) -> np.ndarray:
     """Centre (m, LVLH) of a ``KeepOut`` at sim time ``t_s``: static -> its centre; moving ->
-    linear interpolation of its samples, end centres held outside."""
-    centers = np.array([[c.x, c.y, c.z] for c in keep_out.centers], dtype=float)
-    times = np.asarray(keep_out.times_s, dtype=float)
-    if len(centers) == 0:
-        return np.zeros(3)
-    if len(times) < 2 or len(times) != len(centers):
-        return centers[0]
-    return np.array([np.interp(t_s, times, centers[:, k]) for k in range(3)])
+    linear interpolation of its samples, end centres held outside (the core's
+    :class:`~truss_assembly.core.geometry.SphereKeepOut`; a malformed message shows at its
+    first centre)."""
+    from truss_assembly.nodes.conversions import keep_out_from_msg
+
+    try:
+        return keep_out_from_msg(keep_out).centers_at(float(t_s))
+    except ValueError:
+        centers = [[c.x, c.y, c.z] for c in keep_out.centers]
+        return np.array(centers[0] if centers else [0.0, 0.0, 0.0], dtype=float)
 
 
 def trajectory_positions(traj) -> tuple[np.ndarray, np.ndarray]:
@@ -275,12 +279,11 @@ if _CellNode is not None:
             )
             from visualization_msgs.msg import MarkerArray
 
-            from truss_assembly.core.coordination import sphere_keep_outs
             from truss_assembly.core.errors import UserError
+            from truss_assembly.core.geometry import sphere_keep_outs
             from truss_assembly.nodes.base import (
                 LatestMessage,
                 at_least,
-                in_range,
                 non_negative,
                 positive,
             )
@@ -290,19 +293,12 @@ if _CellNode is not None:
                            read_only=True)
             rate = self.param("markers.rate_hz", 5.0, "Hz of wall time", positive,
                               read_only=True)
-            d = MarkerOptions()
+            robot = self.declare_spec(RobotSpec)
             self.options = MarkerOptions(
-                robot_radius_m=self.param("robots.radius_m", d.robot_radius_m,
-                                          "m, robot body radius", non_negative,
-                                          read_only=True),
-                plume_half_angle_rad=self.param("robots.plume_half_angle_rad",
-                                                d.plume_half_angle_rad,
-                                                "rad, plume cone half-angle",
-                                                in_range(1e-6, math.pi / 2), read_only=True),
-                plume_length_m=self.param("robots.plume_length_m", d.plume_length_m,
-                                          "m, plume cone slant length", non_negative,
-                                          read_only=True),
-                plume_show_s=self.param("markers.plume_show_s", d.plume_show_s,
+                robot_radius_m=robot.radius_m,
+                plume_half_angle_rad=robot.plume_half_angle_rad,
+                plume_length_m=robot.plume_length_m,
+                plume_show_s=self.param("markers.plume_show_s", MarkerOptions.plume_show_s,
                                         "s a burn's cone stays visible", non_negative,
                                         read_only=True))
             centers = self.param("keep_outs.centers_m", [0.0], "m LVLH, static spheres, "

@@ -51,20 +51,24 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.parameter import Parameter
 from truss_assembly_interfaces.srv import PlanTrajectory
 
-from truss_assembly.core.dynamics import MU_EARTH
+from truss_assembly.core.cell_config import (
+    check_no_shared_planner_params,
+    padded_planner_options,
+    uncertainty_pad,
+)
 from truss_assembly.core.errors import UserError
 from truss_assembly.core.planning import (
     CELL_PARAMETERS,
     REASONS,
     Planner,
     PlannerOptions,
-    check_no_shared_planner_params,
 )
+from truss_assembly.core.spec import OrbitSpec, RobotSpec
+from truss_assembly.core.trajectory import Trajectory
 from truss_assembly.nodes import conversions as cv
 from truss_assembly.nodes.base import (
     CellNode,
     at_least,
-    in_range,
     non_negative,
     positive,
     run_node,
@@ -102,23 +106,15 @@ class PlannerNode(CellNode):
             raise UserError("ros parameter", "robot_id",
                             f"robot_id {self.robot_id} in namespace {ns}; expected "
                             f"{cv.robot_ns(self.robot_id)}")
+        # the orbit and the robots' body, cone and Delta-V limit: the cell's specs (/**)
+        self.declare_spec(OrbitSpec)
+        self.declare_spec(RobotSpec)
+        self.uncertainty_pad_m = uncertainty_pad(self.cell_config)
         defaults = PlannerOptions()
-        self.param(_SHARED_FIELDS["orbit_a_m"], defaults.orbit_a_m, "m, target orbit",
-                   positive, read_only=True)
-        self.param(_SHARED_FIELDS["orbit_e"], defaults.orbit_e, "target orbit",
-                   in_range(0.0, 0.99), read_only=True)
-        self.param(_SHARED_FIELDS["orbit_mu"], float(MU_EARTH), "m^3/s^2", positive,
-                   read_only=True)
-        self.param(_SHARED_FIELDS["robot_radius_m"], defaults.robot_radius_m,
-                   "m, robot body radius", non_negative, read_only=True)
-        self.param(_SHARED_FIELDS["safety_margin_m"], defaults.safety_margin_m,
-                   "m, extra keep-out margin of the planners", non_negative, read_only=True)
-        self.param(_SHARED_FIELDS["plume_half_angle_rad"], defaults.plume_half_angle_rad,
-                   "rad, eq. 14 plume cone half-angle", in_range(1e-6, math.pi / 2),
-                   read_only=True)
-        self.param(_SHARED_FIELDS["plume_length_m"], defaults.plume_length_m,
-                   "m, eq. 14 plume cone slant length", non_negative, read_only=True)
         check_no_shared_planner_params(self._file_params, str(self.config_path))
+        # (a ROS override of such a field would be ignored silently: refuse it as well)
+        check_no_shared_planner_params(getattr(self, "_parameter_overrides", {}),
+                                       "ros parameter")
         self._option_names = [f.name for f in dataclasses.fields(PlannerOptions)
                               if f.name not in _SHARED_FIELDS]
         for name in self._option_names:
@@ -154,7 +150,8 @@ class PlannerNode(CellNode):
             return changes[pname] if pname in changes else self.p(pname)
         kw = {f: value(p) for f, p in _SHARED_FIELDS.items()}
         kw.update({n: value(_P + n) for n in self._option_names})
-        return PlannerOptions(**kw)
+        # dispersions on: body and exhaust kept the uncertainty pad farther
+        return padded_planner_options(PlannerOptions(**kw), self.uncertainty_pad_m)
 
     def validate_parameters(self, params: list[Parameter]) -> str | None:
         changes = {p.name: p.value for p in params
@@ -205,7 +202,7 @@ class PlannerNode(CellNode):
         res.success = bool(result.success)
         res.reason = "" if result.success else \
             f"{result.reason}: {result.detail or REASONS.get(result.reason, result.reason)}"
-        res.trajectory = cv.trajectory_msg(cv.trajectory_data_from_plan(result, self.robot_id))
+        res.trajectory = cv.trajectory_msg(Trajectory.from_plan(result, self.robot_id))
         lb = float(result.lower_bound_delta_v)
         res.lower_bound_delta_v_mps = lb if math.isfinite(lb) else 0.0
         res.feasible_count = int(result.feasible_count)
@@ -216,7 +213,7 @@ class PlannerNode(CellNode):
         res.reason = reason
         t0 = float(req.start_time_s)
         t0 = t0 if math.isfinite(t0) and 0 <= t0 <= self.p("request.max_start_time_s") else 0.0
-        res.trajectory = cv.trajectory_msg(cv.TrajectoryData(
+        res.trajectory = cv.trajectory_msg(Trajectory(
             robot_id=self.robot_id, t_start_s=t0, t_end_s=t0,
             start_state=np.array(req.start_state, dtype=np.float64),
             goal_state=np.array(req.goal_state, dtype=np.float64),

@@ -75,23 +75,21 @@ from truss_assembly.core.sequencing import (
     SequencerOptions,
     TimeModel,
 )
+from truss_assembly.core.spec import RobotSpec
 from truss_assembly.core.truss import SVE_TYPES, load_truss
 from truss_assembly.nodes import conversions as cv
 from truss_assembly.nodes.base import (
     CellNode,
     LatestMessage,
     at_least,
-    in_range,
-    non_negative,
     one_of,
     positive,
     run_node,
     vector,
 )
 
-#: AccessOptions fields set from the robots' shared parameters (/**), not ``access.*``
-_ACCESS_SHARED = {"plume_length_m": "robots.plume_length_m",
-                  "plume_half_angle_rad": "robots.plume_half_angle_rad"}
+#: AccessOptions fields set from the robots' shared spec (/**), not ``access.*``
+_ACCESS_SHARED = ("plume_length_m", "plume_half_angle_rad")
 _CREW_DEFAULTS = {"tetrahedron": 2, "pyramid": 3, "octahedron": 4}
 
 
@@ -146,12 +144,8 @@ class SequencerNode(CellNode):
                               if f.name not in _ACCESS_SHARED]
         for name in self._access_names:
             self.param(f"access.{name}", getattr(acc, name), f"AccessOptions.{name} (SI)")
-        self.param(_ACCESS_SHARED["plume_length_m"], 8.0, "m, eq. 14 exhaust cone slant "
-                   "length (access sites: plume-free ways in and out)", non_negative,
-                   read_only=True)
-        self.param(_ACCESS_SHARED["plume_half_angle_rad"], acc.plume_half_angle_rad,
-                   "rad, eq. 14 exhaust cone half-angle", in_range(1e-6, math.pi / 2),
-                   read_only=True)
+        # (access sites: plume-free ways in and out with the robots' cone)
+        self.robot = self.declare_spec(RobotSpec)
         if (self.p("sequencer.sites") == "access"
                 and self.p("sequencer.transfer_costs") == "planner"):
             raise UserError(str(self.config_path), "sequencer.sites",
@@ -323,7 +317,8 @@ class SequencerNode(CellNode):
         changes = changes or {}
         return AccessOptions(**{n: changes.get(f"access.{n}", self.p(f"access.{n}"))
                                 for n in self._access_names},
-                             **{n: self.p(pn) for n, pn in _ACCESS_SHARED.items()})
+                             plume_length_m=self.robot.plume_length_m,
+                             plume_half_angle_rad=self.robot.plume_half_angle_rad)
 
     def _publish_sites(self, result) -> None:
         """Access sites: the struts of ``result`` get its tasks' sites (m, structure frame
@@ -331,7 +326,7 @@ class SequencerNode(CellNode):
         simulator's site check and the markers use the points the tasks name."""
         sites = np.array(self.truss_data.strut_sites, dtype=np.float64)
         for t in result.tasks:
-            sites[self.truss_data.strut_row(t.strut)] = np.asarray(t.site) + self.origin
+            sites[self.truss_data.strut_row(t.strut_id)] = np.asarray(t.site) + self.origin
         self.truss_data = dataclasses.replace(self.truss_data, strut_sites=sites,
                                               stamp_s=self._now())
         self.pub_truss.publish(cv.truss_msg(self.truss_data))

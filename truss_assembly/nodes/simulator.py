@@ -11,15 +11,29 @@ publishes:
 
 * ``/clock`` (rosgraph_msgs/Clock) -- the new sim time;
 * ``/robot_<i>/odom`` (nav_msgs/Odometry, frame ``lvlh``, child ``robot_<i>``) and
-  ``/robot_<i>/state`` (RobotState) -- each robot's state at the tick, and also at the exact
-  time of each of its events (departure, each impulse -- the state right after the burn --,
-  arrival, installation start and end), so a bag holds every discontinuity with its stamp;
+  ``/robot_<i>/state`` (RobotState) -- each robot's true state at the tick, and also at the
+  exact time of each of its events (departure, each impulse -- the state right after the
+  burn --, arrival, installation start and end), so a bag holds every discontinuity with
+  its stamp; ``delta_v_spent_mps`` counts every executed burn, whatever its purpose;
+* ``/robot_<i>/odom_estimate`` (nav_msgs/Odometry, same frames and times) -- the robot's
+  navigation estimate of that state (truth + its navigation filter's error with
+  ``dispersions.enabled`` -- the estimate its GNC flies on --, the error's variances on
+  the covariance diagonals; = the truth otherwise);
+* ``/robot_<i>/burns`` (Burn) -- every executed burn with its purpose (``planned``,
+  ``correction``, ``station_keeping``, ``stop``), executed and commanded delta-v;
+* ``/robot_<i>/off_plan`` (OffPlan) -- the robot cannot carry on as committed, ``kind``:
+  ``off_plan`` (its guidance found it off its committed trajectory, a correction would
+  break delta_v_max, or none is compliant with the scene: a coordinator may plan anew),
+  ``off_station`` (station keeping found no compliant arc), ``install_refused`` (an
+  installation could not start within ``sim.install_wait_s``: not installed, the strut is
+  free to be commanded again), ``install_interrupted`` (the robot left the site tolerance
+  while installing);
 * ``/simulator/installed`` (AssemblyStatus, latched) -- ground truth of installations:
   published at every installation start (``active_*`` set) and end (strut appended to
   ``assembled_strut_ids``, in installation order), with ``struts_total`` from
   ``/truss/model``, ``min_separation_m`` (smallest distance between robots over every
   published state so far), ``min_obstacle_clearance_m`` (smallest robot-centre distance to
-  an installed strut's capsule surface; static obstacles are not known here),
+  an installed strut's capsule surface; the static keep-outs are the run checks' part),
   ``total_delta_v_mps``; ``phase`` "idle" (nothing installed yet), "executing", "done"
   (every strut of the truss installed).
 
@@ -42,8 +56,21 @@ depots (``robots.depot_positions_m``, 3 numbers per robot) in mode IDLE.
 Parameters (dotted names as in ``config/cell.yaml``): ``cell.num_robots``,
 ``robots.depot_positions_m``, ``orbit.semi_major_axis_m``, ``orbit.eccentricity``,
 ``orbit.mu_m3ps2``, ``sim.rate`` (sim s per wall s; settable at run time), ``sim.tick_s``,
-``sim.start_time_s``, ``sim.propagator`` ("stm" or "nonlinear"), ``sim.paused`` (settable),
-``sim.site_tolerance_m`` (settable; 0 disables the site check), ``sim.state_file``.
+``sim.start_time_s``, ``sim.propagator`` ("stm", "nonlinear" or "basilisk"), ``sim.j2`` and
+``sim.drag`` (basilisk), ``sim.holds`` ("auto": ideal with stm, station keeping otherwise;
+"ideal"; "station_keeping"), ``sim.basilisk.*`` (BasiliskOptions), ``sim.paused``
+(settable), ``sim.site_tolerance_m`` (settable; 0 disables the site check; with station
+keeping an installation also starts and continues only this close to its site),
+``sim.install_wait_s`` (an installation due while the robot is off its site waits this
+long at most), ``sim.state_file``; ``dispersions.*`` (DispersionOptions, in ``/**``: every
+node reads the same values), ``guidance.*`` (GuidanceOptions) and ``station_keeping.*``
+(StationKeepingOptions) -- their ``delta_v_max_mps`` is the shared
+``robots.delta_v_max_mps`` --, ``robots.*`` (RobotSpec: body radius, exhaust cone) and
+``keep_outs.*`` (static spheres). docs/execution.md describes the models.
+
+The robots' own burns (corrections, station keeping) keep clear of the scene the
+simulator knows (:class:`~truss_assembly.core.scene.Scene`): the static keep-outs, the
+installed struts (their capsules from ``/truss/model``), the other robots.
 
 Persistence (crash recovery, README ``## Reliability``). With ``sim.state_file`` set (``truss-cell
 run`` sets ``OUT/simulator_state.pkl``) the node writes its whole state atomically (tmp +
@@ -65,6 +92,7 @@ was lost in a crash.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import pickle
@@ -75,12 +103,19 @@ import numpy as np
 from nav_msgs.msg import Odometry
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rosgraph_msgs.msg import Clock
-from truss_assembly_interfaces.msg import AssemblyStatus, RobotState, Truss
+from truss_assembly_interfaces.msg import AssemblyStatus, Burn, OffPlan, RobotState, Truss
 from truss_assembly_interfaces.srv import CommandRobot
 
+from truss_assembly.core.dispersions import DispersionOptions
 from truss_assembly.core.dynamics import MU_EARTH, Orbit
 from truss_assembly.core.errors import UserError
+from truss_assembly.core.guidance import GuidanceOptions
+from truss_assembly.core.propagators import PROPAGATORS
+from truss_assembly.core.propagators.basilisk import BasiliskOptions
+from truss_assembly.core.scene import Scene
 from truss_assembly.core.simulation import Mode, Simulation, SimulationOptions
+from truss_assembly.core.spec import RobotSpec
+from truss_assembly.core.station_keeping import StationKeepingOptions
 from truss_assembly.nodes import conversions as cv
 from truss_assembly.nodes.base import (
     CellNode,
@@ -93,7 +128,8 @@ from truss_assembly.nodes.base import (
     vector,
 )
 
-_INSTALL_KINDS = ("install_started", "install_done")
+# simulation events published on /robot_<i>/off_plan (OffPlan.kind: the event's kind)
+_OFF_PLAN_KINDS = ("off_plan", "off_station", "install_refused", "install_interrupted")
 
 
 class SimulatorNode(CellNode):
@@ -115,11 +151,26 @@ class SimulatorNode(CellNode):
                           read_only=True)
         t0 = self.param("sim.start_time_s", 0.0, "s since target periapsis at start",
                         non_negative, read_only=True)
-        prop = self.param("sim.propagator", "stm", "stm or nonlinear",
-                          one_of("stm", "nonlinear"), read_only=True)
+        prop = self.param("sim.propagator", "stm", "stm, nonlinear or basilisk",
+                          one_of(*PROPAGATORS), read_only=True)
+        j2 = self.param("sim.j2", False, "basilisk: Earth's J2", read_only=True)
+        drag = self.param("sim.drag", False, "basilisk: differential drag", read_only=True)
+        holds = self.param("sim.holds", "auto", "ideal, station_keeping or auto (ideal with "
+                           "stm, station keeping otherwise)",
+                           one_of("auto", "ideal", "station_keeping"), read_only=True)
+        robot = self.declare_spec(RobotSpec)
+        shared = {"delta_v_max_mps": robot.delta_v_max_mps}     # robots.delta_v_max_mps
+        basilisk = self._options("sim.basilisk", BasiliskOptions)
+        dispersions = self._options("dispersions", DispersionOptions)
+        guidance = self._options("guidance", GuidanceOptions, shared)
+        station_keeping = self._options("station_keeping", StationKeepingOptions, shared)
         self.param("sim.paused", False, "true: sim time stands still")
         self.param("sim.site_tolerance_m", 0.5, "m, install site tolerance (0: off)",
                    non_negative)
+        install_wait = self.param("sim.install_wait_s", 60.0, "s an installation due while "
+                                  "the robot is off its site may wait for it (0: refused "
+                                  "at once)", non_negative, read_only=True)
+        self.static_keep_outs = self.declare_keep_outs()
         state_file = self.param("sim.state_file", "", "state file written on every tick and "
                                 "command, restored at start when it exists ('' = none)",
                                 read_only=True)
@@ -137,7 +188,17 @@ class SimulatorNode(CellNode):
             raise UserError(str(self.config_path), "robots.depot_positions_m",
                             f"{len(pos)} depots for cell.num_robots = {n}")
         self.tick_s = float(tick)
-        self.sim = Simulation(Orbit(a, e, mu), SimulationOptions(propagator=prop), t0=t0)
+        try:
+            options = SimulationOptions(
+                propagator=prop, j2=j2, drag=drag, basilisk=basilisk, holds=holds,
+                station_keeping=station_keeping, guidance=guidance, dispersions=dispersions,
+                site_tolerance_m=float(self.p("sim.site_tolerance_m")),
+                install_wait_s=float(install_wait))
+        except ValueError as exc:
+            raise UserError(str(self.config_path), "sim", str(exc)) from None
+        self.dispersions = dispersions
+        scene = Scene(robot, [(k.centers[0], k.radius_m) for k in self.static_keep_outs])
+        self.sim = Simulation(Orbit(a, e, mu), options, t0=t0, scene=scene)
         for i in range(n):
             self.sim.add_robot(i + 1, np.r_[pos[i], 0.0, 0.0, 0.0], mode=Mode.IDLE)
         self.robot_ids = self.sim.robot_ids
@@ -161,6 +222,16 @@ class SimulatorNode(CellNode):
         self.pub_state = {r: self.create_publisher(RobotState, cv.robot_topic(r, "state"),
                                                    cv.reliable_qos(200))
                           for r in self.robot_ids}
+        self.pub_estimate = {r: self.create_publisher(Odometry,
+                                                      cv.robot_topic(r, "odom_estimate"),
+                                                      cv.reliable_qos(200))
+                             for r in self.robot_ids}
+        self.pub_burns = {r: self.create_publisher(Burn, cv.robot_topic(r, "burns"),
+                                                   cv.reliable_qos(200))
+                          for r in self.robot_ids}
+        self.pub_off_plan = {r: self.create_publisher(OffPlan, cv.robot_topic(r, "off_plan"),
+                                                      cv.reliable_qos(50))
+                             for r in self.robot_ids}
         # latched, depth 20: an installation's end and the next one's start can come in
         # one step; depth 1 would let the second replace the first before a slow reader
         # (the recorder) has it. Every message is cumulative, so a late joiner may get
@@ -179,10 +250,34 @@ class SimulatorNode(CellNode):
             self._publish_states(self.sim.t)  # recorder started with it misses nothing
         self._publish_installed()
         self.get_logger().info(
-            f"{n} robots, orbit a={a:.0f} m e={e}, {prop} propagator, tick {self.tick_s} s "
+            f"{n} robots, orbit a={a:.0f} m e={e}, {prop} propagator"
+            + (f" (J2 {j2}, drag {drag})" if prop == "basilisk" else "")
+            + f", {'station-kept' if options.station_kept else 'ideal'} holds, "
+            f"dispersions {'on' if dispersions.enabled else 'off'}, guidance "
+            f"{'on' if guidance.enabled else 'off'}, tick {self.tick_s} s "
             f"at {self.p('sim.rate')}x from t={self.sim.t} s"
             + (f" (restored from {self.state_path}, {len(self.installed)} struts installed)"
                if self.restored else ""))
+
+    def _options(self, prefix: str, cls, shared: dict | None = None):
+        """Options dataclass ``cls`` from parameters ``<prefix>.<field>`` (typed defaults =
+        the dataclass's; read only), the fields in ``shared`` from those values instead (the
+        cell's shared ``/**`` parameters, not declared here). A value the dataclass rejects
+        is a UserError."""
+        values = dict(shared or {})
+        for f in dataclasses.fields(cls):
+            if f.name in values:
+                continue
+            default = getattr(cls(), f.name)
+            if isinstance(default, tuple):
+                default = [float(v) for v in default]
+            value = self.param(f"{prefix}.{f.name}", default,
+                               f"{cls.__name__}.{f.name} (docs/execution.md)", read_only=True)
+            values[f.name] = tuple(value) if isinstance(default, list) else value
+        try:
+            return cls(**values)
+        except ValueError as exc:
+            raise UserError(str(self.config_path), prefix, str(exc)) from None
 
     # ------------------------------------------------------------------ persistence
     _SAVED = ("installed", "in_progress", "active", "_goal", "_dv", "_imp",
@@ -225,6 +320,9 @@ class SimulatorNode(CellNode):
         for prm in params:
             if prm.name == "sim.rate":
                 self.timer.timer_period_ns = int(self.tick_s / prm.value * 1e9)
+            elif prm.name == "sim.site_tolerance_m":
+                self.sim.options = dataclasses.replace(self.sim.options,
+                                                       site_tolerance_m=float(prm.value))
             elif prm.name == "sim.paused":
                 self.get_logger().info(f"sim.paused = {prm.value} at t = {self.sim.t:.1f} s")
 
@@ -232,7 +330,10 @@ class SimulatorNode(CellNode):
     def _cell_publishers(self) -> dict:
         return {"clock": self.pub_clock, "installed": self.pub_installed,
                 **{f"odom{r}": p for r, p in self.pub_odom.items()},
-                **{f"state{r}": p for r, p in self.pub_state.items()}}
+                **{f"state{r}": p for r, p in self.pub_state.items()},
+                **{f"estimate{r}": p for r, p in self.pub_estimate.items()},
+                **{f"burns{r}": p for r, p in self.pub_burns.items()},
+                **{f"off_plan{r}": p for r, p in self.pub_off_plan.items()}}
 
     def _subscribers_back(self) -> bool:
         """After a restore: every publisher has as many subscribers as before the crash
@@ -272,9 +373,18 @@ class SimulatorNode(CellNode):
         if ev.kind == "impulse":
             self._dv[r] += float(np.abs(ev.dv).sum())
             self._imp[r] += 1
+            self.pub_burns[r].publish(self._burn_msg(ev))
+        elif ev.kind in _OFF_PLAN_KINDS:
+            kind = ev.kind
+            self.pub_off_plan[r].publish(self._off_plan_msg(ev, kind))
+            self.get_logger().warning(f"robot {r}: {kind.replace('_', ' ')} at t = "
+                                      f"{ev.t_s:.1f} s: {ev.message}")
+        elif ev.kind == "install_waiting":
+            self.get_logger().info(f"robot {r}: strut {ev.strut_id}: {ev.message}")
         mode, strut = int(ev.mode), int(ev.strut_id)
-        if ev.kind == "install_done":
-            mode, strut = int(Mode.HOLDING), 0
+        if ev.kind in ("install_done", "install_waiting", "install_refused",
+                       "install_interrupted", "aborted"):
+            mode, strut = int(Mode.HOLDING) if ev.kind == "install_done" else mode, 0
         self._publish_robot(r, ev.t_s, ev.state, mode, ev.task_index, strut)
         if ev.kind == "install_started":
             self.active = (ev.task_index, ev.strut_id, r)
@@ -286,14 +396,52 @@ class SimulatorNode(CellNode):
             self._refresh_segments()
             self._update_metrics()
             self._publish_installed(ev.t_s)
-        elif ev.kind == "aborted" and ev.strut_id:
+        if ev.kind in ("aborted", "install_refused", "install_interrupted") and ev.strut_id:
             self.in_progress.pop(int(ev.strut_id), None)
-            self.get_logger().warning(f"robot {r}: {ev.message} (strut {ev.strut_id})")
+            if self.active is not None and self.active[1:] == (int(ev.strut_id), r):
+                self.active = None                  # an installation interrupted
+                self._publish_installed(ev.t_s)
+            if ev.kind == "aborted":
+                self.get_logger().warning(f"robot {r}: {ev.message} (strut {ev.strut_id})")
         elif ev.kind == "arrived" and ev.miss_m > 0.05:
             self.get_logger().warning(f"robot {r}: arrived {ev.miss_m:.3f} m from its goal")
 
+    def _burn_msg(self, ev) -> Burn:
+        msg = Burn()
+        msg.header = cv.make_header(ev.t_s)
+        msg.robot_id = int(ev.robot_id)
+        msg.task_index = int(ev.task_index)
+        msg.purpose = ev.purpose
+        msg.delta_v = cv.to_vector3(ev.dv)
+        commanded = ev.dv if ev.commanded_dv is None else ev.commanded_dv
+        msg.delta_v_commanded = cv.to_vector3(commanded)
+        msg.state = [float(v) for v in ev.state]
+        return msg
+
+    def _off_plan_msg(self, ev, kind: str = "off_plan") -> OffPlan:
+        msg = OffPlan()
+        msg.header = cv.make_header(ev.t_s)
+        msg.robot_id = int(ev.robot_id)
+        msg.task_index = int(ev.task_index)
+        msg.kind = kind
+        msg.strut_id = int(ev.strut_id) if kind.startswith("install") else 0
+        msg.deviation_m = float(ev.miss_m)
+        msg.reason = ev.message
+        msg.estimate = [float(v) for v in (ev.state if ev.estimate is None else ev.estimate)]
+        msg.state = [float(v) for v in ev.state]
+        return msg
+
+    def _estimate_msg(self, r, t_s, state) -> Odometry:
+        msg = cv.odometry_msg(r, t_s, self.sim.navigation_estimate(r, state, t_s))
+        if self.dispersions.enabled:     # the estimate's error variances (m^2, (m/s)^2)
+            for axis in range(3):
+                msg.pose.covariance[7 * axis] = self.dispersions.nav_position_sigma_m ** 2
+                msg.twist.covariance[7 * axis] = self.dispersions.nav_velocity_sigma_mps ** 2
+        return msg
+
     def _publish_robot(self, r, t_s, state, mode, task, strut) -> None:
         self.pub_odom[r].publish(cv.odometry_msg(r, t_s, state))
+        self.pub_estimate[r].publish(self._estimate_msg(r, t_s, state))
         self.pub_state[r].publish(cv.robot_state_msg(cv.RobotStateData(
             robot_id=r, t_s=t_s, state=state, mode=mode, current_task=task,
             current_strut=strut, delta_v_spent_mps=self._dv[r],
@@ -346,6 +494,12 @@ class SimulatorNode(CellNode):
             self.get_logger().error(f"ignoring malformed /truss/model: {exc}")
             return
         self.get_logger().info(f"truss {self.truss.name!r}: {len(self.truss.strut_ids)} struts")
+        ids = [int(s) for s in self.truss.strut_ids]
+        ends_a, ends_b = self.truss.strut_endpoints(ids)
+        radius = float(self.truss.strut_radius_m)
+        self.sim.scene.set_struts({s: (a, b, radius) for s, a, b in zip(ids, ends_a, ends_b)})
+        for strut in self.installed:             # installed before the truss was known
+            self.sim.scene.mark_installed(strut)
         self._refresh_segments()
         self._publish_installed()
 
@@ -383,11 +537,13 @@ class SimulatorNode(CellNode):
                 raise ValueError("trajectory has no impulses")
             task = int(req.task_index) if req.task_index >= 0 else traj.task_index
             t_dep = float(traj.t_start_s)
+            starts_there = math.isfinite(t_dep) and t_dep <= traj.impulse_times_s[0]
             self.sim.command_transfer(r, zip(traj.impulse_times_s, traj.impulse_dv),
                                       traj.t_end_s, goal_state=traj.goal_state,
                                       task_index=task,
-                                      t_depart=t_dep if math.isfinite(t_dep) and
-                                      t_dep <= traj.impulse_times_s[0] else None)
+                                      t_depart=t_dep if starts_there else None,
+                                      start_state=traj.start_state if starts_there and
+                                      np.all(np.isfinite(traj.start_state)) else None)
             self._goal[r] = traj.goal_state[:3].copy()
             return (f"robot {r}: transfer {traj.t_start_s:.1f}-{traj.t_end_s:.1f} s, "
                     f"{len(traj.impulse_times_s)} impulses")

@@ -1,0 +1,33 @@
+"""check_run on hand-made run logs (no bag): the strategies' overlap rules. LVLH, m, s."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from truss_assembly.core.runlog import Install, RunLog, check_run
+
+
+def _log(node_b_of_2: int = 4) -> RunLog:
+    """Two robots installing struts 1 and 2 at sites 12 m apart, 30-90 s and 60-120 s."""
+    log = RunLog(truss_name="t")
+    log.node_pos = {1: np.zeros(3), 2: np.array([1.0, 0, 0]), 3: np.array([12.0, 0, 0]),
+                    4: np.array([13.0, 0, 0])}
+    log.strut_nodes = {1: (1, 2), 2: (3, node_b_of_2)}
+    log.tasks = [{"index": 0, "strut": 1, "sve": "a", "robot": 1, "site": np.array([0.5, 2, 0]),
+                  "duration_s": 60.0},
+                 {"index": 1, "strut": 2, "sve": "a", "robot": 2,
+                  "site": np.array([12.5, 2, 0]), "duration_s": 60.0}]
+    t = np.linspace(0.0, 150.0, 16)
+    log.odom = {1: (t, np.tile([0.5, 2, 0], (16, 1))), 2: (t, np.tile([12.5, 2, 0], (16, 1)))}
+    log.installs = [Install(1, 1, 30.0, 90.0, 0), Install(2, 2, 60.0, 120.0, 1)]
+    return log
+
+
+def test_overlaps_break_the_serial_strategy_not_a_concurrent_one_far_apart():
+    serial = check_run(_log(), 2.0)
+    assert any("overlap" in p for p in serial.problems)
+    assert check_run(_log(), 2.0, concurrent_separation_m=10.0).ok
+    near = check_run(_log(), 2.0, concurrent_separation_m=15.0)
+    assert any("12.000 m apart" in p for p in near.problems)
+    shared = check_run(_log(node_b_of_2=2), 2.0, concurrent_separation_m=10.0)
+    assert any("share node(s) [2]" in p for p in shared.problems)

@@ -1,0 +1,145 @@
+"""Options of the mission sequencer: the assembly-time model, the ant colony and the
+solver limits, plus the names of the solvers, site policies and assembly directions.
+
+SI units (s, m/s); see docs/sequencing.md for the paper mapping.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from truss_assembly.core.tasks import CLOCKWISE, COUNTER_CLOCKWISE  # noqa: F401 (re-export)
+
+SOLVERS = ("aco", "exact", "greedy", "random")
+#: install-site policies of :meth:`~.solver.Sequencer.solve` (``sites=``)
+SITE_POLICIES = ("static", "access")
+
+
+def _require_finite_non_negative(options, names) -> None:
+    """ValueError ``"<Class>.<name> must be finite and >= 0, got <value>"`` for the first
+    field of ``names`` that is not."""
+    for name in names:
+        value = getattr(options, name)
+        if not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"{type(options).__name__}.{name} must be finite and >= 0, "
+                             f"got {value!r}")
+
+
+@dataclass(frozen=True)
+class TimeModel:
+    """Assembly-time model parameters (SI units).
+
+    install_time_s: s, time to install one strut (the serial resource).
+    crew_change_s: s, added before an SVE whose crew set differs from the previous SVE's.
+    direction_change_s: s, added before an SVE whose direction differs from the previous.
+    robot_speed_mps: m/s, mean transfer speed of the default distance estimate.
+    transfer_overhead_s: s, fixed time per transfer of the default estimate (release,
+        capture, settling); a zero-distance "transfer" costs nothing.
+    """
+
+    install_time_s: float = 60.0
+    crew_change_s: float = 30.0
+    direction_change_s: float = 10.0
+    robot_speed_mps: float = 0.05
+    transfer_overhead_s: float = 10.0
+
+    def __post_init__(self):
+        _require_finite_non_negative(self, ("install_time_s", "crew_change_s",
+                                            "direction_change_s", "transfer_overhead_s"))
+        if not (math.isfinite(self.robot_speed_mps) and self.robot_speed_mps > 0):
+            raise ValueError("TimeModel.robot_speed_mps must be > 0")
+
+
+@dataclass(frozen=True)
+class AcoOptions:
+    """ACO parameters (paper section 5 defaults; docs/sequencing.md has their roles).
+
+    ants (m), iterations (N_max), alpha (a), beta (b, omega), gamma (c, S), deposit_w (W),
+    evaporation_rho (rho), initial_pheromone (sigma_0): the paper's symbols.
+    time_beta: exponent of the time heuristic eta in eq. 2 (0 = the paper's eq. 2).
+    elitist_weight: extra deposit of the best-so-far (multiples of W / L_best); 0 = paper.
+    seed_with_greedy: start best-so-far from the greedy solution (never worse than greedy;
+        the ants' own best is reported separately as ``ants_best_s``).
+    local_search_ants: best distinct ants per iteration improved by local search (0 = ACO
+        alone).
+    local_search_max_sves: no local search on trusses with more SVEs.
+    candidates: candidate-list size: an allowed set of more than 2 x candidates SVEs is cut
+        to the candidates nearest (centroid distance) to the ant's last SVE; the first SVE
+        is chosen from all (0 = always all).
+    max_sve_steps: cap on ants * iterations * n_sves (iterations reduced above it).
+    lower_level_labels: lower-level beam width B (labels kept per SVE-order prefix; 1 =
+        the greedy per-SVE rule); lower_level_max_sves: beam only up to this many SVEs.
+    stagnation_iterations: stop once this many iterations in a row have not improved the
+        best-so-far (the usual ACO stagnation rule; random restarts stop by it too; 0 =
+        always N_max iterations, the paper). The iterations before the stop are the same
+        as without it (same seed, same random stream), so the answer differs only if a
+        later iteration would have improved it.
+    """
+
+    ants: int = 15
+    iterations: int = 100
+    alpha: float = 1.0
+    beta: float = 0.8
+    gamma: float = 0.1
+    deposit_w: float = 10.0
+    evaporation_rho: float = 0.1
+    initial_pheromone: float = 1.0
+    time_beta: float = 4.0
+    elitist_weight: float = 1.0
+    seed_with_greedy: bool = True
+    local_search_ants: int = 1
+    local_search_max_sves: int = 12
+    candidates: int = 3
+    max_sve_steps: int = 150_000
+    lower_level_labels: int = 2
+    lower_level_max_sves: int = 12
+    stagnation_iterations: int = 0
+
+    def __post_init__(self):
+        if self.ants < 1 or self.iterations < 1:
+            raise ValueError("AcoOptions: ants and iterations must be >= 1")
+        if not 0 <= self.evaporation_rho <= 1:
+            raise ValueError("AcoOptions.evaporation_rho must be in [0, 1]")
+        if self.initial_pheromone <= 0 or self.deposit_w < 0:
+            raise ValueError("AcoOptions: initial_pheromone > 0 and deposit_w >= 0 required")
+        _require_finite_non_negative(self, (
+            "time_beta", "elitist_weight", "local_search_ants", "local_search_max_sves",
+            "candidates", "max_sve_steps", "lower_level_labels", "lower_level_max_sves",
+            "stagnation_iterations"))
+
+    def iterations_for(self, n_sves: int) -> int:
+        """Iterations run on ``n_sves`` SVEs: ``iterations``, capped so that ants x
+        iterations x SVEs stays within ``max_sve_steps`` (at least 1)."""
+        return max(1, min(self.iterations, self.max_sve_steps // max(1, self.ants * n_sves)))
+
+
+@dataclass(frozen=True)
+class SequencerOptions:
+    """Everything the sequencer needs besides the truss and the robots.
+
+    crew: robots each SVE type needs, e.g. ``{"tetrahedron": 2, "pyramid": 3}``
+        (stored as a sorted tuple of pairs to stay hashable; pass a dict).
+    exact_max_sves: the exact solver refuses larger instances (its cost is exponential).
+    exact_max_listed: at most this many optimal SVE orders are listed.
+    """
+
+    crew: tuple = (("pyramid", 3), ("tetrahedron", 2))
+    time: TimeModel = field(default_factory=TimeModel)
+    aco: AcoOptions = field(default_factory=AcoOptions)
+    exact_max_sves: int = 10
+    exact_max_listed: int = 1000
+
+    def __post_init__(self):
+        crew = self.crew.items() if isinstance(self.crew, dict) else self.crew
+        crew = tuple(sorted((str(k), int(v)) for k, v in crew))
+        for k, v in crew:
+            if v < 1:
+                raise ValueError(f"SequencerOptions.crew[{k}] must be >= 1")
+        object.__setattr__(self, "crew", crew)
+
+    def crew_size(self, sve_type: str) -> int:
+        for k, v in self.crew:
+            if k == sve_type:
+                return v
+        raise ValueError(f"no crew size for SVE type {sve_type!r} (crew: {dict(self.crew)})")
