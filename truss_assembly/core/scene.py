@@ -153,6 +153,13 @@ class Scene:
             self.installed.append(int(strut_id))
             self._rebuild()
 
+    def unmark_installed(self, strut_id: int) -> None:
+        """Strut ``strut_id`` is not in place after all (its installation was interrupted:
+        the robot drifted off with it), so it stops being a keep-out."""
+        if int(strut_id) in self.installed:
+            self.installed.remove(int(strut_id))
+            self._rebuild()
+
     def _rebuild(self) -> None:
         self._strut_keep_outs = KeepOuts.build(
             capsules=[self.struts[s] for s in self.installed if s in self.struts])

@@ -75,6 +75,7 @@ class HoldsMixin:
             tolerance = self.options.site_tolerance_m
             if tolerance > 0 and error > tolerance:
                 strut, r.mode, r.strut = r.strut, Mode.HOLDING, 0
+                self.scene.unmark_installed(strut)  # marked at its start: it left with the robot
                 out.append(self._event(r, "install_interrupted", x, t=t, strut_id=strut,
                                        miss_m=error,
                                        message=f"installation of strut {strut} interrupted: "
