@@ -51,7 +51,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter
 
 _BURN, _GNC, _PUBLISHED = 0, 1, 2
 _NAV_GRID_MAX_S = 1.0        # s, longest grid step of a correlated navigation error
@@ -187,6 +186,10 @@ class GaussMarkovError:
         missing = self._first + len(self._values) - 1 - index
         if missing < 0:
             # e[k+1] = phi e[k] + innovation w[k]: a first-order recursive filter
+            # imported here: scipy.signal costs every node process ~1 s of CPU at start-up
+            # (each reads the cell's dispersions) and only a dispersed run filters
+            from scipy.signal import lfilter
+
             noise = self._innovation * self._rng.standard_normal((-missing, 6))
             block, _ = lfilter([1.0], [1.0, -self.phi], noise, axis=0,
                                zi=(self.phi * self._values[-1])[None, :])
