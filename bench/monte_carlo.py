@@ -33,6 +33,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from truss_assembly.campaign.cases import FLOWN_COLUMNS  # noqa: E402
 from truss_assembly.campaign.runner import run_campaign  # noqa: E402
 from truss_assembly.campaign.spec import spec_from_mapping  # noqa: E402
 from truss_assembly.core.verify import KINDS  # noqa: E402
@@ -124,6 +125,13 @@ def print_dispersed(rows: list[dict], n_failed: int) -> None:
           f"{len(rows) - n_failed} ({100.0 * (len(rows) - n_failed) / len(rows):.1f} %), "
           f"re-plans from where the robots held: {replans}; uncertainty pad "
           f"{_f(rows[0], 'uncertainty_pad_m'):.3f} m.\n")
+    # what the missions flew with, read back from each one's Simulation (its row)
+    flown = {c.removeprefix("flown_"): sorted({r.get(c, "") for r in rows})
+             for c in FLOWN_COLUMNS if c != "flown_dispersion_seed"}
+    seeds = sum(r.get("flown_dispersion_seed") == r["seed"] for r in rows)
+    print("Flown with (read back from every mission's Simulation): " + ", ".join(
+        f"{name} {' / '.join(v or '-' for v in values)}" for name, values in flown.items())
+        + f"; dispersions drawn from the case's own seed in {seeds} of {len(rows)}.\n")
     print("| per mission | median | p95 | max |\n|---|---:|---:|---:|")
     for label, a in (("correction + station-keeping Delta-V / nominal", extra),
                      ("correction Delta-V / nominal", corr),

@@ -223,6 +223,25 @@ def test_cell_case_row_is_read_back_from_the_run(tmp_path):
     assert row["violations"] == "0" and row["worker"] == "here"
 
 
+def test_flown_case_row_reads_the_dispersions_back_from_its_simulation(tmp_path):
+    """A flown scenario case with a grid value for the burn-magnitude dispersion: the row's
+    flown_* columns are what the mission's Simulation flew with (Basilisk, J2, the grid's
+    2.5 % and the other 1-sigma values, the case's seed), not the spec's text."""
+    spec = load_spec(write_spec(tmp_path, {**SMALL, "struts_max": [1], "execution": ["flown"],
+                                           "burn_magnitude_sigma": [0.025]},
+                                first=7, count=1))
+    row = run_campaign_case(spec.cases()[0], worker="here")
+    assert row["error"] == "" and row["completed"] == "true", row
+    assert (row["flown_propagator"], row["flown_j2"]) == ("basilisk", "true")
+    assert float(row["flown_burn_magnitude_sigma"]) == float(row["burn_magnitude_sigma"]) \
+        == 0.025
+    assert float(row["flown_burn_pointing_sigma_rad"]) == pytest.approx(0.0174533)
+    assert (float(row["flown_nav_position_sigma_m"]),
+            float(row["flown_nav_velocity_sigma_mps"])) == (0.05, 0.001)
+    assert row["flown_dispersion_seed"] == row["seed"] == "7"
+    assert float(row["nominal_delta_v_mps"]) > 0 and row["violations"] == "0"
+
+
 def test_a_torn_last_line_is_dropped(tmp_path):
     results = ResultsFile(tmp_path / "results.csv", ["case_id", "seed"])
     assert results.open() == {}

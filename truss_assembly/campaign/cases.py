@@ -42,6 +42,12 @@ from truss_assembly.campaign.spec import CampaignCase
 from truss_assembly.core.config import load_cell_config
 from truss_assembly.core.verify import KINDS
 
+#: a flown mission's Simulation options, read back: column -> (options path)
+FLOWN_COLUMNS = ("flown_propagator", "flown_j2", "flown_burn_magnitude_sigma",
+                 "flown_burn_pointing_sigma_rad", "flown_min_impulse_bit_mps",
+                 "flown_nav_position_sigma_m", "flown_nav_velocity_sigma_mps",
+                 "flown_dispersion_seed")
+
 #: columns of every row after the grid's (grid columns sit between ``seed`` and these)
 ROW_COLUMNS = (
     "robots", "struts_total", "struts_assembled", "completed", "message",
@@ -53,6 +59,8 @@ ROW_COLUMNS = (
     # (m/s), the true arrival misses and site errors (m), re-plans, the uncertainty pad (m)
     "nominal_delta_v_mps", "correction_delta_v_mps", "station_keeping_delta_v_mps",
     "max_arrival_miss_m", "max_site_error_m", "replans_from_here", "uncertainty_pad_m",
+    # ... and what its Simulation flew with, read back from it (not from the generator)
+    *FLOWN_COLUMNS,
     "wall_s", "worker", "error")
 HEAD_COLUMNS = ("case_id", "mode", "point", "seed")
 
@@ -113,6 +121,7 @@ def _scenario(case: CampaignCase, cfg, fields: dict, row: dict) -> RunObjects:
     row.update(robots=res.n_robots, struts_total=res.n_struts, orbit_a_m=res.orbit.a,
                orbit_e=res.orbit.e, t0_s=res.t0_s, obstacles=res.n_obstacles,
                plan_seed=res.coordination_options.base_seed)
+    row.update(flown_columns(res.simulation_options))
     return RunObjects(planner=res.planner_options, orbit=res.orbit,
                       coordination=res.coordination_options, monte_carlo=res.options)
 
@@ -131,6 +140,23 @@ def _cell(case: CampaignCase, cfg, row: dict) -> RunObjects:
                sequence_wall_s=res.sequence_wall_s)
     return RunObjects(planner=setup.planner_options, orbit=setup.orbit,
                       coordination=setup.coordination_options, cell=setup)
+
+
+def flown_columns(options) -> dict[str, Any]:
+    """The FLOWN_COLUMNS of a Simulation's ``options`` (``SimulationOptions``; ``None``: a
+    mission that was not flown, every column empty)."""
+    if options is None:
+        return {}
+    disp = options.dispersions
+    return {"flown_propagator": options.propagator, "flown_j2": options.j2,
+            "flown_burn_magnitude_sigma": disp.burn_magnitude_sigma if disp.enabled else 0.0,
+            "flown_burn_pointing_sigma_rad":
+                disp.burn_pointing_sigma_rad if disp.enabled else 0.0,
+            "flown_min_impulse_bit_mps": disp.min_impulse_bit_mps if disp.enabled else 0.0,
+            "flown_nav_position_sigma_m": disp.nav_position_sigma_m if disp.enabled else 0.0,
+            "flown_nav_velocity_sigma_mps":
+                disp.nav_velocity_sigma_mps if disp.enabled else 0.0,
+            "flown_dispersion_seed": disp.seed if disp.enabled else ""}
 
 
 def _figures(row: dict, res) -> None:

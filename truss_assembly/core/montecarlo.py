@@ -223,6 +223,8 @@ class CaseResult:
     max_site_error_m: float = math.nan
     replans_from_here: int = 0
     uncertainty_pad_m: float = 0.0
+    # the options the flown mission's Simulation ran with (propagator, J2, dispersions)
+    simulation_options: SimulationOptions | None = None
 
     @property
     def violations(self) -> list:
@@ -460,4 +462,5 @@ def _run_flown(seed: int, o: MonteCarloOptions, case: Case, popts: PlannerOption
         station_keeping_delta_v_mps=by_purpose.get("station_keeping", 0.0),
         max_arrival_miss_m=max(ex.cell.arrival_misses, default=math.nan),
         max_site_error_m=max(errors, default=math.nan),
-        replans_from_here=len(ex.mission.late_replans), uncertainty_pad_m=pad)
+        replans_from_here=len(ex.mission.late_replans), uncertainty_pad_m=pad,
+        simulation_options=sim.options)
