@@ -143,18 +143,21 @@ def test_lp_time_limit_holds_per_lp_not_for_all_lps_of_a_thread():
     A_eq = rng.random((m, n))
     b_eq = A_eq @ rng.random(n)
     c = rng.random(n)
-    limit = 0.02
+    # each LP takes ~10 ms on a quiet core: 0.1 s leaves room for a loaded machine (at
+    # 0.02 s one LP in a few ran out at load 7, before and after the fix alike)
+    limit = 0.1
 
     def many():
         oks, i = [], 0
-        # until this thread's LPs have taken 5x the per-LP limit in all (bounded)
-        while i < 20_000 and (i == 0 or lbm._SOLVERS.highs.getRunTime() < 5 * limit):
+        # until this thread's LPs have taken 3x the per-LP limit in all (bounded): before
+        # the fix, every LP after the first 0.1 s of them failed
+        while i < 20_000 and (i == 0 or lbm._SOLVERS.highs.getRunTime() < 3 * limit):
             oks.append(lbm.solve_lp(c, A_eq=A_eq, b_eq=b_eq, time_limit=limit).ok)
             i += 1
         return oks, lbm._SOLVERS.highs.getRunTime()
 
     oks, clock = _in_a_new_thread(many)
-    assert clock >= 5 * limit
+    assert clock >= 3 * limit
     assert all(oks), f"{oks.count(False)} of {len(oks)} LPs failed"
     # the limit still stops an LP that needs longer than it
     big = np.random.default_rng(1).random((400, 900))

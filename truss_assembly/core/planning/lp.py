@@ -11,13 +11,6 @@ import threading
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import linprog
-
-try:  # HiGHS as bundled with scipy, called directly (scipy.optimize.linprog's wrapper
-    # costs ~1.5 ms per call in Python bookkeeping, more than these small LPs take)
-    from scipy.optimize._highspy import _core as _highs
-except ImportError:  # pragma: no cover - other scipy layouts: linprog is used
-    _highs = None
 
 __all__ = ["LPSolution", "solve_lp"]
 
@@ -34,6 +27,22 @@ class LPSolution:
 
 
 _SOLVERS = threading.local()
+_HIGHS: list = []       # [module or None] once looked up
+
+
+def _highs_core():
+    """HiGHS as bundled with scipy, called directly (scipy.optimize.linprog's wrapper costs
+    ~1.5 ms per call in Python bookkeeping, more than these small LPs take); ``None`` for
+    other scipy layouts (linprog is used). Imported at the first LP, not with this module:
+    scipy.optimize costs ~1 s of CPU to import, and every node process imports the planning
+    package (for its options) while only the planners and the sequencer solve LPs."""
+    if not _HIGHS:
+        try:
+            from scipy.optimize._highspy import _core
+        except ImportError:  # pragma: no cover - other scipy layouts
+            _core = None
+        _HIGHS.append(_core)
+    return _HIGHS[0]
 
 
 def _solver(dual_simplex: bool, time_limit: float):
@@ -42,7 +51,7 @@ def _solver(dual_simplex: bool, time_limit: float):
     from scratch, as by a new instance), with this call's options."""
     h = getattr(_SOLVERS, "highs", None)
     if h is None:
-        h = _highs._Highs()
+        h = _highs_core()._Highs()
         h.setOptionValue("output_flag", False)
         h.setOptionValue("presolve", "off")
         h.setOptionValue("simplex_strategy", 1)                # dual simplex, as linprog
@@ -93,7 +102,10 @@ def solve_lp(c, A_ub=None, b_ub=None, A_eq=None, b_eq=None, time_limit: float = 
         blocks.append(A_eq)
         lo.append(np.asarray(b_eq, float))
         hi.append(np.asarray(b_eq, float))
+    _highs = _highs_core()
     if _highs is None or use_linprog:
+        from scipy.optimize import linprog
+
         opts = {"presolve": False}
         if math.isfinite(time_limit):
             opts["time_limit"] = float(max(time_limit, 1e-3))

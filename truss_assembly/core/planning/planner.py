@@ -21,6 +21,7 @@ from truss_assembly.core.dynamics import Orbit
 from truss_assembly.core.geometry import KeepOuts
 from truss_assembly.core.planning.grid import PlanGrid
 from truss_assembly.core.planning.lower_bound import reachable_within
+from truss_assembly.core.planning.lp import _highs_core
 from truss_assembly.core.planning.options import PlannerOptions, override_problem
 from truss_assembly.core.planning.refine import refine_plan
 from truss_assembly.core.planning.result import PlanResult
@@ -52,6 +53,9 @@ class Planner:
         # dropped; ~15 MB per grid at dt = 1 s, T_max = 250 s). Same answers as without it
         # (the rows are computed elementwise, independent of which request adds them).
         self._cache: OrderedDict = OrderedDict()
+        # every plan is refined by LPs: load scipy's HiGHS now (lp imports it lazily, ~1 s),
+        # not inside the first request's time budget
+        _highs_core()
 
     def _cached(self, key) -> dict:
         entry = self._cache.pop(key, None)
