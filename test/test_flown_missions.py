@@ -87,6 +87,17 @@ def test_a_dispersed_monte_carlo_of_50_flown_missions_breaks_nothing():
     assert max(r.max_site_error_m for r in results) <= small.site_tolerance_m
 
 
+def test_regression_a_planned_burn_at_the_limit_flew_past_it():
+    """Seed 10731 of the 1,000-mission dispersed Monte Carlo: robot 3's planned burn of
+    0.5 m/s flew 0.5026 m/s (+2 % magnitude error). The planners now plan to the
+    commanded burn limit (core/uncertainty.py), and the mission's flown truth is clean."""
+    from truss_assembly.core.montecarlo import run_case
+
+    result = run_case(10731, MonteCarloOptions(execution="flown"))
+    assert result.success and not result.violations, [str(v) for v in result.violations]
+    assert result.planner_options.delta_v_max_mps < 0.5 / 1.059
+
+
 def test_without_corrections_the_same_dispersed_mission_misses_its_sites():
     """One dispersed mission flown twice on Basilisk + J2, planned alike (the nodes pad for
     robots that correct): with the robots' guidance correcting, every arrival lands within

@@ -99,3 +99,61 @@ def test_the_cell_pad_is_the_larger_of_transfer_and_hold(tmp_path):
     raw["/**"]["ros__parameters"]["uncertainty"]["burn_mps"] = 0.5    # a bigger burn
     path.write_text(yaml.safe_dump(raw))
     assert uncertainty_pad(load_cell_config(path)) > 0.5
+
+
+def test_burns_commanded_within_the_limit_fly_within_eq_12():
+    """A burn at the commanded limit executes within delta_v_max up to k-sigma magnitude
+    errors and any quantisation; a burn at delta_v_max itself flies past it half the time
+    (2 of 1,000 dispersed Monte Carlo missions did, before the limit)."""
+    from truss_assembly.core.dispersions import disperse_burn
+    from truss_assembly.core.uncertainty import commanded_burn_limit_mps
+
+    dv_max = 0.5
+    off = DispersionOptions()
+    assert commanded_burn_limit_mps(dv_max, off, 3.0) == dv_max
+    issue = DispersionOptions(enabled=True, burn_magnitude_sigma=0.02,
+                              burn_pointing_sigma_rad=0.0174533, min_impulse_bit_mps=0.001,
+                              nav_position_sigma_m=0.05, nav_velocity_sigma_mps=0.001)
+    limit = commanded_burn_limit_mps(dv_max, issue, 3.0)
+    assert limit == pytest.approx(dv_max / 1.06 - math.sqrt(3) / 2 * 0.001)
+    rng = np.random.default_rng(4)
+    directions = rng.standard_normal((20000, 3))
+    directions /= np.linalg.norm(directions, axis=1)[:, None]
+
+    def share_over(norm):
+        flown = np.array([np.linalg.norm(disperse_burn(norm * u, issue, rng))
+                          for u in directions])
+        return float(np.mean(flown > dv_max))
+    assert share_over(limit) < 0.003                 # P(eps > 3 sigma) = 0.13 %
+    assert share_over(dv_max) > 0.4
+    # quantisation alone never carries a burn at the limit past delta_v_max
+    bits_only = DispersionOptions(enabled=True, min_impulse_bit_mps=0.03)
+    at = commanded_burn_limit_mps(dv_max, bits_only, 3.0)
+    assert max(np.linalg.norm(disperse_burn(at * u, bits_only, rng))
+               for u in directions[:2000]) <= dv_max
+    with pytest.raises(ValueError):
+        commanded_burn_limit_mps(0.01, bits_only, 3.0)
+
+
+def test_every_node_plans_and_corrects_to_the_same_burn_limit(tmp_path):
+    """A dispersed cell: the planners' delta_v_max (cell_config.planner_options, what a
+    planner node runs with) is the commanded limit, the shared robots.delta_v_max_mps stays
+    the limit the verifier and the bag checks hold the flown burns to."""
+    import yaml
+
+    from truss_assembly.core.cell_config import burn_limit_mps, planner_options, robot_spec
+    from truss_assembly.core.config import DEFAULT_CONFIG, load_cell_config
+
+    raw = yaml.safe_load(DEFAULT_CONFIG.read_text())
+    assert planner_options(load_cell_config(DEFAULT_CONFIG)).delta_v_max_mps == 0.5
+    raw["/**"]["ros__parameters"]["dispersions"]["enabled"] = True
+    raw["/**"]["ros__parameters"]["dispersions"]["burn_magnitude_sigma"] = 0.02
+    path = tmp_path / "cell.yaml"
+    path.write_text(yaml.safe_dump(raw))
+    (tmp_path / "trusses").symlink_to(DEFAULT_CONFIG.parent / "trusses")
+    cfg = load_cell_config(path)
+    limit = burn_limit_mps(cfg, 0.5)
+    assert limit < 0.5 / 1.059
+    assert planner_options(cfg).delta_v_max_mps == pytest.approx(limit)
+    assert planner_options(cfg, padded=False).delta_v_max_mps == 0.5
+    assert robot_spec(cfg).delta_v_max_mps == 0.5

@@ -120,18 +120,39 @@ def planner_options(cfg: CellConfig, padded: bool = True) -> PlannerOptions:
         plume_half_angle_rad=robot.plume_half_angle_rad, plume_length_m=robot.plume_length_m,
         delta_v_max_mps=robot.delta_v_max_mps)
     options = planner_options_from_mapping(params, cfg.path, base=base, prefix="planner.")
-    pad = uncertainty_pad(cfg) if padded else 0.0
-    return padded_planner_options(options, pad)
+    if not padded:
+        return options
+    return padded_planner_options(options, uncertainty_pad(cfg),
+                                  burn_limit_mps(cfg, options.delta_v_max_mps))
 
 
-def padded_planner_options(options: PlannerOptions, pad_m: float) -> PlannerOptions:
+def padded_planner_options(options: PlannerOptions, pad_m: float,
+                           delta_v_limit_mps: float | None = None) -> PlannerOptions:
     """``options`` for robots that may fly ``pad_m`` (m) off their plans: the body kept
     that much farther from every keep-out, and every burn's exhaust that much farther from
-    every body (eq. 14's plume margin) -- the truth may be there, not at the nominal."""
-    if pad_m <= 0:
-        return options
-    return options.replace(safety_margin_m=options.safety_margin_m + pad_m,
-                           plume_margin_m=options.plume_margin_m + pad_m)
+    every body (eq. 14's plume margin) -- the truth may be there, not at the nominal; and,
+    with ``delta_v_limit_mps`` (m/s, :func:`burn_limit_mps`), no burn planned larger than
+    that, so that it flies within eq. 12's limit in spite of its execution errors."""
+    if pad_m > 0:
+        options = options.replace(safety_margin_m=options.safety_margin_m + pad_m,
+                                  plume_margin_m=options.plume_margin_m + pad_m)
+    if delta_v_limit_mps is not None and delta_v_limit_mps < options.delta_v_max_mps:
+        options = options.replace(delta_v_max_mps=delta_v_limit_mps)
+    return options
+
+
+def burn_limit_mps(cfg: CellConfig, delta_v_max_mps: float) -> float:
+    """m/s, the largest burn a robot of ``cfg`` may command (plan, correct, station-keep)
+    so that it executes within ``delta_v_max_mps`` under the cell's dispersions at
+    ``uncertainty.k_sigma`` (:func:`~truss_assembly.core.uncertainty.
+    commanded_burn_limit_mps`); ``delta_v_max_mps`` with the dispersions off."""
+    from truss_assembly.core.uncertainty import UncertaintyOptions, commanded_burn_limit_mps
+
+    k_sigma = cfg.get("uncertainty.k_sigma", UncertaintyOptions.k_sigma, kind=float)
+    try:
+        return commanded_burn_limit_mps(delta_v_max_mps, dispersion_options(cfg), k_sigma)
+    except ValueError as exc:
+        raise UserError(cfg.path, "robots.delta_v_max_mps", str(exc)) from None
 
 
 # -------------------------------------------------------------------------- coordinator

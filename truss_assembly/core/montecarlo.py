@@ -59,6 +59,7 @@ from truss_assembly.core.station_keeping import StationKeepingOptions
 from truss_assembly.core.tasks import Task
 from truss_assembly.core.uncertainty import (
     UncertaintyOptions,
+    commanded_burn_limit_mps,
     guided_legs,
     hold_pad_m,
     uncertainty_pad_m,
@@ -391,6 +392,9 @@ def flown_simulation(o: MonteCarloOptions, case: Case, seed: int, popts: Planner
         min_impulse_bit_mps=o.min_impulse_bit_mps,
         nav_position_sigma_m=o.nav_position_sigma_m,
         nav_velocity_sigma_mps=o.nav_velocity_sigma_mps, seed=int(seed))
+    # corrections and station keeping command no more than the planners plan (their
+    # execution errors must not carry a burn past eq. 12's limit)
+    burn_limit = commanded_burn_limit_mps(popts.delta_v_max_mps, dispersions, o.k_sigma)
     robot = RobotSpec(radius_m=popts.robot_radius_m, safety_margin_m=popts.safety_margin_m,
                       plume_half_angle_rad=popts.plume_half_angle_rad,
                       plume_length_m=popts.plume_length_m,
@@ -398,8 +402,8 @@ def flown_simulation(o: MonteCarloOptions, case: Case, seed: int, popts: Planner
     options = SimulationOptions(
         propagator=o.propagator, j2=o.j2 and o.propagator == "basilisk",
         holds="station_keeping", dispersions=dispersions,
-        guidance=GuidanceOptions(enabled=o.guidance, delta_v_max_mps=popts.delta_v_max_mps),
-        station_keeping=StationKeepingOptions(delta_v_max_mps=popts.delta_v_max_mps,
+        guidance=GuidanceOptions(enabled=o.guidance, delta_v_max_mps=burn_limit),
+        station_keeping=StationKeepingOptions(delta_v_max_mps=burn_limit,
                                               depot_dead_band_m=o.depot_dead_band_m),
         site_tolerance_m=o.site_tolerance_m, install_wait_s=60.0)
     scene = Scene(robot, spheres=[(k.centers[0], k.radius_m) for k in static])
@@ -426,7 +430,7 @@ def _run_flown(seed: int, o: MonteCarloOptions, case: Case, popts: PlannerOption
               hold_pad_m(sim.options.station_keeping.dead_band_m, sim.options.dispersions,
                          unc))
     bare = popts
-    popts = padded_planner_options(popts, pad)
+    popts = padded_planner_options(popts, pad, sim.options.guidance.delta_v_max_mps)
     copts = replace(copts, uncertainty_pad_m=pad)
     t_wall = time.perf_counter()
     ex = CellExecutor(copts, case.depots, planner_plan_function(Planner(popts, case.orbit)),

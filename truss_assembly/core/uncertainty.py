@@ -42,7 +42,7 @@ from truss_assembly.core.dispersions import DispersionOptions
 from truss_assembly.core.dynamics import Orbit
 
 __all__ = ["UncertaintyOptions", "initial_covariance", "position_sigma_m", "uncertainty_pad_m",
-           "guided_legs", "hold_pad_m"]
+           "guided_legs", "hold_pad_m", "commanded_burn_limit_mps"]
 
 
 @dataclass(frozen=True)
@@ -61,6 +61,27 @@ class UncertaintyOptions:
             raise ValueError(f"UncertaintyOptions.k_sigma must be >= 0, got {self.k_sigma!r}")
         if self.anomaly_samples < 1 or self.time_samples < 2:
             raise ValueError("UncertaintyOptions: anomaly_samples >= 1, time_samples >= 2")
+
+
+def commanded_burn_limit_mps(delta_v_max_mps: float, dispersions: DispersionOptions,
+                             k_sigma: float) -> float:
+    """m/s, the largest burn (||dv||_2) a robot may command so that the burn it executes
+    stays within ``delta_v_max_mps`` (eq. 12) up to ``k_sigma`` magnitude errors: the
+    executed burn is ``(1 + eps)`` times the commanded one quantised to the minimum
+    impulse bit (:func:`~truss_assembly.core.dispersions.disperse_burn`), and rounding
+    each LVLH axis adds at most half a bit (``sqrt(3) / 2`` bit in the 2-norm); pointing
+    errors turn a burn, they do not lengthen it. ``delta_v_max_mps`` itself with the
+    dispersions off. (Without this margin a plan's burn at the limit flew 0.504 m/s
+    against 0.5 in 2 of 1,000 dispersed Monte Carlo missions.)"""
+    if not dispersions.enabled:
+        return float(delta_v_max_mps)
+    quantum = math.sqrt(3.0) / 2.0 * dispersions.min_impulse_bit_mps
+    limit = float(delta_v_max_mps) / (1.0 + k_sigma * dispersions.burn_magnitude_sigma) \
+        - quantum
+    if limit <= 0:
+        raise ValueError(f"no burn fits delta_v_max_mps {delta_v_max_mps} m/s under the "
+                         f"dispersions at {k_sigma} sigma")
+    return limit
 
 
 def initial_covariance(dispersions: DispersionOptions, delta_v_mps: float) -> np.ndarray:

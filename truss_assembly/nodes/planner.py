@@ -52,6 +52,7 @@ from rclpy.parameter import Parameter
 from truss_assembly_interfaces.srv import PlanTrajectory
 
 from truss_assembly.core.cell_config import (
+    burn_limit_mps,
     check_no_shared_planner_params,
     padded_planner_options,
     uncertainty_pad,
@@ -151,7 +152,11 @@ class PlannerNode(CellNode):
         kw = {f: value(p) for f, p in _SHARED_FIELDS.items()}
         kw.update({n: value(_P + n) for n in self._option_names})
         # dispersions on: body and exhaust kept the uncertainty pad farther
-        return padded_planner_options(PlannerOptions(**kw), self.uncertainty_pad_m)
+        options = PlannerOptions(**kw)
+        # ... and no burn planned that its execution errors could carry past eq. 12
+        return padded_planner_options(options, self.uncertainty_pad_m,
+                                      burn_limit_mps(self.cell_config,
+                                                     options.delta_v_max_mps))
 
     def validate_parameters(self, params: list[Parameter]) -> str | None:
         changes = {p.name: p.value for p in params

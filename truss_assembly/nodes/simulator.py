@@ -116,6 +116,7 @@ from truss_assembly.core.scene import Scene
 from truss_assembly.core.simulation import Mode, Simulation, SimulationOptions
 from truss_assembly.core.spec import RobotSpec
 from truss_assembly.core.station_keeping import StationKeepingOptions
+from truss_assembly.core.uncertainty import UncertaintyOptions, commanded_burn_limit_mps
 from truss_assembly.nodes import conversions as cv
 from truss_assembly.nodes.base import (
     CellNode,
@@ -159,9 +160,14 @@ class SimulatorNode(CellNode):
                            "stm, station keeping otherwise)",
                            one_of("auto", "ideal", "station_keeping"), read_only=True)
         robot = self.declare_spec(RobotSpec)
-        shared = {"delta_v_max_mps": robot.delta_v_max_mps}     # robots.delta_v_max_mps
         basilisk = self._options("sim.basilisk", BasiliskOptions)
         dispersions = self._options("dispersions", DispersionOptions)
+        # robots.delta_v_max_mps, less what the dispersions may add to a commanded burn
+        # (the planners plan to the same limit): corrections fly within eq. 12 too
+        k_sigma = self.cell_config.get("uncertainty.k_sigma", UncertaintyOptions.k_sigma,
+                                       kind=float)
+        shared = {"delta_v_max_mps": commanded_burn_limit_mps(robot.delta_v_max_mps,
+                                                              dispersions, k_sigma)}
         guidance = self._options("guidance", GuidanceOptions, shared)
         station_keeping = self._options("station_keeping", StationKeepingOptions, shared)
         self.param("sim.paused", False, "true: sim time stands still")
