@@ -296,6 +296,25 @@ def access_report(truss: Truss, order: Sequence[int], sites: np.ndarray,
                   np.asarray(sites, float), robots)
 
 
+def sequence_access(truss: Truss, tasks, options: AccessOptions | None = None,
+                    installed: Sequence[int] = ()) -> AccessSites:
+    """:func:`access_report` of a mission sequence as it will be flown: its installation
+    order, the robot of each installation and the sites its tasks name (structure frame,
+    m; struts it does not install keep :meth:`Truss.strut_sites`), after the struts
+    ``installed`` (strut *ids*, in place before it). ``tasks``: objects with ``strut_id``,
+    ``robot_id`` and ``site`` (3,) m (:class:`~truss_assembly.core.tasks.Task`, in
+    execution order). ``len(result.inaccessible(options, departure=True))`` is the
+    number of its sites without (plume-free, with the options' cone) access in and out
+    against the struts in place at that moment -- what ``bench/access.py`` counts."""
+    order = [truss.strut_index(t.strut_id) for t in tasks]
+    sites = np.array(truss.strut_sites(), dtype=float)
+    for k, t in zip(order, tasks):
+        sites[k] = np.asarray(t.site, float)
+    return access_report(truss, order, sites, options,
+                         installed=[truss.strut_index(s) for s in installed],
+                         robots=[t.robot_id for t in tasks])
+
+
 def _judge(truss: Truss, order: np.ndarray, horizon: np.ndarray, o: AccessOptions,
            installed, given: np.ndarray | None, robots=None) -> AccessSites:
     S = truss.n_struts
@@ -392,4 +411,4 @@ def _judge(truss: Truss, order: np.ndarray, horizon: np.ndarray, o: AccessOption
 
 
 __all__ = ["AccessOptions", "AccessSites", "access_sites", "access_report",
-           "fibonacci_directions"]
+           "sequence_access", "fibonacci_directions"]

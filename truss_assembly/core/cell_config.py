@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import asdict, fields
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
+from truss_assembly.core.access import AccessOptions
 from truss_assembly.core.config import CellConfig, check_type
 from truss_assembly.core.coordination import (
     COORDINATION_PARAMETERS,
@@ -28,7 +29,13 @@ from truss_assembly.core.geometry import sphere_keep_outs
 from truss_assembly.core.planning import CELL_PARAMETERS, PlannerOptions
 from truss_assembly.core.runlog import RunLimits
 from truss_assembly.core.sequencing.fleet import RobotFleet
-from truss_assembly.core.sequencing.options import AcoOptions, SequencerOptions, TimeModel
+from truss_assembly.core.sequencing.options import (
+    SITE_POLICIES,
+    SOLVERS,
+    AcoOptions,
+    SequencerOptions,
+    TimeModel,
+)
 from truss_assembly.core.spec import (
     OrbitSpec,
     RobotSpec,
@@ -226,6 +233,67 @@ def sequencer_options(cfg: CellConfig) -> SequencerOptions:
         if isinstance(exc, UserError):
             raise
         raise UserError(cfg.path, "sequencer", str(exc)) from None
+
+
+#: ``sequencer.transfer_costs`` values: the time model's distance estimate, or flight times
+#: planned by the planner nodes (the sequencer node only)
+TRANSFER_COSTS = ("distance", "planner")
+
+
+@dataclass(frozen=True)
+class SequencerSettings:
+    """How the sequencer node of a cell config runs its solver: ``solver``
+    (``sequencer.solver``), ``sites`` (``sequencer.sites``: static or access),
+    ``transfer_costs`` (``sequencer.transfer_costs``), ``seed`` (``aco.seed``) and the
+    ``access`` options (:func:`access_options`, with the robots' exhaust cone)."""
+
+    solver: str
+    sites: str
+    transfer_costs: str
+    seed: int
+    access: AccessOptions
+
+
+def sequencer_settings(cfg: CellConfig) -> SequencerSettings:
+    """:class:`SequencerSettings` of node ``sequencer`` (its section over ``/**``, the
+    node's defaults: ``aco``, ``static``, ``distance``, seed 1). A value the node would
+    refuse is a :class:`UserError` naming the file and the field."""
+    node = "sequencer"
+    solver = cfg.get("sequencer.solver", "aco", kind=str, node=node)
+    sites = cfg.get("sequencer.sites", "static", kind=str, node=node)
+    costs = cfg.get("sequencer.transfer_costs", "distance", kind=str, node=node)
+    for name, value, known in (("sequencer.solver", solver, SOLVERS),
+                               ("sequencer.sites", sites, SITE_POLICIES),
+                               ("sequencer.transfer_costs", costs, TRANSFER_COSTS)):
+        if value not in known:
+            raise UserError(cfg.path, name, f"{value!r}: one of {', '.join(known)}")
+    if sites == "access" and costs == "planner":
+        raise UserError(cfg.path, "sequencer.sites",
+                        "access sites need sequencer.transfer_costs: distance (planner "
+                        "costs are planned between the static sites)")
+    seed = cfg.get("aco.seed", 1, kind=int, node=node)
+    if seed < 0:
+        raise UserError(cfg.path, "aco.seed", f"must be >= 0, got {seed}")
+    return SequencerSettings(solver, sites, costs, seed, access_options(cfg))
+
+
+def access_options(cfg: CellConfig) -> AccessOptions:
+    """:class:`AccessOptions` as the sequencer node reads them: ``access.*`` of node
+    ``sequencer``, the exhaust cone of the robot spec (``robots.plume_length_m`` /
+    ``robots.plume_half_angle_rad`` of ``/**``, one source with the planners), m and rad."""
+    defaults = AccessOptions()
+    robot = robot_spec(cfg)
+    kw = {"plume_length_m": robot.plume_length_m,
+          "plume_half_angle_rad": robot.plume_half_angle_rad}
+    for f in fields(AccessOptions):
+        if f.name not in kw:
+            default = getattr(defaults, f.name)
+            kind = int if isinstance(default, int) else float
+            kw[f.name] = cfg.get(f"access.{f.name}", default, kind=kind, node="sequencer")
+    try:
+        return AccessOptions(**kw)
+    except ValueError as exc:
+        raise UserError(cfg.path, "access", str(exc)) from None
 
 
 def fleet_of_cell(cfg: CellConfig) -> RobotFleet:

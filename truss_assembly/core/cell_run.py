@@ -45,11 +45,12 @@ import numpy as np
 
 from truss_assembly.core.access import AccessOptions
 from truss_assembly.core.cell_config import (
+    access_options,
     coordination_options,
     fleet_of_cell,
     planner_options,
-    robot_spec,
     sequencer_options,
+    sequencer_settings,
 )
 from truss_assembly.core.config import CellConfig
 from truss_assembly.core.coordination import (
@@ -63,8 +64,6 @@ from truss_assembly.core.geometry import CapsuleKeepOut, SphereKeepOut, sphere_k
 from truss_assembly.core.inprocess import CellExecutor
 from truss_assembly.core.planning import Planner, PlannerOptions
 from truss_assembly.core.sequencing import (
-    SITE_POLICIES,
-    SOLVERS,
     RobotFleet,
     Sequencer,
     SequenceResult,
@@ -158,23 +157,9 @@ def static_keep_outs_from_config(cfg: CellConfig) -> list[SphereKeepOut]:
 
 
 def access_options_from_config(cfg: CellConfig) -> AccessOptions:
-    """:class:`AccessOptions` as the sequencer node reads them: ``access.*`` of node
-    ``sequencer``, the exhaust cone of the robot spec (``robots.*``, one source with the
-    planners)."""
-    defaults = AccessOptions()
-    robot = robot_spec(cfg)
-    shared = {"plume_length_m": robot.plume_length_m,
-              "plume_half_angle_rad": robot.plume_half_angle_rad}
-    kw = dict(shared)
-    for name in AccessOptions.__dataclass_fields__:
-        if name not in shared:
-            kind = int if isinstance(getattr(defaults, name), int) else float
-            kw[name] = cfg.get(f"access.{name}", getattr(defaults, name), kind=kind,
-                               node="sequencer")
-    try:
-        return AccessOptions(**kw)
-    except ValueError as exc:
-        raise UserError(cfg.path, "access", str(exc)) from None
+    """:class:`AccessOptions` as the sequencer node reads them
+    (:func:`~truss_assembly.core.cell_config.access_options`)."""
+    return access_options(cfg)
 
 
 def mission_tasks(truss: Truss, sequence: SequenceResult, origin_m: Sequence[float],
@@ -243,15 +228,10 @@ def prepare_cell(cfg: CellConfig, seed: int | None = None) -> CellSetup:
     truss = load_truss(cfg.resolve(cfg.get("cell.truss_file", kind=str)))
     origin = tuple(float(v) for v in cfg.get("cell.truss_origin_m", [0.0, 0.0, 0.0],
                                              kind=list))
-    solver = cfg.get("sequencer.solver", "aco", kind=str, node="sequencer")
-    sites = cfg.get("sequencer.sites", "static", kind=str, node="sequencer")
-    costs = cfg.get("sequencer.transfer_costs", "distance", kind=str, node="sequencer")
-    for name, value, known in (("sequencer.solver", solver, SOLVERS),
-                               ("sequencer.sites", sites, SITE_POLICIES),
-                               ("sequencer.transfer_costs", costs, ("distance",))):
-        if value not in known:
-            raise UserError(cfg.path, name, f"{value!r}: an in-process run takes "
-                            f"{', '.join(known)}")
+    settings = sequencer_settings(cfg)
+    if settings.transfer_costs != "distance":
+        raise UserError(cfg.path, "sequencer.transfer_costs",
+                        f"{settings.transfer_costs!r}: an in-process run takes distance")
     popts = planner_options(cfg)
     try:
         copts = coordination_options(
@@ -266,9 +246,8 @@ def prepare_cell(cfg: CellConfig, seed: int | None = None) -> CellSetup:
         truss=truss, fleet=fleet_of_cell(cfg), depots=depots_from_config(cfg),
         origin_m=origin, orbit=orbit, planner_options=popts, coordination_options=copts,
         sequencer_options=sequencer_options(cfg),
-        access_options=access_options_from_config(cfg), solver=solver, sites=sites,
-        sequencer_seed=int(cfg.get("aco.seed", 1, kind=int, node="sequencer")
-                           if seed is None else seed),
+        access_options=settings.access, solver=settings.solver, sites=settings.sites,
+        sequencer_seed=int(settings.seed if seed is None else seed),
         static_keep_outs=tuple(static_keep_outs_from_config(cfg)),
         t0_s=cfg.get("sim.start_time_s", 0.0, kind=float, node="simulator"))
 
