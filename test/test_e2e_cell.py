@@ -58,6 +58,10 @@ def test_run_exits_zero_and_writes_summary(paper_run):
         assert set(e) >= {"strut", "sve", "robot", "transfer_start_s", "arrive_s",
                           "install_end_s", "delta_v_mps"}
     assert s["total_delta_v_mps"] > 0 and s["makespan_s"] > 0 and s["wall_time_s"] > 0
+    # the sequencer's time model beside the executed makespan: the paper case's ACO
+    # optimum (docs/benchmarks.md, Mission sequencing), as the bag's sequence says
+    assert s["predicted_makespan_s"] == pytest.approx(1754.68, abs=0.01)
+    assert [q["predicted_makespan_s"] for q in s["sequences"]] == [s["predicted_makespan_s"]]
     assert set(s["cpu_time_s"]) >= {"simulator", "coordinator", "recorder", "markers",
                                     "sequencer", "planner_1", "planner_2", "planner_3"}
 

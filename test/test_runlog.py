@@ -31,3 +31,22 @@ def test_overlaps_break_the_serial_strategy_not_a_concurrent_one_far_apart():
     assert any("12.000 m apart" in p for p in near.problems)
     shared = check_run(_log(node_b_of_2=2), 2.0, concurrent_separation_m=10.0)
     assert any("share node(s) [2]" in p for p in shared.problems)
+
+
+def test_summary_puts_the_predicted_makespan_beside_the_executed_one():
+    """summary.json: ``makespan_s`` from the recorded installations (first start to the
+    last end: 30-120 s here), ``predicted_makespan_s`` the first sequence's time model
+    (a replan's is its own), null without a sequence in the bag."""
+    from truss_assembly.core.runlog import predicted_makespan, summary
+
+    log = _log()
+    check = check_run(log, 2.0, concurrent_separation_m=10.0)
+    empty = summary(log, check, 1.0)
+    assert empty["makespan_s"] == 90.0 and empty["predicted_makespan_s"] is None
+    log.sequences = [{"sequence_id": 1, "assembled_strut_ids": [], "tasks": log.tasks,
+                      "assembly_time_s": 117.5},
+                     {"sequence_id": 2, "assembled_strut_ids": [1], "tasks": log.tasks[1:],
+                      "assembly_time_s": 64.0}]
+    s = summary(log, check, 1.0)
+    assert s["predicted_makespan_s"] == predicted_makespan(log) == 117.5
+    assert s["makespan_s"] == 90.0

@@ -46,7 +46,9 @@ from truss_assembly.core.verify import KINDS
 ROW_COLUMNS = (
     "robots", "struts_total", "struts_assembled", "completed", "message",
     "violations", "violation_kinds", "violation_details", "delta_v_mps", "makespan_s",
-    "transfers", "burns", "min_clearance_m", "min_separation_m", "min_plume_gap_m",
+    # (cell mode: the sequencer's time model for the same mission, s)
+    "predicted_makespan_s", "transfers", "burns", "min_clearance_m", "min_separation_m",
+    "min_plume_gap_m",
     "max_goal_miss_m", "orbit_a_m", "orbit_e", "t0_s", "truss", "obstacles",
     "sequencer_seed", "plan_seed", "sequence_wall_s", "plan_wall_s", "verify_wall_s",
     # flown missions (MonteCarloOptions.execution: flown): executed Delta-V by purpose
@@ -128,7 +130,8 @@ def _cell(case: CampaignCase, cfg, row: dict) -> RunObjects:
                truss=setup.truss.name, obstacles=len(setup.static_keep_outs),
                sequencer_seed=setup.sequencer_seed,
                plan_seed=setup.coordination_options.base_seed,
-               sequence_wall_s=res.sequence_wall_s)
+               sequence_wall_s=res.sequence_wall_s,
+               predicted_makespan_s=res.predicted_makespan_s)
     return RunObjects(planner=setup.planner_options, orbit=setup.orbit,
                       coordination=setup.coordination_options, cell=setup)
 

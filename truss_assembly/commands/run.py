@@ -31,9 +31,11 @@ Prints ``config: <path>`` (the cell config it found) first, then:
    ``task_log`` (per strut in execution order: ``strut``, ``sve``, ``robot``,
    ``transfer_start_s``, ``arrive_s``, ``install_start_s``, ``install_end_s``,
    ``delta_v_mps``), ``min_separation_m``, ``min_obstacle_clearance_m``,
-   ``total_delta_v_mps``, ``makespan_s`` (s of sim time), ``wall_time_s`` (start to the
-   cell stopped), plus the action's result, the domain id, ``published`` (the nodes' own
-   counts) and the checks' findings. Then writes the report (``OUT/report/``:
+   ``total_delta_v_mps``, ``makespan_s`` (s of sim time), ``predicted_makespan_s`` (s,
+   the sequencer's time model for the first sequence; each sequence's is in
+   ``sequences``), ``wall_time_s`` (start to the cell stopped), plus the action's
+   result, the domain id, ``published`` (the nodes' own counts) and the checks'
+   findings. Then writes the report (``OUT/report/``:
    :func:`truss_assembly.report.write_report`).
 
 ``--skip planner`` (or ``planner_<i>``, any other process name but the recorder, comma-
@@ -392,7 +394,9 @@ def _report(out: Path, result, error: str, limits, wall: float, env, published: 
                           recoveries=list(recoveries or []), lost=list(lost_nodes or []),
                           sequences=[{"sequence_id": q["sequence_id"],
                                       "assembled": len(q["assembled_strut_ids"]),
-                                      "tasks": len(q["tasks"])} for q in log.sequences],
+                                      "tasks": len(q["tasks"]),
+                                      "predicted_makespan_s": q["assembly_time_s"]}
+                                     for q in log.sequences],
                           cell_spec=spec or {})
     (out / "summary.json").write_text(json.dumps(data, indent=2) + "\n")
     ok = (not error and check.ok and data["struts_total"] > 0
@@ -400,8 +404,11 @@ def _report(out: Path, result, error: str, limits, wall: float, env, published: 
 
     def m(x):
         return "-" if x is None else f"{x:.3f} m"
+    predicted = data["predicted_makespan_s"]
+    predicted = "-" if predicted is None else f"{predicted:.1f} s"
     say(f"{data['struts_assembled']}/{data['struts_total']} struts installed, makespan "
-        f"{data['makespan_s']:.1f} s sim, total dV {data['total_delta_v_mps']:.3f} m/s, "
+        f"{data['makespan_s']:.1f} s sim (predicted {predicted}), total dV "
+        f"{data['total_delta_v_mps']:.3f} m/s, "
         f"min separation {m(data['min_separation_m'])}, min clearance "
         f"{m(data['min_obstacle_clearance_m'])}, wall {wall:.1f} s")
     for p in check.problems:

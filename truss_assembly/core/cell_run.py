@@ -114,7 +114,9 @@ class CellRunResult:
     """Outcome of :func:`run_cell`: the ``setup`` it ran with (the objects themselves, so
     what a run used can be read back from them), the ``sequence``, struts assembled of
     ``struts_total``, ``makespan_s`` (s from t0 to the last installation's end, nan when
-    none), ``delta_v_mps`` (sum |dv|_1 over every committed transfer's burns, m/s),
+    none), ``predicted_makespan_s`` (s, the sequencer's time model for the same mission:
+    the sequence's ``predicted_makespan_s``), ``delta_v_mps`` (sum |dv|_1 over every
+    committed transfer's burns, m/s),
     ``n_transfers``, the ``verification``, and wall times (s) of sequencing, the cell run
     and the verification."""
 
@@ -131,6 +133,10 @@ class CellRunResult:
     sequence_wall_s: float
     plan_wall_s: float
     verify_wall_s: float
+
+    @property
+    def predicted_makespan_s(self) -> float:
+        return self.sequence.predicted_makespan_s
 
     @property
     def violations(self) -> list:

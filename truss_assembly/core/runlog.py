@@ -107,7 +107,8 @@ class RunLog:
     tasks: list[dict] = field(default_factory=list)     # the mission's tasks in order
     pre_assembled: list[int] = field(default_factory=list)  # struts in place before it
     sequence_id: int = 0                                # the last sequence's id
-    sequences: list[dict] = field(default_factory=list)  # every one: id, assembled, tasks
+    # every one: id, assembled, tasks, assembly_time_s (the model's makespan, s)
+    sequences: list[dict] = field(default_factory=list)
     odom: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     installs: list[Install] = field(default_factory=list)
     commits: list[Commit] = field(default_factory=list)
@@ -164,7 +165,8 @@ def read_run(bag: str | Path) -> RunLog:
                          for t in msg.tasks]
                 assembled = [int(s) for s in msg.assembled_strut_ids]
                 log.sequences.append({"sequence_id": int(msg.sequence_id),
-                                      "assembled_strut_ids": assembled, "tasks": tasks})
+                                      "assembled_strut_ids": assembled, "tasks": tasks,
+                                      "assembly_time_s": float(msg.assembly_time_s)})
                 log.sequence_id = int(msg.sequence_id)
                 if len(log.sequences) == 1:
                     log.pre_assembled = assembled
@@ -381,8 +383,19 @@ def task_log(log: RunLog) -> list[dict]:
     return out
 
 
+def predicted_makespan(log: RunLog) -> float:
+    """s, the sequencer's prediction of the mission's makespan: the time model's assembly
+    time of the first sequence in the bag (the one the mission was started with; a
+    replan's is in its ``sequences`` entry); nan without a sequence."""
+    return float(log.sequences[0].get("assembly_time_s", math.nan)) if log.sequences \
+        else math.nan
+
+
 def summary(log: RunLog, check: RunCheck, wall_time_s: float, **extra) -> dict:
-    """``summary.json`` content (fields of issue 6 plus ``problems`` and ``topics``)."""
+    """``summary.json`` content (fields of issue 6 plus ``problems`` and ``topics``):
+    ``makespan_s`` is the executed one (s, first transfer start to the last installation
+    end, from the bag), ``predicted_makespan_s`` the sequencer's (:func:`predicted_makespan`,
+    s from the sequence's start; null without a sequence)."""
     tl = task_log(log)
     ends = [e["install_end_s"] for e in tl if e["install_end_s"] is not None]
     starts = [e["transfer_start_s"] for e in tl if e["transfer_start_s"] is not None]
@@ -395,7 +408,9 @@ def summary(log: RunLog, check: RunCheck, wall_time_s: float, **extra) -> dict:
             "min_separation_m": _num(check.min_separation_m),
             "min_obstacle_clearance_m": _num(check.min_obstacle_clearance_m),
             "total_delta_v_mps": float(sum(log.delta_v_spent.values())),
-            "makespan_s": float(makespan), "wall_time_s": float(wall_time_s),
+            "makespan_s": float(makespan),
+            "predicted_makespan_s": _num(predicted_makespan(log)),
+            "wall_time_s": float(wall_time_s),
             "nominal_delta_v_mps": by_purpose["planned"],
             "correction_delta_v_mps": by_purpose["correction"],
             "station_keeping_delta_v_mps": by_purpose["station_keeping"],
