@@ -1,0 +1,131 @@
+"""Does the sequencer's time model predict execution? Predicted vs executed makespan.
+
+    python bench/time_model.py [--config config/cell.yaml] [--seeds 1 2 3 4 5]
+                               [--calibration-seeds 11 12 13 14 15]
+
+For each seed: the cell's mission in-process (:func:`truss_assembly.core.cell_run.
+prepare_cell` -- the sequencer node's options, sequence, the core planner, the
+coordinator's serial rules on the committed schedule, no ROS, no clock), then
+
+* the executed makespan (s, sim time from t0 to the last installation's end);
+* the sequencer's time model (``assembly_time_s``: distance / speed transfers);
+* :func:`truss_assembly.core.sequencing.execution.predict_execution` on the same sequence:
+  planner-surrogate transfer times (:class:`SurrogateTransferCost`, ``overhead + factor *
+  T*``) and the coordinator's turnaround and make-room moves.
+
+The surrogate's line (overhead, factor) is fitted by least squares to the flight times of
+every transfer the planners committed in the *calibration* seeds' runs (their start and
+goal from the plans), which are not the seeds of the table; ``clear_s`` is the
+rules' default. Prints the fit, a Markdown table per seed and the median |error|.
+Frame: LVLH, m; times s. Wall times depend on the load: the planners have a wall-time
+budget, so the executed flights, and the makespans, vary a little with it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from truss_assembly.core.cell_run import mission_tasks, prepare_cell  # noqa: E402
+from truss_assembly.core.config import load_cell_config  # noqa: E402
+from truss_assembly.core.coordination import planner_plan_function  # noqa: E402
+from truss_assembly.core.inprocess import CellExecutor  # noqa: E402
+from truss_assembly.core.planning import Planner  # noqa: E402
+from truss_assembly.core.sequencing import Sequencer  # noqa: E402
+from truss_assembly.core.sequencing.execution import (  # noqa: E402
+    ExecutionRules,
+    SurrogateTransferCost,
+    predict_execution,
+)
+
+
+def run(cfg, seed: int):
+    """One in-process mission of ``cfg`` with ``seed``: (setup, sequence, LVLH tasks,
+    executor, mission result)."""
+    setup = prepare_cell(cfg, seed)
+    seq = Sequencer(setup.sequencer_options).solve(
+        setup.truss, setup.fleet, solver=setup.solver,
+        rng=np.random.default_rng(setup.sequencer_seed), seed=setup.sequencer_seed,
+        sites=setup.sites, access=setup.access_options)
+    tasks = mission_tasks(setup.truss, seq, setup.origin_m)
+    ex = CellExecutor(setup.coordination_options, setup.depots,
+                      planner_plan_function(Planner(setup.planner_options, setup.orbit)),
+                      t0_s=setup.t0_s, static_keep_outs=setup.static_keep_outs)
+    return setup, seq, tasks, ex, ex.run(tasks)
+
+
+def flights(ex) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every committed transfer: start (M, 3) m, goal (M, 3) m, flight time (M,) s."""
+    a = np.array([ct.plan.trajectory.start_state[:3] for ct in ex.scheduler.transfers])
+    b = np.array([ct.plan.trajectory.goal_state[:3] for ct in ex.scheduler.transfers])
+    t = np.array([ct.t_end_s - ct.t_start_s for ct in ex.scheduler.transfers])
+    return a, b, t
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--config", type=Path, default=ROOT / "config" / "cell.yaml")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
+    ap.add_argument("--calibration-seeds", type=int, nargs="+",
+                    default=[11, 12, 13, 14, 15])
+    args = ap.parse_args(argv)
+    cfg = load_cell_config(args.config)
+    wall = time.perf_counter()
+    print(f"machine: {platform.machine()} {platform.processor() or ''} "
+          f"python {platform.python_version()}; config {args.config}")
+    starts, goals, times = [], [], []
+    for seed in args.calibration_seeds:
+        setup, _seq, _tasks, ex, m = run(cfg, seed)
+        a, b, t = flights(ex)
+        starts.append(a)
+        goals.append(b)
+        times.append(t)
+        print(f"calibration seed {seed}: {m.struts_assembled}/{m.struts_total} struts, "
+              f"{len(t)} transfers, makespan {m.makespan_s:.0f} s", flush=True)
+    unit = SurrogateTransferCost.of_planner(setup.planner_options)
+    t_star = unit.flight_time(np.vstack(starts), np.vstack(goals))
+    flown = np.concatenate(times)
+    design = np.column_stack([np.ones_like(t_star), t_star])
+    (overhead, factor), *_ = np.linalg.lstsq(design, flown, rcond=None)
+    rms = float(np.sqrt(np.mean((flown - design @ np.array([overhead, factor])) ** 2)))
+    print(f"\nsurrogate fit over {len(flown)} planned transfers: flight = {overhead:.1f} s + "
+          f"{factor:.3f} x T*  (T* {t_star.min():.0f}-{t_star.max():.0f} s, flown "
+          f"{flown.min():.0f}-{flown.max():.0f} s, residual rms {rms:.0f} s)")
+    cost = SurrogateTransferCost.of_planner(setup.planner_options, factor=max(factor, 0.0),
+                                            overhead_s=max(overhead, 0.0))
+    rules = ExecutionRules.of_coordination(setup.coordination_options)
+    print(f"rules: turnaround {rules.turnaround_s} s, room {rules.room_m} m, standby "
+          f"+{rules.standby_m} m, clear {rules.clear_s} s\n")
+    print("| seed | SVE order | executed makespan s | time model (distance) s | error | "
+          "predicted (surrogate + rules) s | error | make-room moves predicted / executed |")
+    print("| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |")
+    err_old, err_new = [], []
+    for seed in args.seeds:
+        setup, seq, tasks, ex, m = run(cfg, seed)
+        pred = predict_execution(tasks, setup.depots, cost, rules)
+        executed = m.makespan_s
+        e_old = (seq.assembly_time_s - executed) / executed
+        e_new = (pred.makespan_s - executed) / executed
+        err_old.append(abs(e_old))
+        err_new.append(abs(e_new))
+        evac = sum(len(rec.evacuations) for rec in ex.scheduler.records)
+        print(f"| {seed} | {' '.join(seq.sve_order)} | {executed:.0f} | "
+              f"{seq.assembly_time_s:.1f} | {100 * e_old:+.1f} % | {pred.makespan_s:.1f} | "
+              f"{100 * e_new:+.1f} % | {pred.make_room_moves} / {evac} |", flush=True)
+    print(f"\nmedian |error|: time model {100 * statistics.median(err_old):.1f} %, "
+          f"prediction {100 * statistics.median(err_new):.1f} %  "
+          f"({time.perf_counter() - wall:.0f} s wall)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
