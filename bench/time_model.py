@@ -111,7 +111,8 @@ def main(argv=None) -> int:
     err_old, err_new = [], []
     for seed in args.seeds:
         setup, seq, tasks, ex, m = run(cfg, seed)
-        pred = predict_execution(tasks, setup.depots, cost, rules)
+        pred = predict_execution([t.robot_id for t in tasks], [t.site for t in tasks],
+                                 [t.install_s for t in tasks], setup.depots, cost, rules)
         executed = m.makespan_s
         e_old = (seq.assembly_time_s - executed) / executed
         e_new = (pred.makespan_s - executed) / executed

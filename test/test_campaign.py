@@ -221,19 +221,24 @@ def test_cell_case_row_is_read_back_from_the_run(tmp_path):
     assert row["sequencer_seed"] == row["plan_seed"] == row["seed"] == "4"
     assert int(row["transfers"]) >= 11 and float(row["delta_v_mps"]) > 0
     assert row["violations"] == "0" and row["worker"] == "here"
-    # the sequencer's time model for the same mission, beside the executed makespan: the
-    # same sequence solved again from the case's cell
+    # the execution model's prediction of the same mission, beside the executed makespan:
+    # the same sequence solved again from the case's cell, predicted again
     from truss_assembly.campaign.parameters import with_overrides
-    from truss_assembly.core.cell_run import prepare_cell
+    from truss_assembly.core.cell_run import mission_tasks, prepare_cell
     from truss_assembly.core.config import load_cell_config
     from truss_assembly.core.sequencing import Sequencer
+    from truss_assembly.core.sequencing.execution import ExecutionModel
 
     cfg = with_overrides(load_cell_config(REPO / "config" / "cell.yaml"),
-                         {"cell.truss_file": str(tmp_path / "two.yaml"), "aco.iterations": 10})
+                         {"cell.truss_file": str(tmp_path / "two.yaml"), "aco.iterations": 10,
+                          "orbit.eccentricity": 0.2, "robots.plume_length_m": 6.0})
     setup = prepare_cell(cfg, seed=4)
     again = Sequencer(setup.sequencer_options).solve(setup.truss, setup.fleet, seed=4)
-    assert float(row["predicted_makespan_s"]) == pytest.approx(again.assembly_time_s,
+    model = ExecutionModel.of_cell(setup.planner_options, setup.coordination_options)
+    predicted = model.predict(mission_tasks(setup.truss, again, setup.origin_m), setup.depots)
+    assert float(row["predicted_makespan_s"]) == pytest.approx(predicted.makespan_s,
                                                                rel=1e-12)
+    assert float(row["predicted_makespan_s"]) > again.assembly_time_s
     assert float(row["makespan_s"]) > 0
 
 

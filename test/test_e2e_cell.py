@@ -58,10 +58,21 @@ def test_run_exits_zero_and_writes_summary(paper_run):
         assert set(e) >= {"strut", "sve", "robot", "transfer_start_s", "arrive_s",
                           "install_end_s", "delta_v_mps"}
     assert s["total_delta_v_mps"] > 0 and s["makespan_s"] > 0 and s["wall_time_s"] > 0
-    # the sequencer's time model beside the executed makespan: the paper case's ACO
-    # optimum (docs/benchmarks.md, Mission sequencing), as the bag's sequence says
-    assert s["predicted_makespan_s"] == pytest.approx(1754.68, abs=0.01)
-    assert [q["predicted_makespan_s"] for q in s["sequences"]] == [s["predicted_makespan_s"]]
+    # beside the executed makespan: the sequencer's time model (the paper case's ACO
+    # optimum, docs/benchmarks.md "Mission sequencing") and the execution model's
+    # prediction of the bag's sequence from the config's planners and coordinator
+    from truss_assembly.core.cell_config import execution_model
+    from truss_assembly.core.cell_run import depots_from_config
+    from truss_assembly.core.config import load_cell_config
+    from truss_assembly.core.runlog import predicted_makespan, read_run
+
+    assert s["model_makespan_s"] == pytest.approx(1754.68, abs=0.01)
+    assert [q["assembly_time_s"] for q in s["sequences"]] == [s["model_makespan_s"]]
+    cfg = load_cell_config(paper_run.config)
+    again = predicted_makespan(read_run(paper_run.out / "bag"), execution_model(cfg),
+                               depots_from_config(cfg))
+    assert s["predicted_makespan_s"] == pytest.approx(again, rel=1e-12)
+    assert s["predicted_makespan_s"] > s["model_makespan_s"]
     assert set(s["cpu_time_s"]) >= {"simulator", "coordinator", "recorder", "markers",
                                     "sequencer", "planner_1", "planner_2", "planner_3"}
 

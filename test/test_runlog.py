@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from truss_assembly.core.runlog import Install, RunLog, check_run
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _log(node_b_of_2: int = 4) -> RunLog:
@@ -35,18 +39,31 @@ def test_overlaps_break_the_serial_strategy_not_a_concurrent_one_far_apart():
 
 def test_summary_puts_the_predicted_makespan_beside_the_executed_one():
     """summary.json: ``makespan_s`` from the recorded installations (first start to the
-    last end: 30-120 s here), ``predicted_makespan_s`` the first sequence's time model
-    (a replan's is its own), null without a sequence in the bag."""
-    from truss_assembly.core.runlog import predicted_makespan, summary
+    last end: 30-120 s here), ``predicted_makespan_s`` the execution model's prediction
+    of the first sequence (robots from their depots), ``model_makespan_s`` the
+    sequencer's own; null when missing."""
+    from truss_assembly.core.cell_config import execution_model
+    from truss_assembly.core.config import load_cell_config
+    from truss_assembly.core.runlog import model_makespan, predicted_makespan, summary
+    from truss_assembly.core.sequencing.execution import predict_execution
 
     log = _log()
     check = check_run(log, 2.0, concurrent_separation_m=10.0)
     empty = summary(log, check, 1.0)
-    assert empty["makespan_s"] == 90.0 and empty["predicted_makespan_s"] is None
+    assert empty["makespan_s"] == 90.0
+    assert empty["predicted_makespan_s"] is None and empty["model_makespan_s"] is None
     log.sequences = [{"sequence_id": 1, "assembled_strut_ids": [], "tasks": log.tasks,
                       "assembly_time_s": 117.5},
                      {"sequence_id": 2, "assembled_strut_ids": [1], "tasks": log.tasks[1:],
                       "assembly_time_s": 64.0}]
-    s = summary(log, check, 1.0)
-    assert s["predicted_makespan_s"] == predicted_makespan(log) == 117.5
+    model = execution_model(load_cell_config(ROOT / "config" / "cell.yaml"))
+    depots = {1: np.array([0.5, -6.0, 0.0]), 2: np.array([12.5, -6.0, 0.0]),
+              3: np.array([30.0, 0.0, 0.0])}                 # robot 3: no task
+    predicted = predicted_makespan(log, model, depots)
+    by_hand = predict_execution([1, 2], [t["site"] for t in log.tasks], [60.0, 60.0],
+                                {1: depots[1], 2: depots[2]}, model.cost, model.rules)
+    assert predicted == by_hand.makespan_s > 120.0
+    s = summary(log, check, 1.0, predicted)
+    assert s["predicted_makespan_s"] == predicted
+    assert s["model_makespan_s"] == model_makespan(log) == 117.5
     assert s["makespan_s"] == 90.0

@@ -14,7 +14,12 @@ import yaml
 
 from truss_assembly import cli
 from truss_assembly.core.access import AccessOptions, access_report, sequence_access
-from truss_assembly.core.cell_config import access_options, sequencer_settings
+from truss_assembly.core.cell_config import (
+    access_options,
+    execution_model,
+    fleet_of_cell,
+    sequencer_settings,
+)
 from truss_assembly.core.config import load_cell_config
 from truss_assembly.core.errors import UserError
 from truss_assembly.core.lattice import octet_truss
@@ -39,19 +44,32 @@ def _check_order(data: dict, truss, robots: list[int]) -> None:
     assert {t["robot"] for t in data["tasks"]} <= set(robots)
     assert sorted(data["sve_order"]) == sorted(truss.sve_ids)
     ends = [t["planned_start_s"] + t["planned_duration_s"] for t in data["tasks"]]
-    assert data["predicted_makespan_s"] == pytest.approx(max(ends))
-    assert data["predicted_makespan_s"] == data["assembly_time_s"]
+    assert data["assembly_time_s"] == pytest.approx(max(ends))
+    # the execution model's prediction: every installation one after the other at least
+    installs = sum(t["planned_duration_s"] for t in data["tasks"])
+    assert data["predicted_makespan_s"] > installs
 
 
 def test_paper_case_with_the_default_cell(capsys):
     """The paper case under config/cell.yaml: its 3 robots, static sites, the 8 m cone;
-    the ACO's documented optimum (docs/benchmarks.md, Mission sequencing) and every
-    site accessible."""
+    the ACO's documented optimum (docs/benchmarks.md, Mission sequencing), the execution
+    model's prediction of the same sequence, and every site accessible."""
     data = _sequence_json(capsys, PAPER)
     truss = load_truss(PAPER)
     _check_order(data, truss, [1, 2, 3])
     assert data["robots"] == [1, 2, 3]
-    assert data["predicted_makespan_s"] == pytest.approx(1754.68, abs=0.01)
+    assert data["assembly_time_s"] == pytest.approx(1754.68, abs=0.01)
+    cfg = load_cell_config(ROOT / "config" / "cell.yaml")
+    tasks = [Task(index=t["index"], strut_id=t["strut"], robot_id=t["robot"],
+                  site=tuple(t["site"]), install_s=t["planned_duration_s"])
+             for t in data["tasks"]]
+    fleet = fleet_of_cell(cfg)
+    origin = cfg.get("cell.truss_origin_m", [0.0, 0.0, 0.0], kind=list)
+    again = execution_model(cfg).predict(tasks, dict(zip(fleet.ids, fleet.start_xyz)), origin)
+    assert data["predicted_makespan_s"] == pytest.approx(again.makespan_s, rel=1e-12)
+    assert data["make_room_moves"] == again.make_room_moves
+    # bench/time_model.py: in-process runs of this cell took 2513-3409 s (seeds 1-5)
+    assert 2300.0 < data["predicted_makespan_s"] < 3500.0
     assert (data["sites"], data["strategy"], data["transfer_costs"]) == \
         ("static", "serial", "distance")
     assert data["plume_length_m"] == 8.0

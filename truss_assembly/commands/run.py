@@ -32,10 +32,12 @@ Prints ``config: <path>`` (the cell config it found) first, then:
    ``transfer_start_s``, ``arrive_s``, ``install_start_s``, ``install_end_s``,
    ``delta_v_mps``), ``min_separation_m``, ``min_obstacle_clearance_m``,
    ``total_delta_v_mps``, ``makespan_s`` (s of sim time), ``predicted_makespan_s`` (s,
-   the sequencer's time model for the first sequence; each sequence's is in
-   ``sequences``), ``wall_time_s`` (start to the cell stopped), plus the action's
-   result, the domain id, ``published`` (the nodes' own counts) and the checks'
-   findings. Then writes the report (``OUT/report/``:
+   the execution model's prediction for the first sequence:
+   :class:`~truss_assembly.core.sequencing.execution.ExecutionModel`),
+   ``model_makespan_s`` (s, the sequencer's time model; each sequence's
+   ``assembly_time_s`` is in ``sequences``), ``wall_time_s`` (start to the cell
+   stopped), plus the action's result, the domain id, ``published`` (the nodes' own
+   counts) and the checks' findings. Then writes the report (``OUT/report/``:
    :func:`truss_assembly.report.write_report`).
 
 ``--skip planner`` (or ``planner_<i>``, any other process name but the recorder, comma-
@@ -90,6 +92,7 @@ from truss_assembly.commands.supervisor import CellProcesses, KillSpec, Supervis
 from truss_assembly.core.cell_config import (
     completed_parameters,
     dispersion_options,
+    execution_model,
     orbit_spec,
     planner_options,
     robot_spec,
@@ -266,6 +269,11 @@ def handler(args) -> int:
     if args.dry_run:
         return _dry_run(config, info)
     n, name, limits, zenoh = info["num_robots"], info["name"], info["limits"], info["zenoh"]
+    from truss_assembly.core.cell_run import depots_from_config
+
+    # the execution model's prediction of the mission, for summary.json (from the bag's
+    # sequence): the planners' surrogate and the coordinator's rules of this config
+    prediction = (execution_model(cfg), depots_from_config(cfg))
     if args.timeout <= 0 or not math.isfinite(args.timeout):
         raise UserError("--timeout", "value", f"must be > 0 s, got {args.timeout}")
     skip = skip_set(args.skip, n, zenoh)
@@ -333,7 +341,7 @@ def handler(args) -> int:
     wall = time.monotonic() - wall0
     status = _report(out, result, error, limits, wall, env, publish_counts(out / "logs"),
                      cpu_times(out / "logs"), say, supervisor.recoveries,
-                     supervisor.lost_nodes, spec=info["spec"])
+                     supervisor.lost_nodes, spec=info["spec"], prediction=prediction)
     if not args.no_report and (out / "bag" / "metadata.yaml").exists():
         try:
             from truss_assembly.report import write_report
@@ -365,7 +373,10 @@ def _kill_spec(text: str) -> KillSpec:
 
 def _report(out: Path, result, error: str, limits, wall: float, env, published: dict,
             cpu: dict, say, recoveries: list | None = None,
-            lost_nodes: list | None = None, spec: dict | None = None) -> int:
+            lost_nodes: list | None = None, spec: dict | None = None,
+            prediction: tuple | None = None) -> int:
+    """Read the bag, check it, write ``summary.json`` and say how it went. ``prediction``
+    = (ExecutionModel, depots: robot id -> (3,) m LVLH) for ``predicted_makespan_s``."""
     from truss_assembly.core import runlog
 
     bag = out / "bag"
@@ -387,7 +398,10 @@ def _report(out: Path, result, error: str, limits, wall: float, env, published: 
         action = {k: getattr(result, k) for k in (
             "success", "message", "struts_assembled", "struts_total", "makespan_s",
             "total_delta_v_mps", "min_separation_m", "min_obstacle_clearance_m")}
-    data = runlog.summary(log, check, wall, domain_id=int(env["ROS_DOMAIN_ID"]),
+    predicted = math.nan
+    if prediction is not None:
+        predicted = runlog.predicted_makespan(log, *prediction)
+    data = runlog.summary(log, check, wall, predicted, domain_id=int(env["ROS_DOMAIN_ID"]),
                           action_result=action, error=error,
                           min_separation_limit_m=limits.min_separation_m,
                           published=published, cpu_time_s=cpu,
@@ -395,7 +409,7 @@ def _report(out: Path, result, error: str, limits, wall: float, env, published: 
                           sequences=[{"sequence_id": q["sequence_id"],
                                       "assembled": len(q["assembled_strut_ids"]),
                                       "tasks": len(q["tasks"]),
-                                      "predicted_makespan_s": q["assembly_time_s"]}
+                                      "assembly_time_s": q["assembly_time_s"]}
                                      for q in log.sequences],
                           cell_spec=spec or {})
     (out / "summary.json").write_text(json.dumps(data, indent=2) + "\n")

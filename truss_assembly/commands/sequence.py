@@ -16,17 +16,20 @@ on arrival (struts installed before it) or while held and on leaving (until its 
 next installation).
 
 Prints a Table-5-like table (one row per SVE: direction and (strut, robot) pairs in
-execution order), the model's assembly time and the access count; ``--json`` prints one
-JSON object instead: ``solver``, ``seed``, ``sve_order``, ``tasks`` (``sve``, ``strut``,
-``robot`` from 1, ``direction`` +1/-1, site in m (structure frame), planned times in s),
-``assembly_time_s`` = ``predicted_makespan_s`` (s, the time model's makespan),
-``runtime_s``, ``iterations``, ``best_iteration``, ``evaluations``, ``optimal_orders``, and
-the cell it ran for: ``config``, ``truss``, ``robots`` (ids), ``sites``,
-``transfer_costs``, ``strategy`` (``coordination.strategy``; the time model is the serial
-one for either), ``plume_length_m``, ``plume_half_angle_rad``; and the access judgement:
-``inaccessible_sites`` (in or out), ``inaccessible_on_arrival``, ``inaccessible``
-(``position`` in the order, ``strut``, ``robot``, ``clearance_m``,
-``corridor_in_m``, ``corridor_out_m``).
+execution order), the model's assembly time, the predicted makespan and the access
+count; ``--json`` prints one JSON object instead: ``solver``, ``seed``, ``sve_order``,
+``tasks`` (``sve``, ``strut``, ``robot`` from 1, ``direction`` +1/-1, site in m
+(structure frame), planned times in s), ``assembly_time_s`` (s, the sequencer's time
+model: what it optimised), ``predicted_makespan_s`` (s, the execution model's prediction
+of the mission: :class:`~truss_assembly.core.sequencing.execution.ExecutionModel` of the
+cell's planners and coordinator -- planner-surrogate flight times, turnaround, make-room
+moves) and ``make_room_moves``, ``runtime_s``, ``iterations``, ``best_iteration``,
+``evaluations``, ``optimal_orders``, and the cell it ran for: ``config``, ``truss``,
+``robots`` (ids), ``sites``, ``transfer_costs``, ``strategy`` (``coordination.strategy``;
+both models are the serial ones for either), ``plume_length_m``, ``plume_half_angle_rad``;
+and the access judgement: ``inaccessible_sites`` (in or out), ``inaccessible_on_arrival``,
+``inaccessible`` (``position`` in the order, ``strut``, ``robot``, ``clearance_m``,
+``hold_clearance_m``, ``corridor_in_m``, ``corridor_out_m``).
 """
 
 from __future__ import annotations
@@ -39,6 +42,7 @@ import numpy as np
 from truss_assembly.core.access import AccessSites, sequence_access
 from truss_assembly.core.cell_config import (
     coordination_options,
+    execution_model,
     fleet_of_cell,
     sequencer_options,
     sequencer_settings,
@@ -102,12 +106,17 @@ def handler(args) -> int:
                                     sites=settings.sites, access=access)
     except ValueError as exc:
         raise UserError(args.truss, "solver", str(exc)) from None
+    origin = cfg.get("cell.truss_origin_m", [0.0, 0.0, 0.0], kind=list)
+    predicted = execution_model(cfg).predict(
+        res.tasks, {int(r): p for r, p in zip(fleet.ids, fleet.start_xyz)}, origin)
     report = sequence_access(truss, res.tasks, access)
     bad = inaccessible_entries(report, access, res.tasks)
     on_arrival = len(report.inaccessible(access))
     if args.json:
         print(json.dumps({
-            **res.to_json(), "config": str(cfg.path), "truss": truss.name,
+            **res.to_json(), "predicted_makespan_s": predicted.makespan_s,
+            "make_room_moves": predicted.make_room_moves,
+            "config": str(cfg.path), "truss": truss.name,
             "robots": [int(r) for r in fleet.ids], "sites": settings.sites,
             "transfer_costs": settings.transfer_costs, "strategy": strategy,
             "plume_length_m": access.plume_length_m,
@@ -119,9 +128,11 @@ def handler(args) -> int:
           f"struts, {len(fleet)} robots, {settings.sites} sites")
     print("SVE dir  (strut, robot) in execution order")
     print(res.table())
-    print(f"assembly time (predicted makespan): {res.assembly_time_s:.1f} s   iterations: "
+    print(f"assembly time: {res.assembly_time_s:.1f} s   iterations: "
           f"{res.iterations} (best at {res.best_iteration})   evaluations: "
           f"{res.evaluations}   runtime: {res.runtime_s:.3f} s")
+    print(f"predicted makespan (planner surrogate, coordinator's rules): "
+          f"{predicted.makespan_s:.1f} s, {predicted.make_room_moves} make-room moves")
     print(f"sites without plume-free access ({access.plume_length_m:g} m cone): "
           f"{len(bad)} in or out, {on_arrival} on arrival, of {len(res.tasks)}")
     if res.optimal_orders:

@@ -296,6 +296,22 @@ def access_options(cfg: CellConfig) -> AccessOptions:
         raise UserError(cfg.path, "access", str(exc)) from None
 
 
+def execution_model(cfg: CellConfig):
+    """The :class:`~truss_assembly.core.sequencing.execution.ExecutionModel` of ``cfg``:
+    the surrogate of its planners (:func:`planner_options`: orbit, k, flight times,
+    impulse limit) with the fitted line, and its coordinator's serial rules
+    (:func:`coordination_options`: turnaround, room). :class:`UserError` for values the
+    options refuse."""
+    from truss_assembly.core.sequencing.execution import ExecutionModel
+
+    try:
+        return ExecutionModel.of_cell(planner_options(cfg), coordination_options(cfg))
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, UserError):
+            raise
+        raise UserError(cfg.path, "coordination", str(exc)) from None
+
+
 def fleet_of_cell(cfg: CellConfig) -> RobotFleet:
     """Robots 1..``cell.num_robots`` at their depots, free at t = 0.
 

@@ -69,6 +69,7 @@ from truss_assembly.core.sequencing import (
     SequenceResult,
     SequencerOptions,
 )
+from truss_assembly.core.sequencing.execution import ExecutionModel
 from truss_assembly.core.tasks import Task
 from truss_assembly.core.trajectory import Trajectory
 from truss_assembly.core.truss import Truss, load_truss
@@ -114,8 +115,10 @@ class CellRunResult:
     """Outcome of :func:`run_cell`: the ``setup`` it ran with (the objects themselves, so
     what a run used can be read back from them), the ``sequence``, struts assembled of
     ``struts_total``, ``makespan_s`` (s from t0 to the last installation's end, nan when
-    none), ``predicted_makespan_s`` (s, the sequencer's time model for the same mission:
-    the sequence's ``predicted_makespan_s``), ``delta_v_mps`` (sum |dv|_1 over every
+    none), ``predicted_makespan_s`` (s, the execution model's prediction of the same
+    mission: :class:`~truss_assembly.core.sequencing.execution.ExecutionModel` of the
+    setup's planner and coordination options on the sequence; the sequencer's own time
+    model is ``sequence.assembly_time_s``), ``delta_v_mps`` (sum |dv|_1 over every
     committed transfer's burns, m/s),
     ``n_transfers``, the ``verification``, and wall times (s) of sequencing, the cell run
     and the verification."""
@@ -133,10 +136,7 @@ class CellRunResult:
     sequence_wall_s: float
     plan_wall_s: float
     verify_wall_s: float
-
-    @property
-    def predicted_makespan_s(self) -> float:
-        return self.sequence.predicted_makespan_s
+    predicted_makespan_s: float = math.nan
 
     @property
     def violations(self) -> list:
@@ -272,6 +272,7 @@ def run_cell(setup: CellSetup | CellConfig, seed: int | None = None,
     sequence_wall = time.perf_counter() - wall
     tasks = mission_tasks(setup.truss, sequence, setup.origin_m)
     popts, copts = setup.planner_options, setup.coordination_options
+    predicted = ExecutionModel.of_cell(popts, copts).predict(tasks, setup.depots).makespan_s
     wall = time.perf_counter()
     planner = Planner(popts, setup.orbit)
     executor = CellExecutor(copts, setup.depots, planner_plan_function(planner),
@@ -290,4 +291,4 @@ def run_cell(setup: CellSetup | CellConfig, seed: int | None = None,
         verification=verification,
         makespan_s=mission.makespan_s if mission.records else math.nan,
         delta_v_mps=delta_v_of(plans), n_transfers=len(plans), sequence_wall_s=sequence_wall,
-        plan_wall_s=plan_wall, verify_wall_s=verify_wall)
+        plan_wall_s=plan_wall, verify_wall_s=verify_wall, predicted_makespan_s=predicted)

@@ -383,19 +383,38 @@ def task_log(log: RunLog) -> list[dict]:
     return out
 
 
-def predicted_makespan(log: RunLog) -> float:
-    """s, the sequencer's prediction of the mission's makespan: the time model's assembly
-    time of the first sequence in the bag (the one the mission was started with; a
-    replan's is in its ``sequences`` entry); nan without a sequence."""
+def model_makespan(log: RunLog) -> float:
+    """s, the sequencer's time model (what it optimised) for the mission: the
+    ``assembly_time_s`` of the first sequence in the bag (the one the mission was started
+    with; a replan's is in its ``sequences`` entry); nan without a sequence."""
     return float(log.sequences[0].get("assembly_time_s", math.nan)) if log.sequences \
         else math.nan
 
 
-def summary(log: RunLog, check: RunCheck, wall_time_s: float, **extra) -> dict:
+def predicted_makespan(log: RunLog, model, starts: dict) -> float:
+    """s, the execution model's prediction of the mission: ``model.predict`` (an
+    :class:`~truss_assembly.core.sequencing.execution.ExecutionModel`) on the first
+    sequence's tasks (LVLH sites, robots, durations) with the robots starting at
+    ``starts`` (robot id -> (3,) m, LVLH: their depots); nan without a sequence."""
+    if not log.sequences or not log.sequences[0]["tasks"]:
+        return math.nan
+    tasks = log.sequences[0]["tasks"]
+    from truss_assembly.core.sequencing.execution import predict_execution
+
+    used = {int(t["robot"]) for t in tasks}
+    return predict_execution([t["robot"] for t in tasks], [t["site"] for t in tasks],
+                             [t["duration_s"] for t in tasks],
+                             {r: p for r, p in starts.items() if int(r) in used},
+                             model.cost, model.rules).makespan_s
+
+
+def summary(log: RunLog, check: RunCheck, wall_time_s: float,
+            predicted_makespan_s: float = math.nan, **extra) -> dict:
     """``summary.json`` content (fields of issue 6 plus ``problems`` and ``topics``):
     ``makespan_s`` is the executed one (s, first transfer start to the last installation
-    end, from the bag), ``predicted_makespan_s`` the sequencer's (:func:`predicted_makespan`,
-    s from the sequence's start; null without a sequence)."""
+    end, from the bag), ``predicted_makespan_s`` the execution model's prediction
+    (:func:`predicted_makespan`, s from the sequence's start; null when not given),
+    ``model_makespan_s`` the sequencer's time model (:func:`model_makespan`)."""
     tl = task_log(log)
     ends = [e["install_end_s"] for e in tl if e["install_end_s"] is not None]
     starts = [e["transfer_start_s"] for e in tl if e["transfer_start_s"] is not None]
@@ -409,7 +428,8 @@ def summary(log: RunLog, check: RunCheck, wall_time_s: float, **extra) -> dict:
             "min_obstacle_clearance_m": _num(check.min_obstacle_clearance_m),
             "total_delta_v_mps": float(sum(log.delta_v_spent.values())),
             "makespan_s": float(makespan),
-            "predicted_makespan_s": _num(predicted_makespan(log)),
+            "predicted_makespan_s": _num(predicted_makespan_s),
+            "model_makespan_s": _num(model_makespan(log)),
             "wall_time_s": float(wall_time_s),
             "nominal_delta_v_mps": by_purpose["planned"],
             "correction_delta_v_mps": by_purpose["correction"],

@@ -198,26 +198,32 @@ class ExecutionPrediction:
     make_room_moves: int
 
 
-def predict_execution(tasks: Sequence, starts: dict, cost: SurrogateTransferCost,
-                      rules: ExecutionRules | None = None,
+def predict_execution(robots: Sequence[int], sites, install_s, starts: dict,
+                      cost: SurrogateTransferCost, rules: ExecutionRules | None = None,
                       free_at_s: dict | None = None) -> ExecutionPrediction:
-    """Replay ``tasks`` (objects with ``robot_id``, ``site`` (3,) m, ``install_s`` s -- a
-    sequence's :class:`~truss_assembly.core.tasks.Task` list, in execution order) for
-    robots starting at ``starts`` (robot id -> (3,) m, the same frame as the sites), free
-    at ``free_at_s`` (robot id -> s; default 0), with ``cost.seconds`` as every move's
-    time, under ``rules`` (module docstring)."""
+    """Replay the installations of a sequence, in execution order -- ``robots`` (ids),
+    ``sites`` ((N, 3) m), ``install_s`` ((N,) s) -- for robots starting at ``starts``
+    (robot id -> (3,) m, the frame of the sites: LVLH, the surrogate's dynamics depend on
+    where the robots are), free at ``free_at_s`` (robot id -> s; default 0), with
+    ``cost.seconds`` as every move's time, under ``rules`` (module docstring)."""
     rules = rules or ExecutionRules()
     pos = {int(r): np.asarray(p, float) for r, p in starts.items()}
     busy = {r: float((free_at_s or {}).get(r, 0.0)) for r in pos}
-    sites = [np.asarray(t.site, float) for t in tasks]
-    robots = [int(t.robot_id) for t in tasks]
-    n = len(tasks)
+    sites = np.asarray(sites, float).reshape(-1, 3)
+    robots = [int(r) for r in robots]
+    install = np.broadcast_to(np.asarray(install_s, float), (len(robots),))
+    n = len(robots)
+    if len(sites) != n:
+        raise ValueError(f"predict_execution: {len(sites)} sites for {n} installations")
+    unknown = sorted(set(robots) - set(pos))
+    if unknown:
+        raise ValueError(f"predict_execution: robots {unknown} have no start")
     nxt = [n] * n                                  # position of the same robot's next task
     later: dict[int, int] = {}
     for i in range(n - 1, -1, -1):
         nxt[i] = later.get(robots[i], n)
         later[robots[i]] = i
-    first = dict(later)                            # robot -> its first task
+    upcoming = dict(later)                         # robot -> its next task not yet made
     prepositioned: dict[int, tuple[int, float]] = {}   # robot -> (task it is at, arrival)
     arrive, start, end = np.zeros(n), np.zeros(n), np.zeros(n)
     last_end = 0.0
@@ -232,21 +238,16 @@ def predict_execution(tasks: Sequence, starts: dict, cost: SurrogateTransferCost
         for q in sorted(pos):
             if q == r or np.linalg.norm(pos[q] - site) >= rules.room_m:
                 continue
-            # q's next task from here on: its first when it has not started yet
-            j = first.get(q, n) if first.get(q, n) > i else None
-            if j is None:
-                done = [k for k in range(i) if robots[k] == q]
-                j = nxt[done[-1]] if done else n
+            j = upcoming.get(q, n)
             others = [pos[o] for o in pos if o not in (q, r)]
-            target, at_task = None, -1
             if j < n and np.linalg.norm(sites[j] - site) >= rules.room_m and all(
                     np.linalg.norm(sites[j] - o) >= rules.room_m for o in others):
-                target, at_task = sites[j], j
-            else:
+                target, at_task = sites[j], j     # the site of its next task
+            else:                                 # a standby point, away from the site
                 away = pos[q] - site
                 norm = np.linalg.norm(away)
                 away = away / norm if norm > 1e-9 else np.array([1.0, 0.0, 0.0])
-                target = site + (rules.room_m + rules.standby_m) * away
+                target, at_task = site + (rules.room_m + rules.standby_m) * away, -1
             depart = busy[q]
             arrival = depart + move(pos[q], target)
             pos[q] = target
@@ -264,8 +265,50 @@ def predict_execution(tasks: Sequence, starts: dict, cost: SurrogateTransferCost
             arrive[i] = busy[r] + move(pos[r], site)
         arrive[i] = max(arrive[i], clear_after)
         start[i] = max(arrive[i], last_end)
-        end[i] = start[i] + float(tasks[i].install_s)
+        end[i] = start[i] + float(install[i])
         last_end = end[i]
         pos[r] = site
         busy[r] = end[i] + rules.turnaround_s
+        upcoming[r] = nxt[i]
     return ExecutionPrediction(float(last_end), arrive, start, end, moves)
+
+
+#: the surrogate's line fitted by ``bench/time_model.py`` to the 142 transfers the planners
+#: committed in in-process paper-case runs (config/cell.yaml, seeds 11-15): flight time
+#: = 61.2 s + 1.428 T* (residual rms 115 s: detours round struts and robots vary)
+FITTED_OVERHEAD_S = 61.2
+FITTED_FACTOR = 1.428
+
+
+@dataclass(frozen=True)
+class ExecutionModel:
+    """The prediction of a cell: its planners' surrogate ``cost`` and its coordinator's
+    ``rules`` (:meth:`of_cell`)."""
+
+    cost: SurrogateTransferCost
+    rules: ExecutionRules
+
+    @classmethod
+    def of_cell(cls, planner_options, coordination_options,
+                factor: float = FITTED_FACTOR, overhead_s: float = FITTED_OVERHEAD_S,
+                clear_s: float = 60.0) -> ExecutionModel:
+        """From the planners' :class:`~truss_assembly.core.planning.PlannerOptions` and
+        the coordinator's :class:`~truss_assembly.core.coordination.CoordinationOptions`
+        (the fitted line by default)."""
+        return cls(SurrogateTransferCost.of_planner(planner_options, factor, overhead_s),
+                   ExecutionRules.of_coordination(coordination_options, clear_s))
+
+    def predict(self, tasks: Sequence, starts: dict, origin_m=(0.0, 0.0, 0.0),
+                free_at_s: dict | None = None) -> ExecutionPrediction:
+        """:func:`predict_execution` of ``tasks`` (objects with ``robot_id``, ``site``
+        (3,) m and ``install_s`` s, in execution order: a sequence's
+        :class:`~truss_assembly.core.tasks.Task` list) from ``starts`` (robot id -> (3,)
+        m); sites and starts are moved by ``origin_m`` (m) into LVLH (structure frame +
+        ``cell.truss_origin_m``)."""
+        origin = np.asarray(origin_m, float)
+        return predict_execution(
+            [t.robot_id for t in tasks],
+            np.array([np.asarray(t.site, float) for t in tasks]).reshape(-1, 3) + origin,
+            [float(t.install_s) for t in tasks],
+            {int(r): np.asarray(p, float) + origin for r, p in starts.items()},
+            self.cost, self.rules, free_at_s)

@@ -39,12 +39,6 @@ class SequenceResult:
     history: tuple[float, ...] = ()
     ants_best_s: float = math.nan
 
-    @property
-    def predicted_makespan_s(self) -> float:
-        """s, the time model's prediction of the mission's makespan (sequence start to the
-        end of the last installation): its assembly time."""
-        return self.assembly_time_s
-
     def table(self) -> str:
         """Table-5-like text: one row per SVE, ``c  (11,1), (5,2), ...`` = (strut, robot)."""
         rows = []
@@ -67,8 +61,7 @@ class SequenceResult:
                        "planned_start_s": t.planned_start_s,
                        "planned_transfer_s": t.planned_transfer_s,
                        "planned_duration_s": t.install_s} for t in self.tasks],
-            "assembly_time_s": self.assembly_time_s,
-            "predicted_makespan_s": self.predicted_makespan_s, "iterations": self.iterations,
+            "assembly_time_s": self.assembly_time_s, "iterations": self.iterations,
             "best_iteration": self.best_iteration, "evaluations": self.evaluations,
             "runtime_s": self.runtime_s,
             "optimal_orders": [list(o) for o in self.optimal_orders],
