@@ -24,6 +24,7 @@ budget, so the executed flights, and the makespans, vary a little with it.
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import statistics
 import sys
@@ -46,6 +47,7 @@ from truss_assembly.core.sequencing.execution import (  # noqa: E402
     SurrogateTransferCost,
     predict_execution,
 )
+from truss_assembly.machine import cpu_name  # noqa: E402
 
 
 def run(cfg, seed: int):
@@ -80,8 +82,10 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     cfg = load_cell_config(args.config)
     wall = time.perf_counter()
-    print(f"machine: {platform.machine()} {platform.processor() or ''} "
-          f"python {platform.python_version()}; config {args.config}")
+    load = os.getloadavg()[0]
+    print(f"machine: {cpu_name()}, {os.cpu_count()} cores (shared, load average "
+          f"{load:.1f} at start), python {platform.python_version()}, numpy "
+          f"{np.__version__}; config {args.config}")
     starts, goals, times = [], [], []
     for seed in args.calibration_seeds:
         setup, _seq, _tasks, ex, m = run(cfg, seed)
