@@ -91,6 +91,17 @@ def test_replan_publishes_a_new_sequence(ros):
     assert res.success, res.message
     seq = cv.sequence_from_msg(res.sequence)
     assert seq.sequence_id == 2 and seq.solver == "greedy" and seq.robot_ids == [1, 3]
+    # the execution model's prediction of it (robot 3 from where it reported, LVLH)
+    from truss_assembly.core.cell_config import execution_model
+    from truss_assembly.core.sequencing.execution import predict_execution
+
+    model = execution_model(node.cell_config)
+    starts = {1: node.depots[0], 3: where}
+    by_hand = predict_execution([t.robot_id for t in seq.tasks], [t.site for t in seq.tasks],
+                                [t.install_s for t in seq.tasks], starts, model.cost,
+                                model.rules).makespan_s
+    assert node.last_predicted_s == pytest.approx(by_hand, rel=1e-9)
+    assert f"predicted makespan {by_hand:.1f} s" in res.message, res.message
     assert seq.assembled_strut_ids == done
     rest = sorted(set(node.truss_data.strut_ids.tolist()) - set(done))
     _check_sequence(seq, node.truss_data, rest, [1, 3])

@@ -20,6 +20,9 @@ current set; each needs a depot entry), struts already installed (not re-planned
 solver ("" = configured) and seed (0 = ``aco.seed``). Each robot starts from its latest
 ``/robot_<i>/state`` position when one was received (else its depot), free now. The new
 sequence gets the next sequence_id, is published on ``/assembly/sequence`` and returned.
+The answer's message and the node's log give each sequence's predicted makespan too
+(:class:`~truss_assembly.core.sequencing.execution.ExecutionModel` of the config file's
+planner and coordinator sections; MissionSequence has no field for it).
 Bad requests (unknown robot or strut, unknown solver, a solver error) answer
 ``success = false`` with the reason; nothing is published then.
 
@@ -62,6 +65,7 @@ from rclpy.parameter import Parameter
 from truss_assembly_interfaces.msg import MissionSequence, RobotState, Truss
 from truss_assembly_interfaces.srv import PlanTrajectory, ReplanSequence
 
+from truss_assembly.core.cell_config import execution_model
 from truss_assembly.core.errors import UserError
 from truss_assembly.core.sequencing import (
     SITE_POLICIES,
@@ -199,6 +203,15 @@ class SequencerNode(CellNode):
                                              name="sequencer-plan-clients")
         self._cost_thread.start()
         self.last_cost_report = ""
+        # the execution model of the cell file (its planners' and coordinator's sections):
+        # every sequence's predicted makespan, logged and in the replan's answer (the
+        # message has no field for it); None when those sections do not give one
+        try:
+            self.execution_model = execution_model(self.cell_config)
+        except (UserError, ValueError, TypeError) as exc:
+            self.execution_model = None
+            self.get_logger().warning(f"no predicted makespans: {exc}")
+        self.last_predicted_s = math.nan
         self.srv = self.create_service(ReplanSequence, cv.SERVICE_REPLAN, self._on_replan,
                                        qos_profile=cv.reliable_qos(10),
                                        callback_group=ReentrantCallbackGroup())
@@ -266,7 +279,8 @@ class SequencerNode(CellNode):
             seq = self.solve(self.robot_ids, [], "", 0)
             self.get_logger().info(
                 f"sequence {seq.sequence_id}: {seq.solver}, {len(seq.tasks)} tasks, "
-                f"assembly time {seq.assembly_time_s:.1f} s, SVEs {' '.join(seq.sve_order)} "
+                f"assembly time {seq.assembly_time_s:.1f} s, predicted makespan "
+                f"{self.last_predicted_s:.1f} s, SVEs {' '.join(seq.sve_order)} "
                 f"({seq.runtime_s:.2f} s)")
         except Exception as exc:  # keep serving: a replan may succeed
             self.get_logger().error(f"initial sequence failed: {exc}")
@@ -303,6 +317,9 @@ class SequencerNode(CellNode):
                 seed=seed, sites=policy, access=self._access_options())
             if policy == "access":
                 self._publish_sites(result)
+            self.last_predicted_s = math.nan if self.execution_model is None else \
+                self.execution_model.predict(result.tasks, dict(zip(ids, start - self.origin)),
+                                             self.origin).makespan_s
             self.sequence_id += 1
             seq = cv.sequence_data_from_core(result, self.sequence_id, self.truss.name, ids,
                                              assembled, self.origin, self._now())
@@ -444,7 +461,8 @@ class SequencerNode(CellNode):
             res.sequence = cv.sequence_msg(seq)
             res.message = (f"sequence {seq.sequence_id}: {seq.solver} seed {seq.seed}, "
                            f"{len(seq.tasks)} tasks for robots {seq.robot_ids}, assembly time "
-                           f"{seq.assembly_time_s:.1f} s")
+                           f"{seq.assembly_time_s:.1f} s, predicted makespan "
+                           f"{self.last_predicted_s:.1f} s")
             if self.p("sequencer.transfer_costs") == "planner":
                 res.message += f"; {self.last_cost_report}"
         except Exception as exc:  # bad request or solver error: answer, never raise
