@@ -95,7 +95,7 @@ def test_240_strut_block_with_the_8_m_cone(capsys, tmp_path):
     counts the sites without plume-free access in and out as the access diagnostic
     does on the order, robots and sites it printed (bench/access.py measured 23 in or
     out, 15 on arrival for this sequence: issue 25's "access is never inaccessible" is
-    not met yet)."""
+    not met yet), and the execution model predicts more than the sequencer's model."""
     cfg = _scale_config(tmp_path, 8.0)
     data = _sequence_json(capsys, BLOCK, "--config", cfg)
     truss = load_truss(BLOCK)
@@ -106,11 +106,13 @@ def test_240_strut_block_with_the_8_m_cone(capsys, tmp_path):
     sites = np.array(truss.strut_sites())
     sites[order] = [t["site"] for t in data["tasks"]]
     judged = access_report(truss, order, sites, opts, robots=[t["robot"] for t in data["tasks"]])
-    assert data["inaccessible_sites"] == len(judged.inaccessible(opts, departure=True)) > 0
+    # (> 0 today; access inside the sequencer, issue 25, is to make it 0)
+    assert data["inaccessible_sites"] == len(judged.inaccessible(opts, departure=True))
     assert data["inaccessible_on_arrival"] == len(judged.inaccessible(opts))
     assert data["inaccessible_on_arrival"] <= data["inaccessible_sites"]
     assert [e["position"] for e in data["inaccessible"]] == \
         judged.inaccessible(opts, departure=True).tolist()
+    assert data["predicted_makespan_s"] > data["assembly_time_s"]
 
 
 def test_the_command_takes_the_cells_settings(tmp_path):
