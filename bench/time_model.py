@@ -79,6 +79,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
     ap.add_argument("--calibration-seeds", type=int, nargs="+",
                     default=[11, 12, 13, 14, 15])
+    ap.add_argument("--orders", action="store_true",
+                    help="also: every optimal SVE order of the exact solver (the distance "
+                    "model's), predicted and executed (plan seed: the first of --seeds)")
     args = ap.parse_args(argv)
     cfg = load_cell_config(args.config)
     wall = time.perf_counter()
@@ -129,7 +132,50 @@ def main(argv=None) -> int:
     print(f"\nmedian |error|: time model {100 * statistics.median(err_old):.1f} %, "
           f"prediction {100 * statistics.median(err_new):.1f} %  "
           f"({time.perf_counter() - wall:.0f} s wall)")
+    if args.orders:
+        optimal_orders(cfg, args.seeds[0], cost, rules)
     return 0
+
+
+def optimal_orders(cfg, seed: int, cost, rules) -> None:
+    """Every optimal SVE order of the exact solver (distance model), each decoded with the
+    sequencer's lower level, predicted and executed in-process with plan seed ``seed``."""
+    from truss_assembly.core.sequencing.costs import DistanceTransferCost
+    from truss_assembly.core.sequencing.decoding import decode
+    from truss_assembly.core.sequencing.model import Problem
+    from truss_assembly.core.sequencing.replay import build_result
+
+    setup = prepare_cell(cfg, seed)
+    opts = setup.sequencer_options
+    exact = Sequencer(opts).solve(setup.truss, setup.fleet, solver="exact")
+    prob = Problem(setup.truss, setup.fleet, opts, DistanceTransferCost(
+        opts.time.robot_speed_mps, opts.time.transfer_overhead_s), ())
+    print(f"\nexact optimum {exact.assembly_time_s:.2f} s, {len(exact.optimal_orders)} "
+          f"optimal SVE orders; each decoded, predicted and executed (plan seed {seed})\n")
+    print("| SVE order | time model s | predicted s | executed makespan s | error |")
+    print("| --- | ---: | ---: | ---: | ---: |")
+    rows = []
+    for order in exact.optimal_orders:
+        times, plans = decode(prob, [[setup.truss.sve_index(v) for v in order]])
+        seq = build_result(prob, plans[0], "exact", None, 0.0,
+                           dict(iterations=1, best_iteration=1, evaluations=1))
+        tasks = mission_tasks(setup.truss, seq, setup.origin_m)
+        pred = predict_execution([t.robot_id for t in tasks], [t.site for t in tasks],
+                                 [t.install_s for t in tasks], setup.depots, cost, rules)
+        ex = CellExecutor(setup.coordination_options, setup.depots,
+                          planner_plan_function(Planner(setup.planner_options, setup.orbit)),
+                          t0_s=setup.t0_s, static_keep_outs=setup.static_keep_outs)
+        m = ex.run(tasks)
+        rows.append((pred.makespan_s, m.makespan_s))
+        err = (pred.makespan_s - m.makespan_s) / m.makespan_s
+        print(f"| {' '.join(order)} | {float(times[0]):.2f} | {pred.makespan_s:.1f} | "
+              f"{m.makespan_s:.0f} | {100 * err:+.1f} % |", flush=True)
+    p, e = np.array(rows).T
+    rank = np.corrcoef(np.argsort(np.argsort(p)), np.argsort(np.argsort(e)))[0, 1]
+    best = int(np.argmin(p))
+    print(f"\nexecuted {e.min():.0f}-{e.max():.0f} s; rank correlation predicted/executed "
+          f"{rank:.2f}; the order predicted best executes in {e[best]:.0f} s (median of all "
+          f"{np.median(e):.0f} s)")
 
 
 if __name__ == "__main__":
