@@ -43,6 +43,8 @@ from truss_assembly.core.inprocess import CellExecutor  # noqa: E402
 from truss_assembly.core.planning import Planner  # noqa: E402
 from truss_assembly.core.sequencing import Sequencer  # noqa: E402
 from truss_assembly.core.sequencing.execution import (  # noqa: E402
+    FITTED_FACTOR,
+    FITTED_OVERHEAD_S,
     ExecutionRules,
     SurrogateTransferCost,
     predict_execution,
@@ -77,8 +79,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "cell.yaml")
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4, 5])
-    ap.add_argument("--calibration-seeds", type=int, nargs="+",
-                    default=[11, 12, 13, 14, 15])
+    ap.add_argument("--calibration-seeds", type=int, nargs="*",
+                    default=[11, 12, 13, 14, 15],
+                    help="none: the line fitted on the paper case (execution.FITTED_*)")
     ap.add_argument("--orders", action="store_true",
                     help="also: every optimal SVE order of the exact solver (the distance "
                     "model's), predicted and executed (plan seed: the first of --seeds)")
@@ -98,15 +101,20 @@ def main(argv=None) -> int:
         times.append(t)
         print(f"calibration seed {seed}: {m.struts_assembled}/{m.struts_total} struts, "
               f"{len(t)} transfers, makespan {m.makespan_s:.0f} s", flush=True)
-    unit = SurrogateTransferCost.of_planner(setup.planner_options)
-    t_star = unit.flight_time(np.vstack(starts), np.vstack(goals))
-    flown = np.concatenate(times)
-    design = np.column_stack([np.ones_like(t_star), t_star])
-    (overhead, factor), *_ = np.linalg.lstsq(design, flown, rcond=None)
-    rms = float(np.sqrt(np.mean((flown - design @ np.array([overhead, factor])) ** 2)))
-    print(f"\nsurrogate fit over {len(flown)} planned transfers: flight = {overhead:.1f} s + "
-          f"{factor:.3f} x T*  (T* {t_star.min():.0f}-{t_star.max():.0f} s, flown "
-          f"{flown.min():.0f}-{flown.max():.0f} s, residual rms {rms:.0f} s)")
+    if starts:
+        unit = SurrogateTransferCost.of_planner(setup.planner_options)
+        t_star = unit.flight_time(np.vstack(starts), np.vstack(goals))
+        flown = np.concatenate(times)
+        design = np.column_stack([np.ones_like(t_star), t_star])
+        (overhead, factor), *_ = np.linalg.lstsq(design, flown, rcond=None)
+        rms = float(np.sqrt(np.mean((flown - design @ np.array([overhead, factor])) ** 2)))
+        print(f"\nsurrogate fit over {len(flown)} planned transfers: flight = {overhead:.1f} s"
+              f" + {factor:.3f} x T*  (T* {t_star.min():.0f}-{t_star.max():.0f} s, flown "
+              f"{flown.min():.0f}-{flown.max():.0f} s, residual rms {rms:.0f} s)")
+    else:
+        setup = prepare_cell(cfg, args.seeds[0])
+        overhead, factor = FITTED_OVERHEAD_S, FITTED_FACTOR
+        print(f"\nsurrogate line of the paper case: flight = {overhead} s + {factor} x T*")
     cost = SurrogateTransferCost.of_planner(setup.planner_options, factor=max(factor, 0.0),
                                             overhead_s=max(overhead, 0.0))
     rules = ExecutionRules.of_coordination(setup.coordination_options)
@@ -126,7 +134,9 @@ def main(argv=None) -> int:
         err_old.append(abs(e_old))
         err_new.append(abs(e_new))
         evac = sum(len(rec.evacuations) for rec in ex.scheduler.records)
-        print(f"| {seed} | {' '.join(seq.sve_order)} | {executed:.0f} | "
+        order = " ".join(seq.sve_order[:8]) + (" ..." if len(seq.sve_order) > 8 else "")
+        done = "" if m.success else f" ({m.struts_assembled}/{m.struts_total} struts)"
+        print(f"| {seed} | {order} | {executed:.0f}{done} | "
               f"{seq.assembly_time_s:.1f} | {100 * e_old:+.1f} % | {pred.makespan_s:.1f} | "
               f"{100 * e_new:+.1f} % | {pred.make_room_moves} / {evac} |", flush=True)
     print(f"\nmedian |error|: time model {100 * statistics.median(err_old):.1f} %, "
