@@ -135,3 +135,25 @@ def test_the_cells_execution_model_is_its_planners_and_coordinators():
     assert model.cost.flight_times_s[[0, -1]].tolist() == [popts.t_edge_min_s, popts.t_max_s]
     assert model.cost.mean_motion_radps == pytest.approx(
         np.sqrt(popts.orbit_mu / popts.orbit_a_m ** 3))
+
+
+def test_parking_robots_fly_home_and_leave_it_just_in_time():
+    """coordination.park_after_installs = 1, park_lead_s = 100 s: after every install a
+    robot flies back to its depot; from there it leaves no earlier than 100 s before the
+    previous installation's end. By hand (50 s per move): robot 1 installs 50-110 and is
+    home at 180 (free 200); robot 2 leaves at 10 (110 - 100), installs 110-170; robot 1
+    leaves home at 200 and installs 250-310."""
+    rules = ExecutionRules(turnaround_s=20.0, room_m=0.0, standby_m=0.0, clear_s=0.0,
+                           park_after_installs=1, park_lead_s=100.0)
+    sites = [[20.0, 0, 0], [20.0, 5.0, 0], [30.0, 0, 0]]
+    starts = {1: [0.0, 0, 0], 2: [10.0, 0, 0]}
+    pred = predict_execution([1, 2, 1], sites, 60.0, starts, _Constant(50.0), rules)
+    np.testing.assert_allclose(pred.arrive_s, [50.0, 60.0, 250.0])
+    np.testing.assert_allclose(pred.install_start_s, [50.0, 110.0, 250.0])
+    assert pred.makespan_s == 310.0
+    # holding instead (the paper's behaviour): robot 1 goes straight on, 130-180
+    hold = predict_execution([1, 2, 1], sites, 60.0, starts, _Constant(50.0),
+                             ExecutionRules(20.0, 0.0, 0.0, 0.0))
+    np.testing.assert_allclose(hold.install_start_s, [50.0, 110.0, 180.0])
+    with pytest.raises(ValueError, match="park_after_installs"):
+        ExecutionRules(park_after_installs=-1)

@@ -28,7 +28,9 @@ What.
   arrival), a robot holding within ``room_m`` of the next site is moved first -- to the
   site of its own next task when that is free, else to a standby point ``room_m +
   standby_m`` away -- and the installing robot arrives no earlier than
-  ``clear_s`` after it left; installations one at a time in sequence order.
+  ``clear_s`` after it left; with ``park_after_installs`` a robot flies back to its depot
+  after installing and leaves it no earlier than ``park_lead_s`` before the previous
+  installation's end; installations one at a time in sequence order.
 
 Deterministic; no randomness.
 """
@@ -162,18 +164,28 @@ class ExecutionRules:
         ``coordination`` 's ``standby_distances_m``).
     clear_s: the installing robot arrives no earlier than this after a robot that made
         room for it left (s).
+    park_after_installs: a robot whose next installation is this many or more
+        installations ahead (or that has none left) flies back to its start (depot) after
+        installing (``coordination.park_after_installs``; 0: never).
+    park_lead_s: a robot at its depot departs no earlier than this before the end of the
+        installation before its own (``coordination.park_lead_s``; 0: as soon as free).
     """
 
     turnaround_s: float = 20.0
     room_m: float = 2.5
     standby_m: float = 0.5
     clear_s: float = 60.0
+    park_after_installs: int = 0
+    park_lead_s: float = 0.0
 
     def __post_init__(self):
-        for name in ("turnaround_s", "room_m", "standby_m", "clear_s"):
+        for name in ("turnaround_s", "room_m", "standby_m", "clear_s", "park_lead_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"ExecutionRules.{name} must be finite and >= 0, got {v!r}")
+        if not (isinstance(self.park_after_installs, int) and self.park_after_installs >= 0):
+            raise ValueError("ExecutionRules.park_after_installs must be an integer >= 0, "
+                             f"got {self.park_after_installs!r}")
 
     @classmethod
     def of_coordination(cls, options, clear_s: float = 60.0) -> ExecutionRules:
@@ -181,7 +193,8 @@ class ExecutionRules:
         room = (options.min_separation_m + 2.0 * options.uncertainty_pad_m
                 + 2.0 * options.keep_out_pad_m)
         standby = options.standby_distances_m[0] if options.standby_distances_m else 0.5
-        return cls(options.turnaround_s, room, standby, clear_s)
+        return cls(options.turnaround_s, room, standby, clear_s,
+                   int(options.park_after_installs), float(options.park_lead_s))
 
 
 @dataclass(frozen=True)
@@ -208,6 +221,7 @@ def predict_execution(robots: Sequence[int], sites, install_s, starts: dict,
     ``cost.seconds`` as every move's time, under ``rules`` (module docstring)."""
     rules = rules or ExecutionRules()
     pos = {int(r): np.asarray(p, float) for r, p in starts.items()}
+    homes = dict(pos)                              # where a parking robot goes back to
     busy = {r: float((free_at_s or {}).get(r, 0.0)) for r in pos}
     sites = np.asarray(sites, float).reshape(-1, 3)
     robots = [int(r) for r in robots]
@@ -257,12 +271,15 @@ def predict_execution(robots: Sequence[int], sites, install_s, starts: dict,
             clear_after = max(clear_after, depart + rules.clear_s)
             moves += 1
         pre = prepositioned.pop(r, None)
+        earliest = busy[r]
+        if rules.park_lead_s > 0 and np.linalg.norm(pos[r] - homes[r]) <= 1e-3:
+            earliest = max(earliest, last_end - rules.park_lead_s)   # waits at home
         if pre is not None and pre[0] == i:
             arrive[i] = pre[1]
         elif np.linalg.norm(pos[r] - site) <= 1e-3:
-            arrive[i] = busy[r]
+            arrive[i] = earliest
         else:
-            arrive[i] = busy[r] + move(pos[r], site)
+            arrive[i] = earliest + move(pos[r], site)
         arrive[i] = max(arrive[i], clear_after)
         start[i] = max(arrive[i], last_end)
         end[i] = start[i] + float(install[i])
@@ -270,6 +287,13 @@ def predict_execution(robots: Sequence[int], sites, install_s, starts: dict,
         pos[r] = site
         busy[r] = end[i] + rules.turnaround_s
         upcoming[r] = nxt[i]
+        ahead = nxt[i] - (i + 1) if nxt[i] < n else None
+        if rules.park_after_installs > 0 and not (
+                ahead is not None and ahead + 1 < rules.park_after_installs) and \
+                np.linalg.norm(homes[r] - site) > 1e-3:
+            home_at = busy[r] + move(site, homes[r])              # back to its depot
+            pos[r] = homes[r]
+            busy[r] = home_at + rules.turnaround_s
     return ExecutionPrediction(float(last_end), arrive, start, end, moves)
 
 
