@@ -119,7 +119,8 @@ def main(argv=None) -> int:
                                             overhead_s=max(overhead, 0.0))
     rules = ExecutionRules.of_coordination(setup.coordination_options)
     print(f"rules: turnaround {rules.turnaround_s} s, room {rules.room_m} m, standby "
-          f"+{rules.standby_m} m, clear {rules.clear_s} s\n")
+          f"+{rules.standby_m} m, clear {rules.clear_s} s, park after "
+          f"{rules.park_after_installs} installs, park lead {rules.park_lead_s} s\n")
     print("| seed | SVE order | executed makespan s | time model (distance) s | error | "
           "predicted (surrogate + rules) s | error | make-room moves predicted / executed |")
     print("| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: |")
