@@ -3,6 +3,8 @@
     python bench/scale.py [--robots N] [--cells NX NY NZ] [--quick] [--timeout S]
     python bench/scale.py --generate          # (re)writes config/cell_scale.yaml and
                                               # config/trusses/octet_<nx>x<ny>x<nz>_4m.yaml
+    python bench/scale.py --generate --cells 5 4 2 --plume-length 8 \
+        --config-name cell_scale_1k.yaml      # the 1,112-strut block, the paper cell's cone
 
 Each case writes a cell config (a copy of ``config/cell.yaml`` with the cell, truss and
 depots replaced, see :func:`write_cell`) into a temporary folder, runs the whole cell as
@@ -235,11 +237,15 @@ def main(argv=None) -> int:
     ap.add_argument("--timeout", type=float, default=1800.0, help="s of wall time per run")
     ap.add_argument("--keep", type=Path, default=None, help="keep the runs in this folder")
     ap.add_argument("--generate", action="store_true",
-                    help="write config/cell_scale.yaml and its truss file, run nothing")
+                    help="write config/<--config-name> and its truss file, run nothing")
+    ap.add_argument("--config-name", default="cell_scale.yaml",
+                    help="file name of the cell config --generate writes under config/")
     args = ap.parse_args(argv)
     blocks = [tuple(c) for c in (args.cells or [(2, 2, 2)])]
     if args.generate:
-        path = write_cell(ROOT / "config", blocks[0], args.robots)
+        path = write_cell(ROOT / "config", blocks[0], args.robots,
+                          config_name=args.config_name, strut_length_m=args.strut_length,
+                          plume_length_m=args.plume_length)
         print(f"wrote {path}")
         return 0
     if args.quick:
