@@ -317,8 +317,10 @@ class CellScheduler:
             if not keep.any():
                 return math.inf
             t = times[keep]
-            d = plume_distance(apex_track.at(t), -dvs[keep], opt.plume_half_angle_rad,
-                               opt.plume_length_m, body_track.at(t))
+            lo, hi = float(t.min()), float(t.max())    # (positions there only: clipped)
+            d = plume_distance(apex_track.clipped(lo, hi).at(t), -dvs[keep],
+                               opt.plume_half_angle_rad, opt.plume_length_m,
+                               body_track.clipped(lo, hi).at(t))
             return float(np.min(d)) - opt.robot_radius_m
 
         for r, tr in self.tracks.items():
@@ -326,7 +328,9 @@ class CellScheduler:
                 gaps[r] = gap(track, plan.trajectory.impulse_times_s,
                               plan.trajectory.impulse_dv, tr)
         for ct in self.transfers:
-            if ct.robot_id != robot_id:
+            # a transfer's burns lie within its flight: one ended before t_dep has none
+            # left to check (skipped: every commit would otherwise walk the whole mission)
+            if ct.robot_id != robot_id and ct.t_end_s >= t_dep - 1e-9:
                 g = gap(self.tracks[ct.robot_id], ct.plan.trajectory.impulse_times_s,
                         ct.plan.trajectory.impulse_dv,
                         track)

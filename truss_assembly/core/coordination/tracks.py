@@ -70,11 +70,30 @@ class Track:
         return Track(np.concatenate([self.times, times[keep]]),
                      np.concatenate([self.positions, positions[keep]]))
 
+    def clipped(self, t0: float = -math.inf, t1: float = math.inf) -> Track:
+        """The track with only the breakpoints that shape it over ``[t0, t1]`` (s): the last
+        one at or before ``t0``, those inside, the first one at or after ``t1``. Positions
+        at any ``t0 <= t <= t1`` are the same, bit for bit (the same two breakpoints
+        bracket ``t``). Why: a robot's track grows with the mission (every transfer's
+        samples), and the schedule's checks look at a flight's window only; without this
+        each check costs the whole mission's length (quadratic over a mission)."""
+        times = self.times
+        if not t0 <= t1:                  # (an empty window: nothing to clip to)
+            return self
+        i = max(0, int(np.searchsorted(times, t0, side="right")) - 1) \
+            if math.isfinite(t0) else 0
+        j = min(len(times), int(np.searchsorted(times, t1, side="left")) + 1) \
+            if math.isfinite(t1) else len(times)
+        if i == 0 and j == len(times):
+            return self
+        return Track(times[i:j], self.positions[i:j])
+
     def window(self, t0: float, t1: float) -> tuple[np.ndarray, np.ndarray]:
         """Breakpoints inside ``[t0, t1]`` plus the interpolated ends: ``(times, positions)``."""
-        inner = (self.times > t0) & (self.times < t1)
-        times = np.concatenate([[t0], self.times[inner], [t1]])
-        return times, self.at(times)
+        tr = self.clipped(t0, t1)
+        inner = (tr.times > t0) & (tr.times < t1)
+        times = np.concatenate([[t0], tr.times[inner], [t1]])
+        return times, tr.at(times)
 
 
 def clean_samples(times: np.ndarray, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -99,6 +118,8 @@ def min_separation(a: Track, b: Track, t_from: float = -math.inf,
     relative position is linear and its minimum norm has a closed form. Returns
     ``(distance_m, time_s)``.
     """
+    # (only the breakpoints of the window: the same grid inside it, the same positions)
+    a, b = a.clipped(t_from, t_to), b.clipped(t_from, t_to)
     grid = np.union1d(a.times, b.times)
     if math.isfinite(t_from):
         grid = np.union1d(grid[grid > t_from], [t_from])
@@ -125,6 +146,7 @@ def path_clearance(track: Track, spheres: Sequence[SphereKeepOut],
     ``capsules_from_s`` (s sim time, parallel to ``capsules``): capsule i exists from then
     on (a strut from its installation start) -- only the track from then on, including
     the open-ended hold at its end, is checked against it; None: always there."""
+    track = track.clipped(t_from)         # the same positions from t_from on
     times = track.times[track.times > t_from] if math.isfinite(t_from) else track.times
     if math.isfinite(t_from):
         times = np.concatenate([[t_from], times])
