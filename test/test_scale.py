@@ -40,6 +40,22 @@ def test_generated_scale_config_is_the_committed_one(tmp_path):
     assert truss.n_struts >= 200 and truss.n_sves == 92
 
 
+@pytest.mark.parametrize("cells, config_name, struts", [
+    ((5, 4, 2), "cell_scale_1k.yaml", 1112), ((2, 2, 2), "cell_scale_8m.yaml", 240)])
+def test_generated_8m_cone_configs_are_the_committed_ones(tmp_path, cells, config_name,
+                                                          struts):
+    """``bench/scale.py --generate --cells ... --plume-length 8 --config-name ...``: the
+    1,112-strut block and the 240-strut block with the paper cell's 8 m exhaust cone."""
+    bench = _bench()
+    path = bench.write_cell(tmp_path, cells, 10, config_name=config_name,
+                            plume_length_m=8.0)
+    assert path.read_text() == (ROOT / "config" / config_name).read_text()
+    name = "octet_{}x{}x{}_4m.yaml".format(*cells)
+    assert (tmp_path / "trusses" / name).read_text() == \
+        (ROOT / "config" / "trusses" / name).read_text()
+    assert bench.scale_truss(*cells).n_struts == struts
+
+
 def test_ten_robots_complete_a_generated_truss(ros_env, tmp_path):
     bench = _bench()
     config = bench.write_cell(tmp_path / "config", (1, 1, 1), 10)
