@@ -15,8 +15,9 @@ first ``--limit`` tasks (0: all). Everything runs under :mod:`cProfile` with
 ``time.process_time`` as its clock, so the phase figures are CPU seconds of this process
 (the planner's own time budgets are wall time: on a loaded machine more of them run out).
 
-Phases (cumulative CPU of the functions named, the tables' columns): sequencing = the ACO
-(``colony``) + the access-aware sites of its order (``with_access_sites``); access report;
+Phases (cumulative CPU of the functions named, the tables' columns): sequencing = the
+search (the ACO's ``colony``, or ``greedy`` with ``--solver greedy``) + the access-aware
+sites of its order (``with_access_sites``); access report;
 planning = every call of the plan function (the core planner, ``KeepOuts.build``
 included); verification = ``CellScheduler.verify`` (separation, plume, clearance of each
 planner answer against the committed schedule); keep-out lists = ``robot_keep_outs`` +
@@ -32,6 +33,7 @@ import argparse
 import cProfile
 import json
 import os
+import pickle
 import platform
 import pstats
 import sys
@@ -60,7 +62,10 @@ from truss_assembly.core.cell_run import (  # noqa: E402
     static_keep_outs_from_config,
 )
 from truss_assembly.core.config import load_cell_config  # noqa: E402
-from truss_assembly.core.coordination import planner_plan_function  # noqa: E402
+from truss_assembly.core.coordination import (  # noqa: E402
+    mission_result,
+    planner_plan_function,
+)
 from truss_assembly.core.inprocess import CellExecutor  # noqa: E402
 from truss_assembly.core.planning import Planner  # noqa: E402
 from truss_assembly.core.sequencing import Sequencer  # noqa: E402
@@ -70,6 +75,7 @@ from truss_assembly.machine import cpu_name  # noqa: E402
 #: phase -> (file name ends with, function name) whose cumulative CPU it is
 PHASES = {
     "aco": [("sequencing/aco.py", "colony")],
+    "greedy": [("sequencing/baseline.py", "greedy")],   # (the ACO's seed ant included)
     "access_sites": [("sequencing/replay.py", "with_access_sites")],
     "access_report": [("core/access.py", "access_report")],
     "mission": [("core/mission.py", "run")],
@@ -97,28 +103,43 @@ def phase_cpu(stats: pstats.Stats) -> tuple[dict[str, float], dict[str, int]]:
     return cpu, calls
 
 
+class _CpuLimit(Exception):
+    """The mission's CPU limit ran out (raised from the commit callback)."""
+
+
 def profile_case(config: Path, limit: int, seed: int | None = None,
-                 dump: Path | None = None) -> dict:
+                 dump: Path | None = None, solver: str = "", cpu_limit_s: float = 0.0,
+                 sequence_cache: Path | None = None) -> dict:
     """Sequence, analyse and execute ``config`` in-process under cProfile; the row
-    (``dump``: also write the profile there, for ``python -m pstats``)."""
+    (``dump``: also write the profile there, for ``python -m pstats``; ``cpu_limit_s``:
+    stop the mission after the commit that passes this many CPU s of it, 0: no limit;
+    ``sequence_cache``: a pickle of the sequence, read when it exists, else written)."""
     cfg = load_cell_config(config)
     truss = load_truss(cfg.resolve(cfg.get("cell.truss_file", kind=str)))
     fleet = fleet_of_cell(cfg)
     sopts = sequencer_options(cfg)
     aopts = access_options_from_config(cfg)
     policy = cfg.get("sequencer.sites", "static", kind=str, node="sequencer")
-    solver = cfg.get("sequencer.solver", "aco", kind=str, node="sequencer")
+    solver = solver or cfg.get("sequencer.solver", "aco", kind=str, node="sequencer")
     seed = int(seed or cfg.get("aco.seed", 1, kind=int, node="sequencer"))
     prof = cProfile.Profile(time.process_time)
     w0, c0 = time.perf_counter(), time.process_time()
     prof.enable()
-    res = Sequencer(sopts).solve(truss, fleet, solver=solver, seed=seed, sites=policy,
-                                 access=aopts)
+    if sequence_cache is not None and sequence_cache.exists():
+        res = pickle.loads(sequence_cache.read_bytes())
+    else:
+        res = Sequencer(sopts).solve(truss, fleet, solver=solver, seed=seed, sites=policy,
+                                     access=aopts)
+        if sequence_cache is not None:
+            sequence_cache.write_bytes(pickle.dumps(res))
     order = [truss.strut_index(t.strut_id) for t in res.tasks]
     robots_seq = [t.robot_id for t in res.tasks]
     rep = access_report(truss, order, np.asarray([t.site for t in res.tasks])[
         np.argsort(order)], aopts, robots=robots_seq)
     seq_wall = time.perf_counter() - w0
+    print(f"  {truss.name}: sequenced ({solver}) and analysed in {seq_wall:.0f} s wall, "
+          f"{time.process_time() - c0:.0f} s CPU; {len(rep.inaccessible(aopts))} sites "
+          "without a plume-free way in", file=sys.stderr, flush=True)
     tasks = mission_tasks(truss, res, cfg.get("cell.truss_origin_m", [0.0, 0.0, 0.0]))
     if limit:
         tasks = tasks[:limit]
@@ -133,9 +154,17 @@ def profile_case(config: Path, limit: int, seed: int | None = None,
         k = len(task_cpu)
         if k % 25 == 0:
             print(f"  {truss.name}: {k}/{len(tasks)} tasks, {time.perf_counter() - w_m0:.0f} s "
-                  "wall", file=sys.stderr, flush=True)
+                  f"wall, {task_cpu[-1] - t_m0:.0f} s CPU", file=sys.stderr, flush=True)
+        if cpu_limit_s and task_cpu[-1] - t_m0 > cpu_limit_s:
+            raise _CpuLimit
 
-    m = ex.run(tasks, on_task=progress)
+    stopped = False
+    try:
+        m = ex.run(tasks, on_task=progress)
+    except _CpuLimit:
+        stopped = True
+        m = mission_result(ex.scheduler, len(tasks), False,
+                           f"CPU limit {cpu_limit_s:g} s after {len(task_cpu)} tasks")
     prof.disable()
     wall, cpu_total = time.perf_counter() - w0, time.process_time() - c0
     if dump is not None:
@@ -146,7 +175,8 @@ def profile_case(config: Path, limit: int, seed: int | None = None,
     used = sorted({rec.task.robot_id for rec in ex.scheduler.records})
     return dict(
         config=str(config), truss=truss.name, struts=truss.n_struts, sves=truss.n_sves,
-        robots=len(fleet), plume_length_m=aopts.plume_length_m, tasks_run=len(tasks),
+        robots=len(fleet), solver=solver, plume_length_m=aopts.plume_length_m,
+        tasks_run=len(task_cpu) if stopped else len(tasks),
         installed=m.struts_assembled, success=bool(m.success), message=m.message,
         makespan_s=m.makespan_s, total_delta_v_mps=m.total_delta_v_mps,
         min_separation_m=m.min_separation_m, robots_used=used,
@@ -162,21 +192,25 @@ def profile_case(config: Path, limit: int, seed: int | None = None,
 
 def table(rows: list[dict]) -> str:
     """The growth table (Markdown)."""
-    head = ("| struts | SVEs | cone m | tasks run | installed | wall s | CPU s | ACO s | "
-            "access sites s | access report s | planning s (calls) | verify s | keep-out "
-            "lists s | rest of loop s | CPU/task first / last tenth s | makespan s | "
+    head = ("| struts | SVEs | solver | cone m | tasks run | installed | wall s | CPU s | "
+            "search s | access sites s | access report s | planning s (calls) | verify s | "
+            "keep-out lists s | rest of loop s | CPU/task first / last tenth s | "
+            "makespan s (model) | "
             "robots used | inaccessible (in / incl. out) | outcome |")
     out = [head, "|" + " ---: |" * (head.count("|") - 2) + " --- |"]
     for r in rows:
         p, c = r["phase_cpu_s"], r["phase_calls"]
         rest = p["mission"] - p["planning"] - p["verify"] - p["keep_out_lists"]
         out.append(
-            f"| {r['struts']} | {r['sves']} | {r['plume_length_m']:g} | {r['tasks_run']} | "
-            f"{r['installed']} | {r['wall_s']:.0f} | {r['cpu_s']:.0f} | {p['aco']:.1f} | "
+            f"| {r['struts']} | {r['sves']} | {r['solver']} | {r['plume_length_m']:g} | "
+            f"{r['tasks_run']} | "
+            f"{r['installed']} | {r['wall_s']:.0f} | {r['cpu_s']:.0f} | "
+            f"{p['aco'] or p['greedy']:.1f} | "
             f"{p['access_sites']:.1f} | {p['access_report']:.1f} | {p['planning']:.0f} "
             f"({c['planning']}) | {p['verify']:.1f} | {p['keep_out_lists']:.1f} | "
             f"{rest:.1f} | {r['task_cpu_first_tenth_s']:.2f} / "
-            f"{r['task_cpu_last_tenth_s']:.2f} | {r['makespan_s']:.0f} | "
+            f"{r['task_cpu_last_tenth_s']:.2f} | {r['makespan_s']:.0f} "
+            f"({r['predicted_assembly_s']:.0f}) | "
             f"{len(r['robots_used'])} | {r['inaccessible']} / "
             f"{r['inaccessible_departure']} | "
             f"{'completed' if r['success'] else 'stopped: ' + r['message'][:90]} |")
@@ -188,6 +222,12 @@ def main(argv=None) -> int:
     ap.add_argument("--config", type=Path, action="append",
                     help="cell configs (default config/cell.yaml); repeatable")
     ap.add_argument("--limit", type=int, default=0, help="execute only the first N tasks")
+    ap.add_argument("--cpu-limit", type=float, default=0.0,
+                    help="CPU s of the mission after which it stops (0: none)")
+    ap.add_argument("--sequence-cache", type=Path, default=None,
+                    help="folder of <config>.<solver>.pickle sequences (read / written)")
+    ap.add_argument("--solver", default="",
+                    help="sequencer solver instead of the config's (aco, greedy, ...)")
     ap.add_argument("--out", type=Path, default=None,
                     help="write rows.json and one <truss>.prof per config here")
     args = ap.parse_args(argv)
@@ -198,7 +238,12 @@ def main(argv=None) -> int:
         if args.out:
             args.out.mkdir(parents=True, exist_ok=True)
         dump = args.out / f"{Path(config).stem}.prof" if args.out else None
-        rows.append(profile_case(config, args.limit, dump=dump))
+        cache = None
+        if args.sequence_cache:
+            args.sequence_cache.mkdir(parents=True, exist_ok=True)
+            cache = args.sequence_cache / f"{Path(config).stem}.{args.solver or 'cfg'}.pickle"
+        rows.append(profile_case(config, args.limit, dump=dump, solver=args.solver,
+                                 cpu_limit_s=args.cpu_limit, sequence_cache=cache))
         if args.out:
             (args.out / "rows.json").write_text(json.dumps(rows, indent=1))
     print(f"Machine: {cpu_name()}, {os.cpu_count()} cores (shared), Python "
