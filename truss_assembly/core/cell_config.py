@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import re
 from dataclasses import asdict, dataclass, fields
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -43,6 +44,9 @@ from truss_assembly.core.spec import (
     missing_shared_parameters,
     spec_parameters,
 )
+
+if TYPE_CHECKING:
+    from truss_assembly.core.dispersions import DispersionOptions
 
 
 def _spec(cfg: CellConfig, spec_class):
@@ -148,16 +152,21 @@ def padded_planner_options(options: PlannerOptions, pad_m: float,
     return options
 
 
-def burn_limit_mps(cfg: CellConfig, delta_v_max_mps: float) -> float:
+def burn_limit_mps(cfg: CellConfig, delta_v_max_mps: float,
+                   dispersions: DispersionOptions | None = None) -> float:
     """m/s, the largest burn a robot of ``cfg`` may command (plan, correct, station-keep)
-    so that it executes within ``delta_v_max_mps`` under the cell's dispersions at
-    ``uncertainty.k_sigma`` (:func:`~truss_assembly.core.uncertainty.
-    commanded_burn_limit_mps`); ``delta_v_max_mps`` with the dispersions off."""
-    from truss_assembly.core.uncertainty import UncertaintyOptions, commanded_burn_limit_mps
+    so that it executes within ``delta_v_max_mps`` under ``dispersions`` (default: the
+    cell's, :func:`dispersion_options`) at ``uncertainty.k_sigma``
+    (:func:`~truss_assembly.core.uncertainty.commanded_burn_limit_mps`);
+    ``delta_v_max_mps`` with the dispersions off."""
+    from truss_assembly.core.uncertainty import commanded_burn_limit_mps
 
-    k_sigma = cfg.get("uncertainty.k_sigma", UncertaintyOptions.k_sigma, kind=float)
+    dispersions = dispersion_options(cfg) if dispersions is None else dispersions
+    if not dispersions.enabled:
+        return float(delta_v_max_mps)
     try:
-        return commanded_burn_limit_mps(delta_v_max_mps, dispersion_options(cfg), k_sigma)
+        return commanded_burn_limit_mps(delta_v_max_mps, dispersions,
+                                        uncertainty_options(cfg).k_sigma)
     except ValueError as exc:
         raise UserError(cfg.path, "robots.delta_v_max_mps", str(exc)) from None
 
@@ -374,6 +383,18 @@ def dispersion_options(cfg: CellConfig):
         raise UserError(cfg.path, "dispersions", str(exc)) from None
 
 
+def uncertainty_options(cfg: CellConfig):
+    """The :class:`~truss_assembly.core.uncertainty.UncertaintyOptions` of ``cfg``
+    (``uncertainty.k_sigma`` of ``/**``); a bad value is a UserError naming the field."""
+    from truss_assembly.core.uncertainty import UncertaintyOptions
+
+    k_sigma = cfg.get("uncertainty.k_sigma", UncertaintyOptions.k_sigma, kind=float)
+    try:
+        return UncertaintyOptions(k_sigma=k_sigma)
+    except ValueError as exc:
+        raise UserError(cfg.path, "uncertainty.k_sigma", str(exc)) from None
+
+
 def uncertainty_pad(cfg: CellConfig) -> float:
     """m, how far a robot may truly be off its committed trajectory or hold point under
     the cell's dispersions, guidance and station keeping (:mod:`truss_assembly.core.
@@ -385,7 +406,6 @@ def uncertainty_pad(cfg: CellConfig) -> float:
     from truss_assembly.core.guidance import GuidanceOptions
     from truss_assembly.core.station_keeping import StationKeepingOptions
     from truss_assembly.core.uncertainty import (
-        UncertaintyOptions,
         guided_legs,
         hold_pad_m,
         uncertainty_pad_m,
@@ -402,13 +422,9 @@ def uncertainty_pad(cfg: CellConfig) -> float:
     def guidance(name, kind):
         return simulator(f"guidance.{name}", getattr(guidance_defaults, name), kind)
 
-    k_sigma = cfg.get("uncertainty.k_sigma", UncertaintyOptions.k_sigma, kind=float)
     burn = cfg.get("uncertainty.burn_mps", 0.25, kind=float)
     correction = cfg.get("uncertainty.correction_mps", 0.01, kind=float)
-    try:
-        options = UncertaintyOptions(k_sigma=k_sigma)
-    except ValueError as exc:
-        raise UserError(cfg.path, "uncertainty.k_sigma", str(exc)) from None
+    options = uncertainty_options(cfg)
     legs = guided_legs(guidance("first_check_s", float),
                        guidance("correction_interval_s", float), burn, correction,
                        guidance("enabled", bool), planner_options(cfg, padded=False).t_max_s)

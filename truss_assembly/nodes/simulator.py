@@ -106,6 +106,7 @@ from rosgraph_msgs.msg import Clock
 from truss_assembly_interfaces.msg import AssemblyStatus, Burn, OffPlan, RobotState, Truss
 from truss_assembly_interfaces.srv import CommandRobot
 
+from truss_assembly.core.cell_config import burn_limit_mps
 from truss_assembly.core.dispersions import DispersionOptions
 from truss_assembly.core.dynamics import MU_EARTH, Orbit
 from truss_assembly.core.errors import UserError
@@ -116,7 +117,6 @@ from truss_assembly.core.scene import Scene
 from truss_assembly.core.simulation import Mode, Simulation, SimulationOptions
 from truss_assembly.core.spec import RobotSpec
 from truss_assembly.core.station_keeping import StationKeepingOptions
-from truss_assembly.core.uncertainty import UncertaintyOptions, commanded_burn_limit_mps
 from truss_assembly.nodes import conversions as cv
 from truss_assembly.nodes.base import (
     CellNode,
@@ -164,10 +164,8 @@ class SimulatorNode(CellNode):
         dispersions = self._options("dispersions", DispersionOptions)
         # robots.delta_v_max_mps, less what the dispersions may add to a commanded burn
         # (the planners plan to the same limit): corrections fly within eq. 12 too
-        k_sigma = self.cell_config.get("uncertainty.k_sigma", UncertaintyOptions.k_sigma,
-                                       kind=float)
-        shared = {"delta_v_max_mps": commanded_burn_limit_mps(robot.delta_v_max_mps,
-                                                              dispersions, k_sigma)}
+        shared = {"delta_v_max_mps": burn_limit_mps(self.cell_config, robot.delta_v_max_mps,
+                                                    dispersions)}
         guidance = self._options("guidance", GuidanceOptions, shared)
         station_keeping = self._options("station_keeping", StationKeepingOptions, shared)
         self.param("sim.paused", False, "true: sim time stands still")
