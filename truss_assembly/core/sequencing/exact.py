@@ -23,42 +23,44 @@ _IMPROVEMENT_S = 1e-9
 
 
 def pareto_front(robot_site, robot_free_s, end_s, last_dir, last_crew_bits) -> np.ndarray:
-    """Indices of the labels not dominated by another with the same discrete key (robot
-    sites, last direction, last crew): b dominates a when all of b's times (the end of
-    the last install and the free times) are <= a's; of exactly equal ones the lowest
-    index is kept. All groups at once: the pairs within each group (sizes s: sum s^2
-    pairs, in blocks)."""
+    """Indices (ascending) of the labels not dominated by another with the same discrete
+    key (robot sites, last direction, last crew): b dominates a when all of b's times (the
+    end of the last install and the free times) are <= a's; of exactly equal ones the
+    lowest index is kept.
+
+    By pivots, all groups at once: within each group the labels are sorted by the sum of
+    their times (then index); the first live label of a group is dominated by no other
+    (a label that dominates it has a smaller sum, or an equal one and equal times and a
+    lower index) and is kept, every live label of its group it dominates is dropped, and
+    this repeats until no label is live -- as many rounds as the largest group keeps
+    labels, instead of every pair of a group (up to 10x faster on the exact solver's
+    sets of thousands of labels)."""
     n_labels = len(end_s)
     if n_labels <= 1:
         return np.arange(n_labels)
     key = np.column_stack([robot_site, last_dir, last_crew_bits])
-    order = np.lexsort(key.T[::-1])                  # stable: ascending index in a group
-    sorted_key = key[order]
+    times = np.column_stack([end_s, robot_free_s])
+    times = times[:, np.ptp(times, axis=0) > 0]          # constant columns decide nothing
+    if times.shape[1] == 0:
+        times = np.zeros((n_labels, 1))
+    order = np.lexsort((np.arange(n_labels), times.sum(axis=1)) + tuple(key.T[::-1]))
+    sorted_key, times = key[order], times[order]
     new_group = np.ones(n_labels, bool)
     new_group[1:] = (sorted_key[1:] != sorted_key[:-1]).any(axis=1)
-    group = np.cumsum(new_group) - 1
-    group_start = np.flatnonzero(new_group)
-    group_size = np.diff(np.append(group_start, n_labels))
-    times = np.column_stack([end_s, robot_free_s])[order]
-    size = group_size[group]                         # group size of each sorted label
-    dominated = np.zeros(n_labels, bool)
-    candidates = np.flatnonzero(size > 1)
-    block = max(1, 200_000 // max(1, int(size.max())))
-    for block_start in range(0, len(candidates), block):
-        a = candidates[block_start:block_start + block]   # labels tested (sorted positions)
-        n_pairs = size[a]
-        aa = np.repeat(a, n_pairs)                        # every (a, b) pair in a's group
-        bb = group_start[group[aa]] + (np.arange(len(aa))
-                                       - np.repeat(np.cumsum(n_pairs) - n_pairs, n_pairs))
-        times_a, times_b = times[aa], times[bb]
-        no_later = (times_b <= times_a + _DOMINANCE_S).all(axis=1)
-        equal = (np.abs(times_b - times_a) <= _DOMINANCE_S).all(axis=1)
-        dominates = no_later & ~(equal & (bb >= aa))
-        dominated[a] = np.bincount(aa[dominates] - a[0],
-                                   minlength=a[-1] - a[0] + 1)[a - a[0]] > 0
-    keep = np.ones(n_labels, bool)
-    keep[order[dominated]] = False
-    return np.flatnonzero(keep)
+    group = np.cumsum(new_group)
+    kept = np.zeros(n_labels, bool)
+    live = np.arange(n_labels)                           # sorted positions, in order
+    while len(live):
+        live_group = group[live]
+        first = np.ones(len(live), bool)
+        first[1:] = live_group[1:] != live_group[:-1]
+        pivots = live[first]
+        kept[pivots] = True
+        pivot_of = pivots[np.cumsum(first) - 1]          # the pivot of each live label
+        rest, pivot = live[~first], pivot_of[~first]
+        dominated = (times[pivot] <= times[rest] + _DOMINANCE_S).all(axis=1)
+        live = rest[~dominated]
+    return np.sort(order[kept])
 
 
 class _Labels:
@@ -80,8 +82,8 @@ class _LabelSearch:
     """State of one :func:`label_search`: the bound, the orders found and the nodes
     visited."""
 
-    def __init__(self, prob: Problem, bound: float, fixed, max_listed: int):
-        self.prob, self.fixed, self.max_listed = prob, fixed, max_listed
+    def __init__(self, prob: Problem, bound: float, orders, max_listed: int):
+        self.prob, self.orders, self.max_listed = prob, orders, max_listed
         self.best_value = bound
         self.found: dict = {}
         self.nodes_visited = 0
@@ -98,8 +100,22 @@ class _LabelSearch:
             self.found[tuple(order)] = (value, [next(options) if c >= 0 else -1
                                                 for c in choice])
 
-    def search(self, prefix: Batch, labels: _Labels, depth: int) -> None:
-        """Depth-first from ``prefix`` (one lane: the SVE order so far) and its labels."""
+    def _continuations(self, prefix: Batch, live) -> dict:
+        """{next SVE: the (order, position after it) pairs of ``live`` that continue with
+        it} for the given orders (``live``: (order index, position) pairs consistent with
+        ``prefix``; SVEs ``prefix`` has already assembled are skipped)."""
+        assembled, out = prefix.assembled[0], {}
+        for index, position in live:
+            order = self.orders[index]
+            while position < len(order) and assembled[order[position]]:
+                position += 1
+            if position < len(order):
+                out.setdefault(int(order[position]), []).append((index, position + 1))
+        return out
+
+    def search(self, prefix: Batch, labels: _Labels, live) -> None:
+        """Depth-first from ``prefix`` (one lane: the SVE order so far) and its labels;
+        ``live``: see :meth:`_continuations` (None: every allowed SVE may come next)."""
         prob = self.prob
         self.nodes_visited += 1
         if prefix.assembled[0].all():
@@ -107,12 +123,12 @@ class _LabelSearch:
             return
         install_s = prob.time_model.install_time_s
         remaining = int((~prefix.installed[0, :prob.n_struts]).sum())
-        if self.fixed is None:
-            candidates = prefix.allowed(0)
+        if live is None:
+            candidates, onward = prefix.allowed(0), None
         else:
-            while prefix.assembled[0, self.fixed[depth]]:
-                depth += 1
-            candidates = [self.fixed[depth]]
+            onward = self._continuations(prefix, live)
+            allowed = set(prefix.allowed(0).tolist())
+            candidates = [sve for sve in sorted(onward) if sve in allowed]
         kids = []
         n_labels = len(labels.end_s)
         for sve in candidates:
@@ -141,14 +157,17 @@ class _LabelSearch:
                                      [labels.options[source[keep]], options[keep]]))
             kids.append((float(bound[ok].min()), int(sve), child, kid_labels, bound[ok[keep]]))
         kids.sort(key=lambda kid: (kid[0], kid[1]))      # best bound first
-        for least_bound, _, child, kid_labels, bounds in kids:
+        for least_bound, sve, child, kid_labels, bounds in kids:
             if least_bound > self.best_value + _TIE_S:
                 continue
-            self.search(child, kid_labels.take(bounds <= self.best_value + _TIE_S), depth + 1)
+            self.search(child, kid_labels.take(bounds <= self.best_value + _TIE_S),
+                        None if onward is None else onward[sve])
 
 
-def label_search(prob: Problem, bound: float, fixed=None, max_listed: int = 1):
-    """Depth-first search over SVE orders (only ``fixed``, an SVE order, if given) with
+def label_search(prob: Problem, bound: float, fixed=None, max_listed: int = 1, orders=None):
+    """Depth-first search over SVE orders (only ``fixed``, an SVE order, if given, or only
+    ``orders``, a list of them, sharing their common prefixes; SVEs an order names after
+    they are complete are skipped) with
     the Pareto set of labels per prefix (:func:`pareto_front`: the time model is monotone
     in a label's times, so a dominated label's completions are no better), cut where a
     label's lower bound ``T + remaining struts * install_time_s + unavoidable crew
@@ -156,28 +175,30 @@ def label_search(prob: Problem, bound: float, fixed=None, max_listed: int = 1):
     different orders are never merged. Returns (best value, {order tuple: (value,
     choices)} of every order reaching it (at most ``max_listed``), nodes visited); the
     dict is empty if nothing beats or ties ``bound``."""
-    state = _LabelSearch(prob, bound, fixed, max_listed)
+    if fixed is not None:
+        orders = [fixed]
+    orders = None if orders is None else [list(order) for order in orders]
+    state = _LabelSearch(prob, bound, orders, max_listed)
     start = Batch.start(prob, 1)
     state.search(start, _Labels(start.robot_site, start.robot_free_s, start.end_s,
                                 start.last_dir, start.last_crew_bits,
-                                np.zeros((1, 0), np.int64)), 0)
+                                np.zeros((1, 0), np.int64)),
+                 None if orders is None else [(index, 0) for index in range(len(orders))])
     value = state.best_value
     return (value, {o: x for o, x in state.found.items() if x[0] <= value + _TIE_S},
             state.nodes_visited)
 
 
 def polish(prob: Problem, plans, value: float, plan):
-    """Exact lower level for given SVE orders (extension): :func:`label_search` along
-    each order of ``plans`` (list of plans), cut at the best value so far. Returns the
-    best (plan, value) and the nodes visited."""
-    nodes = 0
-    for candidate in plans:
-        order = [sve for sve, choice in zip(*candidate) if choice >= 0]
-        found_value, found, visited = label_search(prob, value, fixed=order)
-        nodes += visited
-        if found and found_value < value - _IMPROVEMENT_S:
-            best_order = next(iter(found))
-            plan, value = (list(best_order), found[best_order][1]), found_value
+    """Exact lower level for given SVE orders (extension): one :func:`label_search` over
+    the orders of ``plans`` (list of plans; common prefixes searched once), cut at
+    ``value``, the value of ``plan``. Returns the best (plan, value) -- ``plan`` unless
+    an order's exact lower level beats it -- and the nodes visited."""
+    orders = [[sve for sve, choice in zip(*candidate) if choice >= 0] for candidate in plans]
+    found_value, found, nodes = label_search(prob, value, orders=orders)
+    if found and found_value < value - _IMPROVEMENT_S:
+        best_order = min(found)
+        plan, value = (list(best_order), found[best_order][1]), found_value
     return plan, value, nodes
 
 
