@@ -76,17 +76,22 @@ sequencer:
       time_beta: 4.0                          # exponent of the time heuristic in eq. 2 (0 = paper)
       elitist_weight: 1.0                     # best-so-far deposit, x W/L_best (0 = paper)
       seed_with_greedy: true                  # greedy solution = initial best-so-far
-      local_search_ants: 1                    # best ants of each iteration improved by local
-                                              # search (0 = off)
+      local_search_ants: 2                    # best ants of each iteration improved by local
+                                              # search (0 = off; 1 left 2 of 10 seeds of a
+                                              # random 6-SVE truss at a local optimum)
       local_search_max_sves: 12               # local search only up to this many SVEs
       candidates: 3                           # candidate list: nearest allowed SVEs when more
                                               # than twice as many are allowed (0 = all; the
                                               # paper case's 7 SVEs are never restricted)
       max_sve_steps: 150000                   # cap on ants*iterations*SVEs (large trusses)
-      lower_level_labels: 2                   # lower-level beam: partial plans kept per SVE-
+      lower_level_labels: 3                   # lower-level beam: partial plans kept per SVE-
                                               # order prefix (1 = greedy per-SVE direction,
-                                              # start strut and crew)
+                                              # start strut and crew; 2 misjudged the optimal
+                                              # orders of 2 of 20 random octet trusses)
       lower_level_max_sves: 12                # beam only up to this many SVEs (else 1)
+      polish_orders: 8                        # after the colony: exact lower level for the
+                                              # 8 best SVE orders it decoded (0 = off)
+      polish_max_sves: 12                     # polish only up to this many SVEs
       stagnation_iterations: 0                # stop after this many iterations without a
                                               # better best-so-far (0 = all N_max, the paper).
                                               # The paper case finds its best by iteration 8

@@ -13,6 +13,7 @@ import numpy as np
 from truss_assembly.core.sequencing.baseline import greedy
 from truss_assembly.core.sequencing.batch import Batch, plan_at
 from truss_assembly.core.sequencing.decoding import children, lower_step, snapshot_plan, step_to
+from truss_assembly.core.sequencing.exact import polish
 from truss_assembly.core.sequencing.incumbent import Incumbent
 from truss_assembly.core.sequencing.local_search import local_search
 from truss_assembly.core.sequencing.model import Problem, segment_choice
@@ -232,6 +233,36 @@ def _improve_best_ants(prob: Problem, batch, node, times, iteration: int,
             break
 
 
+def best_decoded_orders(prob: Problem, count: int) -> list:
+    """Plans of the ``count`` best complete SVE orders in the prefix trie (snapshot mode:
+    every order an ant built or the local search decoded is a done trie node), by their
+    lower-level value, best first (ties: trie node order)."""
+    trie = prob.trie
+    nodes = np.flatnonzero(trie.snap_done[:trie.n_nodes] & trie.has_snapshot[:trie.n_nodes])
+    values = trie.label_end_s[trie.best_label(nodes)]
+    ranked = nodes[np.lexsort((nodes, values))][:count]
+    return [snapshot_plan(prob, int(node)) for node in ranked]
+
+
+def polish_best(prob: Problem, best: Incumbent, iteration: int) -> int:
+    """The exact lower level (direction, start strut, crew: :func:`~.exact.polish`, the
+    exact solver's Pareto label search along one fixed SVE order, same time model) for
+    the ``aco.polish_orders`` best distinct SVE orders the colony decoded, and for the
+    best-so-far plan; the best-so-far takes a strictly better result. Why: the beam keeps
+    ``lower_level_labels`` partial plans per prefix, and on trusses it was not tuned on an
+    optimal order's optimal plan can fall out of it (two 7-SVE octet trusses: the optimal
+    order found in every seed, its plan 0.2 % / 0.5 % too long). Returns the orders
+    polished."""
+    plans = best_decoded_orders(prob, prob.options.aco.polish_orders)
+    if best.plan is not None:
+        key = [sve for sve, choice in zip(*best.plan) if choice >= 0]
+        if all([sve for sve, choice in zip(*p) if choice >= 0] != key for p in plans):
+            plans.append(best.plan)
+    plan, value, _ = polish(prob, plans, best.value, best.plan)
+    best.offer(iteration, plan, value)
+    return len(plans)
+
+
 def colony(prob: Problem, rng: np.random.Generator):
     """The ACO: m ants build SVE orders by eq. 2, walking in lockstep so every step is one
     vectorized evaluation of all ants' candidate SVEs; then evaporation and deposit
@@ -289,4 +320,8 @@ def colony(prob: Problem, rng: np.random.Generator):
                 best.value, lower_bound_s, install_s)
         if best.stagnated(iteration, aco.stagnation_iterations):
             break                        # (best.iteration 0: the greedy seed's)
-    return best.plan, best.value, best.info(iteration)
+    info = best.info(iteration)
+    if snapshots and aco.polish_orders > 0 and n_sves <= aco.polish_max_sves:
+        info["polished"] = polish_best(prob, best, iteration)
+        info["best_iteration"] = best.iteration
+    return best.plan, best.value, info

@@ -70,6 +70,11 @@ class AcoOptions:
     max_sve_steps: cap on ants * iterations * n_sves (iterations reduced above it).
     lower_level_labels: lower-level beam width B (labels kept per SVE-order prefix; 1 =
         the greedy per-SVE rule); lower_level_max_sves: beam only up to this many SVEs.
+    polish_orders: after the last iteration, the exact lower level (the exact solver's
+        label search along one fixed SVE order) for this many of the best SVE orders the
+        colony decoded, plus the best-so-far's (0 = none: the colony's own answer);
+        polish_max_sves: only up to this many SVEs (and only with the lower-level beam,
+        ``lower_level_labels`` >= 2).
     stagnation_iterations: stop once this many iterations in a row have not improved the
         best-so-far (the usual ACO stagnation rule; random restarts stop by it too; 0 =
         always N_max iterations, the paper). The iterations before the stop are the same
@@ -88,12 +93,14 @@ class AcoOptions:
     time_beta: float = 4.0
     elitist_weight: float = 1.0
     seed_with_greedy: bool = True
-    local_search_ants: int = 1
+    local_search_ants: int = 2
     local_search_max_sves: int = 12
     candidates: int = 3
     max_sve_steps: int = 150_000
-    lower_level_labels: int = 2
+    lower_level_labels: int = 3
     lower_level_max_sves: int = 12
+    polish_orders: int = 8
+    polish_max_sves: int = 12
     stagnation_iterations: int = 0
 
     def __post_init__(self):
@@ -106,7 +113,7 @@ class AcoOptions:
         _require_finite_non_negative(self, (
             "time_beta", "elitist_weight", "local_search_ants", "local_search_max_sves",
             "candidates", "max_sve_steps", "lower_level_labels", "lower_level_max_sves",
-            "stagnation_iterations"))
+            "polish_orders", "polish_max_sves", "stagnation_iterations"))
 
     def iterations_for(self, n_sves: int) -> int:
         """Iterations run on ``n_sves`` SVEs: ``iterations``, capped so that ants x
