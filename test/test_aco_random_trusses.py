@@ -42,8 +42,10 @@ def test_random_set_is_seeded_rigid_and_varied():
         assert set(truss.sve_types) == {"pyramid", "tetrahedron"} or truss.n_sves < 5
         lengths = truss.strut_lengths()
         np.testing.assert_allclose(lengths, 2.0, rtol=1e-12)
-    geometry = {k: tuple(np.round(t.nodes, 9).ravel()) for k, t in trusses}
-    assert len(set(geometry.values())) == len(trusses)            # no truss twice
+    decompositions = {frozenset((typ, frozenset(tuple(np.round(t.nodes[v], 6))
+                                                for v in t.sve_nodes(j)))
+                                for j, typ in enumerate(t.sve_types)) for _, t in trusses}
+    assert len(decompositions) == len(trusses)                    # no truss twice
     again = random_octet_truss(np.random.default_rng(7), 6, name="random_7")
     np.testing.assert_array_equal(again.nodes, trusses[7][1].nodes)   # seeded
 
