@@ -24,6 +24,9 @@ from truss_assembly.core.sequencing.model import Problem, segment_choice
 POOL_LIMIT = 2_000_000
 #: eq. 3's omega: the robots SVE j needs are free for it / busy or too far
 OMEGA_FREE, OMEGA_BUSY = 1.0, 0.1
+#: no polish with more robots: the exact label search keeps a Pareto set over every
+#: robot's free time (the 10-robot, 10-SVE cell of test_scale never got its sequence)
+POLISH_MAX_ROBOTS = 4
 #: slack (s) of eq. 3's arrival test
 _ARRIVAL_SLACK_S = 1e-9
 
@@ -321,7 +324,8 @@ def colony(prob: Problem, rng: np.random.Generator):
         if best.stagnated(iteration, aco.stagnation_iterations):
             break                        # (best.iteration 0: the greedy seed's)
     info = best.info(iteration)
-    if snapshots and aco.polish_orders > 0 and n_sves <= aco.polish_max_sves:
+    if (snapshots and aco.polish_orders > 0 and n_sves <= aco.polish_max_sves
+            and prob.n_robots <= POLISH_MAX_ROBOTS):
         info["polished"] = polish_best(prob, best, iteration)
         info["best_iteration"] = best.iteration
     return best.plan, best.value, info
