@@ -1,6 +1,16 @@
-"""The ACO reaches the exact optimum on trusses it was not tuned on (issue 25): 20 random
+"""The ACO reaches the exact optimum on trusses it was not tuned on (issue 25): random
 rigid octet trusses of 5-10 SVEs (test/aco_random_support.py), >= 9 of 10 seeds each, and
 the paper case 20 of 20; robots and time model of config/cell.yaml.
+
+The full check -- all 20 random trusses x 10 seeds, the exact optima recomputed, the CPU
+time per run against another checkout -- is the bench, ``python bench/aco_random_trusses.py``
+(~3 min; figures in docs/benchmarks.md). This test keeps a subset short enough for CI
+(:data:`HARD_TRUSSES`): the five trusses on which the ACO's pre-issue-25 defaults (beam 2,
+local search from 1 ant, no polish) missed the optimum, 0/10 on trusses 7, 9, 13 and 15,
+8/10 on truss 1, each needing one of the parts added (polish: 7 and 9; beam 3: 13 and 15;
+two local-search ants: 1), and truss 15 is one of the two at 9/10 with the new defaults
+(the other, the 10-SVE truss 11, alone costs ~12 s CPU: bench only). With the old defaults
+this test fails.
 
 The exact optima are stored (test/data/aco_random_optima.json, from
 ``python bench/aco_random_trusses.py --write-optima``): the exact solver takes minutes on
@@ -22,6 +32,8 @@ from truss_assembly.core.sequencing import Sequencer
 TOL_S = 1e-6
 #: trusses whose exact optimum is recomputed in the test (~0.1-0.3 s each)
 EXACT_IN_TEST_MAX_SVES = 6
+#: the random trusses the test runs (the bench runs all 20): the old defaults' misses
+HARD_TRUSSES = (1, 7, 9, 13, 15)
 STALE = ("the time model, the robots or the truss generator changed: rerun "
          "`python bench/aco_random_trusses.py --write-optima`")
 
@@ -56,6 +68,8 @@ def test_aco_reaches_the_exact_optimum_on_random_octet_trusses(setting):
     seq = Sequencer(opts)
     misses = {}
     for k, truss in random_octet_set():
+        if k not in HARD_TRUSSES:
+            continue
         record = optima[k]
         assert (truss.n_sves, truss.n_struts) == (record["n_sves"], record["n_struts"]), STALE
         greedy = seq.solve(truss, fleet, solver="greedy").assembly_time_s
