@@ -13,9 +13,13 @@ with that tree first on the path (same seeds, same process settings).
 ``--write-optima`` also writes the exact optima to ``test/data/aco_random_optima.json``
 (what ``test/test_aco_random_trusses.py`` checks the ACO against; the exact solver takes
 minutes on the 10-SVE trusses, too long for a test). ``--quick``: the trusses of <= 8 SVEs
-and 5 paper seeds. Times: CPU seconds of this process (``time.process_time``, one BLAS
-thread). Run: ``python bench/aco_random_trusses.py [--quick] [--baseline /work/main]
-[--write-optima]``.
+and 5 paper seeds. ``--paper-only``: the paper case alone (no random trusses), its number
+of seeds ``--paper-seeds`` (default 20, 5 with ``--quick``), for the time per run against
+``--baseline``; ``--rounds R`` runs each tree's seeds R times, the trees in alternating
+order (A B, B A, ...: on a shared machine the load drifts within minutes), pooled.
+Times: CPU seconds of this process (``time.process_time``, one BLAS thread). Run:
+``python bench/aco_random_trusses.py [--quick] [--baseline /work/main] [--write-optima]
+[--paper-only] [--paper-seeds N] [--rounds R]``.
 """
 
 from __future__ import annotations
@@ -84,20 +88,27 @@ def main() -> None:
     ap.add_argument("--baseline", type=Path, help="another checkout to time the paper case with")
     ap.add_argument("--write-optima", action="store_true")
     ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--paper-only", action="store_true", help="the paper case only")
+    ap.add_argument("--paper-seeds", type=int, help="paper seeds (default 20, --quick 5)")
+    ap.add_argument("--rounds", type=int, default=1,
+                    help="paper-case runs per tree, alternating the trees' order (pooled)")
     a = ap.parse_args()
+    if a.write_optima and a.paper_only:
+        raise SystemExit("--write-optima needs the full set (no --paper-only)")
     opts, fleet = cell_setting()
     seq = Sequencer(opts)
     load = os.getloadavg()[0]
     print(f"machine: {cpu_name()}, {os.cpu_count()} cores (shared, load average {load:.1f} "
           f"at start), python {platform.python_version()}, numpy {np.__version__}, "
           f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}\n")
-    print("| truss | SVEs (pyramids + tetrahedra) | struts | greedy (s) | exact optimum (s) "
-          "| optimal orders | exact CPU (s) | ACO at the optimum | ACO worst (s) "
-          "| ACO CPU per run (s) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    if not a.paper_only:
+        print("| truss | SVEs (pyramids + tetrahedra) | struts | greedy (s) "
+              "| exact optimum (s) | optimal orders | exact CPU (s) | ACO at the optimum "
+              "| ACO worst (s) | ACO CPU per run (s) |")
+        print("|---|---|---|---|---|---|---|---|---|---|")
     optima = []
     for k, truss in random_octet_set():
-        if a.quick and truss.n_sves > 8:
+        if a.paper_only or (a.quick and truss.n_sves > 8):
             continue
         c0 = time.process_time()
         ex = seq.solve(truss, fleet, solver="exact")
@@ -125,20 +136,28 @@ def main() -> None:
     optima.append(dict(truss="paper_case", n_sves=paper.n_sves, n_struts=paper.n_struts,
                        greedy_s=greedy, exact_s=ex.assembly_time_s,
                        optimal_orders=len(ex.optimal_orders)))
-    seeds = 5 if a.quick else 20
+    seeds = a.paper_seeds or (5 if a.quick else 20)
     print(f"\nPaper case, exact optimum {ex.assembly_time_s:.2f} s, {seeds} seeds:\n")
     print("| code | seeds at the optimum | distinct SVE orders | CPU per run (s), mean "
           "| median | max |")
     print("|---|---|---|---|---|---|")
     trees = [("this tree", ROOT)] + ([("baseline " + str(a.baseline), a.baseline)]
                                      if a.baseline else [])
-    for name, tree in trees:
-        runs = paper_runs(tree, seeds)
+    pooled = {name: [] for name, _ in trees}
+    for rnd in range(a.rounds):          # A B, B A, A B, ...: the load's drift shared
+        for name, tree in (trees if rnd % 2 == 0 else trees[::-1]):
+            pooled[name] += paper_runs(tree, seeds)
+    for name, _ in trees:
+        runs = pooled[name]
         values = np.array([r[0] for r in runs])
         cpu = np.array([r[1] for r in runs])
         hits = int(np.sum(np.abs(values - ex.assembly_time_s) <= 1e-6))
-        print(f"| {name} | {hits}/{seeds} | {len({r[2] for r in runs})} | {cpu.mean():.3f} "
+        print(f"| {name} | {hits}/{len(runs)} | {len({r[2] for r in runs})} | {cpu.mean():.3f} "
               f"| {np.median(cpu):.3f} | {cpu.max():.3f} |", flush=True)
+    if a.baseline:
+        this, base = (np.array([r[1] for r in pooled[name]]) for name, _ in trees)
+        print(f"\nthis tree / baseline, CPU per run: mean {this.mean() / base.mean():.2f}x, "
+              f"median {np.median(this) / np.median(base):.2f}x")
     print(f"\nload average {os.getloadavg()[0]:.1f} at the end")
     if a.write_optima:
         if a.quick:
