@@ -15,9 +15,11 @@ Variants (``AcoOptions``, see the sequencer's module doc):
 * paper's equations only -- ``time_beta = 0`` (eq. 2 without the time heuristic eta),
   ``elitist_weight = 0``, ``seed_with_greedy = False``, ``local_search_ants = 0``,
   ``lower_level_labels = 1`` (greedy per-SVE direction, start strut and crew),
-  ``candidates = 0`` (every allowed SVE);
-* that plus one extension each: the lower-level beam (2 labels), eta (time_beta 4), the
-  elitist deposit (weight 1), the greedy seed;
+  ``candidates = 0`` (every allowed SVE), ``polish_orders = 0`` (no exact lower level
+  after the colony);
+* that plus one extension each: the lower-level beam (the default's labels), eta
+  (time_beta 4), the elitist deposit (weight 1), the greedy seed; and the beam with the
+  polish (which needs the beam's decoded orders);
 * every extension but local search, and the project's default (config/cell.yaml: every
   extension).
 
@@ -53,15 +55,18 @@ from truss_assembly.machine import cpu_name  # noqa: E402
 
 #: AcoOptions of the paper's equations alone
 PAPER_ONLY = dict(time_beta=0.0, elitist_weight=0.0, seed_with_greedy=False,
-                  local_search_ants=0, lower_level_labels=1, candidates=0)
+                  local_search_ants=0, lower_level_labels=1, candidates=0, polish_orders=0)
 
 
 def variants(default) -> list[tuple[str, object]]:
     """(name, AcoOptions) of the ablation, from the configured ``default``."""
     paper = replace(default, **PAPER_ONLY)
+    beam = default.lower_level_labels
     return [
         ("paper's equations only", paper),
-        ("+ lower-level beam (2 labels)", replace(paper, lower_level_labels=2)),
+        (f"+ lower-level beam ({beam} labels)", replace(paper, lower_level_labels=beam)),
+        (f"+ beam and polish ({default.polish_orders} orders)",
+         replace(paper, lower_level_labels=beam, polish_orders=default.polish_orders)),
         ("+ time heuristic eta (time_beta 4)", replace(paper, time_beta=default.time_beta)),
         ("+ elitist deposit (weight 1)", replace(paper, elitist_weight=default.elitist_weight)),
         ("+ greedy seed", replace(paper, seed_with_greedy=True)),
