@@ -5,12 +5,13 @@ the paper case 20 of 20; robots and time model of config/cell.yaml.
 The full check -- all 20 random trusses x 10 seeds, the exact optima recomputed, the CPU
 time per run against another checkout -- is the bench, ``python bench/aco_random_trusses.py``
 (~3 min; figures in docs/benchmarks.md). This test keeps a subset short enough for CI
-(:data:`HARD_TRUSSES`): the five trusses on which the ACO's pre-issue-25 defaults (beam 2,
-local search from 1 ant, no polish) missed the optimum, 0/10 on trusses 7, 9, 13 and 15,
-8/10 on truss 1, each needing one of the parts added (polish: 7 and 9; beam 3: 13 and 15;
-two local-search ants: 1), and truss 15 is one of the two at 9/10 with the new defaults
-(the other, the 10-SVE truss 11, alone costs ~12 s CPU: bench only). With the old defaults
-this test fails.
+(:data:`HARD_TRUSSES`): four of the five trusses on which the ACO's pre-issue-25 defaults
+(beam 2, local search from 1 ant, no polish) missed the optimum -- 0/10 on trusses 7, 13
+and 15, 8/10 on truss 1 -- chosen so that removing any one added part fails the test
+(seeds at the optimum of 10 on trusses 1, 7, 13, 15: no polish 10, 0, 10, 0; beam 2 10,
+10, 0, 0; one local-search ant 8, 10, 10, 3). Truss 15 is one of the two at 9/10 with the
+new defaults; the other, the 10-SVE truss 11 (~12 s CPU alone), and truss 9 (8 SVEs, 0/10
+before, fixed by the polish as truss 7 is; ~6 s CPU) are left to the bench for CI time.
 
 The exact optima are stored (test/data/aco_random_optima.json, from
 ``python bench/aco_random_trusses.py --write-optima``): the exact solver takes minutes on
@@ -32,8 +33,8 @@ from truss_assembly.core.sequencing import Sequencer
 TOL_S = 1e-6
 #: trusses whose exact optimum is recomputed in the test (~0.1-0.3 s each)
 EXACT_IN_TEST_MAX_SVES = 6
-#: the random trusses the test runs (the bench runs all 20): the old defaults' misses
-HARD_TRUSSES = (1, 7, 9, 13, 15)
+#: the random trusses the test runs (the bench runs all 20): old defaults' misses
+HARD_TRUSSES = (1, 7, 13, 15)
 STALE = ("the time model, the robots or the truss generator changed: rerun "
          "`python bench/aco_random_trusses.py --write-optima`")
 
