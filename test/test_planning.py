@@ -148,6 +148,46 @@ def test_infeasible_requests_fail_with_reason(start, goal, reason):
     assert len(res.impulse_times) == 0
 
 
+def test_a_start_inside_the_pad_by_at_most_the_start_tolerance_is_planned_from():
+    """A robot that held or stopped under its errors can stand inside its padded margin
+    (robot radius + safety margin): within ``start_tolerance_m`` it is planned from with
+    the margins lowered by the tolerance (and says so), beyond it refused as before."""
+    ko = KeepOuts.build(spheres=[((0.0, 0.0, 0.0), 10.0)])
+    padded = OPT.replace(safety_margin_m=0.6, start_tolerance_m=0.4)     # 0.2 + a 0.4 pad
+    required = padded.required_clearance_m                              # 0.5 + 0.6
+    inside = [0.0, -(10.0 + required - 0.3), 0, 0, 0, 0]   # 0.3 m inside the padded margin
+    goal = [0.0, -30.0, 0, 0, 0, 0]
+    res = Planner(padded).plan(inside, goal, 0.0, keepouts=ko, rng=np.random.default_rng(1))
+    assert res.success, res.reason
+    assert "lowered by start_tolerance_m = 0.400 m" in res.detail
+    lowered = Planner(padded.replace(safety_margin_m=0.2, start_tolerance_m=0.0))
+    check_against_truth(lowered, res, ko)
+    # the plan keeps at least the lowered margin's clearance everywhere
+    clear = ko.clearance(res.sample_states[:, :3], res.sample_times)
+    assert clear.min() >= 0.5 + 0.2 - 1e-9
+    # a start the errors cannot explain (deeper than the tolerance) is refused, as is
+    # every intrusion without a tolerance
+    deep = [0.0, -(10.0 + required - 0.45), 0, 0, 0, 0]
+    for options, start in ((padded, deep), (padded.replace(start_tolerance_m=0.0), inside)):
+        res = Planner(options).plan(start, goal, 0.0, keepouts=ko,
+                                    rng=np.random.default_rng(1))
+        assert not res.success and res.reason == "start_in_keepout"
+        assert "(nearest: sphere 0)" in res.detail
+    # a clear start plans exactly as without a tolerance (same seed, same plan)
+    clear_start = [0.0, -15.0, 0, 0, 0, 0]
+    a = Planner(padded).plan(clear_start, goal, 0.0, keepouts=ko, rng=np.random.default_rng(2))
+    b = Planner(padded.replace(start_tolerance_m=0.0)).plan(
+        clear_start, goal, 0.0, keepouts=ko, rng=np.random.default_rng(2))
+    assert a.success and a.detail == "" and same_impulses(a, b)
+    with pytest.raises(ValueError, match="start_tolerance_m must be <= safety_margin_m"):
+        OPT.replace(start_tolerance_m=OPT.safety_margin_m + 0.1)
+
+
+def same_impulses(a, b) -> bool:
+    return (np.array_equal(a.impulse_times, b.impulse_times)
+            and np.array_equal(a.impulse_dvs, b.impulse_dvs))
+
+
 def _hopeless():
     """Pre-check cannot rule it out (3 impulses could deliver the LP floor in free space)
     but the 44 m detour around a 20 m sphere in 40 s needs far more than 3 x 0.5 m/s."""

@@ -145,8 +145,11 @@ def padded_planner_options(options: PlannerOptions, pad_m: float,
     with ``delta_v_limit_mps`` (m/s, :func:`burn_limit_mps`), no burn planned larger than
     that, so that it flies within eq. 12's limit in spite of its execution errors."""
     if pad_m > 0:
+        # (a robot that holds or stops inside the pad may plan from there: the pad is
+        # then what its errors used up -- PlannerOptions.start_tolerance_m)
         options = options.replace(safety_margin_m=options.safety_margin_m + pad_m,
-                                  plume_margin_m=options.plume_margin_m + pad_m)
+                                  plume_margin_m=options.plume_margin_m + pad_m,
+                                  start_tolerance_m=options.start_tolerance_m + pad_m)
     if delta_v_limit_mps is not None and delta_v_limit_mps < options.delta_v_max_mps:
         options = options.replace(delta_v_max_mps=delta_v_limit_mps)
     return options

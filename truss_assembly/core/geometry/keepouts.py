@@ -255,6 +255,24 @@ class KeepOuts:
             out = np.minimum(out, d)
         return out
 
+    def nearest_kind(self, point, t: float) -> str:
+        """Which keep-out is nearest ``point`` (3,) at ``t`` (s): ``"sphere i"``, ``"strut
+        capsule i"`` or ``"moving i"`` (0-based, in this object's order), for messages."""
+        p = np.asarray(point, dtype=float).reshape(3)
+        best, name = np.inf, "none"
+        if len(self.sphere_radii):
+            d = np.linalg.norm(p - self.sphere_centers, axis=-1) - self.sphere_radii
+            best, name = float(d.min()), f"sphere {int(d.argmin())}"
+        if len(self.capsule_radii):
+            d = point_segment_distance(p, self.capsule_a, self.capsule_b) - self.capsule_radii
+            if d.min() < best:
+                best, name = float(d.min()), f"strut capsule {int(d.argmin())}"
+        for i, m in enumerate(self.moving):
+            d = float(np.linalg.norm(p - m.centers_at(np.asarray([t]))[0]) - m.radius_m)
+            if d < best:
+                best, name = d, f"moving {i} ({m.label})" if m.label else f"moving {i}"
+        return name
+
     def plume_targets(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Centres (N,3) and radii (N,) of every body a burn at time ``t`` (s) must not
         plume: obstacle spheres, strut sample points (inflated), other robots at ``t``."""

@@ -57,6 +57,11 @@ class PlannerOptions:
     robot_radius_m: float = DEFAULT_ROBOT.radius_m   # radius of the robot body (m)
     # extra keep-out margin (m): absorbs the linearised-vs-nonlinear motion difference
     safety_margin_m: float = DEFAULT_ROBOT.safety_margin_m
+    # how far (m) a start may be inside robot radius + safety margin: a robot that holds
+    # or stops under navigation and execution errors can truly stand inside the margin's
+    # uncertainty pad (the cell sets it to that pad, core/cell_config.py); such a start is
+    # planned with both margins lowered by this much (Planner.plan). 0: refused
+    start_tolerance_m: float = 0.0
     max_impulses: int = 12                # impulses of one plan (tree depth + 2)
     max_first_milestones: int = 200       # first milestones before giving up
     max_iterations: int = 20000           # x_rand samples before giving up
@@ -83,7 +88,8 @@ class PlannerOptions:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ValueError(f"PlannerOptions.{name} must be a finite number > 0, got {v!r}")
         nonneg = ["plume_length_m", "plume_margin_m", "k_weight", "robot_radius_m",
-                  "safety_margin_m", "t_edge_max_s", "workspace_margin_m", "refine_active_m"]
+                  "safety_margin_m", "start_tolerance_m", "t_edge_max_s",
+                  "workspace_margin_m", "refine_active_m"]
         for name in nonneg:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -106,6 +112,9 @@ class PlannerOptions:
             raise ValueError("PlannerOptions.refine_rounds must be an integer >= 0")
         if self.max_impulses < 2:
             raise ValueError("PlannerOptions.max_impulses must be >= 2")
+        if self.start_tolerance_m > self.safety_margin_m:
+            raise ValueError(f"PlannerOptions.start_tolerance_m must be <= safety_margin_m "
+                             f"({self.safety_margin_m!r}), got {self.start_tolerance_m!r}")
         if self.t_edge_min_s > self.t_max_s:
             raise ValueError("PlannerOptions.t_edge_min_s must be <= t_max_s")
 

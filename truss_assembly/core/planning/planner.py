@@ -119,9 +119,27 @@ class Planner:
                 return fail("invalid_request", detail=f"{name} must be finite")
         if not np.isfinite(t0):
             return fail("invalid_request", detail=f"t0 must be finite, got {t0!r}")
-        if not keepouts.empty and (keepouts.clearance(start[:3], t0)
-                                   < options.required_clearance_m):
-            return fail("start_in_keepout")
+        relaxed = ""
+        if not keepouts.empty:
+            start_clear = float(keepouts.clearance(start[:3], t0))
+            required = options.required_clearance_m
+            if start_clear < required:
+                where = (f"clearance {start_clear:.3f} m < required {required:.3f} m at "
+                         f"{np.round(start[:3], 3).tolist()} (nearest: "
+                         f"{keepouts.nearest_kind(start[:3], t0)})")
+                if start_clear < required - options.start_tolerance_m:
+                    return fail("start_in_keepout", detail=where)
+                # The robot already stands inside the pad its errors were given (it held
+                # or stopped off its nominal): the pad cannot be kept from here, and what
+                # it guards against has happened -- plan with the margins lowered by the
+                # tolerance (the body still clear by robot radius + the unpadded margin).
+                tolerance = options.start_tolerance_m
+                options = options.replace(
+                    safety_margin_m=options.safety_margin_m - tolerance,
+                    plume_margin_m=max(0.0, options.plume_margin_m - tolerance),
+                    start_tolerance_m=0.0)
+                relaxed = f"start inside the padded keep-out ({where}): margins " \
+                          f"lowered by start_tolerance_m = {tolerance:.3f} m"
         n_steps = int(math.floor(options.t_max_s / options.dt_s + 1e-9))
         entry = self._cached((float(t0), float(options.dt_s), n_steps, options.t_edge_min_s,
                               options.t_edge_max_s, options.n_flight_times))
@@ -181,5 +199,5 @@ class Planner:
             refine_steps=refine_steps, refine_time_s=refine_s,
             planning_time_s=time.perf_counter() - t_start, feasible=ver.feasible,
             delta_v_ok=ver.delta_v_ok, collision_free=ver.collision_free,
-            plume_free=ver.plume_free, min_clearance_m=ver.min_clearance_m, **stats,
-            **common)
+            plume_free=ver.plume_free, min_clearance_m=ver.min_clearance_m, detail=relaxed,
+            **stats, **common)

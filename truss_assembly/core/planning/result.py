@@ -68,7 +68,10 @@ class PlanResult:
     success/reason: a feasible plan was found, else why not (:data:`REASONS`); on failure
     the best partial information (tree size, feasible_count, ...) is still filled and the
     impulse list is empty. detail: for ``invalid_request``, which argument is wrong and
-    why (names the field, e.g. ``t_max_s``); "" otherwise.
+    why (names the field, e.g. ``t_max_s``); for ``start_in_keepout``, the start's
+    clearance, the required one and the nearest keep-out; on success, why the margins
+    were lowered when the start stood within ``start_tolerance_m`` inside them; ""
+    otherwise.
     impulse_times (N,) s and impulse_dvs (N,3) m/s: all burns in time order, including
     the departure burn at t0 (may be ~0) and the final velocity-matching burn at
     ``t0 + flight_time_s``; ``impulses`` gives them as ``[(t, dv)]``.
