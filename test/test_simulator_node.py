@@ -134,10 +134,15 @@ def test_a_hold_during_an_installation_lets_it_finish(ros):
     probe = ros.node("hold_probe")
     pub = probe.create_publisher(type(_truss()), cv.TOPIC_TRUSS, cv.latched_qos())
     pub.publish(_truss())
+    states = []
+    probe.create_subscription(RobotState, "/robot_1/state", states.append, cv.reliable_qos(500))
     cli = probe.create_client(CommandRobot, cv.SERVICE_COMMAND)
     assert ros.spin_until(lambda: sim.truss is not None, 10.0)
     assert ros.call(cli, cv.transfer_command(1, _transfer(), task_index=0)).accepted
     assert ros.call(cli, cv.install_command(1, 7, 110.0, 30.0, task_index=0)).accepted
+    # and a transfer after it, which the hold cancels ("aborted")
+    away = _transfer(t0=145.0, dt=100.0, r0=SITE, r1=DEPOT1)
+    assert ros.call(cli, cv.transfer_command(1, away, task_index=1)).accepted
     for k in range(1, 121):
         sim.step(float(k))
     assert sim.sim.status(1).mode == Mode.ASSEMBLING
@@ -148,6 +153,12 @@ def test_a_hold_during_an_installation_lets_it_finish(ros):
     for k in range(121, 151):
         sim.step(float(k))
     assert sim.installed == [7] and sim.sim.status(1).mode == Mode.HOLDING
+    # the states say one installation of strut 7: every assembling state names it (a
+    # strut 0 there, published with the "aborted" event, read as two installations)
+    assert ros.spin_until(lambda: any(m.header.stamp.sec >= 150 for m in states), 10.0)
+    assembling = [m for m in states if m.mode == RobotState.MODE_ASSEMBLING]
+    assert assembling and all(m.current_strut == 7 for m in assembling)
+    assert any(m.header.stamp.sec == 120 for m in assembling)   # the hold's own state
     ros.remove(sim)
     ros.remove(probe)
 

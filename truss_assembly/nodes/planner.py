@@ -205,6 +205,8 @@ class PlannerNode(CellNode):
                 t_max_s=data.max_flight_time_s or None,
                 delta_v_max_mps=data.delta_v_max_mps or None)
         res.success = bool(result.success)
+        if result.success and result.detail:      # planned, but not as asked: say why
+            self.get_logger().warning(f"request seed {data.seed}: {result.detail}")
         res.reason = "" if result.success else \
             f"{result.reason}: {result.detail or REASONS.get(result.reason, result.reason)}"
         res.trajectory = cv.trajectory_msg(Trajectory.from_plan(result, self.robot_id))
