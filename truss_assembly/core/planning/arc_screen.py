@@ -21,9 +21,12 @@ SCREEN_STRIDE_S = 16.0
 # level (fewer numpy calls per screen; the same answer)
 _FULL_SPLIT = 16
 # arc batches of at least this many arcs are prescreened (ArcScreen._prescreen) at the
-# level-0 offsets[_PRESCREEN_SLICE] (every other one from the third, not the end)
+# samples floor(steps * _PRESCREEN_FRACTIONS) of each arc (its own quarter and middle:
+# on the Table 7 rows at the paper's settings these two samples reject more failing arcs
+# than the 7-8 of every other level-0 offset did -- first-milestone arcs enter the
+# obstacle early, goal arcs cross it in the middle -- at a quarter of the samples)
 _PRESCREEN_MIN = 64
-_PRESCREEN_SLICE = slice(2, -1, 2)
+_PRESCREEN_FRACTIONS = (np.array([1, 2]), 4)          # numerators, denominator
 # inner sample offsets of a fully split screen interval, quarter points of a longer one
 _INNER = np.arange(1, _FULL_SPLIT)
 _FRAC = np.array([1, 2, 3])
@@ -66,10 +69,12 @@ class ArcScreen:
         stride = max(1, int(stride))
         epoch_states = np.einsum("aij,aj->ai", self.stm_inv.take(m0, axis=0), x_post)
         offsets = self._level0_offsets(steps, stride)
-        if _PRESCREEN_MIN <= n_arcs <= max(1, _GATHER // len(offsets)) and len(offsets) >= 4:
-            # most rejected arcs are inside a keep-out at every other level-0 sample:
+        if _PRESCREEN_MIN <= n_arcs <= _GATHER and len(offsets) >= 4:
+            # most rejected arcs are inside a keep-out at their quarter or middle sample:
             # positions alone there reject them, before the states of the whole level
-            dead = self._prescreen(m0, steps, epoch_states, offsets[_PRESCREEN_SLICE])
+            numerators, denominator = _PRESCREEN_FRACTIONS
+            dead = self._prescreen(m0, steps, epoch_states,
+                                   steps[:, None] * numerators // denominator)
             if dead.any():
                 live = (~dead).nonzero()[0]
                 ok = np.zeros(n_arcs, bool)
@@ -165,9 +170,9 @@ class ArcScreen:
 
     def _prescreen(self, m0, steps, epoch_states, offsets) -> np.ndarray:
         """(a,) bool: arcs (as in :meth:`_screen_level0`) with a position at ``offsets``
-        (clipped to each arc's end) whose clearance is below ``r_req``. Every such sample
-        is a fine sample and the fine test's threshold is ``r_req`` + a pad >= 0, so these
-        arcs fail it."""
+        ((K,) for all arcs or (a, K) per arc; clipped to each arc's end) whose clearance
+        is below ``r_req``. Every such sample is a fine sample and the fine test's
+        threshold is ``r_req`` + a pad >= 0, so these arcs fail it."""
         r_req = self.required_clearance_m
         off = np.minimum(offsets, steps[:, None])
         idx = off + m0[:, None]
