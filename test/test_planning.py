@@ -315,11 +315,11 @@ def test_adaptive_arc_screen_equals_the_full_check(dt, stride):
                                                    steps[s:s + 10], stride)
                           for s in range(0, A, 10)])
     assert np.array_equal(full, few)
-    # the prescreen (positions at each arc's quarter and middle; or at every other
+    # the prescreen (positions at 1/8 ... 1/2 of each arc's way; or at every other
     # level-0 offset) rejects only failing arcs -- and rejects many of them
     y = np.einsum("aij,aj->ai", grid.stm_inv[m0], x_post)
     numerators, denominator = plan_arc_screen._PRESCREEN_FRACTIONS
-    # (these arcs graze small bodies: two samples catch fewer of them than on the paper's
+    # (these arcs graze small bodies: four samples catch fewer of them than on the paper's
     # rows, where they catch more than every other level-0 offset does)
     for offsets, share in ((steps[:, None] * numerators // denominator, 0.1),
                            (grid._level0_offsets(steps, stride)[2:-1:2], 0.3)):

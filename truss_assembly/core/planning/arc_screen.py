@@ -21,12 +21,14 @@ SCREEN_STRIDE_S = 16.0
 # level (fewer numpy calls per screen; the same answer)
 _FULL_SPLIT = 16
 # arc batches of at least this many arcs are prescreened (ArcScreen._prescreen) at the
-# samples floor(steps * _PRESCREEN_FRACTIONS) of each arc (its own quarter and middle:
-# on the Table 7 rows at the paper's settings these two samples reject more failing arcs
-# than the 7-8 of every other level-0 offset did -- first-milestone arcs enter the
-# obstacle early, goal arcs cross it in the middle -- at a quarter of the samples)
+# samples floor(steps * _PRESCREEN_FRACTIONS) of each arc (1/8, 1/4, 3/8 and 1/2 of its
+# way: on the Table 7 rows at the paper's settings, dt 1 s, these four samples reject
+# 16.6k of 19.4k failing first-milestone arcs and 23.1k of 24.2k goal arcs, against 12.8k
+# and 22.5k by the 7-8 samples of every other level-0 offset -- first-milestone arcs
+# enter the obstacle early, goal arcs cross it in the middle; two samples, 1/4 and 1/2,
+# reject 13.3k and 22.5k)
 _PRESCREEN_MIN = 64
-_PRESCREEN_FRACTIONS = (np.array([1, 2]), 4)          # numerators, denominator
+_PRESCREEN_FRACTIONS = (np.array([1, 2, 3, 4]), 8)          # numerators, denominator
 # inner sample offsets of a fully split screen interval, quarter points of a longer one
 _INNER = np.arange(1, _FULL_SPLIT)
 _FRAC = np.array([1, 2, 3])
@@ -70,7 +72,7 @@ class ArcScreen:
         epoch_states = np.einsum("aij,aj->ai", self.stm_inv.take(m0, axis=0), x_post)
         offsets = self._level0_offsets(steps, stride)
         if _PRESCREEN_MIN <= n_arcs <= _GATHER and len(offsets) >= 4:
-            # most rejected arcs are inside a keep-out at their quarter or middle sample:
+            # most rejected arcs are inside a keep-out at one of these four samples:
             # positions alone there reject them, before the states of the whole level
             numerators, denominator = _PRESCREEN_FRACTIONS
             dead = self._prescreen(m0, steps, epoch_states,
