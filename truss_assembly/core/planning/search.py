@@ -38,11 +38,13 @@ _GOAL_WAIT = 0.1
 LAZY_NEIGHBOURS = 32
 # ... found by evaluating exactly this many least-bound parents of each x_rand first;
 # an x_rand whose evaluated candidates all fail evaluates this many times more parents next
-# (8: a fifth fewer numpy calls per Table 7 row than 2, about as few as 16 or all; one
-# probe parent: a quarter to a third fewer candidate cells and 3-8 % fewer arcs screened
-# per Table 7 row at dt 0.5-2 s than 4, for a few more passes)
+# (8: a fifth fewer numpy calls per Table 7 row than 2; 16 after the four-sample arc
+# prescreen made screening cheaper than passes: 4-7 % less search CPU than 8 at dt 1-2 s,
+# interleaved in one process, the same at 0.5 s, ~5 % more at 0.1 s; one probe parent: a
+# quarter to a third fewer candidate cells and 3-8 % fewer arcs screened per Table 7 row
+# at dt 0.5-2 s than 4, for a few more passes)
 _PROBE_PARENTS = 1
-_WIDEN = 8
+_WIDEN = 16
 
 
 @dataclass
