@@ -230,8 +230,8 @@ class MilestonePools:
         # read), rows sorted by that count in chunks
         for part, cols in chunks_by_count(self.rows.count[todo]):
             chunk_rows = todo[part]
-            k = self.rows.phi12_inv[chunk_rows, :, :, :cols]              # (n,3,3,cols)
-            self.k_goal[chunk_rows, :, :cols] = (k[:, :, 0] * goal_pos[0]
-                                                 + k[:, :, 1] * goal_pos[1]
-                                                 + k[:, :, 2] * goal_pos[2])
+            # (one einsum: its sum over j in order, the bits of K[:, 0] r_0 + K[:, 1] r_1
+            # + K[:, 2] r_2, without the temporaries)
+            self.k_goal[chunk_rows, :, :cols] = np.einsum(
+                "nijq,j->niq", self.rows.phi12_inv[chunk_rows, :, :, :cols], goal_pos)
         self.has_k_goal[todo] = True

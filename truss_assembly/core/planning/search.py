@@ -442,11 +442,11 @@ class TreeSearch:
                     # elementwise, K gathered per pair (the lazy path evaluates few
                     # pairs, rarely two on one row): every pair's bits are then the same
                     # in any batch, so lazy and dense evaluations agree bit for bit
-                    # (a BLAS product of one row rounds unlike one of several)
-                    k_pairs = phi12_inv[part_rows, :, :, :cols]         # (n,3,3,cols)
-                    np.multiply(k_pairs[:, :, 0], xs[:, 0, None, None], out=d)
-                    d += k_pairs[:, :, 1] * xs[:, 1, None, None]
-                    d += k_pairs[:, :, 2] * xs[:, 2, None, None]
+                    # (a BLAS product of one row rounds unlike one of several). One
+                    # einsum (its sum over j in order: the bits of K[:, 0] x_0 + K[:, 1]
+                    # x_1 + K[:, 2] x_2) without the temporaries of three products
+                    np.einsum("nijq,nj->niq", phi12_inv[part_rows, :, :, :cols], xs,
+                              out=d)
                 else:
                     cut = run_starts(part_rows).nonzero()[0].tolist() + [n]
                     for s0, s1 in zip(cut[:-1], cut[1:]):
