@@ -71,10 +71,12 @@ class ArcScreen:
         stride = max(1, int(stride))
         epoch_states = np.einsum("aij,aj->ai", self.stm_inv.take(m0, axis=0), x_post)
         offsets = self._level0_offsets(steps, stride)
-        if _PRESCREEN_MIN <= n_arcs <= _GATHER and len(offsets) >= 4:
+        numerators, denominator = _PRESCREEN_FRACTIONS
+        if (_PRESCREEN_MIN <= n_arcs <= _GATHER // len(numerators)
+                and len(offsets) >= 4):
             # most rejected arcs are inside a keep-out at one of these four samples:
             # positions alone there reject them, before the states of the whole level
-            numerators, denominator = _PRESCREEN_FRACTIONS
+            # (at most _GATHER samples gathered at once, as elsewhere)
             dead = self._prescreen(m0, steps, epoch_states,
                                    steps[:, None] * numerators // denominator)
             if dead.any():
