@@ -10,13 +10,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from truss_assembly.core.geometry.keepouts import KeepOuts
+from truss_assembly.core.geometry.keepouts import KeepOuts, _Bounded
 from truss_assembly.core.geometry.plume import plume_distance, sector_distance
 
 __all__ = ["KeepOutGrid"]
 
 # strut groups (spatial median splits) hold at most this many struts
 _GROUP_SIZE = 6
+# (point, strut group) bounds evaluated per chunk of _capsule_clearance: at most this many
+# pairs (3 float64 each: ~12 MB), whatever the number of points and installed struts
+_BOUND_CHUNK = 1 << 19
 
 
 def _strut_groups(keepouts: KeepOuts) -> list:
@@ -41,6 +44,55 @@ def _strut_groups(keepouts: KeepOuts) -> list:
         order = ids[np.argsort(mids[ids, axis], kind="stable")]
         todo += [order[:len(order) // 2], order[len(order) // 2:]]
     return groups
+
+
+def _strut_part(keepouts: KeepOuts) -> tuple:
+    """The strut-only data of a :class:`KeepOutGrid` (read-only arrays): segment data for
+    the BLAS form of point-segment distances -- direction ab = b - a (C,3), |ab|^2, a.ab
+    and |a|^2 (C,) --, the strut groups (:func:`_strut_groups`) with their bounding
+    spheres as arrays (G,3), (G,), and per group its plume sample points, their grown
+    radii and their bounding sphere (centre, radius including the points' radii), with
+    those spheres as arrays (G,3), (G,) for the plume test."""
+    seg_dir = keepouts.capsule_b - keepouts.capsule_a
+    seg_len2 = np.maximum(np.einsum("ci,ci->c", seg_dir, seg_dir), 1e-300)
+    seg_a_dot_dir = np.einsum("ci,ci->c", keepouts.capsule_a, seg_dir)
+    seg_a_len2 = np.einsum("ci,ci->c", keepouts.capsule_a, keepouts.capsule_a)
+    groups = _strut_groups(keepouts)
+    group_centers = np.array([c for _, c, _ in groups]).reshape(-1, 3)
+    group_radii = np.array([r for _, _, r in groups])
+    plume_groups = []
+    # each sample's group (one pass over the samples instead of one per group; the same
+    # samples in the same order as np.isin(owner, ids))
+    group_of_strut = np.full(len(keepouts.capsule_radii), -1)
+    for k, (ids, _, _) in enumerate(groups):
+        group_of_strut[ids] = k
+    sample_group = group_of_strut[keepouts.capsule_sample_owner]
+    order = np.argsort(sample_group, kind="stable")
+    bounds = np.searchsorted(sample_group[order], np.arange(len(groups) + 1))
+    for k in range(len(groups)):
+        sel = order[bounds[k]:bounds[k + 1]]
+        points = keepouts.capsule_samples[sel]
+        point_radii = keepouts.capsule_sample_radii[sel]
+        center = 0.5 * (points.min(axis=0) + points.max(axis=0))
+        radius = float(np.max(np.linalg.norm(points - center, axis=1) + point_radii))
+        plume_groups.append((_ro(points), _ro(point_radii), _ro(center), radius))
+    plume_centers = np.array([c for _, _, c, _ in plume_groups]).reshape(-1, 3)
+    plume_radii = np.array([r for _, _, _, r in plume_groups])
+    groups = [(_ro(ids), _ro(c), r) for ids, c, r in groups]
+    return tuple(x if not isinstance(x, np.ndarray) else _ro(x) for x in (
+        seg_dir, seg_len2, seg_a_dot_dir, seg_a_len2, groups, group_centers, group_radii,
+        plume_groups, plume_centers, plume_radii))
+
+
+def _ro(arr: np.ndarray) -> np.ndarray:
+    arr.flags.writeable = False
+    return arr
+
+
+# strut parts by the struts' digest (KeepOuts.capsule_key): consecutive planning requests
+# carry the same ~1,000 struts, and rebuilding the groups cost a pass over every strut's
+# samples per group (quadratic in struts)
+_STRUT_PARTS = _Bounded(8)
 
 
 class KeepOutGrid:
@@ -72,30 +124,15 @@ class KeepOutGrid:
         self._moving_centers_soa = np.ascontiguousarray(self.moving_centers.transpose(1, 2, 0))
         self.max_moving_speed = max([min(m.max_speed, 1e6) for m in keepouts.moving],
                                     default=0.0)
-        # segment data for the BLAS form of point-segment distances (clearance): direction
-        # ab = b - a (C,3), |ab|^2, a.ab and |a|^2 (C,); struts in spatial groups with
-        # bounding spheres
-        self._seg_dir = keepouts.capsule_b - keepouts.capsule_a
-        self._seg_len2 = np.maximum(np.einsum("ci,ci->c", self._seg_dir, self._seg_dir),
-                                    1e-300)
-        self._seg_a_dot_dir = np.einsum("ci,ci->c", keepouts.capsule_a, self._seg_dir)
-        self._seg_a_len2 = np.einsum("ci,ci->c", keepouts.capsule_a, keepouts.capsule_a)
-        self._strut_groups = _strut_groups(keepouts)
-        # per strut group: its plume sample points, their grown radii and their bounding
-        # sphere (centre, radius including the points' radii), for the plume test
-        self._plume_strut_groups = []
-        owner = keepouts.capsule_sample_owner
-        for ids, _, _ in self._strut_groups:
-            sel = np.isin(owner, ids)
-            points = keepouts.capsule_samples[sel]
-            point_radii = keepouts.capsule_sample_radii[sel]
-            center = 0.5 * (points.min(axis=0) + points.max(axis=0))
-            radius = float(np.max(np.linalg.norm(points - center, axis=1) + point_radii))
-            self._plume_strut_groups.append((points, point_radii, center, radius))
-        # their bounding spheres as arrays (G,3), (G,)
-        self._plume_group_centers = np.array(
-            [c for _, _, c, _ in self._plume_strut_groups]).reshape(-1, 3)
-        self._plume_group_radii = np.array([r for _, _, _, r in self._plume_strut_groups])
+        # the struts' part (segment data, spatial groups, plume sample groups) depends on
+        # the struts only: shared by every grid of requests with the same struts
+        strut_part = _STRUT_PARTS.lookup(keepouts.capsule_key)
+        if strut_part is None:
+            strut_part = _STRUT_PARTS.store(keepouts.capsule_key, _strut_part(keepouts))
+        (self._seg_dir, self._seg_len2, self._seg_a_dot_dir, self._seg_a_len2,
+         self._strut_groups, self._group_centers, self._group_radii,
+         self._plume_strut_groups, self._plume_group_centers,
+         self._plume_group_radii) = strut_part
         n_sph = len(keepouts.sphere_radii)
         # bodies a plume must miss that are single spheres -- obstacles and other
         # robots (bare radius) -- as one table per grid time: (J+1, S+M, 3), (S+M,)
@@ -180,12 +217,15 @@ class KeepOutGrid:
             # bound of every point's gap; only groups closer than `cutoff` are sampled
             lb = (plume_distance(a, u, half_angle, length, self._plume_group_centers[None])
                   - self._plume_group_radii)                                      # (B,G)
-            for k, (points, point_radii, _, _) in enumerate(self._plume_strut_groups):
-                near = lb[:, k] < cutoff
-                best = np.minimum(best, np.where(near, np.inf, lb[:, k]))
-                if np.any(near):
-                    d = plume_distance(a[near], u[near], half_angle, length, points[None])
-                    best[near] = np.minimum(best[near], (d - point_radii).min(axis=-1))
+            # (the groups' bounds at once; only groups with a burn nearer than `cutoff`
+            # visited, each with the same burns as one at a time: the same values)
+            near_all = lb < cutoff
+            best = np.minimum(best, np.where(near_all, np.inf, lb).min(axis=1))
+            for k in near_all.any(axis=0).nonzero()[0]:
+                points, point_radii, _, _ = self._plume_strut_groups[k]
+                near = near_all[:, k]
+                d = plume_distance(a[near], u[near], half_angle, length, points[None])
+                best[near] = np.minimum(best[near], (d - point_radii).min(axis=-1))
         if np.ndim(best) == 0:                           # no bodies, no struts
             best = np.full(len(jj), best)
         if all_live:
@@ -265,7 +305,53 @@ class KeepOutGrid:
         """min over capsules of (distance to segment - radius) for points p (...,3), exact
         below ``cutoff`` (a strut group whose bounding sphere is farther contributes that
         lower bound instead). Per group by matrix products: |p-a|^2 - 2 s e + s^2 |ab|^2
-        with e = (p-a).ab, s = clip(e/|ab|^2, 0, 1)."""
+        with e = (p-a).ab, s = clip(e/|ab|^2, 0, 1).
+
+        The bounding-sphere bounds of every (point, group) pair are one array operation
+        (in chunks of points); only groups with a point nearer than ``cutoff`` are visited,
+        each with exactly the rows it had when every group was (a group's matrix product
+        over the same rows: the same bits -- BLAS results depend on the row count). The
+        result is bit for bit :meth:`_capsule_clearance_reference`'s; the cost per query
+        no longer has a Python step per installed strut group."""
+        ko = self.keepouts
+        flat = p.reshape(-1, 3)
+        n = len(flat)
+        out = np.full(n, np.inf)
+        centers, radii = self._group_centers, self._group_radii
+        n_groups = len(radii)
+        if n == 0 or n_groups == 0:
+            return out.reshape(p.shape[:-1])
+        near = np.empty((n, n_groups), bool)
+        step = max(1, _BOUND_CHUNK // n_groups)
+        for i0 in range(0, n, step):
+            # |p - c| per (point, group): einsum over the last axis, the same sums as one
+            # group's "ni,ni->n" (each pair's three products added in the same order)
+            d = flat[i0:i0 + step, None, :] - centers
+            bound = np.sqrt(np.einsum("ngi,ngi->ng", d, d)) - radii
+            chunk_near = np.less(bound, cutoff, out=near[i0:i0 + step])
+            bound[chunk_near] = np.inf
+            out[i0:i0 + step] = bound.min(axis=1)
+        visit = near.any(axis=0).nonzero()[0]
+        if len(visit) == 0:
+            return out.reshape(p.shape[:-1])
+        pp = np.einsum("ni,ni->n", flat, flat)                       # |p|^2
+        for k in visit:
+            ids = self._strut_groups[k][0]
+            sel = near[:, k]
+            q = flat[sel]
+            pa = q @ ko.capsule_a[ids].T                              # p.a (n,g)
+            e = q @ self._seg_dir[ids].T - self._seg_a_dot_dir[ids]
+            den = self._seg_len2[ids]
+            sgm = np.clip(e / den, 0.0, 1.0)                          # s
+            d2 = pp[sel, None] - 2.0 * pa + self._seg_a_len2[ids] - 2.0 * sgm * e \
+                + sgm * sgm * den
+            dist = (np.sqrt(np.maximum(d2, 0.0)) - ko.capsule_radii[ids]).min(axis=-1)
+            out[sel] = np.minimum(out[sel], dist)
+        return out.reshape(p.shape[:-1])
+
+    def _capsule_clearance_reference(self, p, cutoff=np.inf) -> np.ndarray:
+        """:meth:`_capsule_clearance` as one Python step per strut group (the form it
+        replaced, kept as the tests' reference): the same values, bit for bit."""
         ko = self.keepouts
         flat = p.reshape(-1, 3)
         out = np.full(len(flat), np.inf)

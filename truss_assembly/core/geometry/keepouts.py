@@ -16,7 +16,9 @@ docs/planning.md.
 
 from __future__ import annotations
 
+import hashlib
 import math
+from collections import OrderedDict
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
@@ -143,6 +145,83 @@ def sphere_keep_outs(centres, radii) -> list[SphereKeepOut]:
             for i, (ci, ri) in enumerate(zip(c.reshape(-1, 3), r))]
 
 
+class _Bounded(OrderedDict):
+    """A least-recently-used dict of at most ``size`` entries."""
+
+    def __init__(self, size: int):
+        super().__init__()
+        self.size = size
+
+    def lookup(self, key):
+        value = self.get(key)
+        if value is not None:
+            self.move_to_end(key)
+        return value
+
+    def store(self, key, value):
+        self[key] = value
+        while len(self) > self.size:
+            self.popitem(last=False)
+        return value
+
+
+def _readonly(arr: np.ndarray) -> np.ndarray:
+    arr.flags.writeable = False
+    return arr
+
+
+# one strut's plume samples by (a, b, radius, h); every strut set's samples by its digest.
+# Why: a planning request carries every installed strut (~1,000 at scale) and the samples
+# were rebuilt for each one (~30 ms per request); consecutive requests differ by a strut
+_ONE_STRUT_SAMPLES = _Bounded(1 << 14)
+_STRUT_SET_SAMPLES = _Bounded(8)
+
+
+def capsule_set_key(cap_a: np.ndarray, cap_b: np.ndarray, cap_radii: np.ndarray,
+                    h: float) -> bytes:
+    """Digest of a strut set (ends (C,3) m, radii (C,) m, in order) and the plume sample
+    spacing ``h`` (m): equal keys, equal arrays (SHA-256 of their float64 bytes)."""
+    d = hashlib.sha256(np.float64(h).tobytes())
+    for arr in (cap_a, cap_b, cap_radii):
+        d.update(np.ascontiguousarray(arr, dtype=np.float64).tobytes())
+        d.update(b"|")
+    return d.digest()
+
+
+def strut_samples(cap_a: np.ndarray, cap_b: np.ndarray, cap_radii: np.ndarray, h: float
+                  ) -> tuple[bytes, np.ndarray, np.ndarray, np.ndarray]:
+    """The plume-test sample points of struts ``cap_a``-``cap_b`` (C,3) m with radii (C,)
+    m: each strut's ``n = max(2, ceil(|b-a|/h) + 1)`` evenly spaced points a..b, radius
+    grown by half their spacing. Returns ``(key, points (P,3) m, radii (P,) m, owner
+    (P,) strut index)`` with ``key`` = :func:`capsule_set_key`; the arrays are read-only
+    and shared by every call with the same struts (cached, the same values bit for bit
+    as computing them afresh)."""
+    key = capsule_set_key(cap_a, cap_b, cap_radii, h)
+    hit = _STRUT_SET_SAMPLES.lookup(key)
+    if hit is not None:
+        return hit
+    points, point_radii, counts = [], [], []
+    for a, b, r in zip(cap_a, cap_b, cap_radii):
+        one_key = (a.tobytes(), b.tobytes(), float(r), h)
+        one = _ONE_STRUT_SAMPLES.lookup(one_key)
+        if one is None:
+            n = max(2, int(np.ceil(np.linalg.norm(b - a) / h)) + 1)
+            s = np.linspace(0.0, 1.0, n)[:, None]
+            spacing = np.linalg.norm(b - a) / (n - 1)
+            one = _ONE_STRUT_SAMPLES.store(one_key, (a + s * (b - a),
+                                                     np.full(n, r + 0.5 * spacing)))
+        points.append(one[0])
+        point_radii.append(one[1])
+        counts.append(len(one[1]))
+    if points:
+        out = (key, _readonly(np.concatenate(points)), _readonly(np.concatenate(point_radii)),
+               _readonly(np.repeat(np.arange(len(counts)), counts)))
+    else:
+        out = (key, _readonly(np.zeros((0, 3))), _readonly(np.zeros(0)),
+               _readonly(np.zeros(0, int)))
+    return _STRUT_SET_SAMPLES.store(key, out)
+
+
 @dataclass(frozen=True)
 class KeepOuts:
     """All keep-outs of one planning request (eq. 13), in m, LVLH.
@@ -190,22 +269,14 @@ class KeepOuts:
         object.__setattr__(self, "moving", moving)
         # Sample points along each strut for the plume test, h apart with the radius grown
         # by h/2: conservative, the sector distance is 1-Lipschitz (geometry.plume).
-        points, point_radii, owner = [], [], []
-        h = float(self.plume_sample_spacing)
-        for c, (a, b, r) in enumerate(zip(cap_a, cap_b, cap_radii)):
-            n = max(2, int(np.ceil(np.linalg.norm(b - a) / h)) + 1)
-            s = np.linspace(0.0, 1.0, n)[:, None]
-            points.append(a + s * (b - a))
-            spacing = np.linalg.norm(b - a) / (n - 1)
-            point_radii.append(np.full(n, r + 0.5 * spacing))
-            owner.append(np.full(n, c))
-        # capsule_samples (P,3) m, their grown radii (P,) m and capsule index (P,)
-        object.__setattr__(self, "capsule_sample_owner",
-                           np.concatenate(owner) if owner else np.zeros(0, int))
-        object.__setattr__(self, "capsule_samples",
-                           np.concatenate(points) if points else np.zeros((0, 3)))
-        object.__setattr__(self, "capsule_sample_radii",
-                           np.concatenate(point_radii) if point_radii else np.zeros(0))
+        # capsule_samples (P,3) m, their grown radii (P,) m and capsule index (P,); shared
+        # (read-only) between requests with the same struts (:func:`strut_samples`)
+        key, points, point_radii, owner = strut_samples(cap_a, cap_b, cap_radii,
+                                                        float(self.plume_sample_spacing))
+        object.__setattr__(self, "capsule_key", key)
+        object.__setattr__(self, "capsule_sample_owner", owner)
+        object.__setattr__(self, "capsule_samples", points)
+        object.__setattr__(self, "capsule_sample_radii", point_radii)
 
     @classmethod
     def build(cls, spheres: Iterable = (), capsules: Iterable = (), moving: Iterable = (),
@@ -222,13 +293,14 @@ class KeepOuts:
                     static.append((sphere.centers[0], sphere.radius_m))
             else:
                 static.append(sphere)
-        caps = [(c.a, c.b, c.radius_m) if isinstance(c, CapsuleKeepOut) else c
-                for c in capsules]
+        # (a CapsuleKeepOut's ends are validated 3-vectors already)
+        caps = [(c.a, c.b, c.radius_m) if isinstance(c, CapsuleKeepOut) else
+                (_vec3(c[0], "capsule a"), _vec3(c[1], "capsule b"), c[2]) for c in capsules]
         return cls(
             sphere_centers=np.array([_vec3(c, "sphere centre") for c, _ in static]).reshape(-1, 3),
             sphere_radii=np.array([float(r) for _, r in static]),
-            capsule_a=np.array([_vec3(a, "capsule a") for a, _, _ in caps]).reshape(-1, 3),
-            capsule_b=np.array([_vec3(b, "capsule b") for _, b, _ in caps]).reshape(-1, 3),
+            capsule_a=np.array([a for a, _, _ in caps]).reshape(-1, 3),
+            capsule_b=np.array([b for _, b, _ in caps]).reshape(-1, 3),
             capsule_radii=np.array([float(r) for _, _, r in caps]),
             moving=tuple(mv),
             plume_sample_spacing=plume_sample_spacing,
