@@ -1,7 +1,7 @@
 """Digest of a seeded in-process mission, for before/after equivalence of speed-ups.
 
     python bench/mission_digest.py --config config/cell.yaml [--limit N]
-        [--sequence-cache DIR] [--out FILE]
+        [--solver S] [--sequence-cache FILE] [--out FILE]
 
 The sequencer as ``bench/scale_profile.py`` runs it, then the mission through
 :class:`~truss_assembly.core.inprocess.CellExecutor` with the core planner, **without
@@ -62,8 +62,8 @@ def _h(*arrays) -> str:
     return d.hexdigest()[:16]
 
 
-def mission_digest(config: Path, limit: int = 0, sequence_cache: Path | None = None
-                   ) -> tuple[list[str], dict]:
+def mission_digest(config: Path, limit: int = 0, sequence_cache: Path | None = None,
+                   solver: str = "") -> tuple[list[str], dict]:
     """Lines of the digest and the mission's headline figures (see module docstring)."""
     cfg = load_cell_config(config)
     truss = load_truss(cfg.resolve(cfg.get("cell.truss_file", kind=str)))
@@ -72,7 +72,8 @@ def mission_digest(config: Path, limit: int = 0, sequence_cache: Path | None = N
         res = pickle.loads(sequence_cache.read_bytes())
     else:
         res = Sequencer(sequencer_options(cfg)).solve(
-            truss, fleet, solver=cfg.get("sequencer.solver", "aco", kind=str, node="sequencer"),
+            truss, fleet,
+            solver=solver or cfg.get("sequencer.solver", "aco", kind=str, node="sequencer"),
             seed=int(cfg.get("aco.seed", 1, kind=int, node="sequencer")),
             sites=cfg.get("sequencer.sites", "static", kind=str, node="sequencer"),
             access=access_options_from_config(cfg))
@@ -126,9 +127,12 @@ def main(argv=None) -> int:
     ap.add_argument("--limit", type=int, default=0, help="only the first N tasks (0: all)")
     ap.add_argument("--sequence-cache", type=Path, default=None,
                     help="pickle of the sequence: read when it exists, else written")
+    ap.add_argument("--solver", default="",
+                    help="sequencer solver instead of the config's (aco, greedy, ...)")
     ap.add_argument("--out", type=Path, default=None, help="write the digest lines here")
     args = ap.parse_args(argv)
-    lines, head = mission_digest(args.config, args.limit, args.sequence_cache)
+    lines, head = mission_digest(args.config, args.limit, args.sequence_cache,
+                                 args.solver)
     if args.out:
         args.out.write_text("\n".join(lines) + "\n")
     print(lines[-2])

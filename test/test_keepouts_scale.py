@@ -182,3 +182,22 @@ def test_cached_strut_part_is_the_fresh_one(monkeypatch):
     pts = _points(rng, 500)
     assert np.array_equal(cached.clearance(pts, 3, cutoff=2.0),
                           fresh.clearance(pts, 3, cutoff=2.0))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_capsule_clearance_at_a_cutoff_on_a_bound_and_far_away(seed):
+    """Cutoffs equal to a (point, group) bound (the pair is not near: ``<``), ties
+    between far bounds, and points hundreds of metres out: still the reference's bits."""
+    rng = np.random.default_rng(400 + seed)
+    g = _grid(*_struts(rng, 80))
+    pts = np.concatenate([_points(rng, 300), rng.uniform(-900, 900, (50, 3)),
+                          np.repeat(g._group_centers[:2], 3, axis=0)])     # ties
+    d = pts[:, None, :] - g._group_centers
+    bounds = np.sqrt(np.einsum("ngi,ngi->ng", d, d)) - g._group_radii
+    for cutoff in list(rng.choice(bounds.ravel(), 6)) + [float(bounds.min())]:
+        assert np.array_equal(g._capsule_clearance(pts, cutoff),
+                              g._capsule_clearance_reference(pts, cutoff))
+    bad = pts.copy()
+    bad[3, 1] = np.nan                                  # a non-finite point: as before
+    assert np.array_equal(g._capsule_clearance(bad, 2.0),
+                          g._capsule_clearance_reference(bad, 2.0), equal_nan=True)

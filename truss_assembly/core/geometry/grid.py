@@ -18,8 +18,8 @@ __all__ = ["KeepOutGrid"]
 # strut groups (spatial median splits) hold at most this many struts
 _GROUP_SIZE = 6
 # (point, strut group) bounds evaluated per chunk of _capsule_clearance: at most this many
-# pairs (3 float64 each: ~12 MB), whatever the number of points and installed struts
-_BOUND_CHUNK = 1 << 19
+# pairs (a few float64 arrays of them: in cache), whatever the numbers of points and struts
+_BOUND_CHUNK = 1 << 14
 
 
 def _strut_groups(keepouts: KeepOuts) -> list:
@@ -307,12 +307,16 @@ class KeepOutGrid:
         lower bound instead). Per group by matrix products: |p-a|^2 - 2 s e + s^2 |ab|^2
         with e = (p-a).ab, s = clip(e/|ab|^2, 0, 1).
 
-        The bounding-sphere bounds of every (point, group) pair are one array operation
-        (in chunks of points); only groups with a point nearer than ``cutoff`` are visited,
-        each with exactly the rows it had when every group was (a group's matrix product
-        over the same rows: the same bits -- BLAS results depend on the row count). The
-        result is bit for bit :meth:`_capsule_clearance_reference`'s; the cost per query
-        no longer has a Python step per installed strut group."""
+        The bounding-sphere bounds: first every (point, group) pair's from component
+        arrays (fast; within ~1e-15 relative of the reference's einsum), then the
+        reference's own arithmetic (einsum over the pair's three products) for the pairs
+        that can matter -- those within a margin of ``cutoff`` and, per point, those
+        within a margin of its smallest far bound --, so the near pairs and the far
+        bounds are the reference's bit for bit. Only groups with a point nearer than
+        ``cutoff`` are visited, each with exactly the rows it had when every group was (a
+        group's matrix product over the same rows: the same bits -- BLAS results depend
+        on the row count). The result is bit for bit
+        :meth:`_capsule_clearance_reference`'s, without a Python step per strut group."""
         ko = self.keepouts
         flat = p.reshape(-1, 3)
         n = len(flat)
@@ -321,16 +325,33 @@ class KeepOutGrid:
         n_groups = len(radii)
         if n == 0 or n_groups == 0:
             return out.reshape(p.shape[:-1])
-        near = np.empty((n, n_groups), bool)
+        if not np.isfinite(flat).all():              # (NaN bounds: no margin holds)
+            return self._capsule_clearance_reference(p, cutoff)
+        comp = np.ascontiguousarray(flat.T)                          # (3, n)
+        near = np.zeros((n, n_groups), bool)
+        if cutoff == np.inf:                          # every finite bound is below it
+            near[:] = True
         step = max(1, _BOUND_CHUNK // n_groups)
-        for i0 in range(0, n, step):
-            # |p - c| per (point, group): einsum over the last axis, the same sums as one
-            # group's "ni,ni->n" (each pair's three products added in the same order)
-            d = flat[i0:i0 + step, None, :] - centers
-            bound = np.sqrt(np.einsum("ngi,ngi->ng", d, d)) - radii
-            chunk_near = np.less(bound, cutoff, out=near[i0:i0 + step])
-            bound[chunk_near] = np.inf
-            out[i0:i0 + step] = bound.min(axis=1)
+        for i0 in range(0, n if cutoff < np.inf else 0, step):
+            i1 = min(n, i0 + step)
+            d2 = np.square(comp[0, i0:i1, None] - centers[:, 0])
+            d2 += np.square(comp[1, i0:i1, None] - centers[:, 1])
+            d2 += np.square(comp[2, i0:i1, None] - centers[:, 2])
+            approx = np.sqrt(d2, out=d2)
+            approx -= radii                                          # (c, G)
+            # |approx - reference| <= ~1e-15 (|approx| + radius): margins far wider
+            margin = 1e-9 * (1.0 + np.abs(approx))
+            maybe_near = approx - margin < cutoff
+            far_min = np.where(maybe_near, np.inf, approx + margin).min(axis=1)
+            maybe = maybe_near | (approx - margin <= far_min[:, None])
+            rows, groups = maybe.nonzero()                           # (rows ascending)
+            dd = flat[i0 + rows] - centers[groups]
+            bound = np.sqrt(np.einsum("ki,ki->k", dd, dd)) - radii[groups]
+            is_near = bound < cutoff
+            near[i0 + rows[is_near], groups[is_near]] = True
+            bound[is_near] = np.inf
+            starts = np.searchsorted(rows, np.arange(i1 - i0))       # every row has one
+            out[i0:i1] = np.minimum.reduceat(bound, starts)
         visit = near.any(axis=0).nonzero()[0]
         if len(visit) == 0:
             return out.reshape(p.shape[:-1])
