@@ -53,6 +53,11 @@ def test_capsule_clearance_is_the_per_group_loop_bit_for_bit(seed):
             ref = g._capsule_clearance_reference(pts, cutoff)
             assert got.shape == ref.shape == (n,)
             assert np.array_equal(got, ref), (n_struts, n, cutoff)
+    states = np.concatenate([_points(rng, 90), rng.normal(size=(90, 3))], axis=1)
+    pts = states[:, :3]                                  # strided, as the planner's states
+    for cutoff in (2.5, np.inf):
+        assert np.array_equal(g._capsule_clearance(pts, cutoff),
+                              g._capsule_clearance_reference(pts, cutoff))
     pts = _points(rng, 60).reshape(3, 4, 5, 3)           # any leading shape
     assert np.array_equal(g._capsule_clearance(pts, 2.0),
                           g._capsule_clearance_reference(pts, 2.0))

@@ -328,9 +328,9 @@ class KeepOutGrid:
         if not np.isfinite(flat).all():              # (NaN bounds: no margin holds)
             return self._capsule_clearance_reference(p, cutoff)
         comp = np.ascontiguousarray(flat.T)                          # (3, n)
-        near = np.zeros((n, n_groups), bool)
-        if cutoff == np.inf:                          # every finite bound is below it
-            near[:] = True
+        # near (point, group) pairs as (row, group) lists: memory O(near pairs), not
+        # O(points x groups) (up to 400,000 points per query x ~250 groups at scale)
+        near_rows, near_groups = [], []
         step = max(1, _BOUND_CHUNK // n_groups)
         for i0 in range(0, n if cutoff < np.inf else 0, step):
             i1 = min(n, i0 + step)
@@ -348,18 +348,30 @@ class KeepOutGrid:
             dd = flat[i0 + rows] - centers[groups]
             bound = np.sqrt(np.einsum("ki,ki->k", dd, dd)) - radii[groups]
             is_near = bound < cutoff
-            near[i0 + rows[is_near], groups[is_near]] = True
+            near_rows.append(i0 + rows[is_near])
+            near_groups.append(groups[is_near])
             bound[is_near] = np.inf
             starts = np.searchsorted(rows, np.arange(i1 - i0))       # every row has one
             out[i0:i1] = np.minimum.reduceat(bound, starts)
-        visit = near.any(axis=0).nonzero()[0]
-        if len(visit) == 0:
+        if cutoff == np.inf:                # every finite bound is below it: all rows
+            all_rows = np.arange(n)
+            visits = [(k, all_rows) for k in range(n_groups)]
+        else:
+            rows = np.concatenate(near_rows)
+            groups = np.concatenate(near_groups)
+            # by group, rows ascending within each (the reference's boolean-mask order)
+            order = np.argsort(groups, kind="stable")
+            rows, groups = rows[order], groups[order]
+            visit = np.unique(groups)
+            first = np.searchsorted(groups, visit)
+            last = np.searchsorted(groups, visit, side="right")
+            visits = [(int(k), rows[a:b]) for k, a, b in zip(visit, first, last)]
+        if not visits:
             return out.reshape(p.shape[:-1])
         pp = np.einsum("ni,ni->n", flat, flat)                       # |p|^2
-        for k in visit:
+        for k, sel in visits:
             ids = self._strut_groups[k][0]
-            sel = near[:, k]
-            q = flat[sel]
+            q = flat[sel]     # (fancy indexing: a contiguous copy, as the reference's mask)
             pa = q @ ko.capsule_a[ids].T                              # p.a (n,g)
             e = q @ self._seg_dir[ids].T - self._seg_a_dot_dir[ids]
             den = self._seg_len2[ids]
