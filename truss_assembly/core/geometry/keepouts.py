@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import threading
 from collections import OrderedDict
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -146,23 +147,27 @@ def sphere_keep_outs(centres, radii) -> list[SphereKeepOut]:
 
 
 class _Bounded(OrderedDict):
-    """A least-recently-used dict of at most ``size`` entries."""
+    """A least-recently-used dict of at most ``size`` entries, safe to share between
+    threads (a planner node may plan in several callbacks at once)."""
 
     def __init__(self, size: int):
         super().__init__()
         self.size = size
+        self._lock = threading.Lock()
 
     def lookup(self, key):
-        value = self.get(key)
-        if value is not None:
-            self.move_to_end(key)
-        return value
+        with self._lock:
+            value = self.get(key)
+            if value is not None:
+                self.move_to_end(key)
+            return value
 
     def store(self, key, value):
-        self[key] = value
-        while len(self) > self.size:
-            self.popitem(last=False)
-        return value
+        with self._lock:
+            self[key] = value
+            while len(self) > self.size:
+                self.popitem(last=False)
+            return value
 
 
 def _readonly(arr: np.ndarray) -> np.ndarray:
