@@ -38,11 +38,13 @@ _GOAL_WAIT = 0.1
 LAZY_NEIGHBOURS = 32
 # ... found by evaluating exactly this many least-bound parents of each x_rand first;
 # an x_rand whose evaluated candidates all fail evaluates this many times more parents next
-# (8: a fifth fewer numpy calls per Table 7 row than 2, about as few as 16 or all; one
-# probe parent: a quarter to a third fewer candidate cells and 3-8 % fewer arcs screened
-# per Table 7 row at dt 0.5-2 s than 4, for a few more passes)
+# (8: a fifth fewer numpy calls per Table 7 row than 2; 16 after the four-sample arc
+# prescreen made screening cheaper than passes: 4-7 % less search CPU than 8 at dt 1-2 s,
+# interleaved in one process, the same at 0.5 s, ~5 % more at 0.1 s; one probe parent: a
+# quarter to a third fewer candidate cells and 3-8 % fewer arcs screened per Table 7 row
+# at dt 0.5-2 s than 4, for a few more passes)
 _PROBE_PARENTS = 1
-_WIDEN = 8
+_WIDEN = 16
 
 
 @dataclass
@@ -440,11 +442,11 @@ class TreeSearch:
                     # elementwise, K gathered per pair (the lazy path evaluates few
                     # pairs, rarely two on one row): every pair's bits are then the same
                     # in any batch, so lazy and dense evaluations agree bit for bit
-                    # (a BLAS product of one row rounds unlike one of several)
-                    k_pairs = phi12_inv[part_rows, :, :, :cols]         # (n,3,3,cols)
-                    np.multiply(k_pairs[:, :, 0], xs[:, 0, None, None], out=d)
-                    d += k_pairs[:, :, 1] * xs[:, 1, None, None]
-                    d += k_pairs[:, :, 2] * xs[:, 2, None, None]
+                    # (a BLAS product of one row rounds unlike one of several). One
+                    # einsum (its sum over j in order: the bits of K[:, 0] x_0 + K[:, 1]
+                    # x_1 + K[:, 2] x_2) without the temporaries of three products
+                    np.einsum("nijq,nj->niq", phi12_inv[part_rows, :, :, :cols], xs,
+                              out=d)
                 else:
                     cut = run_starts(part_rows).nonzero()[0].tolist() + [n]
                     for s0, s1 in zip(cut[:-1], cut[1:]):
