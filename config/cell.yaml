@@ -92,6 +92,9 @@ sequencer:
       polish_orders: 8                        # after the colony: exact lower level for the
                                               # 8 best SVE orders it decoded (0 = off)
       polish_max_sves: 12                     # polish only up to this many SVEs
+      tie_break: execution                    # of plans tying the best value, the one the
+                                              # execution model predicts fastest (none: the
+                                              # solver's own choice)
       stagnation_iterations: 0                # stop after this many iterations without a
                                               # better best-so-far (0 = all N_max, the paper).
                                               # The paper case finds its best by iteration 8

@@ -100,15 +100,17 @@ def handler(args) -> int:
     solver = args.solver or settings.solver
     seed = args.seed if args.seed is not None else settings.seed
     access = settings.access
+    origin = cfg.get("cell.truss_origin_m", [0.0, 0.0, 0.0], kind=list)
+    model = execution_model(cfg)
+    starts = {int(r): p for r, p in zip(fleet.ids, fleet.start_xyz)}
     try:
         res = Sequencer(opts).solve(truss, fleet, solver=solver,
                                     rng=np.random.default_rng(seed), seed=seed,
-                                    sites=settings.sites, access=access)
+                                    sites=settings.sites, access=access,
+                                    tie_break=model.makespan_key(starts, origin))
     except ValueError as exc:
         raise UserError(args.truss, "solver", str(exc)) from None
-    origin = cfg.get("cell.truss_origin_m", [0.0, 0.0, 0.0], kind=list)
-    predicted = execution_model(cfg).predict(
-        res.tasks, {int(r): p for r, p in zip(fleet.ids, fleet.start_xyz)}, origin)
+    predicted = model.predict(res.tasks, starts, origin)
     report = sequence_access(truss, res.tasks, access)
     bad = inaccessible_entries(report, access, res.tasks)
     on_arrival = len(report.inaccessible(access))

@@ -229,7 +229,7 @@ _ACO_KINDS = (("ants", int), ("iterations", int), ("alpha", float), ("beta", flo
               ("seed_with_greedy", bool), ("local_search_ants", int),
               ("local_search_max_sves", int), ("candidates", int), ("max_sve_steps", int),
               ("lower_level_labels", int), ("lower_level_max_sves", int),
-              ("polish_orders", int), ("polish_max_sves", int),
+              ("polish_orders", int), ("polish_max_sves", int), ("tie_break", str),
               ("stagnation_iterations", int))
 #: the ``time.*`` keys read (floats, = :class:`TimeModel`'s fields)
 _TIME_FIELDS = ("install_time_s", "crew_change_s", "direction_change_s", "robot_speed_mps",

@@ -264,15 +264,18 @@ def run_cell(setup: CellSetup | CellConfig, seed: int | None = None,
     :func:`prepare_cell` with ``seed``); module doc."""
     if isinstance(setup, CellConfig):
         setup = prepare_cell(setup, seed)
+    popts, copts = setup.planner_options, setup.coordination_options
+    model = ExecutionModel.of_cell(popts, copts)
     wall = time.perf_counter()
     sequence = Sequencer(setup.sequencer_options).solve(
         setup.truss, setup.fleet, solver=setup.solver,
         rng=np.random.default_rng(setup.sequencer_seed), seed=setup.sequencer_seed,
-        sites=setup.sites, access=setup.access_options)
+        sites=setup.sites, access=setup.access_options,
+        tie_break=model.makespan_key(dict(zip(setup.fleet.ids, setup.fleet.start_xyz)),
+                                     setup.origin_m))
     sequence_wall = time.perf_counter() - wall
     tasks = mission_tasks(setup.truss, sequence, setup.origin_m)
-    popts, copts = setup.planner_options, setup.coordination_options
-    predicted = ExecutionModel.of_cell(popts, copts).predict(tasks, setup.depots).makespan_s
+    predicted = model.predict(tasks, setup.depots).makespan_s
     wall = time.perf_counter()
     planner = Planner(popts, setup.orbit)
     executor = CellExecutor(copts, setup.depots, planner_plan_function(planner),

@@ -311,15 +311,16 @@ class SequencerNode(CellNode):
             if self.p("sequencer.transfer_costs") == "planner":
                 cost = self._planner_costs(ids, start, options, seed)
             policy = self.p("sequencer.sites")
+            starts = dict(zip(ids, start - self.origin))
+            key = None if self.execution_model is None else \
+                self.execution_model.makespan_key(starts, self.origin)
             result = Sequencer(options).solve(
                 self.truss, RobotFleet.at(start - self.origin, ids=ids), solver=solver,
                 rng=np.random.default_rng(seed), cost=cost, assembled=list(assembled),
-                seed=seed, sites=policy, access=self._access_options())
+                seed=seed, sites=policy, access=self._access_options(), tie_break=key)
             if policy == "access":
                 self._publish_sites(result)
-            self.last_predicted_s = math.nan if self.execution_model is None else \
-                self.execution_model.predict(result.tasks, dict(zip(ids, start - self.origin)),
-                                             self.origin).makespan_s
+            self.last_predicted_s = math.nan if key is None else key(result)
             self.sequence_id += 1
             seq = cv.sequence_data_from_core(result, self.sequence_id, self.truss.name, ids,
                                              assembled, self.origin, self._now())

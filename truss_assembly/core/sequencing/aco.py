@@ -13,10 +13,11 @@ import numpy as np
 from truss_assembly.core.sequencing.baseline import greedy
 from truss_assembly.core.sequencing.batch import Batch, plan_at
 from truss_assembly.core.sequencing.decoding import children, lower_step, snapshot_plan, step_to
-from truss_assembly.core.sequencing.exact import polish
+from truss_assembly.core.sequencing.exact import polish, ties_value
 from truss_assembly.core.sequencing.incumbent import Incumbent
 from truss_assembly.core.sequencing.local_search import local_search
 from truss_assembly.core.sequencing.model import Problem, segment_choice
+from truss_assembly.core.sequencing.options import MAX_TIED_PLANS
 
 #: options kept in the cache before the colony drops it (memory bound: ~190 bytes each,
 #: ~0.4 GB; a 1,000-SVE octet beam builds ~1.1 M options: one set per SVE and set of
@@ -236,18 +237,32 @@ def _improve_best_ants(prob: Problem, batch, node, times, iteration: int,
             break
 
 
-def best_decoded_orders(prob: Problem, count: int) -> list:
+def best_decoded_orders(prob: Problem, count: int, with_values: bool = False) -> list:
     """Plans of the ``count`` best complete SVE orders in the prefix trie (snapshot mode:
     every order an ant built or the local search decoded is a done trie node), by their
-    lower-level value, best first (ties: trie node order)."""
+    lower-level value, best first (ties: trie node order); (plan, value s) pairs with
+    ``with_values``."""
     trie = prob.trie
     nodes = np.flatnonzero(trie.snap_done[:trie.n_nodes] & trie.has_snapshot[:trie.n_nodes])
     values = trie.label_end_s[trie.best_label(nodes)]
-    ranked = nodes[np.lexsort((nodes, values))][:count]
-    return [snapshot_plan(prob, int(node)) for node in ranked]
+    ranked = np.lexsort((nodes, values))[:count]
+    plans = [snapshot_plan(prob, int(node)) for node in nodes[ranked]]
+    return list(zip(plans, values[ranked].tolist())) if with_values else plans
 
 
-def polish_best(prob: Problem, best: Incumbent, iteration: int) -> int:
+def _tasked_order(plan) -> list:
+    return [sve for sve, choice in zip(*plan) if choice >= 0]
+
+
+def decoded_ties(prob: Problem, best: Incumbent, count: int) -> list:
+    """Up to ``count`` plans of other decoded SVE orders (snapshot mode) whose
+    lower-level value ties the best-so-far's (:func:`~.exact.ties_value`), best first."""
+    key = _tasked_order(best.plan)
+    return [plan for plan, value in best_decoded_orders(prob, count + 1, with_values=True)
+            if ties_value(value, best.value) and _tasked_order(plan) != key][:count]
+
+
+def polish_best(prob: Problem, best: Incumbent, iteration: int):
     """The exact lower level (direction, start strut, crew: :func:`~.exact.polish`, the
     exact solver's Pareto label search along one fixed SVE order, same time model) for
     the ``aco.polish_orders`` best distinct SVE orders the colony decoded, and for the
@@ -255,15 +270,18 @@ def polish_best(prob: Problem, best: Incumbent, iteration: int) -> int:
     ``lower_level_labels`` partial plans per prefix, and on trusses it was not tuned on an
     optimal order's optimal plan can fall out of it (two 7-SVE octet trusses: the optimal
     order found in every seed, its plan 0.2 % / 0.5 % too long). Returns the orders
-    polished."""
+    polished and the plans of the other polished orders that tie the best's value (for
+    the sequencer's tie-break)."""
     plans = best_decoded_orders(prob, prob.options.aco.polish_orders)
     if best.plan is not None:
-        key = [sve for sve, choice in zip(*best.plan) if choice >= 0]
-        if all([sve for sve, choice in zip(*p) if choice >= 0] != key for p in plans):
+        key = _tasked_order(best.plan)
+        if all(_tasked_order(p) != key for p in plans):
             plans.append(best.plan)
-    plan, value, _ = polish(prob, plans, best.value, best.plan)
+    plan, value, _, ties = polish(prob, plans, best.value, best.plan, max_listed=len(plans))
     best.offer(iteration, plan, value)
-    return len(plans)
+    if best.plan is not plan:     # (not taken: ties of a value above the best's)
+        ties = []
+    return len(plans), ties
 
 
 def colony(prob: Problem, rng: np.random.Generator):
@@ -272,7 +290,9 @@ def colony(prob: Problem, rng: np.random.Generator):
     (eqs. 5-7). With trie snapshots (small instances, :attr:`~.model.Problem.use_snapshots`)
     an ant is just its trie node and eq. 2's state-dependent factors are computed once per
     node. Eq. 2's printed denominator repeats sigma three times (a typo): the numerator's
-    normalisation is implemented. Returns (plan, assembly time s, info)."""
+    normalisation is implemented. Returns (plan, assembly time s, info); ``info["ties"]``:
+    up to :data:`~.options.MAX_TIED_PLANS` plans of other SVE orders with the same value
+    (for :meth:`~.solver.Sequencer.solve`'s tie-break)."""
     aco = prob.options.aco
     n_sves, ants = prob.n_sves, aco.ants
     install_s = prob.time_model.install_time_s
@@ -326,6 +346,11 @@ def colony(prob: Problem, rng: np.random.Generator):
     info = best.info(iteration)
     if (snapshots and aco.polish_orders > 0 and n_sves <= aco.polish_max_sves
             and prob.n_robots <= POLISH_MAX_ROBOTS):
-        info["polished"] = polish_best(prob, best, iteration)
+        info["polished"], ties = polish_best(prob, best, iteration)
         info["best_iteration"] = best.iteration
+    elif snapshots and best.plan is not None:
+        ties = decoded_ties(prob, best, MAX_TIED_PLANS)
+    else:
+        ties = []
+    info["ties"] = ties[:MAX_TIED_PLANS]
     return best.plan, best.value, info

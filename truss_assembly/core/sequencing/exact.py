@@ -13,6 +13,7 @@ from truss_assembly.core.sequencing.baseline import greedy
 from truss_assembly.core.sequencing.batch import Batch, plan_of
 from truss_assembly.core.sequencing.local_search import local_search
 from truss_assembly.core.sequencing.model import Problem
+from truss_assembly.core.sequencing.options import MAX_TIED_PLANS
 
 #: equal within this (s): ties of values and of label times
 _TIE_S = 1e-6
@@ -20,6 +21,8 @@ _TIE_S = 1e-6
 _DOMINANCE_S = 1e-9
 #: a polished plan must beat the incumbent by more than this (s)
 _IMPROVEMENT_S = 1e-9
+#: plans whose values differ by at most this fraction tie (the tie-break chooses)
+TIE_RELATIVE = 1e-9
 
 
 def pareto_front(robot_site, robot_free_s, end_s, last_dir, last_crew_bits) -> np.ndarray:
@@ -189,17 +192,30 @@ def label_search(prob: Problem, bound: float, fixed=None, max_listed: int = 1, o
             state.nodes_visited)
 
 
-def polish(prob: Problem, plans, value: float, plan):
+def polish(prob: Problem, plans, value: float, plan, max_listed: int = 1):
     """Exact lower level for given SVE orders (extension): one :func:`label_search` over
     the orders of ``plans`` (list of plans; common prefixes searched once), cut at
     ``value``, the value of ``plan``. Returns the best (plan, value) -- ``plan`` unless
-    an order's exact lower level beats it -- and the nodes visited."""
+    an order's exact lower level beats it --, the nodes visited and the ties: the plans
+    of the other orders (at most ``max_listed`` orders searched for them) that reach the
+    returned value within :func:`ties_value` (the caller's tie-break chooses among
+    them)."""
     orders = [[sve for sve, choice in zip(*candidate) if choice >= 0] for candidate in plans]
-    found_value, found, nodes = label_search(prob, value, orders=orders)
+    found_value, found, nodes = label_search(prob, value, orders=orders,
+                                             max_listed=max(1, max_listed))
     if found and found_value < value - _IMPROVEMENT_S:
         best_order = min(found)
         plan, value = (list(best_order), found[best_order][1]), found_value
-    return plan, value, nodes
+    key = [sve for sve, choice in zip(*plan) if choice >= 0]
+    ties = [(list(order), choices) for order, (order_value, choices) in sorted(found.items())
+            if ties_value(order_value, value) and [s for s, c in zip(order, choices)
+                                                  if c >= 0] != key]
+    return plan, value, nodes, ties
+
+
+def ties_value(value: float, best: float) -> bool:
+    """``value`` ties ``best`` (s): equal within the relative :data:`TIE_RELATIVE`."""
+    return abs(value - best) <= TIE_RELATIVE * max(1.0, abs(best))
 
 
 def exact_optimum(prob: Problem):
@@ -208,18 +224,23 @@ def exact_optimum(prob: Problem):
     greedy, improved by local search and by the exact lower level along its order. Labels
     of one prefix share the installed / assembled sets (they depend on the SVE order
     only) and are held as arrays, expanded and filtered vectorized. Returns (plan,
-    assembly time s, info)."""
+    assembly time s, info): the first optimal order (SVE indices ascending) and its plan;
+    ``info["ties"]``: the plans of the next :data:`~.options.MAX_TIED_PLANS` optimal
+    orders (for :meth:`~.solver.Sequencer.solve`'s tie-break)."""
     limit = prob.options.exact_max_sves
     if prob.n_sves > limit:
         raise ValueError(f"exact solver: {prob.n_sves} SVEs > exact_max_sves={limit}")
     incumbent_plan, incumbent = greedy(prob)
     incumbent_plan, incumbent, _ = local_search(prob, incumbent_plan, incumbent)
-    incumbent_plan, incumbent, _ = polish(prob, [incumbent_plan], incumbent, incumbent_plan)
+    incumbent_plan, incumbent, _, _ = polish(prob, [incumbent_plan], incumbent, incumbent_plan)
     _, found, nodes = label_search(prob, incumbent, max_listed=prob.options.exact_max_listed)
     if not found:   # cannot happen (the incumbent's order is re-found), but stay safe
         found = {tuple(incumbent_plan[0]): (incumbent, incumbent_plan[1])}
     orders = sorted(found)
     plan = (list(orders[0]), found[orders[0]][1])
+    value = float(found[orders[0]][0])
+    ties = [(list(order), found[order][1]) for order in orders[1:]
+            if ties_value(found[order][0], value)][:MAX_TIED_PLANS]
     info = dict(iterations=1, best_iteration=1, evaluations=nodes,
-                optimal_orders=tuple(orders))
-    return plan, float(found[orders[0]][0]), info
+                optimal_orders=tuple(orders), ties=ties)
+    return plan, value, info

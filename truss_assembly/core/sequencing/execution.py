@@ -336,3 +336,13 @@ class ExecutionModel:
             [float(t.install_s) for t in tasks],
             {int(r): np.asarray(p, float) + origin for r, p in starts.items()},
             self.cost, self.rules, free_at_s)
+
+    def makespan_key(self, starts: dict, origin_m=(0.0, 0.0, 0.0)):
+        """The sequencer's tie-break key (``Sequencer.solve(tie_break=...)``): a result
+        -> its predicted makespan (s) by :meth:`predict` from ``starts`` (robot id -> (3,)
+        m, structure frame) with ``origin_m`` (m)."""
+        starts = {int(r): np.asarray(p, float) for r, p in starts.items()}
+
+        def key(result) -> float:
+            return self.predict(result.tasks, starts, origin_m).makespan_s
+        return key

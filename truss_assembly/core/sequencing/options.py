@@ -14,6 +14,10 @@ from truss_assembly.core.tasks import CLOCKWISE, COUNTER_CLOCKWISE  # noqa: F401
 SOLVERS = ("aco", "exact", "greedy", "random")
 #: install-site policies of :meth:`~.solver.Sequencer.solve` (``sites=``)
 SITE_POLICIES = ("static", "access")
+#: tie-breaks of plans with the same sequencer value (``AcoOptions.tie_break``)
+TIE_BREAKS = ("execution", "none")
+#: at most this many plans of tied value (besides the solver's own) go to the tie-break
+MAX_TIED_PLANS = 16
 
 
 def _require_finite_non_negative(options, names) -> None:
@@ -75,6 +79,13 @@ class AcoOptions:
         colony decoded, plus the best-so-far's (0 = none: the colony's own answer);
         polish_max_sves: only up to this many SVEs (and only with the lower-level beam,
         ``lower_level_labels`` >= 2).
+    tie_break: of the plans whose value ties the best (relative 1e-9: the polished and
+        decoded orders of the ACO, the exact solver's optimal orders), ``execution``
+        returns the one the caller's execution model predicts to finish first (the
+        ``tie_break`` key of :meth:`~.solver.Sequencer.solve`; without a key, the
+        solver's own choice), ``none`` the solver's own choice. Why: equally optimal
+        orders of the paper case differ by 7 vs 4 make-room moves (2947 vs 2634 s
+        predicted).
     stagnation_iterations: stop once this many iterations in a row have not improved the
         best-so-far (the usual ACO stagnation rule; random restarts stop by it too; 0 =
         always N_max iterations, the paper). The iterations before the stop are the same
@@ -102,8 +113,12 @@ class AcoOptions:
     polish_orders: int = 8
     polish_max_sves: int = 12
     stagnation_iterations: int = 0
+    tie_break: str = "execution"
 
     def __post_init__(self):
+        if self.tie_break not in TIE_BREAKS:
+            raise ValueError(f"AcoOptions.tie_break must be one of {', '.join(TIE_BREAKS)}, "
+                             f"got {self.tie_break!r}")
         if self.ants < 1 or self.iterations < 1:
             raise ValueError("AcoOptions: ants and iterations must be >= 1")
         if not 0 <= self.evaporation_rho <= 1:

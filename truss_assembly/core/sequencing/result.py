@@ -22,7 +22,9 @@ class SequenceResult:
     directions: SVE id -> direction (0 for SVEs with no tasks).
     tasks: strut installations in execution order.
     assembly_time_s: makespan by the time model (L_k); evaluations: complete sequences
-    evaluated; optimal_orders: (exact solver) every optimal SVE order found.
+    evaluated; optimal_orders: (exact solver) every optimal SVE order found;
+    tie_break_candidates, tie_break_keys: plans of the same value the tie-break compared
+    (the solver's own first) and their keys (s: predicted makespans), 0 / () without one.
     """
 
     solver: str
@@ -38,6 +40,8 @@ class SequenceResult:
     optimal_orders: tuple[tuple[str, ...], ...] = ()
     history: tuple[float, ...] = ()
     ants_best_s: float = math.nan
+    tie_break_candidates: int = 0
+    tie_break_keys: tuple[float, ...] = ()
 
     def table(self) -> str:
         """Table-5-like text: one row per SVE, ``c  (11,1), (5,2), ...`` = (strut, robot)."""
@@ -65,4 +69,6 @@ class SequenceResult:
             "best_iteration": self.best_iteration, "evaluations": self.evaluations,
             "runtime_s": self.runtime_s,
             "optimal_orders": [list(o) for o in self.optimal_orders],
+            "tie_break_candidates": self.tie_break_candidates,
+            "tie_break_keys": list(self.tie_break_keys),
         }

@@ -9,6 +9,8 @@ docs/sequencing.md for the decision, the time model and the paper mapping.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -34,7 +36,8 @@ class Sequencer:
     def solve(self, truss: Truss, fleet: RobotFleet, solver: str = "aco",
               rng: np.random.Generator | None = None, cost: TransferCost | None = None,
               assembled=(), seed: int | None = None, sites: str = "static",
-              access: AccessOptions | None = None) -> SequenceResult:
+              access: AccessOptions | None = None,
+              tie_break: Callable[[SequenceResult], float] | None = None) -> SequenceResult:
         """Plan a mission sequence.
 
         truss: the structure; fleet: robots (ids, start sites in m, free times in s);
@@ -46,7 +49,14 @@ class Sequencer:
         ``access`` (the search runs on the static sites, then the plan's struts get the
         access-aware sites of its installation order, :func:`~.replay.with_access_sites`,
         and the result -- tasks' sites and times -- is that plan replayed with them);
-        access: the options of the access-aware choice.
+        access: the options of the access-aware choice;
+        tie_break: a key (s, smaller first) of a candidate result, e.g. its execution
+        model's predicted makespan (:meth:`~.execution.ExecutionModel.makespan_key`):
+        with ``aco.tie_break: execution`` the result is, of the solver's plan and the
+        plans it found with the same value (``info["ties"]``, at most
+        :data:`~.options.MAX_TIED_PLANS`), the one of the smallest key (first of equal
+        keys: the solver's own choice first). The candidates are compared on the static
+        sites, before ``sites="access"`` moves the chosen one's.
         """
         if solver not in SOLVERS:
             raise ValueError(f"unknown solver {solver!r} (one of {', '.join(SOLVERS)})")
@@ -69,11 +79,27 @@ class Sequencer:
             plan, value, info = random_restarts(prob, rng)
         else:
             plan, value, info = colony(prob, rng)
+        ties = info.pop("ties", ())
+        chosen = None
+        if tie_break is not None and ties and self.options.aco.tie_break == "execution":
+            chosen = break_tie(prob, [plan, *ties], solver, seed, info, tie_break)
+            plan = chosen[0]
         if sites == "access":
             prob, plan, value = with_access_sites(prob, plan, access or AccessOptions())
         runtime_s = time.perf_counter() - started
         result = build_result(prob, plan, solver, seed, runtime_s, info)
+        if chosen is not None:
+            result = replace(result, tie_break_candidates=chosen[1],
+                             tie_break_keys=chosen[2])
         if abs(result.assembly_time_s - value) > 1e-6 * max(1.0, value):
             raise AssertionError(f"internal: replay {result.assembly_time_s} != search "
                                  f"{value}")
         return result
+
+
+def break_tie(prob: Problem, plans, solver: str, seed, info, key):
+    """(plan of the smallest ``key`` of its result, number of plans, their keys) of the
+    tied ``plans`` (the solver's own first: it wins equal keys)."""
+    keys = tuple(float(key(build_result(prob, plan, solver, seed, 0.0, info)))
+                 for plan in plans)
+    return plans[int(np.argmin(keys))], len(plans), keys
