@@ -18,7 +18,7 @@ from truss_assembly.core.access import AccessOptions
 from truss_assembly.core.sequencing.aco import colony
 from truss_assembly.core.sequencing.baseline import greedy, random_restarts
 from truss_assembly.core.sequencing.costs import DistanceTransferCost, TransferCost
-from truss_assembly.core.sequencing.exact import exact_optimum
+from truss_assembly.core.sequencing.exact import exact_optimum, ties_value
 from truss_assembly.core.sequencing.fleet import RobotFleet
 from truss_assembly.core.sequencing.model import Problem
 from truss_assembly.core.sequencing.options import SITE_POLICIES, SOLVERS, SequencerOptions
@@ -99,7 +99,10 @@ class Sequencer:
 
 def break_tie(prob: Problem, plans, solver: str, seed, info, key):
     """(plan of the smallest ``key`` of its result, number of plans, their keys) of the
-    tied ``plans`` (the solver's own first: it wins equal keys)."""
+    tied ``plans``: the first (the solver's own first) whose key is within the relative
+    :data:`~.exact.TIE_RELATIVE` of the smallest, so rounding never decides."""
     keys = tuple(float(key(build_result(prob, plan, solver, seed, 0.0, info)))
                  for plan in plans)
-    return plans[int(np.argmin(keys))], len(plans), keys
+    best = min(keys)
+    return (plans[next(i for i, k in enumerate(keys) if ties_value(k, best))], len(plans),
+            keys)
