@@ -36,7 +36,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from truss_assembly.core.cell_run import mission_tasks, prepare_cell  # noqa: E402
+from truss_assembly.core.cell_run import cell_sequence, mission_tasks, prepare_cell  # noqa: E402
 from truss_assembly.core.config import load_cell_config  # noqa: E402
 from truss_assembly.core.coordination import planner_plan_function  # noqa: E402
 from truss_assembly.core.inprocess import CellExecutor  # noqa: E402
@@ -56,10 +56,7 @@ def run(cfg, seed: int):
     """One in-process mission of ``cfg`` with ``seed``: (setup, sequence, LVLH tasks,
     executor, mission result)."""
     setup = prepare_cell(cfg, seed)
-    seq = Sequencer(setup.sequencer_options).solve(
-        setup.truss, setup.fleet, solver=setup.solver,
-        rng=np.random.default_rng(setup.sequencer_seed), seed=setup.sequencer_seed,
-        sites=setup.sites, access=setup.access_options)
+    seq = cell_sequence(setup)          # as the sequencer node: ties by the execution model
     tasks = mission_tasks(setup.truss, seq, setup.origin_m)
     ex = CellExecutor(setup.coordination_options, setup.depots,
                       planner_plan_function(Planner(setup.planner_options, setup.orbit)),

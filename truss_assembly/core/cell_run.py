@@ -258,6 +258,20 @@ def prepare_cell(cfg: CellConfig, seed: int | None = None) -> CellSetup:
         t0_s=cfg.get("sim.start_time_s", 0.0, kind=float, node="simulator"))
 
 
+def cell_sequence(setup: CellSetup, model: ExecutionModel | None = None) -> SequenceResult:
+    """The sequence the cell's sequencer node makes for ``setup``: its solver, seed, site
+    policy and access options, ties broken by ``model`` (default: the cell's execution
+    model) from the fleet's start sites."""
+    if model is None:
+        model = ExecutionModel.of_cell(setup.planner_options, setup.coordination_options)
+    return Sequencer(setup.sequencer_options).solve(
+        setup.truss, setup.fleet, solver=setup.solver,
+        rng=np.random.default_rng(setup.sequencer_seed), seed=setup.sequencer_seed,
+        sites=setup.sites, access=setup.access_options,
+        tie_break=model.makespan_key(dict(zip(setup.fleet.ids, setup.fleet.start_xyz)),
+                                     setup.origin_m))
+
+
 def run_cell(setup: CellSetup | CellConfig, seed: int | None = None,
              verify_step_s: float = 0.1) -> CellRunResult:
     """Sequence, execute and verify the mission of ``setup`` (or of the cell config,
@@ -267,12 +281,7 @@ def run_cell(setup: CellSetup | CellConfig, seed: int | None = None,
     popts, copts = setup.planner_options, setup.coordination_options
     model = ExecutionModel.of_cell(popts, copts)
     wall = time.perf_counter()
-    sequence = Sequencer(setup.sequencer_options).solve(
-        setup.truss, setup.fleet, solver=setup.solver,
-        rng=np.random.default_rng(setup.sequencer_seed), seed=setup.sequencer_seed,
-        sites=setup.sites, access=setup.access_options,
-        tie_break=model.makespan_key(dict(zip(setup.fleet.ids, setup.fleet.start_xyz)),
-                                     setup.origin_m))
+    sequence = cell_sequence(setup, model)
     sequence_wall = time.perf_counter() - wall
     tasks = mission_tasks(setup.truss, sequence, setup.origin_m)
     predicted = model.predict(tasks, setup.depots).makespan_s
