@@ -80,9 +80,9 @@ from truss_assembly.core.verify import (
     VerifierOptions,
 )
 
-__all__ = ["CellSetup", "CellRunResult", "prepare_cell", "run_cell", "verify_schedule",
-           "committed_plans", "depots_from_config", "static_keep_outs_from_config",
-           "access_options_from_config", "mission_tasks"]
+__all__ = ["CellSetup", "CellRunResult", "cell_sequence", "prepare_cell", "run_cell",
+           "verify_schedule", "committed_plans", "depots_from_config",
+           "static_keep_outs_from_config", "access_options_from_config", "mission_tasks"]
 
 
 @dataclass(frozen=True)
