@@ -279,3 +279,21 @@ def test_planner_costed_replan_with_one_executor_thread(ros, tmp_path):
         executor.shutdown(timeout_sec=2.0)
         spinner.join(timeout=5.0)
         node.destroy_node()
+
+
+def test_ties_are_broken_by_the_cells_execution_model(ros):
+    """The cell's own origin and ACO (seed 1): the colony's optimal order c b g e d f a
+    (7 make-room moves) ties c a g e d f b (4); the node flies the latter unless
+    aco.tie_break is none (test_tie_break.py has the in-process check)."""
+    node = _sequencer(ros, **{"aco.iterations": 100, "cell.truss_origin_m": [0.0, 0.0, 0.0]})
+    node.initial.join(timeout=60.0)
+    assert "".join(node.sequence.sve_order) == "cagedfb"
+    assert node.sequence.assembly_time_s == pytest.approx(1754.68, abs=0.01)
+    assert node.last_predicted_s == pytest.approx(2634.2, abs=0.1)
+    r = node.set_parameters([Parameter("aco.tie_break", value="fastest")])[0]
+    assert not r.successful and "tie_break" in r.reason
+    assert node.set_parameters([Parameter("aco.tie_break", value="none")])[0].successful
+    seq = node.solve([1, 2, 3], [], "", 1)
+    assert "".join(seq.sve_order) == "cbgedfa"
+    assert seq.assembly_time_s == pytest.approx(1754.68, abs=0.01)
+    assert node.last_predicted_s == pytest.approx(2947.2, abs=0.1)
