@@ -32,7 +32,7 @@ sequencer:
     aco: {ants: 4, iterations: 5, alpha: 1.0, beta: 0.8, gamma: 0.1, deposit_w: 10.0, evaporation_rho: 0.1,
       initial_pheromone: 1.0, seed: 1, time_beta: 4.0, elitist_weight: 1.0, seed_with_greedy: true, local_search_ants: 2,
       local_search_max_sves: 12, candidates: 3, max_sve_steps: 150000, lower_level_labels: 3, lower_level_max_sves: 12,
-      polish_orders: 8, polish_max_sves: 12, stagnation_iterations: 0}
+      polish_orders: 8, polish_max_sves: 12, tie_break: execution, stagnation_iterations: 0}
     exact: {max_sves: 10, max_listed: 1000}
     time: {install_time_s: 60.0, crew_change_s: 30.0, direction_change_s: 10.0, robot_speed_mps: 0.05,
       transfer_overhead_s: 10.0}
