@@ -16,7 +16,7 @@ from truss_assembly.core.sequencing.decoding import children, lower_step, snapsh
 from truss_assembly.core.sequencing.exact import polish, ties_value
 from truss_assembly.core.sequencing.incumbent import Incumbent
 from truss_assembly.core.sequencing.local_search import local_search
-from truss_assembly.core.sequencing.model import Problem, segment_choice
+from truss_assembly.core.sequencing.model import Problem, segment_choice, tasked_order
 from truss_assembly.core.sequencing.options import MAX_TIED_PLANS
 
 #: options kept in the cache before the colony drops it (memory bound: ~190 bytes each,
@@ -35,7 +35,7 @@ _ARRIVAL_SLACK_S = 1e-9
 def transitions(plan, n_sves: int):
     """(i, j) pheromone entries of a plan: consecutive SVEs with tasks, i = n before the
     first (the virtual start row)."""
-    sves = [sve for sve, choice in zip(*plan) if choice >= 0]
+    sves = tasked_order(plan)
     return np.array([n_sves] + sves[:-1], np.int64), np.array(sves, np.int64)
 
 
@@ -250,16 +250,12 @@ def best_decoded_orders(prob: Problem, count: int, with_values: bool = False) ->
     return list(zip(plans, values[ranked].tolist())) if with_values else plans
 
 
-def _tasked_order(plan) -> list:
-    return [sve for sve, choice in zip(*plan) if choice >= 0]
-
-
 def decoded_ties(prob: Problem, best: Incumbent, count: int) -> list:
     """Up to ``count`` plans of other decoded SVE orders (snapshot mode) whose
     lower-level value ties the best-so-far's (:func:`~.exact.ties_value`), best first."""
-    key = _tasked_order(best.plan)
+    key = tasked_order(best.plan)
     return [plan for plan, value in best_decoded_orders(prob, count + 1, with_values=True)
-            if ties_value(value, best.value) and _tasked_order(plan) != key][:count]
+            if ties_value(value, best.value) and tasked_order(plan) != key][:count]
 
 
 def polish_best(prob: Problem, best: Incumbent, iteration: int):
@@ -274,8 +270,8 @@ def polish_best(prob: Problem, best: Incumbent, iteration: int):
     the sequencer's tie-break)."""
     plans = best_decoded_orders(prob, prob.options.aco.polish_orders)
     if best.plan is not None:
-        key = _tasked_order(best.plan)
-        if all(_tasked_order(p) != key for p in plans):
+        key = tasked_order(best.plan)
+        if all(tasked_order(p) != key for p in plans):
             plans.append(best.plan)
     plan, value, _, ties = polish(prob, plans, best.value, best.plan, max_listed=len(plans))
     best.offer(iteration, plan, value)

@@ -12,7 +12,7 @@ import numpy as np
 from truss_assembly.core.sequencing.baseline import greedy
 from truss_assembly.core.sequencing.batch import Batch, plan_of
 from truss_assembly.core.sequencing.local_search import local_search
-from truss_assembly.core.sequencing.model import Problem
+from truss_assembly.core.sequencing.model import Problem, tasked_order
 from truss_assembly.core.sequencing.options import MAX_TIED_PLANS
 
 #: equal within this (s): ties of values and of label times
@@ -200,16 +200,15 @@ def polish(prob: Problem, plans, value: float, plan, max_listed: int = 1):
     of the other orders (at most ``max_listed`` orders searched for them) that reach the
     returned value within :func:`ties_value` (the caller's tie-break chooses among
     them)."""
-    orders = [[sve for sve, choice in zip(*candidate) if choice >= 0] for candidate in plans]
+    orders = [tasked_order(candidate) for candidate in plans]
     found_value, found, nodes = label_search(prob, value, orders=orders,
                                              max_listed=max(1, max_listed))
     if found and found_value < value - _IMPROVEMENT_S:
         best_order = min(found)
         plan, value = (list(best_order), found[best_order][1]), found_value
-    key = [sve for sve, choice in zip(*plan) if choice >= 0]
+    key = tasked_order(plan)
     ties = [(list(order), choices) for order, (order_value, choices) in sorted(found.items())
-            if ties_value(order_value, value) and [s for s, c in zip(order, choices)
-                                                  if c >= 0] != key]
+            if ties_value(order_value, value) and tasked_order((order, choices)) != key]
     return plan, value, nodes, ties
 
 

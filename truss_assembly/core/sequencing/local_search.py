@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from truss_assembly.core.sequencing.decoding import decode
-from truss_assembly.core.sequencing.model import Problem
+from truss_assembly.core.sequencing.model import Problem, tasked_order
 
 #: a neighbour must beat the current value by more than this (s) to be taken
 _IMPROVEMENT_S = 1e-9
@@ -45,7 +45,7 @@ def local_search(prob: Problem, plan, value: float, max_rounds: int = 50, block:
     strictly better. Returns (plan, value, neighbours evaluated)."""
     evaluations = 0
     for _ in range(max_rounds):
-        order = [sve for sve, choice in zip(*plan) if choice >= 0]
+        order = tasked_order(plan)
         if len(order) < 2:
             break
         candidates = neighbours(order, block)

@@ -58,6 +58,12 @@ def segment_best(segment: np.ndarray, results: np.ndarray, n_segments: int) -> n
     return np.where(hi > lo, ranked[np.minimum(lo, len(ranked) - 1)], -1)
 
 
+def tasked_order(plan) -> list[int]:
+    """The SVE order of ``plan`` (``(SVE order, choices)``) without the SVEs that get no
+    task (choice -1): what tells two plans' orders apart."""
+    return [sve for sve, choice in zip(*plan) if choice >= 0]
+
+
 def segment_choice(segment: np.ndarray, weights: np.ndarray, n_segments: int,
                    rng: np.random.Generator) -> np.ndarray:
     """Roulette choice within each segment: ``segment`` (sorted) labels entries of
