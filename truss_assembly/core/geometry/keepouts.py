@@ -315,39 +315,41 @@ class KeepOuts:
     def empty(self) -> bool:
         return len(self.sphere_radii) == 0 and len(self.capsule_radii) == 0 and not self.moving
 
+    def _distances(self, p: np.ndarray, t: np.ndarray):
+        """Per keep-out family with members: (its name, the signed distances (m) from
+        points ``p`` (...,3) at times ``t`` (...) to each member's surface, (..., B))."""
+        if len(self.sphere_radii):
+            yield "sphere", (np.linalg.norm(p[..., None, :] - self.sphere_centers, axis=-1)
+                             - self.sphere_radii)
+        if len(self.capsule_radii):
+            yield "strut capsule", (point_segment_distance(p, self.capsule_a, self.capsule_b)
+                                    - self.capsule_radii)
+        if self.moving:
+            yield "moving", np.stack([np.linalg.norm(p - m.centers_at(t), axis=-1)
+                                      - m.radius_m for m in self.moving], axis=-1)
+
     def clearance(self, points, times) -> np.ndarray:
         """Signed distance (m) from ``points`` (...,3) at ``times`` (...) to the nearest
         keep-out surface (negative inside). ``inf`` when there are no keep-outs."""
         p = np.asarray(points, dtype=float)
         t = np.broadcast_to(np.asarray(times, dtype=float), p.shape[:-1])
         out = np.full(p.shape[:-1], np.inf)
-        if len(self.sphere_radii):
-            d = np.linalg.norm(p[..., None, :] - self.sphere_centers, axis=-1) - self.sphere_radii
+        for _, d in self._distances(p, t):
             out = np.minimum(out, d.min(axis=-1))
-        if len(self.capsule_radii):
-            d = point_segment_distance(p, self.capsule_a, self.capsule_b) - self.capsule_radii
-            out = np.minimum(out, d.min(axis=-1))
-        for m in self.moving:
-            d = np.linalg.norm(p - m.centers_at(t), axis=-1) - m.radius_m
-            out = np.minimum(out, d)
         return out
 
     def nearest_kind(self, point, t: float) -> str:
         """Which keep-out is nearest ``point`` (3,) at ``t`` (s): ``"sphere i"``, ``"strut
-        capsule i"`` or ``"moving i"`` (0-based, in this object's order), for messages."""
+        capsule i"`` or ``"moving i (label)"`` (0-based, in this object's order), for
+        messages; ``"none"`` without keep-outs."""
         p = np.asarray(point, dtype=float).reshape(3)
         best, name = np.inf, "none"
-        if len(self.sphere_radii):
-            d = np.linalg.norm(p - self.sphere_centers, axis=-1) - self.sphere_radii
-            best, name = float(d.min()), f"sphere {int(d.argmin())}"
-        if len(self.capsule_radii):
-            d = point_segment_distance(p, self.capsule_a, self.capsule_b) - self.capsule_radii
-            if d.min() < best:
-                best, name = float(d.min()), f"strut capsule {int(d.argmin())}"
-        for i, m in enumerate(self.moving):
-            d = float(np.linalg.norm(p - m.centers_at(np.asarray([t]))[0]) - m.radius_m)
-            if d < best:
-                best, name = d, f"moving {i} ({m.label})" if m.label else f"moving {i}"
+        for family, d in self._distances(p, np.asarray(float(t))):
+            i = int(d.argmin())
+            if d[i] < best:
+                best, name = float(d[i]), f"{family} {i}"
+                if family == "moving" and self.moving[i].label:
+                    name += f" ({self.moving[i].label})"
         return name
 
     def plume_targets(self, t: float) -> tuple[np.ndarray, np.ndarray]:
