@@ -386,14 +386,15 @@ class SimulatorNode(CellNode):
         elif ev.kind == "install_waiting":
             self.get_logger().info(f"robot {r}: strut {ev.strut_id}: {ev.message}")
         mode, strut = int(ev.mode), int(ev.strut_id)
-        if (ev.kind == "aborted" and ev.mode == Mode.ASSEMBLING and self.active is not None
-                and self.active[2] == r):
-            # a hold during an installation cancels what comes after it; the strut in
-            # hand is still being installed (a strut 0 here read as a second installation)
-            strut = self.active[1]
-        elif ev.kind in ("install_done", "install_waiting", "install_refused",
-                         "install_interrupted", "aborted"):
-            mode, strut = int(Mode.HOLDING) if ev.kind == "install_done" else mode, 0
+        if ev.kind in ("install_done", "install_waiting", "install_refused",
+                       "install_interrupted", "aborted"):
+            mode = int(Mode.HOLDING) if ev.kind == "install_done" else mode
+            # no strut in hand after these -- but a hold during an installation ("aborted":
+            # what comes after it is cancelled) leaves the robot installing the active
+            # strut (a strut 0 there read as a second installation of it)
+            installing = (mode == Mode.ASSEMBLING and self.active is not None
+                          and self.active[2] == r)
+            strut = self.active[1] if installing else 0
         self._publish_robot(r, ev.t_s, ev.state, mode, ev.task_index, strut)
         if ev.kind == "install_started":
             self.active = (ev.task_index, ev.strut_id, r)
