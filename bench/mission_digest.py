@@ -3,7 +3,7 @@
     python bench/mission_digest.py --config config/cell.yaml [--limit N]
         [--solver S] [--sequence-cache FILE] [--out FILE]
 
-The sequencer as ``bench/scale_profile.py`` runs it, then the mission through
+The sequence the cell's sequencer node makes (``cell_run.cell_sequence``), then the mission through
 :class:`~truss_assembly.core.inprocess.CellExecutor` with the core planner, **without
 wall-clock budgets** (planner ``time_budget_s`` 10^6 s, the coordinator sends none): every
 plan then ends on its iteration / milestone limits only, so the same code gives the same
@@ -24,6 +24,7 @@ import os
 import pickle
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -34,24 +35,11 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from truss_assembly.core.cell_config import (  # noqa: E402
-    coordination_options,
-    fleet_of_cell,
-    planner_options,
-    sequencer_options,
-)
-from truss_assembly.core.cell_run import (  # noqa: E402
-    access_options_from_config,
-    depots_from_config,
-    mission_tasks,
-    static_keep_outs_from_config,
-)
+from truss_assembly.core.cell_run import cell_sequence, mission_tasks, prepare_cell  # noqa: E402
 from truss_assembly.core.config import load_cell_config  # noqa: E402
 from truss_assembly.core.coordination import planner_plan_function  # noqa: E402
 from truss_assembly.core.inprocess import CellExecutor  # noqa: E402
 from truss_assembly.core.planning import Planner  # noqa: E402
-from truss_assembly.core.sequencing import Sequencer  # noqa: E402
-from truss_assembly.core.truss import load_truss  # noqa: E402
 
 
 def _h(*arrays) -> str:
@@ -66,24 +54,20 @@ def mission_digest(config: Path, limit: int = 0, sequence_cache: Path | None = N
                    solver: str = "") -> tuple[list[str], dict]:
     """Lines of the digest and the mission's headline figures (see module docstring)."""
     cfg = load_cell_config(config)
-    truss = load_truss(cfg.resolve(cfg.get("cell.truss_file", kind=str)))
-    fleet = fleet_of_cell(cfg)
+    setup = prepare_cell(cfg)
+    if solver:
+        setup = replace(setup, solver=solver)
     if sequence_cache is not None and sequence_cache.exists():
         res = pickle.loads(sequence_cache.read_bytes())
     else:
-        res = Sequencer(sequencer_options(cfg)).solve(
-            truss, fleet,
-            solver=solver or cfg.get("sequencer.solver", "aco", kind=str, node="sequencer"),
-            seed=int(cfg.get("aco.seed", 1, kind=int, node="sequencer")),
-            sites=cfg.get("sequencer.sites", "static", kind=str, node="sequencer"),
-            access=access_options_from_config(cfg))
+        res = cell_sequence(setup)          # as the sequencer node makes it (tie-break too)
         if sequence_cache is not None:
             sequence_cache.write_bytes(pickle.dumps(res))
-    tasks = mission_tasks(truss, res, cfg.get("cell.truss_origin_m", [0.0, 0.0, 0.0]))
+    tasks = mission_tasks(setup.truss, res, setup.origin_m)
     if limit:
         tasks = tasks[:limit]
     lines = [f"sequence {_h([t.site for t in res.tasks], [t.robot_id for t in res.tasks])}"]
-    inner = planner_plan_function(Planner(planner_options(cfg).replace(time_budget_s=1e6)))
+    inner = planner_plan_function(Planner(setup.planner_options.replace(time_budget_s=1e6)))
 
     def plan(req):
         ans = inner(req)
@@ -99,9 +83,9 @@ def mission_digest(config: Path, limit: int = 0, sequence_cache: Path | None = N
                 f"clear {tr.min_clearance_m!r}" if tr is not None else ""))
         return ans
 
-    ex = CellExecutor(coordination_options(cfg, time_budget_s=0.0, time_budget_max_s=0.0),
-                      depots_from_config(cfg), plan,
-                      static_keep_outs=static_keep_outs_from_config(cfg))
+    ex = CellExecutor(replace(setup.coordination_options, time_budget_s=0.0,
+                              time_budget_max_s=0.0),
+                      setup.depots, plan, static_keep_outs=setup.static_keep_outs)
     c0 = time.process_time()
     m = ex.run(tasks)
     cpu = time.process_time() - c0

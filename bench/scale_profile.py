@@ -5,8 +5,8 @@
         --config config/cell_scale_8m.yaml --config config/cell_scale_1k.yaml --limit 120
 
 Per config (one after the other, one process, one core): the sequencer as the sequencer
-node runs it (:meth:`~truss_assembly.core.sequencing.Sequencer.solve` with the config's
-solver, ``aco.seed``, ``sequencer.sites`` and access options), the access analysis of its
+node runs it (:func:`~truss_assembly.core.cell_run.cell_sequence`: the config's solver,
+``aco.seed``, ``sequencer.sites``, access options and tie-break), the access analysis of its
 order (:func:`~truss_assembly.core.access.access_report`: sites without a plume-free way in
 under the robots' exhaust cone), then the mission through
 :class:`~truss_assembly.core.inprocess.CellExecutor` with the core planner -- the
@@ -38,6 +38,7 @@ import platform
 import pstats
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -49,18 +50,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from truss_assembly.core.access import access_report  # noqa: E402
-from truss_assembly.core.cell_config import (  # noqa: E402
-    coordination_options,
-    fleet_of_cell,
-    planner_options,
-    sequencer_options,
-)
-from truss_assembly.core.cell_run import (  # noqa: E402
-    access_options_from_config,
-    depots_from_config,
-    mission_tasks,
-    static_keep_outs_from_config,
-)
+from truss_assembly.core.cell_run import cell_sequence, mission_tasks, prepare_cell  # noqa: E402
 from truss_assembly.core.config import load_cell_config  # noqa: E402
 from truss_assembly.core.coordination import (  # noqa: E402
     mission_result,
@@ -68,8 +58,6 @@ from truss_assembly.core.coordination import (  # noqa: E402
 )
 from truss_assembly.core.inprocess import CellExecutor  # noqa: E402
 from truss_assembly.core.planning import Planner  # noqa: E402
-from truss_assembly.core.sequencing import Sequencer  # noqa: E402
-from truss_assembly.core.truss import load_truss  # noqa: E402
 from truss_assembly.machine import cpu_name  # noqa: E402
 
 #: phase -> (file name ends with, function name) whose cumulative CPU it is
@@ -114,22 +102,17 @@ def profile_case(config: Path, limit: int, seed: int | None = None,
     (``dump``: also write the profile there, for ``python -m pstats``; ``cpu_limit_s``:
     stop the mission after the commit that passes this many CPU s of it, 0: no limit;
     ``sequence_cache``: a pickle of the sequence, read when it exists, else written)."""
-    cfg = load_cell_config(config)
-    truss = load_truss(cfg.resolve(cfg.get("cell.truss_file", kind=str)))
-    fleet = fleet_of_cell(cfg)
-    sopts = sequencer_options(cfg)
-    aopts = access_options_from_config(cfg)
-    policy = cfg.get("sequencer.sites", "static", kind=str, node="sequencer")
-    solver = solver or cfg.get("sequencer.solver", "aco", kind=str, node="sequencer")
-    seed = int(seed or cfg.get("aco.seed", 1, kind=int, node="sequencer"))
+    setup = prepare_cell(load_cell_config(config))
+    setup = replace(setup, solver=solver or setup.solver,
+                    sequencer_seed=int(seed or setup.sequencer_seed))
+    truss, fleet, aopts, solver = setup.truss, setup.fleet, setup.access_options, setup.solver
     prof = cProfile.Profile(time.process_time)
     w0, c0 = time.perf_counter(), time.process_time()
     prof.enable()
     if sequence_cache is not None and sequence_cache.exists():
         res = pickle.loads(sequence_cache.read_bytes())
     else:
-        res = Sequencer(sopts).solve(truss, fleet, solver=solver, seed=seed, sites=policy,
-                                     access=aopts)
+        res = cell_sequence(setup)          # as the sequencer node makes it (tie-break too)
         if sequence_cache is not None:
             sequence_cache.write_bytes(pickle.dumps(res))
     order = [truss.strut_index(t.strut_id) for t in res.tasks]
@@ -140,12 +123,12 @@ def profile_case(config: Path, limit: int, seed: int | None = None,
     print(f"  {truss.name}: sequenced ({solver}) and analysed in {seq_wall:.0f} s wall, "
           f"{time.process_time() - c0:.0f} s CPU; {len(rep.inaccessible(aopts))} sites "
           "without a plume-free way in", file=sys.stderr, flush=True)
-    tasks = mission_tasks(truss, res, cfg.get("cell.truss_origin_m", [0.0, 0.0, 0.0]))
+    tasks = mission_tasks(truss, res, setup.origin_m)
     if limit:
         tasks = tasks[:limit]
-    ex = CellExecutor(coordination_options(cfg), depots_from_config(cfg),
-                      planner_plan_function(Planner(planner_options(cfg))),
-                      static_keep_outs=static_keep_outs_from_config(cfg))
+    ex = CellExecutor(setup.coordination_options, setup.depots,
+                      planner_plan_function(Planner(setup.planner_options)),
+                      static_keep_outs=setup.static_keep_outs)
     task_cpu: list[float] = []
     t_m0, w_m0 = time.process_time(), time.perf_counter()
 
