@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from truss_assembly.core.geometry.keepouts import KeepOuts, _Bounded
+from truss_assembly.core.geometry.keepouts import KeepOuts, _Bounded, _readonly
 from truss_assembly.core.geometry.plume import plume_distance, sector_distance
 
 __all__ = ["KeepOutGrid"]
@@ -75,18 +75,13 @@ def _strut_part(keepouts: KeepOuts) -> tuple:
         point_radii = keepouts.capsule_sample_radii[sel]
         center = 0.5 * (points.min(axis=0) + points.max(axis=0))
         radius = float(np.max(np.linalg.norm(points - center, axis=1) + point_radii))
-        plume_groups.append((_ro(points), _ro(point_radii), _ro(center), radius))
+        plume_groups.append((_readonly(points), _readonly(point_radii), _readonly(center), radius))
     plume_centers = np.array([c for _, _, c, _ in plume_groups]).reshape(-1, 3)
     plume_radii = np.array([r for _, _, _, r in plume_groups])
-    groups = [(_ro(ids), _ro(c), r) for ids, c, r in groups]
-    return tuple(x if not isinstance(x, np.ndarray) else _ro(x) for x in (
+    groups = [(_readonly(ids), _readonly(c), r) for ids, c, r in groups]
+    return tuple(x if not isinstance(x, np.ndarray) else _readonly(x) for x in (
         seg_dir, seg_len2, seg_a_dot_dir, seg_a_len2, groups, group_centers, group_radii,
         plume_groups, plume_centers, plume_radii))
-
-
-def _ro(arr: np.ndarray) -> np.ndarray:
-    arr.flags.writeable = False
-    return arr
 
 
 # strut parts by the struts' digest (KeepOuts.capsule_key): consecutive planning requests
