@@ -352,6 +352,52 @@ def test_a_killed_worker_loses_no_result(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_result_lost_after_it_was_handed_out_is_written_when_computed_again(tmp_path):
+    """The race behind a CI failure: a case finished on w0 and was handed out by
+    as_completed, then w0 died before the driver read it (the future turns 'lost').
+    The driver waits for the scheduler's recomputation on w1 and writes the row, instead
+    of counting the case as cancelled by the cluster."""
+    from distributed import Client, as_completed
+
+    from truss_assembly.campaign.cases import columns
+    from truss_assembly.campaign.results import ResultsFile
+    from truss_assembly.campaign.runner import CampaignOutcome, Progress, _collect, run_on_worker
+
+    dask_dir = tmp_path / "dask"
+    dask_dir.mkdir()
+    external = ExternalCluster(dask_dir)
+    client = Client(external.address, timeout="20s")
+    try:
+        spec = load_spec(write_spec(tmp_path, {**SMALL, "struts_max": [1]}, count=1))
+        case = spec.cases()[0]
+        doomed = external.worker_address("w0")
+        fut = client.submit(run_on_worker, case, key="lost-case", workers=[doomed],
+                            allow_other_workers=True)
+        pending = as_completed([fut])
+        deadline = time.monotonic() + 120
+        while not pending.has_ready():              # handed out, not read yet
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        assert fut.status == "finished"
+        os.kill(external.workers[0].pid, signal.SIGKILL)
+        while fut.status == "finished":             # the scheduler tells the client
+            assert time.monotonic() < deadline
+            time.sleep(0.005)
+        results = ResultsFile(tmp_path / "results.csv", columns(spec.grid_names))
+        results.open()
+        outcome = CampaignOutcome()
+        _collect(client, pending, {fut.key: (fut, case)}, results, outcome,
+                 Progress(1, stream=open(os.devnull, "w")), 0)
+        assert outcome.lost == 0 and outcome.ran == 1
+        rows = read_rows(tmp_path / "results.csv")
+        assert [r["case_id"] for r in rows] == [case.case_id]
+        assert rows[0]["completed"] == "true" and rows[0]["worker"] != doomed
+    finally:
+        client.close()
+        external.close()
+
+
+@pytest.mark.slow
 def test_a_killed_campaign_resumes_and_reruns_only_failures(tmp_path, cluster):
     """SIGKILL the driver mid-campaign: results.csv stays readable; the next run skips
     the done cases; ``--rerun-failures`` runs only the failed ones (an impossible planner

@@ -16,7 +16,8 @@ Losing a worker loses no result: a case whose worker dies is run again on anothe
 worker by the scheduler (each task is submitted with ``retries``, and the LocalCluster's
 scheduler allows ``retries + 1`` worker deaths per task before it gives up -- an existing
 scheduler uses its own ``distributed.scheduler.allowed-failures``, 3 by default). A
-task's result reaches the driver once, and the driver writes each case id once.
+task's result reaches the driver once, and the driver writes each case id once; a result
+lost with its worker after it finished (before the driver read it) is waited for again.
 """
 
 from __future__ import annotations
@@ -222,35 +223,49 @@ def _run(todo, results, outcome, workers, scheduler, retries, stream, done_befor
                                 retries=retries)
             futures[fut.key] = (fut, case)
         pending = as_completed([f for f, _c in futures.values()])
-        running, last_poll = 0, 0.0
-        while not pending.is_empty():
-            for fut in (pending.next_batch(block=False) if pending.has_ready() else []):
-                case = futures[fut.key][1]
-                if fut.status == "finished":
-                    row = fut.result()
-                elif fut.status == "error":
-                    exc = fut.exception()
-                    row = _error_row(case, f"{type(exc).__name__}: {exc}")
-                else:                      # cancelled (the cluster lost it): not written
-                    outcome.lost += 1
-                    continue
-                if case.case_id in outcome.rows:       # (a case is written once)
-                    continue
-                results.append(row)
-                outcome.rows[case.case_id] = row
-                outcome.ran += 1
-                n_failed += failed(row)
-            now = time.monotonic()
-            if now - last_poll > 1.0:
-                running, last_poll = _running(client, futures), now
-            progress.update(len(outcome.rows), n_failed, running)
-            time.sleep(0.1)
-        progress.update(len(outcome.rows), n_failed, 0, final=True)
+        _collect(client, pending, futures, results, outcome, progress, n_failed)
     finally:
         client.cancel([f for f, _c in futures.values()])
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _collect(client, pending, futures, results, outcome, progress, n_failed) -> None:
+    """Write each case's row as its future in ``pending`` (an ``as_completed``) ends.
+
+    A future can be handed out finished and be *lost* before it is read: its result
+    lived on a worker that died in between. The scheduler computes it again, so it is
+    put back into ``pending`` to be handed out again then; only a future the cluster
+    cancelled is counted lost (``outcome.lost``: run the command again)."""
+    running, last_poll = 0, 0.0
+    while not pending.is_empty():
+        for fut in (pending.next_batch(block=False) if pending.has_ready() else []):
+            case = futures[fut.key][1]
+            status = fut.status
+            if status == "finished":
+                row = fut.result()
+            elif status == "error":
+                exc = fut.exception()
+                row = _error_row(case, f"{type(exc).__name__}: {exc}")
+            elif status == "cancelled":             # the cluster gave it up: not written
+                outcome.lost += 1
+                continue
+            else:                                   # lost with its worker: computed again
+                pending.add(fut)
+                continue
+            if case.case_id in outcome.rows:       # (a case is written once)
+                continue
+            results.append(row)
+            outcome.rows[case.case_id] = row
+            outcome.ran += 1
+            n_failed += failed(row)
+        now = time.monotonic()
+        if now - last_poll > 1.0:
+            running, last_poll = _running(client, futures), now
+        progress.update(len(outcome.rows), n_failed, running)
+        time.sleep(0.1)
+    progress.update(len(outcome.rows), n_failed, 0, final=True)
 
 
 def _running(client, futures) -> int:
