@@ -167,6 +167,12 @@ simulator:                                    # the clock source: never uses sim
         atmosphere_reference_altitude_m: 400000.0   # m above the equatorial radius
         atmosphere_scale_height_m: 60000.0          # m
       paused: false                           # true: /clock stops (settable at run time)
+      lockstep: true                          # sim time stops at the coordinator's clock
+                                              # limit while it plans a commit that would
+                                              # otherwise come late: the makespan is the
+                                              # mission's, not this machine's planning speed
+                                              # (false: planning latency at `rate` counts)
+      lockstep_lease_s: 5.0                   # s wall, a limit not renewed this long lapses
       site_tolerance_m: 0.5                   # m, an install needs the robot this close to
                                               # its strut's site (0: not checked)
       install_wait_s: 60.0                    # s an install due while the robot is off its

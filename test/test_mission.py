@@ -61,6 +61,7 @@ class FakeCell:
         self.stopped = False                    # robots hold at self.holds since a stop
         self.stops = 0
         self.installed_at_stop = 0
+        self.limits = []                        # every limit_clock value, in order
 
     def now(self) -> float:
         return self.t
@@ -106,6 +107,9 @@ class FakeCell:
 
     def hold_all(self) -> None:
         pass
+
+    def limit_clock(self, until_s: float) -> None:
+        self.limits.append(until_s)
 
     def wait(self, seconds: float) -> None:
         self.t += self.step_s
@@ -302,6 +306,39 @@ def test_a_commit_that_planning_outlasted_is_planned_again_with_more_lead():
     for rec in m.scheduler.records:
         if rec.transfer is not None:
             assert rec.transfer.t_start_s >= 0.0
+
+
+def test_a_clock_that_stops_at_the_limit_gets_the_schedule_of_a_clock_that_waits():
+    """Lockstep: the slow planner's clock runs while it plans, but never past the
+    runner's limit (a lead time before the soonest a robot of the tasks left is free).
+    No commit is late or planned again, the schedule is the one of a cell whose clock
+    stands still while planning, and the limit is lifted (inf) once all is committed."""
+    def mission(clock_runs: bool):
+        holder = {}
+        holder["cell"] = cell = FakeCell(lambda: holder.get("m"))
+        inner = straight_plan(60.0)
+
+        def plan(req):
+            if clock_runs:                    # planning takes 15 s, up to the limit
+                cell.t = max(cell.t, min(cell.t + 15.0, cell.limits[-1]))
+            return inner(req)
+
+        log = Log()
+        runner = _runner(plan, holder, observer=log)
+        m = holder["m"] = runner.start(1, _tasks(struts=(1, 2, 3, 4, 5, 6)))
+        outcome = runner.run(m)
+        assert outcome.success, outcome.message
+        assert not any("outlasted" in text for _lvl, text in log.lines), log.lines
+        times = [(r.task.index, r.transfer_start_s, r.arrive_s, r.install_start_s, r.install_end_s)
+                 for r in m.scheduler.records]
+        return cell, times
+
+    cell, lockstep = mission(clock_runs=True)
+    _still, reference = mission(clock_runs=False)
+    assert lockstep == reference
+    finite = [x for x in cell.limits if np.isfinite(x)]
+    assert len(finite) == 6 and cell.limits[-1] == np.inf
+    assert finite == sorted(finite) and cell.t > 0.0     # the clock did run, to a limit
 
 
 @pytest.mark.parametrize("step_s", [5.0, 50.0])

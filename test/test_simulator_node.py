@@ -70,6 +70,51 @@ def test_clock_advances_and_odom_published(ros):
     ros.remove(probe)
 
 
+def test_in_lockstep_time_stops_at_the_clock_limit_until_it_is_lifted_or_lapses(ros):
+    """sim.lockstep: the clock stops at the latched /coordinator/clock_limit (and goes on
+    publishing the held time), runs on once the limit is lifted (inf), and a limit not
+    renewed within sim.lockstep_lease_s lapses; without lockstep a limit is ignored."""
+    import time
+
+    from std_msgs.msg import Float64
+
+    sim = _sim(ros, **{"sim.paused": False, "sim.rate": 200.0, "sim.tick_s": 0.5,
+                       "sim.lockstep": True, "sim.lockstep_lease_s": 1.5})
+    probe = ros.node("limit_probe")
+    limit = probe.create_publisher(Float64, cv.TOPIC_CLOCK_LIMIT, cv.latched_qos())
+    clocks = []
+    probe.create_subscription(Clock, "/clock", lambda m: clocks.append(cv.from_stamp(m.clock)),
+                              cv.reliable_qos(100))
+    assert ros.spin_until(lambda: clocks and clocks[-1] >= 1.0, 10.0)
+    stop_at = clocks[-1] + 5.0
+    limit.publish(Float64(data=stop_at))
+    assert ros.spin_until(lambda: clocks[-1] >= stop_at - 0.5, 10.0)
+    held_from = len(clocks)
+    end = time.monotonic() + 0.8                  # renewed within the lease: it stays held
+    while time.monotonic() < end:
+        limit.publish(Float64(data=stop_at))
+        ros.spin_until(lambda: False, 0.2)
+    assert len(clocks) > held_from                # /clock goes on while held ...
+    assert max(clocks) <= stop_at + 1e-9          # ... at the held time
+    assert sim.held_by_clock_limit()
+    limit.publish(Float64(data=float("inf")))     # lifted: time runs on
+    assert ros.spin_until(lambda: clocks[-1] >= stop_at + 5.0, 10.0)
+    # a limit not renewed lapses after the lease
+    stop_again = clocks[-1] + 2.0
+    limit.publish(Float64(data=stop_again))
+    assert ros.spin_until(lambda: clocks[-1] >= stop_again - 0.5, 10.0)
+    t_lapse = time.monotonic()
+    assert ros.spin_until(lambda: clocks[-1] > stop_again + 1.0, 10.0)
+    assert time.monotonic() - t_lapse > 0.8      # (held for most of the 1.5 s lease first)
+    # lockstep off: a limit is ignored
+    sim.set_parameters([Parameter("sim.lockstep", value=False)])
+    stop_off = clocks[-1] + 1.0
+    limit.publish(Float64(data=stop_off))
+    assert ros.spin_until(lambda: clocks[-1] > stop_off + 5.0, 10.0)
+    ros.remove(sim)
+    ros.remove(probe)
+
+
 def test_transfer_reaches_goal_and_install_marks_strut(ros):
     sim = _sim(ros)
     probe = ros.node("sim_probe")

@@ -78,6 +78,9 @@ class ScheduledCell:
     def hold_all(self) -> None:
         pass
 
+    def limit_clock(self, until_s: float) -> None:
+        pass                          # no clock of its own: nothing runs while it plans
+
     def wait(self, seconds: float) -> None:
         pass
 
@@ -301,6 +304,9 @@ class SimulatedCell:
         for r in self.sim.robot_ids:
             for ev in self.sim.command_hold(r):
                 self._record(ev)
+
+    def limit_clock(self, until_s: float) -> None:
+        pass                          # its clock moves only in wait(), never while planning
 
     def finish(self, seconds: float = 0.0) -> None:
         """Let the simulation run ``seconds`` more (e.g. to record the holds after the

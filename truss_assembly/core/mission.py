@@ -21,7 +21,9 @@ What the loop does, once for every user of it:
 1. **Commit** the tasks in sequence order, each *ahead of time*: a commit whose first
    transfer departs before ``now + dispatch_margin_s`` once planning is over is rolled back
    and planned again with more lead (:meth:`MissionRunner._ahead_of_time`). Each commit is
-   sent to the cell at once.
+   sent to the cell at once. Meanwhile the cell's clock is limited to a lead time before
+   the earliest departure still to commit (a lockstep simulator stops there, so planning
+   latency never shifts the schedule).
 2. **Robot loss**: when the plan function raises ``RobotLost``, the partial commit is undone,
    the robot retired and parked (a transfer planned by another robot's planner), and the
    struts neither installed nor committed are sequenced again for the robots left.
@@ -135,6 +137,13 @@ class CellPort(Protocol):
 
     def hold_all(self) -> None:
         """Hold every robot at once, without waiting (the mission failed)."""
+
+    def limit_clock(self, until_s: float) -> None:
+        """While tasks are being committed: sim time need not pass ``until_s`` (s; ``inf``:
+        no limit) for every commit to be in time with the schedule a clockless cell gets.
+        A cell whose clock runs on its own (the ROS simulator in lockstep) may stop there
+        until the limit moves on; a cell whose clock only moves in :meth:`wait` ignores
+        it."""
 
     def wait(self, seconds: float) -> None:
         """Let execution go on for a moment (ROS: wall time; in-process: sim time)."""
@@ -305,8 +314,28 @@ class MissionRunner:
         return MissionOutcome(True, f"{len(m.tasks)} struts installed{late}")
 
     def _commit_all(self, m: MissionState, i: int) -> tuple[str, bool]:
-        """Commit ``m.tasks[i:]`` in order; (error or "", cancelled)."""
+        """Commit ``m.tasks[i:]`` in order; (error or "", cancelled). Meanwhile the cell's
+        clock is limited to a lead time before the earliest departure the tasks still to
+        commit can have (:meth:`CellPort.limit_clock`): a clock that stops there never
+        makes a commit late, and the schedule is the one a cell without a clock gets."""
+        try:
+            return self._commit_from(m, i)
+        finally:
+            self.cell.limit_clock(math.inf)
+
+    def _clock_limit(self, m: MissionState, i: int) -> float:
+        """s, lead_time_s before the earliest departure of the work still to commit: the
+        soonest any robot of ``m.tasks[i:]`` is free (:meth:`CellScheduler.free_from`).
+        (A make-room move of another robot may depart before that; planning that outlasts
+        it is caught by :meth:`_ahead_of_time` as without a limit.)"""
+        s = m.scheduler
+        robots = {t.robot_id for t in m.tasks[i:]} - set(s.lost)
+        frees = [s.free_from(r) for r in robots if r in s.busy_until]
+        return min(frees, default=math.inf) - self.options.lead_time_s
+
+    def _commit_from(self, m: MissionState, i: int) -> tuple[str, bool]:
         while i < len(m.tasks) and not self.cell.off_schedule():
+            self.cell.limit_clock(self._clock_limit(m, i))
             task = m.tasks[i]
             if self.cell.cancel_requested():
                 return "", True

@@ -38,6 +38,7 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Float64
 from truss_assembly_interfaces.action import ExecuteAssembly
 from truss_assembly_interfaces.msg import (
     AssemblyStatus,
@@ -228,6 +229,9 @@ class Coordinator(MissionReports, CellNode):
         self.replan_client = self.create_client(ReplanSequence, cv.SERVICE_REPLAN,
                                                 callback_group=self.cbg)
         self.status_pub = self.create_publisher(AssemblyStatus, cv.TOPIC_STATUS, reliable)
+        # the sim time the simulator (in lockstep) may not pass while a commit is planned
+        self.clock_limit_pub = self.create_publisher(Float64, cv.TOPIC_CLOCK_LIMIT, latched)
+        self._clock_limit_s = math.inf
         self.action = ActionServer(self, ExecuteAssembly, cv.ACTION_EXECUTE,
                                    execute_callback=self._execute,
                                    goal_callback=self._on_goal,
@@ -240,6 +244,7 @@ class Coordinator(MissionReports, CellNode):
         self.create_timer(0.1, self._dispatch, callback_group=self.cbg, clock=wall)
         self.create_timer(self.status_period_s, self._publish_status, callback_group=self.cbg,
                           clock=wall)
+        self.create_timer(1.0, self._renew_clock_limit, callback_group=self.cbg, clock=wall)
 
     # ------------------------------------------------------------------ subscriptions
     def _on_truss(self, msg: Truss) -> None:
@@ -323,6 +328,16 @@ class Coordinator(MissionReports, CellNode):
         m = self.mission
         if m is not None:
             m.cell.dispatch()
+
+    def publish_clock_limit(self, until_s: float) -> None:
+        """Tell a lockstep simulator not to pass sim time ``until_s`` (s; inf: no limit)."""
+        self._clock_limit_s = float(until_s)
+        self.clock_limit_pub.publish(Float64(data=self._clock_limit_s))
+
+    def _renew_clock_limit(self) -> None:
+        # the simulator lets a limit lapse that is not renewed (sim.lockstep_lease_s)
+        if math.isfinite(self._clock_limit_s):
+            self.clock_limit_pub.publish(Float64(data=self._clock_limit_s))
 
     # ------------------------------------------------------------------ persistence
     def _on_goal(self, goal) -> GoalResponse:

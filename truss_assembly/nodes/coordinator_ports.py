@@ -313,6 +313,9 @@ class RosCell:
         for r in self.node.robot_ids:
             self.node.command_client.call_async(cv.hold_command(r))
 
+    def limit_clock(self, until_s: float) -> None:
+        self.node.publish_clock_limit(until_s)
+
     def call_command(self, req, tries: int = 5) -> str:
         """Blocking simulator command from the mission thread, retried when no answer
         comes within ``command_timeout_s`` (wall). Returns "" when accepted, else why

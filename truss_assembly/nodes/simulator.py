@@ -59,8 +59,13 @@ Parameters (dotted names as in ``config/cell.yaml``): ``cell.num_robots``,
 ``sim.start_time_s``, ``sim.propagator`` ("stm", "nonlinear" or "basilisk"), ``sim.j2`` and
 ``sim.drag`` (basilisk), ``sim.holds`` ("auto": ideal with stm, station keeping otherwise;
 "ideal"; "station_keeping"), ``sim.basilisk.*`` (BasiliskOptions), ``sim.paused``
-(settable), ``sim.site_tolerance_m`` (settable; 0 disables the site check; with station
-keeping an installation also starts and continues only this close to its site),
+(settable), ``sim.lockstep`` (settable; true: sim time stops at the limit the coordinator
+publishes on ``/coordinator/clock_limit`` -- std_msgs/Float64, sim s, latched; inf = none --
+while it plans a commit that could otherwise come too late, so the mission's makespan
+does not depend on how fast this machine plans; a limit not renewed within
+``sim.lockstep_lease_s`` wall s lapses), ``sim.site_tolerance_m`` (settable; 0
+disables the site check; with station keeping an installation also starts and continues
+only this close to its site),
 ``sim.install_wait_s`` (an installation due while the robot is off its site waits this
 long at most), ``sim.state_file``; ``dispersions.*`` (DispersionOptions, in ``/**``: every
 node reads the same values), ``guidance.*`` (GuidanceOptions) and ``station_keeping.*``
@@ -103,6 +108,7 @@ import numpy as np
 from nav_msgs.msg import Odometry
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64
 from truss_assembly_interfaces.msg import AssemblyStatus, Burn, OffPlan, RobotState, Truss
 from truss_assembly_interfaces.srv import CommandRobot
 
@@ -169,6 +175,14 @@ class SimulatorNode(CellNode):
         guidance = self._options("guidance", GuidanceOptions, shared)
         station_keeping = self._options("station_keeping", StationKeepingOptions, shared)
         self.param("sim.paused", False, "true: sim time stands still")
+        self.param("sim.lockstep", False, "true: sim time stops at the coordinator's clock "
+                   "limit while it plans a commit that could otherwise come too late")
+        self.lockstep_lease_s = self.param(
+            "sim.lockstep_lease_s", 5.0, "s wall: a clock limit not renewed this long "
+            "lapses (a coordinator gone mid-plan does not stop time for good)", positive,
+            read_only=True)
+        self._clock_limit = (math.inf, -math.inf)   # (sim s, monotonic s it was heard)
+        self._held_clock_wall_s = -math.inf         # last /clock sent while held
         self.param("sim.site_tolerance_m", 0.5, "m, install site tolerance (0: off)",
                    non_negative)
         install_wait = self.param("sim.install_wait_s", 60.0, "s an installation due while "
@@ -246,6 +260,8 @@ class SimulatorNode(CellNode):
                                        qos_profile=cv.reliable_qos(10), callback_group=group)
         self.sub_truss = self.create_subscription(Truss, cv.TOPIC_TRUSS, self._on_truss,
                                                   cv.latched_qos(), callback_group=group)
+        self.sub_clock_limit = self.create_subscription(
+            Float64, cv.TOPIC_CLOCK_LIMIT, self._on_clock_limit, cv.latched_qos())
         self.timer = self.create_timer(self.tick_s / self.p("sim.rate"), self._on_tick,
                                        callback_group=group)
         self.add_post_set_parameters_callback(self._after_set)
@@ -348,8 +364,27 @@ class SimulatorNode(CellNode):
         return all(p.get_subscription_count() >= self._subs_before.get(k, 0)
                    for k, p in self._cell_publishers().items())
 
+    def _on_clock_limit(self, msg: Float64) -> None:
+        self._clock_limit = (float(msg.data), time.monotonic())
+
+    def held_by_clock_limit(self) -> bool:
+        """Lockstep: the next tick would pass the coordinator's clock limit, heard (or
+        renewed) less than ``sim.lockstep_lease_s`` ago."""
+        limit_s, heard = self._clock_limit
+        return (bool(self.p("sim.lockstep")) and math.isfinite(limit_s)
+                and time.monotonic() - heard < self.lockstep_lease_s
+                and self.sim.t + self.tick_s > limit_s + 1e-9)
+
     def _on_tick(self) -> None:
         if self.p("sim.paused") or time.monotonic() < self._resume_wall_s:
+            return
+        if self.held_by_clock_limit():
+            # time stands still; /clock goes on at 4 Hz with the same time, so that its
+            # readers do not take the pause for a simulator gone away
+            wall = time.monotonic()
+            if wall - self._held_clock_wall_s >= 0.25:
+                self.pub_clock.publish(cv.clock_msg(self.sim.t))
+                self._held_clock_wall_s = wall
             return
         if self._subs_before:
             if not self._subscribers_back():

@@ -470,6 +470,18 @@ class CellScheduler:
         out.append(("its depot", self.depots[q], -1))
         return out
 
+    def free_from(self, robot_id: int) -> float:
+        """s, the earliest sim time robot ``robot_id`` can depart for a new task: the end of
+        its schedule -- for a robot parked at its depot (with ``park_lead_s``), not before
+        the last installation's end less ``park_lead_s``."""
+        opt = self.options
+        t = self.busy_until[robot_id]
+        if opt.park_lead_s > 0 and np.linalg.norm(
+                self.tracks[robot_id].final_position - self.depots[robot_id]) \
+                <= opt.arrival_tolerance_m:
+            t = max(t, self.last_install_end_s - opt.park_lead_s)
+        return t
+
     def commit_task(self, task: Task, now_s: float = -math.inf,
                     upcoming: Sequence[Task] = ()) -> TaskRecord:
         """Plan, verify and commit ``task`` (the next one in sequence order).
@@ -489,10 +501,7 @@ class CellScheduler:
         reasons: list[str] = []
         decisions: list[str] = []
         evacuations: list[CommittedTransfer] = []
-        earliest = max(self.busy_until[r], now_s + opt.lead_time_s)
-        if opt.park_lead_s > 0 and np.linalg.norm(
-                self.tracks[r].final_position - self.depots[r]) <= opt.arrival_tolerance_m:
-            earliest = max(earliest, self.last_install_end_s - opt.park_lead_s)
+        earliest = max(self.free_from(r), now_s + opt.lead_time_s)
         # Make room: move holding robots that sit within the separation of the goal site.
         for q, tr in sorted(self.tracks.items()):
             if q == r or np.linalg.norm(tr.final_position - site) >= self.room_m:
