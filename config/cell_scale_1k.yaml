@@ -61,6 +61,8 @@ simulator:
         atmosphere_reference_altitude_m: 400000.0
         atmosphere_scale_height_m: 60000.0
       paused: false
+      lockstep: true
+      lockstep_lease_s: 5.0
       site_tolerance_m: 0.5
       install_wait_s: 60.0
       state_file: ''
