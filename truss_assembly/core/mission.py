@@ -326,8 +326,8 @@ class MissionRunner:
     def _clock_limit(self, m: MissionState, i: int) -> float:
         """s, lead_time_s before the earliest departure of the work still to commit: the
         soonest any robot of ``m.tasks[i:]`` is free (:meth:`CellScheduler.free_from`).
-        (A make-room move of another robot may depart before that; planning that outlasts
-        it is caught by :meth:`_ahead_of_time` as without a limit.)"""
+        (A make-room move of a robot with no task left departs a lead time after the
+        clock at the earliest: later than without a clock, never late.)"""
         s = m.scheduler
         robots = {t.robot_id for t in m.tasks[i:]} - set(s.lost)
         frees = [s.free_from(r) for r in robots if r in s.busy_until]
