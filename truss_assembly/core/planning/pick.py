@@ -6,6 +6,7 @@ times in grid steps of the request's :class:`~.grid.PlanGrid`. See docs/planning
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -22,6 +23,26 @@ _SPLIT_GROUPS = 4
 # later pass this many times more
 _LATE_PASS = 32
 _LATE_GROWTH = 8
+
+# the compiled pick (pick_kernel, numba): loaded on first use; "0" keeps the numpy path
+NUMBA_ENV = "TRUSS_ASSEMBLY_NUMBA"
+_KERNEL: list = []
+
+
+def load_kernel():
+    """The :mod:`.pick_kernel` module, or None when numba is not installed or the
+    environment variable ``TRUSS_ASSEMBLY_NUMBA`` is ``0`` (read on every call; the
+    import, ~0.5 s with numba's own, happens once per process, at the first pick that
+    can use it, not at start-up)."""
+    if os.environ.get(NUMBA_ENV, "1") == "0":
+        return None
+    if not _KERNEL:
+        try:
+            from truss_assembly.core.planning import pick_kernel
+        except ImportError:
+            pick_kernel = None
+        _KERNEL.append(pick_kernel)
+    return _KERNEL[0]
 
 
 class PackedBurns:
@@ -68,6 +89,71 @@ class CandidatePicker:
         self.deadline = deadline
         self.stride = max(1, int(round(SCREEN_STRIDE_S / grid.dt)))
         self.goal_plume_free = None
+        # the compiled pick's keep-out tables (pick_kernel: spheres and moving spheres
+        # only; with struts, or without numba, the numpy path below), made at first use
+        self._kernel_tables = None
+
+    def _kernel_args(self):
+        """(kernel module, its grid and keep-out arguments) when the compiled pick
+        applies to this request, else None."""
+        grid = self.grid
+        if len(grid.keepouts.capsule_radii):
+            return None
+        kernel = load_kernel()
+        if kernel is None:
+            return None
+        if self._kernel_tables is None:
+            kg = grid.keepout_grid
+            n_grid = grid.n_steps + 1
+            n_sph = len(grid.keepouts.sphere_radii)
+            centers = np.ascontiguousarray(np.concatenate(
+                [np.broadcast_to(grid.keepouts.sphere_centers.reshape(1, n_sph, 3),
+                                 (n_grid, n_sph, 3)), kg.moving_centers], axis=1), float)
+            radii = np.ascontiguousarray(
+                np.concatenate([grid.keepouts.sphere_radii, kg.moving_radii]), float)
+            options = grid.options
+            half_angle = options.plume_half_angle_rad
+            self._kernel_tables = (
+                np.ascontiguousarray(kg.body_targets, float),
+                np.ascontiguousarray(kg.body_target_radii, float),
+                float(np.cos(half_angle)), float(np.sin(half_angle)),
+                float(options.plume_length_m), float(options.plume_margin_m),
+                np.ascontiguousarray(grid.stm), np.ascontiguousarray(grid.stm_inv),
+                np.ascontiguousarray(grid._stm_pos), centers, radii, int(grid.n_steps),
+                float(grid.required_clearance_m), float(grid.dt), int(self.stride),
+                float(grid._accel_per_m), float(grid._accel_per_mps),
+                float(kg.max_moving_speed))
+        return kernel, self._kernel_tables
+
+    def _pick_compiled(self, kernel, tables, cost, parents, burns, end_pos,
+                       final_burns) -> np.ndarray:
+        """:meth:`pick` by :func:`.pick_kernel.pick_groups` (the same answer)."""
+        tree, pools = self.tree, self.pools
+        no_int, no_float3 = np.zeros(1, np.int64), np.zeros((1, 3, 1))
+        if isinstance(burns, PackedBurns):
+            mode, k = 0, int(burns.k)
+            packed = (np.ascontiguousarray(burns.buf, float),
+                      np.ascontiguousarray(burns.off, np.int64),
+                      np.ascontiguousarray(burns.span, np.int64))
+            goal = (no_float3, no_int, no_float3, no_int)
+        else:
+            mode, k = 1, 1
+            packed = (np.zeros(1), no_int, no_int)
+            goal = (np.ascontiguousarray(burns.k_goal, float),
+                    np.ascontiguousarray(burns.rows, np.int64),
+                    np.ascontiguousarray(burns.depart_offset, float),
+                    np.ascontiguousarray(burns.nodes, np.int64))
+        if final_burns is None:
+            final, goal_free = no_float3, np.zeros(1, bool)
+        else:
+            final = np.ascontiguousarray(final_burns[:, 0], float)
+            goal_free = np.ascontiguousarray(self.goal_plume_free, bool)
+        return kernel.pick_groups(
+            np.ascontiguousarray(cost, float), np.ascontiguousarray(parents, np.int64),
+            mode, k, *packed, *goal, final,
+            np.array(end_pos, float, order="C"),   # (a writable copy: one signature)
+            tree.grid_index, tree.pos, tree.vel, pools.steps, pools.plume_free, goal_free,
+            *tables)
 
     def pick(self, cost, parents, burns, end_pos, final_burns=None) -> np.ndarray:
         """Per group (one x_rand, or one milestone's goal connection) the column of its
@@ -90,13 +176,23 @@ class CandidatePicker:
         (in a goal test's second window the ranks are over all its candidates and only
         the arcs that pass get their plumes tested: there nearly every arc fails and few
         plumes touch a body). The answer equals checking every candidate and taking the
-        least-J feasible one per group."""
+        least-J feasible one per group. Where numba is installed and the keep-outs are
+        spheres and moving spheres only (no struts), :mod:`.pick_kernel` computes that
+        answer in one compiled loop instead (the candidates of a group in J order, each
+        arc by the same adaptive screen; check_chunk then only orders nothing: the
+        answer does not depend on it); the deadline is checked before it."""
         grid, tree = self.grid, self.tree
         n_groups, n_cols = cost.shape
         width = n_cols // parents.shape[1]             # flight columns per parent
         best = np.full(n_groups, -1)
         if n_groups == 0 or n_cols == 0:
             return best
+        compiled = None if isinstance(burns, np.ndarray) else self._kernel_args()
+        if compiled is not None:
+            if time.perf_counter() > self.deadline:
+                return best
+            return self._pick_compiled(*compiled, cost, parents, burns, end_pos,
+                                       final_burns)
         open_groups = np.isfinite(cost).any(axis=1)
         win_lo, win_hi = 0, self.check_chunk           # the window: ranks [lo, hi) by J
         while win_lo < n_cols:

@@ -1,0 +1,404 @@
+"""Compiled candidate pick (numba): :meth:`.pick.CandidatePicker.pick` as one loop.
+
+Frame and units: target LVLH (x radial outward, y along-track, z orbit normal); positions
+m, velocities and burns m/s, clearances m, costs J (eq. 15) in m/s, times as grid indices
+and steps of dt s of the request's :class:`~.grid.PlanGrid`. See docs/planning.md and,
+for why this one module is compiled, docs/benchmarks.md (paper settings: the compiled
+pick).
+
+Per group (one x_rand, or one milestone's goal connection) the candidates are visited in
+J order (ties by column: a stable sort) and the first whose burns pass eq. 14 and whose
+coasting arc passes eq. 13 is the answer -- the answer of the numpy picker, which checks
+the same candidates in batched windows and rank passes (its docstring: the least-J
+feasible candidate per group). The arc test is the adaptive screen of
+:mod:`.arc_screen` for one arc at a time (prescreen at 1/8 ... 1/2 of the arc, level-0
+samples every ``stride`` steps, Lipschitz-proven intervals refined, the full check at
+every grid step where a sample lies between the two thresholds): its answer is the full
+check's, as the numpy screen's is. The kernel handles keep-outs of static and moving
+spheres (no struts: their grouped distances stay numpy, :mod:`~.geometry.grid`);
+``CandidatePicker`` uses it only there. Arithmetic is plain IEEE double (nopython, no
+fastmath, no contraction to fused multiply-adds): each quantity follows the numpy
+formula it replaces; the only values that can differ are last-bit roundings of sums of
+products inside the clearance tests (numpy's BLAS and einsum orders), which decide a
+boolean only where a clearance equals a threshold to ~1e-15 m.
+
+This module imports numba; :mod:`.pick` imports it lazily (``load``) and keeps the
+numpy path when numba is missing or ``TRUSS_ASSEMBLY_NUMBA=0``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+__all__ = ["pick_groups", "arcs_clear", "screen", "plume_gap", "workspace"]
+
+# the arc screen's constants (arc_screen.py: _FULL_SPLIT, _PRESCREEN_FRACTIONS)
+_FULL_SPLIT = 16
+_PRESCREEN_NUM = (1, 2, 3, 4)
+_PRESCREEN_DEN = 8
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def _clearance(px, py, pz, j, centers, radii, n_steps):
+    """Signed clearance (m) of point (px, py, pz) at grid index j (clipped to
+    0..n_steps) to the nearest sphere of ``centers`` (J+1, B, 3) / ``radii`` (B,)
+    (KeepOutGrid.clearance for spheres and moving spheres, the latter grown by their
+    motion pad); inf without bodies."""
+    if j < 0:
+        j = 0
+    elif j > n_steps:
+        j = n_steps
+    out = np.inf
+    for b in range(radii.shape[0]):
+        dx = px - centers[j, b, 0]
+        dy = py - centers[j, b, 1]
+        dz = pz - centers[j, b, 2]
+        d = math.sqrt(dx * dx + dy * dy + dz * dz) - radii[b]
+        if d < out:
+            out = d
+    return out
+
+
+@_jit
+def _position(stm_pos, j, y):
+    """Position rows of G[j] y (m): the coasting position at grid j of epoch state y."""
+    g = stm_pos[j]
+    px = (g[0, 0] * y[0] + g[0, 1] * y[1] + g[0, 2] * y[2]
+          + g[0, 3] * y[3] + g[0, 4] * y[4] + g[0, 5] * y[5])
+    py = (g[1, 0] * y[0] + g[1, 1] * y[1] + g[1, 2] * y[2]
+          + g[1, 3] * y[3] + g[1, 4] * y[4] + g[1, 5] * y[5])
+    pz = (g[2, 0] * y[0] + g[2, 1] * y[1] + g[2, 2] * y[2]
+          + g[2, 3] * y[3] + g[2, 4] * y[4] + g[2, 5] * y[5])
+    return px, py, pz
+
+
+@_jit
+def _speed(stm, j, y):
+    """|v| (m/s) of G[j] y."""
+    g = stm[j]
+    s = 0.0
+    for i in range(3, 6):
+        v = (g[i, 0] * y[0] + g[i, 1] * y[1] + g[i, 2] * y[2]
+             + g[i, 3] * y[3] + g[i, 4] * y[4] + g[i, 5] * y[5])
+        s += v * v
+    return math.sqrt(s)
+
+
+@_jit
+def _fine(m0, y, steps, stm, stm_pos, centers, radii, n_steps, r_req, dt,
+          accel_per_m, accel_per_mps):
+    """The full check (ArcScreen._arcs_clear_fine) of one arc with epoch state y: every
+    grid sample clears every body by r_req + the arc's own pad (PlanGrid.pad_from of its
+    largest sampled |r| and |v|)."""
+    speed = 0.0
+    rmax = 0.0
+    least = np.inf
+    for s in range(steps + 1):
+        j = m0 + s
+        px, py, pz = _position(stm_pos, j, y)
+        r = math.sqrt(px * px + py * py + pz * pz)
+        if r > rmax:
+            rmax = r
+        v = _speed(stm, j, y)
+        if v > speed:
+            speed = v
+        c = _clearance(px, py, pz, j, centers, radii, n_steps)
+        if c < least:
+            least = c
+    a_max = accel_per_mps * speed + accel_per_m * rmax
+    pad = (speed + a_max * dt / 2.0) * dt / 2.0
+    return least - r_req - pad >= 0.0
+
+
+@_jit
+def workspace(n_steps, stride):
+    """Buffers of :func:`screen` for arcs of up to ``n_steps`` steps: level-0 offsets and
+    clearances, the interval stack (disjoint intervals of >= 2 steps: at most n_steps / 2
+    + 1 at once) and a split's five ends."""
+    n0 = n_steps // stride + 2
+    cap = n_steps // 2 + n0 + 8
+    return (np.empty(n0, np.int64), np.empty(n0), np.empty(cap, np.int64),
+            np.empty(cap, np.int64), np.empty(cap), np.empty(cap), np.empty(5, np.int64),
+            np.empty(5))
+
+
+@_jit
+def _epoch(stm_inv, m0, x_post, y):
+    """y = G^-1[m0] x_post (6,): the epoch state of an arc leaving grid index m0."""
+    gi = stm_inv[m0]
+    for i in range(6):
+        y[i] = (gi[i, 0] * x_post[0] + gi[i, 1] * x_post[1] + gi[i, 2] * x_post[2]
+                + gi[i, 3] * x_post[3] + gi[i, 4] * x_post[4] + gi[i, 5] * x_post[5])
+
+
+@_jit
+def _prescreened_out(m0, y, steps, stm_pos, centers, radii, n_steps, r_req):
+    """True when a position at 1/8, 1/4, 3/8 or 1/2 of the arc's way is inside r_req:
+    the arc fails the fine test (ArcScreen._prescreen)."""
+    for f in _PRESCREEN_NUM:
+        j = m0 + steps * f // _PRESCREEN_DEN
+        px, py, pz = _position(stm_pos, j, y)
+        if _clearance(px, py, pz, j, centers, radii, n_steps) < r_req:
+            return True
+    return False
+
+
+@_jit
+def screen(m0, y, steps, stm, stm_pos, centers, radii, n_steps, r_req, dt, stride,
+           accel_per_m, accel_per_mps, max_moving_speed, work):
+    """Eq. 13 for the arc of epoch state ``y`` (6,) leaving grid index ``m0`` for
+    ``steps`` grid steps, by level 0 and its refinement (ArcScreen._screen): True when
+    clear. ``work``: the buffers of :func:`workspace` (no allocation per arc)."""
+    off, clear, st_l, st_r, st_cl, st_cr, ends, ends_clear = work
+    # level 0: offsets 0, stride, 2 stride, ... and the arc's end
+    n0 = steps // stride + 1
+    if (n0 - 1) * stride < steps:
+        n0 += 1
+    speed = 0.0
+    rmax = 0.0
+    for k in range(n0):
+        o = min(k * stride, steps)
+        off[k] = o
+        j = m0 + o
+        px, py, pz = _position(stm_pos, j, y)
+        r = math.sqrt(px * px + py * py + pz * pz)
+        if r > rmax:
+            rmax = r
+        v = _speed(stm, j, y)
+        if v > speed:
+            speed = v
+        clear[k] = _clearance(px, py, pz, j, centers, radii, n_steps)
+    half = stride * dt / 2.0
+    a_max = (accel_per_mps * (speed + 1.0)
+             + accel_per_m * (rmax + speed * (2.0 * half)))
+    v_up = speed + a_max * half
+    upper = r_req + (v_up + a_max * (dt / 2.0)) * (dt / 2.0)   # >= fine threshold
+    lower = r_req + speed * (dt / 2.0)                         # <= fine threshold
+    rel_speed = v_up + max_moving_speed
+    ambiguous = False
+    for k in range(n0):
+        if clear[k] < lower:
+            return False
+        if clear[k] < upper:
+            ambiguous = True
+    # intervals still to prove: (left, right, D_left, D_right), as a stack
+    top = 0
+    for k in range(n0 - 1):
+        a, b = off[k], off[k + 1]
+        if b - a >= 2 and 0.5 * (clear[k] + clear[k + 1] - rel_speed * (b - a) * dt) < upper:
+            st_l[top], st_r[top], st_cl[top], st_cr[top] = a, b, clear[k], clear[k + 1]
+            top += 1
+    while top > 0:
+        top -= 1
+        a, b, ca, cb = st_l[top], st_r[top], st_cl[top], st_cr[top]
+        length = b - a
+        if length <= _FULL_SPLIT:
+            # every inner sample
+            for o in range(a + 1, b):
+                j = m0 + o
+                px, py, pz = _position(stm_pos, j, y)
+                c = _clearance(px, py, pz, j, centers, radii, n_steps)
+                if c < lower:
+                    return False
+                if c < upper:
+                    ambiguous = True
+            continue
+        # quarter points, then the four sub-intervals
+        ends[0], ends_clear[0] = a, ca
+        ends[4], ends_clear[4] = b, cb
+        for q in range(1, 4):
+            o = a + (length * q) // 4
+            j = m0 + o
+            px, py, pz = _position(stm_pos, j, y)
+            c = _clearance(px, py, pz, j, centers, radii, n_steps)
+            if c < lower:
+                return False
+            if c < upper:
+                ambiguous = True
+            ends[q], ends_clear[q] = o, c
+        for q in range(4):
+            lo, hi = ends[q], ends[q + 1]
+            if hi - lo >= 2 and 0.5 * (ends_clear[q] + ends_clear[q + 1]
+                                       - rel_speed * (hi - lo) * dt) < upper:
+                st_l[top], st_r[top] = lo, hi
+                st_cl[top], st_cr[top] = ends_clear[q], ends_clear[q + 1]
+                top += 1
+    if not ambiguous:
+        return True
+    return _fine(m0, y, steps, stm, stm_pos, centers, radii, n_steps, r_req, dt,
+                 accel_per_m, accel_per_mps)
+
+
+@_jit
+def arcs_clear(m0, x_post, steps, stm, stm_inv, stm_pos, centers, radii, n_steps, r_req,
+               dt, stride, accel_per_m, accel_per_mps, max_moving_speed):
+    """Eq. 13 for arcs leaving grid indices ``m0`` (A,) with post-burn states ``x_post``
+    (A, 6) for ``steps`` (A,) grid steps: ArcScreen.arcs_clear_screened's answer (the
+    full check's), ok (A,)."""
+    n_arcs = len(steps)
+    ok = np.ones(n_arcs, np.bool_)
+    if radii.shape[0] == 0:
+        return ok
+    work = workspace(n_steps, stride)
+    y = np.empty(6)
+    for a in range(n_arcs):
+        _epoch(stm_inv, m0[a], x_post[a], y)
+        if _prescreened_out(m0[a], y, steps[a], stm_pos, centers, radii, n_steps, r_req):
+            ok[a] = False
+        else:
+            ok[a] = screen(m0[a], y, steps[a], stm, stm_pos, centers, radii, n_steps,
+                           r_req, dt, stride, accel_per_m, accel_per_mps,
+                           max_moving_speed, work)
+    return ok
+
+
+@_jit
+def plume_gap(ax, ay, az, dx, dy, dz, j, targets, target_radii, n_steps, cos_a, sin_a,
+              length):
+    """KeepOutGrid.plume_clearance of one burn (dx, dy, dz) m/s fired at (ax, ay, az) m
+    at grid index j (clipped to 0..n_steps) against sphere bodies ``targets`` (J+1, T,
+    3) / ``target_radii`` (T,) (bare radii): the least distance (m) of its exhaust
+    sector (half-angle cos/sin ``cos_a``, ``sin_a``, slant ``length`` m) to a body
+    surface; inf for a zero burn, no plume or no body."""
+    if length <= 0.0:
+        return np.inf
+    n2 = dx * dx + dy * dy + dz * dz
+    if not n2 > 1e-24:
+        return np.inf
+    if j < 0:
+        j = 0
+    elif j > n_steps:
+        j = n_steps
+    norm = -math.sqrt(n2)
+    ux, uy, uz = dx / norm, dy / norm, dz / norm          # unit exhaust axis (-dv)
+    best = np.inf
+    for b in range(target_radii.shape[0]):
+        qx = targets[j, b, 0] - ax
+        qy = targets[j, b, 1] - ay
+        qz = targets[j, b, 2] - az
+        d2 = qx * qx + qy * qy + qz * qz
+        along = qx * ux + qy * uy + qz * uz
+        # plume.sector_distance
+        d = math.sqrt(d2)
+        perp = math.sqrt(max(d2 - along * along, 0.0))
+        s = along * cos_a + perp * sin_a
+        off = perp * cos_a - along * sin_a
+        if off <= 0.0:
+            dist = max(d - length, 0.0)
+        elif s <= 0.0:
+            dist = d
+        elif s <= length:
+            dist = off
+        else:
+            dist = math.sqrt(max(d2 + length * length - 2.0 * length * s, 0.0))
+        g = dist - target_radii[b]
+        if g < best:
+            best = g
+    return best
+
+
+@_jit
+def pick_groups(cost, parents, mode, k, buf, off, span, k_goal, goal_rows, depart_offset,
+                goal_nodes, final_burns, end_pos, grid_index, tree_pos, tree_vel,
+                pool_steps, plume_free, goal_plume_free, targets, target_radii, cos_a,
+                sin_a, plume_length, plume_margin, stm, stm_inv, stm_pos, centers, radii,
+                n_steps, r_req, dt, stride, accel_per_m, accel_per_mps, max_moving_speed):
+    """Per group (row of ``cost`` (G, C), J with inf = excluded) the column of its
+    least-J candidate (ties: the lowest column) that passes eqs. 14 and 13, or -1 --
+    CandidatePicker.pick's answer. ``parents`` (G, k'); column c = neighbour c // Q,
+    flight column c % Q (Q = C // k'). Departure burns by ``mode``: 0 PackedBurns
+    (``buf``, ``off``, ``span``, ``k``), 1 GoalBurns (K r_goal of row ``goal_rows[g]`` +
+    the depart offset of node ``goal_nodes[g]``); for goal connections (mode 1) the final
+    burns ``final_burns`` (G, 3, Q) are plume-tested at ``end_pos`` (G, 3) where
+    ``goal_plume_free`` (per grid index) is False. The candidate test is written out
+    here, not called: a call with this many array arguments cost more than the
+    prescreen that rejects most arcs."""
+    n_groups, n_cols = cost.shape
+    width = n_cols // parents.shape[1]
+    best = np.full(n_groups, -1, np.int64)
+    burn = np.empty(3)
+    x_post = np.empty(6)
+    y = np.empty(6)
+    work = workspace(n_steps, stride)
+    no_bodies = radii.shape[0] == 0
+    for g in range(n_groups):
+        row = cost[g]
+        # the least-J candidate first (most groups' answer), by a min reduction
+        first = -1
+        least = np.inf
+        n_live = 0
+        for c in range(n_cols):
+            v = row[c]
+            if v < np.inf:
+                n_live += 1
+                if v < least:
+                    least = v
+                    first = c
+        if first < 0:
+            continue
+        cols = np.empty(0, np.int64)
+        order = np.empty(0, np.int64)
+        for rank in range(n_live):
+            if rank == 0:
+                c = first
+            else:
+                if rank == 1:
+                    # the rest in J order (stable: equal J by column)
+                    cols = np.empty(n_live - 1, np.int64)
+                    vals = np.empty(n_live - 1)
+                    at = 0
+                    for c2 in range(n_cols):
+                        if row[c2] < np.inf and c2 != first:
+                            cols[at] = c2
+                            vals[at] = row[c2]
+                            at += 1
+                    order = np.argsort(vals, kind="mergesort")
+                c = cols[order[rank - 1]]
+            n = c // width
+            q = c - n * width
+            parent = parents[g, n]
+            m0 = grid_index[parent]
+            steps = pool_steps[parent, q]
+            if mode == 0:                                       # PackedBurns.at
+                pair = g * k + n
+                at0 = off[pair] + q
+                for i in range(3):
+                    burn[i] = buf[at0 + span[pair] * i]
+            else:                                               # GoalBurns.at
+                for i in range(3):
+                    burn[i] = (k_goal[goal_rows[g], i, q]
+                               + depart_offset[goal_nodes[g], i, q])
+            # eq. 14: the departure plume, and a goal connection's final burn's
+            if not plume_free[parent]:
+                if plume_gap(tree_pos[parent, 0], tree_pos[parent, 1], tree_pos[parent, 2],
+                             burn[0], burn[1], burn[2], m0, targets, target_radii,
+                             n_steps, cos_a, sin_a, plume_length) < plume_margin:
+                    continue
+            if mode == 1:
+                arrive = m0 + steps
+                if not goal_plume_free[arrive]:
+                    if plume_gap(end_pos[g, 0], end_pos[g, 1], end_pos[g, 2],
+                                 final_burns[g, 0, q], final_burns[g, 1, q],
+                                 final_burns[g, 2, q], arrive, targets, target_radii,
+                                 n_steps, cos_a, sin_a, plume_length) < plume_margin:
+                        continue
+            # eq. 13: the coasting arc
+            if not no_bodies:
+                for i in range(3):
+                    x_post[i] = tree_pos[parent, i]
+                    x_post[3 + i] = tree_vel[parent, i] + burn[i]
+                _epoch(stm_inv, m0, x_post, y)
+                if _prescreened_out(m0, y, steps, stm_pos, centers, radii, n_steps, r_req):
+                    continue
+                if not screen(m0, y, steps, stm, stm_pos, centers, radii, n_steps, r_req,
+                              dt, stride, accel_per_m, accel_per_mps, max_moving_speed,
+                              work):
+                    continue
+            best[g] = c
+            break
+    return best
