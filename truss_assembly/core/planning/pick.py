@@ -79,9 +79,11 @@ class CandidatePicker:
     """Checks candidate arcs of one request lazily in J order (eqs. 13-14) on ``grid``
     (a PlanGrid) from the milestones of ``tree`` with the flight steps of ``pools``;
     stops at ``deadline`` (perf_counter s). ``goal_plume_free`` (per grid index: no body
-    within plume reach of the goal) is set by the first goal test."""
+    within plume reach of the goal) is set by the first goal test. ``compiled``: pick by
+    :mod:`.pick_kernel` where it applies (:meth:`pick`)."""
 
-    def __init__(self, grid, tree, pools, check_chunk: int, deadline: float):
+    def __init__(self, grid, tree, pools, check_chunk: int, deadline: float,
+                 compiled: bool = False):
         self.grid = grid
         self.tree = tree
         self.pools = pools
@@ -92,12 +94,13 @@ class CandidatePicker:
         # the compiled pick's keep-out tables (pick_kernel: spheres and moving spheres
         # only; with struts, or without numba, the numpy path below), made at first use
         self._kernel_tables = None
+        self.compiled = compiled
 
     def _kernel_args(self):
         """(kernel module, its grid and keep-out arguments) when the compiled pick
         applies to this request, else None."""
         grid = self.grid
-        if len(grid.keepouts.capsule_radii):
+        if not self.compiled or len(grid.keepouts.capsule_radii):
             return None
         kernel = load_kernel()
         if kernel is None:

@@ -112,8 +112,13 @@ class TreeSearch:
         self.rows = rows
         self.pools = MilestonePools(grid, options, self.tree, rng, rows, max_steps,
                                     self.shared_rows, capacity)
+        # the compiled pick (pick_kernel) for the searches that try many neighbours (the
+        # paper's N_n = V): the cell's n_n = 12 requests keep the numpy pick, so that a
+        # planner node never imports numba nor meets its first-call compile (~7 s CPU
+        # without the on-disk cache) inside a 2 s budget
         self.picker = CandidatePicker(grid, self.tree, self.pools, options.check_chunk,
-                                      deadline)
+                                      deadline,
+                                      compiled=options.n_neighbors >= LAZY_NEIGHBOURS)
         # lazy First_Milestone candidates: per-parent lower bounds of J, kept for the
         # milestones below n_bounded. (Their K x_rand products are elementwise: a pair
         # gets the same bits in any batch, so the lazy and the dense evaluation give the
