@@ -37,7 +37,7 @@ $(STAMPS)/venv: requirements.txt
 	test -x $(PY) || $(PYTHON_BASE) -m venv $(VENV)
 	@# -qq: errors only (this machine's pip config warns about every missing local index page)
 	$(PY) -m pip install -qq --disable-pip-version-check -r requirements.txt
-	$(PY) -c "import rclpy, numpy, scipy, yaml, rosbags, zenoh"
+	$(PY) -c "import rclpy, numpy, scipy, numba, yaml, rosbags, zenoh"
 	@# the venv is an ament prefix: let ament_index_python find it with nothing sourced
 	$(PY) -c "import sysconfig, pathlib; pathlib.Path(sysconfig.get_paths()['purelib'], 'truss_assembly_ament_prefix.pth').write_text('import os, sys; os.environ.setdefault(\"AMENT_PREFIX_PATH\", sys.prefix)\n')"
 	@mkdir -p $(STAMPS) && touch $@

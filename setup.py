@@ -112,7 +112,7 @@ setup(
         (f"share/{PACKAGE}/config/campaigns", glob("config/campaigns/*.yaml")),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
     ],
-    install_requires=["setuptools", "numpy", "scipy", "PyYAML"],
+    install_requires=["setuptools", "numpy", "scipy", "PyYAML", "numba"],
     zip_safe=True,
     maintainer="truss_assembly developers",
     maintainer_email="truss-assembly@example.org",
