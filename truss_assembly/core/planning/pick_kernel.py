@@ -402,3 +402,64 @@ def pick_groups(cost, parents, mode, k, buf, off, span, k_goal, goal_rows, depar
             best[g] = c
             break
     return best
+
+
+@_jit
+def first_candidates(x_rand, neighbours, valid, first_count, pool_rows, phi12_inv,
+                     depart_offset, base_cost, limit):
+    """TreeSearch._first_candidates (its elementwise form, the one of searches with n_n
+    >= 32) in one loop: per (x_rand, neighbour) pair where ``valid`` (X, k) and per flight
+    column q below the neighbour's ``first_count``, dV^- = K x_rand + depart_offset (eq.
+    9; K = ``phi12_inv`` of the neighbour's explicit-equation row, its sum over j in
+    order: the bits of numpy's einsum), J = base_cost + |dV^-|_1 where |dV^-|^2 <=
+    ``limit`` (eq. 12), else inf. Returns (J (X k, Q'), burns buf, off, span) -- Q' the
+    largest first_count of a valid pair (1 if none) and each pair's burns a (3, span)
+    block at buf[off:] (PackedBurns) -- with the same J bits as the numpy form."""
+    n_samples, k = neighbours.shape
+    n_pairs = n_samples * k
+    width = 1
+    total = 0
+    for s in range(n_samples):
+        for n in range(k):
+            if valid[s, n]:
+                count = first_count[neighbours[s, n]]
+                if count > width:
+                    width = count
+                total += 3 * count
+    cost = np.full((n_pairs, width), np.inf)
+    buf = np.empty(total)
+    off = np.zeros(n_pairs, np.int64)
+    span = np.zeros(n_pairs, np.int64)
+    at = 0
+    for s in range(n_samples):
+        x0, x1, x2 = x_rand[s, 0], x_rand[s, 1], x_rand[s, 2]
+        for n in range(k):
+            if not valid[s, n]:
+                continue
+            node = neighbours[s, n]
+            count = first_count[node]
+            if count <= 0:
+                continue
+            pair = s * k + n
+            off[pair] = at
+            span[pair] = count
+            row = pool_rows[node]
+            for q in range(count):
+                d0 = (phi12_inv[row, 0, 0, q] * x0 + phi12_inv[row, 0, 1, q] * x1
+                      + phi12_inv[row, 0, 2, q] * x2) + depart_offset[node, 0, q]
+                d1 = (phi12_inv[row, 1, 0, q] * x0 + phi12_inv[row, 1, 1, q] * x1
+                      + phi12_inv[row, 1, 2, q] * x2) + depart_offset[node, 1, q]
+                d2 = (phi12_inv[row, 2, 0, q] * x0 + phi12_inv[row, 2, 1, q] * x1
+                      + phi12_inv[row, 2, 2, q] * x2) + depart_offset[node, 2, q]
+                buf[at + q] = d0
+                buf[at + count + q] = d1
+                buf[at + 2 * count + q] = d2
+                a0, a1, a2 = abs(d0), abs(d1), abs(d2)
+                n2 = a0 * a0 + a1 * a1
+                n2 += a2 * a2
+                if n2 <= limit:
+                    l1 = a0 + a1
+                    l1 += a2
+                    cost[pair, q] = base_cost[node, q] + l1
+            at += 3 * count
+    return cost, buf, off, span

@@ -20,7 +20,7 @@ from truss_assembly.core.planning.chunks import chunks_by_count, run_starts
 from truss_assembly.core.planning.grid import PlanGrid
 from truss_assembly.core.planning.options import PlannerOptions
 from truss_assembly.core.planning.parent_bound import ParentBounds
-from truss_assembly.core.planning.pick import CandidatePicker, GoalBurns, PackedBurns
+from truss_assembly.core.planning.pick import CandidatePicker, GoalBurns, PackedBurns, load_kernel
 from truss_assembly.core.planning.pools import MilestonePools
 from truss_assembly.core.planning.rows import ExplicitEquationRows
 from truss_assembly.core.planning.tree import FIRST, ROOT, SECOND, MilestoneTree
@@ -404,6 +404,16 @@ class TreeSearch:
         pools = self.pools
         n_samples, k = neighbours.shape
         limit = self.options.delta_v_max_mps ** 2                       # eq. 12, squared
+        kernel = load_kernel() if self.lazy and self.picker.compiled else None
+        if kernel is not None:
+            # the same J bits and burns in one compiled loop (pick_kernel)
+            cost, buf, off, span = kernel.first_candidates(
+                np.ascontiguousarray(x_rand, float), np.ascontiguousarray(neighbours, np.int64),
+                np.ones((n_samples, k), bool) if valid is None
+                else np.ascontiguousarray(valid, bool),
+                pools.first_count, pools.row, self.rows.phi12_inv, pools.depart_offset,
+                pools.base_cost, float(limit))
+            return cost.reshape(n_samples, k, -1), PackedBurns(buf, off, span, k)
         pairs = neighbours.reshape(-1)
         if valid is None:
             chunks = list(chunks_by_count(pools.first_count[pairs]))
