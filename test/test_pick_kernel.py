@@ -1,7 +1,8 @@
 """The compiled candidate pick (core/planning/pick_kernel.py, numba) against the numpy
 path it replaces where it applies: the arc screen against the full check at every grid
-step, the plume gap against KeepOutGrid.plume_clearance, every pick of paper-settings
-searches against the numpy pick on the same inputs, and whole plans bit for bit with and
+step, the plume gap against KeepOutGrid.plume_clearance, every pick and First_Milestone
+candidate table of paper-settings searches against the numpy ones on the same inputs,
+and whole plans bit for bit with and
 without it (TRUSS_ASSEMBLY_NUMBA=0). Skipped without numba.
 
 Frame and units: LVLH, m, m/s, s (docs/planning.md)."""
@@ -16,6 +17,7 @@ from hypothesis import strategies as st
 from truss_assembly.core.geometry import KeepOuts, SphereKeepOut
 from truss_assembly.core.planning import PlanGrid, Planner, PlannerOptions, paper_search
 from truss_assembly.core.planning import pick as plan_pick
+from truss_assembly.core.planning import search as plan_search
 
 kernel = pytest.importorskip("truss_assembly.core.planning.pick_kernel")
 
@@ -112,7 +114,8 @@ CROWDED = dict(plume=20.0, spheres=[((-4.0, -27.0, 0.0), 2.0), ((4.0, 27.0, 0.0)
 @pytest.mark.parametrize("dt, crowded", [(2.0, False), (0.5, False), (1.0, True)])
 def test_compiled_picks_equal_the_numpy_picks(monkeypatch, dt, crowded):
     """Every pick of a paper-settings search (first milestones, dense and lazy, and goal
-    connections) returns, compiled, the numpy picker's answer on the same inputs; the
+    connections) returns, compiled, the numpy picker's answer on the same inputs, and
+    every First_Milestone candidate table the numpy one's J and burns bit for bit; the
     plans with and without the kernel are the same bit for bit (shared rows at dt 2 s,
     RandomTime draws at 0.5 s; two more spheres, a moving robot and a 20 m plume at 1
     s)."""
@@ -133,10 +136,27 @@ def test_compiled_picks_equal_the_numpy_picks(monkeypatch, dt, crowded):
         kinds["first" if final_burns is None else "goal"] += int((compiled >= 0).sum())
         return compiled
 
+    real_candidates = plan_search.TreeSearch._first_candidates
+    cells = []
+
+    def candidates_both(self, x_rand, neighbours, valid=None):
+        cost, burns = real_candidates(self, x_rand, neighbours, valid)
+        with monkeypatch.context() as m:
+            m.setenv(plan_pick.NUMBA_ENV, "0")
+            want_cost, want_burns = real_candidates(self, x_rand, neighbours, valid)
+        assert np.array_equal(cost, want_cost)          # J bit for bit (inf: excluded)
+        s, n, q = np.isfinite(cost).nonzero()
+        assert np.array_equal(burns.at(s, n, q), want_burns.at(s, n, q))
+        cells.append(len(s))
+        return cost, burns
+
     monkeypatch.setattr(plan_pick.CandidatePicker, "pick", both)
+    monkeypatch.setattr(plan_search.TreeSearch, "_first_candidates", candidates_both)
     res = Planner(o).plan(*ARGS, keepouts=ko, rng=np.random.default_rng(3))
     monkeypatch.setattr(plan_pick.CandidatePicker, "pick", real)
+    monkeypatch.setattr(plan_search.TreeSearch, "_first_candidates", real_candidates)
     assert len(calls) >= 10 and kinds["first"] >= 30 and kinds["goal"] >= 3, (calls, kinds)
+    assert len(cells) >= 10 and sum(cells) > 1000, cells
     monkeypatch.setenv(plan_pick.NUMBA_ENV, "0")
     reference = Planner(o).plan(*ARGS, keepouts=ko, rng=np.random.default_rng(3))
     assert res.success and res.feasible_count == reference.feasible_count
