@@ -18,6 +18,7 @@ from truss_assembly.core.geometry import KeepOuts, SphereKeepOut
 from truss_assembly.core.planning import PlanGrid, Planner, PlannerOptions, paper_search
 from truss_assembly.core.planning import pick as plan_pick
 from truss_assembly.core.planning import search as plan_search
+from truss_assembly.core.planning.parent_bound import ParentBounds
 
 kernel = pytest.importorskip("truss_assembly.core.planning.pick_kernel")
 
@@ -115,10 +116,10 @@ CROWDED = dict(plume=20.0, spheres=[((-4.0, -27.0, 0.0), 2.0), ((4.0, 27.0, 0.0)
 def test_compiled_picks_equal_the_numpy_picks(monkeypatch, dt, crowded):
     """Every pick of a paper-settings search (first milestones, dense and lazy, and goal
     connections) returns, compiled, the numpy picker's answer on the same inputs, and
-    every First_Milestone candidate table the numpy one's J and burns bit for bit; the
-    plans with and without the kernel are the same bit for bit (shared rows at dt 2 s,
-    RandomTime draws at 0.5 s; two more spheres, a moving robot and a 20 m plume at 1
-    s)."""
+    every First_Milestone candidate table the numpy one's J and burns bit for bit, and
+    every parent bound (coarse and block-wise) the numpy one bit for bit; the plans with
+    and without the kernel are the same bit for bit (shared rows at dt 2 s, RandomTime
+    draws at 0.5 s; two more spheres, a moving robot and a 20 m plume at 1 s)."""
     o, ko = _paper_request(dt, **(CROWDED if crowded else {}))
     real = plan_pick.CandidatePicker.pick
     kinds = {"first": 0, "goal": 0}
@@ -137,6 +138,7 @@ def test_compiled_picks_equal_the_numpy_picks(monkeypatch, dt, crowded):
         return compiled
 
     real_candidates = plan_search.TreeSearch._first_candidates
+    real_bounds = {name: getattr(ParentBounds, name) for name in ("lower_bound", "refine")}
     cells = []
 
     def candidates_both(self, x_rand, neighbours, valid=None):
@@ -150,13 +152,36 @@ def test_compiled_picks_equal_the_numpy_picks(monkeypatch, dt, crowded):
         cells.append(len(s))
         return cost, burns
 
+    bounded = []
+
+    def bounds_both(name):
+        real_bound = getattr(ParentBounds, name)
+
+        def run(self, *args):
+            got = real_bound(self, *args)
+            kernel_of = self.kernel
+            self.kernel = None
+            try:
+                want = real_bound(self, *args)
+            finally:
+                self.kernel = kernel_of
+            assert kernel_of is not None and np.array_equal(got, want), name
+            bounded.append(got.size)
+            return got
+        return run
+
+    for name in ("lower_bound", "refine"):
+        monkeypatch.setattr(ParentBounds, name, bounds_both(name))
     monkeypatch.setattr(plan_pick.CandidatePicker, "pick", both)
     monkeypatch.setattr(plan_search.TreeSearch, "_first_candidates", candidates_both)
     res = Planner(o).plan(*ARGS, keepouts=ko, rng=np.random.default_rng(3))
     monkeypatch.setattr(plan_pick.CandidatePicker, "pick", real)
     monkeypatch.setattr(plan_search.TreeSearch, "_first_candidates", real_candidates)
+    for name, method in real_bounds.items():
+        monkeypatch.setattr(ParentBounds, name, method)
     assert len(calls) >= 10 and kinds["first"] >= 30 and kinds["goal"] >= 3, (calls, kinds)
     assert len(cells) >= 10 and sum(cells) > 1000, cells
+    assert len(bounded) >= 6 and sum(bounded) > 1000, bounded
     monkeypatch.setenv(plan_pick.NUMBA_ENV, "0")
     reference = Planner(o).plan(*ARGS, keepouts=ko, rng=np.random.default_rng(3))
     assert res.success and res.feasible_count == reference.feasible_count

@@ -55,6 +55,9 @@ class ParentBounds:
         # per block (last axis) and, with one box over all columns, coarse (last axis 1)
         self.fine = _Boxes(capacity, n_blocks)
         self.coarse = _Boxes(capacity, 1)
+        # the compiled bounds (pick_kernel: the same operations, point by point), set by
+        # the search when it uses the compiled pick; None: numpy
+        self.kernel = None
 
     def _grow(self, top: int) -> None:
         self.fine.grow(top)
@@ -119,6 +122,10 @@ class ParentBounds:
         first ``n_nodes`` milestones to each x_rand (X,3) m -- inf where no candidate can
         be finite (no flight time, or none passing eq. 12 with ``delta_v_max`` m/s)."""
         c = self.coarse
+        if self.kernel is not None:
+            return self.kernel.coarse_bounds(np.ascontiguousarray(x_rand, float), n_nodes,
+                                             c.centre, c.half, c.inv_norm_1, c.inv_norm_2,
+                                             c.base, float(delta_v_max), _SLACK)
         return c.bound(x_rand.T[:, :, None], c.centre[:, None, :n_nodes, 0],
                        c.half[:, None, :n_nodes, 0], c.inv_norm_1[None, :n_nodes, 0],
                        c.inv_norm_2[None, :n_nodes, 0], c.base[None, :n_nodes, 0],
@@ -128,6 +135,11 @@ class ParentBounds:
         """(P,): the block-wise lower bound (>= the coarse one) of the First_Milestone J
         from milestones ``nodes`` (P,) to x_rand ``points`` (P,3) m."""
         f = self.fine
+        if self.kernel is not None:
+            return self.kernel.block_bounds(np.ascontiguousarray(points, float),
+                                            np.ascontiguousarray(nodes, np.int64), f.centre,
+                                            f.half, f.inv_norm_1, f.inv_norm_2, f.base,
+                                            float(delta_v_max), _SLACK)
         return f.bound(points.T[:, :, None], f.centre[:, nodes], f.half[:, nodes],
                        f.inv_norm_1[nodes], f.inv_norm_2[nodes], f.base[nodes],
                        delta_v_max).min(axis=1)

@@ -463,3 +463,55 @@ def first_candidates(x_rand, neighbours, valid, first_count, pool_rows, phi12_in
                     cost[pair, q] = base_cost[node, q] + l1
             at += 3 * count
     return cost, buf, off, span
+
+
+@_jit
+def _box_bound(px, py, pz, centre, half, inv_norm_1, inv_norm_2, base, node, block,
+               delta_v_max, slack):
+    """parent_bound._Boxes.bound of one point against box ``block`` of milestone
+    ``node`` (the same operations in the same order)."""
+    g0 = max(abs(px - centre[0, node, block]) - half[0, node, block], 0.0)
+    g1 = max(abs(py - centre[1, node, block]) - half[1, node, block], 0.0)
+    g2 = max(abs(pz - centre[2, node, block]) - half[2, node, block], 0.0)
+    gap_1 = g0 + g1
+    gap_1 += g2
+    gap_2 = g0 * g0 + g1 * g1
+    gap_2 += g2 * g2
+    bound = gap_1 * inv_norm_1[node, block] + base[node, block]
+    if math.sqrt(gap_2) * inv_norm_2[node, block] > delta_v_max + slack:
+        bound = np.inf
+    return bound * (1.0 - slack) - slack
+
+
+@_jit
+def coarse_bounds(x_rand, n_nodes, centre, half, inv_norm_1, inv_norm_2, base,
+                  delta_v_max, slack):
+    """ParentBounds.lower_bound: (X, n_nodes) coarse bounds of x_rand (X, 3) against
+    the one-box rows of the first ``n_nodes`` milestones."""
+    out = np.empty((x_rand.shape[0], n_nodes))
+    for s in range(x_rand.shape[0]):
+        px, py, pz = x_rand[s, 0], x_rand[s, 1], x_rand[s, 2]
+        for node in range(n_nodes):
+            out[s, node] = _box_bound(px, py, pz, centre, half, inv_norm_1, inv_norm_2,
+                                      base, node, 0, delta_v_max, slack)
+    return out
+
+
+@_jit
+def block_bounds(points, nodes, centre, half, inv_norm_1, inv_norm_2, base, delta_v_max,
+                 slack):
+    """ParentBounds.refine: (P,) the least block-wise bound of points (P, 3) against
+    milestones ``nodes`` (P,)."""
+    n_blocks = base.shape[1]
+    out = np.empty(points.shape[0])
+    for p in range(points.shape[0]):
+        px, py, pz = points[p, 0], points[p, 1], points[p, 2]
+        node = nodes[p]
+        least = np.inf
+        for b in range(n_blocks):
+            v = _box_bound(px, py, pz, centre, half, inv_norm_1, inv_norm_2, base, node, b,
+                           delta_v_max, slack)
+            if v < least:
+                least = v
+        out[p] = least
+    return out
