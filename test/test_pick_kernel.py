@@ -117,9 +117,10 @@ def test_compiled_picks_equal_the_numpy_picks(monkeypatch, dt, crowded):
     """Every pick of a paper-settings search (first milestones, dense and lazy, and goal
     connections) returns, compiled, the numpy picker's answer on the same inputs, and
     every First_Milestone candidate table the numpy one's J and burns bit for bit, and
-    every parent bound (coarse and block-wise) the numpy one bit for bit; the plans with
-    and without the kernel are the same bit for bit (shared rows at dt 2 s, RandomTime
-    draws at 0.5 s; two more spheres, a moving robot and a 20 m plume at 1 s)."""
+    every parent bound and box (coarse and block-wise) the numpy one bit for bit; the
+    plans with and without the kernel are the same bit for bit (shared rows at dt 2 s,
+    RandomTime draws at 0.5 s; two more spheres, a moving robot and a 20 m plume at 1
+    s)."""
     o, ko = _paper_request(dt, **(CROWDED if crowded else {}))
     real = plan_pick.CandidatePicker.pick
     kinds = {"first": 0, "goal": 0}
@@ -172,6 +173,28 @@ def test_compiled_picks_equal_the_numpy_picks(monkeypatch, dt, crowded):
 
     for name in ("lower_bound", "refine"):
         monkeypatch.setattr(ParentBounds, name, bounds_both(name))
+    real_update = ParentBounds.update
+    boxes = ("centre", "half", "inv_norm_1", "inv_norm_2", "base")
+    updated = []
+
+    def update_both(self, nodes, *args):
+        before = [{k: getattr(b, k).copy() for k in boxes} for b in (self.fine, self.coarse)]
+        real_update(self, nodes, *args)
+        got = [{k: getattr(b, k).copy() for k in boxes} for b in (self.fine, self.coarse)]
+        kernel_of, self.kernel = self.kernel, None
+        for b, saved in zip((self.fine, self.coarse), before):
+            for k in boxes:
+                setattr(b, k, saved[k].copy())
+        try:
+            real_update(self, nodes, *args)
+        finally:
+            self.kernel = kernel_of
+        for b, mine in zip((self.fine, self.coarse), got):
+            for k in boxes:
+                assert np.array_equal(getattr(b, k), mine[k]), k     # bit for bit
+        updated.append(len(nodes))
+
+    monkeypatch.setattr(ParentBounds, "update", update_both)
     monkeypatch.setattr(plan_pick.CandidatePicker, "pick", both)
     monkeypatch.setattr(plan_search.TreeSearch, "_first_candidates", candidates_both)
     res = Planner(o).plan(*ARGS, keepouts=ko, rng=np.random.default_rng(3))
@@ -179,6 +202,8 @@ def test_compiled_picks_equal_the_numpy_picks(monkeypatch, dt, crowded):
     monkeypatch.setattr(plan_search.TreeSearch, "_first_candidates", real_candidates)
     for name, method in real_bounds.items():
         monkeypatch.setattr(ParentBounds, name, method)
+    monkeypatch.setattr(ParentBounds, "update", real_update)
+    assert sum(updated) >= 40, updated
     assert len(calls) >= 10 and kinds["first"] >= 30 and kinds["goal"] >= 3, (calls, kinds)
     assert len(cells) >= 10 and sum(cells) > 1000, cells
     assert len(bounded) >= 6 and sum(bounded) > 1000, bounded

@@ -112,6 +112,15 @@ class ParentBounds:
             norm[:, :use] = table[row, :use]
             norms.append(norm.reshape(n, blocks, BLOCK))
         base = base[:, :cols].reshape(n, blocks, BLOCK)
+        if self.kernel is not None:
+            live = np.ascontiguousarray(live[:, 0])
+            for boxes, shape in ((self.fine, (blocks, BLOCK)), (self.coarse, (1, cols))):
+                self.kernel.set_boxes(
+                    nodes.astype(np.int64), live.reshape(n, *shape),
+                    drift.reshape(n, 3, *shape), norms[0].reshape(n, *shape),
+                    norms[1].reshape(n, *shape), base.reshape(n, *shape), boxes.centre,
+                    boxes.half, boxes.inv_norm_1, boxes.inv_norm_2, boxes.base, _SLACK)
+            return
         self.fine.set(nodes, blocks, live, drift, norms, base)
         self.coarse.set(nodes, 1, live.reshape(n, 1, 1, cols), drift.reshape(n, 3, 1, cols),
                         [norm.reshape(n, 1, cols) for norm in norms],

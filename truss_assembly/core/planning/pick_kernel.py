@@ -515,3 +515,58 @@ def block_bounds(points, nodes, centre, half, inv_norm_1, inv_norm_2, base, delt
                 least = v
         out[p] = least
     return out
+
+
+@_jit
+def set_boxes(nodes, live, drift, norm_1, norm_2, base, centre, half, inv_norm_1,
+              inv_norm_2, base_out, slack):
+    """parent_bound._Boxes.set (the same operations, block by block): from the columns
+    of ``nodes`` (n,) cut in b blocks of L -- ``live`` (n, b, L) columns with a finite
+    J, coasting positions ``drift`` (n, 3, b, L) m, the norms of Phi12 ``norm_1``,
+    ``norm_2`` (n, b, L) s and J without the burn ``base`` (n, b, L) m/s -- the boxes
+    ``centre``, ``half`` (3, N, B), ``inv_norm_1``, ``inv_norm_2`` (N, B) and
+    ``base_out`` (N, B) of those nodes' first b blocks."""
+    n, n_blocks, length = live.shape
+    for r in range(n):
+        node = nodes[r]
+        for b in range(n_blocks):
+            any_live = False
+            worst_1 = 0.0
+            worst_2 = 0.0
+            least = np.inf
+            for q in range(length):
+                if base[r, b, q] < least:
+                    least = base[r, b, q]
+                if live[r, b, q]:
+                    any_live = True
+                    if norm_1[r, b, q] > worst_1:
+                        worst_1 = norm_1[r, b, q]
+                    if norm_2[r, b, q] > worst_2:
+                        worst_2 = norm_2[r, b, q]
+            for c in range(3):
+                hi = -np.inf
+                lo = np.inf
+                if any_live:
+                    for q in range(length):
+                        if live[r, b, q]:
+                            d = drift[r, c, b, q]
+                            if d > hi:
+                                hi = d
+                            if d < lo:
+                                lo = d
+                else:
+                    hi = 0.0
+                    lo = 0.0
+                mid = 0.5 * (hi + lo)
+                centre[c, node, b] = mid
+                half[c, node, b] = max(hi - mid, mid - lo) * (1.0 + slack) + slack
+            if any_live:
+                # (1 / 0 = inf, as numpy's division; numba's would raise)
+                w1 = worst_1 * (1.0 + slack)
+                w2 = worst_2 * (1.0 + slack)
+                inv_norm_1[node, b] = 1.0 / w1 if w1 != 0.0 else np.inf
+                inv_norm_2[node, b] = 1.0 / w2 if w2 != 0.0 else np.inf
+            else:
+                inv_norm_1[node, b] = 0.0
+                inv_norm_2[node, b] = 0.0
+            base_out[node, b] = least
