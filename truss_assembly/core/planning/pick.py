@@ -180,10 +180,11 @@ class CandidatePicker:
         the arcs that pass get their plumes tested: there nearly every arc fails and few
         plumes touch a body). The answer equals checking every candidate and taking the
         least-J feasible one per group. Where numba is installed and the keep-outs are
-        spheres and moving spheres only (no struts), :mod:`.pick_kernel` computes that
-        answer in one compiled loop instead (the candidates of a group in J order, each
-        arc by the same adaptive screen; check_chunk then only orders nothing: the
-        answer does not depend on it); the deadline is checked before it."""
+        spheres and moving spheres only (no struts), and the picker was made
+        ``compiled``, :mod:`.pick_kernel` computes that answer in one compiled loop
+        instead (the candidates of a group in J order, each arc by the same adaptive
+        screen; ``check_chunk`` is not used there: the answer does not depend on it);
+        the deadline is checked before it."""
         grid, tree = self.grid, self.tree
         n_groups, n_cols = cost.shape
         width = n_cols // parents.shape[1]             # flight columns per parent

@@ -1,4 +1,7 @@
-"""Compiled candidate pick (numba): :meth:`.pick.CandidatePicker.pick` as one loop.
+"""Compiled kernels (numba) of the search at many neighbours: the candidate pick
+(:meth:`.pick.CandidatePicker.pick` as one loop), the First_Milestone candidates
+(:func:`first_candidates`) and the parent bounds (:func:`coarse_bounds`,
+:func:`block_bounds`, :func:`set_boxes`).
 
 Frame and units: target LVLH (x radial outward, y along-track, z orbit normal); positions
 m, velocities and burns m/s, clearances m, costs J (eq. 15) in m/s, times as grid indices
@@ -22,8 +25,10 @@ formula it replaces; the only values that can differ are last-bit roundings of s
 products inside the clearance tests (numpy's BLAS and einsum orders), which decide a
 boolean only where a clearance equals a threshold to ~1e-15 m.
 
-This module imports numba; :mod:`.pick` imports it lazily (``load``) and keeps the
-numpy path when numba is missing or ``TRUSS_ASSEMBLY_NUMBA=0``.
+The candidates and bounds repeat their numpy forms' operations in the same order
+(elementwise, no BLAS): the same bits. This module imports numba; :mod:`.pick` imports it
+lazily (``load_kernel``) and the search keeps the numpy path when numba is missing,
+``TRUSS_ASSEMBLY_NUMBA=0``, or n_n < 32 (TreeSearch).
 """
 
 from __future__ import annotations
@@ -33,7 +38,8 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["pick_groups", "arcs_clear", "screen", "plume_gap", "workspace"]
+__all__ = ["pick_groups", "arcs_clear", "screen", "plume_gap", "workspace",
+           "first_candidates", "coarse_bounds", "block_bounds", "set_boxes"]
 
 # the arc screen's constants (arc_screen.py: _FULL_SPLIT, _PRESCREEN_FRACTIONS)
 _FULL_SPLIT = 16
