@@ -19,6 +19,7 @@ from truss_assembly.core.planning import PlanGrid, Planner, PlannerOptions, pape
 from truss_assembly.core.planning import pick as plan_pick
 from truss_assembly.core.planning import search as plan_search
 from truss_assembly.core.planning.parent_bound import ParentBounds
+from truss_assembly.core.planning.pick import GoalBurns
 
 kernel = pytest.importorskip("truss_assembly.core.planning.pick_kernel")
 
@@ -116,11 +117,10 @@ CROWDED = dict(plume=20.0, spheres=[((-4.0, -27.0, 0.0), 2.0), ((4.0, 27.0, 0.0)
 def test_compiled_picks_equal_the_numpy_picks(monkeypatch, dt, crowded):
     """Every pick of a paper-settings search (first milestones, dense and lazy, and goal
     connections) returns, compiled, the numpy picker's answer on the same inputs, and
-    every First_Milestone candidate table the numpy one's J and burns bit for bit, and
-    every parent bound and box (coarse and block-wise) the numpy one bit for bit; the
-    plans with and without the kernel are the same bit for bit (shared rows at dt 2 s,
-    RandomTime draws at 0.5 s; two more spheres, a moving robot and a 20 m plume at 1
-    s)."""
+    every First_Milestone and goal candidate table, parent bound and box (coarse and
+    block-wise) the numpy one's bit for bit; the plans with and without the kernel are
+    the same bit for bit (shared rows at dt 2 s, RandomTime draws at 0.5 s; two more
+    spheres, a moving robot and a 20 m plume at 1 s)."""
     o, ko = _paper_request(dt, **(CROWDED if crowded else {}))
     real = plan_pick.CandidatePicker.pick
     kinds = {"first": 0, "goal": 0}
@@ -195,6 +195,36 @@ def test_compiled_picks_equal_the_numpy_picks(monkeypatch, dt, crowded):
         updated.append(len(nodes))
 
     monkeypatch.setattr(ParentBounds, "update", update_both)
+    real_goal = kernel.goal_candidates
+    goals = []
+
+    def goal_both(*args):
+        cost, final = real_goal(*args)
+        goals.append((args, cost, final))
+        return cost, final
+
+    real_connect = plan_search.TreeSearch.connect_goals
+    connected = []
+
+    def connect_both(self, nodes):
+        goals.clear()
+        out = real_connect(self, nodes)
+        if goals:
+            (node_ids, rows, *_), cost, final = goals[-1]
+            want_cost, want_final = self._goal_candidates(
+                node_ids, rows, GoalBurns(self.pools.k_goal, rows, self.pools.depart_offset,
+                                          node_ids), self.options.delta_v_max_mps ** 2)
+            if want_cost is None:
+                assert not np.isfinite(cost).any()
+            else:
+                assert np.array_equal(cost, want_cost)       # J bit for bit (inf: excluded)
+                g, q = np.isfinite(cost).nonzero()
+                assert np.array_equal(final[g, :, q], want_final[g, :, q])
+                connected.append(len(g))
+        return out
+
+    monkeypatch.setattr(kernel, "goal_candidates", goal_both)
+    monkeypatch.setattr(plan_search.TreeSearch, "connect_goals", connect_both)
     monkeypatch.setattr(plan_pick.CandidatePicker, "pick", both)
     monkeypatch.setattr(plan_search.TreeSearch, "_first_candidates", candidates_both)
     res = Planner(o).plan(*ARGS, keepouts=ko, rng=np.random.default_rng(3))
@@ -203,6 +233,8 @@ def test_compiled_picks_equal_the_numpy_picks(monkeypatch, dt, crowded):
     for name, method in real_bounds.items():
         monkeypatch.setattr(ParentBounds, name, method)
     monkeypatch.setattr(ParentBounds, "update", real_update)
+    monkeypatch.setattr(plan_search.TreeSearch, "connect_goals", real_connect)
+    assert sum(connected) >= 20, connected
     assert sum(updated) >= 40, updated
     assert len(calls) >= 10 and kinds["first"] >= 30 and kinds["goal"] >= 3, (calls, kinds)
     assert len(cells) >= 10 and sum(cells) > 1000, cells

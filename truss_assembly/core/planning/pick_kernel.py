@@ -1,7 +1,7 @@
 """Compiled kernels (numba) of the search at many neighbours: the candidate pick
-(:meth:`.pick.CandidatePicker.pick` as one loop), the First_Milestone candidates
-(:func:`first_candidates`) and the parent bounds (:func:`coarse_bounds`,
-:func:`block_bounds`, :func:`set_boxes`).
+(:meth:`.pick.CandidatePicker.pick` as one loop), the First_Milestone and goal
+candidates (:func:`first_candidates`, :func:`goal_candidates`) and the parent bounds
+(:func:`coarse_bounds`, :func:`block_bounds`, :func:`set_boxes`).
 
 Frame and units: target LVLH (x radial outward, y along-track, z orbit normal); positions
 m, velocities and burns m/s, clearances m, costs J (eq. 15) in m/s, times as grid indices
@@ -39,7 +39,8 @@ import numba
 import numpy as np
 
 __all__ = ["pick_groups", "arcs_clear", "screen", "plume_gap", "workspace",
-           "first_candidates", "coarse_bounds", "block_bounds", "set_boxes"]
+           "first_candidates", "goal_candidates", "coarse_bounds", "block_bounds",
+           "set_boxes"]
 
 # the arc screen's constants (arc_screen.py: _FULL_SPLIT, _PRESCREEN_FRACTIONS)
 _FULL_SPLIT = 16
@@ -576,3 +577,48 @@ def set_boxes(nodes, live, drift, norm_1, norm_2, base, centre, half, inv_norm_1
                 inv_norm_1[node, b] = 0.0
                 inv_norm_2[node, b] = 0.0
             base_out[node, b] = least
+
+
+@_jit
+def goal_candidates(nodes, rows, count, k_goal, depart_offset, singular, arrive_offset,
+                    phi22, tree_vel, tree_cost, pool_steps, goal_vel, limit, k_dt, width):
+    """TreeSearch.connect_goals' candidates in one loop: per node of ``nodes`` (n,) with
+    explicit-equation row ``rows`` (n,) (K r_goal ``k_goal``) and per flight column q below
+    its ``count``, not ``singular``: dV^- = K r_goal + depart_offset (eq. 9), eq. 12 on
+    it, the arrival velocity u + Phi22 (dV^- + v) (eq. 10; Phi22 of the same row), the
+    final burn dV^+ = v_goal - v_arrive and eq. 12 on it; where
+    both pass, J = cost-to-come + |dV^-|_1 + |dV^+|_1 + k dt steps (eq. 15), else inf.
+    Returns (J (n, width), dV^+ (n, 3, width), read where J is finite) with the numpy
+    form's bits (the same operations in the same order)."""
+    n = nodes.shape[0]
+    cost = np.full((n, width), np.inf)
+    final = np.empty((n, 3, width))
+    for r in range(n):
+        node = nodes[r]
+        row = rows[r]
+        v0, v1, v2 = tree_vel[node, 0], tree_vel[node, 1], tree_vel[node, 2]
+        for q in range(count[node]):
+            if singular[node, q]:
+                continue
+            d0 = k_goal[row, 0, q] + depart_offset[node, 0, q]
+            d1 = k_goal[row, 1, q] + depart_offset[node, 1, q]
+            d2 = k_goal[row, 2, q] + depart_offset[node, 2, q]
+            if not (d0 * d0 + d1 * d1) + d2 * d2 <= limit:
+                continue
+            w0, w1, w2 = d0 + v0, d1 + v1, d2 + v2
+            p = phi22[row, q]
+            f0 = goal_vel[0] - (arrive_offset[node, 0, q]
+                                + ((p[0, 0] * w0 + p[0, 1] * w1) + p[0, 2] * w2))
+            f1 = goal_vel[1] - (arrive_offset[node, 1, q]
+                                + ((p[1, 0] * w0 + p[1, 1] * w1) + p[1, 2] * w2))
+            f2 = goal_vel[2] - (arrive_offset[node, 2, q]
+                                + ((p[2, 0] * w0 + p[2, 1] * w1) + p[2, 2] * w2))
+            if not (f0 * f0 + f1 * f1) + f2 * f2 <= limit:
+                continue
+            cost[r, q] = (((tree_cost[node] + ((abs(d0) + abs(d1)) + abs(d2)))
+                           + ((abs(f0) + abs(f1)) + abs(f2)))
+                          + k_dt * pool_steps[node, q])
+            final[r, 0, q] = f0
+            final[r, 1, q] = f1
+            final[r, 2, q] = f2
+    return cost, final

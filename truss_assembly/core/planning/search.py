@@ -156,6 +156,38 @@ class TreeSearch:
                 np.broadcast_to(self.goal[:3], (n_grid, 3)), np.arange(n_grid))
         n_nodes, width = len(nodes), pools.width
         limit = options.delta_v_max_mps ** 2                            # eq. 12, squared
+        depart_burns = GoalBurns(pools.k_goal, rows, pools.depart_offset, nodes)
+        kernel = load_kernel() if self.picker.compiled else None
+        if kernel is not None:
+            # the same J and final-burn bits in one compiled loop (pick_kernel)
+            cost, final_burns = kernel.goal_candidates(
+                nodes.astype(np.int64), rows.astype(np.int64), pools.count, pools.k_goal,
+                pools.depart_offset, pools.singular, pools.arrive_offset, self.rows.phi22,
+                tree.vel, tree.cost, pools.steps, np.ascontiguousarray(self.goal[3:], float),
+                float(limit), float(options.k_weight * grid.dt), int(width))
+        else:
+            cost, final_burns = self._goal_candidates(nodes, rows, depart_burns, limit)
+            if cost is None:
+                return out
+        end = np.broadcast_to(self.goal[:3], (n_nodes, 3))
+        best = self.picker.pick(cost, nodes[:, None], depart_burns, end,
+                                final_burns=final_burns[:, None])
+        found = (best >= 0).nonzero()[0]
+        column = best[found]
+        # (gathered once: rows of fresh arrays, no per-solution numpy indexing)
+        steps = pools.steps[nodes[found], column].tolist()
+        for node, flight_steps, dv_dep, dv_fin, cost_j in zip(
+                nodes[found].tolist(), steps, depart_burns.at(found, 0, column),
+                final_burns[found, :, column], cost[found, column].tolist()):
+            out[node] = Solution(node, flight_steps, dv_dep, dv_fin, cost_j)
+        return out
+
+    def _goal_candidates(self, nodes, rows, depart_burns, limit):
+        """(J (n, Q) with inf = excluded, final burns dV^+ (n, 3, Q) read where J is
+        finite) of the goal connections from ``nodes`` (explicit-equation ``rows``), or
+        (None, None) when no flight time passes eq. 12 at departure."""
+        options, grid, tree, pools = self.options, self.grid, self.tree, self.pools
+        n_nodes, width = len(nodes), pools.width
         # departure burns (eq. 9) on each node's first count flight columns (the others
         # reach beyond T_max), nodes sorted by that count in chunks, for eq. 12 only: they
         # are read again only where J is finite (a few per cent), recomputed there by
@@ -173,10 +205,9 @@ class TreeSearch:
             node_hit, flight_hit = good.nonzero()
             hits.append((part[node_hit], flight_hit))
         if not hits:
-            return out
+            return None, None
         node_i = np.concatenate([h[0] for h in hits])
         flight_i = np.concatenate([h[1] for h in hits])
-        depart_burns = GoalBurns(pools.k_goal, rows, pools.depart_offset, nodes)
         dv_depart = depart_burns.at(node_i, 0, flight_i)                  # (P,3) dV^-
         v_arrive = pools.arrive_offset[nodes[node_i], :, flight_i] + np.einsum(  # eq. 10
             "pij,pj->pi", self.rows.phi22[rows[node_i], flight_i],
@@ -193,18 +224,7 @@ class TreeSearch:
         # final burns where J is finite (the picker reads no other entry)
         final_burns = np.empty((n_nodes, 3, width))
         final_burns[node_i, :, flight_i] = dv_final
-        end = np.broadcast_to(self.goal[:3], (n_nodes, 3))
-        best = self.picker.pick(cost, nodes[:, None], depart_burns, end,
-                                final_burns=final_burns[:, None])
-        found = (best >= 0).nonzero()[0]
-        column = best[found]
-        # (gathered once: rows of fresh arrays, no per-solution numpy indexing)
-        steps = pools.steps[nodes[found], column].tolist()
-        for node, flight_steps, dv_dep, dv_fin, cost_j in zip(
-                nodes[found].tolist(), steps, depart_burns.at(found, 0, column),
-                final_burns[found, :, column], cost[found, column].tolist()):
-            out[node] = Solution(node, flight_steps, dv_dep, dv_fin, cost_j)
-        return out
+        return cost, final_burns
 
     def _try_goals(self, nodes) -> None:
         solutions = self.connect_goals(nodes)       # (in the order of ``nodes``)
