@@ -44,6 +44,10 @@ def run(dts, n: int, seed: int, profile: str | None) -> dict:
     sc = load_scenario(ROOT / "config" / "scenarios" / "paper_fig2.yaml")
     Planner(PlannerOptions()).plan([0, -10, 0, 0, 0, 0], [0, 10, 0, 0, 0, 0], 0.0)
     options = paper_search(sc.options).replace(time_budget_s=600.0)
+    # (a short paper-settings search: loads the compiled pick, pick_kernel, if numba is
+    # installed -- its import and on-disk cache are a once-per-process cost)
+    Planner(options.replace(max_first_milestones=8)).plan([0, -10, 0, 0, 0, 0],
+                                                          [0, 10, 0, 0, 0, 0], 0.0)
     spent = []
     real = plan_search.TreeSearch.build_tree
 

@@ -403,8 +403,12 @@ def main(argv=None) -> int:
     # as the planner node runs (machine.keep_freed_memory; TRUSS_ASSEMBLY_MALLOC=default)
     host = machine(keep_freed_memory())
     options = search_options(args.settings, load_scenario(SCENARIO))
-    # warm-up (imports, caches) so the first row is not charged for them
+    # warm-up (imports, caches) so the first row is not charged for them -- also a short
+    # search with the chosen settings: at n_n >= 32 it loads the compiled pick (numba's
+    # import and on-disk cache, ~0.5 s once per process; core/planning/pick_kernel.py)
     Planner(PlannerOptions()).plan([0, -10, 0, 0, 0, 0], [0, 10, 0, 0, 0, 0], 0.0)
+    Planner(options.replace(max_first_milestones=8)).plan([0, -10, 0, 0, 0, 0],
+                                                           [0, 10, 0, 0, 0, 0], 0.0)
     dts = [0.5, 1.0, 2.0] if args.quick else [0.05, 0.1, 0.5, 1.0, 2.0]
     repeat = 1 if args.quick else args.repeat
     if args.json:
