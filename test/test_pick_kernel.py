@@ -260,3 +260,25 @@ def test_struts_and_few_neighbours_keep_the_numpy_pick():
         grid = PlanGrid(PLANNER.orbit, OPT, 600.0, ko, 300)
         picker = plan_pick.CandidatePicker(grid, None, None, 1, np.inf, compiled=compiled)
         assert (picker._kernel_args() is not None) == applies
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31), rows=st.integers(1, 6), cols=st.integers(1, 40),
+       share=st.floats(0.0, 1.0))
+def test_compact_and_kth_bound_equal_the_numpy_forms(seed, rows, cols, share):
+    """The lazy pick's helpers compiled (pick_kernel.compact, kth_smallest) return the
+    numpy forms' arrays and values exactly (chosen parents first, in order; the k-th
+    least bound, inf included)."""
+    rng = np.random.default_rng(seed)
+    neighbours = rng.integers(0, 500, (rows, cols))
+    chosen = rng.random((rows, cols)) < share
+    want = plan_search._compact(neighbours, chosen)
+    got = plan_search._compact(neighbours, chosen, kernel)
+    assert all(np.array_equal(a, b) for a, b in zip(got, want))
+    bound = np.where(rng.random((rows, cols)) < 0.3, np.inf,
+                     rng.choice([0.5, 1.0, 2.0, 3.25], (rows, cols)))
+    kth = rng.integers(1, cols + 5, rows)
+    assert np.array_equal(plan_search._kth_bound(bound, kth, kernel),
+                          plan_search._kth_bound(bound, kth))
+    assert np.array_equal(plan_search._kth_bound(bound, 2, kernel),
+                          plan_search._kth_bound(bound, 2))

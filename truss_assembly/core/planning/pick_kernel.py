@@ -622,3 +622,47 @@ def goal_candidates(nodes, rows, count, k_goal, depart_offset, singular, arrive_
             final[r, 1, q] = f1
             final[r, 2, q] = f2
     return cost, final
+
+
+@_jit
+def compact(neighbours, chosen):
+    """search._compact: per row of ``neighbours`` (X, k) the ``chosen`` (X, k) entries
+    first, in their order, then the others in theirs, cut to k' = the most chosen in a
+    row (at least 1); and the mask of the chosen ones -- a stable argsort of ~chosen's
+    order, without the sort."""
+    n_rows, k = neighbours.shape
+    width = 1
+    for r in range(n_rows):
+        n = 0
+        for c in range(k):
+            if chosen[r, c]:
+                n += 1
+        if n > width:
+            width = n
+    width = min(width, k)
+    out = np.empty((n_rows, width), neighbours.dtype)
+    real = np.zeros((n_rows, width), np.bool_)
+    for r in range(n_rows):
+        at = 0
+        for c in range(k):
+            if at < width and chosen[r, c]:
+                out[r, at] = neighbours[r, c]
+                real[r, at] = True
+                at += 1
+        for c in range(k):
+            if at < width and not chosen[r, c]:
+                out[r, at] = neighbours[r, c]
+                at += 1
+    return out, real
+
+
+@_jit
+def kth_smallest(bound, kth):
+    """search._kth_bound: per row of ``bound`` (X, k) its ``kth[r]``-th smallest value
+    (1-based, clipped to k) -- an order statistic, the same value as sorting the row."""
+    n_rows, k = bound.shape
+    out = np.empty(n_rows)
+    for r in range(n_rows):
+        j = min(kth[r], k) - 1
+        out[r] = np.partition(bound[r].copy(), j)[j]
+    return out

@@ -331,6 +331,7 @@ class TreeSearch:
         tree, pools = self.tree, self.pools
         n_samples, k = neighbours.shape
         top = tree.size
+        kernel = self.bounds.kernel             # (pick_kernel or None: numpy)
         if self.n_bounded < top:
             fresh = np.arange(self.n_bounded, top)
             pools.ensure(fresh)
@@ -344,7 +345,7 @@ class TreeSearch:
         remaining = np.isfinite(bound)
         every = np.arange(n_samples)
         self._refine_bounds(x_rand, neighbours, bound, refined, every,
-                            _kth_bound(bound, 2 * _PROBE_PARENTS))
+                            _kth_bound(bound, 2 * _PROBE_PARENTS, kernel))
         probe = np.sort(np.argpartition(np.where(refined, bound, np.inf), _PROBE_PARENTS - 1,
                                         axis=1)[:, :_PROBE_PARENTS], axis=1)
         probe_cost, _ = self._first_candidates(
@@ -352,7 +353,7 @@ class TreeSearch:
             np.take_along_axis(np.isfinite(bound), probe, axis=1))
         threshold = probe_cost.reshape(n_samples, -1).min(axis=1)       # J0 (inf: none)
         widen = ~np.isfinite(threshold)
-        threshold[widen] = _kth_bound(bound[widen], 2 * _PROBE_PARENTS)
+        threshold[widen] = _kth_bound(bound[widen], 2 * _PROBE_PARENTS, kernel)
         # the answer so far per x_rand: J (inf: none), the parent's squared distance (the
         # dense pick's order of parents: nearest first, then by index), parent, pool
         # column and dV^-
@@ -372,7 +373,7 @@ class TreeSearch:
             remaining[active] &= ~chosen
             taken[active] = chosen.sum(axis=1)
             # the chosen parents of each x_rand, nearest first (equal distances by index)
-            compact, real = _compact(neighbours[active], chosen)
+            compact, real = _compact(neighbours[active], chosen, kernel)
             d2 = tree.squared_distances(x_rand[active], compact)
             order = np.argsort(np.where(real, d2, np.inf), axis=1, kind="stable")
             compact, real, d2 = (np.take_along_axis(a, order, axis=1)
@@ -399,7 +400,8 @@ class TreeSearch:
             lost = active[~found]
             if len(lost):
                 threshold[lost] = _kth_bound(np.where(remaining[lost], bound[lost], np.inf),
-                                             _WIDEN * np.maximum(taken[lost], _PROBE_PARENTS))
+                                             _WIDEN * np.maximum(taken[lost], _PROBE_PARENTS),
+                                             kernel)
             first = False
         sel = np.isfinite(best_cost).nonzero()[0]
         return sel, best_parent[sel], best_flight[sel], best_burn[sel], best_cost[sel]
@@ -608,17 +610,25 @@ class TreeSearch:
         return unique_index, merged, end
 
 
-def _compact(neighbours: np.ndarray, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _compact(neighbours: np.ndarray, chosen: np.ndarray,
+             kernel=None) -> tuple[np.ndarray, np.ndarray]:
     """The ``chosen`` (X, k) entries of ``neighbours`` (X, k) moved to the front of each
     row, in their order, in (X, k') arrays, k' the most chosen in a row; and the mask of
-    the real entries (the rest pad the rows)."""
+    the real entries (the rest pad the rows). ``kernel``: pick_kernel (the same arrays by
+    one loop)."""
+    if kernel is not None:
+        return kernel.compact(np.ascontiguousarray(neighbours, np.int64),
+                              np.ascontiguousarray(chosen, bool))
     order = np.argsort(~chosen, axis=1, kind="stable")[:, :max(1, int(chosen.sum(1).max()))]
     return (np.take_along_axis(neighbours, order, axis=1),
             np.take_along_axis(chosen, order, axis=1))
 
 
-def _kth_bound(bound: np.ndarray, kth) -> np.ndarray:
+def _kth_bound(bound: np.ndarray, kth, kernel=None) -> np.ndarray:
     """Per row of ``bound`` (X, k) its ``kth`` (int or (X,)) smallest value (the largest
-    when a row has fewer)."""
+    when a row has fewer). ``kernel``: pick_kernel (the same values by a partition)."""
+    if kernel is not None:
+        return kernel.kth_smallest(np.ascontiguousarray(bound, float), np.ascontiguousarray(
+            np.broadcast_to(kth, (len(bound),)), np.int64))
     kth = np.minimum(np.broadcast_to(kth, (len(bound),)), bound.shape[1]) - 1
     return np.take_along_axis(np.sort(bound, axis=1), kth[:, None], axis=1)[:, 0]
