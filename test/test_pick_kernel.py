@@ -20,6 +20,7 @@ from truss_assembly.core.planning import pick as plan_pick
 from truss_assembly.core.planning import search as plan_search
 from truss_assembly.core.planning.parent_bound import ParentBounds
 from truss_assembly.core.planning.pick import GoalBurns
+from truss_assembly.core.planning.pools import MilestonePools
 
 kernel = pytest.importorskip("truss_assembly.core.planning.pick_kernel")
 
@@ -118,9 +119,9 @@ def test_compiled_picks_equal_the_numpy_picks(monkeypatch, dt, crowded):
     """Every pick of a paper-settings search (first milestones, dense and lazy, and goal
     connections) returns, compiled, the numpy picker's answer on the same inputs, and
     every First_Milestone and goal candidate table, parent bound and box (coarse and
-    block-wise) the numpy one's bit for bit; the plans with and without the kernel are
-    the same bit for bit (shared rows at dt 2 s, RandomTime draws at 0.5 s; two more
-    spheres, a moving robot and a 20 m plume at 1 s)."""
+    block-wise) and pool's terms the numpy one's bit for bit; the plans with and without
+    the kernel are the same bit for bit (shared rows at dt 2 s, RandomTime draws at 0.5
+    s; two more spheres, a moving robot and a 20 m plume at 1 s)."""
     o, ko = _paper_request(dt, **(CROWDED if crowded else {}))
     real = plan_pick.CandidatePicker.pick
     kinds = {"first": 0, "goal": 0}
@@ -223,6 +224,31 @@ def test_compiled_picks_equal_the_numpy_picks(monkeypatch, dt, crowded):
                 connected.append(len(g))
         return out
 
+    real_terms = MilestonePools._terms
+    termed = []
+
+    def terms_both(self, nodes, node_index, steps, counts, rows, at_grid):
+        names = ("depart_offset", "arrive_offset", "base_cost", "first_count")
+        before = {k: getattr(self, k).copy() for k in names}
+        real_terms(self, nodes, node_index, steps, counts, rows, at_grid)
+        got = {k: getattr(self, k)[nodes].copy() for k in names}
+        kernel_of, self.kernel = self.kernel, None
+        for k in names:
+            setattr(self, k, before[k].copy())
+        try:
+            real_terms(self, nodes, node_index, steps, counts, rows, at_grid)
+        finally:
+            self.kernel = kernel_of
+        assert kernel_of is not None
+        assert np.array_equal(got["base_cost"], self.base_cost[nodes])   # inf included
+        assert np.array_equal(got["first_count"], self.first_count[nodes])
+        for k in ("depart_offset", "arrive_offset"):              # the pools' own columns
+            for r, node in enumerate(nodes):
+                assert np.array_equal(got[k][r][:, :counts[r]],
+                                      getattr(self, k)[node][:, :counts[r]]), k
+        termed.append(len(nodes))
+
+    monkeypatch.setattr(MilestonePools, "_terms", terms_both)
     monkeypatch.setattr(kernel, "goal_candidates", goal_both)
     monkeypatch.setattr(plan_search.TreeSearch, "connect_goals", connect_both)
     monkeypatch.setattr(plan_pick.CandidatePicker, "pick", both)
@@ -234,6 +260,8 @@ def test_compiled_picks_equal_the_numpy_picks(monkeypatch, dt, crowded):
         monkeypatch.setattr(ParentBounds, name, method)
     monkeypatch.setattr(ParentBounds, "update", real_update)
     monkeypatch.setattr(plan_search.TreeSearch, "connect_goals", real_connect)
+    monkeypatch.setattr(MilestonePools, "_terms", real_terms)
+    assert sum(termed) >= 40, termed
     assert sum(connected) >= 20, connected
     assert sum(updated) >= 40, updated
     assert len(calls) >= 10 and kinds["first"] >= 30 and kinds["goal"] >= 3, (calls, kinds)

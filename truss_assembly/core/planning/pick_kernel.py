@@ -666,3 +666,45 @@ def kth_smallest(bound, kth):
         j = min(kth[r], k) - 1
         out[r] = np.partition(bound[r].copy(), j)[j]
     return out
+
+
+@_jit
+def pool_terms(at_grid, nodes, node_index, counts, steps, rows, phi12_inv, tree_vel,
+               tree_cost, deep, steps_float, first_ok, first_count_rows, k_dt, n_grid,
+               depart_offset, arrive_offset, base_cost, first_count):
+    """MilestonePools.ensure's explicit-equation terms of new milestones ``nodes`` (n,)
+    from ``at_grid`` (n, 6 n_grid) = [w; u] at every grid time (component-major, numpy's
+    product), per flight column q below the node's ``counts``: depart_offset = -(K w) - v
+    (K = ``phi12_inv`` of row ``rows[r]``, summed over j in order as numpy's einsum),
+    arrive_offset = u, base_cost = steps k dt + cost-to-come (inf where not ``first_ok``
+    or ``deep``) and first_count (0 when ``deep``) -- MilestonePools._costs -- with the
+    numpy form's bits. Columns from a node's count on are left as they are (never read:
+    base_cost stays inf there)."""
+    for r in range(nodes.shape[0]):
+        node = nodes[r]
+        row = rows[r]
+        base = r * 6 * n_grid + node_index[r]
+        v0, v1, v2 = tree_vel[node, 0], tree_vel[node, 1], tree_vel[node, 2]
+        cost_in = tree_cost[node]
+        for q in range(counts[r]):
+            at = base + steps[r, q]
+            w0 = at_grid[at]
+            w1 = at_grid[at + n_grid]
+            w2 = at_grid[at + 2 * n_grid]
+            depart_offset[node, 0, q] = -((phi12_inv[row, 0, 0, q] * w0
+                                           + phi12_inv[row, 0, 1, q] * w1)
+                                          + phi12_inv[row, 0, 2, q] * w2) - v0
+            depart_offset[node, 1, q] = -((phi12_inv[row, 1, 0, q] * w0
+                                           + phi12_inv[row, 1, 1, q] * w1)
+                                          + phi12_inv[row, 1, 2, q] * w2) - v1
+            depart_offset[node, 2, q] = -((phi12_inv[row, 2, 0, q] * w0
+                                           + phi12_inv[row, 2, 1, q] * w1)
+                                          + phi12_inv[row, 2, 2, q] * w2) - v2
+            arrive_offset[node, 0, q] = at_grid[at + 3 * n_grid]
+            arrive_offset[node, 1, q] = at_grid[at + 4 * n_grid]
+            arrive_offset[node, 2, q] = at_grid[at + 5 * n_grid]
+            if deep[r] or not first_ok[row, q]:
+                base_cost[node, q] = np.inf
+            else:
+                base_cost[node, q] = steps_float[row, q] * k_dt + cost_in
+        first_count[node] = 0 if deep[r] else first_count_rows[row]

@@ -66,6 +66,9 @@ class MilestonePools:
         self.plume_free = np.zeros(capacity, bool)
         self.k_goal = np.empty((len(rows.phi12_inv), 3, width))   # read where has_k_goal
         self.has_k_goal = np.zeros(len(rows.phi12_inv), bool)
+        # the compiled pool terms (pick_kernel.pool_terms), set by the search when it
+        # uses the compiled pick; None: numpy
+        self.kernel = None
 
     def _grow(self, top: int) -> None:
         if top <= len(self.count):
@@ -156,23 +159,9 @@ class MilestonePools:
         if n_grid <= 3 * width:
             # few grid times: G[j] a_r for every grid time j and node r as one matrix
             # product (component-major: at_grid[r, i, j]), then each node's flight times
-            # taken -- only up to its chunk's longest count (nodes sorted by that count,
-            # chunks_by_count, as the candidates); columns beyond stay unset: they are
-            # excluded everywhere (base_cost inf, singular true) and their reads are
-            # NaN-safe (first-milestone candidates, goal connections)
+            # taken (_terms)
             at_grid = epoch_pos @ grid.stm_component_major                # (n, 6 n_grid)
-            for part, cols in chunks_by_count(counts):
-                chunk_nodes = nodes[part]
-                # (a node's columns from its count on index past its flights -- clipped;
-                # K = 0 there, so the depart offset is -v exactly, u never read there)
-                flat = ((part * (6 * n_grid))[:, None, None] + (np.arange(6) * n_grid)[:, None]
-                        + (node_index[part, None] + steps[part, :cols])[:, None, :])
-                wu = at_grid.take(flat, mode="clip")              # [w; u] (c,6,cols)
-                self.depart_offset[chunk_nodes, :, :cols] = (
-                    -np.einsum("nijq,njq->niq", rows_table.phi12_inv[rows[part], :, :, :cols],
-                               wu[:, :3]) - vel[part])
-                self.arrive_offset[chunk_nodes, :, :cols] = wu[:, 3:]
-                self._costs(chunk_nodes, rows[part], cols)
+            self._terms(nodes, node_index, steps, counts, rows, at_grid)
         else:
             wu = np.empty((len(nodes), width, 6))               # [w; u] per flight column
             for r, i in enumerate(nodes):
@@ -192,6 +181,43 @@ class MilestonePools:
                                                     wu[:, :3]) - vel)
             self.arrive_offset[nodes] = wu[:, 3:]
             self._costs(nodes, rows, width)
+
+    def _terms(self, nodes, node_index, steps, counts, rows, at_grid) -> None:
+        """depart_offset, arrive_offset, base_cost and first_count of new ``nodes`` (at
+        grid indices ``node_index``, pool ``steps`` (n, Q), ``counts``, explicit-equation
+        ``rows``) from ``at_grid`` (n, 6 n_grid): [w; u] of every node at every grid
+        time, component-major. Each node's flight times are taken -- only up to its
+        chunk's longest count (nodes sorted by that count, chunks_by_count, as the
+        candidates); columns beyond stay unset: they are excluded everywhere (base_cost
+        inf, singular true) and their reads are NaN-safe (first-milestone candidates, goal
+        connections). With ``kernel`` (pick_kernel.pool_terms) the same values, bit for
+        bit, in one compiled loop."""
+        grid, tree, rows_table = self.grid, self.tree, self.rows
+        n_grid = grid.n_steps + 1
+        if self.kernel is not None:
+            options = self.options
+            self.kernel.pool_terms(
+                at_grid.reshape(-1), nodes.astype(np.int64), node_index.astype(np.int64),
+                counts.astype(np.int64), steps.astype(np.int64), rows.astype(np.int64),
+                rows_table.phi12_inv, tree.vel, tree.cost,
+                tree.depth[nodes] + 3 > options.max_impulses, rows_table.steps_float,
+                rows_table.first_ok, rows_table.first_count,
+                float(options.k_weight * grid.dt), int(n_grid), self.depart_offset,
+                self.arrive_offset, self.base_cost, self.first_count)
+            return
+        vel = tree.vel[nodes][:, :, None]
+        for part, cols in chunks_by_count(counts):
+            chunk_nodes = nodes[part]
+            # (a node's columns from its count on index past its flights -- clipped;
+            # K = 0 there, so the depart offset is -v exactly, u never read there)
+            flat = ((part * (6 * n_grid))[:, None, None] + (np.arange(6) * n_grid)[:, None]
+                    + (node_index[part, None] + steps[part, :cols])[:, None, :])
+            wu = at_grid.take(flat, mode="clip")              # [w; u] (c,6,cols)
+            self.depart_offset[chunk_nodes, :, :cols] = (
+                -np.einsum("nijq,njq->niq", rows_table.phi12_inv[rows[part], :, :, :cols],
+                           wu[:, :3]) - vel[part])
+            self.arrive_offset[chunk_nodes, :, :cols] = wu[:, 3:]
+            self._costs(chunk_nodes, rows[part], cols)
 
     def _costs(self, nodes, rows, cols: int) -> None:
         """base_cost and first_count of ``nodes`` (explicit-equation rows ``rows``) from

@@ -126,7 +126,7 @@ class TreeSearch:
         self.lazy = options.n_neighbors >= LAZY_NEIGHBOURS
         self.bounds = ParentBounds(capacity, width) if self.lazy else None
         if self.bounds is not None and self.picker.compiled:
-            self.bounds.kernel = load_kernel()
+            self.bounds.kernel = self.pools.kernel = load_kernel()
         self.n_bounded = 0
 
     def _out_of_time(self) -> bool:
