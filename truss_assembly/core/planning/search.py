@@ -20,7 +20,7 @@ from truss_assembly.core.planning.chunks import chunks_by_count, run_starts
 from truss_assembly.core.planning.grid import PlanGrid
 from truss_assembly.core.planning.options import PlannerOptions
 from truss_assembly.core.planning.parent_bound import ParentBounds
-from truss_assembly.core.planning.pick import CandidatePicker, GoalBurns, PackedBurns
+from truss_assembly.core.planning.pick import CandidatePicker, GoalBurns, PackedBurns, load_kernel
 from truss_assembly.core.planning.pools import MilestonePools
 from truss_assembly.core.planning.rows import ExplicitEquationRows
 from truss_assembly.core.planning.tree import FIRST, ROOT, SECOND, MilestoneTree
@@ -112,14 +112,21 @@ class TreeSearch:
         self.rows = rows
         self.pools = MilestonePools(grid, options, self.tree, rng, rows, max_steps,
                                     self.shared_rows, capacity)
+        # the compiled pick (pick_kernel) for the searches that try many neighbours (the
+        # paper's N_n = V): the cell's n_n = 12 requests keep the numpy pick, so that a
+        # planner node never imports numba nor meets its first-call compile (~7 s CPU
+        # without the on-disk cache) inside a 2 s budget
         self.picker = CandidatePicker(grid, self.tree, self.pools, options.check_chunk,
-                                      deadline)
+                                      deadline,
+                                      compiled=options.n_neighbors >= LAZY_NEIGHBOURS)
         # lazy First_Milestone candidates: per-parent lower bounds of J, kept for the
         # milestones below n_bounded. (Their K x_rand products are elementwise: a pair
         # gets the same bits in any batch, so the lazy and the dense evaluation give the
         # same answers bit for bit; see _first_candidates.)
         self.lazy = options.n_neighbors >= LAZY_NEIGHBOURS
         self.bounds = ParentBounds(capacity, width) if self.lazy else None
+        if self.bounds is not None and self.picker.compiled:
+            self.bounds.kernel = self.pools.kernel = load_kernel()
         self.n_bounded = 0
 
     def _out_of_time(self) -> bool:
@@ -149,6 +156,38 @@ class TreeSearch:
                 np.broadcast_to(self.goal[:3], (n_grid, 3)), np.arange(n_grid))
         n_nodes, width = len(nodes), pools.width
         limit = options.delta_v_max_mps ** 2                            # eq. 12, squared
+        depart_burns = GoalBurns(pools.k_goal, rows, pools.depart_offset, nodes)
+        kernel = load_kernel() if self.picker.compiled else None
+        if kernel is not None:
+            # the same J and final-burn bits in one compiled loop (pick_kernel)
+            cost, final_burns = kernel.goal_candidates(
+                nodes.astype(np.int64), rows.astype(np.int64), pools.count, pools.k_goal,
+                pools.depart_offset, pools.singular, pools.arrive_offset, self.rows.phi22,
+                tree.vel, tree.cost, pools.steps, np.ascontiguousarray(self.goal[3:], float),
+                float(limit), float(options.k_weight * grid.dt), int(width))
+        else:
+            cost, final_burns = self._goal_candidates(nodes, rows, depart_burns, limit)
+            if cost is None:
+                return out
+        end = np.broadcast_to(self.goal[:3], (n_nodes, 3))
+        best = self.picker.pick(cost, nodes[:, None], depart_burns, end,
+                                final_burns=final_burns[:, None])
+        found = (best >= 0).nonzero()[0]
+        column = best[found]
+        # (gathered once: rows of fresh arrays, no per-solution numpy indexing)
+        steps = pools.steps[nodes[found], column].tolist()
+        for node, flight_steps, dv_dep, dv_fin, cost_j in zip(
+                nodes[found].tolist(), steps, depart_burns.at(found, 0, column),
+                final_burns[found, :, column], cost[found, column].tolist()):
+            out[node] = Solution(node, flight_steps, dv_dep, dv_fin, cost_j)
+        return out
+
+    def _goal_candidates(self, nodes, rows, depart_burns, limit):
+        """(J (n, Q) with inf = excluded, final burns dV^+ (n, 3, Q) read where J is
+        finite) of the goal connections from ``nodes`` (explicit-equation ``rows``), or
+        (None, None) when no flight time passes eq. 12 at departure."""
+        options, grid, tree, pools = self.options, self.grid, self.tree, self.pools
+        n_nodes, width = len(nodes), pools.width
         # departure burns (eq. 9) on each node's first count flight columns (the others
         # reach beyond T_max), nodes sorted by that count in chunks, for eq. 12 only: they
         # are read again only where J is finite (a few per cent), recomputed there by
@@ -166,10 +205,9 @@ class TreeSearch:
             node_hit, flight_hit = good.nonzero()
             hits.append((part[node_hit], flight_hit))
         if not hits:
-            return out
+            return None, None
         node_i = np.concatenate([h[0] for h in hits])
         flight_i = np.concatenate([h[1] for h in hits])
-        depart_burns = GoalBurns(pools.k_goal, rows, pools.depart_offset, nodes)
         dv_depart = depart_burns.at(node_i, 0, flight_i)                  # (P,3) dV^-
         v_arrive = pools.arrive_offset[nodes[node_i], :, flight_i] + np.einsum(  # eq. 10
             "pij,pj->pi", self.rows.phi22[rows[node_i], flight_i],
@@ -186,18 +224,7 @@ class TreeSearch:
         # final burns where J is finite (the picker reads no other entry)
         final_burns = np.empty((n_nodes, 3, width))
         final_burns[node_i, :, flight_i] = dv_final
-        end = np.broadcast_to(self.goal[:3], (n_nodes, 3))
-        best = self.picker.pick(cost, nodes[:, None], depart_burns, end,
-                                final_burns=final_burns[:, None])
-        found = (best >= 0).nonzero()[0]
-        column = best[found]
-        # (gathered once: rows of fresh arrays, no per-solution numpy indexing)
-        steps = pools.steps[nodes[found], column].tolist()
-        for node, flight_steps, dv_dep, dv_fin, cost_j in zip(
-                nodes[found].tolist(), steps, depart_burns.at(found, 0, column),
-                final_burns[found, :, column], cost[found, column].tolist()):
-            out[node] = Solution(node, flight_steps, dv_dep, dv_fin, cost_j)
-        return out
+        return cost, final_burns
 
     def _try_goals(self, nodes) -> None:
         solutions = self.connect_goals(nodes)       # (in the order of ``nodes``)
@@ -304,6 +331,7 @@ class TreeSearch:
         tree, pools = self.tree, self.pools
         n_samples, k = neighbours.shape
         top = tree.size
+        kernel = self.bounds.kernel             # (pick_kernel or None: numpy)
         if self.n_bounded < top:
             fresh = np.arange(self.n_bounded, top)
             pools.ensure(fresh)
@@ -317,7 +345,7 @@ class TreeSearch:
         remaining = np.isfinite(bound)
         every = np.arange(n_samples)
         self._refine_bounds(x_rand, neighbours, bound, refined, every,
-                            _kth_bound(bound, 2 * _PROBE_PARENTS))
+                            _kth_bound(bound, 2 * _PROBE_PARENTS, kernel))
         probe = np.sort(np.argpartition(np.where(refined, bound, np.inf), _PROBE_PARENTS - 1,
                                         axis=1)[:, :_PROBE_PARENTS], axis=1)
         probe_cost, _ = self._first_candidates(
@@ -325,7 +353,7 @@ class TreeSearch:
             np.take_along_axis(np.isfinite(bound), probe, axis=1))
         threshold = probe_cost.reshape(n_samples, -1).min(axis=1)       # J0 (inf: none)
         widen = ~np.isfinite(threshold)
-        threshold[widen] = _kth_bound(bound[widen], 2 * _PROBE_PARENTS)
+        threshold[widen] = _kth_bound(bound[widen], 2 * _PROBE_PARENTS, kernel)
         # the answer so far per x_rand: J (inf: none), the parent's squared distance (the
         # dense pick's order of parents: nearest first, then by index), parent, pool
         # column and dV^-
@@ -345,7 +373,7 @@ class TreeSearch:
             remaining[active] &= ~chosen
             taken[active] = chosen.sum(axis=1)
             # the chosen parents of each x_rand, nearest first (equal distances by index)
-            compact, real = _compact(neighbours[active], chosen)
+            compact, real = _compact(neighbours[active], chosen, kernel)
             d2 = tree.squared_distances(x_rand[active], compact)
             order = np.argsort(np.where(real, d2, np.inf), axis=1, kind="stable")
             compact, real, d2 = (np.take_along_axis(a, order, axis=1)
@@ -372,7 +400,8 @@ class TreeSearch:
             lost = active[~found]
             if len(lost):
                 threshold[lost] = _kth_bound(np.where(remaining[lost], bound[lost], np.inf),
-                                             _WIDEN * np.maximum(taken[lost], _PROBE_PARENTS))
+                                             _WIDEN * np.maximum(taken[lost], _PROBE_PARENTS),
+                                             kernel)
             first = False
         sel = np.isfinite(best_cost).nonzero()[0]
         return sel, best_parent[sel], best_flight[sel], best_burn[sel], best_cost[sel]
@@ -399,6 +428,16 @@ class TreeSearch:
         pools = self.pools
         n_samples, k = neighbours.shape
         limit = self.options.delta_v_max_mps ** 2                       # eq. 12, squared
+        kernel = load_kernel() if self.lazy and self.picker.compiled else None
+        if kernel is not None:
+            # the same J bits and burns in one compiled loop (pick_kernel)
+            cost, buf, off, span = kernel.first_candidates(
+                np.ascontiguousarray(x_rand, float), np.ascontiguousarray(neighbours, np.int64),
+                np.ones((n_samples, k), bool) if valid is None
+                else np.ascontiguousarray(valid, bool),
+                pools.first_count, pools.row, self.rows.phi12_inv, pools.depart_offset,
+                pools.base_cost, float(limit))
+            return cost.reshape(n_samples, k, -1), PackedBurns(buf, off, span, k)
         pairs = neighbours.reshape(-1)
         if valid is None:
             chunks = list(chunks_by_count(pools.first_count[pairs]))
@@ -571,17 +610,25 @@ class TreeSearch:
         return unique_index, merged, end
 
 
-def _compact(neighbours: np.ndarray, chosen: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _compact(neighbours: np.ndarray, chosen: np.ndarray,
+             kernel=None) -> tuple[np.ndarray, np.ndarray]:
     """The ``chosen`` (X, k) entries of ``neighbours`` (X, k) moved to the front of each
     row, in their order, in (X, k') arrays, k' the most chosen in a row; and the mask of
-    the real entries (the rest pad the rows)."""
+    the real entries (the rest pad the rows). ``kernel``: pick_kernel (the same arrays by
+    one loop)."""
+    if kernel is not None:
+        return kernel.compact(np.ascontiguousarray(neighbours, np.int64),
+                              np.ascontiguousarray(chosen, bool))
     order = np.argsort(~chosen, axis=1, kind="stable")[:, :max(1, int(chosen.sum(1).max()))]
     return (np.take_along_axis(neighbours, order, axis=1),
             np.take_along_axis(chosen, order, axis=1))
 
 
-def _kth_bound(bound: np.ndarray, kth) -> np.ndarray:
+def _kth_bound(bound: np.ndarray, kth, kernel=None) -> np.ndarray:
     """Per row of ``bound`` (X, k) its ``kth`` (int or (X,)) smallest value (the largest
-    when a row has fewer)."""
+    when a row has fewer). ``kernel``: pick_kernel (the same values by a partition)."""
+    if kernel is not None:
+        return kernel.kth_smallest(np.ascontiguousarray(bound, float), np.ascontiguousarray(
+            np.broadcast_to(kth, (len(bound),)), np.int64))
     kth = np.minimum(np.broadcast_to(kth, (len(bound),)), bound.shape[1]) - 1
     return np.take_along_axis(np.sort(bound, axis=1), kth[:, None], axis=1)[:, 0]
