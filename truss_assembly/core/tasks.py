@@ -17,10 +17,31 @@ import numpy as np
 
 from truss_assembly.core.geometry.keepouts import CapsuleKeepOut
 
-__all__ = ["Task", "CLOCKWISE", "COUNTER_CLOCKWISE"]
+__all__ = ["Task", "CLOCKWISE", "COUNTER_CLOCKWISE", "installs_conflict"]
 
 CLOCKWISE = 1          #: paper's "+" assembly direction (``AssemblyTask.DIRECTION_CLOCKWISE``)
 COUNTER_CLOCKWISE = -1  #: paper's "-" assembly direction
+
+
+def installs_conflict(site_a, site_b, ends_a, ends_b, separation_m: float) -> np.ndarray:
+    """Whether two installations may *not* be in progress at the same time under the
+    concurrent strategy: their sites are closer than ``separation_m`` (m) or their struts
+    share a node. The one rule of the coordinator (``CellScheduler._install_start``) and
+    the sequencer's concurrent time model.
+
+    site_a, site_b: (..., 3) m, the installing robots' sites (any common frame, LVLH axes);
+    ends_a, ends_b: (..., 2, 3) m, each strut's end points (None: not known, no node test);
+    the leading axes broadcast. Two ends are one node when they agree within
+    ``np.isclose(atol=1e-9)`` per coordinate. Returns a bool array of the broadcast shape.
+    """
+    site_a, site_b = np.asarray(site_a, float), np.asarray(site_b, float)
+    near = np.linalg.norm(site_a - site_b, axis=-1) < separation_m
+    if ends_a is None or ends_b is None:
+        return near
+    a = np.asarray(ends_a, float)[..., :, None, :]        # (..., 2, 1, 3)
+    b = np.asarray(ends_b, float)[..., None, :, :]        # (..., 1, 2, 3)
+    same = np.isclose(a, b, rtol=1e-5, atol=1e-9).all(axis=-1).any(axis=(-1, -2))
+    return near | same
 
 
 @dataclass(frozen=True)

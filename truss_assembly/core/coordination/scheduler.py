@@ -27,7 +27,7 @@ from truss_assembly.core.geometry import (
     plume_distance,
     segment_point_distance,
 )
-from truss_assembly.core.tasks import Task
+from truss_assembly.core.tasks import Task, installs_conflict
 
 
 @dataclass
@@ -635,14 +635,11 @@ class CellScheduler:
     def _may_overlap(self, other: Task, task: Task, site: np.ndarray) -> bool:
         """Whether ``other``'s installation may go on while ``task``'s does (concurrent
         strategy): sites far enough apart, no node in common."""
-        if np.linalg.norm(np.asarray(other.site, float) - site) < \
-                self.options.concurrent_separation_m:
-            return False
         a, b = other.strut, task.strut
-        if a is None or b is None:
-            return True
-        ends_a, ends_b = (a.a, a.b), (b.a, b.b)
-        return not any(np.allclose(p, q, atol=1e-9) for p in ends_a for q in ends_b)
+        known = a is not None and b is not None
+        return not bool(installs_conflict(
+            np.asarray(other.site, float), site, np.array([a.a, a.b]) if known else None,
+            np.array([b.a, b.b]) if known else None, self.options.concurrent_separation_m))
 
     # -- rollback ------------------------------------------------------------------------
     def snapshot(self) -> tuple:

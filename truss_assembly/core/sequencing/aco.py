@@ -41,8 +41,9 @@ def transitions(plan, n_sves: int):
 
 def root_lower_bound(prob: Problem) -> float:
     """Admissible lower bound T_lb on the assembly time from the start state (s): every
-    remaining strut installed back to back (serial strategy), no earlier than the first
-    robot can reach any uninstalled strut site, plus the unavoidable crew changes
+    remaining strut installed back to back (serial strategy; concurrent: one install),
+    no earlier than the first robot can reach any uninstalled strut site, plus the
+    unavoidable crew changes
     (:meth:`~.model.Problem.crew_gap_bound`)."""
     batch = Batch.start(prob, 1)
     todo = np.flatnonzero(~batch.installed[0, :prob.n_struts])
@@ -53,7 +54,8 @@ def root_lower_bound(prob: Problem) -> float:
     transfer = prob.cost(robot, batch.robot_site[0, robot], np.tile(todo, n_robots),
                          prob.sites)
     first = float((batch.robot_free_s[0, robot] + transfer).min())
-    return (first + prob.time_model.install_time_s * len(todo)
+    installs = len(todo) if not prob.concurrent else 1     # concurrent: they may overlap
+    return (first + prob.time_model.install_time_s * installs
             + prob.crew_gap_bound(batch.installed[0], batch.assembled[0], 0))
 
 
@@ -111,7 +113,9 @@ def eq2_heuristics(prob: Problem, batch: Batch, active, node, need_kid: bool):
                       + distance / time_model.robot_speed_mps, axis=1)
     crew_j = np.minimum(prob.crew_need[sve], n_robots)             # k_j
     q = np.arange(n_robots)[None, :]
-    in_time = ((arrival <= batch.end_s[lane][:, None] + q * install_s + _ARRIVAL_SLACK_S)
+    # (concurrent: the first install may start at the last one's start, overlap_s earlier)
+    start_s = batch.end_s[lane] - prob.overlap_s if prob.concurrent else batch.end_s[lane]
+    in_time = ((arrival <= start_s[:, None] + q * install_s + _ARRIVAL_SLACK_S)
                | (q >= crew_j[:, None]))
     omega = np.where(in_time.all(axis=1), OMEGA_FREE, OMEGA_BUSY)             # eq. 3
     crew_i = batch.last_crew_size[lane]
@@ -125,7 +129,7 @@ def eq2_heuristics(prob: Problem, batch: Batch, active, node, need_kid: bool):
         trie = prob.trie
         best = trie.best_label(kid)
         own_installs = prob.pool.n_struts[trie.label_option[best]]
-        idle = trie.label_end_s[best] - batch.end_s[lane] - own_installs * install_s
+        idle = trie.label_end_s[best] - start_s - own_installs * install_s
         heuristic = heuristic * (1.0 + np.maximum(idle, 0.0) / max(install_s, 1e-9)
                                  ) ** -aco.time_beta
     return ant, sve, heuristic, kid

@@ -130,7 +130,7 @@ def decode(prob: Problem, orders, cut: float = math.inf) -> tuple[np.ndarray, li
     ok = np.ones(lanes, bool)
     node = np.zeros(lanes, np.int64)
     lane = np.arange(lanes)
-    install_s = prob.time_model.install_time_s
+    install_s = prob.bound_install_s       # (serial: install_time_s)
     was_cut = np.zeros(lanes, bool)
     for step in range(steps):
         if cut < math.inf and step:
@@ -167,7 +167,7 @@ def _decode_snapshots(prob: Problem, order_table, cut: float) -> list:
     node = np.zeros(lanes, np.int64)
     ok = np.ones(lanes, bool)
     was_cut = np.zeros(lanes, bool)
-    install_s = prob.time_model.install_time_s
+    install_s = prob.bound_install_s       # (serial: install_time_s)
     for step in range(order_table.shape[1]):
         if cut < math.inf and step:
             remaining = (~trie.snap_installed[node, :n_struts]).sum(axis=1)

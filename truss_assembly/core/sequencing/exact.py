@@ -124,7 +124,7 @@ class _LabelSearch:
         if prefix.assembled[0].all():
             self._record(prefix, labels)
             return
-        install_s = prob.time_model.install_time_s
+        install_s = prob.bound_install_s       # (serial: install_time_s)
         remaining = int((~prefix.installed[0, :prob.n_struts]).sum())
         if live is None:
             candidates, onward = prefix.allowed(0), None

@@ -24,11 +24,31 @@ from truss_assembly.core.sequencing.option_pool import (
 )
 from truss_assembly.core.sequencing.options import SequencerOptions
 from truss_assembly.core.sequencing.trie import PrefixTrie
+from truss_assembly.core.tasks import installs_conflict
 from truss_assembly.core.truss import Truss
 
 #: lower-level beam: full results are computed for this many x beam earliest-ending
 #: options per child before the beam is chosen among them
 BEAM_SCAN = 4
+#: rows of the strut-conflict table computed at once (memory: rows x struts x 12 floats)
+_CONFLICT_ROWS = 64
+
+
+def conflict_table(truss: Truss, n_robots: int, separation_m: float) -> np.ndarray:
+    """(S + R + 1, S + 1) bool: row i a robot site (:class:`SiteTable` index: a strut's
+    install site, or a robot's start), column j a strut; True where an installation at
+    site i and strut j's may not be in progress together under the concurrent strategy
+    (:func:`~truss_assembly.core.tasks.installs_conflict`: sites closer than
+    ``separation_m`` m, or a shared node). Start sites, the extra row and the padding
+    column S conflict with nothing."""
+    n_struts = truss.n_struts
+    sites, ends = truss.strut_sites(), truss.strut_endpoints()
+    table = np.zeros((n_struts + n_robots + 1, n_struts + 1), bool)
+    for lo in range(0, n_struts, _CONFLICT_ROWS):
+        hi = min(n_struts, lo + _CONFLICT_ROWS)
+        table[lo:hi, :n_struts] = installs_conflict(
+            sites[lo:hi, None], sites[None], ends[lo:hi, None], ends[None], separation_m)
+    return table
 
 
 def max_last(a: np.ndarray) -> np.ndarray:
@@ -98,6 +118,16 @@ class Problem:
         self.n_sves, self.n_struts, self.n_robots = truss.n_sves, truss.n_struts, len(fleet)
         n_sves, n_struts = self.n_sves, self.n_struts
         self.sites = SiteTable(truss, fleet)
+        #: concurrent strategy (SequencerOptions.strategy): an install may start
+        #: ``overlap_s`` before the previous one's end (starts stay in sequence order, all
+        #: installs last install_time_s) unless it conflicts (``conflicts``); each install
+        #: still to come adds at least ``bound_install_s`` to the makespan (lower bounds)
+        self.concurrent = options.strategy == "concurrent"
+        install_s = options.time.install_time_s
+        self.overlap_s = install_s if self.concurrent else 0.0
+        self.bound_install_s = 0.0 if self.concurrent else install_s
+        self.conflicts = (conflict_table(truss, self.n_robots, options.concurrent_separation_m)
+                          if self.concurrent else None)
         self.crew_need = np.array([options.crew_size(t) for t in truss.sve_types])
         self.ccw_struts = [polar_order(truss, sve) for sve in range(n_sves)]
         self.max_struts = max(len(struts) for struts in self.ccw_struts)
@@ -220,16 +250,20 @@ class Problem:
             later = np.arange(k, nr)
             intra = self.cost(robots[:, later].ravel(), struts[:, later - k].ravel(),
                               struts[:, later].ravel(), self.sites).reshape(count, nr - k)
-        E = np.empty((count, nr, K + 1))
-        earliest = np.full(K + 1, -np.inf)     # the first k installs: same for all options
-        earliest[0] = 0.0
-        for q in range(min(k, nr)):
-            available = np.full(K + 1, -np.inf)
-            available[1 + q] = 0.0
-            earliest = np.maximum(available, earliest) + install_s
-            E[:, q] = earliest
-        for q in range(k, nr):
-            E[:, q] = np.maximum(E[:, q - k] + intra[:, q - k, None], E[:, q - 1]) + install_s
+        if self.concurrent:
+            E = self._concurrent_ends(struts, intra if nr > k else None, k, install_s)
+        else:
+            E = np.empty((count, nr, K + 1))
+            earliest = np.full(K + 1, -np.inf)     # the first k installs: same for all options
+            earliest[0] = 0.0
+            for q in range(min(k, nr)):
+                available = np.full(K + 1, -np.inf)
+                available[1 + q] = 0.0
+                earliest = np.maximum(available, earliest) + install_s
+                E[:, q] = earliest
+            for q in range(k, nr):
+                E[:, q] = np.maximum(E[:, q - k] + intra[:, q - k, None],
+                                     E[:, q - 1]) + install_s
         M = np.full((count, K + 1, K + 1), -np.inf)
         M[:, 0, :] = E[:, nr - 1]
         M[:, 1:1 + k, :] = E[:, template.last_of_slot]
@@ -244,6 +278,53 @@ class Problem:
         self.all_sets.append(option_set)
         self._option_cache[key] = option_set
         return option_set
+
+    def _concurrent_ends(self, struts, intra, k: int, install_s: float) -> np.ndarray:
+        """(count, nr, K+1) max-plus ends of the options' installs (``struts`` (count, nr)
+        in execution order, ``intra`` (count, nr - k) the crew's moves between them, or
+        None) under the concurrent rule: install q starts at the latest of its robot's
+        arrival, the previous install's start (``x_0`` for the first) and the end of every
+        earlier install of the option it conflicts with (:attr:`conflicts`)."""
+        count, nr = struts.shape
+        K = self.max_crew
+        conflict = self.conflicts[struts[:, :, None], struts[:, None, :]]   # [o, p, q]
+        E = np.empty((count, nr, K + 1))
+        previous_start = np.full((count, K + 1), -np.inf)
+        previous_start[:, 0] = 0.0
+        for q in range(nr):
+            if q < k:
+                ready = np.full((count, K + 1), -np.inf)
+                ready[:, 1 + q] = 0.0
+            else:
+                ready = E[:, q - k] + intra[:, q - k, None]
+            start = np.maximum(ready, previous_start)
+            for p in range(q):
+                start = np.where(conflict[:, p, q, None], np.maximum(start, E[:, p]), start)
+            E[:, q] = start + install_s
+            previous_start = start
+        return E
+
+    def conflict_free_s(self, robot_site, robot_free_s, struts, valid) -> np.ndarray:
+        """(G,) s, concurrent strategy: the latest free time (= end of its last install)
+        of the robots of state row g (``robot_site``, ``robot_free_s`` (G, R+1)) whose last
+        install conflicts with any of the struts ``struts[g]`` where ``valid[g]`` ((G, Q));
+        -inf where none does. Only a robot's last install can still be in progress when a
+        later one starts (a robot installs one strut at a time and starts keep sequence
+        order), so these are every install the struts must wait for."""
+        R, S = self.n_robots, self.n_struts
+        columns = np.where(valid, struts, S)[:, None, :]                 # (G, 1, Q)
+        hit = self.conflicts[robot_site[:, :R, None], columns].any(axis=2)   # (G, R)
+        return np.where(hit, robot_free_s[:, :R], -np.inf).max(axis=1, initial=-np.inf)
+
+    def earliest_start(self, end_s, gap, first, conflict_s=None):
+        """x_0 of the max-plus model, the earliest start of an SVE's first install (s):
+        serial ``end_s + gap`` (the end of the last install); concurrent ``max(end_s -
+        install, conflict_s) + gap`` (the last install's start, and the ends of the
+        installs it conflicts with, :meth:`conflict_free_s`); no gap before the very
+        first install (``first``)."""
+        if not self.concurrent:
+            return end_s + np.where(first, 0.0, gap)
+        return np.where(first, end_s, np.maximum(end_s - self.overlap_s, conflict_s) + gap)
 
     def tasks_of(self, option: int):
         """(strut indices in execution order, robot of each) of pool ``option``."""
@@ -341,7 +422,10 @@ class Problem:
         x[:, 1:] = arrival.reshape(-1).take((seg[:, None] * (R + 1) + crew) * Q
                                             + pool.first_index.take(idx, axis=0))  # dummy: -inf
         gap = self._gap_s(idx, last_dir[seg], last_crew_bits[seg])
-        x[:, 0] = end_s[seg] + np.where(first[seg], 0.0, gap)
+        conflict_s = None
+        if self.concurrent:
+            conflict_s = self.conflict_free_s(robot_site, robot_free_s, struts, valid)[seg]
+        x[:, 0] = self.earliest_start(end_s[seg], gap, first[seg], conflict_s)
         tend = max_last(pool.maxplus.take(idx, axis=0)[:, 0, :] + x)
         return idx, seg, x, tend
 
@@ -451,7 +535,17 @@ class Problem:
         transfer = self.cost(crew[real], crew_site[real], pool.first_site[options][real],
                              self.sites)
         x[:, 1:][real] = robot_free_s[rows, crew][real] + transfer
-        x[:, 0] = end_s + np.where(first, 0.0, self._gap_s(options, last_dir, last_crew_bits))
+        conflict_s = None
+        if self.concurrent:
+            rows_of_set = np.fromiter((self.all_sets[i].row for i in
+                                       pool.set_index[options].tolist()), np.int64,
+                                      len(options))
+            struts = self.set_table.struts.take(rows_of_set, axis=0)
+            valid = (np.arange(self.max_struts)[None, :]
+                     < self.set_table.n_struts.take(rows_of_set)[:, None])
+            conflict_s = self.conflict_free_s(robot_site, robot_free_s, struts, valid)
+        x[:, 0] = self.earliest_start(end_s, self._gap_s(options, last_dir, last_crew_bits),
+                                      first, conflict_s)
         return max_last(pool.maxplus.take(options, axis=0) + x[:, None, :])
 
     def commit(self, robot_site, robot_free_s, rows, options, results) -> None:

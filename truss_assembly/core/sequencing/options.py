@@ -18,6 +18,8 @@ SITE_POLICIES = ("static", "access")
 TIE_BREAKS = ("execution", "none")
 #: at most this many plans of tied value (besides the solver's own) go to the tie-break
 MAX_TIED_PLANS = 16
+#: assembly strategies of the time model (= ``coordination.strategy`` of the cell)
+STRATEGIES = ("serial", "concurrent")
 
 
 def _require_finite_non_negative(options, names) -> None:
@@ -144,6 +146,12 @@ class SequencerOptions:
         (stored as a sorted tuple of pairs to stay hashable; pass a dict).
     exact_max_sves: the exact solver refuses larger instances (its cost is exponential).
     exact_max_listed: at most this many optimal SVE orders are listed.
+    strategy: ``serial`` (the paper's: one installation at a time) or ``concurrent``
+        (beyond the paper, the coordinator's ``coordination.strategy``: an installation
+        may start while others are in progress whose sites are at least
+        ``concurrent_separation_m`` (m) from its own and whose struts share no node with
+        it; starts stay in sequence order). The time model and every solver's objective
+        follow it (docs/sequencing.md, "Concurrent assembly").
     """
 
     crew: tuple = (("pyramid", 3), ("tetrahedron", 2))
@@ -151,8 +159,14 @@ class SequencerOptions:
     aco: AcoOptions = field(default_factory=AcoOptions)
     exact_max_sves: int = 10
     exact_max_listed: int = 1000
+    strategy: str = "serial"
+    concurrent_separation_m: float = 4.0
 
     def __post_init__(self):
+        if self.strategy not in STRATEGIES:
+            raise ValueError(f"SequencerOptions.strategy must be one of "
+                             f"{', '.join(STRATEGIES)}, got {self.strategy!r}")
+        _require_finite_non_negative(self, ("concurrent_separation_m",))
         crew = self.crew.items() if isinstance(self.crew, dict) else self.crew
         crew = tuple(sorted((str(k), int(v)) for k, v in crew))
         for k, v in crew:

@@ -55,12 +55,24 @@ def with_access_sites(prob: Problem, plan, options: AccessOptions):
     return moved, moved_plan, plan_value(moved, moved_plan)
 
 
+def _conflict_end(prob: Problem, site_of, free_at, struts) -> float:
+    """s, concurrent strategy: the latest end of the robots' last installs (at sites
+    ``site_of``, ending at ``free_at``) that conflict with any of ``struts``; -inf if none
+    (the scalar twin of :meth:`~.model.Problem.conflict_free_s`)."""
+    ends = [free_at[r] for r in range(prob.n_robots)
+            if prob.conflicts[site_of[r], struts].any()]
+    return max(ends, default=-math.inf)
+
+
 def build_result(prob: Problem, plan, solver, seed, runtime_s, info) -> SequenceResult:
     """Replay a plan with the scalar time model (independent of the max-plus one): robot r
     transfers from its last site as soon as it is free; an install starts at
     ``max(arrival, end of the previous install + gap)``, the gap being ``crew_change_s``
     (crew set changed) + ``direction_change_s`` (direction changed) before an SVE's first
-    install, none before the very first."""
+    install, none before the very first. Concurrent strategy: at ``max(arrival, start of
+    the previous install, end of every install of its SVE it conflicts with)``, an SVE's
+    first install at ``max(start of the previous install, end of every robot's last
+    install that conflicts with any of the SVE's struts) + gap``."""
     order, choices = plan
     truss, time_model, pool = prob.truss, prob.time_model, prob.pool
     robot_site, robot_free_s = prob.initial_robots()
@@ -85,11 +97,18 @@ def build_result(prob: Problem, plan, solver, seed, runtime_s, info) -> Sequence
         if not first:
             gap += time_model.crew_change_s if crew != last_crew else 0.0
             gap += time_model.direction_change_s if direction != last_dir else 0.0
-        earliest = end_s + gap
+        if prob.concurrent:
+            earliest = end_s if first else max(
+                end_s - prob.overlap_s, _conflict_end(prob, site_of, free_at, struts)) + gap
+        else:
+            earliest = end_s + gap
+        sve_ends: list[tuple[int, float]] = []        # (strut, end) of this SVE's installs
         for strut, robot in zip(struts.tolist(), robots.tolist()):
             transfer = float(prob.cost(np.array([robot]), np.array([site_of[robot]]),
                                        np.array([strut]), prob.sites)[0])
             start = max(free_at[robot] + transfer, earliest)
+            if prob.concurrent:       # after the SVE's installs it conflicts with
+                start = max([start] + [e for p, e in sve_ends if prob.conflicts[p, strut]])
             tasks.append(Task(
                 first_index + len(tasks), int(truss.strut_ids[strut]), prob.fleet.ids[robot],
                 xyz[strut], time_model.install_time_s, sve_id=sve_id, direction=direction,
@@ -97,8 +116,10 @@ def build_result(prob: Problem, plan, solver, seed, runtime_s, info) -> Sequence
                 planned_transfer_s=transfer))
             free_at[robot] = start + time_model.install_time_s
             site_of[robot] = strut
-            earliest = free_at[robot]
-        end_s = earliest
+            sve_ends.append((strut, free_at[robot]))
+            # serial: the next install waits for this one's end; concurrent: its start
+            earliest = start if prob.concurrent else free_at[robot]
+        end_s = free_at[robot] if prob.concurrent else earliest
         last_dir, last_crew, first = direction, crew, False
     return SequenceResult(
         solver=solver, seed=seed, sve_order=tuple(truss.sve_ids[j] for j in order),
