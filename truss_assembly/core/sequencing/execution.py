@@ -44,6 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from truss_assembly.core.dynamics import cw_stm
+from truss_assembly.core.tasks import installs_conflict
 
 
 class SurrogateTransferCost:
@@ -169,6 +170,12 @@ class ExecutionRules:
         installing (``coordination.park_after_installs``; 0: never).
     park_lead_s: a robot at its depot departs no earlier than this before the end of the
         installation before its own (``coordination.park_lead_s``; 0: as soon as free).
+    concurrent_separation_m: None for the serial strategy (installations one at a time);
+        a distance (m) for the concurrent one (``coordination.strategy: concurrent``): an
+        installation starts no earlier than the previous one's start and after the end
+        of every earlier one in progress whose site is closer than this or whose strut
+        shares a node with its own (:func:`~truss_assembly.core.tasks.installs_conflict`,
+        the coordinator's rule).
     """
 
     turnaround_s: float = 20.0
@@ -177,8 +184,14 @@ class ExecutionRules:
     clear_s: float = 60.0
     park_after_installs: int = 0
     park_lead_s: float = 0.0
+    concurrent_separation_m: float | None = None
 
     def __post_init__(self):
+        sep = self.concurrent_separation_m
+        if sep is not None and not (isinstance(sep, (int, float)) and math.isfinite(sep)
+                                    and sep >= 0):
+            raise ValueError("ExecutionRules.concurrent_separation_m must be None or finite "
+                             f"and >= 0, got {sep!r}")
         for name in ("turnaround_s", "room_m", "standby_m", "clear_s", "park_lead_s"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
@@ -193,8 +206,10 @@ class ExecutionRules:
         room = (options.min_separation_m + 2.0 * options.uncertainty_pad_m
                 + 2.0 * options.keep_out_pad_m)
         standby = options.standby_distances_m[0] if options.standby_distances_m else 0.5
+        concurrent = (float(options.concurrent_separation_m)
+                      if options.strategy == "concurrent" else None)
         return cls(options.turnaround_s, room, standby, clear_s,
-                   int(options.park_after_installs), float(options.park_lead_s))
+                   int(options.park_after_installs), float(options.park_lead_s), concurrent)
 
 
 @dataclass(frozen=True)
@@ -213,13 +228,16 @@ class ExecutionPrediction:
 
 def predict_execution(robots: Sequence[int], sites, install_s, starts: dict,
                       cost: SurrogateTransferCost, rules: ExecutionRules | None = None,
-                      free_at_s: dict | None = None) -> ExecutionPrediction:
+                      free_at_s: dict | None = None, strut_ends=None) -> ExecutionPrediction:
     """Replay the installations of a sequence, in execution order -- ``robots`` (ids),
     ``sites`` ((N, 3) m), ``install_s`` ((N,) s) -- for robots starting at ``starts``
     (robot id -> (3,) m, the frame of the sites: LVLH, the surrogate's dynamics depend on
     where the robots are), free at ``free_at_s`` (robot id -> s; default 0), with
-    ``cost.seconds`` as every move's time, under ``rules`` (module docstring)."""
+    ``cost.seconds`` as every move's time, under ``rules`` (module docstring).
+    ``strut_ends`` ((N, 2, 3) m, same frame, or None): the struts' end points, for the
+    concurrent strategy's shared-node test (None: sites' distance only)."""
     rules = rules or ExecutionRules()
+    concurrent = rules.concurrent_separation_m is not None
     pos = {int(r): np.asarray(p, float) for r, p in starts.items()}
     homes = dict(pos)                              # where a parking robot goes back to
     busy = {r: float((free_at_s or {}).get(r, 0.0)) for r in pos}
@@ -229,6 +247,8 @@ def predict_execution(robots: Sequence[int], sites, install_s, starts: dict,
     n = len(robots)
     if len(sites) != n:
         raise ValueError(f"predict_execution: {len(sites)} sites for {n} installations")
+    if strut_ends is not None:
+        strut_ends = np.asarray(strut_ends, float).reshape(n, 2, 3)
     unknown = sorted(set(robots) - set(pos))
     if unknown:
         raise ValueError(f"predict_execution: robots {unknown} have no start")
@@ -281,9 +301,13 @@ def predict_execution(robots: Sequence[int], sites, install_s, starts: dict,
         else:
             arrive[i] = earliest + move(pos[r], site)
         arrive[i] = max(arrive[i], clear_after)
-        start[i] = max(arrive[i], last_end)
+        if concurrent:
+            start[i] = _concurrent_start(i, max(arrive[i], start[i - 1] if i else 0.0),
+                                         sites, strut_ends, end, rules.concurrent_separation_m)
+        else:
+            start[i] = max(arrive[i], last_end)
         end[i] = start[i] + float(install[i])
-        last_end = end[i]
+        last_end = max(last_end, end[i])          # (serial: end[i])
         pos[r] = site
         busy[r] = end[i] + rules.turnaround_s
         upcoming[r] = nxt[i]
@@ -295,6 +319,20 @@ def predict_execution(robots: Sequence[int], sites, install_s, starts: dict,
             pos[r] = homes[r]
             busy[r] = home_at + rules.turnaround_s
     return ExecutionPrediction(float(last_end), arrive, start, end, moves)
+
+
+def _concurrent_start(i: int, earliest: float, sites, strut_ends, end, separation_m) -> float:
+    """s, the start of installation ``i`` under the concurrent rule: ``earliest`` (its
+    arrival, and the previous start), then after the end of every earlier installation
+    still in progress then that conflicts with it (:func:`installs_conflict`; as
+    ``CellScheduler._install_start``: starts keep sequence order, so only ends matter)."""
+    running = np.flatnonzero(end[:i] > earliest + 1e-9)
+    if len(running) == 0:
+        return earliest
+    ends = None if strut_ends is None else strut_ends[running]
+    conflict = installs_conflict(sites[running], sites[i], ends,
+                                 None if strut_ends is None else strut_ends[i], separation_m)
+    return max(earliest, float(end[running][conflict].max(initial=-math.inf)))
 
 
 #: the surrogate's line fitted by ``bench/time_model.py`` to the 142 transfers the planners
@@ -323,26 +361,36 @@ class ExecutionModel:
                    ExecutionRules.of_coordination(coordination_options, clear_s))
 
     def predict(self, tasks: Sequence, starts: dict, origin_m=(0.0, 0.0, 0.0),
-                free_at_s: dict | None = None) -> ExecutionPrediction:
+                free_at_s: dict | None = None, truss=None) -> ExecutionPrediction:
         """:func:`predict_execution` of ``tasks`` (objects with ``robot_id``, ``site``
         (3,) m and ``install_s`` s, in execution order: a sequence's
         :class:`~truss_assembly.core.tasks.Task` list) from ``starts`` (robot id -> (3,)
         m); sites and starts are moved by ``origin_m`` (m) into LVLH (structure frame +
-        ``cell.truss_origin_m``)."""
+        ``cell.truss_origin_m``). The struts' ends (concurrent strategy) come from the
+        tasks' ``strut`` capsules (already LVLH) or, with ``truss``, from its nodes
+        (structure frame, moved by ``origin_m``)."""
         origin = np.asarray(origin_m, float)
+        ends = None
+        if self.rules.concurrent_separation_m is not None and tasks:
+            if truss is not None:
+                ends = truss.strut_endpoints()[[truss.strut_index(t.strut_id)
+                                                for t in tasks]] + origin
+            elif all(getattr(t, "strut", None) is not None for t in tasks):
+                ends = np.array([[t.strut.a, t.strut.b] for t in tasks])
         return predict_execution(
             [t.robot_id for t in tasks],
             np.array([np.asarray(t.site, float) for t in tasks]).reshape(-1, 3) + origin,
             [float(t.install_s) for t in tasks],
             {int(r): np.asarray(p, float) + origin for r, p in starts.items()},
-            self.cost, self.rules, free_at_s)
+            self.cost, self.rules, free_at_s, ends)
 
-    def makespan_key(self, starts: dict, origin_m=(0.0, 0.0, 0.0)):
+    def makespan_key(self, starts: dict, origin_m=(0.0, 0.0, 0.0), truss=None):
         """The sequencer's tie-break key (``Sequencer.solve(tie_break=...)``): a result
         -> its predicted makespan (s) by :meth:`predict` from ``starts`` (robot id -> (3,)
-        m, structure frame) with ``origin_m`` (m)."""
+        m, structure frame) with ``origin_m`` (m) (``truss``: the struts' ends, for the
+        concurrent strategy's node test)."""
         starts = {int(r): np.asarray(p, float) for r, p in starts.items()}
 
         def key(result) -> float:
-            return self.predict(result.tasks, starts, origin_m).makespan_s
+            return self.predict(result.tasks, starts, origin_m, truss=truss).makespan_s
         return key
