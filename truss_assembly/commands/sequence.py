@@ -25,8 +25,9 @@ of the mission: :class:`~truss_assembly.core.sequencing.execution.ExecutionModel
 cell's planners and coordinator -- planner-surrogate flight times, turnaround, make-room
 moves) and ``make_room_moves``, ``runtime_s``, ``iterations``, ``best_iteration``,
 ``evaluations``, ``optimal_orders``, and the cell it ran for: ``config``, ``truss``,
-``robots`` (ids), ``sites``, ``transfer_costs``, ``strategy`` (``coordination.strategy``;
-both models are the serial ones for either), ``plume_length_m``, ``plume_half_angle_rad``;
+``robots`` (ids), ``sites``, ``transfer_costs``, ``strategy`` (``coordination.strategy``:
+the time model, the solver's objective and the execution model all follow it),
+``plume_length_m``, ``plume_half_angle_rad``;
 and the access judgement: ``inaccessible_sites`` (in or out), ``inaccessible_on_arrival``,
 ``inaccessible`` (``position`` in the order, ``strut``, ``robot``, ``clearance_m``,
 ``hold_clearance_m``, ``corridor_in_m``, ``corridor_out_m``).
@@ -41,7 +42,6 @@ import numpy as np
 
 from truss_assembly.core.access import AccessSites, sequence_access
 from truss_assembly.core.cell_config import (
-    coordination_options,
     execution_model,
     fleet_of_cell,
     sequencer_options,
@@ -91,10 +91,7 @@ def handler(args) -> int:
         raise UserError(cfg.path, "sequencer.transfer_costs",
                         f"{settings.transfer_costs!r} needs the planner nodes (truss-cell "
                         "run); truss-cell sequence takes distance")
-    try:
-        strategy = coordination_options(cfg).strategy
-    except (TypeError, ValueError) as exc:
-        raise UserError(cfg.path, "coordination", str(exc)) from None
+    strategy = opts.strategy                  # coordination.strategy (sequencer_options)
     fleet = fleet_of_cell(cfg)
     truss = load_truss(args.truss)
     solver = args.solver or settings.solver
@@ -107,10 +104,11 @@ def handler(args) -> int:
         res = Sequencer(opts).solve(truss, fleet, solver=solver,
                                     rng=np.random.default_rng(seed), seed=seed,
                                     sites=settings.sites, access=access,
-                                    tie_break=model.makespan_key(starts, origin))
+                                    tie_break=model.makespan_key(starts, origin,
+                                                                 truss=truss))
     except ValueError as exc:
         raise UserError(args.truss, "solver", str(exc)) from None
-    predicted = model.predict(res.tasks, starts, origin)
+    predicted = model.predict(res.tasks, starts, origin, truss=truss)
     report = sequence_access(truss, res.tasks, access)
     bad = inaccessible_entries(report, access, res.tasks)
     on_arrival = len(report.inaccessible(access))

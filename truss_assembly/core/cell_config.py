@@ -238,8 +238,11 @@ _TIME_FIELDS = ("install_time_s", "crew_change_s", "direction_change_s", "robot_
 
 def sequencer_options(cfg: CellConfig) -> SequencerOptions:
     """:class:`SequencerOptions` from a :class:`~truss_assembly.core.config.CellConfig`
-    (``crew.*`` shared, ``aco.*``, ``time.*``, ``exact.*`` of node ``sequencer``).
-    Type errors are :class:`~truss_assembly.core.errors.UserError` naming the field."""
+    (``crew.*`` shared, ``aco.*``, ``time.*``, ``exact.*`` of node ``sequencer``; the
+    assembly strategy -- ``coordination.strategy``, ``coordination.concurrent_separation_m``
+    -- the coordinator's, :func:`coordination_options`: one source, so the sequencer
+    optimises the rule the coordinator enforces). Type errors are
+    :class:`~truss_assembly.core.errors.UserError` naming the field."""
     node = "sequencer"
     crew = {k.split(".", 1)[1]: cfg.get(k, kind=int) for k in cfg.shared if
             k.startswith("crew.")}
@@ -258,15 +261,30 @@ def sequencer_options(cfg: CellConfig) -> SequencerOptions:
         for sve_type, size in crew.items():
             if size < 1:
                 raise UserError(cfg.path, f"crew.{sve_type}", f"must be >= 1, got {size}")
+        strategy, separation = coordination_strategy(cfg)
         return SequencerOptions(crew=crew, time=time_model, aco=aco,
                                 exact_max_sves=read("exact.max_sves", defaults.exact_max_sves,
                                                     int),
                                 exact_max_listed=read("exact.max_listed",
-                                                      defaults.exact_max_listed, int))
+                                                      defaults.exact_max_listed, int),
+                                strategy=strategy, concurrent_separation_m=separation)
     except ValueError as exc:
         if isinstance(exc, UserError):
             raise
         raise UserError(cfg.path, "sequencer", str(exc)) from None
+
+
+def coordination_strategy(cfg: CellConfig) -> tuple[str, float]:
+    """(``coordination.strategy``, ``coordination.concurrent_separation_m`` m) of the
+    coordinator of ``cfg`` (:func:`coordination_options`); :class:`UserError` naming
+    ``coordination`` for values the options refuse."""
+    try:
+        options = coordination_options(cfg)
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, UserError):
+            raise
+        raise UserError(cfg.path, "coordination", str(exc)) from None
+    return options.strategy, float(options.concurrent_separation_m)
 
 
 #: ``sequencer.transfer_costs`` values: the time model's distance estimate, or flight times
@@ -333,9 +351,9 @@ def access_options(cfg: CellConfig) -> AccessOptions:
 def execution_model(cfg: CellConfig):
     """The :class:`~truss_assembly.core.sequencing.execution.ExecutionModel` of ``cfg``:
     the surrogate of its planners (:func:`planner_options`: orbit, k, flight times,
-    impulse limit) with the fitted line, and its coordinator's serial rules
-    (:func:`coordination_options`: turnaround, room). :class:`UserError` for values the
-    options refuse."""
+    impulse limit) with the fitted line, and its coordinator's rules
+    (:func:`coordination_options`: turnaround, room, parking, strategy).
+    :class:`UserError` for values the options refuse."""
     from truss_assembly.core.sequencing.execution import ExecutionModel
 
     try:

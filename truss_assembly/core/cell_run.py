@@ -269,7 +269,7 @@ def cell_sequence(setup: CellSetup, model: ExecutionModel | None = None) -> Sequ
         rng=np.random.default_rng(setup.sequencer_seed), seed=setup.sequencer_seed,
         sites=setup.sites, access=setup.access_options,
         tie_break=model.makespan_key(dict(zip(setup.fleet.ids, setup.fleet.start_xyz)),
-                                     setup.origin_m))
+                                     setup.origin_m, truss=setup.truss))
 
 
 def run_cell(setup: CellSetup | CellConfig, seed: int | None = None,

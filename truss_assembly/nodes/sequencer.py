@@ -20,6 +20,8 @@ current set; each needs a depot entry), struts already installed (not re-planned
 solver ("" = configured) and seed (0 = ``aco.seed``). Each robot starts from its latest
 ``/robot_<i>/state`` position when one was received (else its depot), free now. The new
 sequence gets the next sequence_id, is published on ``/assembly/sequence`` and returned.
+The time model follows the cell file's ``coordination.strategy`` (and
+``coordination.concurrent_separation_m``: the coordinator's section, one source).
 The answer's message and the node's log give each sequence's predicted makespan too
 (:class:`~truss_assembly.core.sequencing.execution.ExecutionModel` of the config file's
 planner and coordinator sections; MissionSequence has no field for it).
@@ -65,7 +67,7 @@ from rclpy.parameter import Parameter
 from truss_assembly_interfaces.msg import MissionSequence, RobotState, Truss
 from truss_assembly_interfaces.srv import PlanTrajectory, ReplanSequence
 
-from truss_assembly.core.cell_config import execution_model
+from truss_assembly.core.cell_config import coordination_strategy, execution_model
 from truss_assembly.core.errors import UserError
 from truss_assembly.core.sequencing import (
     SITE_POLICIES,
@@ -212,6 +214,14 @@ class SequencerNode(CellNode):
             self.execution_model = None
             self.get_logger().warning(f"no predicted makespans: {exc}")
         self.last_predicted_s = math.nan
+        # the assembly strategy the coordinator enforces (its coordination.strategy and
+        # concurrent_separation_m in the cell file: one source), so the time model and the
+        # solver's objective are that rule's
+        try:
+            self.strategy = coordination_strategy(self.cell_config)
+        except UserError as exc:
+            self.strategy = (SequencerOptions.strategy, SequencerOptions.concurrent_separation_m)
+            self.get_logger().warning(f"serial time model: {exc}")
         self.srv = self.create_service(ReplanSequence, cv.SERVICE_REPLAN, self._on_replan,
                                        qos_profile=cv.reliable_qos(10),
                                        callback_group=ReentrantCallbackGroup())
@@ -254,7 +264,10 @@ class SequencerNode(CellNode):
             return changes[name] if name in changes else self.p(name)
         aco = AcoOptions(**{n: value(f"aco.{n}") for n in self._aco_names})
         tm = TimeModel(**{n: value(f"time.{n}") for n in self._time_names})
-        return SequencerOptions(crew=self._crew(changes), time=tm, aco=aco)
+        strategy, separation = getattr(self, "strategy", (SequencerOptions.strategy,
+                                                          SequencerOptions.concurrent_separation_m))
+        return SequencerOptions(crew=self._crew(changes), time=tm, aco=aco, strategy=strategy,
+                                concurrent_separation_m=separation)
 
     def validate_parameters(self, params: list[Parameter]) -> str | None:
         if not self._ready:
@@ -313,7 +326,7 @@ class SequencerNode(CellNode):
             policy = self.p("sequencer.sites")
             starts = dict(zip(ids, start - self.origin))
             key = None if self.execution_model is None else \
-                self.execution_model.makespan_key(starts, self.origin)
+                self.execution_model.makespan_key(starts, self.origin, truss=self.truss)
             result = Sequencer(options).solve(
                 self.truss, RobotFleet.at(start - self.origin, ids=ids), solver=solver,
                 rng=np.random.default_rng(seed), cost=cost, assembled=list(assembled),
