@@ -142,7 +142,7 @@ def main(argv=None) -> int:
             row = run(path, seed)
             rows.append(row)
             checks = "pass" if not row["problems"] and row["struts"] == row["total"] else \
-                "; ".join(row["problems"][:3]) or row["message"]
+                "; ".join([row["message"]] + row["problems"][:3])
             print(f"| {row['config']} | {row['strategy']} | {seed} | {row['struts']}/"
                   f"{row['total']} | {row['robots_installed']} | {row['model_s']:.1f} | "
                   f"{row['predicted_s']:.1f} | {row['executed_s']:.1f} | "

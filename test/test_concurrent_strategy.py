@@ -23,11 +23,14 @@ from truss_assembly.core.lattice import octet_truss
 from truss_assembly.core.planning import Planner
 from truss_assembly.core.sequencing import (
     AcoOptions,
+    DistanceTransferCost,
     RobotFleet,
     Sequencer,
     SequencerOptions,
+    SiteTable,
     TimeModel,
 )
+from truss_assembly.core.sequencing.costs import ViaStartTransferCost
 from truss_assembly.core.sequencing.execution import (
     ExecutionModel,
     ExecutionRules,
@@ -191,3 +194,28 @@ def test_the_concurrent_prediction_of_the_paper_cell_against_its_in_process_run(
                     np.asarray(a.task.site), np.asarray(b.task.site),
                     np.array([a.task.strut.a, a.task.strut.b]),
                     np.array([b.task.strut.a, b.task.strut.b]), 4.0)
+
+
+def test_transfers_via_the_start_go_home_between_sites():
+    """``transfers_via_start`` (a coordinator that parks after every installation): a move
+    from a strut's site is priced through the robot's start; from the start, or staying,
+    as before."""
+    truss, fleet = _beam_cell()
+    sites = SiteTable(truss, fleet)
+    base = DistanceTransferCost(0.05, 10.0)
+    via = ViaStartTransferCost(base)
+    start = truss.n_struts + 1                            # robot 1's start
+    robots, here, there = np.array([1, 1, 1, 1]), np.array([0, start, 3, 0]), \
+        np.array([5, 5, 3, start])
+    direct = base(robots, here, there, sites)
+    home_first = base(robots[:1], here[:1], [start], sites) + base(robots[:1], [start],
+                                                                   there[:1], sites)
+    np.testing.assert_allclose(via(robots, here, there, sites),
+                               [home_first[0], direct[1], 0.0, direct[3]])
+    assert home_first[0] > direct[0]
+    # the sequencer with it: the same strut order priced with the round trips
+    options = SequencerOptions(aco=AcoOptions(ants=2, iterations=2))
+    plain = Sequencer(options).solve(truss, fleet, solver="greedy")
+    parked = Sequencer(replace(options, transfers_via_start=True)).solve(truss, fleet,
+                                                                         solver="greedy")
+    assert parked.assembly_time_s > plain.assembly_time_s

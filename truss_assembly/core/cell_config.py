@@ -241,7 +241,9 @@ def sequencer_options(cfg: CellConfig) -> SequencerOptions:
     (``crew.*`` shared, ``aco.*``, ``time.*``, ``exact.*`` of node ``sequencer``; the
     assembly strategy -- ``coordination.strategy``, ``coordination.concurrent_separation_m``
     -- the coordinator's, :func:`coordination_options`: one source, so the sequencer
-    optimises the rule the coordinator enforces). Type errors are
+    optimises the rule the coordinator enforces; ``sequencer.transfers_via_depot``: every
+    move from a site through the robot's depot, for a coordinator that parks after each
+    installation). Type errors are
     :class:`~truss_assembly.core.errors.UserError` naming the field."""
     node = "sequencer"
     crew = {k.split(".", 1)[1]: cfg.get(k, kind=int) for k in cfg.shared if
@@ -267,7 +269,9 @@ def sequencer_options(cfg: CellConfig) -> SequencerOptions:
                                                     int),
                                 exact_max_listed=read("exact.max_listed",
                                                       defaults.exact_max_listed, int),
-                                strategy=strategy, concurrent_separation_m=separation)
+                                strategy=strategy, concurrent_separation_m=separation,
+                                transfers_via_start=read("sequencer.transfers_via_depot",
+                                                         False, bool))
     except ValueError as exc:
         if isinstance(exc, UserError):
             raise

@@ -128,6 +128,9 @@ class SequencerNode(CellNode):
         for name in self._time_names:
             self.param(f"time.{name}", float(getattr(tm, name)), f"TimeModel.{name} (SI)")
         self.param("sequencer.solver", "aco", "aco, exact, greedy or random", one_of(*SOLVERS))
+        self.param("sequencer.transfers_via_depot", False,
+                   "every move from a site goes through the robot's depot (a coordinator "
+                   "that parks after each installation)")
         self.param("sequencer.transfer_costs", "distance",
                    "distance (time-model estimate) or planner (flight times planned by the "
                    "robots' planners)", one_of("distance", "planner"))
@@ -267,7 +270,8 @@ class SequencerNode(CellNode):
         strategy, separation = getattr(self, "strategy", (SequencerOptions.strategy,
                                                           SequencerOptions.concurrent_separation_m))
         return SequencerOptions(crew=self._crew(changes), time=tm, aco=aco, strategy=strategy,
-                                concurrent_separation_m=separation)
+                                concurrent_separation_m=separation,
+                                transfers_via_start=bool(self.p("sequencer.transfers_via_depot")))
 
     def validate_parameters(self, params: list[Parameter]) -> str | None:
         if not self._ready:

@@ -59,6 +59,32 @@ class DistanceTransferCost:
                         self.overhead_s + distance / self.speed_mps)
 
 
+@dataclass(frozen=True)
+class ViaStartTransferCost:
+    """Transfers of robots that fly back to their start (depot) after every installation
+    (the coordinator's ``park_after_installs: 1``): a move from a strut's site to another
+    site is ``base`` from the site to the robot's start plus ``base`` from there on; a
+    move from the start, or staying, is ``base``'s own. s; sites as :class:`SiteTable`
+    indices (robot r's start is ``S + r``)."""
+
+    base: TransferCost
+
+    def __call__(self, robots, from_sites, to_sites, sites):
+        robots = np.asarray(robots, np.int64)
+        from_sites = np.asarray(from_sites, np.int64)
+        to_sites = np.asarray(to_sites, np.int64)
+        direct = self.base(robots, from_sites, to_sites, sites)
+        home = sites.n_struts + robots
+        away = (from_sites < sites.n_struts) & (from_sites != to_sites) & (to_sites != home)
+        if not away.any():
+            return direct
+        via = (self.base(robots[away], from_sites[away], home[away], sites)
+               + self.base(robots[away], home[away], to_sites[away], sites))
+        out = np.array(direct, float)
+        out[away] = via
+        return out
+
+
 class PairwiseTransferCost:
     """Adapter from a scalar function ``fn(robot_id, from_site, to_site, sites) -> s``
     (robot ids as in the fleet, site indices as in :class:`SiteTable`) with a cache, so

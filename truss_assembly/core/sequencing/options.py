@@ -152,6 +152,10 @@ class SequencerOptions:
         ``concurrent_separation_m`` (m) from its own and whose struts share no node with
         it; starts stay in sequence order). The time model and every solver's objective
         follow it (docs/sequencing.md, "Concurrent assembly").
+    transfers_via_start: every move from a strut's site goes through the robot's start
+        (:class:`~.costs.ViaStartTransferCost` around the transfer cost): robots that fly
+        back to their depot after each installation (``coordination.park_after_installs:
+        1``), so a robot's cycle -- not only the installations -- is in the time model.
     """
 
     crew: tuple = (("pyramid", 3), ("tetrahedron", 2))
@@ -161,6 +165,7 @@ class SequencerOptions:
     exact_max_listed: int = 1000
     strategy: str = "serial"
     concurrent_separation_m: float = 4.0
+    transfers_via_start: bool = False
 
     def __post_init__(self):
         if self.strategy not in STRATEGIES:

@@ -17,7 +17,11 @@ import numpy as np
 from truss_assembly.core.access import AccessOptions
 from truss_assembly.core.sequencing.aco import colony
 from truss_assembly.core.sequencing.baseline import greedy, random_restarts
-from truss_assembly.core.sequencing.costs import DistanceTransferCost, TransferCost
+from truss_assembly.core.sequencing.costs import (
+    DistanceTransferCost,
+    TransferCost,
+    ViaStartTransferCost,
+)
 from truss_assembly.core.sequencing.exact import exact_optimum, ties_value
 from truss_assembly.core.sequencing.fleet import RobotFleet
 from truss_assembly.core.sequencing.model import Problem
@@ -43,7 +47,8 @@ class Sequencer:
         truss: the structure; fleet: robots (ids, start sites in m, free times in s);
         solver: ``aco``, ``exact``, ``greedy`` or ``random``; rng: the randomness (ACO,
         random) -- default ``np.random.default_rng(seed)``; cost: transfer costs (default
-        :class:`DistanceTransferCost` from the time model); assembled: strut ids already
+        :class:`DistanceTransferCost` from the time model; through the robots' starts
+        with ``transfers_via_start``); assembled: strut ids already
         installed (not re-planned; SVEs complete with them count as assembled);
         sites: ``static`` (every strut at :meth:`Truss.strut_sites`, the paper case) or
         ``access`` (the search runs on the static sites, then the plan's struts get the
@@ -66,6 +71,8 @@ class Sequencer:
         time_model = self.options.time
         cost = cost or DistanceTransferCost(time_model.robot_speed_mps,
                                             time_model.transfer_overhead_s)
+        if self.options.transfers_via_start:
+            cost = ViaStartTransferCost(cost)
         prob = Problem(truss, fleet, self.options, cost, assembled)
         if rng is None:
             rng = np.random.default_rng(seed)
