@@ -127,6 +127,9 @@ sequencer:
                                               # the paper case) or access (chosen along the
                                               # sequence's order: clear, with a corridor
                                               # out; core/access.py; needs distance costs)
+      transfers_via_depot: false              # every move from a site priced through the
+                                              # robot's depot (a coordinator that parks
+                                              # after each installation)
     access:                                   # AccessOptions (sites: access only)
       clearance_m: 1.0                        # m from every installed strut axis (body 0.5 +
                                               # margin 0.2 + strut 0.05 + pad 0.25)

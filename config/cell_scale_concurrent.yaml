@@ -3,9 +3,9 @@
 # with no shared node; the sequencer's time model and ACO follow it (docs/sequencing.md).
 # Against cell_scale.yaml also: the sequencer prices every move from a site through the
 # robot's depot (sequencer.transfers_via_depot: the coordinator parks after each
-# installation, so each robot's cycle is two flights), robots leave their depot as soon as
-# they are free (park_lead_s: 0 -- 400 s before the previous installation's end would make
-# the installations serial again), and the ACO's candidate list is off (aco.candidates: 0:
+# installation, so each robot's cycle is two flights; park_lead_s counts from the earliest
+# start the concurrent rule allows its installation, not from the previous one's end), and
+# the ACO's candidate list is off (aco.candidates: 0:
 # the three SVEs nearest the last one all conflict with it; concurrency needs the far ones).
 # (Holding at the sites instead, park_after_installs: 0, stopped at 128/240 in-process:
 # robots held inside the growing block, docs/benchmarks.md "Concurrent assembly".)
@@ -95,7 +95,7 @@ coordinator:
       plan_time_budget_s: 1.5, plan_time_budget_max_s: 6.0, plan_timeout_s: 10.0, robot_lost_after_s: 30.0,
       replan_timeout_s: 60.0, replan_seeds: 3, delay_step_s: 20.0, max_delays: 6, lead_time_s: 800.0,
       turnaround_s: 20.0, dispatch_margin_s: 400.0, late_replans: 3, keep_out_horizon_s: 450.0, park_after_installs: 1,
-      park_lead_s: 0.0, clear_way_m: 4.0, base_seed: 1, completion_grace_s: 120.0, startup_timeout_s: 600.0,
+      park_lead_s: 400.0, clear_way_m: 4.0, base_seed: 1, completion_grace_s: 120.0, startup_timeout_s: 600.0,
       command_timeout_s: 1.0, clock_gap_s: 1.0, state_file: ''}
 zenoh_bridge:
   ros__parameters:

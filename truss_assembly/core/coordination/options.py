@@ -61,8 +61,9 @@ class CoordinationOptions:
         close it in and where it is in the others' way (0 = never: it holds, the paper's
         behaviour). A depot trip that finds no verified plan is skipped (it holds).
     park_lead_s: a robot leaving its depot departs no earlier than this long (s) before
-        its installation can start at the earliest (the end of the installation before
-        it), so it waits at home rather than at its site (0 = as soon as it is free).
+        its installation can start at the earliest (serial: the end of the installation
+        before it; concurrent: the rule's earliest start, arrival aside), so it waits at
+        home rather than at its site (0 = as soon as it is free).
     strategy: ``"serial"`` (the paper's: one installation at a time, in sequence order) or
         ``"concurrent"`` (beyond the paper: installations may overlap when their sites are
         ``concurrent_separation_m`` (m) apart and their struts share no node; starts stay

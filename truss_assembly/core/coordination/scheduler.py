@@ -492,7 +492,9 @@ class CellScheduler:
         earliest = max(self.busy_until[r], now_s + opt.lead_time_s)
         if opt.park_lead_s > 0 and np.linalg.norm(
                 self.tracks[r].final_position - self.depots[r]) <= opt.arrival_tolerance_m:
-            earliest = max(earliest, self.last_install_end_s - opt.park_lead_s)
+            # (the earliest its installation can start: serial, the last one's end)
+            earliest = max(earliest, self._install_start(task, site, -math.inf)
+                           - opt.park_lead_s)
         # Make room: move holding robots that sit within the separation of the goal site.
         for q, tr in sorted(self.tracks.items()):
             if q == r or np.linalg.norm(tr.final_position - site) >= self.room_m:

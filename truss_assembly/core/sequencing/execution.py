@@ -293,7 +293,12 @@ def predict_execution(robots: Sequence[int], sites, install_s, starts: dict,
         pre = prepositioned.pop(r, None)
         earliest = busy[r]
         if rules.park_lead_s > 0 and np.linalg.norm(pos[r] - homes[r]) <= 1e-3:
-            earliest = max(earliest, last_end - rules.park_lead_s)   # waits at home
+            # waits at home until park_lead_s before its installation can start at the
+            # earliest (serial: the last one's end; concurrent: the rule's, arrival aside)
+            can_start = last_end if not concurrent else _concurrent_start(
+                i, start[i - 1] if i else 0.0, sites, strut_ends, end,
+                rules.concurrent_separation_m)
+            earliest = max(earliest, can_start - rules.park_lead_s)
         if pre is not None and pre[0] == i:
             arrive[i] = pre[1]
         elif np.linalg.norm(pos[r] - site) <= 1e-3:
