@@ -224,3 +224,17 @@ def test_transfers_via_the_start_go_home_between_sites():
     parked = Sequencer(replace(options, transfers_via_start=True)).solve(truss, fleet,
                                                                          solver="greedy")
     assert parked.assembly_time_s > plain.assembly_time_s
+
+
+def test_the_concurrent_scale_cell_is_the_serial_one_with_its_strategy():
+    """config/cell_scale_concurrent.yaml = config/cell_scale.yaml (bench/scale.py's) with
+    the concurrent strategy, the candidate list off and depot round trips in the costs."""
+    serial = (ROOT / "config" / "cell_scale.yaml").read_text()
+    concurrent = (ROOT / "config" / "cell_scale_concurrent.yaml").read_text()
+    body = "/**:" + serial.split("/**:", 1)[1]
+    for old, new in (("strategy: serial", "strategy: concurrent"),
+                     ("candidates: 3,", "candidates: 0,"),
+                     ("transfers_via_depot: false", "transfers_via_depot: true")):
+        assert body.count(old) == 1
+        body = body.replace(old, new)
+    assert "/**:" + concurrent.split("/**:", 1)[1] == body
