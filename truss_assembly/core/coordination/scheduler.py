@@ -27,7 +27,7 @@ from truss_assembly.core.geometry import (
     plume_distance,
     segment_point_distance,
 )
-from truss_assembly.core.tasks import Task
+from truss_assembly.core.tasks import Task, installs_conflict
 
 
 @dataclass
@@ -470,16 +470,24 @@ class CellScheduler:
         out.append(("its depot", self.depots[q], -1))
         return out
 
-    def free_from(self, robot_id: int) -> float:
-        """s, the earliest sim time robot ``robot_id`` can depart for a new task: the end of
-        its schedule -- for a robot parked at its depot (with ``park_lead_s``), not before
-        the last installation's end less ``park_lead_s``."""
+    def free_from(self, robot_id: int, task: Task | None = None) -> float:
+        """s, the earliest sim time robot ``robot_id`` can depart for ``task`` (None: for
+        any next task): the end of its schedule -- for a robot parked at its depot (with
+        ``park_lead_s``), not before ``park_lead_s`` ahead of the earliest start the
+        strategy allows the installation (serial: the last installation's end; concurrent,
+        for any task: the last start, as starts keep sequence order)."""
         opt = self.options
         t = self.busy_until[robot_id]
         if opt.park_lead_s > 0 and np.linalg.norm(
                 self.tracks[robot_id].final_position - self.depots[robot_id]) \
                 <= opt.arrival_tolerance_m:
-            t = max(t, self.last_install_end_s - opt.park_lead_s)
+            if task is not None:
+                start = self._install_start(task, np.asarray(task.site, float), -math.inf)
+            elif opt.strategy == "serial":
+                start = self.last_install_end_s
+            else:
+                start = self.records[-1].install_start_s if self.records else self.t0_s
+            t = max(t, start - opt.park_lead_s)
         return t
 
     def commit_task(self, task: Task, now_s: float = -math.inf,
@@ -501,7 +509,7 @@ class CellScheduler:
         reasons: list[str] = []
         decisions: list[str] = []
         evacuations: list[CommittedTransfer] = []
-        earliest = max(self.free_from(r), now_s + opt.lead_time_s)
+        earliest = max(self.free_from(r, task), now_s + opt.lead_time_s)
         # Make room: move holding robots that sit within the separation of the goal site.
         for q, tr in sorted(self.tracks.items()):
             if q == r or np.linalg.norm(tr.final_position - site) >= self.room_m:
@@ -644,14 +652,11 @@ class CellScheduler:
     def _may_overlap(self, other: Task, task: Task, site: np.ndarray) -> bool:
         """Whether ``other``'s installation may go on while ``task``'s does (concurrent
         strategy): sites far enough apart, no node in common."""
-        if np.linalg.norm(np.asarray(other.site, float) - site) < \
-                self.options.concurrent_separation_m:
-            return False
         a, b = other.strut, task.strut
-        if a is None or b is None:
-            return True
-        ends_a, ends_b = (a.a, a.b), (b.a, b.b)
-        return not any(np.allclose(p, q, atol=1e-9) for p in ends_a for q in ends_b)
+        known = a is not None and b is not None
+        return not bool(installs_conflict(
+            np.asarray(other.site, float), site, np.array([a.a, a.b]) if known else None,
+            np.array([b.a, b.b]) if known else None, self.options.concurrent_separation_m))
 
     # -- rollback ------------------------------------------------------------------------
     def snapshot(self) -> tuple:
