@@ -2,12 +2,17 @@
 
     python bench/access.py [--config config/cell_scale.yaml] [--execute] [--quick]
 
-Sequences the cell's truss with the cell's sequencer options (the core ``Sequencer``, as
-the sequencer node does), then, for the static sites (:meth:`Truss.strut_sites`) and for
-the access-aware sites (:func:`truss_assembly.core.access.access_sites`) along the same
-strut order, prints per strut the clearance of its site from the struts installed
-before it (m, from the nearest strut axis) and whether a straight corridor of half-width
-``corridor_m`` leads from it to open space. With ``--execute`` the mission also runs
+Sequences the cell's truss as the sequencer node and ``run_cell`` do
+(:func:`~truss_assembly.core.cell_run.prepare_cell` + ``cell_sequence``: the cell's
+solver, seed, site policy, access options and tie-break; ``--aco-access on|off``
+overrides ``aco.access_aware``), prints the sequencing wall and CPU time and peak memory,
+then, for the static sites (:meth:`Truss.strut_sites`) and for the access-aware sites
+(:func:`truss_assembly.core.access.access_sites`) along the same strut order, prints per
+strut the clearance of its site from the struts installed before it (m, from the nearest
+strut axis) and whether a straight corridor of half-width ``corridor_m`` (whose exhaust
+cone misses the struts in place) leads from it to open space, on arrival and while held
+and leaving; "incl. hold + departure" of the access-aware row is the count of sites
+without plume-free access in the sequencer's order. With ``--execute`` the mission also runs
 in-process (:class:`~truss_assembly.core.coordination.CellExecutor` with the core
 planner, the coordinator's decisions without ROS) and prints how far it gets.
 Frame: structure frame (= LVLH axes), m; times s.
@@ -16,8 +21,11 @@ Frame: structure frame (= LVLH axes), m; times s.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import pickle
+import platform
+import resource
 import sys
 import time
 from pathlib import Path
@@ -30,16 +38,25 @@ sys.path.insert(0, str(ROOT))
 from truss_assembly.core.access import AccessOptions, access_report, access_sites  # noqa: E402
 from truss_assembly.core.cell_config import (  # noqa: E402
     coordination_options,
-    fleet_of_cell,
     planner_options,
     robot_spec,
-    sequencer_options,
 )
+from truss_assembly.core.cell_run import cell_sequence, prepare_cell  # noqa: E402
 from truss_assembly.core.config import load_cell_config  # noqa: E402
-from truss_assembly.core.sequencing import (  # noqa: E402
-    Sequencer,
-)
-from truss_assembly.core.truss import load_truss  # noqa: E402
+
+
+def machine() -> str:
+    """The machine line: CPU model, logical CPUs, Python, load average (1 min)."""
+    name = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                name = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return (f"{name}, {os.cpu_count()} logical CPUs, Python {platform.python_version()}, "
+            f"load average {os.getloadavg()[0]:.1f}")
 
 
 def row(label: str, rep, opts: AccessOptions) -> str:
@@ -53,7 +70,9 @@ def row(label: str, rep, opts: AccessOptions) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--config", type=Path, default=ROOT / "config" / "cell_scale.yaml")
-    ap.add_argument("--solver", default="aco")
+    ap.add_argument("--solver", default=None, help="override sequencer.solver")
+    ap.add_argument("--aco-access", choices=("config", "on", "off"), default="config",
+                    help="override aco.access_aware (access judged while ordering)")
     ap.add_argument("--sites", default="access", choices=("static", "access"),
                     help="sites the in-process run (--execute) uses")
     ap.add_argument("--execute", action="store_true")
@@ -68,22 +87,35 @@ def main(argv=None) -> int:
     ap.add_argument("--limit", type=int, default=0, help="execute only the first N tasks")
     args = ap.parse_args(argv)
     cfg = load_cell_config(args.config)
-    truss = load_truss(cfg.resolve(cfg.get("cell.truss_file", kind=str)))
-    fleet = fleet_of_cell(cfg)
-    opts = sequencer_options(cfg)
-    t0 = time.perf_counter()
+    setup = prepare_cell(cfg)
+    opts = setup.sequencer_options
+    if args.aco_access != "config":
+        opts = dataclasses.replace(opts, aco=dataclasses.replace(
+            opts.aco, access_aware=args.aco_access == "on"))
+    setup = dataclasses.replace(setup, sequencer_options=opts,
+                                solver=args.solver or setup.solver)
+    truss, fleet = setup.truss, setup.fleet
+    t0, c0 = time.perf_counter(), time.process_time()
     if args.sequence_cache and args.sequence_cache.exists():
         res = pickle.loads(args.sequence_cache.read_bytes())
     else:
-        res = Sequencer(opts).solve(truss, fleet, solver=args.solver, seed=1)
+        res = cell_sequence(setup)
         if args.sequence_cache:
             args.sequence_cache.write_bytes(pickle.dumps(res))
-    t_seq = time.perf_counter() - t0
+    t_seq, c_seq = time.perf_counter() - t0, time.process_time() - c0
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(machine())
+    print(f"sequence: solver {setup.solver}, seed {setup.sequencer_seed}, sites "
+          f"{setup.sites}, aco.access_aware {opts.aco.access_aware} (stride "
+          f"{opts.aco.access_stride}), ants {opts.aco.ants} x iterations "
+          f"{opts.aco.iterations}: {t_seq:.1f} s wall, {c_seq:.1f} s CPU, peak RSS "
+          f"{peak_mb:.0f} MB; assembly time {res.assembly_time_s:.1f} s; sites without "
+          f"access by the colony's judge: {res.access_dead_sites} (-1: not judged)")
     order = [truss.strut_index(t.strut_id) for t in res.tasks]
-    # the robots' cone, as the sequencer reads it
+    # the cell's access options with the robots' cone, as the sequencer reads them
     robot = robot_spec(cfg)
-    aopts = AccessOptions(
-        clearance_m=args.clearance, corridor_m=args.corridor,
+    aopts = dataclasses.replace(
+        setup.access_options, clearance_m=args.clearance, corridor_m=args.corridor,
         plume_length_m=0.0 if args.no_plume else robot.plume_length_m,
         plume_half_angle_rad=robot.plume_half_angle_rad)
     robots = [t.robot_id for t in res.tasks]
@@ -94,7 +126,7 @@ def main(argv=None) -> int:
     acc = access_sites(truss, order, aopts, robots=robots)
     t_acc = time.perf_counter() - t0
     print(f"{truss.name}: {truss.n_struts} struts, {truss.n_sves} SVEs, {len(fleet)} robots; "
-          f"sequence ({args.solver}) {t_seq:.1f} s, report {t_rep:.1f} s, access sites "
+          f"sequence ({setup.solver}) {t_seq:.1f} s, report {t_rep:.1f} s, access sites "
           f"{t_acc:.1f} s; needed: clearance {aopts.clearance_m} m from strut axes, "
           f"corridor half-width {aopts.corridor_m} m\n")
     print("| sites | struts | inaccessible on arrival | incl. hold + departure | "

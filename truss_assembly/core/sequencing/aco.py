@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from truss_assembly.core.sequencing.access_guard import candidate_deaths, plan_deaths
 from truss_assembly.core.sequencing.baseline import greedy
 from truss_assembly.core.sequencing.batch import Batch, plan_at
 from truss_assembly.core.sequencing.decoding import children, lower_step, snapshot_plan, step_to
@@ -75,7 +76,7 @@ def reset_cache(prob: Problem, best_plan, batch: Batch):
     return prob.resolve(portable_best) if portable_best is not None else None
 
 
-def eq2_heuristics(prob: Problem, batch: Batch, active, node, need_kid: bool):
+def eq2_heuristics(prob: Problem, batch: Batch, active, node, need_kid: bool, dead=None):
     """The state-dependent part of eq. 2 for lanes ``active`` of ``batch`` (at trie nodes
     ``node[active]``): candidate pairs (``ant`` index into ``active``, SVE ``sve``) of the
     allowed set (restricted by the candidate list), the heuristic factor
@@ -120,7 +121,7 @@ def eq2_heuristics(prob: Problem, batch: Batch, active, node, need_kid: bool):
     heuristic = omega ** aco.beta * S ** aco.gamma
     kid = None
     if aco.time_beta > 0 or need_kid:
-        kid = children(prob, batch, lane, sve, node[lane])
+        kid = children(prob, batch, lane, sve, node[lane], dead)
     if aco.time_beta > 0:        # eta: the idle time the SVE adds
         trie = prob.trie
         best = trie.best_label(kid)
@@ -187,19 +188,34 @@ def _snapshot_step(prob: Problem, node, heuristics: NodeHeuristics, sigma, rng):
     return active, last, sve[pick]
 
 
-def _batch_step(prob: Problem, batch: Batch, node, sigma, rng):
+def _batch_step(prob: Problem, batch: Batch, node, sigma, rng, dead=None):
     """One eq.-2 step of every unfinished ant of ``batch`` (``node``: their trie nodes,
-    updated in place), then the lower level for the chosen SVE. Returns (ants moved,
+    updated in place), then the lower level for the chosen SVE. With the access judge
+    (``prob.access_guard``; ``dead`` (ants, S) the sites each ant has left without
+    access, updated in place) each candidate's heuristic is multiplied by
+    ``aco.access_factor`` per site its step leaves without access. Returns (ants moved,
     their pheromone rows i, SVEs j), or None when every ant is done."""
     active = np.flatnonzero(~batch.done())
     if len(active) == 0:
         return None
-    ant, sve, heuristic, kid = eq2_heuristics(prob, batch, active, node, need_kid=False)
+    guard = prob.access_guard
+    ant, sve, heuristic, kid = eq2_heuristics(prob, batch, active, node,
+                                              need_kid=guard is not None, dead=dead)
+    deaths = None
+    if guard is not None:      # the step each candidate's lower level would take
+        trie = prob.trie
+        deaths = candidate_deaths(prob, batch, active[ant],
+                                  trie.label_option[trie.best_label(kid)], dead)
+        count = np.fromiter((len(d) for d in deaths), np.int64, len(deaths))
+        heuristic = heuristic * prob.options.aco.access_factor ** count
     weight = _pheromone_weight(sigma[batch.last_sve[active[ant]], sve],
                                prob.options.aco.alpha) * heuristic
     pick = segment_choice(ant, weight, len(active), rng)                       # eq. 2
     chosen = sve[pick]
     last = batch.last_sve[active].copy()
+    if deaths is not None:
+        for lane, p in zip(active.tolist(), pick.tolist()):
+            dead[lane, deaths[p]] = True
     if kid is None:           # lower level: direction, start strut, crew
         node[active] = lower_step(prob, batch, active, chosen, node[active])
     else:
@@ -297,21 +313,30 @@ def colony(prob: Problem, rng: np.random.Generator):
     snapshots = prob.use_snapshots
     heuristics = NodeHeuristics() if snapshots else None
     best = Incumbent()
+    guard = prob.access_guard
+    # with the access judge, values are penalised (assembly time + access_penalty_s per
+    # site left without access); best_time_s is the best-so-far's assembly time
+    penalty_s = aco.access_penalty_s if guard is not None else 0.0
+    best_time_s = np.inf
     if aco.seed_with_greedy:
-        best.plan, best.value = greedy(prob)
+        best.plan, best_time_s = greedy(prob)
+        best.value = best_time_s + (penalty_s * int(plan_deaths(prob, best.plan).sum())
+                                    if guard is not None else 0.0)
         best.evaluations += 1
-    use_local_search = aco.local_search_ants > 0 and n_sves <= aco.local_search_max_sves
+    use_local_search = (aco.local_search_ants > 0 and n_sves <= aco.local_search_max_sves
+                        and guard is None)
     local_memo: dict = {}
     iterations = aco.iterations_for(n_sves)
     for iteration in range(1, iterations + 1):
         node = np.zeros(ants, np.int64)
         moves = []                        # per step: (ants, rows i, SVEs j)
         batch = None if snapshots else Batch.start(prob, ants)
+        dead = np.zeros((ants, prob.n_struts), bool) if guard is not None else None
         while True:
             if snapshots:
                 move = _snapshot_step(prob, node, heuristics, sigma, rng)
             else:
-                move = _batch_step(prob, batch, node, sigma, rng)
+                move = _batch_step(prob, batch, node, sigma, rng, dead)
             if move is None:
                 break
             moves.append(move)
@@ -322,9 +347,13 @@ def colony(prob: Problem, rng: np.random.Generator):
         best.evaluations += ants
         times = (prob.trie.label_end_s[prob.trie.best_label(node)] if snapshots
                  else batch.end_s.copy())
+        ant_times_s = times
+        if guard is not None:
+            times = times + penalty_s * dead.sum(axis=1)
         new_best = best.record_iteration(iteration, times)
         if new_best is not None:
             best.plan = _lane_plan(prob, batch, node, new_best)
+            best_time_s = float(ant_times_s[new_best])
         if use_local_search:
             _improve_best_ants(prob, batch, node, times, iteration, best, local_memo)
         # eqs. 5-7: evaporation, the ants' deposits W / L_k (+ the elitist deposit)
@@ -340,6 +369,8 @@ def colony(prob: Problem, rng: np.random.Generator):
         if best.stagnated(iteration, aco.stagnation_iterations):
             break                        # (best.iteration 0: the greedy seed's)
     info = best.info(iteration)
+    if guard is not None:   # (no snapshots: no polish, no decoded ties)
+        info["access_dead_sites"] = int(plan_deaths(prob, best.plan).sum())
     if (snapshots and aco.polish_orders > 0 and n_sves <= aco.polish_max_sves
             and prob.n_robots <= POLISH_MAX_ROBOTS):
         info["polished"], ties = polish_best(prob, best, iteration)
@@ -349,4 +380,4 @@ def colony(prob: Problem, rng: np.random.Generator):
     else:
         ties = []
     info["ties"] = ties[:MAX_TIED_PLANS]
-    return best.plan, best.value, info
+    return best.plan, (best.value if guard is None else best_time_s), info

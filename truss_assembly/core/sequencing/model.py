@@ -12,6 +12,7 @@ from itertools import permutations
 
 import numpy as np
 
+from truss_assembly.core.sequencing.access_guard import access_best_of_sets
 from truss_assembly.core.sequencing.batch import Batch
 from truss_assembly.core.sequencing.costs import SiteTable, TransferCost
 from truss_assembly.core.sequencing.fleet import RobotFleet
@@ -141,7 +142,10 @@ class Problem:
         #: on the paper case at 1.5 m every optimal order needs a non-greedy start strut
         #: (beam 1 reaches no optimum, beam 2 does)
         self.beam = int(aco.lower_level_labels) if n_sves <= aco.lower_level_max_sves else 1
-        self.beam = max(1, self.beam)
+        self.beam = max(1, self.beam) if not aco.access_aware else 1
+        #: the access judge of the access-aware colony (:mod:`~.access_guard`; set by
+        #: :meth:`~.solver.Sequencer.solve` when ``aco.access_aware``), else None
+        self.access_guard = None
         #: snapshot mode (small instances with a beam): trie nodes keep their prefix
         #: state, so an ant or a decoded order is just a trie node (:func:`~.aco.colony`)
         self.use_snapshots = self.beam > 1
@@ -375,7 +379,7 @@ class Problem:
         chosen = segment_best(seg[near], results, n_segments)
         return idx[near[chosen]], results[chosen]
 
-    def expand(self, nodes, sves, first, sets) -> np.ndarray:
+    def expand(self, nodes, sves, first, sets, access=None) -> np.ndarray:
         """The lower-level beam: child label sets of trie ``nodes[g]`` assembling the SVE of
         option set ``sets[g]`` (SVE ``sves[g]``; ``first[g]``: nothing installed yet),
         added to the trie as new nodes (ids returned). Every label of the node is combined
@@ -383,7 +387,9 @@ class Problem:
         the order of :func:`segment_best` (earliest end of the SVE's last install, then
         smallest sum of the crew's free times, then lowest lane), one label per distinct
         (robot sites, direction, crew set) is kept -- the best -- and the first ``beam``
-        of them form the child's label set (beam 1: the greedy rule)."""
+        of them form the child's label set (beam 1: the greedy rule). ``access`` =
+        (installed struts (G, S+), dead sites (G, S)) of each child's lane: with the
+        access judge (beam 1), the option is :func:`~.access_guard.access_best_of_sets`'s."""
         trie, pool, R = self.trie, self.pool, self.n_robots
         G = len(nodes)                                               # children
         lo, count = trie.label_start[nodes], trie.label_stop[nodes] - trie.label_start[nodes]
@@ -393,7 +399,10 @@ class Problem:
         state = (site, free, trie.label_end_s[label], trie.label_dir[label],
                  trie.label_crew_bits[label], np.asarray(first)[child])
         if self.beam == 1:
-            chosen, results = self.best_of_sets(*state, sets, child)
+            if access is not None and self.access_guard is not None:
+                chosen, results = access_best_of_sets(self, state, sets, child, *access)
+            else:
+                chosen, results = self.best_of_sets(*state, sets, child)
             source, counts = np.arange(G), np.ones(G, np.int64)
             site, free = site[source].copy(), free[source].copy()
             self.commit(site, free, np.arange(G), chosen, results)

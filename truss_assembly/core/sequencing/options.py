@@ -91,6 +91,19 @@ class AcoOptions:
         always N_max iterations, the paper). The iterations before the stop are the same
         as without it (same seed, same random stream), so the answer differs only if a
         later iteration would have improved it.
+    access_aware: past the paper (large trusses): judge plume-free access while the ants
+        build their orders (:mod:`~.access_guard`, with the ``access`` options of
+        :meth:`~.solver.Sequencer.solve`): each candidate step's eq.-2 heuristic is
+        multiplied by ``access_factor`` per site it leaves without access, and an order's
+        value for the colony (ranking, best-so-far, deposits) is its assembly time +
+        ``access_penalty_s`` per such site; the greedy seed picks the step that kills
+        fewest sites first. Forces the lower-level beam to 1 and turns the local search
+        off (both judge time only). False = the paper's colony, answers unchanged.
+    access_factor: eq.-2 factor per site a candidate step leaves without access (0, 1].
+    access_penalty_s: s added to an order's value per site without access.
+    access_stride: the access judge uses every n-th standoff direction and corridor
+        direction of the access options (1 = all; a subset is conservative: a site it
+        finds accessible is accessible with all of them; larger is cheaper).
     """
 
     ants: int = 15
@@ -114,6 +127,10 @@ class AcoOptions:
     polish_max_sves: int = 12
     stagnation_iterations: int = 0
     tie_break: str = "execution"
+    access_aware: bool = False
+    access_factor: float = 0.001
+    access_penalty_s: float = 100_000.0
+    access_stride: int = 2
 
     def __post_init__(self):
         if self.tie_break not in TIE_BREAKS:
@@ -128,7 +145,14 @@ class AcoOptions:
         _require_finite_non_negative(self, (
             "time_beta", "elitist_weight", "local_search_ants", "local_search_max_sves",
             "candidates", "max_sve_steps", "lower_level_labels", "lower_level_max_sves",
-            "polish_orders", "polish_max_sves", "stagnation_iterations"))
+            "polish_orders", "polish_max_sves", "stagnation_iterations",
+            "access_penalty_s"))
+        if not (math.isfinite(self.access_factor) and 0 < self.access_factor <= 1):
+            raise ValueError(f"AcoOptions.access_factor must be in (0, 1], got "
+                             f"{self.access_factor!r}")
+        if not (isinstance(self.access_stride, int) and self.access_stride >= 1):
+            raise ValueError(f"AcoOptions.access_stride must be an integer >= 1, got "
+                             f"{self.access_stride!r}")
 
     def iterations_for(self, n_sves: int) -> int:
         """Iterations run on ``n_sves`` SVEs: ``iterations``, capped so that ants x

@@ -108,4 +108,5 @@ def build_result(prob: Problem, plan, solver, seed, runtime_s, info) -> Sequence
         optimal_orders=tuple(tuple(truss.sve_ids[j] for j in o)
                              for o in info.get("optimal_orders", ())),
         history=tuple(info.get("history", ())),
-        ants_best_s=float(info.get("ants_best", math.nan)))
+        ants_best_s=float(info.get("ants_best", math.nan)),
+        access_dead_sites=int(info.get("access_dead_sites", -1)))

@@ -24,7 +24,10 @@ class SequenceResult:
     assembly_time_s: makespan by the time model (L_k); evaluations: complete sequences
     evaluated; optimal_orders: (exact solver) every optimal SVE order found;
     tie_break_candidates, tie_break_keys: plans of the same value the tie-break compared
-    (the solver's own first) and their keys (s: predicted makespans), 0 / () without one.
+    (the solver's own first) and their keys (s: predicted makespans), 0 / () without one;
+    access_dead_sites: with ``aco.access_aware``, the sites the order leaves without
+    access by the colony's own judge (:mod:`~.access_guard`, on its guard's subset of
+    directions; the static sites' search), -1 when not judged.
     """
 
     solver: str
@@ -42,6 +45,7 @@ class SequenceResult:
     ants_best_s: float = math.nan
     tie_break_candidates: int = 0
     tie_break_keys: tuple[float, ...] = ()
+    access_dead_sites: int = -1
 
     def table(self) -> str:
         """Table-5-like text: one row per SVE, ``c  (11,1), (5,2), ...`` = (strut, robot)."""

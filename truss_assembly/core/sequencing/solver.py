@@ -15,6 +15,7 @@ from dataclasses import replace
 import numpy as np
 
 from truss_assembly.core.access import AccessOptions
+from truss_assembly.core.sequencing.access_guard import AccessGuard, plan_deaths
 from truss_assembly.core.sequencing.aco import colony
 from truss_assembly.core.sequencing.baseline import greedy, random_restarts
 from truss_assembly.core.sequencing.costs import DistanceTransferCost, TransferCost
@@ -49,7 +50,10 @@ class Sequencer:
         ``access`` (the search runs on the static sites, then the plan's struts get the
         access-aware sites of its installation order, :func:`~.replay.with_access_sites`,
         and the result -- tasks' sites and times -- is that plan replayed with them);
-        access: the options of the access-aware choice;
+        access: the options of the access-aware choice and, with ``aco.access_aware``,
+        of the access the colony (and the greedy solver) judges while ordering
+        (:mod:`~.access_guard`; ``info`` / ``access_dead_sites``: the sites its order
+        leaves without access by that judge);
         tie_break: a key (s, smaller first) of a candidate result, e.g. its execution
         model's predicted makespan (:meth:`~.execution.ExecutionModel.makespan_key`):
         with ``aco.tie_break: execution`` the result is, of the solver's plan and the
@@ -67,12 +71,18 @@ class Sequencer:
         cost = cost or DistanceTransferCost(time_model.robot_speed_mps,
                                             time_model.transfer_overhead_s)
         prob = Problem(truss, fleet, self.options, cost, assembled)
+        aco = self.options.aco
+        if aco.access_aware and solver in ("aco", "greedy"):
+            prob.access_guard = AccessGuard(truss, access or AccessOptions(),
+                                            aco.access_stride, aco.access_stride)
         if rng is None:
             rng = np.random.default_rng(seed)
         started = time.perf_counter()
         if solver == "greedy":
             plan, value = greedy(prob)
             info = dict(iterations=1, best_iteration=1, evaluations=1)
+            if prob.access_guard is not None:
+                info["access_dead_sites"] = int(plan_deaths(prob, plan).sum())
         elif solver == "exact":
             plan, value, info = exact_optimum(prob)
         elif solver == "random":

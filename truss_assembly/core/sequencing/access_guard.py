@@ -1,0 +1,372 @@
+"""Plume-free access judged while the sequencer orders: per-site blocker tables and the
+per-step judge the access-aware colony (``aco.access_aware``) scores candidate steps by.
+
+Frame and units: the truss's structure frame (= the target's LVLH frame, x radial
+outward, y along-track, z orbit normal, unless the cell places the truss elsewhere), m.
+
+What is judged is the property :func:`truss_assembly.core.access.access_sites` chooses
+sites by and ``bench/access.py`` counts (``AccessSites.inaccessible(departure=True)``):
+a strut's site is *accessible* when one of its standoff directions (the site
+``site_standoff_m`` off the axis) is at least ``clearance_m`` from every strut axis in
+place and has a straight corridor of half-width ``corridor_m`` to open space that also
+misses the strut itself and whose exhaust cone (apex at the site, axis against the
+corridor, ``plume_length_m``, ``plume_half_angle_rad``) misses every strut in place -- on
+arrival (struts installed before it) and while its robot holds and leaves (struts
+installed until that robot's next installation, the strut itself in the cone too).
+
+Why it can be incremental. Every test is monotone in the set of struts in place: a
+(standoff direction a, corridor direction d) pair blocked by a strut stays blocked. So,
+per site k, :class:`AccessGuard` computes once which struts block which (a, d) pairs --
+``blockers[k]`` and their packed bit masks (clearance blocks all d of an a) -- and a
+site's state against any set X of struts in place is the OR of the masks of its blockers
+in X: a strut that is not one of k's blockers (not near k's corridors, cone or site)
+never changes k's access. A site is *dead* once every (a, d) pair is blocked; dead stays
+dead. Tables are computed lazily, per site, vectorised over (a, strut, d) with exact
+half-line--segment distances for the corridor (after a bound on the strut's midpoint)
+and the same sampled cone test as :mod:`~truss_assembly.core.access`. The guard may use
+every ``angle_stride``-th standoff direction and ``dir_stride``-th corridor direction of
+the access options' sets (a subset: "alive" here is then alive there too; cheaper).
+
+The per-step judge (:meth:`AccessGuard.step_deaths`): an SVE assembled with one
+lower-level option installs its struts in order, strut q by robot r_q. Robot r_q's
+previous site is judged for departure against the struts in place before strut q; strut
+q's site is judged on arrival; after the SVE, every site still held (the robots' latest
+sites) is judged for departure against the struts then in place. Sites already dead in
+the lane are not counted again.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from truss_assembly.core.access import (
+    AccessOptions,
+    _perp_basis,
+    _strut_points,
+    fibonacci_directions,
+)
+from truss_assembly.core.geometry import point_segment_distance
+from truss_assembly.core.truss import Truss
+
+
+def halfline_segment_distance(p, d, a, b):
+    """Distance (m) from the half-line ``p + t d`` (t >= 0, ``d`` unit) to the segment
+    a-b, broadcast over the leading axes of the (..., 3) arrays. Exact: the squared
+    distance along the segment, ``|x|^2 - max(x.d, 0)^2`` with x = a + l (b - a) - p, is
+    piecewise quadratic in l, so its minimum on [0, 1] is at an end, at the piece break
+    (x.d = 0) or at one piece's stationary point."""
+    w = a - p
+    e = b - a
+    alpha = np.einsum("...i,...i->...", w, d)
+    beta = np.einsum("...i,...i->...", e, d)
+    c0 = np.einsum("...i,...i->...", w, w)
+    c1 = np.einsum("...i,...i->...", w, e)
+    c2 = np.maximum(np.einsum("...i,...i->...", e, e), 1e-300)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q2 = c2 - beta * beta
+        lam_perp = np.where(q2 > 1e-12, -(c1 - alpha * beta) / q2, 0.0)
+        lam_break = np.where(np.abs(beta) > 1e-12, -alpha / beta, 0.0)
+    lam_point = -c1 / c2
+
+    def g(lam):
+        lam = np.clip(lam, 0.0, 1.0)
+        along = np.maximum(alpha + lam * beta, 0.0)
+        return c0 + lam * (2.0 * c1 + lam * c2) - along * along
+
+    best = np.minimum(g(0.0), g(1.0))
+    for lam in (lam_perp, lam_break, lam_point):
+        best = np.minimum(best, g(lam))
+    return np.sqrt(np.maximum(best, 0.0))
+
+
+class AccessGuard:
+    """Per-site access tables of ``truss`` under ``options`` (module doc)."""
+
+    def __init__(self, truss: Truss, options: AccessOptions, angle_stride: int = 1,
+                 dir_stride: int = 1):
+        if angle_stride < 1 or dir_stride < 1:
+            raise ValueError("AccessGuard: strides must be >= 1")
+        self.truss, self.options = truss, options
+        self.n_struts = truss.n_struts
+        self.ends = truss.strut_endpoints()
+        self.mids = truss.strut_midpoints()
+        self.half_length = 0.5 * np.linalg.norm(self.ends[:, 1] - self.ends[:, 0], axis=1)
+        self.standoff = float(truss.site_standoff_m)
+        self.angles = (2.0 * math.pi * np.arange(options.n_angles) / options.n_angles
+                       )[::angle_stride]
+        self.dirs = fibonacci_directions(options.n_corridor_dirs)[::dir_stride]
+        self.n_bits = len(self.angles) * len(self.dirs)
+        self.n_words = -(-self.n_bits // 64)
+        # bits past n_bits are set: never a free pair
+        tail = np.zeros(self.n_words * 64, bool)
+        tail[self.n_bits:] = True
+        self._tail = _pack(tail[None])[0]
+        self.plume = options.plume_length_m > 0
+        if self.plume:
+            self.points, gap = _strut_points(self.ends)          # (S, M, 3)
+            self.plume_pad = float(truss.strut_radius_m) + gap
+            flat = self.points.reshape(-1, 3)
+            self._point_dirs = flat @ self.dirs.T                         # (S M, D)
+            self._point_sq = np.einsum("pi,pi->p", flat, flat)
+        self._tables: dict[int, tuple] = {}
+
+    # ---------------------------------------------------------------- the tables
+    def sites(self, k: int) -> np.ndarray:
+        """(A, 3) the guard's candidate sites of strut ``k`` (m)."""
+        axis = self.ends[k, 1] - self.ends[k, 0]
+        axis = axis / np.linalg.norm(axis)
+        e1, e2 = _perp_basis(axis)
+        u = np.cos(self.angles)[:, None] * e1 + np.sin(self.angles)[:, None] * e2
+        return self.mids[k] + self.standoff * u
+
+    def table(self, k: int) -> tuple:
+        """(blocker strut indices (B,), their packed masks (B, W) uint64, own mask on
+        arrival (W,), own mask on departure (W,)) of site ``k``: bit a * D + d set =
+        (standoff direction a, corridor direction d) blocked."""
+        hit = self._tables.get(k)
+        if hit is None:
+            hit = self._tables[k] = self._build(k)
+        return hit
+
+    def _build(self, k: int) -> tuple:
+        o = self.options
+        sites = self.sites(k)                                    # (A, 3)
+        A, D, S = len(sites), len(self.dirs), self.n_struts
+        dirs = self.dirs
+        a_end, b_end = self.ends[:, 0], self.ends[:, 1]
+        blocked = np.zeros((S, A, D), bool)
+        # clearance: a site closer than clearance_m to an axis loses every direction
+        close = point_segment_distance(sites, a_end, b_end) < o.clearance_m      # (A, S)
+        close[:, k] = False
+        blocked |= close.T[:, :, None]
+        # corridor: exact half-line--axis distance where the midpoint bound allows a hit
+        rel = self.mids[None] - sites[:, None]                                  # (A, S, 3)
+        along = (self.mids @ dirs.T)[None] - (sites @ dirs.T)[:, None]        # (A, S, D)
+        r2 = np.einsum("asi,asi->as", rel, rel)
+        near = (r2[:, :, None] - np.maximum(along, 0.0) ** 2
+                < (o.corridor_m + self.half_length[None, :, None]) ** 2)
+        ia, is_, id_ = np.nonzero(near)
+        if len(ia):
+            dist = halfline_segment_distance(sites[ia], dirs[id_], a_end[is_], b_end[is_])
+            hit = dist < o.corridor_m
+            blocked[is_[hit], ia[hit], id_[hit]] = True
+        own_corridor = blocked[k].copy()
+        blocked[k] = False
+        own_plume = np.zeros((A, D), bool)
+        if self.plume:
+            plume_hit = self._plume(sites, rel, along, r2)
+            own_plume = plume_hit[k].copy()
+            plume_hit[k] = False
+            blocked |= plume_hit
+        blocked[k] = False
+        flat = blocked.reshape(S, A * D)
+        blockers = np.flatnonzero(flat.any(axis=1))
+        masks = _pack(flat[blockers])
+        own_arrival = _pack(own_corridor.reshape(1, -1))[0] | self._tail
+        own_departure = _pack((own_corridor | own_plume).reshape(1, -1))[0] | self._tail
+        return blockers, masks, own_arrival, own_departure
+
+    def _plume(self, sites, rel, along, r2) -> np.ndarray:
+        """(S, A, D) the exhaust cone of a burn with dv along d at site a (apex there,
+        axis -d) comes within the pad of one of strut s's sampled axis points: the test
+        of :mod:`~truss_assembly.core.access` (``along`` in (-pad, slant cos + pad),
+        ``radial cos - along sin < pad``), on the (a, s, d) triples a bound on the
+        strut's midpoint leaves: a point x of s is within ``h`` (half the strut) of the
+        midpoint c, so, seen from the site, its angle from the axis is at least c's minus
+        ``asin(h / |c|)``, and a hit needs it below ``theta + asin(pad / |x|)``
+        (``rel``, ``along``, ``r2``: midpoint offsets, their components along d and
+        squared lengths, (A, S, 3), (A, S, D), (A, S))."""
+        o = self.options
+        theta = o.plume_half_angle_rad
+        ca, sa = math.cos(theta), math.sin(theta)
+        pad, slant = self.plume_pad, o.plume_length_m
+        top = slant * ca + pad
+        reach = math.hypot(top, (pad + top * sa) / ca)
+        A, S, D = along.shape
+        out = np.zeros((S, A, D), bool)
+        h = self.half_length[None, :]
+        rho = np.sqrt(r2)                                             # (A, S)
+        inner = np.maximum(rho - h, 1e-9)
+        with np.errstate(invalid="ignore"):
+            spread = (theta + np.arcsin(np.minimum(pad / inner, 1.0))
+                      + np.arcsin(np.minimum(h / np.maximum(rho, 1e-9), 1.0)))
+        cos_min = np.where((rho > h + pad) & (spread < math.pi), np.cos(spread), -2.0)
+        cos_min = np.where(inner > reach, 2.0, cos_min)               # out of reach
+        # cos of the angle between the cone axis -d and the midpoint offset
+        cos_angle = -along / np.maximum(rho, 1e-9)[..., None]
+        ia, is_, id_ = np.nonzero(cos_angle > cos_min[..., None])
+        if len(ia) == 0:
+            return out
+        # along / squared distance of the sampled points by gathers of precomputed
+        # products (points . dirs once per guard, points . sites once per site)
+        point_site = self.points.reshape(-1, 3) @ sites.T                 # (S M, A)
+        M = self.points.shape[1]
+        rows = is_[:, None] * M + np.arange(M)[None]                      # (K, M)
+        ex = (sites @ self.dirs.T)[ia, id_][:, None] - self._point_dirs[rows, id_[:, None]]
+        r2p = (self._point_sq[rows] - 2.0 * point_site[rows, ia[:, None]]
+               + np.einsum("ai,ai->a", sites, sites)[ia][:, None])
+        rhs = pad + ex * sa
+        hit = ((ex > -pad) & (ex < top) & (rhs > 0)
+               & ((r2p - ex * ex) * (ca * ca) < rhs * rhs)).any(axis=1)
+        out[is_[hit], ia[hit], id_[hit]] = True
+        return out
+
+    # ------------------------------------------------------------------ the judge
+    def alive(self, k: int, in_place: np.ndarray, departure: bool) -> bool:
+        """Site ``k`` still has a free (standoff, corridor) pair against the struts
+        ``in_place`` ((S,) or longer bool, strut index); ``departure``: the strut itself
+        in the cone too (its robot leaving)."""
+        blockers, masks, own_arrival, own_departure = self.table(k)
+        blocked = own_departure if departure else own_arrival
+        rows = masks[in_place[blockers]]
+        if len(rows):
+            blocked = blocked | np.bitwise_or.reduce(rows, axis=0)
+        return bool((blocked != _ALL).any())
+
+    def step_deaths(self, installed: np.ndarray, robot_site: np.ndarray, dead: np.ndarray,
+                    struts, robots) -> list[int]:
+        """Sites that die when ``struts`` (strut indices, in order) are installed by
+        ``robots`` (fleet indices) into a lane with struts ``installed`` (bool, strut
+        index) and robots at ``robot_site`` (site indices: < S = holding at that strut's
+        site); ``dead`` (bool, strut index) the lane's sites already dead (not counted
+        again). Module doc."""
+        S = self.n_struts
+        in_place = installed.copy()
+        held = {r: int(s) for r, s in enumerate(robot_site.tolist()) if s < S}
+        deaths: list[int] = []
+        for k, r in zip(struts, robots):
+            k, r = int(k), int(r)
+            h = held.pop(r, None)
+            if h is not None and not dead[h] and h not in deaths \
+                    and not self.alive(h, in_place, departure=True):
+                deaths.append(h)
+            if not dead[k] and not self.alive(k, in_place, departure=False):
+                deaths.append(k)
+            in_place[k] = True
+            held[r] = k
+        for h in held.values():
+            if not dead[h] and h not in deaths and not self.alive(h, in_place, True):
+                deaths.append(h)
+        return deaths
+
+
+_ALL = np.uint64(0xFFFFFFFFFFFFFFFF)
+
+
+def _pack(bits: np.ndarray) -> np.ndarray:
+    """(N, B) bool -> (N, ceil(B / 64)) uint64 bit masks (bit order: numpy's packbits,
+    the same for every mask, which is all the OR and the all-set test need)."""
+    n, b = bits.shape
+    words = -(-b // 64)
+    padded = np.zeros((n, words * 64), bool)
+    padded[:, :b] = bits
+    return np.packbits(padded, axis=1).view(np.uint64).reshape(n, words)
+
+
+
+
+def candidate_deaths(prob, batch, lanes, options, dead) -> list[list[int]]:
+    """Per candidate i: the sites that die when lane ``lanes[i]`` of ``batch`` assembles
+    an SVE with pool option ``options[i]`` (:meth:`AccessGuard.step_deaths` with the
+    option's strut order and robots; ``dead`` (lanes, S) the batch's dead sites)."""
+    guard, S, R = prob.access_guard, prob.n_struts, prob.n_robots
+    out = []
+    for lane, option in zip(np.asarray(lanes).tolist(), np.asarray(options).tolist()):
+        struts, robots = prob.tasks_of(option)
+        out.append(guard.step_deaths(batch.installed[lane, :S], batch.robot_site[lane, :R],
+                                     dead[lane], struts, robots))
+    return out
+
+
+def plan_deaths(prob, plan) -> np.ndarray:
+    """(S,) bool: the sites a plan (SVE order, choices) leaves without access, judged
+    step by step as the colony judges them (from the problem's start state)."""
+    from truss_assembly.core.sequencing.batch import Batch
+
+    batch = Batch.start(prob, 1)
+    dead = np.zeros((1, prob.n_struts), bool)
+    robot_site = batch.robot_site[0].copy()
+    installed = batch.installed[0].copy()
+    for option in plan[1]:
+        if option < 0:
+            continue
+        struts, robots = prob.tasks_of(option)
+        dead[0, prob.access_guard.step_deaths(installed[:prob.n_struts],
+                                              robot_site[:prob.n_robots], dead[0],
+                                              struts, robots)] = True
+        installed[struts] = True
+        for strut, robot in zip(struts.tolist(), robots.tolist()):
+            robot_site[robot] = strut
+    return dead[0]
+
+
+
+
+#: lower level with the access judge: when the time-best option of an SVE leaves sites
+#: without access, the best ``ALTERNATIVES_PER_ORDER`` options (by end) of every strut
+#: order (direction, start strut) are judged too
+ALTERNATIVES_PER_ORDER = 2
+
+
+def access_best_of_sets(prob, state, sets, set_of_segment, installed, dead):
+    """:meth:`~.model.Problem.best_of_sets` with the access judge: per segment g (state
+    row g, option set c = ``set_of_segment[g]``, struts ``installed[c]``, dead sites
+    ``dead[c]``) the time-best option unless its step leaves sites without access; then,
+    of the alternatives (:data:`ALTERNATIVES_PER_ORDER` per strut order), the one leaving
+    fewest, then the earliest end, smallest crew free-time sum, lowest lane. Returns
+    (pool index, full result row) per segment."""
+    from truss_assembly.core.sequencing.model import segment_best
+
+    set_of_segment = np.asarray(set_of_segment, np.int64)
+    robot_site = state[0]
+    installed, dead = installed[set_of_segment], dead[set_of_segment]   # per segment
+    idx, seg, x, tend = prob.evaluate_sets(*state, sets, set_of_segment)
+    n_segments = len(set_of_segment)
+    end = np.round(tend, 6)
+    end_min = np.full(n_segments, np.inf)
+    np.minimum.at(end_min, seg, end)
+    near = np.flatnonzero(end <= end_min[seg])
+    results = prob.full_results(idx[near], x[near])
+    pick = segment_best(seg[near], results, n_segments)
+    chosen, rows = idx[near[pick]], results[pick]
+    deaths = candidate_deaths_of(prob, robot_site, installed, dead, chosen)
+    lo = np.searchsorted(seg, np.arange(n_segments), "left")
+    hi = np.searchsorted(seg, np.arange(n_segments), "right")
+    for g in np.flatnonzero(deaths > 0).tolist():
+        option_set = sets[int(set_of_segment[g])]
+        lanes = np.arange(lo[g], hi[g])
+        n_tuples = len(prob.crew_tuples[option_set.crew_size])
+        group = (idx[lanes] - option_set.start) // n_tuples     # strut order of each option
+        ranked = lanes[np.lexsort((lanes, end[lanes], group))]
+        ranked_group = (idx[ranked] - option_set.start) // n_tuples
+        rank = np.arange(len(ranked)) - np.searchsorted(ranked_group, ranked_group, "left")
+        alt = ranked[rank < ALTERNATIVES_PER_ORDER]
+        alt_results = prob.full_results(idx[alt], x[alt])
+        alt_deaths = candidate_deaths_of(prob, robot_site[[g] * len(alt)],
+                                         installed[[g] * len(alt)], dead[[g] * len(alt)],
+                                         idx[alt])
+        free_sum = np.where(np.isfinite(alt_results[:, 1:]), alt_results[:, 1:], 0.0
+                            ).sum(axis=1)
+        best = int(np.lexsort((alt, free_sum, np.round(alt_results[:, 0], 6),
+                               alt_deaths))[0])
+        if alt_deaths[best] < deaths[g]:
+            chosen[g], rows[g] = idx[alt[best]], alt_results[best]
+    return chosen, rows
+
+
+def candidate_deaths_of(prob, robot_site, installed, dead, options) -> np.ndarray:
+    """(N,) how many sites die when state row i (robot sites, installed struts, dead
+    sites) assembles an SVE with pool option ``options[i]``."""
+    guard, S, R = prob.access_guard, prob.n_struts, prob.n_robots
+    out = np.zeros(len(options), np.int64)
+    for i, option in enumerate(np.asarray(options).tolist()):
+        struts, robots = prob.tasks_of(option)
+        out[i] = len(guard.step_deaths(installed[i, :S], robot_site[i, :R], dead[i],
+                                       struts, robots))
+    return out
+
+
+__all__ = ["AccessGuard", "access_best_of_sets", "candidate_deaths", "candidate_deaths_of",
+           "halfline_segment_distance", "plan_deaths"]
