@@ -110,11 +110,13 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
                base_config: Path = ROOT / "config" / "cell.yaml", aco_ants: int = 4,
                aco_iterations: int = 5, sim_rate: float = 200.0,
                strut_length_m: float = STRUT_LENGTH_M, sites: str = "access",
-               plume_length_m: float | None = None) -> Path:
+               plume_length_m: float | None = None, access_aware: bool = True) -> Path:
     """Write ``folder/trusses/<truss>.yaml`` and ``folder/<config_name>`` (``base_config``
     with ``cell.*``, ``robots.depot_positions_m``, ``keep_outs.*``, the sequencer's
     ``aco.ants``/``aco.iterations``, ``sequencer.sites`` (``sites``: access-aware by
-    default), ``sim.rate`` (sim s per wall s) and the coordinator's ``startup_timeout_s``
+    default), ``aco.access_aware`` (``access_aware``: access judged while the colony
+    orders, with ``access.candidates`` = every standoff direction), ``sim.rate`` (sim s
+    per wall s) and the coordinator's ``startup_timeout_s``
     (600 s), ``lead_time_s`` (4 s of wall time: 4 x rate s), ``dispatch_margin_s`` (2 x rate
     s), ``plan_time_budget_s`` (1.5 s, doubled up to 6 s), ``park_after_installs``
     (1: home after every installation) and ``park_lead_s`` (400 s) replaced);
@@ -148,6 +150,14 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
     # install sites chosen along the sequence for access (core/access.py): the static
     # sites of inner struts end up behind struts installed before them in a 3-D block
     raw["sequencer"]["ros__parameters"]["sequencer"]["sites"] = sites
+    # plume-free access judged while the colony orders (core/sequencing/access_guard.py),
+    # not only on its order afterwards; the sites are then chosen among every standoff
+    # direction, so a site the colony judged accessible gets an accessible direction
+    # (with the 6 best by clearance only, 2 of the 3 sites left on the 128-strut block)
+    sequencer = raw["sequencer"]["ros__parameters"]
+    sequencer["aco"]["access_aware"] = bool(access_aware)
+    if access_aware:
+        sequencer["access"]["candidates"] = int(sequencer["access"]["n_angles"])
     # the coordinator waits for the sequence that long (s of wall time)
     co = raw["coordinator"]["ros__parameters"]["coordination"]
     co["startup_timeout_s"] = 600.0

@@ -101,6 +101,13 @@ sequencer:
                                               # (40 runs): 25 gives the same answers in ~0.6x
                                               # the time; 100-SVE beams still improve after
                                               # gaps of up to 52 iterations, so the cell keeps 0
+      access_aware: false                     # judge plume-free access (access.*, the robots'
+                                              # cone) while the ants order, not only after:
+                                              # large blocks (the scale configs turn it on)
+      access_factor: 0.001                    # eq.-2 factor per site a step leaves without
+      access_penalty_s: 100000.0              # s added to an order's value per such site
+      access_stride: 2                        # the judge uses every 2nd standoff and
+                                              # corridor direction (conservative subset)
     exact:
       max_sves: 10                            # exact solver refuses larger trusses
       max_listed: 1000                        # optimal SVE orders listed at most

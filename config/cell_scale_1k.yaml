@@ -32,13 +32,14 @@ sequencer:
     aco: {ants: 4, iterations: 5, alpha: 1.0, beta: 0.8, gamma: 0.1, deposit_w: 10.0, evaporation_rho: 0.1,
       initial_pheromone: 1.0, seed: 1, time_beta: 4.0, elitist_weight: 1.0, seed_with_greedy: true, local_search_ants: 2,
       local_search_max_sves: 12, candidates: 3, max_sve_steps: 150000, lower_level_labels: 3, lower_level_max_sves: 12,
-      polish_orders: 8, polish_max_sves: 12, tie_break: execution, stagnation_iterations: 0}
+      polish_orders: 8, polish_max_sves: 12, tie_break: execution, stagnation_iterations: 0, access_aware: true,
+      access_factor: 0.001, access_penalty_s: 100000.0, access_stride: 2}
     exact: {max_sves: 10, max_listed: 1000}
     time: {install_time_s: 60.0, crew_change_s: 30.0, direction_change_s: 10.0, robot_speed_mps: 0.05,
       transfer_overhead_s: 10.0}
     sequencer: {solver: aco, transfer_costs: distance, cost_time_budget_s: 0.2, cost_timeout_s: 120.0,
       cost_in_flight: 3, cost_wait_s: 5.0, sites: access}
-    access: {clearance_m: 1.0, corridor_m: 1.3, n_angles: 24, n_corridor_dirs: 96, candidates: 6, outward_weight: 0.6,
+    access: {clearance_m: 1.0, corridor_m: 1.3, n_angles: 24, n_corridor_dirs: 96, candidates: 24, outward_weight: 0.6,
       separation_m: 2.5}
 simulator:
   ros__parameters:

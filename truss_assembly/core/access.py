@@ -276,8 +276,9 @@ def access_sites(truss: Truss, order: Sequence[int], options: AccessOptions | No
     its site until its next installation, so each direction is judged both against the
     struts installed before it (arrival) and against those installed until the robot
     leaves (hold and departure). Preference, lexicographic: clear while held, clear on
-    arrival, departure corridor width, arrival corridor width (both capped at
-    ``corridor_m``), score. Without ``robots`` the hold is one installation long."""
+    arrival, a way in (arrival corridor of ``corridor_m``), a way out (departure corridor
+    of ``corridor_m``), separation from the other robots' sites, departure corridor
+    width, arrival corridor width (both capped at ``corridor_m``), score. Without ``robots`` the hold is one installation long."""
     o = options or AccessOptions()
     order = np.asarray(list(order), np.int64)
     return _judge(truss, order, _horizons(order, robots), o, installed, None, robots)
@@ -395,7 +396,10 @@ def _judge(truss: Truss, order: np.ndarray, horizon: np.ndarray, o: AccessOption
                                         np.vstack([b1, own_b]), c1, r1, dirs, p_out)
             else:
                 wo = wi
-            key = (bool(ok_hold[c]), bool(ok_in[c]), wi >= cap, bool(ok_sep[c]),
+            # a way out (departure corridor) before the separation preference: a robot
+            # too close to another is moved away by the coordinator, one without a way
+            # out is trapped
+            key = (bool(ok_hold[c]), bool(ok_in[c]), wi >= cap, wo >= cap, bool(ok_sep[c]),
                    min(wo, cap), min(wi, cap), float(score[c]))
             if best_key is None or key > best_key:
                 best, best_key = (c, wi, wo, di), key

@@ -110,7 +110,7 @@ class AccessGuard:
             flat = self.points.reshape(-1, 3)
             self._point_dirs = flat @ self.dirs.T                         # (S M, D)
             self._point_sq = np.einsum("pi,pi->p", flat, flat)
-        self._tables: dict[int, tuple] = {}
+        self._tables()
 
     # ---------------------------------------------------------------- the tables
     def sites(self, k: int) -> np.ndarray:
@@ -121,16 +121,21 @@ class AccessGuard:
         u = np.cos(self.angles)[:, None] * e1 + np.sin(self.angles)[:, None] * e2
         return self.mids[k] + self.standoff * u
 
-    def table(self, k: int) -> tuple:
-        """(blocker strut indices (B,), their packed masks (B, W) uint64, own mask on
-        arrival (W,), own mask on departure (W,)) of site ``k``: bit a * D + d set =
-        (standoff direction a, corridor direction d) blocked."""
-        hit = self._tables.get(k)
-        if hit is None:
-            hit = self._tables[k] = self._build(k)
-        return hit
+    def _tables(self) -> None:
+        """Every site's table, as the dense (S, S, W) ``by_strut[s, k]`` = the pairs of
+        site k strut s blocks (own strut: zero; its pairs are ``own_arrival[k]`` /
+        ``own_departure[k]``, with the unused tail bits set)."""
+        S = self.n_struts
+        self.by_strut = np.zeros((S, S, self.n_words), np.uint64)
+        self.own_arrival = np.zeros((S, self.n_words), np.uint64)
+        self.own_departure = np.zeros((S, self.n_words), np.uint64)
+        for k in range(S):
+            rows, self.own_arrival[k], self.own_departure[k] = self._build(k)
+            self.by_strut[:, k] = rows
 
     def _build(self, k: int) -> tuple:
+        """(S, W) packed pairs of site ``k`` each strut blocks (own row zero), own masks
+        on arrival and departure (W,)."""
         o = self.options
         sites = self.sites(k)                                    # (A, 3)
         A, D, S = len(sites), len(self.dirs), self.n_struts
@@ -161,12 +166,10 @@ class AccessGuard:
             plume_hit[k] = False
             blocked |= plume_hit
         blocked[k] = False
-        flat = blocked.reshape(S, A * D)
-        blockers = np.flatnonzero(flat.any(axis=1))
-        masks = _pack(flat[blockers])
+        rows = _pack(blocked.reshape(S, A * D))
         own_arrival = _pack(own_corridor.reshape(1, -1))[0] | self._tail
         own_departure = _pack((own_corridor | own_plume).reshape(1, -1))[0] | self._tail
-        return blockers, masks, own_arrival, own_departure
+        return rows, own_arrival, own_departure
 
     def _plume(self, sites, rel, along, r2) -> np.ndarray:
         """(S, A, D) the exhaust cone of a burn with dv along d at site a (apex there,
@@ -214,42 +217,52 @@ class AccessGuard:
         return out
 
     # ------------------------------------------------------------------ the judge
-    def alive(self, k: int, in_place: np.ndarray, departure: bool) -> bool:
-        """Site ``k`` still has a free (standoff, corridor) pair against the struts
-        ``in_place`` ((S,) or longer bool, strut index); ``departure``: the strut itself
-        in the cone too (its robot leaving)."""
-        blockers, masks, own_arrival, own_departure = self.table(k)
-        blocked = own_departure if departure else own_arrival
-        rows = masks[in_place[blockers]]
-        if len(rows):
-            blocked = blocked | np.bitwise_or.reduce(rows, axis=0)
-        return bool((blocked != _ALL).any())
+    def blocked_by(self, installed: np.ndarray) -> np.ndarray:
+        """(S, W) every site's blocked pairs with the struts ``installed`` (bool, strut
+        index, S or more) in place: a lane's state, updated by OR-ing
+        ``by_strut[s]`` as strut s goes in."""
+        rows = self.by_strut[np.flatnonzero(installed[:self.n_struts])]
+        if len(rows) == 0:
+            return np.zeros((self.n_struts, self.n_words), np.uint64)
+        return np.bitwise_or.reduce(rows, axis=0)
 
-    def step_deaths(self, installed: np.ndarray, robot_site: np.ndarray, dead: np.ndarray,
-                    struts, robots) -> list[int]:
-        """Sites that die when ``struts`` (strut indices, in order) are installed by
-        ``robots`` (fleet indices) into a lane with struts ``installed`` (bool, strut
-        index) and robots at ``robot_site`` (site indices: < S = holding at that strut's
-        site); ``dead`` (bool, strut index) the lane's sites already dead (not counted
-        again). Module doc."""
+    def dead_sites(self, blocked: np.ndarray, sites, departure: bool) -> np.ndarray:
+        """(len(sites),) bool: every (standoff, corridor) pair of each of ``sites`` is
+        blocked (``blocked``: the lane's (S, W) state; ``departure``: the strut itself
+        in the cone too)."""
+        own = self.own_departure if departure else self.own_arrival
+        return ((blocked[sites] | own[sites]) == _ALL).all(axis=-1)
+
+    def step_deaths(self, installed: np.ndarray, blocked: np.ndarray,
+                    robot_site: np.ndarray, dead: np.ndarray, struts, robots):
+        """(sites that die, the lane's new (S, W) state) when ``struts`` (strut indices, in
+        order) are installed by ``robots`` (fleet indices) into a lane with struts
+        ``installed`` (bool, strut index), state ``blocked`` and robots at ``robot_site``
+        (site indices: < S = holding at that strut's site); ``dead`` (bool, strut index)
+        the lane's sites already dead (not counted again). Strut q's robot's previous
+        site is judged for departure before strut q goes in, strut q's on arrival; after
+        the step every held site and every strut still to install (a site with no free
+        pair left can never get one) for departure. Module doc."""
         S = self.n_struts
-        in_place = installed.copy()
-        held = {r: int(s) for r, s in enumerate(robot_site.tolist()) if s < S}
-        deaths: list[int] = []
-        for k, r in zip(struts, robots):
-            k, r = int(k), int(r)
+        state = blocked.copy()
+        done = installed[:S].copy()
+        held = {r: int(site) for r, site in enumerate(robot_site.tolist()) if site < S}
+        lost = dead.copy()
+        for k, r in zip(np.asarray(struts).tolist(), np.asarray(robots).tolist()):
             h = held.pop(r, None)
-            if h is not None and not dead[h] and h not in deaths \
-                    and not self.alive(h, in_place, departure=True):
-                deaths.append(h)
-            if not dead[k] and not self.alive(k, in_place, departure=False):
-                deaths.append(k)
-            in_place[k] = True
+            if h is not None and not lost[h] and self.dead_sites(state, h, True):
+                lost[h] = True
+            if not lost[k] and self.dead_sites(state, k, False):
+                lost[k] = True
+            state |= self.by_strut[k]
+            done[k] = True
             held[r] = k
-        for h in held.values():
-            if not dead[h] and h not in deaths and not self.alive(h, in_place, True):
-                deaths.append(h)
-        return deaths
+        judge = ~done
+        judge[list(held.values())] = True
+        judge &= ~lost
+        sites = np.flatnonzero(judge)
+        lost[sites[self.dead_sites(state, sites, True)]] = True
+        return np.flatnonzero(lost & ~dead), state
 
 
 _ALL = np.uint64(0xFFFFFFFFFFFFFFFF)
@@ -267,16 +280,41 @@ def _pack(bits: np.ndarray) -> np.ndarray:
 
 
 
-def candidate_deaths(prob, batch, lanes, options, dead) -> list[list[int]]:
-    """Per candidate i: the sites that die when lane ``lanes[i]`` of ``batch`` assembles
-    an SVE with pool option ``options[i]`` (:meth:`AccessGuard.step_deaths` with the
-    option's strut order and robots; ``dead`` (lanes, S) the batch's dead sites)."""
-    guard, S, R = prob.access_guard, prob.n_struts, prob.n_robots
+class AccessLanes:
+    """The access judge's state of m lanes: ``dead`` (m, S) bool the sites each lane has
+    left without access, ``blocked`` (m, S, W) each site's blocked pairs."""
+
+    def __init__(self, guard: AccessGuard, installed: np.ndarray):
+        lanes = len(installed)
+        self.dead = np.zeros((lanes, guard.n_struts), bool)
+        start = guard.blocked_by(installed[0]) if lanes else None
+        self.blocked = np.repeat(start[None], lanes, axis=0) if lanes else np.zeros(
+            (0, guard.n_struts, guard.n_words), np.uint64)
+        for lane in range(1, lanes):       # (lanes share the start state; checked)
+            if not np.array_equal(installed[lane], installed[0]):
+                self.blocked[lane] = guard.blocked_by(installed[lane])
+
+    def take(self, rows) -> AccessLanes:
+        out = AccessLanes.__new__(AccessLanes)
+        out.dead, out.blocked = self.dead[rows], self.blocked[rows]
+        return out
+
+    def commit(self, lane: int, deaths, state) -> None:
+        self.dead[lane, deaths] = True
+        self.blocked[lane] = state
+
+
+def candidate_deaths(prob, batch, lanes, options, access: AccessLanes) -> list:
+    """Per candidate i: (sites that die, new state) when lane ``lanes[i]`` of ``batch``
+    assembles an SVE with pool option ``options[i]`` (:meth:`AccessGuard.step_deaths`
+    with the option's strut order and robots; ``access``: the batch's judge state)."""
+    guard, R = prob.access_guard, prob.n_robots
     out = []
     for lane, option in zip(np.asarray(lanes).tolist(), np.asarray(options).tolist()):
         struts, robots = prob.tasks_of(option)
-        out.append(guard.step_deaths(batch.installed[lane, :S], batch.robot_site[lane, :R],
-                                     dead[lane], struts, robots))
+        out.append(guard.step_deaths(batch.installed[lane], access.blocked[lane],
+                                     batch.robot_site[lane, :R], access.dead[lane],
+                                     struts, robots))
     return out
 
 
@@ -285,23 +323,23 @@ def plan_deaths(prob, plan) -> np.ndarray:
     step by step as the colony judges them (from the problem's start state)."""
     from truss_assembly.core.sequencing.batch import Batch
 
+    guard = prob.access_guard
     batch = Batch.start(prob, 1)
-    dead = np.zeros((1, prob.n_struts), bool)
-    robot_site = batch.robot_site[0].copy()
     installed = batch.installed[0].copy()
+    robot_site = batch.robot_site[0, :prob.n_robots].copy()
+    dead = np.zeros(prob.n_struts, bool)
+    blocked = guard.blocked_by(installed)
     for option in plan[1]:
         if option < 0:
             continue
         struts, robots = prob.tasks_of(option)
-        dead[0, prob.access_guard.step_deaths(installed[:prob.n_struts],
-                                              robot_site[:prob.n_robots], dead[0],
-                                              struts, robots)] = True
+        deaths, blocked = guard.step_deaths(installed, blocked, robot_site, dead, struts,
+                                            robots)
+        dead[deaths] = True
         installed[struts] = True
         for strut, robot in zip(struts.tolist(), robots.tolist()):
             robot_site[robot] = strut
-    return dead[0]
-
-
+    return dead
 
 
 #: lower level with the access judge: when the time-best option of an SVE leaves sites
@@ -310,18 +348,18 @@ def plan_deaths(prob, plan) -> np.ndarray:
 ALTERNATIVES_PER_ORDER = 2
 
 
-def access_best_of_sets(prob, state, sets, set_of_segment, installed, dead):
+def access_best_of_sets(prob, state, sets, set_of_segment, installed, access):
     """:meth:`~.model.Problem.best_of_sets` with the access judge: per segment g (state
-    row g, option set c = ``set_of_segment[g]``, struts ``installed[c]``, dead sites
-    ``dead[c]``) the time-best option unless its step leaves sites without access; then,
-    of the alternatives (:data:`ALTERNATIVES_PER_ORDER` per strut order), the one leaving
-    fewest, then the earliest end, smallest crew free-time sum, lowest lane. Returns
-    (pool index, full result row) per segment."""
+    row g, option set c = ``set_of_segment[g]``, struts ``installed[c]``, judge state
+    ``access`` row c) the time-best option unless its step leaves sites without access;
+    then, of the alternatives (:data:`ALTERNATIVES_PER_ORDER` per strut order), the one
+    leaving fewest, then the earliest end, smallest crew free-time sum, lowest lane.
+    Returns (pool index, full result row) per segment."""
     from truss_assembly.core.sequencing.model import segment_best
 
+    guard, R = prob.access_guard, prob.n_robots
     set_of_segment = np.asarray(set_of_segment, np.int64)
     robot_site = state[0]
-    installed, dead = installed[set_of_segment], dead[set_of_segment]   # per segment
     idx, seg, x, tend = prob.evaluate_sets(*state, sets, set_of_segment)
     n_segments = len(set_of_segment)
     end = np.round(tend, 6)
@@ -331,10 +369,19 @@ def access_best_of_sets(prob, state, sets, set_of_segment, installed, dead):
     results = prob.full_results(idx[near], x[near])
     pick = segment_best(seg[near], results, n_segments)
     chosen, rows = idx[near[pick]], results[pick]
-    deaths = candidate_deaths_of(prob, robot_site, installed, dead, chosen)
     lo = np.searchsorted(seg, np.arange(n_segments), "left")
     hi = np.searchsorted(seg, np.arange(n_segments), "right")
-    for g in np.flatnonzero(deaths > 0).tolist():
+
+    def deaths_of(g, option):
+        c = int(set_of_segment[g])
+        struts, robots = prob.tasks_of(int(option))
+        return len(guard.step_deaths(installed[c], access.blocked[c], robot_site[g, :R],
+                                     access.dead[c], struts, robots)[0])
+
+    for g in range(n_segments):
+        worst = deaths_of(g, chosen[g])
+        if worst == 0:
+            continue
         option_set = sets[int(set_of_segment[g])]
         lanes = np.arange(lo[g], hi[g])
         n_tuples = len(prob.crew_tuples[option_set.crew_size])
@@ -344,29 +391,15 @@ def access_best_of_sets(prob, state, sets, set_of_segment, installed, dead):
         rank = np.arange(len(ranked)) - np.searchsorted(ranked_group, ranked_group, "left")
         alt = ranked[rank < ALTERNATIVES_PER_ORDER]
         alt_results = prob.full_results(idx[alt], x[alt])
-        alt_deaths = candidate_deaths_of(prob, robot_site[[g] * len(alt)],
-                                         installed[[g] * len(alt)], dead[[g] * len(alt)],
-                                         idx[alt])
+        alt_deaths = np.array([deaths_of(g, option) for option in idx[alt].tolist()])
         free_sum = np.where(np.isfinite(alt_results[:, 1:]), alt_results[:, 1:], 0.0
                             ).sum(axis=1)
         best = int(np.lexsort((alt, free_sum, np.round(alt_results[:, 0], 6),
                                alt_deaths))[0])
-        if alt_deaths[best] < deaths[g]:
+        if alt_deaths[best] < worst:
             chosen[g], rows[g] = idx[alt[best]], alt_results[best]
     return chosen, rows
 
 
-def candidate_deaths_of(prob, robot_site, installed, dead, options) -> np.ndarray:
-    """(N,) how many sites die when state row i (robot sites, installed struts, dead
-    sites) assembles an SVE with pool option ``options[i]``."""
-    guard, S, R = prob.access_guard, prob.n_struts, prob.n_robots
-    out = np.zeros(len(options), np.int64)
-    for i, option in enumerate(np.asarray(options).tolist()):
-        struts, robots = prob.tasks_of(option)
-        out[i] = len(guard.step_deaths(installed[i, :S], robot_site[i, :R], dead[i],
-                                       struts, robots))
-    return out
-
-
-__all__ = ["AccessGuard", "access_best_of_sets", "candidate_deaths", "candidate_deaths_of",
+__all__ = ["AccessGuard", "AccessLanes", "access_best_of_sets", "candidate_deaths",
            "halfline_segment_distance", "plan_deaths"]

@@ -10,7 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from truss_assembly.core.sequencing.access_guard import candidate_deaths, plan_deaths
+from truss_assembly.core.sequencing.access_guard import (
+    AccessLanes,
+    candidate_deaths,
+    plan_deaths,
+)
 from truss_assembly.core.sequencing.baseline import greedy
 from truss_assembly.core.sequencing.batch import Batch, plan_at
 from truss_assembly.core.sequencing.decoding import children, lower_step, snapshot_plan, step_to
@@ -191,8 +195,8 @@ def _snapshot_step(prob: Problem, node, heuristics: NodeHeuristics, sigma, rng):
 def _batch_step(prob: Problem, batch: Batch, node, sigma, rng, dead=None):
     """One eq.-2 step of every unfinished ant of ``batch`` (``node``: their trie nodes,
     updated in place), then the lower level for the chosen SVE. With the access judge
-    (``prob.access_guard``; ``dead`` (ants, S) the sites each ant has left without
-    access, updated in place) each candidate's heuristic is multiplied by
+    (``prob.access_guard``; ``dead``: the ants' :class:`~.access_guard.AccessLanes`,
+    updated in place) each candidate's heuristic is multiplied by
     ``aco.access_factor`` per site its step leaves without access. Returns (ants moved,
     their pheromone rows i, SVEs j), or None when every ant is done."""
     active = np.flatnonzero(~batch.done())
@@ -206,7 +210,7 @@ def _batch_step(prob: Problem, batch: Batch, node, sigma, rng, dead=None):
         trie = prob.trie
         deaths = candidate_deaths(prob, batch, active[ant],
                                   trie.label_option[trie.best_label(kid)], dead)
-        count = np.fromiter((len(d) for d in deaths), np.int64, len(deaths))
+        count = np.fromiter((len(d[0]) for d in deaths), np.int64, len(deaths))
         heuristic = heuristic * prob.options.aco.access_factor ** count
     weight = _pheromone_weight(sigma[batch.last_sve[active[ant]], sve],
                                prob.options.aco.alpha) * heuristic
@@ -215,7 +219,7 @@ def _batch_step(prob: Problem, batch: Batch, node, sigma, rng, dead=None):
     last = batch.last_sve[active].copy()
     if deaths is not None:
         for lane, p in zip(active.tolist(), pick.tolist()):
-            dead[lane, deaths[p]] = True
+            dead.commit(lane, *deaths[p])
     if kid is None:           # lower level: direction, start strut, crew
         node[active] = lower_step(prob, batch, active, chosen, node[active])
     else:
@@ -331,7 +335,7 @@ def colony(prob: Problem, rng: np.random.Generator):
         node = np.zeros(ants, np.int64)
         moves = []                        # per step: (ants, rows i, SVEs j)
         batch = None if snapshots else Batch.start(prob, ants)
-        dead = np.zeros((ants, prob.n_struts), bool) if guard is not None else None
+        dead = AccessLanes(guard, batch.installed) if guard is not None else None
         while True:
             if snapshots:
                 move = _snapshot_step(prob, node, heuristics, sigma, rng)
@@ -349,7 +353,7 @@ def colony(prob: Problem, rng: np.random.Generator):
                  else batch.end_s.copy())
         ant_times_s = times
         if guard is not None:
-            times = times + penalty_s * dead.sum(axis=1)
+            times = times + penalty_s * dead.dead.sum(axis=1)
         new_best = best.record_iteration(iteration, times)
         if new_best is not None:
             best.plan = _lane_plan(prob, batch, node, new_best)

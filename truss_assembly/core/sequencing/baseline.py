@@ -8,7 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from truss_assembly.core.sequencing.access_guard import access_best_of_sets, candidate_deaths
+from truss_assembly.core.sequencing.access_guard import (
+    AccessLanes,
+    access_best_of_sets,
+    candidate_deaths,
+)
 from truss_assembly.core.sequencing.batch import Batch, plan_of
 from truss_assembly.core.sequencing.incumbent import Incumbent
 from truss_assembly.core.sequencing.model import Problem, segment_best, segment_choice
@@ -20,25 +24,26 @@ def greedy(prob: Problem):
     With the access judge (``prob.access_guard``), of the candidates whose step leaves
     fewest sites without access. Returns (order, choices), assembly time."""
     batch = Batch.start(prob, 1)
-    dead = np.zeros((1, prob.n_struts), bool)
+    guard = prob.access_guard
+    access = AccessLanes(guard, batch.installed) if guard is not None else None
     while not batch.assembled[0].all():
         sves = batch.allowed(0)
         lane = np.zeros(len(sves), np.int64)        # every candidate from lane 0
         sets = prob.option_sets(batch.installed[lane], sves)
         state = (batch.robot_site[lane], batch.robot_free_s[lane], batch.end_s[lane],
                  batch.last_dir[lane], batch.last_crew_bits[lane], batch.first[lane])
-        if prob.access_guard is None:
+        if guard is None:
             options, results = prob.best_of_sets(*state, sets)
         else:
             options, results = access_best_of_sets(prob, state, sets, np.arange(len(sves)),
-                                                   batch.installed[lane], dead[lane])
-        if prob.access_guard is not None:
-            deaths = candidate_deaths(prob, batch, lane, options, dead)
-            count = np.array([len(d) for d in deaths])
+                                                   batch.installed[lane], access.take(lane))
+        if guard is not None:
+            deaths = candidate_deaths(prob, batch, lane, options, access)
+            count = np.array([len(d[0]) for d in deaths])
             fewest = np.flatnonzero(count == count.min())
             pick = int(fewest[segment_best(np.zeros(len(fewest), np.int64),
                                            results[fewest], 1)[0]])
-            dead[0, deaths[pick]] = True
+            access.commit(0, *deaths[pick])
         else:
             pick = int(segment_best(lane, results, 1)[0])
         batch.apply(prob, [0], [sves[pick]], [options[pick]], results[pick:pick + 1])

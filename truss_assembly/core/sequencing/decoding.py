@@ -23,7 +23,7 @@ def children(prob: Problem, batch: Batch, rows, sves, nodes, dead=None) -> np.nd
     """Trie nodes of "lane ``rows[i]`` (at node ``nodes[i]``) assembles ``sves[i]``" with
     the lower-level rule (:meth:`~.model.Problem.expand`: every option of the SVE
     evaluated at once); unknown ones are computed, all misses in one expansion.
-    ``dead`` (lanes, S): the lanes' sites without access (the access judge's lower
+    ``dead``: the lanes' :class:`~.access_guard.AccessLanes` (the access judge's lower
     level; a node's prefix fixes them, so the trie memo stays exact)."""
     rows = np.asarray(rows, np.int64)
     sves = np.asarray(sves, np.int64)
@@ -36,7 +36,8 @@ def children(prob: Problem, batch: Batch, rows, sves, nodes, dead=None) -> np.nd
         _, first, inverse = np.unique(key, return_index=True, return_inverse=True)
         miss_rows, miss_sves, miss_nodes = miss_rows[first], miss_sves[first], miss_nodes[first]
         sets = prob.option_sets(batch.installed[miss_rows], miss_sves)
-        access = None if dead is None else (batch.installed[miss_rows], dead[miss_rows])
+        access = None if dead is None else (batch.installed[miss_rows],
+                                            dead.take(miss_rows))
         kid[miss] = prob.expand(miss_nodes, miss_sves, batch.first[miss_rows],
                                 sets, access)[inverse.reshape(-1)]
     return kid
