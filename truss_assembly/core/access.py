@@ -278,7 +278,8 @@ def access_sites(truss: Truss, order: Sequence[int], options: AccessOptions | No
     leaves (hold and departure). Preference, lexicographic: clear while held, clear on
     arrival, a way in (arrival corridor of ``corridor_m``), a way out (departure corridor
     of ``corridor_m``), separation from the other robots' sites, departure corridor
-    width, arrival corridor width (both capped at ``corridor_m``), score. Without ``robots`` the hold is one installation long."""
+    width, arrival corridor width (both capped at ``corridor_m``), score. Without
+    ``robots`` the hold is one installation long."""
     o = options or AccessOptions()
     order = np.asarray(list(order), np.int64)
     return _judge(truss, order, _horizons(order, robots), o, installed, None, robots)

@@ -344,7 +344,8 @@ def plan_deaths(prob, plan) -> np.ndarray:
 
 #: lower level with the access judge: when the time-best option of an SVE leaves sites
 #: without access, the best ``ALTERNATIVES_PER_ORDER`` options (by end) of every strut
-#: order (direction, start strut) are judged too
+#: order (direction, start strut) and set of the robots (holding a site that would die)
+#: in its crew are judged too
 ALTERNATIVES_PER_ORDER = 2
 
 
@@ -375,23 +376,29 @@ def access_best_of_sets(prob, state, sets, set_of_segment, installed, access):
     def deaths_of(g, option):
         c = int(set_of_segment[g])
         struts, robots = prob.tasks_of(int(option))
-        return len(guard.step_deaths(installed[c], access.blocked[c], robot_site[g, :R],
-                                     access.dead[c], struts, robots)[0])
+        return guard.step_deaths(installed[c], access.blocked[c], robot_site[g, :R],
+                                 access.dead[c], struts, robots)[0]
 
     for g in range(n_segments):
-        worst = deaths_of(g, chosen[g])
+        lost = deaths_of(g, chosen[g])
+        worst = len(lost)
         if worst == 0:
             continue
         option_set = sets[int(set_of_segment[g])]
         lanes = np.arange(lo[g], hi[g])
         n_tuples = len(prob.crew_tuples[option_set.crew_size])
         group = (idx[lanes] - option_set.start) // n_tuples     # strut order of each option
+        # robots whose held site dies: options whose crew takes them away first
+        trapped = np.flatnonzero(np.isin(robot_site[g, :R], lost))
+        crew = prob.pool.crew[idx[lanes]]
+        for r in trapped.tolist():
+            group = np.where((crew == r).any(axis=1), group + (r + 1) * 1_000_000, group)
         ranked = lanes[np.lexsort((lanes, end[lanes], group))]
-        ranked_group = (idx[ranked] - option_set.start) // n_tuples
+        ranked_group = group[ranked - lo[g]]
         rank = np.arange(len(ranked)) - np.searchsorted(ranked_group, ranked_group, "left")
         alt = ranked[rank < ALTERNATIVES_PER_ORDER]
         alt_results = prob.full_results(idx[alt], x[alt])
-        alt_deaths = np.array([deaths_of(g, option) for option in idx[alt].tolist()])
+        alt_deaths = np.array([len(deaths_of(g, option)) for option in idx[alt].tolist()])
         free_sum = np.where(np.isfinite(alt_results[:, 1:]), alt_results[:, 1:], 0.0
                             ).sum(axis=1)
         best = int(np.lexsort((alt, free_sum, np.round(alt_results[:, 0], 6),

@@ -80,7 +80,8 @@ def reset_cache(prob: Problem, best_plan, batch: Batch):
     return prob.resolve(portable_best) if portable_best is not None else None
 
 
-def eq2_heuristics(prob: Problem, batch: Batch, active, node, need_kid: bool, dead=None):
+def eq2_heuristics(prob: Problem, batch: Batch, active, node, need_kid: bool, dead=None,
+                   candidate_list: bool = True):
     """The state-dependent part of eq. 2 for lanes ``active`` of ``batch`` (at trie nodes
     ``node[active]``): candidate pairs (``ant`` index into ``active``, SVE ``sve``) of the
     allowed set (restricted by the candidate list), the heuristic factor
@@ -99,7 +100,7 @@ def eq2_heuristics(prob: Problem, batch: Batch, active, node, need_kid: bool, de
     n_sves, n_robots = prob.n_sves, prob.n_robots
     install_s = time_model.install_time_s
     ant, sve = np.nonzero(batch.allowed_mask(active))
-    if aco.candidates > 0 and len(ant) > aco.candidates:   # candidate list
+    if candidate_list and aco.candidates > 0 and len(ant) > aco.candidates:
         last = batch.last_sve[active][ant]
         distance = np.linalg.norm(prob.centroids[sve]
                                   - prob.centroids[np.minimum(last, n_sves - 1)], axis=1)
@@ -207,11 +208,8 @@ def _batch_step(prob: Problem, batch: Batch, node, sigma, rng, dead=None):
                                               need_kid=guard is not None, dead=dead)
     deaths = None
     if guard is not None:      # the step each candidate's lower level would take
-        trie = prob.trie
-        deaths = candidate_deaths(prob, batch, active[ant],
-                                  trie.label_option[trie.best_label(kid)], dead)
-        count = np.fromiter((len(d[0]) for d in deaths), np.int64, len(deaths))
-        heuristic = heuristic * prob.options.aco.access_factor ** count
+        ant, sve, heuristic, kid, deaths = _access_candidates(prob, batch, active, node, dead,
+                                                              ant, sve, heuristic, kid)
     weight = _pheromone_weight(sigma[batch.last_sve[active[ant]], sve],
                                prob.options.aco.alpha) * heuristic
     pick = segment_choice(ant, weight, len(active), rng)                       # eq. 2
@@ -226,6 +224,42 @@ def _batch_step(prob: Problem, batch: Batch, node, sigma, rng, dead=None):
         step_to(prob, batch, active, chosen, kid[pick])
         node[active] = kid[pick]
     return active, last, chosen
+
+
+def _access_candidates(prob: Problem, batch: Batch, active, node, dead, ant, sve,
+                       heuristic, kid):
+    """The access judge's part of a batch step: each candidate's step judged
+    (:func:`~.access_guard.candidate_deaths` of the option its lower level takes), its
+    heuristic multiplied by ``access_factor`` per site it leaves without access; an ant
+    whose every candidate (of the candidate list) leaves some gets its whole allowed
+    set instead. Returns (ant, sve, heuristic, kid, deaths), ``ant`` still sorted."""
+    trie, factor = prob.trie, prob.options.aco.access_factor
+
+    def judged(ant, kid):
+        deaths = candidate_deaths(prob, batch, active[ant],
+                                  trie.label_option[trie.best_label(kid)], dead)
+        return deaths, np.fromiter((len(d[0]) for d in deaths), np.int64, len(deaths))
+
+    deaths, count = judged(ant, kid)
+    fewest = np.full(len(active), np.iinfo(np.int64).max)
+    np.minimum.at(fewest, ant, count)
+    stuck = np.flatnonzero(fewest > 0)
+    if len(stuck) and prob.options.aco.candidates > 0:
+        more = eq2_heuristics(prob, batch, active[stuck], node, True, dead,
+                              candidate_list=False)
+        keep = ~np.isin(ant, stuck)
+        more_deaths, more_count = judged(stuck[more[0]], more[3])
+        ant = np.concatenate([ant[keep], stuck[more[0]]])
+        sve = np.concatenate([sve[keep], more[1]])
+        heuristic = np.concatenate([heuristic[keep], more[2]])
+        kid = np.concatenate([kid[keep], more[3]])
+        count = np.concatenate([count[keep], more_count])
+        deaths = [d for d, k in zip(deaths, keep) if k] + more_deaths
+        order = np.argsort(ant, kind="stable")
+        ant, sve, heuristic, kid, count = (ant[order], sve[order], heuristic[order],
+                                           kid[order], count[order])
+        deaths = [deaths[i] for i in order.tolist()]
+    return ant, sve, heuristic * factor ** count, kid, deaths
 
 
 def _lane_plan(prob: Problem, batch, node, ant: int):
