@@ -365,6 +365,7 @@ def colony(prob: Problem, rng: np.random.Generator):
                         and guard is None)
     local_memo: dict = {}
     iterations = aco.iterations_for(n_sves)
+    pool_floor = 0
     for iteration in range(1, iterations + 1):
         node = np.zeros(ants, np.int64)
         moves = []                        # per step: (ants, rows i, SVEs j)
@@ -378,10 +379,15 @@ def colony(prob: Problem, rng: np.random.Generator):
             if move is None:
                 break
             moves.append(move)
-            if not snapshots and prob.pool.size > POOL_LIMIT and prob.beam == 1:
+            if not snapshots and prob.pool.size > pool_floor + POOL_LIMIT and prob.beam == 1:
                 best.plan = reset_cache(prob, best.plan, batch)   # memory of large trusses
                 node = prob.trie.roots(batch)
                 local_memo.clear()
+                # the lanes' choices so far are rebuilt into the new pool: the next reset
+                # waits for POOL_LIMIT new options beyond them (an absolute limit reset at
+                # every step once they alone passed it: the 1,112-strut block's 4 ants of
+                # 510 SVEs with 10 robots never finished an iteration)
+                pool_floor = prob.pool.size
         best.evaluations += ants
         times = (prob.trie.label_end_s[prob.trie.best_label(node)] if snapshots
                  else batch.end_s.copy())
