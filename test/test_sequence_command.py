@@ -93,9 +93,10 @@ def _scale_config(tmp_path, plume_length_m: float, sites: str = "access") -> Pat
 def test_240_strut_block_with_the_8_m_cone(capsys, tmp_path):
     """The 240-strut block, 10 robots, access sites, the cell's 8 m cone: the command
     counts the sites without plume-free access in and out as the access diagnostic
-    does on the order, robots and sites it printed (bench/access.py measured 23 in or
-    out, 15 on arrival for this sequence: issue 25's "access is never inaccessible" is
-    not met yet), and the execution model predicts more than the sequencer's model."""
+    does on the order, robots and sites it printed (the scale config's access-aware
+    colony leaves 8 in or out, 4 on arrival, by bench/access.py; 23 / 15 before it
+    judged access while ordering: issue 25's "access is never inaccessible" is not met
+    yet), and the execution model predicts more than the sequencer's model."""
     cfg = _scale_config(tmp_path, 8.0)
     data = _sequence_json(capsys, BLOCK, "--config", cfg)
     truss = load_truss(BLOCK)
@@ -106,7 +107,7 @@ def test_240_strut_block_with_the_8_m_cone(capsys, tmp_path):
     sites = np.array(truss.strut_sites())
     sites[order] = [t["site"] for t in data["tasks"]]
     judged = access_report(truss, order, sites, opts, robots=[t["robot"] for t in data["tasks"]])
-    # (> 0 today; access inside the sequencer, issue 25, is to make it 0)
+    # (> 0 today: the access-aware colony leaves a few, issue 25 wants 0)
     assert data["inaccessible_sites"] == len(judged.inaccessible(opts, departure=True))
     assert data["inaccessible_on_arrival"] == len(judged.inaccessible(opts))
     assert data["inaccessible_on_arrival"] <= data["inaccessible_sites"]

@@ -231,7 +231,8 @@ _ACO_KINDS = (("ants", int), ("iterations", int), ("alpha", float), ("beta", flo
               ("lower_level_labels", int), ("lower_level_max_sves", int),
               ("polish_orders", int), ("polish_max_sves", int), ("tie_break", str),
               ("stagnation_iterations", int), ("access_aware", bool),
-              ("access_factor", float), ("access_penalty_s", float), ("access_stride", int))
+              ("access_factor", float), ("access_penalty_s", float), ("access_stride", int),
+              ("access_lookahead", float))
 #: the ``time.*`` keys read (floats, = :class:`TimeModel`'s fields)
 _TIME_FIELDS = ("install_time_s", "crew_change_s", "direction_change_s", "robot_speed_mps",
                 "transfer_overhead_s")

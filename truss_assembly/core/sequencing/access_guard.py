@@ -85,10 +85,13 @@ class AccessGuard:
     """Per-site access tables of ``truss`` under ``options`` (module doc)."""
 
     def __init__(self, truss: Truss, options: AccessOptions, angle_stride: int = 1,
-                 dir_stride: int = 1):
+                 dir_stride: int = 1, lookahead: bool = False):
         if angle_stride < 1 or dir_stride < 1:
             raise ValueError("AccessGuard: strides must be >= 1")
         self.truss, self.options = truss, options
+        #: step_deaths also returns how much closer the struts still to install came to
+        #: dead (:meth:`narrowing`)
+        self.lookahead = lookahead
         self.n_struts = truss.n_struts
         self.ends = truss.strut_endpoints()
         self.mids = truss.strut_midpoints()
@@ -226,6 +229,20 @@ class AccessGuard:
             return np.zeros((self.n_struts, self.n_words), np.uint64)
         return np.bitwise_or.reduce(rows, axis=0)
 
+    def narrowing(self, before: np.ndarray, after: np.ndarray, sites) -> float:
+        """How much closer ``sites`` came to dead from state ``before`` to ``after``:
+        the sum over them of ``max(0, NARROW_PAIRS - free pairs)`` after minus before,
+        in units of NARROW_PAIRS (free pairs: of the departure test, own cone included)."""
+        if len(sites) == 0:
+            return 0.0
+        own = self.own_departure[sites]
+
+        def short(state):
+            free = self.n_words * 64 - np.bitwise_count(state[sites] | own).sum(axis=1)
+            return np.maximum(NARROW_PAIRS - free.astype(np.int64), 0).sum()
+
+        return float(short(after) - short(before)) / NARROW_PAIRS
+
     def dead_sites(self, blocked: np.ndarray, sites, departure: bool) -> np.ndarray:
         """(len(sites),) bool: every (standoff, corridor) pair of each of ``sites`` is
         blocked (``blocked``: the lane's (S, W) state; ``departure``: the strut itself
@@ -262,10 +279,15 @@ class AccessGuard:
         judge &= ~lost
         sites = np.flatnonzero(judge)
         lost[sites[self.dead_sites(state, sites, True)]] = True
-        return np.flatnonzero(lost & ~dead), state
+        if not self.lookahead:
+            return np.flatnonzero(lost & ~dead), state
+        alive = np.flatnonzero(~done & ~lost)
+        return np.flatnonzero(lost & ~dead), state, self.narrowing(blocked, state, alive)
 
 
 _ALL = np.uint64(0xFFFFFFFFFFFFFFFF)
+#: a site with fewer free (standoff, corridor) pairs than this is "narrow"
+NARROW_PAIRS = 16
 
 
 def _pack(bits: np.ndarray) -> np.ndarray:
@@ -299,7 +321,7 @@ class AccessLanes:
         out.dead, out.blocked = self.dead[rows], self.blocked[rows]
         return out
 
-    def commit(self, lane: int, deaths, state) -> None:
+    def commit(self, lane: int, deaths, state, *_narrowing) -> None:
         self.dead[lane, deaths] = True
         self.blocked[lane] = state
 
@@ -334,7 +356,7 @@ def plan_deaths(prob, plan) -> np.ndarray:
             continue
         struts, robots = prob.tasks_of(option)
         deaths, blocked = guard.step_deaths(installed, blocked, robot_site, dead, struts,
-                                            robots)
+                                            robots)[:2]
         dead[deaths] = True
         installed[struts] = True
         for strut, robot in zip(struts.tolist(), robots.tolist()):

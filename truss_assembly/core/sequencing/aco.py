@@ -259,7 +259,12 @@ def _access_candidates(prob: Problem, batch: Batch, active, node, dead, ant, sve
         ant, sve, heuristic, kid, count = (ant[order], sve[order], heuristic[order],
                                            kid[order], count[order])
         deaths = [deaths[i] for i in order.tolist()]
-    return ant, sve, heuristic * factor ** count, kid, deaths
+    heuristic = heuristic * factor ** count
+    lookahead = prob.options.aco.access_lookahead
+    if lookahead > 0:        # steps that bring struts still to install close to dead
+        narrowing = np.fromiter((d[2] for d in deaths), float, len(deaths))
+        heuristic = heuristic * lookahead ** np.maximum(narrowing, 0.0)
+    return ant, sve, heuristic, kid, deaths
 
 
 def _lane_plan(prob: Problem, batch, node, ant: int):

@@ -101,6 +101,10 @@ class AcoOptions:
         off (both judge time only). False = the paper's colony, answers unchanged.
     access_factor: eq.-2 factor per site a candidate step leaves without access (0, 1].
     access_penalty_s: s added to an order's value per site without access.
+    access_lookahead: (0, 1], eq.-2 factor per unit of *narrowing* a step causes: how many
+        free (standoff, corridor) pairs below 16 the sites of the struts still to install
+        lose, in units of 16 (steers the ants away from closing in sites before they are
+        dead); 0 = off.
     access_stride: the access judge uses every n-th standoff direction and corridor
         direction of the access options (1 = all; a subset is conservative: a site it
         finds accessible is accessible with all of them; larger is cheaper).
@@ -131,6 +135,7 @@ class AcoOptions:
     access_factor: float = 0.001
     access_penalty_s: float = 100_000.0
     access_stride: int = 2
+    access_lookahead: float = 0.0
 
     def __post_init__(self):
         if self.tie_break not in TIE_BREAKS:
@@ -147,6 +152,9 @@ class AcoOptions:
             "candidates", "max_sve_steps", "lower_level_labels", "lower_level_max_sves",
             "polish_orders", "polish_max_sves", "stagnation_iterations",
             "access_penalty_s"))
+        if not (math.isfinite(self.access_lookahead) and 0 <= self.access_lookahead <= 1):
+            raise ValueError(f"AcoOptions.access_lookahead must be in [0, 1], got "
+                             f"{self.access_lookahead!r}")
         if not (math.isfinite(self.access_factor) and 0 < self.access_factor <= 1):
             raise ValueError(f"AcoOptions.access_factor must be in (0, 1], got "
                              f"{self.access_factor!r}")

@@ -74,7 +74,8 @@ class Sequencer:
         aco = self.options.aco
         if aco.access_aware and solver in ("aco", "greedy"):
             prob.access_guard = AccessGuard(truss, access or AccessOptions(),
-                                            aco.access_stride, aco.access_stride)
+                                            aco.access_stride, aco.access_stride,
+                                            lookahead=aco.access_lookahead > 0)
         if rng is None:
             rng = np.random.default_rng(seed)
         started = time.perf_counter()
