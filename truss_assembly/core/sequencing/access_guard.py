@@ -15,23 +15,25 @@ arrival (struts installed before it) and while its robot holds and leaves (strut
 installed until that robot's next installation, the strut itself in the cone too).
 
 Why it can be incremental. Every test is monotone in the set of struts in place: a
-(standoff direction a, corridor direction d) pair blocked by a strut stays blocked. So,
-per site k, :class:`AccessGuard` computes once which struts block which (a, d) pairs --
-``blockers[k]`` and their packed bit masks (clearance blocks all d of an a) -- and a
-site's state against any set X of struts in place is the OR of the masks of its blockers
-in X: a strut that is not one of k's blockers (not near k's corridors, cone or site)
-never changes k's access. A site is *dead* once every (a, d) pair is blocked; dead stays
-dead. Tables are computed lazily, per site, vectorised over (a, strut, d) with exact
-half-line--segment distances for the corridor (after a bound on the strut's midpoint)
-and the same sampled cone test as :mod:`~truss_assembly.core.access`. The guard may use
-every ``angle_stride``-th standoff direction and ``dir_stride``-th corridor direction of
-the access options' sets (a subset: "alive" here is then alive there too; cheaper).
+(standoff direction a, corridor direction d) pair blocked by a strut stays blocked. So
+:class:`AccessGuard` computes once, per site k, which (a, d) pairs each strut s blocks --
+the packed bit masks ``by_strut[s, k]`` (clearance blocks all d of an a; the strut's own
+pairs apart) -- and a lane's state is every site's blocked pairs, the OR of the masks of
+the struts in place: a new strut ORs in its row, and a site it blocks nothing of (far
+from the site's corridors, cone and standoff) does not change. A site is *dead* once
+every (a, d) pair is blocked; dead stays dead. The tables are vectorised over (a, strut,
+d), with exact half-line--segment distances for the corridors (after a bound on the
+strut's midpoint) and the same sampled cone test as :mod:`~truss_assembly.core.access`
+(after a bound on the strut's angular extent). The guard may use every
+``angle_stride``-th standoff direction and ``dir_stride``-th corridor direction of the
+access options' sets (a subset: "accessible" here is then accessible there too; cheaper).
 
 The per-step judge (:meth:`AccessGuard.step_deaths`): an SVE assembled with one
 lower-level option installs its struts in order, strut q by robot r_q. Robot r_q's
 previous site is judged for departure against the struts in place before strut q; strut
 q's site is judged on arrival; after the SVE, every site still held (the robots' latest
-sites) is judged for departure against the struts then in place. Sites already dead in
+sites) and every strut still to install (a site with no free pair left now never gets
+one) is judged for departure against the struts then in place. Sites already dead in
 the lane are not counted again.
 """
 
