@@ -10,6 +10,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from truss_assembly.core.sequencing.access_guard import (
+    AccessLanes,
+    candidate_deaths,
+    plan_deaths,
+)
 from truss_assembly.core.sequencing.baseline import greedy
 from truss_assembly.core.sequencing.batch import Batch, plan_at
 from truss_assembly.core.sequencing.decoding import children, lower_step, snapshot_plan, step_to
@@ -77,7 +82,8 @@ def reset_cache(prob: Problem, best_plan, batch: Batch):
     return prob.resolve(portable_best) if portable_best is not None else None
 
 
-def eq2_heuristics(prob: Problem, batch: Batch, active, node, need_kid: bool):
+def eq2_heuristics(prob: Problem, batch: Batch, active, node, need_kid: bool, dead=None,
+                   candidate_list: bool = True):
     """The state-dependent part of eq. 2 for lanes ``active`` of ``batch`` (at trie nodes
     ``node[active]``): candidate pairs (``ant`` index into ``active``, SVE ``sve``) of the
     allowed set (restricted by the candidate list), the heuristic factor
@@ -96,7 +102,7 @@ def eq2_heuristics(prob: Problem, batch: Batch, active, node, need_kid: bool):
     n_sves, n_robots = prob.n_sves, prob.n_robots
     install_s = time_model.install_time_s
     ant, sve = np.nonzero(batch.allowed_mask(active))
-    if aco.candidates > 0 and len(ant) > aco.candidates:   # candidate list
+    if candidate_list and aco.candidates > 0 and len(ant) > aco.candidates:
         last = batch.last_sve[active][ant]
         distance = np.linalg.norm(prob.centroids[sve]
                                   - prob.centroids[np.minimum(last, n_sves - 1)], axis=1)
@@ -124,7 +130,7 @@ def eq2_heuristics(prob: Problem, batch: Batch, active, node, need_kid: bool):
     heuristic = omega ** aco.beta * S ** aco.gamma
     kid = None
     if aco.time_beta > 0 or need_kid:
-        kid = children(prob, batch, lane, sve, node[lane])
+        kid = children(prob, batch, lane, sve, node[lane], dead)
     if aco.time_beta > 0:        # eta: the idle time the SVE adds
         trie = prob.trie
         best = trie.best_label(kid)
@@ -191,25 +197,78 @@ def _snapshot_step(prob: Problem, node, heuristics: NodeHeuristics, sigma, rng):
     return active, last, sve[pick]
 
 
-def _batch_step(prob: Problem, batch: Batch, node, sigma, rng):
+def _batch_step(prob: Problem, batch: Batch, node, sigma, rng, dead=None):
     """One eq.-2 step of every unfinished ant of ``batch`` (``node``: their trie nodes,
-    updated in place), then the lower level for the chosen SVE. Returns (ants moved,
+    updated in place), then the lower level for the chosen SVE. With the access judge
+    (``prob.access_guard``; ``dead``: the ants' :class:`~.access_guard.AccessLanes`,
+    updated in place) each candidate's heuristic is multiplied by
+    ``aco.access_factor`` per site its step leaves without access. Returns (ants moved,
     their pheromone rows i, SVEs j), or None when every ant is done."""
     active = np.flatnonzero(~batch.done())
     if len(active) == 0:
         return None
-    ant, sve, heuristic, kid = eq2_heuristics(prob, batch, active, node, need_kid=False)
+    guard = prob.access_guard
+    ant, sve, heuristic, kid = eq2_heuristics(prob, batch, active, node,
+                                              need_kid=guard is not None, dead=dead)
+    deaths = None
+    if guard is not None:      # the step each candidate's lower level would take
+        ant, sve, heuristic, kid, deaths = _access_candidates(prob, batch, active, node, dead,
+                                                              ant, sve, heuristic, kid)
     weight = _pheromone_weight(sigma[batch.last_sve[active[ant]], sve],
                                prob.options.aco.alpha) * heuristic
     pick = segment_choice(ant, weight, len(active), rng)                       # eq. 2
     chosen = sve[pick]
     last = batch.last_sve[active].copy()
+    if deaths is not None:
+        for lane, p in zip(active.tolist(), pick.tolist()):
+            dead.commit(lane, *deaths[p])
     if kid is None:           # lower level: direction, start strut, crew
         node[active] = lower_step(prob, batch, active, chosen, node[active])
     else:
         step_to(prob, batch, active, chosen, kid[pick])
         node[active] = kid[pick]
     return active, last, chosen
+
+
+def _access_candidates(prob: Problem, batch: Batch, active, node, dead, ant, sve,
+                       heuristic, kid):
+    """The access judge's part of a batch step: each candidate's step judged
+    (:func:`~.access_guard.candidate_deaths` of the option its lower level takes), its
+    heuristic multiplied by ``access_factor`` per site it leaves without access; an ant
+    whose every candidate (of the candidate list) leaves some gets its whole allowed
+    set instead. Returns (ant, sve, heuristic, kid, deaths), ``ant`` still sorted."""
+    trie, factor = prob.trie, prob.options.aco.access_factor
+
+    def judged(ant, kid):
+        deaths = candidate_deaths(prob, batch, active[ant],
+                                  trie.label_option[trie.best_label(kid)], dead)
+        return deaths, np.fromiter((len(d[0]) for d in deaths), np.int64, len(deaths))
+
+    deaths, count = judged(ant, kid)
+    fewest = np.full(len(active), np.iinfo(np.int64).max)
+    np.minimum.at(fewest, ant, count)
+    stuck = np.flatnonzero(fewest > 0)
+    if len(stuck) and prob.options.aco.candidates > 0:
+        more = eq2_heuristics(prob, batch, active[stuck], node, True, dead,
+                              candidate_list=False)
+        keep = ~np.isin(ant, stuck)
+        more_deaths, more_count = judged(stuck[more[0]], more[3])
+        ant = np.concatenate([ant[keep], stuck[more[0]]])
+        sve = np.concatenate([sve[keep], more[1]])
+        heuristic = np.concatenate([heuristic[keep], more[2]])
+        kid = np.concatenate([kid[keep], more[3]])
+        count = np.concatenate([count[keep], more_count])
+        deaths = [d for d, k in zip(deaths, keep) if k] + more_deaths
+        order = np.argsort(ant, kind="stable")
+        ant, sve, heuristic, kid, count = (ant[order], sve[order], heuristic[order],
+                                           kid[order], count[order])
+        deaths = [deaths[i] for i in order.tolist()]
+    heuristic = heuristic * factor ** count
+    lookahead = prob.options.aco.access_lookahead
+    if lookahead > 0:        # steps that bring struts still to install close to dead
+        narrowing = np.fromiter((d[2] for d in deaths), float, len(deaths))
+        heuristic = heuristic * lookahead ** np.maximum(narrowing, 0.0)
+    return ant, sve, heuristic, kid, deaths
 
 
 def _lane_plan(prob: Problem, batch, node, ant: int):
@@ -301,34 +360,53 @@ def colony(prob: Problem, rng: np.random.Generator):
     snapshots = prob.use_snapshots
     heuristics = NodeHeuristics() if snapshots else None
     best = Incumbent()
+    guard = prob.access_guard
+    # with the access judge, values are penalised (assembly time + access_penalty_s per
+    # site left without access); best_time_s is the best-so-far's assembly time
+    penalty_s = aco.access_penalty_s if guard is not None else 0.0
+    best_time_s = np.inf
     if aco.seed_with_greedy:
-        best.plan, best.value = greedy(prob)
+        best.plan, best_time_s = greedy(prob)
+        best.value = best_time_s + (penalty_s * int(plan_deaths(prob, best.plan).sum())
+                                    if guard is not None else 0.0)
         best.evaluations += 1
-    use_local_search = aco.local_search_ants > 0 and n_sves <= aco.local_search_max_sves
+    use_local_search = (aco.local_search_ants > 0 and n_sves <= aco.local_search_max_sves
+                        and guard is None)
     local_memo: dict = {}
     iterations = aco.iterations_for(n_sves)
+    pool_floor = 0
     for iteration in range(1, iterations + 1):
         node = np.zeros(ants, np.int64)
         moves = []                        # per step: (ants, rows i, SVEs j)
         batch = None if snapshots else Batch.start(prob, ants)
+        dead = AccessLanes(guard, batch.installed) if guard is not None else None
         while True:
             if snapshots:
                 move = _snapshot_step(prob, node, heuristics, sigma, rng)
             else:
-                move = _batch_step(prob, batch, node, sigma, rng)
+                move = _batch_step(prob, batch, node, sigma, rng, dead)
             if move is None:
                 break
             moves.append(move)
-            if not snapshots and prob.pool.size > POOL_LIMIT and prob.beam == 1:
+            if not snapshots and prob.pool.size > pool_floor + POOL_LIMIT and prob.beam == 1:
                 best.plan = reset_cache(prob, best.plan, batch)   # memory of large trusses
                 node = prob.trie.roots(batch)
                 local_memo.clear()
+                # the lanes' choices so far are rebuilt into the new pool: the next reset
+                # waits for POOL_LIMIT new options beyond them (an absolute limit reset at
+                # every step once they alone passed it: the 1,112-strut block's 4 ants of
+                # 510 SVEs with 10 robots never finished an iteration)
+                pool_floor = prob.pool.size
         best.evaluations += ants
         times = (prob.trie.label_end_s[prob.trie.best_label(node)] if snapshots
                  else batch.end_s.copy())
+        ant_times_s = times
+        if guard is not None:
+            times = times + penalty_s * dead.dead.sum(axis=1)
         new_best = best.record_iteration(iteration, times)
         if new_best is not None:
             best.plan = _lane_plan(prob, batch, node, new_best)
+            best_time_s = float(ant_times_s[new_best])
         if use_local_search:
             _improve_best_ants(prob, batch, node, times, iteration, best, local_memo)
         # eqs. 5-7: evaporation, the ants' deposits W / L_k (+ the elitist deposit)
@@ -344,6 +422,8 @@ def colony(prob: Problem, rng: np.random.Generator):
         if best.stagnated(iteration, aco.stagnation_iterations):
             break                        # (best.iteration 0: the greedy seed's)
     info = best.info(iteration)
+    if guard is not None:   # (no snapshots: no polish, no decoded ties)
+        info["access_dead_sites"] = int(plan_deaths(prob, best.plan).sum())
     if (snapshots and aco.polish_orders > 0 and n_sves <= aco.polish_max_sves
             and prob.n_robots <= POLISH_MAX_ROBOTS):
         info["polished"], ties = polish_best(prob, best, iteration)
@@ -353,4 +433,4 @@ def colony(prob: Problem, rng: np.random.Generator):
     else:
         ties = []
     info["ties"] = ties[:MAX_TIED_PLANS]
-    return best.plan, best.value, info
+    return best.plan, (best.value if guard is None else best_time_s), info
