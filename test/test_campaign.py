@@ -333,7 +333,14 @@ def test_a_killed_worker_loses_no_result(tmp_path):
         proc = campaign(spec, out, "--scheduler", external.address, wait=False)
         try:
             killed = external.worker_address("w0")
-            at_kill = wait_for_rows(out / "results.csv", 4, proc)
+            wait_for_rows(out / "results.csv", 4, proc)
+            # kill w0 once it has delivered a row (a worker slow to start may not have yet):
+            # it dies mid-campaign, with work done and work in hand
+            deadline = time.monotonic() + 120
+            while killed not in {r["worker"] for r in read_rows(out / "results.csv")}:
+                assert time.monotonic() < deadline and proc.poll() is None
+                time.sleep(0.02)
+            at_kill = len(read_rows(out / "results.csv"))
             os.kill(external.workers[0].pid, signal.SIGKILL)
             output, _ = proc.communicate(timeout=240)
         finally:
