@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from test_coordination import straight_plan
+from test_execution_model import _Constant  # every move the same time: straight plans'
 
 from truss_assembly.core.cell_config import sequencer_options
 from truss_assembly.core.cell_run import cell_sequence, mission_tasks, prepare_cell
@@ -97,17 +98,6 @@ def test_a_concurrent_sequence_overlaps_only_what_the_coordinators_rule_allows()
                                      ends[a], ends[b], 3.0)
     assert concurrent.assembly_time_s == pytest.approx(
         max(t.planned_start_s + t.install_s for t in tasks))
-
-
-class _Constant:
-    """Every move takes ``seconds`` (0 for staying): the straight-line plans' time."""
-
-    def __init__(self, seconds):
-        self.s = seconds
-
-    def seconds(self, a, b):
-        return np.where(np.linalg.norm(np.asarray(b) - np.asarray(a), axis=1) > 1e-3,
-                        self.s, 0.0)
 
 
 def _corner_tasks(shared_node: bool = False):
