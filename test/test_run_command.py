@@ -128,6 +128,39 @@ def _children(pid: int) -> list[int]:
 
 @pytest.mark.ros
 @pytest.mark.slow
+def test_a_signal_that_comes_inside_a_destructor_still_stops_the_run(tmp_path):
+    """Ctrl-C / SIGTERM are acted on where the supervisor polls: a ``KeyboardInterrupt``
+    raised by the signal handler inside a destructor would be dropped by Python
+    ("Exception ignored"), and the run went on to its timeout."""
+    import os
+    import signal
+    import time
+
+    from truss_assembly.commands.supervisor import CellProcesses, StopRequest, Supervisor
+
+    class SignalledInDestructor:
+        def __del__(self):
+            signal.raise_signal(signal.SIGTERM)       # its handler runs inside __del__
+
+    class Executor:
+        def spin_once(self, timeout_sec):
+            SignalledInDestructor()                   # created and destroyed at once
+            time.sleep(timeout_sec)
+
+    stop = StopRequest()
+    previous = signal.signal(signal.SIGTERM, stop.handler)
+    try:
+        sup = Supervisor(CellProcesses(tmp_path, dict(os.environ), tmp_path / "cell.yaml"), 1,
+                         time.monotonic() + 3.0, lambda *a: None, True, stop=stop)
+        sup.executor = Executor()
+        with pytest.raises(KeyboardInterrupt):
+            sup.spin_until(lambda: False, "nothing")
+        assert stop.signal_number == signal.SIGTERM
+        assert sup.spin_until(lambda: True, "the stop itself")   # raised once only
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 def test_ctrl_c_or_sigterm_stops_a_run_and_every_node(tmp_path, sig):
     """Ctrl-C (SIGINT) or SIGTERM to ``truss-cell run`` mid-mission: the run ends
@@ -170,7 +203,8 @@ def test_ctrl_c_or_sigterm_stops_a_run_and_every_node(tmp_path, sig):
             proc.kill()
             proc.wait()
     assert proc.returncode == 1, rest
-    assert "interrupted" in rest and took < 30.0
+    assert "interrupted" in rest, rest
+    assert took < 30.0, (took, rest)
     for k in kids:                                  # none left running (zombies reaped)
         stat = Path(f"/proc/{k}/stat")
         assert not stat.exists() or stat.read_text().split()[2] == "Z", f"child {k} alive"

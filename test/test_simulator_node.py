@@ -85,9 +85,20 @@ def test_in_lockstep_time_stops_at_the_clock_limit_until_it_is_lifted_or_lapses(
     clocks = []
     probe.create_subscription(Clock, "/clock", lambda m: clocks.append(cv.from_stamp(m.clock)),
                               cv.reliable_qos(100))
+    assert ros.spin_until(lambda: limit.get_subscription_count() >= 1, 10.0)
+
+    def set_limit(value: float) -> None:
+        # At 200x a few sim seconds pass in milliseconds of wall time: a limit still in
+        # flight would be overtaken (seen in a loaded CI). Time stands still while the
+        # simulator hears it, as the coordinator's limit is ahead of time in a cell.
+        sim.set_parameters([Parameter("sim.paused", value=True)])
+        limit.publish(Float64(data=value))
+        assert ros.spin_until(lambda: sim._clock_limit[0] == value, 10.0)
+        sim.set_parameters([Parameter("sim.paused", value=False)])
+
     assert ros.spin_until(lambda: clocks and clocks[-1] >= 1.0, 10.0)
-    stop_at = clocks[-1] + 5.0
-    limit.publish(Float64(data=stop_at))
+    stop_at = sim.sim.t + 5.0
+    set_limit(stop_at)
     assert ros.spin_until(lambda: clocks[-1] >= stop_at - 0.5, 10.0)
     held_from = len(clocks)
     end = time.monotonic() + 0.8                  # renewed within the lease: it stays held
@@ -97,11 +108,11 @@ def test_in_lockstep_time_stops_at_the_clock_limit_until_it_is_lifted_or_lapses(
     assert len(clocks) > held_from                # /clock goes on while held ...
     assert max(clocks) <= stop_at + 1e-9          # ... at the held time
     assert sim.held_by_clock_limit()
-    limit.publish(Float64(data=float("inf")))     # lifted: time runs on
+    set_limit(float("inf"))                       # lifted: time runs on
     assert ros.spin_until(lambda: clocks[-1] >= stop_at + 5.0, 10.0)
     # a limit not renewed lapses after the lease
-    stop_again = clocks[-1] + 2.0
-    limit.publish(Float64(data=stop_again))
+    stop_again = sim.sim.t + 2.0
+    set_limit(stop_again)
     assert ros.spin_until(lambda: clocks[-1] >= stop_again - 0.5, 10.0)
     t_lapse = time.monotonic()
     assert ros.spin_until(lambda: clocks[-1] > stop_again + 1.0, 10.0)

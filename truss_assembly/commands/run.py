@@ -88,7 +88,7 @@ import time
 from dataclasses import asdict
 from pathlib import Path
 
-from truss_assembly.commands.supervisor import CellProcesses, KillSpec, Supervisor
+from truss_assembly.commands.supervisor import CellProcesses, KillSpec, StopRequest, Supervisor
 from truss_assembly.core.cell_config import (
     completed_parameters,
     dispersion_options,
@@ -296,33 +296,39 @@ def handler(args) -> int:
         say(f"not in the config, every node uses the default: {', '.join(completed)}")
 
     kills = [_kill_spec(k) for k in args.kill]
-    previous_term = signal.signal(signal.SIGTERM, _interrupt)   # SIGTERM = Ctrl-C here
+    stop = StopRequest()                  # SIGTERM = Ctrl-C here; both acted on by polling
+    previous_int = signal.signal(signal.SIGINT, stop.handler)
+    previous_term = signal.signal(signal.SIGTERM, stop.handler)
     cell = CellProcesses(out, env, config)
     cell.skip = skip
     supervisor = Supervisor(cell, n, wall0 + args.timeout, say, args.quiet, wall0=wall0,
-                            kills=kills)
+                            kills=kills, stop=stop)
     result = None
     error = ""
+
+    def start(label: str, node: str, *rest, **kw) -> None:
+        stop.check()
+        cell.start(label, node, *rest, **kw)
     try:
-        cell.start("recorder", "recorder", params={"bag_path": str(out / "bag")})
-        cell.start("simulator", "simulator", params={
+        start("recorder", "recorder", params={"bag_path": str(out / "bag")})
+        start("simulator", "simulator", params={
             "sim.paused": True, "sim.state_file": str(out / "simulator_state.pkl")})
         seed = None if args.seed is None else {"aco.seed": args.seed}
-        cell.start("sequencer", "sequencer", params=seed)
+        start("sequencer", "sequencer", params=seed)
         for r in range(1, n + 1):
-            cell.start(f"planner_{r}", "planner", ["-r", "__node:=planner",
-                                                    "-r", f"__ns:=/robot_{r}",
-                                                    "-p", f"robot_id:={r}"])
+            start(f"planner_{r}", "planner", ["-r", "__node:=planner",
+                                               "-r", f"__ns:=/robot_{r}",
+                                               "-p", f"robot_id:={r}"])
         prm = {"coordination.state_file": str(out / "coordinator_state.json")}
         if args.seed is not None:
             prm["coordination.base_seed"] = args.seed
-        cell.start("coordinator", "coordinator", params=prm)
-        cell.start("markers", "markers")
+        start("coordinator", "coordinator", params=prm)
+        start("markers", "markers")
         if view is not None:
-            cell.start("viewer", "viewer", params=view)
+            start("viewer", "viewer", params=view)
             say(live_view_note(view))
         if zenoh:
-            cell.start("zenoh_bridge", "zenoh_bridge")
+            start("zenoh_bridge", "zenoh_bridge")
         result, error = supervisor.run_mission()
     except KeyboardInterrupt:
         error = "interrupted"
@@ -330,7 +336,7 @@ def handler(args) -> int:
     finally:
         # the children run in their own sessions (a Ctrl-C reaches only this process):
         # stopping them must not be cut short by a second signal (bounded: ~grace + 4 s)
-        previous_int = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
         say("stopping the cell ...")
         try:
@@ -351,10 +357,6 @@ def handler(args) -> int:
         except UserError as exc:
             print(f"truss-cell run: no report: {exc}", file=sys.stderr)
     return status
-
-
-def _interrupt(_signum, _frame):
-    raise KeyboardInterrupt
 
 
 def _kill_spec(text: str) -> KillSpec:

@@ -150,6 +150,27 @@ class _Restart:
     probe_sent_wall_s: float = 0.0    # monotonic s
 
 
+class StopRequest:
+    """Ctrl-C or SIGTERM as a request the run acts on where it polls (:meth:`check`, called
+    by :meth:`Supervisor.spin_until` and between process starts) instead of an exception
+    raised wherever Python happens to be: a ``KeyboardInterrupt`` raised inside a
+    destructor (rclpy's ``Future.__del__`` runs at every spin) is printed as "Exception
+    ignored" and dropped, and the run went on to its timeout (seen in a loaded CI)."""
+
+    def __init__(self):
+        self.signal_number: int | None = None
+        self._raised = False
+
+    def handler(self, signum, _frame) -> None:
+        self.signal_number = signum
+
+    def check(self) -> None:
+        """``KeyboardInterrupt`` once after a signal (the stop itself then spins freely)."""
+        if self.signal_number is not None and not self._raised:
+            self._raised = True
+            raise KeyboardInterrupt
+
+
 class Supervisor:
     """``truss-cell run``'s rclpy node: starts time, sends and follows the goal, restarts
     and watches the processes (module docstring). ``run_mission()`` returns
@@ -157,8 +178,10 @@ class Supervisor:
     :attr:`lost_nodes` hold what happened, for ``summary.json``."""
 
     def __init__(self, processes: CellProcesses, num_robots: int, deadline: float, say,
-                 quiet: bool, wall0: float = 0.0, kills: list[KillSpec] = ()):
+                 quiet: bool, wall0: float = 0.0, kills: list[KillSpec] = (),
+                 stop: StopRequest | None = None):
         self.processes = processes
+        self.stop = stop or StopRequest()
         self.num_robots = num_robots
         self.deadline = deadline
         self.say = say
@@ -273,6 +296,7 @@ class Supervisor:
         TimeoutError at the run's deadline (or ``limit``)."""
         end = self.deadline if limit is None else min(self.deadline, limit)
         while not predicate():
+            self.stop.check()
             self.check_processes()
             if time.monotonic() > end:
                 raise TimeoutError(f"timed out waiting for {what}")
