@@ -3,14 +3,16 @@
     python bench/scale.py [--robots N] [--cells NX NY NZ] [--quick] [--timeout S]
     python bench/scale.py --generate          # (re)writes config/cell_scale.yaml and
                                               # config/trusses/octet_<nx>x<ny>x<nz>_4m.yaml
-    python bench/scale.py --generate --plume-length 8 --access-aware \
+    python bench/scale.py --generate --plume-length 8 --access-aware --solver disassembly \
         --config-name cell_scale_8m.yaml      # the 240-strut block, the paper cell's cone
     python bench/scale.py --generate --cells 5 4 2 --plume-length 8 --access-aware \
-        --config-name cell_scale_1k.yaml      # the 1,112-strut block, the paper cell's cone
+        --solver disassembly --config-name cell_scale_1k.yaml   # 1,112 struts, same cone
 
-(``--access-aware``: access judged while the colony orders, ``aco.access_aware``; the 4 m
-cone of ``cell_scale.yaml`` leaves no site without access, and there it would only cost
-sequencing time.)
+(``--access-aware``: access judged while the colony orders, ``aco.access_aware``, and the
+sites chosen among every standoff direction; ``--solver disassembly``: the sequencer's
+SVE order found by peeling the truss so that every site keeps plume-free access
+(core/sequencing/disassembly.py). The 4 m cone of ``cell_scale.yaml`` leaves no site
+without access, and there they would only cost sequencing time.)
 
 Each case writes a cell config (a copy of ``config/cell.yaml`` with the cell, truss and
 depots replaced, see :func:`write_cell`) into a temporary folder, runs the whole cell as
@@ -116,12 +118,14 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
                base_config: Path = ROOT / "config" / "cell.yaml", aco_ants: int = 4,
                aco_iterations: int = 5, sim_rate: float = 200.0,
                strut_length_m: float = STRUT_LENGTH_M, sites: str = "access",
-               plume_length_m: float | None = None, access_aware: bool = False) -> Path:
+               plume_length_m: float | None = None, access_aware: bool = False,
+               solver: str | None = None) -> Path:
     """Write ``folder/trusses/<truss>.yaml`` and ``folder/<config_name>`` (``base_config``
     with ``cell.*``, ``robots.depot_positions_m``, ``keep_outs.*``, the sequencer's
     ``aco.ants``/``aco.iterations``, ``sequencer.sites`` (``sites``: access-aware by
     default), ``aco.access_aware`` (``access_aware``: access judged while the colony
-    orders, with ``access.candidates`` = every standoff direction), ``sim.rate`` (sim s
+    orders, with ``access.candidates`` = every standoff direction), ``sequencer.solver``
+    (``solver``; None: the base config's), ``sim.rate`` (sim s
     per wall s) and the coordinator's ``startup_timeout_s``
     (600 s), ``lead_time_s`` (4 s of wall time: 4 x rate s), ``dispatch_margin_s`` (2 x rate
     s), ``plan_time_budget_s`` (1.5 s, doubled up to 6 s), ``park_after_installs``
@@ -164,6 +168,8 @@ def write_cell(folder: Path, cells: tuple[int, int, int], robots: int,
     sequencer["aco"]["access_aware"] = bool(access_aware)
     if access_aware:
         sequencer["access"]["candidates"] = int(sequencer["access"]["n_angles"])
+    if solver is not None:
+        sequencer["sequencer"]["solver"] = solver
     # the coordinator waits for the sequence that long (s of wall time)
     co = raw["coordinator"]["ros__parameters"]["coordination"]
     co["startup_timeout_s"] = 600.0
@@ -254,6 +260,8 @@ def main(argv=None) -> int:
     ap.add_argument("--keep", type=Path, default=None, help="keep the runs in this folder")
     ap.add_argument("--access-aware", action="store_true",
                     help="aco.access_aware on (access judged while the colony orders)")
+    ap.add_argument("--solver", default=None,
+                    help="sequencer.solver of the written cell (default: config/cell.yaml's)")
     ap.add_argument("--generate", action="store_true",
                     help="write config/<--config-name> and its truss file, run nothing")
     ap.add_argument("--config-name", default="cell_scale.yaml",
@@ -263,7 +271,8 @@ def main(argv=None) -> int:
     if args.generate:
         path = write_cell(ROOT / "config", blocks[0], args.robots,
                           config_name=args.config_name, strut_length_m=args.strut_length,
-                          plume_length_m=args.plume_length, access_aware=args.access_aware)
+                          plume_length_m=args.plume_length, access_aware=args.access_aware,
+                          solver=args.solver)
         print(f"wrote {path}")
         return 0
     if args.quick:
@@ -274,7 +283,8 @@ def main(argv=None) -> int:
         folder = base / f"{args.robots}r_{cells[0]}x{cells[1]}x{cells[2]}"
         config = write_cell(folder / "config", cells, args.robots,
                             strut_length_m=args.strut_length,
-                            plume_length_m=args.plume_length, access_aware=args.access_aware)
+                            plume_length_m=args.plume_length, access_aware=args.access_aware,
+                            solver=args.solver)
         truss = scale_truss(*cells, strut_length_m=args.strut_length)
         print(f"running {args.robots} robots on {truss.name} ({truss.n_struts} struts, "
               f"{truss.n_sves} SVEs) ...", file=sys.stderr, flush=True)

@@ -37,7 +37,7 @@ sequencer:
     exact: {max_sves: 10, max_listed: 1000}
     time: {install_time_s: 60.0, crew_change_s: 30.0, direction_change_s: 10.0, robot_speed_mps: 0.05,
       transfer_overhead_s: 10.0}
-    sequencer: {solver: aco, transfer_costs: distance, cost_time_budget_s: 0.2, cost_timeout_s: 120.0,
+    sequencer: {solver: disassembly, transfer_costs: distance, cost_time_budget_s: 0.2, cost_timeout_s: 120.0,
       cost_in_flight: 3, cost_wait_s: 5.0, sites: access, transfers_via_depot: false}
     access: {clearance_m: 1.0, corridor_m: 1.3, n_angles: 24, n_corridor_dirs: 96, candidates: 24, outward_weight: 0.6,
       separation_m: 2.5}

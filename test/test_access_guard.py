@@ -61,7 +61,7 @@ def test_the_judge_finds_the_sites_access_sites_leaves_without_access():
     robots = [t.robot_id for t in res.tasks]
     bench = access_sites(truss, order, CONE, robots=robots).inaccessible(CONE, departure=True)
     guard = AccessGuard(truss, CONE)
-    horizon = _horizons(order, robots)
+    horizon, _ = _horizons(order, robots)
     judged = []
     for i, k in enumerate(order.tolist()):
         before = np.zeros(truss.n_struts, bool)

@@ -45,11 +45,11 @@ def test_generated_scale_config_is_the_committed_one(tmp_path):
 def test_generated_8m_cone_configs_are_the_committed_ones(tmp_path, cells, config_name,
                                                           struts):
     """``bench/scale.py --generate --cells ... --plume-length 8 --access-aware
-    --config-name ...``: the 1,112-strut block and the 240-strut block with the paper
-    cell's 8 m exhaust cone, access judged while the colony orders."""
+    --solver disassembly --config-name ...``: the 1,112-strut block and the 240-strut
+    block with the paper cell's 8 m exhaust cone, sequenced by disassembly."""
     bench = _bench()
     path = bench.write_cell(tmp_path, cells, 10, config_name=config_name,
-                            plume_length_m=8.0, access_aware=True)
+                            plume_length_m=8.0, access_aware=True, solver="disassembly")
     assert path.read_text() == (ROOT / "config" / config_name).read_text()
     name = "octet_{}x{}x{}_4m.yaml".format(*cells)
     assert (tmp_path / "trusses" / name).read_text() == \

@@ -91,12 +91,11 @@ def _scale_config(tmp_path, plume_length_m: float, sites: str = "access") -> Pat
 
 @pytest.mark.slow
 def test_240_strut_block_with_the_8_m_cone(capsys, tmp_path):
-    """The 240-strut block, 10 robots, access sites, the cell's 8 m cone: the command
-    counts the sites without plume-free access in and out as the access diagnostic
-    does on the order, robots and sites it printed (the scale config's access-aware
-    colony leaves 8 in or out, 4 on arrival, by bench/access.py; 23 / 15 before it
-    judged access while ordering: issue 25's "access is never inaccessible" is not met
-    yet), and the execution model predicts more than the sequencer's model."""
+    """The 240-strut block, 10 robots, access sites, the cell's 8 m cone with the 4 m
+    scale cell's colony (it does not judge access while ordering): the command counts
+    the sites without plume-free access in and out as the access diagnostic does on the
+    order, robots and sites it printed, and the execution model predicts more than the
+    sequencer's model."""
     cfg = _scale_config(tmp_path, 8.0)
     data = _sequence_json(capsys, BLOCK, "--config", cfg)
     truss = load_truss(BLOCK)
@@ -107,13 +106,31 @@ def test_240_strut_block_with_the_8_m_cone(capsys, tmp_path):
     sites = np.array(truss.strut_sites())
     sites[order] = [t["site"] for t in data["tasks"]]
     judged = access_report(truss, order, sites, opts, robots=[t["robot"] for t in data["tasks"]])
-    # (> 0 today: the access-aware colony leaves a few, issue 25 wants 0)
     assert data["inaccessible_sites"] == len(judged.inaccessible(opts, departure=True))
     assert data["inaccessible_on_arrival"] == len(judged.inaccessible(opts))
     assert data["inaccessible_on_arrival"] <= data["inaccessible_sites"]
     assert [e["position"] for e in data["inaccessible"]] == \
         judged.inaccessible(opts, departure=True).tolist()
     assert data["predicted_makespan_s"] > data["assembly_time_s"]
+
+
+@pytest.mark.slow
+def test_the_8_m_cone_scale_cell_leaves_every_site_accessible(capsys):
+    """config/cell_scale_8m.yaml (the 240-strut block, 10 robots parking after each
+    installation, the 8 m cone, the disassembly solver): no site of the order lacks
+    plume-free access in or out (issue 25's "access is never inaccessible"), by the
+    command's count and by the access diagnostic on what it printed."""
+    cfg = ROOT / "config" / "cell_scale_8m.yaml"
+    data = _sequence_json(capsys, BLOCK, "--config", cfg)
+    truss = load_truss(BLOCK)
+    _check_order(data, truss, list(range(1, 11)))
+    opts = access_options(load_cell_config(cfg))
+    assert opts.park_after_installs == 1 and opts.plume_length_m == 8.0
+    order = [truss.strut_index(t["strut"]) for t in data["tasks"]]
+    sites = np.array(truss.strut_sites())
+    sites[order] = [t["site"] for t in data["tasks"]]
+    judged = access_report(truss, order, sites, opts, robots=[t["robot"] for t in data["tasks"]])
+    assert data["inaccessible_sites"] == 0 == len(judged.inaccessible(opts, departure=True))
 
 
 def test_the_command_takes_the_cells_settings(tmp_path):

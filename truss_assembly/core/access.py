@@ -77,6 +77,12 @@ class AccessOptions:
         that installed a strut in a pocket can be trapped there: every way out points
         its plume at the struts behind it (seen on the 2 x 2 x 2 octet block). 0: the
         body corridor only.
+    park_after_installs: the coordinator's ``coordination.park_after_installs`` (one
+        source: the cell's sequencer passes it): a robot whose next installation comes
+        this many installations or more after one (or that has none left) flies back to
+        its depot right after it, so that site is held -- and left -- with only the
+        struts up to it in place, and it is no other robot's obstacle afterwards. 0: the
+        robot holds at its site until its next installation (the paper's behaviour).
     """
 
     clearance_m: float = 1.0
@@ -88,6 +94,7 @@ class AccessOptions:
     separation_m: float = 2.5
     plume_length_m: float = 0.0           # (off; the cell's sequencer passes its robots')
     plume_half_angle_rad: float = DEFAULT_ROBOT.plume_half_angle_rad
+    park_after_installs: int = 0
 
     def __post_init__(self):
         if not (isinstance(self.plume_half_angle_rad, (int, float))
@@ -103,6 +110,10 @@ class AccessOptions:
             v = getattr(self, name)
             if not (isinstance(v, int) and v >= 1):
                 raise ValueError(f"AccessOptions.{name} must be an integer >= 1, got {v!r}")
+        v = self.park_after_installs
+        if not (isinstance(v, int) and v >= 0):
+            raise ValueError(f"AccessOptions.park_after_installs must be an integer >= 0, "
+                             f"got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -241,12 +252,16 @@ def _strut_points(ends: np.ndarray, spacing: float = 0.5) -> tuple[np.ndarray, f
     return pts, 0.5 * float(lengths.max(initial=0.0)) / (m - 1)
 
 
-def _horizons(order: np.ndarray, robots) -> np.ndarray:
-    """Per position i of the order, the position of the same robot's next installation
-    (``len(order)`` when it has none, or when ``robots`` is None: i + 1)."""
+def _horizons(order: np.ndarray, robots, park_after_installs: int = 0
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Per position i of the order, the position until which its robot holds at the
+    site: the same robot's next installation (``len(order)`` when it has none), i + 1
+    when it parks (``park_after_installs`` > 0 and that is this many installations
+    away or more; :class:`AccessOptions`) or when ``robots`` is None; and whether it
+    parks (bool)."""
     n = len(order)
     if robots is None:
-        return np.arange(1, n + 1)
+        return np.arange(1, n + 1), np.zeros(n, bool)
     robots = list(robots)
     if len(robots) != n:
         raise ValueError(f"access_sites: {len(robots)} robots for {n} struts")
@@ -255,7 +270,11 @@ def _horizons(order: np.ndarray, robots) -> np.ndarray:
     for i in range(n - 1, -1, -1):
         out[i] = nxt.get(robots[i], n)
         nxt[robots[i]] = i
-    return out
+    if park_after_installs <= 0:
+        return out, np.zeros(n, bool)
+    # no installation left counts as far away: it flies home too (the coordinator's rule)
+    parked = np.where(out == n, True, out - np.arange(n) >= park_after_installs)
+    return np.where(parked, np.arange(1, n + 1), out), parked
 
 
 def _bounds(a: np.ndarray, b: np.ndarray, fallback: np.ndarray) -> tuple[np.ndarray, float]:
@@ -279,10 +298,12 @@ def access_sites(truss: Truss, order: Sequence[int], options: AccessOptions | No
     arrival, a way in (arrival corridor of ``corridor_m``), a way out (departure corridor
     of ``corridor_m``), separation from the other robots' sites, departure corridor
     width, arrival corridor width (both capped at ``corridor_m``), score. Without
-    ``robots`` the hold is one installation long."""
+    ``robots`` the hold is one installation long, and so it is for a robot that parks
+    (``options.park_after_installs``)."""
     o = options or AccessOptions()
     order = np.asarray(list(order), np.int64)
-    return _judge(truss, order, _horizons(order, robots), o, installed, None, robots)
+    return _judge(truss, order, *_horizons(order, robots, o.park_after_installs), o,
+                  installed, None, robots)
 
 
 def access_report(truss: Truss, order: Sequence[int], sites: np.ndarray,
@@ -294,8 +315,8 @@ def access_report(truss: Truss, order: Sequence[int], sites: np.ndarray,
     chosen."""
     o = options or AccessOptions()
     order = np.asarray(list(order), np.int64)
-    return _judge(truss, order, _horizons(order, robots), o, installed,
-                  np.asarray(sites, float), robots)
+    return _judge(truss, order, *_horizons(order, robots, o.park_after_installs), o,
+                  installed, np.asarray(sites, float), robots)
 
 
 def sequence_access(truss: Truss, tasks, options: AccessOptions | None = None,
@@ -317,8 +338,9 @@ def sequence_access(truss: Truss, tasks, options: AccessOptions | None = None,
                          robots=[t.robot_id for t in tasks])
 
 
-def _judge(truss: Truss, order: np.ndarray, horizon: np.ndarray, o: AccessOptions,
-           installed, given: np.ndarray | None, robots=None) -> AccessSites:
+def _judge(truss: Truss, order: np.ndarray, horizon: np.ndarray, parked: np.ndarray,
+           o: AccessOptions, installed, given: np.ndarray | None, robots=None
+           ) -> AccessSites:
     S = truss.n_struts
     ends = truss.strut_endpoints()
     mids = truss.strut_midpoints()
@@ -411,7 +433,10 @@ def _judge(truss: Truss, order: np.ndarray, horizon: np.ndarray, o: AccessOption
         clear[k], hold[k], w_in[k], w_out[k], gap[k] = cl_in[c], cl_hold[c], wi, wo, g[c]
         cdir[k] = di
         if robots is not None:
-            latest[robots[i]] = k
+            if parked[i]:
+                latest.pop(robots[i], None)      # gone home: nobody's obstacle there
+            else:
+                latest[robots[i]] = k
     return AccessSites(sites, clear, hold, w_in, w_out, cdir, gap, order)
 
 

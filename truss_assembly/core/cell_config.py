@@ -280,16 +280,21 @@ def sequencer_options(cfg: CellConfig) -> SequencerOptions:
         raise UserError(cfg.path, "sequencer", str(exc)) from None
 
 
-def coordination_strategy(cfg: CellConfig) -> tuple[str, float]:
-    """(``coordination.strategy``, ``coordination.concurrent_separation_m`` m) of the
-    coordinator of ``cfg`` (:func:`coordination_options`); :class:`UserError` naming
-    ``coordination`` for values the options refuse."""
+def checked_coordination_options(cfg: CellConfig) -> CoordinationOptions:
+    """:func:`coordination_options` of the coordinator of ``cfg``; :class:`UserError`
+    naming ``coordination`` for values the options refuse."""
     try:
-        options = coordination_options(cfg)
+        return coordination_options(cfg)
     except (TypeError, ValueError) as exc:
         if isinstance(exc, UserError):
             raise
         raise UserError(cfg.path, "coordination", str(exc)) from None
+
+
+def coordination_strategy(cfg: CellConfig) -> tuple[str, float]:
+    """(``coordination.strategy``, ``coordination.concurrent_separation_m`` m) of the
+    coordinator of ``cfg``; :class:`UserError` for values the options refuse."""
+    options = checked_coordination_options(cfg)
     return options.strategy, float(options.concurrent_separation_m)
 
 
@@ -338,11 +343,13 @@ def sequencer_settings(cfg: CellConfig) -> SequencerSettings:
 def access_options(cfg: CellConfig) -> AccessOptions:
     """:class:`AccessOptions` as the sequencer node reads them: ``access.*`` of node
     ``sequencer``, the exhaust cone of the robot spec (``robots.plume_length_m`` /
-    ``robots.plume_half_angle_rad`` of ``/**``, one source with the planners), m and rad."""
+    ``robots.plume_half_angle_rad`` of ``/**``, one source with the planners), m and rad,
+    and the coordinator's ``coordination.park_after_installs`` (one source with it)."""
     defaults = AccessOptions()
     robot = robot_spec(cfg)
     kw = {"plume_length_m": robot.plume_length_m,
-          "plume_half_angle_rad": robot.plume_half_angle_rad}
+          "plume_half_angle_rad": robot.plume_half_angle_rad,
+          "park_after_installs": int(checked_coordination_options(cfg).park_after_installs)}
     for f in fields(AccessOptions):
         if f.name not in kw:
             default = getattr(defaults, f.name)

@@ -67,7 +67,11 @@ from rclpy.parameter import Parameter
 from truss_assembly_interfaces.msg import MissionSequence, RobotState, Truss
 from truss_assembly_interfaces.srv import PlanTrajectory, ReplanSequence
 
-from truss_assembly.core.cell_config import coordination_strategy, execution_model
+from truss_assembly.core.cell_config import (
+    checked_coordination_options,
+    coordination_strategy,
+    execution_model,
+)
 from truss_assembly.core.errors import UserError
 from truss_assembly.core.sequencing import (
     SITE_POLICIES,
@@ -95,7 +99,7 @@ from truss_assembly.nodes.base import (
 )
 
 #: AccessOptions fields set from the robots' shared spec (/**), not ``access.*``
-_ACCESS_SHARED = ("plume_length_m", "plume_half_angle_rad")
+_ACCESS_SHARED = ("plume_length_m", "plume_half_angle_rad", "park_after_installs")
 _CREW_DEFAULTS = {"tetrahedron": 2, "pyramid": 3, "octahedron": 4}
 
 
@@ -127,7 +131,8 @@ class SequencerNode(CellNode):
         self.param("aco.seed", 1, "seed of the solver's numpy Generator", at_least(0))
         for name in self._time_names:
             self.param(f"time.{name}", float(getattr(tm, name)), f"TimeModel.{name} (SI)")
-        self.param("sequencer.solver", "aco", "aco, exact, greedy or random", one_of(*SOLVERS))
+        self.param("sequencer.solver", "aco", "aco, exact, greedy, random or disassembly",
+                   one_of(*SOLVERS))
         self.param("sequencer.transfers_via_depot", False,
                    "every move from a site goes through the robot's depot (a coordinator "
                    "that parks after each installation)")
@@ -225,6 +230,13 @@ class SequencerNode(CellNode):
         except UserError as exc:
             self.strategy = (SequencerOptions.strategy, SequencerOptions.concurrent_separation_m)
             self.get_logger().warning(f"serial time model: {exc}")
+        # whether robots fly home after installing (its coordination.park_after_installs):
+        # the access judge's hold -- a parked robot holds one installation, not until its next
+        try:
+            self.park_after_installs = int(
+                checked_coordination_options(self.cell_config).park_after_installs)
+        except UserError:
+            self.park_after_installs = AccessOptions.park_after_installs
         self.srv = self.create_service(ReplanSequence, cv.SERVICE_REPLAN, self._on_replan,
                                        qos_profile=cv.reliable_qos(10),
                                        callback_group=ReentrantCallbackGroup())
@@ -353,7 +365,8 @@ class SequencerNode(CellNode):
         return AccessOptions(**{n: changes.get(f"access.{n}", self.p(f"access.{n}"))
                                 for n in self._access_names},
                              plume_length_m=self.robot.plume_length_m,
-                             plume_half_angle_rad=self.robot.plume_half_angle_rad)
+                             plume_half_angle_rad=self.robot.plume_half_angle_rad,
+                             park_after_installs=getattr(self, "park_after_installs", 0))
 
     def _publish_sites(self, result) -> None:
         """Access sites: the struts of ``result`` get its tasks' sites (m, structure frame

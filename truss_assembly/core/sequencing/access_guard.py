@@ -94,6 +94,11 @@ class AccessGuard:
         #: step_deaths also returns how much closer the struts still to install came to
         #: dead (:meth:`narrowing`)
         self.lookahead = lookahead
+        #: every robot flies home right after each installation (the coordinator's
+        #: park_after_installs = 1): a site is left with only the struts up to it in place.
+        #: (Larger values park only robots whose next installation is far off, which a
+        #: step cannot know: judged as holding, the conservative side.)
+        self.parks = options.park_after_installs == 1
         self.n_struts = truss.n_struts
         self.ends = truss.strut_endpoints()
         self.mids = truss.strut_midpoints()
@@ -261,11 +266,14 @@ class AccessGuard:
         the lane's sites already dead (not counted again). Strut q's robot's previous
         site is judged for departure before strut q goes in, strut q's on arrival; after
         the step every held site and every strut still to install (a site with no free
-        pair left can never get one) for departure. Module doc."""
+        pair left can never get one) for departure. Module doc. With :attr:`parks` each
+        strut's site is judged for departure right after it goes in and no site is held.
+        """
         S = self.n_struts
         state = blocked.copy()
         done = installed[:S].copy()
-        held = {r: int(site) for r, site in enumerate(robot_site.tolist()) if site < S}
+        held = {} if self.parks else {r: int(site) for r, site in
+                                      enumerate(robot_site.tolist()) if site < S}
         lost = dead.copy()
         for k, r in zip(np.asarray(struts).tolist(), np.asarray(robots).tolist()):
             h = held.pop(r, None)
@@ -275,7 +283,11 @@ class AccessGuard:
                 lost[k] = True
             state |= self.by_strut[k]
             done[k] = True
-            held[r] = k
+            if self.parks:
+                if not lost[k] and self.dead_sites(state, k, True):
+                    lost[k] = True
+            else:
+                held[r] = k
         judge = ~done
         judge[list(held.values())] = True
         judge &= ~lost

@@ -18,16 +18,25 @@ from truss_assembly.core.sequencing.incumbent import Incumbent
 from truss_assembly.core.sequencing.model import Problem, segment_best, segment_choice
 
 
-def greedy(prob: Problem):
+def greedy(prob: Problem, order=None):
     """Time-greedy: at each step the (SVE, option) of the allowed set that ends its last
     install earliest (ties as in :func:`~.model.segment_best`, SVEs in ascending index).
     With the access judge (``prob.access_guard``), of the candidates whose step leaves
-    fewest sites without access. Returns (order, choices), assembly time."""
+    fewest sites without access. ``order`` (SVE indices): the SVEs are taken in this
+    order (those assembled for free on the way skipped), only the options chosen.
+    Returns (order, choices), assembly time."""
     batch = Batch.start(prob, 1)
     guard = prob.access_guard
     access = AccessLanes(guard, batch.installed) if guard is not None else None
+    upcoming = iter(() if order is None else order)
     while not batch.assembled[0].all():
-        sves = batch.allowed(0)
+        if order is None:
+            sves = batch.allowed(0)
+        else:
+            sve = next(upcoming)
+            while batch.assembled[0, sve]:
+                sve = next(upcoming)
+            sves = np.array([sve], np.int64)
         lane = np.zeros(len(sves), np.int64)        # every candidate from lane 0
         sets = prob.option_sets(batch.installed[lane], sves)
         state = (batch.robot_site[lane], batch.robot_free_s[lane], batch.end_s[lane],

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 from truss_assembly.core.tasks import CLOCKWISE, COUNTER_CLOCKWISE  # noqa: F401 (re-export)
 
-SOLVERS = ("aco", "exact", "greedy", "random")
+SOLVERS = ("aco", "exact", "greedy", "random", "disassembly")
 #: install-site policies of :meth:`~.solver.Sequencer.solve` (``sites=``)
 SITE_POLICIES = ("static", "access")
 #: tie-breaks of plans with the same sequencer value (``AcoOptions.tie_break``)
@@ -110,6 +110,9 @@ class AcoOptions:
     access_stride: the access judge uses every n-th standoff direction and corridor
         direction of the access options (1 = all; a subset is conservative: a site it
         finds accessible is accessible with all of them; larger is cheaper).
+    access_peels: peels the ``disassembly`` solver tries (:mod:`~.disassembly`: SVE
+        orders that keep sites accessible, differing by their tie-breaks; the plan of
+        fewest sites without access, then the shortest assembly time, wins).
     """
 
     ants: int = 15
@@ -138,6 +141,7 @@ class AcoOptions:
     access_penalty_s: float = 100_000.0
     access_stride: int = 2
     access_lookahead: float = 0.0
+    access_peels: int = 6
 
     def __post_init__(self):
         if self.tie_break not in TIE_BREAKS:
@@ -160,6 +164,9 @@ class AcoOptions:
         if not (math.isfinite(self.access_factor) and 0 < self.access_factor <= 1):
             raise ValueError(f"AcoOptions.access_factor must be in (0, 1], got "
                              f"{self.access_factor!r}")
+        if not (isinstance(self.access_peels, int) and self.access_peels >= 1):
+            raise ValueError(f"AcoOptions.access_peels must be an integer >= 1, got "
+                             f"{self.access_peels!r}")
         if not (isinstance(self.access_stride, int) and self.access_stride >= 1):
             raise ValueError(f"AcoOptions.access_stride must be an integer >= 1, got "
                              f"{self.access_stride!r}")

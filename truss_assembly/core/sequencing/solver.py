@@ -23,6 +23,7 @@ from truss_assembly.core.sequencing.costs import (
     TransferCost,
     ViaStartTransferCost,
 )
+from truss_assembly.core.sequencing.disassembly import Disassembler
 from truss_assembly.core.sequencing.exact import exact_optimum, ties_value
 from truss_assembly.core.sequencing.fleet import RobotFleet
 from truss_assembly.core.sequencing.model import Problem
@@ -46,7 +47,9 @@ class Sequencer:
         """Plan a mission sequence.
 
         truss: the structure; fleet: robots (ids, start sites in m, free times in s);
-        solver: ``aco``, ``exact``, ``greedy`` or ``random``; rng: the randomness (ACO,
+        solver: ``aco``, ``exact``, ``greedy``, ``random`` or ``disassembly`` (an SVE
+        order that keeps sites accessible, :mod:`~.disassembly`, its options chosen by
+        the greedy with the access judge -- always on for it); rng: the randomness (ACO,
         random) -- default ``np.random.default_rng(seed)``; cost: transfer costs (default
         :class:`DistanceTransferCost` from the time model; through the robots' starts
         with ``transfers_via_start``); assembled: strut ids already
@@ -79,7 +82,7 @@ class Sequencer:
             cost = ViaStartTransferCost(cost)
         prob = Problem(truss, fleet, self.options, cost, assembled)
         aco = self.options.aco
-        if aco.access_aware and solver in ("aco", "greedy"):
+        if (aco.access_aware and solver in ("aco", "greedy")) or solver == "disassembly":
             prob.access_guard = AccessGuard(truss, access or AccessOptions(),
                                             aco.access_stride, aco.access_stride,
                                             lookahead=aco.access_lookahead > 0)
@@ -91,6 +94,8 @@ class Sequencer:
             info = dict(iterations=1, best_iteration=1, evaluations=1)
             if prob.access_guard is not None:
                 info["access_dead_sites"] = int(plan_deaths(prob, plan).sum())
+        elif solver == "disassembly":
+            plan, value, info = peeled(prob, rng)
         elif solver == "exact":
             plan, value, info = exact_optimum(prob)
         elif solver == "random":
@@ -113,6 +118,25 @@ class Sequencer:
             raise AssertionError(f"internal: replay {result.assembly_time_s} != search "
                                  f"{value}")
         return result
+
+
+def peeled(prob: Problem, rng: np.random.Generator):
+    """The disassembly solver: ``aco.access_peels`` peels (:mod:`~.disassembly`), each
+    SVE order's options chosen by the greedy with the access judge; the plan of fewest
+    sites without access by the judge, then the shortest assembly time (first of
+    equals). Returns (plan, assembly time s, info)."""
+    peeler = Disassembler(prob.access_guard, prob.truss.sve_struts, prob.ccw_struts,
+                          prob.neighbours, prob.initially_assembled())
+    best, best_key, best_at = None, None, 0
+    peels = prob.options.aco.access_peels
+    for attempt in range(1, peels + 1):
+        order = peeler.peel(rng)
+        plan, value = greedy(prob, order.order)
+        key = (int(plan_deaths(prob, plan).sum()), round(value, 6))
+        if best_key is None or key < best_key:
+            best, best_key, best_at = (plan, value), key, attempt
+    return best[0], best[1], dict(iterations=peels, best_iteration=best_at,
+                                  evaluations=peels, access_dead_sites=best_key[0])
 
 
 def break_tie(prob: Problem, plans, solver: str, seed, info, key):
