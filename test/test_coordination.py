@@ -653,3 +653,33 @@ def test_concurrent_installations_overlap_only_far_apart_and_never_sharing_a_nod
     assert res.records[1].install_start_s >= res.records[0].install_end_s
     with pytest.raises(ValueError, match="strategy"):
         ideal_options(strategy="parallel")
+
+
+def test_an_installation_waits_for_earlier_flights_through_its_strut():
+    """A flight committed before a strut was (here robot 2's trip home after its own
+    installation, crossing strut 2's axis at t = 175 s) did not have that strut among its
+    keep-outs: the strut's installation waits until the flight has passed (serial: it
+    could have started at 150 s), and the exhaust of a burn aimed at a strut's space
+    counts too."""
+    plan = straight_plan(100.0)
+    depots = {1: [0.0, -30.0, 0.0], 2: [0.0, 30.0, 0.0]}
+    opts = ideal_options(park_after_installs=1, min_separation_m=2.0)
+    s = CellScheduler(opts, depots, plan)
+    s.commit_task(Task(0, 1, 2, np.array([0.0, -10.0, 0.0]), 50.0), upcoming=[
+        Task(1, 2, 1, np.array([0.0, 0.0, 5.0]), 50.0)])
+    retreat = s.records[-1].retreat
+    assert retreat is not None and retreat.t_start_s == pytest.approx(150.0)
+    strut = CapsuleKeepOut(np.array([-3.0, 0.0, 0.0]), np.array([3.0, 0.0, 0.0]), 0.05)
+    need = opts.robot_radius_m + 0.05
+    crossing_end = 175.0 + need / 0.4 + 1.0        # 0.4 m/s, 1 s samples
+    assert 175.0 < s.strut_clear_from(strut, 1, 0.0) <= crossing_end
+    assert s.strut_clear_from(strut, 2, 0.0) == -math.inf     # its own flights: never
+    assert s.strut_clear_from(strut, 1, 260.0) == -math.inf   # all passed by then
+    rec = s.commit_task(Task(1, 2, 1, np.array([0.0, 0.0, 5.0]), 50.0, strut=strut))
+    assert rec.install_start_s == pytest.approx(s.strut_clear_from(strut, 1, 0.0))
+    assert any("waits until" in d for d in rec.decisions)
+    # the braking burn at robot 2's depot (t = 250 s) fires its exhaust along +y
+    beyond = CapsuleKeepOut(np.array([-1.0, 33.0, 0.0]), np.array([1.0, 33.0, 0.0]), 0.05)
+    assert s.strut_clear_from(beyond, 1, 200.0) == pytest.approx(250.0)
+    aside = CapsuleKeepOut(np.array([20.0, 33.0, 0.0]), np.array([22.0, 33.0, 0.0]), 0.05)
+    assert s.strut_clear_from(aside, 1, 200.0) == -math.inf

@@ -24,9 +24,11 @@ from truss_assembly.core.coordination.tracks import (
 from truss_assembly.core.geometry import (
     CapsuleKeepOut,
     SphereKeepOut,
+    pairwise_segment_distance,
     plume_distance,
     segment_point_distance,
 )
+from truss_assembly.core.geometry.keepouts import PLUME_SAMPLE_SPACING_M, strut_samples
 from truss_assembly.core.tasks import Task, installs_conflict
 
 
@@ -281,6 +283,50 @@ class CellScheduler:
             return (False, f"enters a keep-out (clearance {clear:.3f} m)", sep, clear, [],
                     track, False)
         return True, "", sep, clear, [], track, False
+
+    def strut_clear_from(self, strut: CapsuleKeepOut, robot_id: int, after_s: float) -> float:
+        """s, the latest time after ``after_s`` at which a committed flight of a robot
+        other than ``robot_id`` still needs the space of ``strut`` (-inf: none): its body
+        passes within ``robot_radius_m`` (+ the strut's radius and ``uncertainty_pad_m``)
+        of the strut's axis, or a burn's exhaust sector reaches the strut (its plume
+        samples, as the planners test them, + ``uncertainty_pad_m``). Its installation
+        must not start before then: those flights were planned before the strut was
+        committed, so without it (its struts_by keep-outs came after) they meet a strut
+        that was not in their keep-outs (seen in the concurrent 240-strut block: a robot
+        0.16 m into a strut installed across its committed path; in serial, the exhaust
+        of a depot trip delayed into the next installation)."""
+        opt = self.options
+        a = np.asarray(strut.a, float).reshape(1, 3)
+        b = np.asarray(strut.b, float).reshape(1, 3)
+        need = opt.robot_radius_m + float(strut.radius_m) + opt.uncertainty_pad_m
+        latest = -math.inf
+        for q, tr in self.tracks.items():
+            if q == robot_id or tr.t_end <= after_s:
+                continue
+            window = tr.clipped(after_s, math.inf)
+            if len(window.times) < 2:
+                continue
+            d = pairwise_segment_distance(window.positions[:-1], window.positions[1:], a, b)
+            close = d[:, 0] < need
+            if close.any():
+                latest = max(latest, float(window.times[1:][close][-1]))
+        if opt.plume_length_m <= 0:
+            return latest
+        _key, points, radii, _owner = strut_samples(a, b, np.array([float(strut.radius_m)]),
+                                                    PLUME_SAMPLE_SPACING_M)
+        for ct in self.transfers:
+            if ct.robot_id == robot_id or ct.t_end_s < after_s:
+                continue
+            times = np.asarray(ct.plan.trajectory.impulse_times_s, float).reshape(-1)
+            dvs = np.asarray(ct.plan.trajectory.impulse_dv, float).reshape(-1, 3)
+            keep = (times > after_s) & np.any(dvs != 0.0, axis=1)
+            for t, dv in zip(times[keep].tolist(), dvs[keep]):
+                apex = self.tracks[ct.robot_id].at(t)
+                gap = plume_distance(apex, -dv, opt.plume_half_angle_rad, opt.plume_length_m,
+                                     points) - radii
+                if float(np.min(gap)) < opt.uncertainty_pad_m:
+                    latest = max(latest, t)
+        return latest
 
     def site_clear_from(self, site: np.ndarray, robot_id: int) -> float:
         """s, time from which every other robot's committed track stays at least
@@ -563,7 +609,13 @@ class CellScheduler:
             if ct is None:
                 raise SchedulingError(task, reasons)
             t_dep, arrive = ct.t_start_s, ct.t_end_s
-        start = self._install_start(task, site, arrive)
+        ready = arrive
+        if task.strut is not None:         # flights committed before need its space
+            ready = max(arrive, self.strut_clear_from(task.strut, r, arrive))
+            if ready > arrive:
+                decisions.append(f"strut {task.strut_id} waits until {ready:.1f} s: an "
+                                 "earlier flight passes or burns there")
+        start = self._install_start(task, site, ready)
         end = start + float(task.install_s)
         self.last_install_end_s = max(self.last_install_end_s, end)
         self.busy_until[r] = end + opt.turnaround_s

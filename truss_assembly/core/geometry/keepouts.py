@@ -193,6 +193,10 @@ def capsule_set_key(cap_a: np.ndarray, cap_b: np.ndarray, cap_radii: np.ndarray,
     return d.digest()
 
 
+#: m, spacing of the struts' plume-test sample points (their radius grows by half of it)
+PLUME_SAMPLE_SPACING_M = 0.25
+
+
 def strut_samples(cap_a: np.ndarray, cap_b: np.ndarray, cap_radii: np.ndarray, h: float
                   ) -> tuple[bytes, np.ndarray, np.ndarray, np.ndarray]:
     """The plume-test sample points of struts ``cap_a``-``cap_b`` (C,3) m with radii (C,)
@@ -244,7 +248,7 @@ class KeepOuts:
     capsule_b: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     capsule_radii: np.ndarray = field(default_factory=lambda: np.zeros(0))
     moving: tuple = ()
-    plume_sample_spacing: float = 0.25
+    plume_sample_spacing: float = PLUME_SAMPLE_SPACING_M
 
     def __post_init__(self):
         centers = np.asarray(self.sphere_centers, dtype=float).reshape(-1, 3)
@@ -285,7 +289,7 @@ class KeepOuts:
 
     @classmethod
     def build(cls, spheres: Iterable = (), capsules: Iterable = (), moving: Iterable = (),
-              plume_sample_spacing: float = 0.25) -> KeepOuts:
+              plume_sample_spacing: float = PLUME_SAMPLE_SPACING_M) -> KeepOuts:
         """From the shared keep-out types: ``spheres`` (:class:`SphereKeepOut`, static or
         moving, or ``(centre(3), radius)``), ``capsules`` (:class:`CapsuleKeepOut` or
         ``(a(3), b(3), radius)``), ``moving`` (more moving :class:`SphereKeepOut`)."""
