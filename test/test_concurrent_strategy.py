@@ -228,3 +228,20 @@ def test_the_concurrent_scale_cell_is_the_serial_one_with_its_strategy():
         assert body.count(old) == 1
         body = body.replace(old, new)
     assert "/**:" + concurrent.split("/**:", 1)[1] == body
+
+
+@pytest.mark.parametrize("serial_name, concurrent_name", [
+    ("cell_scale_8m.yaml", "cell_scale_8m_concurrent.yaml"),
+    ("cell_scale_1k.yaml", "cell_scale_1k_concurrent.yaml")])
+def test_the_8_m_cone_concurrent_cells_are_the_serial_ones_with_the_strategy(serial_name,
+                                                                           concurrent_name):
+    """The 8 m-cone concurrent scale cells = their serial ones (bench/scale.py's, the
+    disassembly solver) with the concurrent strategy and depot round trips in the costs."""
+    serial = (ROOT / "config" / serial_name).read_text()
+    concurrent = (ROOT / "config" / concurrent_name).read_text()
+    body = "/**:" + serial.split("/**:", 1)[1]
+    for old, new in (("strategy: serial", "strategy: concurrent"),
+                     ("transfers_via_depot: false", "transfers_via_depot: true")):
+        assert body.count(old) == 1
+        body = body.replace(old, new)
+    assert "/**:" + concurrent.split("/**:", 1)[1] == body
