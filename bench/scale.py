@@ -260,6 +260,9 @@ def main(argv=None) -> int:
     ap.add_argument("--keep", type=Path, default=None, help="keep the runs in this folder")
     ap.add_argument("--access-aware", action="store_true",
                     help="aco.access_aware on (access judged while the colony orders)")
+    ap.add_argument("--sim-rate", type=float, default=200.0,
+                    help="sim s per wall s of the runs (sim.rate; with sim.lockstep the clock "
+                         "still waits for late plans)")
     ap.add_argument("--solver", default=None,
                     help="sequencer.solver of the written cell (default: config/cell.yaml's)")
     ap.add_argument("--generate", action="store_true",
@@ -284,7 +287,7 @@ def main(argv=None) -> int:
         config = write_cell(folder / "config", cells, args.robots,
                             strut_length_m=args.strut_length,
                             plume_length_m=args.plume_length, access_aware=args.access_aware,
-                            solver=args.solver)
+                            solver=args.solver, sim_rate=args.sim_rate)
         truss = scale_truss(*cells, strut_length_m=args.strut_length)
         print(f"running {args.robots} robots on {truss.name} ({truss.n_struts} struts, "
               f"{truss.n_sves} SVEs) ...", file=sys.stderr, flush=True)
@@ -294,16 +297,22 @@ def main(argv=None) -> int:
         rows.append((cells, truss, s))
     print(f"Machine: {cpu_name()}, {os.cpu_count()} cores (shared), Python "
           f"{platform.python_version()}; seed {args.seed}.\n")
-    print("| robots | truss | struts | SVEs | exit | installed | wall s | makespan s (sim) "
-          "| total dV m/s | min sep m | run CPU s |")
-    print("| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |")
+    print("| robots | truss | struts | SVEs | exit | installed | checks | wall s | makespan s "
+          "(sim) | predicted s | robots installing | total dV m/s | min sep m | run CPU s |")
+    print("| ---: | --- | ---: | ---: | ---: | ---: | --- | ---: | ---: | ---: | ---: | ---: "
+          "| ---: | ---: |")
     for _cells, truss, s in rows:
         def f(k, fmt="{:.1f}", s=s):
             v = s.get(k)
             return "-" if v is None else fmt.format(v)
+        checks = "-" if "checks_passed" not in s else (
+            "pass" if s["checks_passed"] else "; ".join(s.get("problems", []))[:300])
+        installing = len({e["robot"] for e in s.get("task_log", [])
+                          if e.get("install_end_s") is not None}) if s.get("task_log") else "-"
         print(f"| {args.robots} | {truss.name} | {truss.n_struts} | {truss.n_sves} | "
-              f"{s['exit']} | {s.get('struts_assembled', '-')} | {f('wall_time_s')} | "
-              f"{f('makespan_s')} | {f('total_delta_v_mps', '{:.2f}')} | "
+              f"{s['exit']} | {s.get('struts_assembled', '-')} | {checks} | "
+              f"{f('wall_time_s')} | {f('makespan_s')} | {f('predicted_makespan_s')} | "
+              f"{installing} | {f('total_delta_v_mps', '{:.2f}')} | "
               f"{f('min_separation_m', '{:.2f}')} | {s['run_cpu_s']:.1f} |")
     for _cells, truss, s in rows:
         cpu = s.get("cpu_time_s") or {}
