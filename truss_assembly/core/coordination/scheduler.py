@@ -320,12 +320,16 @@ class CellScheduler:
             times = np.asarray(ct.plan.trajectory.impulse_times_s, float).reshape(-1)
             dvs = np.asarray(ct.plan.trajectory.impulse_dv, float).reshape(-1, 3)
             keep = (times > after_s) & np.any(dvs != 0.0, axis=1)
-            for t, dv in zip(times[keep].tolist(), dvs[keep]):
-                apex = self.tracks[ct.robot_id].at(t)
+            if not keep.any():
+                continue
+            t = times[keep]
+            # (positions there only: the track clipped to its burns, as _plume_gaps does)
+            apexes = self.tracks[ct.robot_id].clipped(float(t.min()), float(t.max())).at(t)
+            for t_burn, apex, dv in zip(t.tolist(), apexes, dvs[keep]):
                 gap = plume_distance(apex, -dv, opt.plume_half_angle_rad, opt.plume_length_m,
                                      points) - radii
                 if float(np.min(gap)) < opt.uncertainty_pad_m:
-                    latest = max(latest, t)
+                    latest = max(latest, t_burn)
         return latest
 
     def site_clear_from(self, site: np.ndarray, robot_id: int) -> float:

@@ -314,6 +314,10 @@ def _pack(bits: np.ndarray) -> np.ndarray:
     return np.packbits(padded, axis=1).view(np.uint64).reshape(n, words)
 
 
+def _unpack(words: np.ndarray, n_bits: int) -> np.ndarray:
+    """(..., W) uint64 masks -> (..., n_bits) bool: the inverse of :func:`_pack`."""
+    raw = np.ascontiguousarray(words).view(np.uint8)
+    return np.unpackbits(raw, axis=-1)[..., :n_bits].astype(bool)
 
 
 class AccessLanes:
@@ -392,20 +396,13 @@ def access_best_of_sets(prob, state, sets, set_of_segment, installed, access):
     then, of the alternatives (:data:`ALTERNATIVES_PER_ORDER` per strut order), the one
     leaving fewest, then the earliest end, smallest crew free-time sum, lowest lane.
     Returns (pool index, full result row) per segment."""
-    from truss_assembly.core.sequencing.model import segment_best
-
     guard, R = prob.access_guard, prob.n_robots
     set_of_segment = np.asarray(set_of_segment, np.int64)
     robot_site = state[0]
     idx, seg, x, tend = prob.evaluate_sets(*state, sets, set_of_segment)
     n_segments = len(set_of_segment)
     end = np.round(tend, 6)
-    end_min = np.full(n_segments, np.inf)
-    np.minimum.at(end_min, seg, end)
-    near = np.flatnonzero(end <= end_min[seg])
-    results = prob.full_results(idx[near], x[near])
-    pick = segment_best(seg[near], results, n_segments)
-    chosen, rows = idx[near[pick]], results[pick]
+    chosen, rows = prob.time_best(idx, seg, x, tend, n_segments)
     lo = np.searchsorted(seg, np.arange(n_segments), "left")
     hi = np.searchsorted(seg, np.arange(n_segments), "right")
 

@@ -43,18 +43,16 @@ def greedy(prob: Problem, order=None):
                  batch.last_dir[lane], batch.last_crew_bits[lane], batch.first[lane])
         if guard is None:
             options, results = prob.best_of_sets(*state, sets)
+            pick = int(segment_best(lane, results, 1)[0])
         else:
             options, results = access_best_of_sets(prob, state, sets, np.arange(len(sves)),
                                                    batch.installed[lane], access.take(lane))
-        if guard is not None:
             deaths = candidate_deaths(prob, batch, lane, options, access)
             count = np.array([len(d[0]) for d in deaths])
             fewest = np.flatnonzero(count == count.min())
             pick = int(fewest[segment_best(np.zeros(len(fewest), np.int64),
                                            results[fewest], 1)[0]])
             access.commit(0, *deaths[pick])
-        else:
-            pick = int(segment_best(lane, results, 1)[0])
         batch.apply(prob, [0], [sves[pick]], [options[pick]], results[pick:pick + 1])
     return plan_of(batch, 0), float(batch.end_s[0])
 

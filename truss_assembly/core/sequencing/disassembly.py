@@ -44,7 +44,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from truss_assembly.core.sequencing.access_guard import AccessGuard
+from truss_assembly.core.sequencing.access_guard import AccessGuard, _unpack
 
 
 @dataclass(frozen=True)
@@ -54,12 +54,6 @@ class DisassemblyOrder:
 
     order: tuple[int, ...]
     doomed: int
-
-
-def _bits(words: np.ndarray, n_bits: int) -> np.ndarray:
-    """(..., W) uint64 masks -> (..., n_bits) bool, the bit order of ``access_guard._pack``."""
-    raw = np.ascontiguousarray(words).view(np.uint8)
-    return np.unpackbits(raw, axis=-1)[..., :n_bits].astype(bool)
 
 
 def _articulation_points(present: np.ndarray, neighbours) -> set[int]:
@@ -128,12 +122,12 @@ class Disassembler:
         self.neighbour_lists = [n.tolist() for n in self.neighbours]
         self.keep = (np.zeros(n_sves, bool) if assembled is None
                      else np.asarray(assembled, bool)[:n_sves])
-        self.own_arrival = _bits(guard.own_arrival, self.n_bits)
-        self.own_departure = _bits(guard.own_departure, self.n_bits)
+        self.own_arrival = _unpack(guard.own_arrival, self.n_bits)
+        self.own_departure = _unpack(guard.own_departure, self.n_bits)
         # counts[k, b]: struts of the whole truss that block pair b of site k
         self.counts0 = np.zeros((S, self.n_bits), np.int32)
         for k in range(S):
-            self.counts0[k] = _bits(guard.by_strut[:, k], self.n_bits).sum(axis=0)
+            self.counts0[k] = _unpack(guard.by_strut[:, k], self.n_bits).sum(axis=0)
         self.share0 = np.bincount(np.concatenate(self.sve_struts), minlength=S)
         # which SVEs hold each strut, to re-judge the SVEs of the sites a removal frees
         self.sves_of: list[list[int]] = [[] for _ in range(S)]
@@ -189,7 +183,7 @@ class Disassembler:
         by = self.guard.by_strut
         # (q, k) pairs strut own[q] blocks of site own[k], and each site's state without
         # the SVE's own struts
-        mutual = _bits(by[np.ix_(own, own)], self.n_bits)                 # (n, n, B)
+        mutual = _unpack(by[np.ix_(own, own)], self.n_bits)                 # (n, n, B)
         before = (self.counts[own] - mutual.sum(axis=0)) > 0               # (n, B)
         n = len(own)
         best = n
@@ -226,7 +220,7 @@ class Disassembler:
             rows = by[s]                                   # (S, W): sites s blocked
             hit = np.flatnonzero(rows.any(axis=1))
             if len(hit):
-                self.counts[hit] -= _bits(rows[hit], self.n_bits)
+                self.counts[hit] -= _unpack(rows[hit], self.n_bits)
                 for k in hit.tolist():
                     touched.update(self.sves_of[k])
         return [j for j in touched if self.present[j]]

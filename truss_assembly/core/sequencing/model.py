@@ -455,6 +455,13 @@ class Problem:
         idx, seg, x, tend = self.evaluate_sets(robot_site, robot_free_s, end_s, last_dir,
                                                last_crew_bits, first, sets, set_of_segment)
         n_segments = len(sets) if set_of_segment is None else len(set_of_segment)
+        return self.time_best(idx, seg, x, tend, n_segments)
+
+    def time_best(self, idx, seg, x, tend, n_segments: int):
+        """Of :meth:`evaluate_sets`'s answer (pool indices ``idx``, segments ``seg``,
+        ``x``, ends ``tend`` s), per segment the lower-level choice
+        (:func:`segment_best`): (pool index, full result row); full results are
+        computed for near-ties (ends equal to 1e-6 s) only."""
         end = np.round(tend, 6)
         end_min = np.full(n_segments, np.inf)
         np.minimum.at(end_min, seg, end)

@@ -164,12 +164,10 @@ class AcoOptions:
         if not (math.isfinite(self.access_factor) and 0 < self.access_factor <= 1):
             raise ValueError(f"AcoOptions.access_factor must be in (0, 1], got "
                              f"{self.access_factor!r}")
-        if not (isinstance(self.access_peels, int) and self.access_peels >= 1):
-            raise ValueError(f"AcoOptions.access_peels must be an integer >= 1, got "
-                             f"{self.access_peels!r}")
-        if not (isinstance(self.access_stride, int) and self.access_stride >= 1):
-            raise ValueError(f"AcoOptions.access_stride must be an integer >= 1, got "
-                             f"{self.access_stride!r}")
+        for name in ("access_peels", "access_stride"):
+            value = getattr(self, name)
+            if not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"AcoOptions.{name} must be an integer >= 1, got {value!r}")
 
     def iterations_for(self, n_sves: int) -> int:
         """Iterations run on ``n_sves`` SVEs: ``iterations``, capped so that ants x
